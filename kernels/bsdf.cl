@@ -1,0 +1,103 @@
+/* BSDF dispatch over the material types the scene uses (HAS_MAT_* flags). */
+
+inline bool material_is_delta(__global const Material* m) {
+    return m->type == MAT_METAL || m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR;
+}
+
+/* Opaque materials are two-sided: the integrator flips the frame to the side of wo. */
+inline bool material_is_two_sided(__global const Material* m) { return m->type != MAT_DIELECTRIC; }
+
+inline bool bsdf_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+    switch (m->type) {
+#ifdef HAS_MAT_DIFFUSE
+    case MAT_DIFFUSE: return diffuse_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_METAL
+    case MAT_METAL: return metal_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_DIELECTRIC
+    case MAT_DIELECTRIC: return dielectric_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_PHONG
+    case MAT_PHONG: return phong_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_BLINN_PHONG
+    case MAT_BLINN_PHONG: return blinn_phong_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_CONDUCTOR
+    case MAT_CONDUCTOR: return conductor_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_ROUGH_CONDUCTOR
+    case MAT_ROUGH_CONDUCTOR: return rough_conductor_sample(m, wo, u, s);
+#endif
+    default: return false;
+    }
+}
+
+/* f(wo, wi) |cos theta_i|; zero for delta lobes. */
+inline float3 bsdf_eval(__global const Material* m, float3 wo, float3 wi) {
+    switch (m->type) {
+#ifdef HAS_MAT_DIFFUSE
+    case MAT_DIFFUSE: return diffuse_eval(m, wo, wi);
+#endif
+#ifdef HAS_MAT_PHONG
+    case MAT_PHONG: return phong_eval(m, wo, wi);
+#endif
+#ifdef HAS_MAT_BLINN_PHONG
+    case MAT_BLINN_PHONG: return blinn_phong_eval(m, wo, wi);
+#endif
+#ifdef HAS_MAT_ROUGH_CONDUCTOR
+    case MAT_ROUGH_CONDUCTOR: return rough_conductor_eval(m, wo, wi);
+#endif
+    default: return (float3)(0.0f);
+    }
+}
+
+inline float bsdf_pdf(__global const Material* m, float3 wo, float3 wi) {
+    switch (m->type) {
+#ifdef HAS_MAT_DIFFUSE
+    case MAT_DIFFUSE: return diffuse_pdf(m, wo, wi);
+#endif
+#ifdef HAS_MAT_PHONG
+    case MAT_PHONG: return phong_pdf(m, wo, wi);
+#endif
+#ifdef HAS_MAT_BLINN_PHONG
+    case MAT_BLINN_PHONG: return blinn_phong_pdf(m, wo, wi);
+#endif
+#ifdef HAS_MAT_ROUGH_CONDUCTOR
+    case MAT_ROUGH_CONDUCTOR: return rough_conductor_pdf(m, wo, wi);
+#endif
+    default: return 0.0f;
+    }
+}
+
+/* For tests: sample, evaluate and pdf of one material for a batch of (wo, u). */
+__kernel void bsdf_sample_batch(__global const Material* materials, int material, int count,
+                                __global const float* wo_in, __global const float4* u_in,
+                                __global float* wi_out, __global float* weight_out,
+                                __global float* pdf_out, __global float* eval_pdf_out,
+                                __global float* eval_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    __global const Material* m = &materials[material];
+    float3 wo = vload3(i, wo_in);
+    BsdfSample s;
+    bool ok = bsdf_sample(m, wo, u_in[i], &s);
+    vstore3(ok ? s.wi : (float3)(0.0f), i, wi_out);
+    vstore3(ok ? s.weight : (float3)(0.0f), i, weight_out);
+    pdf_out[i] = ok ? s.pdf : 0.0f;
+    eval_pdf_out[i] = ok ? bsdf_pdf(m, wo, s.wi) : 0.0f;
+    vstore3(ok ? bsdf_eval(m, wo, s.wi) : (float3)(0.0f), i, eval_out);
+}
+
+/* For tests: pdf and f cos of one material on a batch of (wo, wi) pairs. */
+__kernel void bsdf_eval_batch(__global const Material* materials, int material, int count,
+                              __global const float* wo_in, __global const float* wi_in,
+                              __global float* pdf_out, __global float* eval_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    __global const Material* m = &materials[material];
+    float3 wo = vload3(i, wo_in), wi = vload3(i, wi_in);
+    pdf_out[i] = bsdf_pdf(m, wo, wi);
+    vstore3(bsdf_eval(m, wo, wi), i, eval_out);
+}

@@ -1,0 +1,132 @@
+/* Common math shared by every kernel file. The struct layouts and enumerations are generated
+ * from pyrt/layout.py and put in front of this header by pyrt/program.py. */
+
+#define PI 3.14159265358979323846f
+#define INV_PI 0.31830988618379067154f
+#define INV_TWO_PI 0.15915494309189533577f
+#define INF_F INFINITY
+#define ONE_MINUS_EPSILON 0x1.fffffep-1f
+
+#define V3(a) ((float3)((a)[0], (a)[1], (a)[2]))
+
+typedef struct Ray {
+    float3 origin;
+    float3 dir; /* unit length */
+} Ray;
+
+inline float max_component(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
+inline float max_abs_component(float3 v) { return max_component(fabs(v)); }
+inline float luminance(float3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }
+inline float sqr(float x) { return x * x; }
+inline float safe_sqrt(float x) { return sqrt(fmax(x, 0.0f)); }
+inline float safe_acos(float x) { return acos(clamp(x, -1.0f, 1.0f)); }
+inline float clamp_cos(float x) { return clamp(x, -1.0f, 1.0f); }
+inline bool is_black(float3 c) { return c.x <= 0.0f && c.y <= 0.0f && c.z <= 0.0f; }
+inline bool all_finite(float3 c) { return isfinite(c.x) && isfinite(c.y) && isfinite(c.z); }
+
+/* An orthonormal basis around a unit vector n (Duff et al. 2017, branchless, no singularity). */
+inline void make_frame(float3 n, float3* t, float3* b) {
+    float sign = n.z >= 0.0f ? 1.0f : -1.0f;
+    float a = -1.0f / (sign + n.z);
+    float c = n.x * n.y * a;
+    *t = (float3)(1.0f + sign * n.x * n.x * a, sign * c, -sign * n.x);
+    *b = (float3)(c, sign + n.y * n.y * a, -n.y);
+}
+
+typedef struct Frame {
+    float3 t, b, n;
+} Frame;
+
+inline Frame frame_from_normal(float3 n) {
+    Frame f;
+    f.n = n;
+    make_frame(n, &f.t, &f.b);
+    return f;
+}
+inline float3 to_local(Frame f, float3 v) { return (float3)(dot(v, f.t), dot(v, f.b), dot(v, f.n)); }
+inline float3 to_world(Frame f, float3 v) { return v.x * f.t + v.y * f.b + v.z * f.n; }
+
+inline float3 reflect_about(float3 w, float3 n) { return 2.0f * dot(w, n) * n - w; }
+
+/* Spawn a ray from a surface point: push the origin off the surface along the geometric
+ * normal, to the side the new direction leaves on, by an amount that scales with the magnitude
+ * of the point's coordinates (float error in p is relative to |p|), so tiny and huge scenes
+ * both avoid self-intersection. */
+inline float3 offset_origin(float3 p, float3 geometric_normal, float3 dir) {
+    float eps = 2e-5f * fmax(max_abs_component(p), 1e-4f);
+    return p + (dot(dir, geometric_normal) >= 0.0f ? eps : -eps) * geometric_normal;
+}
+
+/* Multiple importance sampling weights for strategy a against strategy b. */
+inline float mis_weight(float pdf_a, float pdf_b) {
+#ifdef MIS_BALANCE
+    return pdf_a / fmax(pdf_a + pdf_b, 1e-30f);
+#else
+    float a2 = pdf_a * pdf_a, b2 = pdf_b * pdf_b;
+    if (isinf(a2)) return 1.0f;
+    return a2 / fmax(a2 + b2, 1e-30f);
+#endif
+}
+
+/* ---- Warping functions: unit square to common domains ---- */
+
+inline float2 sample_concentric_disk(float2 u) {
+    float2 o = 2.0f * u - (float2)(1.0f, 1.0f);
+    if (o.x == 0.0f && o.y == 0.0f) return (float2)(0.0f, 0.0f);
+    float r, theta;
+    if (fabs(o.x) > fabs(o.y)) {
+        r = o.x;
+        theta = (PI / 4.0f) * (o.y / o.x);
+    } else {
+        r = o.y;
+        theta = (PI / 2.0f) - (PI / 4.0f) * (o.x / o.y);
+    }
+    return r * (float2)(cos(theta), sin(theta));
+}
+
+inline float3 sample_cosine_hemisphere(float2 u) {
+    float2 d = sample_concentric_disk(u);
+    float z = safe_sqrt(1.0f - d.x * d.x - d.y * d.y);
+    return (float3)(d.x, d.y, z);
+}
+inline float cosine_hemisphere_pdf(float cos_theta) { return fmax(cos_theta, 0.0f) * INV_PI; }
+
+/* Uniform direction in a cone around +z, given 1 - cos(half-angle): passing that difference
+ * instead of the cosine keeps tiny cones (a sun of 1e-4 degrees) exact in float. */
+inline float3 sample_uniform_cone(float2 u, float one_minus_cos_max) {
+    float x = u.x * one_minus_cos_max; /* 1 - cos(theta) */
+    float cos_theta = 1.0f - x;
+    float sin_theta = safe_sqrt(x * (2.0f - x));
+    float phi = 2.0f * PI * u.y;
+    return (float3)(cos(phi) * sin_theta, sin(phi) * sin_theta, cos_theta);
+}
+inline float uniform_cone_pdf(float one_minus_cos_max) {
+    return 1.0f / (2.0f * PI * fmax(one_minus_cos_max, 1e-35f));
+}
+
+/* 1 - sqrt(1 - s2) without cancellation, for s2 = sin^2 of a cone's half-angle. */
+inline float one_minus_cos_from_sin2(float s2) { return s2 / (1.0f + safe_sqrt(1.0f - s2)); }
+
+inline float3 sample_uniform_sphere(float2 u) {
+    float z = 1.0f - 2.0f * u.x;
+    float r = safe_sqrt(1.0f - z * z);
+    float phi = 2.0f * PI * u.y;
+    return (float3)(r * cos(phi), r * sin(phi), z);
+}
+
+/* Uniform barycentrics on a triangle (the square-root parameterization). */
+inline float2 sample_uniform_triangle(float2 u) {
+    float s = sqrt(u.x);
+    return (float2)(1.0f - s, u.y * s);
+}
+
+/* Cosine-power lobe around +z: pdf (n + 1) / (2 pi) cos^n(theta). */
+inline float3 sample_cosine_power(float2 u, float exponent) {
+    float cos_theta = pow(u.x, 1.0f / (exponent + 1.0f));
+    float sin_theta = safe_sqrt(1.0f - cos_theta * cos_theta);
+    float phi = 2.0f * PI * u.y;
+    return (float3)(cos(phi) * sin_theta, sin(phi) * sin_theta, cos_theta);
+}
+inline float cosine_power_pdf(float cos_theta, float exponent) {
+    return cos_theta > 0.0f ? (exponent + 1.0f) * INV_TWO_PI * pow(cos_theta, exponent) : 0.0f;
+}

@@ -1,0 +1,134 @@
+/* Ray-primitive intersection and surface interactions for spheres, quads, disks and triangles.
+ * The host (pyrt/geometry.py) bakes every darts transform into world-space parameters. */
+
+typedef struct Hit {
+    float t;
+    int primitive; /* < shape_count: a shape, else a triangle (index - shape_count) */
+    float u, v;    /* planar (u, v) or triangle barycentrics of v1, v2 */
+} Hit;
+
+/* Precomputed per-ray data for the watertight triangle test (Woop, Benthin, Wald 2013). */
+typedef struct RayTri {
+    int kx, ky, kz;
+    float sx, sy, sz;
+} RayTri;
+
+inline float component(float3 v, int k) { return k == 0 ? v.x : (k == 1 ? v.y : v.z); }
+
+inline RayTri ray_tri_setup(float3 d) {
+    RayTri r;
+    float3 a = fabs(d);
+    r.kz = (a.x > a.y) ? (a.x > a.z ? 0 : 2) : (a.y > a.z ? 1 : 2);
+    r.kx = r.kz == 2 ? 0 : r.kz + 1;
+    r.ky = r.kx == 2 ? 0 : r.kx + 1;
+    if (component(d, r.kz) < 0.0f) {
+        int tmp = r.kx;
+        r.kx = r.ky;
+        r.ky = tmp;
+    }
+    float dz = component(d, r.kz);
+    r.sx = component(d, r.kx) / dz;
+    r.sy = component(d, r.ky) / dz;
+    r.sz = 1.0f / dz;
+    return r;
+}
+
+/* Sphere: t of the nearest root in (tmin, tmax). The discriminant uses the distance of the
+ * centre from the ray line (Hearn-Baker form) which stays accurate for small spheres far away. */
+inline bool intersect_sphere(float3 center, float radius, Ray ray, float tmin, float tmax, float* t_out) {
+    float3 f = ray.origin - center;
+    float b = dot(f, ray.dir);
+    float3 perp = f - b * ray.dir;
+    float disc = radius * radius - dot(perp, perp);
+    if (disc < 0.0f) return false;
+    float root = sqrt(disc);
+    float c = dot(f, f) - radius * radius;
+    float q = b > 0.0f ? -b - root : -b + root;
+    float t0 = q != 0.0f ? c / q : 0.0f;
+    float t1 = q;
+    if (t0 > t1) {
+        float tmp = t0;
+        t0 = t1;
+        t1 = tmp;
+    }
+    if (t0 > tmin && t0 < tmax) {
+        *t_out = t0;
+        return true;
+    }
+    if (t1 > tmin && t1 < tmax) {
+        *t_out = t1;
+        return true;
+    }
+    return false;
+}
+
+/* Quad or disk: a plane hit, then the (u, v) coordinates from the dual axes. A ray parallel to
+ * the plane never hits it. */
+inline bool intersect_planar(__global const Shape* s, Ray ray, float tmin, float tmax, float* t_out,
+                             float* u_out, float* v_out) {
+    float3 n = V3(s->normal);
+    float denom = dot(n, ray.dir);
+    if (denom == 0.0f) return false;
+    float t = dot(V3(s->center) - ray.origin, n) / denom;
+    if (!(t > tmin && t < tmax)) return false;
+    float3 rel = ray.origin + t * ray.dir - V3(s->center);
+    float u = dot(rel, V3(s->dual_u));
+    float v = dot(rel, V3(s->dual_v));
+    bool inside = s->type == SHAPE_QUAD ? (fabs(u) <= 0.5f && fabs(v) <= 0.5f) : (u * u + v * v <= 1.0f);
+    if (!inside) return false;
+    *t_out = t;
+    *u_out = u;
+    *v_out = v;
+    return true;
+}
+
+inline bool intersect_shape(__global const Shape* s, Ray ray, float tmin, float tmax, float* t,
+                            float* u, float* v) {
+#ifdef HAS_SPHERE
+    if (s->type == SHAPE_SPHERE) {
+        *u = 0.0f;
+        *v = 0.0f;
+        return intersect_sphere(V3(s->center), s->radius, ray, tmin, tmax, t);
+    }
+#endif
+#if defined(HAS_QUAD) || defined(HAS_DISK)
+    return intersect_planar(s, ray, tmin, tmax, t, u, v);
+#else
+    return false;
+#endif
+}
+
+/* Watertight ray-triangle test: edges shared by two triangles are hit by exactly one of them
+ * or both, never neither, so closed meshes do not leak. Returns barycentrics of v1 and v2. */
+inline bool intersect_triangle(float3 p0, float3 p1, float3 p2, Ray ray, RayTri rt, float tmin,
+                               float tmax, float* t_out, float* b1_out, float* b2_out) {
+    float3 a = p0 - ray.origin, b = p1 - ray.origin, c = p2 - ray.origin;
+    float az = component(a, rt.kz), bz = component(b, rt.kz), cz = component(c, rt.kz);
+    float ax = component(a, rt.kx) - rt.sx * az, ay = component(a, rt.ky) - rt.sy * az;
+    float bx = component(b, rt.kx) - rt.sx * bz, by = component(b, rt.ky) - rt.sy * bz;
+    float cx = component(c, rt.kx) - rt.sx * cz, cy = component(c, rt.ky) - rt.sy * cz;
+    float e0 = bx * cy - by * cx; /* weight of p0 */
+    float e1 = cx * ay - cy * ax; /* weight of p1 */
+    float e2 = ax * by - ay * bx; /* weight of p2 */
+    if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return false;
+    float det = e0 + e1 + e2;
+    if (det == 0.0f) return false;
+    float t_scaled = rt.sz * (e0 * az + e1 * bz + e2 * cz);
+    float inv_det = 1.0f / det;
+    float t = t_scaled * inv_det;
+    if (!(t > tmin && t < tmax)) return false;
+    *t_out = t;
+    *b1_out = e1 * inv_det;
+    *b2_out = e2 * inv_det;
+    return true;
+}
+
+/* What the integrator needs to know about a hit point. */
+typedef struct Surface {
+    float3 p;
+    float3 ng; /* geometric normal, the primitive's own orientation (front side) */
+    float3 ns; /* shading normal, on the same side as ng */
+    float2 uv;
+    int material;
+    int light;
+} Surface;

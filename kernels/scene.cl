@@ -1,0 +1,102 @@
+/* The scene as the kernels see it: the flattened arrays uploaded by pyrt/flatten.py. */
+
+typedef struct SceneData {
+    __global const Shape* shapes;
+    __global const Triangle* triangles;
+    __global const float* positions; /* 3 floats per vertex */
+    __global const float* normals;   /* 3 floats per vertex, where TRI_HAS_NORMALS */
+    __global const float* uvs;       /* 2 floats per vertex, where TRI_HAS_UVS */
+    __global const BVHNode* nodes;
+    __global const int* primitive_index; /* BVH leaf order -> primitive id */
+    __global const Material* materials;
+    __global const Light* lights;
+    __global const float* alias_probability;
+    __global const int* alias_index;
+    int shape_count;
+    int light_count;
+    float3 background;
+    float scene_radius;
+} SceneData;
+
+inline float3 vertex_position(const SceneData* s, int i) { return vload3(i, s->positions); }
+
+/* Fill in the surface description of a hit found by the traversal. */
+inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
+    Surface sf;
+    sf.p = ray.origin + hit.t * ray.dir;
+    sf.uv = (float2)(hit.u, hit.v);
+    if (hit.primitive < scene->shape_count) {
+        __global const Shape* s = &scene->shapes[hit.primitive];
+        sf.material = s->material;
+        sf.light = s->light;
+        if (s->type == SHAPE_SPHERE) {
+            float3 c = V3(s->center);
+            sf.ng = normalize(sf.p - c);
+            /* re-project onto the sphere: removes the error of the quadratic's root */
+            sf.p = c + s->radius * sf.ng;
+            float3 d = sf.ng;
+            sf.uv = (float2)(atan2(d.y, d.x) * INV_TWO_PI + 0.5f, safe_acos(d.z) * INV_PI);
+        } else {
+            sf.ng = V3(s->normal);
+            float3 c = V3(s->center);
+            sf.p -= dot(sf.p - c, sf.ng) * sf.ng; /* re-project onto the plane */
+            sf.uv = s->type == SHAPE_QUAD ? sf.uv + (float2)(0.5f, 0.5f) : sf.uv;
+        }
+        sf.ns = sf.ng;
+    } else {
+        __global const Triangle* tri = &scene->triangles[hit.primitive - scene->shape_count];
+        sf.material = tri->material;
+        sf.light = tri->light;
+        float3 p0 = vertex_position(scene, tri->v[0]);
+        float3 p1 = vertex_position(scene, tri->v[1]);
+        float3 p2 = vertex_position(scene, tri->v[2]);
+        float b1 = hit.u, b2 = hit.v, b0 = 1.0f - b1 - b2;
+        sf.p = b0 * p0 + b1 * p1 + b2 * p2;
+        sf.ng = normalize(cross(p1 - p0, p2 - p0));
+        sf.ns = sf.ng;
+        if (tri->flags & TRI_HAS_NORMALS) {
+            float3 n = b0 * vload3(tri->v[0], scene->normals) + b1 * vload3(tri->v[1], scene->normals) +
+                       b2 * vload3(tri->v[2], scene->normals);
+            float len = length(n);
+            if (len > 0.0f) {
+                n /= len;
+                /* keep the shading normal in the geometric normal's hemisphere (no black seams) */
+                sf.ns = dot(n, sf.ng) >= 0.0f ? n : -n;
+            }
+        }
+        if (tri->flags & TRI_HAS_UVS) {
+            sf.uv = b0 * vload2(tri->v[0], scene->uvs) + b1 * vload2(tri->v[1], scene->uvs) +
+                    b2 * vload2(tri->v[2], scene->uvs);
+        } else {
+            sf.uv = (float2)(b1, b2);
+        }
+    }
+    return sf;
+}
+
+/* Kernel arguments that carry the scene, in the order pyrt/device.py passes them. */
+#define SCENE_ARGS                                                                              \
+    __global const Shape *shapes, __global const Triangle *triangles,                           \
+        __global const float *positions, __global const float *normals,                         \
+        __global const float *uvs, __global const BVHNode *nodes,                               \
+        __global const int *primitive_index, __global const Material *materials,                \
+        __global const Light *lights, __global const float *alias_probability,                  \
+        __global const int *alias_index, int shape_count, int light_count, float4 background_radius
+
+#define SCENE_INIT                                                                              \
+    SceneData scene;                                                                            \
+    scene.shapes = shapes;                                                                      \
+    scene.triangles = triangles;                                                                \
+    scene.positions = positions;                                                                \
+    scene.normals = normals;                                                                    \
+    scene.uvs = uvs;                                                                            \
+    scene.nodes = nodes;                                                                        \
+    scene.primitive_index = primitive_index;                                                    \
+    scene.materials = materials;                                                                \
+    scene.lights = lights;                                                                      \
+    scene.alias_probability = alias_probability;                                                \
+    scene.alias_index = alias_index;                                                            \
+    scene.shape_count = shape_count;                                                            \
+    scene.light_count = light_count;                                                            \
+    scene.background = background_radius.xyz;                                                  \
+    scene.scene_radius = background_radius.w

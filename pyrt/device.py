@@ -1,0 +1,95 @@
+"""OpenCL device choice and the scene's buffers on it.
+
+The default device is PoCL's CPU device. ``device`` picks another by index ("0:1" =
+platform 0, device 1) or by a case-insensitive substring of the platform or device name
+("cuda", "nvidia", "pocl"). ``threads`` limits a CPU device to that many compute units with
+device fission (a sub-device), so one process can measure 1-thread and all-core renders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyopencl as cl
+
+from .flatten import FlatScene
+
+
+class DeviceError(Exception):
+    pass
+
+
+def list_devices() -> list[tuple[str, cl.Device]]:
+    out = []
+    for pi, platform in enumerate(cl.get_platforms()):
+        for di, dev in enumerate(platform.get_devices()):
+            out.append((f"{pi}:{di}", dev))
+    return out
+
+
+def choose_device(spec: str | None = None) -> cl.Device:
+    try:
+        devices = list_devices()
+    except cl.Error as exc:
+        raise DeviceError(f"no OpenCL platform found ({exc}); install pyopencl[pocl]") from None
+    if not devices:
+        raise DeviceError("no OpenCL device found; install pyopencl[pocl]")
+    if spec is None:
+        for _, dev in devices:
+            if "portable computing language" in dev.platform.name.lower() and dev.type & cl.device_type.CPU:
+                return dev
+        return devices[0][1]
+    for ident, dev in devices:
+        if ident == spec:
+            return dev
+    needle = spec.lower()
+    for _, dev in devices:
+        if needle in dev.name.lower() or needle in dev.platform.name.lower():
+            return dev
+    names = ", ".join(f"{i} ({d.platform.name}: {d.name})" for i, d in devices)
+    raise DeviceError(f"no OpenCL device matches '{spec}' (available: {names})")
+
+
+def limit_threads(device: cl.Device, threads: int | None) -> cl.Device:
+    if not threads or threads >= device.max_compute_units:
+        return device
+    if threads < 1:
+        raise DeviceError("threads must be >= 1")
+    try:
+        return device.create_sub_devices([cl.device_partition_property.EQUALLY, threads])[0]
+    except cl.Error as exc:
+        raise DeviceError(f"device '{device.name}' cannot be limited to {threads} threads: {exc}") from None
+
+
+@dataclass
+class DeviceScene:
+    """The flattened scene uploaded once; ``args`` follow SCENE_ARGS in kernels/scene.cl."""
+
+    args: list
+
+    @classmethod
+    def upload(cls, context: cl.Context, flat: FlatScene) -> DeviceScene:
+        mf = cl.mem_flags
+
+        def buf(a: np.ndarray) -> cl.Buffer:
+            return cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a))
+
+        background = np.array([*flat.background, flat.scene_radius], dtype=np.float32)
+        args = [
+            buf(flat.shapes),
+            buf(flat.triangles),
+            buf(flat.positions),
+            buf(flat.normals),
+            buf(flat.uvs),
+            buf(flat.bvh.nodes),
+            buf(flat.bvh.primitive_index),
+            buf(flat.materials),
+            buf(flat.lights),
+            buf(flat.alias_probability),
+            buf(flat.alias_index),
+            np.int32(flat.shape_count),
+            np.int32(flat.light_count),
+            background,
+        ]
+        return cls(args)

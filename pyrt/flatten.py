@@ -1,0 +1,189 @@
+"""Flatten a parsed Scene into the typed arrays the kernels read, plus the feature flags that
+select which kernel code is compiled (see pyrt/program.py)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import layout
+from .bvh import BVH, build_bvh
+from .geometry import Shape, shape_records
+from .lights import alias_table, area_light_record, light_record
+from .materials import FLAGS as MATERIAL_FLAGS
+from .materials import Material, material_records
+from .scene import Scene
+
+LIGHT_FLAGS = {
+    layout.LIGHT_POINT: "HAS_LIGHT_POINT",
+    layout.LIGHT_SPOT: "HAS_LIGHT_SPOT",
+    layout.LIGHT_SUN: "HAS_LIGHT_SUN",
+    layout.LIGHT_SHAPE: "HAS_LIGHT_AREA",
+    layout.LIGHT_TRIANGLE: "HAS_LIGHT_AREA",
+}
+SHAPE_FLAGS = {layout.SHAPE_SPHERE: "HAS_SPHERE", layout.SHAPE_QUAD: "HAS_QUAD", layout.SHAPE_DISK: "HAS_DISK"}
+
+
+@dataclass
+class FlatScene:
+    shapes: np.ndarray
+    triangles: np.ndarray
+    positions: np.ndarray  # float32 (V * 3)
+    normals: np.ndarray
+    uvs: np.ndarray
+    bvh: BVH
+    materials: np.ndarray
+    lights: np.ndarray
+    alias_probability: np.ndarray
+    alias_index: np.ndarray
+    camera: np.ndarray
+    background: np.ndarray
+    scene_radius: float
+    shape_count: int
+    light_count: int
+    flags: set[str] = field(default_factory=set)
+    defines: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def triangle_count(self) -> int:
+        return 0 if "HAS_TRIANGLES" not in self.flags else len(self.triangles)
+
+
+def flatten(scene: Scene) -> FlatScene:
+    materials: list[Material] = list(scene.materials)
+    shapes: list[Shape] = list(scene.shapes)
+
+    # Point and spot lights with a radius are emissive spheres (hittable, so MIS applies).
+    sphere_lights: list[tuple[int, int]] = []  # (light index in scene.lights, shape index)
+    for i, light in enumerate(scene.lights):
+        if light.type in (layout.LIGHT_POINT, layout.LIGHT_SPOT) and light.radius > 0:
+            materials.append(Material(layout.MAT_EMISSION, color=light.sphere_radiance))
+            shapes.append(Shape(layout.SHAPE_SPHERE, len(materials) - 1, light.position, light.radius))
+            sphere_lights.append((i, len(shapes) - 1))
+
+    # Triangles from all meshes, one vertex array.
+    tri_v, tri_mat, positions, normals, uvs, tri_flags = [], [], [], [], [], []
+    vertex_offset = 0
+    any_normals = any(m.normals is not None for m in scene.meshes)
+    any_uvs = any(m.uvs is not None for m in scene.meshes)
+    for mesh in scene.meshes:
+        tri_v.append(mesh.indices + vertex_offset)
+        tri_mat.append(np.full(len(mesh.indices), mesh.material))
+        positions.append(mesh.positions)
+        flag = 0
+        if any_normals:
+            normals.append(mesh.normals if mesh.normals is not None else np.zeros_like(mesh.positions))
+            flag |= layout.TRI_HAS_NORMALS if mesh.normals is not None else 0
+        if any_uvs:
+            uvs.append(mesh.uvs if mesh.uvs is not None else np.zeros((len(mesh.positions), 2)))
+            flag |= layout.TRI_HAS_UVS if mesh.uvs is not None else 0
+        tri_flags.append(np.full(len(mesh.indices), flag))
+        vertex_offset += len(mesh.positions)
+    n_tri = sum(len(t) for t in tri_v)
+    triangles = np.zeros(max(n_tri, 1), dtype=layout.TRIANGLE)
+    pos = np.concatenate(positions) if positions else np.zeros((1, 3))
+    if n_tri:
+        triangles["v"][:n_tri] = np.concatenate(tri_v)
+        triangles["material"][:n_tri] = np.concatenate(tri_mat)
+        triangles["flags"][:n_tri] = np.concatenate(tri_flags)
+    triangles["light"] = -1
+
+    # Bounds of everything, for the BVH and the scene radius (the sun's power).
+    shape_bounds = [s.bounds() for s in shapes]
+    lo_parts, hi_parts = [], []
+    if shapes:
+        lo_parts.append(np.array([b[0] for b in shape_bounds]))
+        hi_parts.append(np.array([b[1] for b in shape_bounds]))
+    if n_tri:
+        corners = pos[triangles["v"][:n_tri]]  # (T, 3, 3)
+        lo_parts.append(corners.min(axis=1))
+        hi_parts.append(corners.max(axis=1))
+    if lo_parts:
+        prim_lo = np.concatenate(lo_parts)
+        prim_hi = np.concatenate(hi_parts)
+        bvh = build_bvh(prim_lo, prim_hi)
+        scene_lo, scene_hi = prim_lo.min(axis=0), prim_hi.max(axis=0)
+        scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
+    else:
+        empty = np.zeros(1, dtype=layout.BVH_NODE)
+        empty["count0"] = empty["count1"] = -1
+        bvh = BVH(empty, np.zeros(1, dtype=np.int32), 0.0, 0)
+        scene_radius = 1.0
+    scene_radius = max(scene_radius, 1e-6)
+
+    # Lights: emissive shapes and triangles, then point/spot/sun lights.
+    records, powers = [], []
+    for index, s in enumerate(shapes):
+        if materials[s.material].is_emissive and not any(si == index for _, si in sphere_lights):
+            s.light = len(records)
+            r, p = area_light_record(layout.LIGHT_SHAPE, index, materials[s.material].color, s.area)
+            records.append(r)
+            powers.append(p)
+    if n_tri:
+        emissive = np.array([m.is_emissive for m in materials] or [False])
+        tri_ids = np.flatnonzero(emissive[triangles["material"][:n_tri]])
+        if len(tri_ids):
+            corners = pos[triangles["v"][tri_ids]]
+            areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+            tri_records = np.zeros(len(tri_ids), dtype=layout.LIGHT)
+            tri_records["type"] = layout.LIGHT_TRIANGLE
+            tri_records["primitive"] = tri_ids
+            radiance = np.array([m.color for m in materials])[triangles["material"][tri_ids]]
+            tri_records["radiance"] = radiance
+            triangles["light"][tri_ids] = len(records) + np.arange(len(tri_ids))
+            records.extend(tri_records)
+            lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
+            powers.extend(lum * math.pi * areas)
+    sphere_of = dict(sphere_lights)
+    for i, light in enumerate(scene.lights):
+        prim = sphere_of.get(i, -1)
+        if prim >= 0:
+            shapes[prim].light = len(records)
+        r, p = light_record(light, prim, scene_radius)
+        records.append(r)
+        powers.append(p)
+    lights = np.zeros(max(len(records), 1), dtype=layout.LIGHT)
+    if records:
+        lights[: len(records)] = np.array(records, dtype=layout.LIGHT)
+    prob, alias, pmf = alias_table(np.array(powers))
+    lights["pmf"][: len(pmf)] = pmf
+
+    flags: set[str] = set()
+    for s in shapes:
+        flags.add(SHAPE_FLAGS[s.type])
+    if shapes:
+        flags.add("HAS_SHAPES")
+    if n_tri:
+        flags.add("HAS_TRIANGLES")
+    for m in materials:
+        flags.add(MATERIAL_FLAGS[m.type])
+    for r in records:
+        flags.add(LIGHT_FLAGS[int(r["type"])])
+    integ = scene.integrator
+    flags.add({"mats": "INTEGRATOR_MATS", "nee": "INTEGRATOR_NEE", "mis": "INTEGRATOR_MIS"}[integ.kind])
+    if integ.russian_roulette:
+        flags.add("RUSSIAN_ROULETTE")
+    if integ.mis_heuristic == "balance":
+        flags.add("MIS_BALANCE")
+
+    return FlatScene(
+        shapes=shape_records(shapes),
+        triangles=triangles,
+        positions=pos.astype(np.float32).ravel(),
+        normals=(np.concatenate(normals) if normals else np.zeros((1, 3))).astype(np.float32).ravel(),
+        uvs=(np.concatenate(uvs) if uvs else np.zeros((1, 2))).astype(np.float32).ravel(),
+        bvh=bvh,
+        materials=material_records(materials),
+        lights=lights,
+        alias_probability=prob,
+        alias_index=alias,
+        camera=scene.camera.record(),
+        background=scene.background.astype(np.float32),
+        scene_radius=scene_radius,
+        shape_count=len(shapes),
+        light_count=len(records),
+        flags=flags,
+        defines={"MAX_BOUNCES": integ.max_bounces},
+    )

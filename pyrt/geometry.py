@@ -1,0 +1,228 @@
+"""Surfaces: analytic shapes (sphere, quad, disk) and triangles (single triangles and meshes).
+
+Device half: kernels/geometry.cl. Every darts transform is baked into world space here:
+
+- ``quad``: ``size`` (number or ``[sx, sy]``, default 1), spanning -size/2..size/2 in the
+  local xy plane; normal local +z.
+- ``disk``: ``radius`` (default 1) in the local xy plane; normal local +z.
+- ``sphere``: ``radius`` (default 1) at the local origin. Its transform must scale uniformly.
+- ``triangle``: ``positions`` (three points), optional ``normals`` and ``uvs`` (three each).
+- ``mesh``: ``filename`` (OBJ, PLY, STL, glTF/GLB through trimesh), relative to the scene file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import layout
+from .jsonpath import Node
+from .transform import transform_normal, transform_point, transform_vector
+
+
+@dataclass
+class Shape:
+    """An analytic shape already in world space."""
+
+    type: int
+    material: int
+    center: np.ndarray
+    radius: float = 0.0
+    axis_u: np.ndarray | None = None
+    axis_v: np.ndarray | None = None
+    normal: np.ndarray | None = None
+    light: int = -1
+
+    @property
+    def area(self) -> float:
+        if self.type == layout.SHAPE_SPHERE:
+            return 4.0 * math.pi * self.radius**2
+        cross = float(np.linalg.norm(np.cross(self.axis_u, self.axis_v)))
+        return cross if self.type == layout.SHAPE_QUAD else math.pi * cross
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.type == layout.SHAPE_SPHERE:
+            return self.center - self.radius, self.center + self.radius
+        if self.type == layout.SHAPE_QUAD:
+            corners = np.array(
+                [self.center + su * self.axis_u + sv * self.axis_v for su in (-0.5, 0.5) for sv in (-0.5, 0.5)]
+            )
+            return corners.min(axis=0), corners.max(axis=0)
+        # An ellipse c + cos(t) a + sin(t) b spans +-sqrt(a_i^2 + b_i^2) along axis i.
+        half = np.sqrt(self.axis_u**2 + self.axis_v**2)
+        return self.center - half, self.center + half
+
+
+@dataclass
+class Mesh:
+    """Triangles in world space; normals and uvs are per vertex when present."""
+
+    positions: np.ndarray  # (V, 3) float64
+    indices: np.ndarray  # (T, 3) int64
+    material: int
+    normals: np.ndarray | None = None
+    uvs: np.ndarray | None = None
+
+
+def _uniform_scale(m: np.ndarray, node: Node) -> float:
+    singular = np.linalg.svd(m[:3, :3], compute_uv=False)
+    if singular.max() - singular.min() > 1e-5 * singular.max():
+        node.fail("a sphere's transform must scale uniformly (an ellipsoid is not supported)")
+    return float(singular.mean())
+
+
+def make_sphere(node: Node, m: np.ndarray, material: int) -> Shape:
+    radius = node.number("radius", 1.0)
+    if radius <= 0.0:
+        node.child("radius").fail("radius must be > 0")
+    scale = _uniform_scale(m, node.get("transform") or node)
+    return Shape(layout.SHAPE_SPHERE, material, transform_point(m, np.zeros(3)), radius * scale)
+
+
+def make_planar(kind: int, node: Node, m: np.ndarray, material: int) -> Shape:
+    if kind == layout.SHAPE_QUAD:
+        size_node = node.get("size")
+        size = np.ones(2) if size_node is None else size_node.as_vector(2)
+        if np.any(size <= 0.0):
+            (size_node or node).fail("a quad's size must be > 0")
+        extent_u, extent_v = size
+    else:
+        radius = node.number("radius", 1.0)
+        if radius <= 0.0:
+            node.child("radius").fail("radius must be > 0")
+        extent_u = extent_v = radius
+    axis_u = transform_vector(m, [extent_u, 0.0, 0.0])
+    axis_v = transform_vector(m, [0.0, extent_v, 0.0])
+    normal = transform_normal(m, [0.0, 0.0, 1.0])
+    if np.linalg.norm(np.cross(axis_u, axis_v)) <= 0.0:
+        node.fail("the shape has zero area after its transform")
+    return Shape(kind, material, transform_point(m, np.zeros(3)), 0.0, axis_u, axis_v, normal)
+
+
+def shape_records(shapes: list[Shape]) -> np.ndarray:
+    out = np.zeros(max(len(shapes), 1), dtype=layout.SHAPE)
+    for i, s in enumerate(shapes):
+        r = out[i]
+        r["type"], r["material"], r["light"] = s.type, s.material, s.light
+        r["center"], r["radius"], r["area"] = s.center, s.radius, s.area
+        if s.type != layout.SHAPE_SPHERE:
+            n = s.normal
+            r["axis_u"], r["axis_v"], r["normal"] = s.axis_u, s.axis_v, n
+            bn = np.cross(s.axis_v, n)
+            na = np.cross(n, s.axis_u)
+            r["dual_u"] = bn / np.dot(s.axis_u, bn)
+            r["dual_v"] = na / np.dot(s.axis_v, na)
+    return out
+
+
+def make_triangle(node: Node, m: np.ndarray, material: int) -> Mesh:
+    positions = np.array([p.as_vector(3) for p in _three(node, "positions")])
+    normals = None
+    uvs = None
+    if node.has("normals"):
+        normals = transform_normal(m, np.array([n.as_vector(3) for n in _three(node, "normals")]))
+    if node.has("uvs"):
+        uvs = np.array([uv.as_vector(2) for uv in _three(node, "uvs")])
+    world = transform_point(m, positions)
+    if np.linalg.norm(np.cross(world[1] - world[0], world[2] - world[0])) <= 0.0:
+        node.child("positions").fail("the triangle has zero area")
+    return Mesh(world, np.array([[0, 1, 2]]), material, normals, uvs)
+
+
+def _three(node: Node, key: str) -> list[Node]:
+    items = list(node.child(key).items())
+    if len(items) != 3:
+        node.child(key).fail(f"expected 3 entries, got {len(items)}")
+    return items
+
+
+def _first_bad_vertex_line(path: Path) -> str:
+    """The line of the first non-finite vertex of an OBJ file, for the error message."""
+    if path.suffix.lower() != ".obj":
+        return ""
+    try:
+        with path.open("r", errors="replace") as f:
+            for number, line in enumerate(f, 1):
+                if line.startswith("v "):
+                    values = line.split()[1:4]
+                    try:
+                        ok = all(math.isfinite(float(v)) for v in values)
+                    except ValueError:
+                        ok = False
+                    if not ok:
+                        return f" (line {number}: {line.strip()})"
+    except OSError:
+        return ""
+    return ""
+
+
+def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh:
+    import trimesh  # imported here: loading trimesh costs ~0.3 s and most scenes have no mesh
+
+    filename_node = node.child("filename")
+    filename = filename_node.as_str()
+    path = (scene_dir / filename).resolve()
+    if not path.is_file():
+        filename_node.fail(f"mesh file '{filename}' not found (looked in {path})")
+    try:
+        loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except Exception as exc:  # trimesh raises many exception types for bad files
+        filename_node.fail(f"cannot read mesh '{filename}': {type(exc).__name__}: {exc}".splitlines()[0])
+    meshes = _collect_meshes(loaded)
+    if not meshes:
+        filename_node.fail(f"mesh '{filename}' contains no triangles")
+    positions, indices, normals, uvs = [], [], [], []
+    has_normals = all(_has_file_normals(mm) for mm in meshes)
+    has_uvs = all(_uvs_of(mm) is not None for mm in meshes)
+    offset = 0
+    for mm in meshes:
+        v = np.asarray(mm.vertices, dtype=np.float64)
+        f = np.asarray(mm.faces, dtype=np.int64)
+        if not np.all(np.isfinite(v)):
+            bad = int(np.argwhere(~np.isfinite(v).all(axis=1))[0, 0])
+            filename_node.fail(
+                f"mesh '{filename}' has a non-finite vertex {bad}{_first_bad_vertex_line(path)}"
+            )
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            filename_node.fail(f"mesh '{filename}' has a face index out of range")
+        positions.append(v)
+        indices.append(f + offset)
+        if has_normals:
+            normals.append(np.asarray(mm.vertex_normals, dtype=np.float64))
+        if has_uvs:
+            uvs.append(_uvs_of(mm))
+        offset += len(v)
+    world = transform_point(m, np.concatenate(positions))
+    return Mesh(
+        world,
+        np.concatenate(indices),
+        material,
+        transform_normal(m, np.concatenate(normals)) if has_normals else None,
+        np.concatenate(uvs) if has_uvs else None,
+    )
+
+
+def _collect_meshes(loaded) -> list:
+    import trimesh
+
+    if isinstance(loaded, trimesh.Trimesh):
+        return [loaded] if len(loaded.faces) else []
+    if isinstance(loaded, trimesh.Scene):
+        # several objects per file: bake each node's transform
+        return [g for g in loaded.dump(concatenate=False) if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+    return []
+
+
+def _has_file_normals(mesh) -> bool:
+    # trimesh keeps normals read from the file in its cache; otherwise it would compute them
+    return "vertex_normals" in mesh._cache.cache
+
+
+def _uvs_of(mesh) -> np.ndarray | None:
+    uv = getattr(getattr(mesh, "visual", None), "uv", None)
+    if uv is None or len(uv) != len(mesh.vertices):
+        return None
+    return np.asarray(uv, dtype=np.float64)

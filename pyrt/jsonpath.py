@@ -1,0 +1,159 @@
+"""Typed access to parsed JSON that remembers where each value came from, so that every
+error names the file and the JSON path (``surfaces[3].radius``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any, NoReturn
+
+import numpy as np
+
+from .errors import SceneError
+
+_MISSING = object()
+
+
+class Node:
+    def __init__(self, value: Any, file: str, path: str = "") -> None:
+        self.value = value
+        self.file = file
+        self.path = path
+
+    def fail(self, message: str) -> NoReturn:
+        raise SceneError(self.file, self.path or "(top level)", message)
+
+    # --- structure ---------------------------------------------------------------------------
+    def is_list(self) -> bool:
+        return isinstance(self.value, list)
+
+    def is_dict(self) -> bool:
+        return isinstance(self.value, dict)
+
+    def is_str(self) -> bool:
+        return isinstance(self.value, str)
+
+    def _dict(self) -> dict:
+        if not isinstance(self.value, dict):
+            self.fail(f"expected an object, got {_kind(self.value)}")
+        return self.value
+
+    def keys(self) -> list[str]:
+        return list(self._dict().keys())
+
+    def has(self, key: str) -> bool:
+        return key in self._dict()
+
+    def child(self, key: str) -> Node:
+        d = self._dict()
+        if key not in d:
+            self.fail(f"missing required key '{key}'")
+        return Node(d[key], self.file, f"{self.path}.{key}" if self.path else key)
+
+    def get(self, key: str) -> Node | None:
+        return self.child(key) if self.has(key) else None
+
+    def items(self) -> Iterator[Node]:
+        if not isinstance(self.value, list):
+            self.fail(f"expected a list, got {_kind(self.value)}")
+        for i, item in enumerate(self.value):
+            yield Node(item, self.file, f"{self.path}[{i}]")
+
+    def check_keys(self, allowed: set[str]) -> None:
+        """Unknown keys are errors, so typos and unsupported features never pass silently."""
+        for key in self._dict():
+            if key not in allowed:
+                self.child(key).fail(
+                    f"unknown key '{key}' (expected one of: {', '.join(sorted(allowed))})"
+                )
+
+    # --- scalars -----------------------------------------------------------------------------
+    def as_float(self) -> float:
+        v = self.value
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(f"expected a number, got {_kind(v)}")
+        if not math.isfinite(v):
+            self.fail("expected a finite number")
+        return float(v)
+
+    def as_int(self) -> int:
+        v = self.value
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
+            self.fail(f"expected an integer, got {_kind(v)}")
+        return int(v)
+
+    def as_bool(self) -> bool:
+        if not isinstance(self.value, bool):
+            self.fail(f"expected true or false, got {_kind(self.value)}")
+        return self.value
+
+    def as_str(self) -> str:
+        if not isinstance(self.value, str):
+            self.fail(f"expected a string, got {_kind(self.value)}")
+        return self.value
+
+    def floats(self, count: int) -> list[float]:
+        if not isinstance(self.value, list):
+            self.fail(f"expected a list of {count} numbers, got {_kind(self.value)}")
+        if len(self.value) != count:
+            self.fail(f"expected {count} numbers, got {len(self.value)}")
+        return [item.as_float() for item in self.items()]
+
+    def as_vector(self, count: int = 3) -> np.ndarray:
+        """A number (filling all components) or a list of ``count`` numbers."""
+        if isinstance(self.value, list):
+            return np.array(self.floats(count), dtype=np.float64)
+        return np.full(count, self.as_float())
+
+    # --- keyed helpers with defaults ----------------------------------------------------------
+    def number(self, key: str, default: Any = _MISSING) -> float:
+        if not self.has(key):
+            if default is _MISSING:
+                self.fail(f"missing required key '{key}'")
+            return default
+        return self.child(key).as_float()
+
+    def integer(self, key: str, default: Any = _MISSING) -> int:
+        if not self.has(key):
+            if default is _MISSING:
+                self.fail(f"missing required key '{key}'")
+            return default
+        return self.child(key).as_int()
+
+    def vector(self, key: str, default: Any = _MISSING, count: int = 3) -> np.ndarray:
+        if not self.has(key):
+            if default is _MISSING:
+                self.fail(f"missing required key '{key}'")
+            return np.asarray(default, dtype=np.float64) * np.ones(count)
+        return self.child(key).as_vector(count)
+
+    def color(self, key: str, default: Any = _MISSING) -> np.ndarray:
+        return self.vector(key, default)
+
+    def string(self, key: str, default: Any = _MISSING) -> str:
+        if not self.has(key):
+            if default is _MISSING:
+                self.fail(f"missing required key '{key}'")
+            return default
+        return self.child(key).as_str()
+
+    def boolean(self, key: str, default: Any = _MISSING) -> bool:
+        if not self.has(key):
+            if default is _MISSING:
+                self.fail(f"missing required key '{key}'")
+            return default
+        return self.child(key).as_bool()
+
+
+def _kind(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, (int, float)):
+        return f"the number {v}"
+    if isinstance(v, str):
+        return f"the string '{v}'"
+    if isinstance(v, list):
+        return f"a list of {len(v)}"
+    return "an object"

@@ -1,0 +1,186 @@
+"""Struct layouts shared by Python and the OpenCL kernels: the one source of truth.
+
+Every struct the host uploads is declared here once, as a numpy dtype made only of 4-byte
+fields (float32, int32, uint32 and fixed arrays of them), so there is no padding to disagree
+about. ``c_declarations()`` generates the matching C ``typedef struct`` text that is put in
+front of the kernel sources; nothing in ``kernels/`` declares these structs by hand.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+F = np.float32
+I = np.int32  # noqa: E741
+
+# Analytic shapes: spheres, quads (parallelograms) and disks (ellipses), in world space.
+# Planar shapes are p = center + u * axis_u + v * axis_v; (u, v) are recovered from a hit point
+# with the dual vectors dual_u, dual_v (dot(p - center, dual_u) = u), so any affine transform
+# of the darts shape is exact. A quad covers |u|, |v| <= 1/2, a disk u^2 + v^2 <= 1.
+SHAPE = np.dtype(
+    [
+        ("type", I),  # SHAPE_SPHERE, SHAPE_QUAD, SHAPE_DISK
+        ("material", I),
+        ("light", I),  # index into the light array, -1 if not emissive
+        ("flags", I),
+        ("center", F, 3),
+        ("radius", F),  # spheres
+        ("axis_u", F, 3),
+        ("area", F),
+        ("axis_v", F, 3),
+        ("pad0", F),
+        ("normal", F, 3),
+        ("pad1", F),
+        ("dual_u", F, 3),
+        ("pad2", F),
+        ("dual_v", F, 3),
+        ("pad3", F),
+    ]
+)
+
+# Triangles index a shared vertex array. Vertex attributes are separate flat arrays.
+TRIANGLE = np.dtype(
+    [
+        ("v", I, 3),  # vertex indices
+        ("material", I),
+        ("light", I),
+        ("flags", I),  # TRI_HAS_NORMALS | TRI_HAS_UVS
+        ("pad", I, 2),
+    ]
+)
+
+# Two-wide BVH node that stores both children's boxes, so a traversal step tests two boxes
+# with one node fetch. child[i] is a node index when count[i] == 0, else the first entry of a
+# leaf's primitive range in the primitive index array; count[i] < 0 marks an empty slot.
+BVH_NODE = np.dtype(
+    [
+        ("lo0", F, 3),
+        ("child0", I),
+        ("hi0", F, 3),
+        ("count0", I),
+        ("lo1", F, 3),
+        ("child1", I),
+        ("hi1", F, 3),
+        ("count1", I),
+    ]
+)
+
+MATERIAL = np.dtype(
+    [
+        ("type", I),
+        ("flags", I),
+        ("medium_inside", I),
+        ("pad0", I),
+        ("color", F, 3),  # albedo, tint or emitted radiance
+        ("exponent", F),  # phong and blinn-phong
+        ("color2", F, 3),  # dielectric transmittance tint
+        ("ior", F),  # dielectric index of refraction
+        ("eta", F, 3),  # conductor: complex index of refraction eta + i k
+        ("roughness", F),  # darts metal: fuzz radius
+        ("k", F, 3),
+        ("alpha_u", F),  # GGX alpha along the tangent
+        ("pad1", F, 3),
+        ("alpha_v", F),  # GGX alpha along the bitangent
+    ]
+)
+
+# One light of any kind. Area lights name their primitive; point, spot and sun lights carry
+# their own geometry. pmf is the probability that light selection picks this light.
+LIGHT = np.dtype(
+    [
+        ("type", I),
+        ("primitive", I),  # shape index, or triangle index for LIGHT_TRIANGLE
+        ("pad0", I, 2),
+        ("radiance", F, 3),  # area and sphere lights: L; point/spot: intensity I; sun: L or E
+        ("pmf", F),
+        ("position", F, 3),
+        ("radius", F),
+        ("direction", F, 3),  # spot axis / direction light travels for the sun
+        ("cos_cutoff", F),
+        ("cos_angle", F),  # sun: cos of the half-angle of its disk
+        ("blur_width", F),  # spot: (1 - cos_cutoff) * blur
+        ("one_minus_cos_angle", F),  # sun: 1 - cos_angle, computed in double (tiny suns)
+        ("pad1", F),
+    ]
+)
+
+# Per-pixel running statistics (Welford): sample count, mean and M2 of the RGB estimate.
+PIXEL_STATS = np.dtype(
+    [
+        ("mean", F, 3),
+        ("count", F),
+        ("m2", F, 3),
+        ("dropped", F),  # NaN/Inf samples detected and left out
+    ]
+)
+
+# Uniform parameters of one render.
+CAMERA = np.dtype(
+    [
+        ("origin", F, 3),
+        ("lens_radius", F),
+        ("right", F, 3),  # camera-to-world x axis
+        ("focus_distance", F),
+        ("up", F, 3),
+        ("tan_half_fov", F),
+        ("forward", F, 3),  # the direction the camera looks (its local -z)
+        ("aspect", F),
+        ("width", I),
+        ("height", I),
+        ("aperture_blades", I),  # < 3: a round aperture
+        ("aperture_rotation", F),  # radians
+        ("aperture_ratio", F),  # Blender's anamorphic ratio: lens x is divided by it
+        ("pad", F, 3),
+    ]
+)
+
+# Enumerations shared with the kernels (emitted as #defines).
+SHAPE_SPHERE, SHAPE_QUAD, SHAPE_DISK = 0, 1, 2
+MAT_DIFFUSE, MAT_METAL, MAT_DIELECTRIC, MAT_PHONG, MAT_BLINN_PHONG, MAT_EMISSION = range(6)
+MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR = 6, 7
+LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
+TRI_HAS_NORMALS, TRI_HAS_UVS = 1, 2
+
+ENUMS: dict[str, int] = {
+    name: value
+    for name, value in globals().items()
+    if name.isupper() and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI") and isinstance(value, int)
+}
+
+STRUCTS: dict[str, np.dtype] = {
+    "Shape": SHAPE,
+    "Triangle": TRIANGLE,
+    "BVHNode": BVH_NODE,
+    "Material": MATERIAL,
+    "Light": LIGHT,
+    "PixelStats": PIXEL_STATS,
+    "Camera": CAMERA,
+}
+
+_C_TYPES = {np.dtype(np.float32): "float", np.dtype(np.int32): "int", np.dtype(np.uint32): "uint"}
+
+
+def c_struct(name: str, dtype: np.dtype) -> str:
+    """The C declaration of ``dtype``; fails on anything but packed 4-byte fields."""
+    lines = [f"typedef struct {name} {{"]
+    offset = 0
+    for field in dtype.names or ():
+        sub, field_offset = dtype.fields[field][:2]
+        if field_offset != offset:
+            raise ValueError(f"{name}.{field}: unexpected padding")
+        base, shape = (sub.base, sub.shape) if sub.subdtype else (sub, ())
+        if base not in _C_TYPES:
+            raise ValueError(f"{name}.{field}: unsupported type {base}")
+        dims = "".join(f"[{n}]" for n in shape)
+        lines.append(f"    {_C_TYPES[base]} {field}{dims};")
+        offset += sub.itemsize
+    if offset != dtype.itemsize:
+        raise ValueError(f"{name}: trailing padding")
+    lines.append(f"}} {name};")
+    return "\n".join(lines)
+
+
+def c_declarations() -> str:
+    defines = "\n".join(f"#define {name} {value}" for name, value in ENUMS.items())
+    structs = "\n\n".join(c_struct(name, dtype) for name, dtype in STRUCTS.items())
+    return defines + "\n\n" + structs + "\n"

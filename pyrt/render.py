@@ -1,0 +1,201 @@
+"""The host side of rendering: build the program, upload the scene, run sample passes.
+
+Each pass is one short kernel launch that adds samples [begin, end) to every pixel's Welford
+statistics (kernels/accumulate.cl). Random numbers are keyed by (pixel, sample, dimension,
+seed), so the image is bit-identical for a seed whatever the split into passes or the thread
+count. Pass sizes grow until a pass takes about PASS_SECONDS, which keeps progress updates,
+the time budget and Ctrl-C responsive.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from . import layout
+from .device import DeviceScene, choose_device, limit_threads
+from .flatten import FlatScene, flatten
+from .program import build_program
+from .scene import Scene
+
+PASS_SECONDS = 0.25
+AOVS = ("albedo", "normal", "variance", "samples")
+
+
+@dataclass
+class RenderStats:
+    samples_per_pixel: int = 0
+    seconds: float = 0.0  # sample passes only
+    build_seconds: float = 0.0
+    build_cached: bool = False
+    flatten_seconds: float = 0.0
+    dropped_samples: int = 0
+    interrupted: bool = False
+    device: str = ""
+    passes: int = 0
+
+    @property
+    def samples(self) -> int:
+        return self._pixels * self.samples_per_pixel
+
+    _pixels: int = 0
+
+    @property
+    def msamples_per_second(self) -> float:
+        return self.samples / self.seconds / 1e6 if self.seconds > 0 else 0.0
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray  # (H, W, 3) float32 mean radiance
+    variance: np.ndarray  # (H, W, 3) sample variance of one sample (M2 / (n - 1))
+    sample_count: np.ndarray  # (H, W) float32
+    aovs: dict[str, np.ndarray] = field(default_factory=dict)
+    stats: RenderStats = field(default_factory=RenderStats)
+
+    @property
+    def variance_of_mean(self) -> np.ndarray:
+        return self.variance / np.maximum(self.sample_count, 1)[..., None]
+
+
+class Renderer:
+    """A scene on a device, ready to render passes. Reuse it to render again without rebuilding."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        device: str | None = None,
+        threads: int | None = None,
+        aovs: tuple[str, ...] = (),
+        flat: FlatScene | None = None,
+    ) -> None:
+        t0 = time.perf_counter()
+        self.scene = scene
+        self.flat = flat if flat is not None else flatten(scene)
+        self.flatten_seconds = time.perf_counter() - t0
+        for a in aovs:
+            if a not in AOVS:
+                raise ValueError(f"unknown AOV '{a}' (choose from {', '.join(AOVS)})")
+        self.aovs = tuple(aovs)
+        self.device = limit_threads(choose_device(device), threads)
+        self.context = cl.Context([self.device])
+        self.queue = cl.CommandQueue(self.context)
+        flags = set(self.flat.flags)
+        if "albedo" in self.aovs:
+            flags.add("AOV_ALBEDO")
+        if "normal" in self.aovs:
+            flags.add("AOV_NORMAL")
+        self.flags = flags
+        build = build_program(self.context, self.device, flags, self.flat.defines)
+        self.build = build
+        self.kernel = cl.Kernel(build.program, "render_pass")
+        self.scene_buffers = DeviceScene.upload(self.context, self.flat)
+        mf = cl.mem_flags
+        self.camera_buffer = cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self.flat.camera)
+        self.width = int(self.flat.camera["width"][0])
+        self.height = int(self.flat.camera["height"][0])
+
+    @property
+    def pixel_count(self) -> int:
+        return self.width * self.height
+
+    def render(
+        self,
+        spp: int | None = None,
+        seed: int = 0,
+        time_budget: float | None = None,
+        progress: Callable[[int, int, float], None] | None = None,
+        first_sample: int = 0,
+    ) -> RenderResult:
+        """Render samples [first_sample, first_sample + spp) of every pixel.
+
+        With ``time_budget`` (seconds) rendering stops after the pass that reaches it, even
+        before ``spp``; with no ``spp`` the budget alone decides. Ctrl-C stops after the
+        current pass and returns what was rendered (``stats.interrupted``).
+        """
+        target = spp if spp is not None else (self.scene.samples if time_budget is None else 2**31 - 1)
+        n = self.pixel_count
+        mf = cl.mem_flags
+        stats = np.zeros(n, dtype=layout.PIXEL_STATS)
+        stats_buf = cl.Buffer(self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=stats)
+        aov_bufs = {}
+        for name in ("albedo", "normal"):
+            if name in self.aovs:
+                aov_bufs[name] = cl.Buffer(
+                    self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(3 * n, np.float32)
+                )
+        run = RenderStats(
+            build_seconds=self.build.seconds,
+            build_cached=self.build.cached,
+            flatten_seconds=self.flatten_seconds,
+            device=f"{self.device.platform.name}: {self.device.name} ({self.device.max_compute_units} CUs)",
+        )
+        run._pixels = n
+        done = 0
+        batch = 1
+        start = time.perf_counter()
+        try:
+            while done < target:
+                count = min(batch, target - done)
+                begin = first_sample + done
+                args = [*self.scene_buffers.args, self.camera_buffer, np.uint32(begin),
+                        np.uint32(begin + count), np.uint32(seed), stats_buf]
+                args += [aov_bufs[a] for a in ("albedo", "normal") if a in aov_bufs]
+                t_pass = time.perf_counter()
+                self.kernel.set_args(*args)
+                cl.enqueue_nd_range_kernel(self.queue, self.kernel, (n,), None)
+                self.queue.finish()
+                elapsed_pass = time.perf_counter() - t_pass
+                done += count
+                run.passes += 1
+                elapsed = time.perf_counter() - start
+                if progress is not None:
+                    progress(done, target, elapsed)
+                if time_budget is not None and elapsed >= time_budget:
+                    break
+                if elapsed_pass < PASS_SECONDS / 2:
+                    batch *= 2
+                if time_budget is not None and elapsed_pass > 0:
+                    per_sample = elapsed_pass / count
+                    remaining = max(time_budget - elapsed, 0.0)
+                    batch = max(1, min(batch, int(remaining / per_sample) + 1))
+        except KeyboardInterrupt:
+            self.queue.finish()
+            run.interrupted = True
+        run.seconds = time.perf_counter() - start
+        run.samples_per_pixel = done
+        cl.enqueue_copy(self.queue, stats, stats_buf)
+        h, w = self.height, self.width
+        count_px = stats["count"].reshape(h, w)
+        mean = stats["mean"].reshape(h, w, 3)
+        variance = stats["m2"].reshape(h, w, 3) / np.maximum(count_px - 1, 1)[..., None]
+        run.dropped_samples = int(stats["dropped"].sum())
+        result = RenderResult(mean.astype(np.float32), variance.astype(np.float32), count_px, stats=run)
+        for name, b in aov_bufs.items():
+            host = np.empty(3 * n, np.float32)
+            cl.enqueue_copy(self.queue, host, b)
+            result.aovs[name] = host.reshape(h, w, 3) / max(done, 1)
+        if "variance" in self.aovs:
+            result.aovs["variance"] = result.variance_of_mean
+        if "samples" in self.aovs:
+            result.aovs["samples"] = count_px
+        return result
+
+
+def render(
+    scene: Scene,
+    spp: int | None = None,
+    seed: int = 0,
+    device: str | None = None,
+    threads: int | None = None,
+    aovs: tuple[str, ...] = (),
+    time_budget: float | None = None,
+) -> RenderResult:
+    """Render a loaded scene and return its image and statistics as numpy arrays."""
+    return Renderer(scene, device=device, threads=threads, aovs=aovs).render(
+        spp=spp, seed=seed, time_budget=time_budget
+    )

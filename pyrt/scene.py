@@ -1,0 +1,258 @@
+"""Loading darts JSON scenes into plain Python objects (every error names its JSON path).
+
+Top level: ``camera``, ``sampler``, ``background``, ``accelerator``, ``integrator``,
+``materials``, ``surfaces`` (and ``media``, not supported yet: an error).
+
+- ``camera``: ``transform``, ``vertical fov`` (degrees, default 90), ``resolution`` (default
+  [512, 512]), ``focus distance`` (default 1), ``aperture diameter`` (default 0 = pinhole),
+  Blender's ``aperture blades``, ``aperture rotation`` (degrees), ``aperture ratio``.
+- ``sampler``: ``{"type": "independent", "samples": N}`` (default 1 sample).
+- ``integrator``: ``type`` ``path tracer mats|nee|mis`` (default mis), ``max bounces``
+  (default 64), ``russian roulette`` (default true), pyrt's ``mis heuristic``
+  (``power`` or ``balance``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import layout
+from .errors import SceneError
+from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_triangle
+from .jsonpath import Node
+from .lights import LIGHT_TYPES, PunctualLight, parse_light
+from .materials import Material, parse_material
+from .transform import parse_transform
+
+TOP_LEVEL_KEYS = {
+    "camera",
+    "sampler",
+    "background",
+    "accelerator",
+    "integrator",
+    "media",
+    "materials",
+    "surfaces",
+}
+INTEGRATORS = {"path tracer mats": "mats", "path tracer nee": "nee", "path tracer mis": "mis"}
+
+
+@dataclass
+class Camera:
+    to_world: np.ndarray
+    vertical_fov: float = 90.0
+    width: int = 512
+    height: int = 512
+    focus_distance: float = 1.0
+    aperture_radius: float = 0.0
+    aperture_blades: int = 0
+    aperture_rotation: float = 0.0
+    aperture_ratio: float = 1.0
+
+    def record(self) -> np.ndarray:
+        m = self.to_world
+        r = np.zeros(1, dtype=layout.CAMERA)
+        axes = [m[:3, i] / np.linalg.norm(m[:3, i]) for i in range(3)]
+        r["origin"] = m[:3, 3]
+        r["right"], r["up"], r["forward"] = axes[0], axes[1], -axes[2]
+        r["tan_half_fov"] = math.tan(math.radians(self.vertical_fov) / 2.0)
+        r["aspect"] = self.width / self.height
+        r["width"], r["height"] = self.width, self.height
+        r["lens_radius"] = self.aperture_radius
+        r["focus_distance"] = self.focus_distance
+        r["aperture_blades"] = self.aperture_blades
+        r["aperture_rotation"] = math.radians(self.aperture_rotation)
+        r["aperture_ratio"] = self.aperture_ratio
+        return r
+
+
+@dataclass
+class Integrator:
+    kind: str = "mis"  # "mats", "nee" or "mis"
+    max_bounces: int = 64
+    russian_roulette: bool = True
+    mis_heuristic: str = "power"
+
+
+@dataclass
+class Scene:
+    file: str
+    camera: Camera
+    integrator: Integrator = field(default_factory=Integrator)
+    samples: int = 1
+    background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    materials: list[Material] = field(default_factory=list)
+    shapes: list[Shape] = field(default_factory=list)
+    meshes: list[Mesh] = field(default_factory=list)
+    lights: list[PunctualLight] = field(default_factory=list)
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a darts JSON scene; raises SceneError (one line) on bad input."""
+    path = Path(path)
+    file = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError(file, "", f"cannot read the scene: {exc.strerror or exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError(file, "", f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise SceneError(file, "", "invalid JSON: nested too deeply") from None
+    return parse_scene(Node(data, file), path.parent)
+
+
+def parse_scene(root: Node, scene_dir: Path) -> Scene:
+    root.check_keys(TOP_LEVEL_KEYS)
+    if root.has("media"):
+        root.child("media").fail("participating media are not supported yet")
+    camera = parse_camera(root.child("camera"))
+    scene = Scene(root.file, camera)
+    if root.has("sampler"):
+        sampler = root.child("sampler")
+        sampler.check_keys({"type", "samples"})
+        sampler_type = sampler.string("type", "independent")
+        if sampler_type != "independent":
+            sampler.child("type").fail(f"unknown sampler type '{sampler_type}' (supported: independent)")
+        scene.samples = sampler.integer("samples", 1)
+        if scene.samples < 1:
+            sampler.child("samples").fail("samples must be >= 1")
+    if root.has("background"):
+        scene.background = root.child("background").as_vector(3)
+        if np.any(scene.background < 0):
+            root.child("background").fail("background must be >= 0")
+    if root.has("accelerator"):
+        root.child("accelerator").check_keys({"type", "max prims in node", "split method"})
+    if root.has("integrator"):
+        scene.integrator = parse_integrator(root.child("integrator"))
+
+    named: dict[str, int] = {}
+    if root.has("materials"):
+        for item in root.child("materials").items():
+            material = parse_material(item)
+            if not material.name:
+                item.fail("a material in the 'materials' list needs a 'name'")
+            if material.name in named:
+                item.child("name").fail(f"duplicate material name '{material.name}'")
+            named[material.name] = len(scene.materials)
+            scene.materials.append(material)
+
+    for item in root.child("surfaces").items() if root.has("surfaces") else []:
+        parse_surface(item, scene, named, scene_dir)
+    return scene
+
+
+def parse_camera(node: Node) -> Camera:
+    node.check_keys(
+        {
+            "transform",
+            "vertical fov",
+            "resolution",
+            "focus distance",
+            "aperture diameter",
+            "aperture blades",
+            "aperture rotation",
+            "aperture ratio",
+            "medium",
+            "name",
+            "type",
+        }
+    )
+    if node.has("medium"):
+        node.child("medium").fail("participating media are not supported yet")
+    cam = Camera(parse_transform(node.get("transform")))
+    cam.vertical_fov = node.number("vertical fov", 90.0)
+    if not 0.0 < cam.vertical_fov < 180.0:
+        node.child("vertical fov").fail("vertical fov must be in (0, 180) degrees")
+    if node.has("resolution"):
+        res = node.child("resolution")
+        values = res.as_vector(2) if res.is_list() else np.full(2, res.as_float())
+        if np.any(values < 1) or np.any(values != np.round(values)) or np.any(values > 65536):
+            res.fail("resolution must be two whole numbers in [1, 65536]")
+        cam.width, cam.height = int(values[0]), int(values[1])
+    cam.focus_distance = node.number("focus distance", 1.0)
+    if cam.focus_distance <= 0.0:
+        node.child("focus distance").fail("focus distance must be > 0")
+    aperture = node.number("aperture diameter", 0.0)
+    if aperture < 0.0:
+        node.child("aperture diameter").fail("aperture diameter must be >= 0")
+    cam.aperture_radius = aperture / 2.0
+    cam.aperture_blades = node.integer("aperture blades", 0)
+    if cam.aperture_blades < 0:
+        node.child("aperture blades").fail("aperture blades must be >= 0")
+    cam.aperture_rotation = node.number("aperture rotation", 0.0)
+    cam.aperture_ratio = node.number("aperture ratio", 1.0)
+    if cam.aperture_ratio <= 0.0:
+        node.child("aperture ratio").fail("aperture ratio must be > 0")
+    return cam
+
+
+def parse_integrator(node: Node) -> Integrator:
+    node.check_keys({"type", "max bounces", "russian roulette", "mis heuristic"})
+    integrator = Integrator()
+    type_name = node.string("type", "path tracer mis")
+    if type_name not in INTEGRATORS:
+        node.child("type").fail(
+            f"unknown integrator '{type_name}' (supported: {', '.join(INTEGRATORS)})"
+        )
+    integrator.kind = INTEGRATORS[type_name]
+    integrator.max_bounces = node.integer("max bounces", 64)
+    if not 0 <= integrator.max_bounces <= 100000:
+        node.child("max bounces").fail("max bounces must be in [0, 100000]")
+    integrator.russian_roulette = node.boolean("russian roulette", True)
+    integrator.mis_heuristic = node.string("mis heuristic", "power")
+    if integrator.mis_heuristic not in ("power", "balance"):
+        node.child("mis heuristic").fail("mis heuristic must be 'power' or 'balance'")
+    return integrator
+
+
+SURFACE_KEYS = {
+    "sphere": {"radius"},
+    "quad": {"size"},
+    "disk": {"radius"},
+    "triangle": {"positions", "normals", "uvs"},
+    "mesh": {"filename"},
+}
+
+
+def _material_index(node: Node, scene: Scene, named: dict[str, int]) -> int:
+    m = node.child("material")
+    if m.is_str():
+        name = m.as_str()
+        if name not in named:
+            m.fail(f"unknown material '{name}'")
+        return named[name]
+    material = parse_material(m)
+    scene.materials.append(material)
+    return len(scene.materials) - 1
+
+
+def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Path) -> None:
+    type_name = node.string("type")
+    m = parse_transform(node.get("transform"))
+    if type_name in LIGHT_TYPES:
+        scene.lights.append(parse_light(node, type_name, m))
+        return
+    if type_name not in SURFACE_KEYS:
+        node.child("type").fail(
+            f"unknown surface type '{type_name}' (supported: {', '.join([*SURFACE_KEYS, *LIGHT_TYPES])})"
+        )
+    node.check_keys({"type", "name", "transform", "material"} | SURFACE_KEYS[type_name])
+    material = _material_index(node, scene, named)
+    if type_name == "sphere":
+        scene.shapes.append(make_sphere(node, m, material))
+    elif type_name == "quad":
+        scene.shapes.append(make_planar(layout.SHAPE_QUAD, node, m, material))
+    elif type_name == "disk":
+        scene.shapes.append(make_planar(layout.SHAPE_DISK, node, m, material))
+    elif type_name == "triangle":
+        scene.meshes.append(make_triangle(node, m, material))
+    else:
+        scene.meshes.append(load_mesh(node, m, material, scene_dir))
