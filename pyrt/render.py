@@ -110,12 +110,15 @@ class Renderer:
         time_budget: float | None = None,
         progress: Callable[[int, int, float], None] | None = None,
         first_sample: int = 0,
+        pass_samples: int | None = None,
     ) -> RenderResult:
         """Render samples [first_sample, first_sample + spp) of every pixel.
 
         With ``time_budget`` (seconds) rendering stops after the pass that reaches it, even
         before ``spp``; with no ``spp`` the budget alone decides. Ctrl-C stops after the
-        current pass and returns what was rendered (``stats.interrupted``).
+        current pass and returns what was rendered (``stats.interrupted``). ``pass_samples``
+        fixes the samples per pass (default: grow until a pass takes about PASS_SECONDS); the
+        image does not depend on it.
         """
         target = spp if spp is not None else (self.scene.samples if time_budget is None else 2**31 - 1)
         n = self.pixel_count
@@ -136,7 +139,7 @@ class Renderer:
         )
         run._pixels = n
         done = 0
-        batch = 1
+        batch = pass_samples or 1
         start = time.perf_counter()
         try:
             while done < target:
@@ -157,7 +160,7 @@ class Renderer:
                     progress(done, target, elapsed)
                 if time_budget is not None and elapsed >= time_budget:
                     break
-                if elapsed_pass < PASS_SECONDS / 2:
+                if pass_samples is None and elapsed_pass < PASS_SECONDS / 2:
                     batch *= 2
                 if time_budget is not None and elapsed_pass > 0:
                     per_sample = elapsed_pass / count

@@ -1,0 +1,79 @@
+"""Helpers shared by the tests: scenes from dicts, and running the test kernels on PoCL."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyopencl as cl
+
+from pyrt.device import DeviceScene, choose_device
+from pyrt.flatten import FlatScene, flatten
+from pyrt.jsonpath import Node
+from pyrt.program import build_program
+from pyrt.scene import Scene, parse_scene
+
+_CONTEXT: tuple[cl.Device, cl.Context, cl.CommandQueue] | None = None
+
+
+def context() -> tuple[cl.Device, cl.Context, cl.CommandQueue]:
+    """One PoCL context for the whole test session."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        device = choose_device(None)
+        ctx = cl.Context([device])
+        _CONTEXT = (device, ctx, cl.CommandQueue(ctx))
+    return _CONTEXT
+
+
+def scene_from_dict(data: dict, directory: Path | str = ".") -> Scene:
+    return parse_scene(Node(data, "<test scene>"), Path(directory))
+
+
+@dataclass
+class Harness:
+    flat: FlatScene
+    program: cl.Program
+    ctx: cl.Context
+    queue: cl.CommandQueue
+    scene_args: list
+
+    def buffer(self, array: np.ndarray) -> cl.Buffer:
+        mf = cl.mem_flags
+        return cl.Buffer(self.ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
+
+    def output(self, shape, dtype=np.float32) -> tuple[np.ndarray, cl.Buffer]:
+        host = np.zeros(shape, dtype=dtype)
+        return host, cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, max(host.nbytes, 4))
+
+    def run(self, name: str, global_size: int, *args) -> None:
+        kernel = cl.Kernel(self.program, name)
+        kernel.set_args(*args)
+        cl.enqueue_nd_range_kernel(self.queue, kernel, (max(global_size, 1),), None)
+        self.queue.finish()
+
+    def read(self, host: np.ndarray, buf: cl.Buffer) -> np.ndarray:
+        cl.enqueue_copy(self.queue, host, buf)
+        return host
+
+
+def harness(scene: Scene | FlatScene, extra_flags: set[str] | None = None) -> Harness:
+    flat = scene if isinstance(scene, FlatScene) else flatten(scene)
+    device, ctx, queue = context()
+    build = build_program(ctx, device, set(flat.flags) | (extra_flags or set()), flat.defines)
+    return Harness(flat, build.program, ctx, queue, DeviceScene.upload(ctx, flat).args)
+
+
+def trace(h: Harness, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = False):
+    """Closest (or any) hit per ray: (t, primitive, uv); t = inf and primitive = -1 on a miss."""
+    n = len(origins)
+    t, tb = h.output(n)
+    p, pb = h.output(n, np.int32)
+    uv, ub = h.output((n, 2))
+    h.run(
+        "trace_rays", n, *h.scene_args,
+        h.buffer(origins.astype(np.float32)), h.buffer(dirs.astype(np.float32)),
+        np.int32(n), np.int32(int(any_hit)), tb, pb, ub,
+    )
+    return h.read(t, tb), h.read(p, pb), h.read(uv, ub)
