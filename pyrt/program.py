@@ -35,6 +35,7 @@ KERNEL_FILES = [
     "lights.cl",
     "path.cl",
     "accumulate.cl",
+    "warp_tests.cl",
 ]
 
 
