@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """Control characters (a newline in a key or file name) escaped: a report stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 class SceneError(Exception):
     """A problem with a scene file, reported as one line: ``file: path: message``."""
 
@@ -10,4 +15,5 @@ class SceneError(Exception):
         self.file = file
         self.path = path
         self.message = message
-        super().__init__(f"{file}: {path}: {message}" if path else f"{file}: {message}")
+        parts = [file, path, message] if path else [file, message]
+        super().__init__(": ".join(one_line(part) for part in parts))

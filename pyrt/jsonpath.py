@@ -3,6 +3,7 @@ error names the file and the JSON path (``surfaces[3].radius``)."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator
 from typing import Any, NoReturn
@@ -12,6 +13,69 @@ import numpy as np
 from .errors import SceneError
 
 _MISSING = object()
+
+
+class _KeyedObject(dict):
+    """A JSON object that remembers keys it held more than once (the last value wins in
+    Python's parser, silently; pyrt reports them instead)."""
+
+    duplicates: list[str]
+
+
+def _object_from_pairs(pairs: list[tuple[str, Any]]) -> dict:
+    obj = _KeyedObject()
+    obj.duplicates = []
+    for key, value in pairs:
+        if key in obj and key not in obj.duplicates:
+            obj.duplicates.append(key)
+        obj[key] = value
+    return obj
+
+
+def parse_json(data: bytes, file: str) -> Node:
+    """Parse a scene file's bytes into a Node tree; a problem is a SceneError.
+
+    Python's parser accepts NaN, Infinity and numbers like 1e400 (which become inf), and lets
+    a repeated key silently replace the first; check_tree (run by parse_scene) reports those
+    at their JSON path.
+    """
+    try:
+        text = data.decode("utf-8-sig")  # a byte-order mark (some Windows editors) is fine
+    except UnicodeDecodeError as exc:
+        raise SceneError(file, "", f"not UTF-8 text (bad byte at offset {exc.start})") from None
+    if not text.strip():
+        raise SceneError(file, "", "the file is empty (expected a JSON object)")
+    try:
+        value = json.loads(text, object_pairs_hook=_object_from_pairs)
+    except json.JSONDecodeError as exc:
+        raise SceneError(
+            file, "", f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+    except RecursionError:
+        raise SceneError(file, "", "invalid JSON: nested too deeply") from None
+    return Node(value, file)
+
+
+def check_tree(root: Node) -> None:
+    """Reject non-finite or out-of-range numbers and repeated keys anywhere in the tree
+    (also in values pyrt would otherwise not read), naming the first one's JSON path."""
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        v = node.value
+        if isinstance(v, dict):
+            for key in getattr(v, "duplicates", ()):
+                node.child(key).fail(f"the key '{key}' appears more than once")
+            stack.extend(reversed([node.child(key) for key in v]))
+        elif isinstance(v, list):
+            stack.extend(reversed(list(node.items())))
+        elif isinstance(v, float) and not math.isfinite(v):
+            node.fail(f"expected a finite number, got {v}")
+        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _MAX_INT:
+            node.fail("the number is too large")
+
+
+_MAX_INT = 2**63 - 1
 
 
 class Node:
@@ -72,15 +136,29 @@ class Node:
         v = self.value
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.fail(f"expected a number, got {_kind(v)}")
-        if not math.isfinite(v):
-            self.fail("expected a finite number")
-        return float(v)
+        try:
+            value = float(v)
+        except OverflowError:
+            self.fail("the number is too large")
+        if not math.isfinite(value):
+            self.fail(f"expected a finite number, got {value}")
+        return value
 
-    def as_int(self) -> int:
+    def as_int(self, lo: int | None = None, hi: int | None = None) -> int:
+        """A whole number (1.0 counts as 1), optionally within [lo, hi]."""
         v = self.value
+        if isinstance(v, float) and not math.isfinite(v):
+            self.fail(f"expected an integer, got {v}")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
             self.fail(f"expected an integer, got {_kind(v)}")
-        return int(v)
+        value = int(v)
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            low = "" if lo is None else f">= {lo}"
+            high = "" if hi is None else f"<= {hi}"
+            self.fail(
+                f"expected an integer {' and '.join(b for b in (low, high) if b)}, got {value}"
+            )
+        return value
 
     def as_bool(self) -> bool:
         if not isinstance(self.value, bool):
@@ -113,12 +191,14 @@ class Node:
             return default
         return self.child(key).as_float()
 
-    def integer(self, key: str, default: Any = _MISSING) -> int:
+    def integer(
+        self, key: str, default: Any = _MISSING, lo: int | None = None, hi: int | None = None
+    ) -> int:
         if not self.has(key):
             if default is _MISSING:
                 self.fail(f"missing required key '{key}'")
             return default
-        return self.child(key).as_int()
+        return self.child(key).as_int(lo, hi)
 
     def vector(self, key: str, default: Any = _MISSING, count: int = 3) -> np.ndarray:
         if not self.has(key):

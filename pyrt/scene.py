@@ -14,7 +14,6 @@ Top level: ``camera``, ``sampler``, ``background``, ``accelerator``, ``integrato
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 from . import layout
 from .errors import SceneError
 from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_triangle
-from .jsonpath import Node
+from .jsonpath import Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
 from .materials import Material, parse_material
 from .transform import parse_transform
@@ -97,19 +96,14 @@ def load_scene(path: str | Path) -> Scene:
     path = Path(path)
     file = str(path)
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except OSError as exc:
         raise SceneError(file, "", f"cannot read the scene: {exc.strerror or exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneError(file, "", f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
-    except RecursionError:
-        raise SceneError(file, "", "invalid JSON: nested too deeply") from None
-    return parse_scene(Node(data, file), path.parent)
+    return parse_scene(parse_json(data, file), path.parent)
 
 
 def parse_scene(root: Node, scene_dir: Path) -> Scene:
+    check_tree(root)
     root.check_keys(TOP_LEVEL_KEYS)
     if root.has("media"):
         root.child("media").fail("participating media are not supported yet")
@@ -120,16 +114,19 @@ def parse_scene(root: Node, scene_dir: Path) -> Scene:
         sampler.check_keys({"type", "samples"})
         sampler_type = sampler.string("type", "independent")
         if sampler_type != "independent":
-            sampler.child("type").fail(f"unknown sampler type '{sampler_type}' (supported: independent)")
-        scene.samples = sampler.integer("samples", 1)
-        if scene.samples < 1:
-            sampler.child("samples").fail("samples must be >= 1")
+            sampler.child("type").fail(
+                f"unknown sampler type '{sampler_type}' (supported: independent)"
+            )
+        # sample indices are uint32 on the device
+        scene.samples = sampler.integer("samples", 1, lo=1, hi=MAX_SAMPLES)
     if root.has("background"):
         scene.background = root.child("background").as_vector(3)
         if np.any(scene.background < 0):
             root.child("background").fail("background must be >= 0")
     if root.has("accelerator"):
-        root.child("accelerator").check_keys({"type", "max prims in node", "split method"})
+        accelerator = root.child("accelerator")
+        accelerator.check_keys({"type", "max prims in node", "split method"})
+        accelerator.string("type", "")  # any name: pyrt builds its own BVH
     if root.has("integrator"):
         scene.integrator = parse_integrator(root.child("integrator"))
 
@@ -167,7 +164,11 @@ def parse_camera(node: Node) -> Camera:
     )
     if node.has("medium"):
         node.child("medium").fail("participating media are not supported yet")
+    camera_type = node.string("type", "perspective")
+    if camera_type != "perspective":
+        node.child("type").fail(f"unknown camera type '{camera_type}' (supported: perspective)")
     cam = Camera(parse_transform(node.get("transform")))
+    _check_extent(node.get("transform") or node, cam.to_world[:3, 3], "the camera's position")
     cam.vertical_fov = node.number("vertical fov", 90.0)
     if not 0.0 < cam.vertical_fov < 180.0:
         node.child("vertical fov").fail("vertical fov must be in (0, 180) degrees")
@@ -184,9 +185,7 @@ def parse_camera(node: Node) -> Camera:
     if aperture < 0.0:
         node.child("aperture diameter").fail("aperture diameter must be >= 0")
     cam.aperture_radius = aperture / 2.0
-    cam.aperture_blades = node.integer("aperture blades", 0)
-    if cam.aperture_blades < 0:
-        node.child("aperture blades").fail("aperture blades must be >= 0")
+    cam.aperture_blades = node.integer("aperture blades", 0, lo=0, hi=1024)
     cam.aperture_rotation = node.number("aperture rotation", 0.0)
     cam.aperture_ratio = node.number("aperture ratio", 1.0)
     if cam.aperture_ratio <= 0.0:
@@ -236,23 +235,80 @@ def _material_index(node: Node, scene: Scene, named: dict[str, int]) -> int:
 
 def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Path) -> None:
     type_name = node.string("type")
+    if type_name not in SURFACE_KEYS and type_name not in LIGHT_TYPES:
+        supported = ", ".join([*SURFACE_KEYS, *LIGHT_TYPES])
+        node.child("type").fail(f"unknown surface type '{type_name}' (supported: {supported})")
     m = parse_transform(node.get("transform"))
     if type_name in LIGHT_TYPES:
-        scene.lights.append(parse_light(node, type_name, m))
+        light = parse_light(node, type_name, m)
+        _check_extent(node.get("transform") or node, light.position, "the light's position")
+        if light.radius > 0.0:  # 0 is a point; a sphere must not round to a point in float32
+            _check_size(node.get("radius") or node, light.radius, "the light's radius")
+        scene.lights.append(light)
         return
-    if type_name not in SURFACE_KEYS:
-        node.child("type").fail(
-            f"unknown surface type '{type_name}' (supported: {', '.join([*SURFACE_KEYS, *LIGHT_TYPES])})"
-        )
     node.check_keys({"type", "name", "transform", "material"} | SURFACE_KEYS[type_name])
     material = _material_index(node, scene, named)
-    if type_name == "sphere":
-        scene.shapes.append(make_sphere(node, m, material))
-    elif type_name == "quad":
-        scene.shapes.append(make_planar(layout.SHAPE_QUAD, node, m, material))
-    elif type_name == "disk":
-        scene.shapes.append(make_planar(layout.SHAPE_DISK, node, m, material))
-    elif type_name == "triangle":
-        scene.meshes.append(make_triangle(node, m, material))
+    # Overflow in baking a huge shape gives inf, which the range checks below report; numpy's
+    # warnings about it would only add lines to the one-line error.
+    with np.errstate(over="ignore", invalid="ignore"):
+        _add_geometry(node, type_name, m, material, scene, scene_dir)
+
+
+def _add_geometry(
+    node: Node, type_name: str, m: np.ndarray, material: int, scene: Scene, scene_dir: Path
+) -> None:
+    if type_name in ("sphere", "quad", "disk"):
+        if type_name == "sphere":
+            shape = make_sphere(node, m, material)
+        else:
+            kind = layout.SHAPE_QUAD if type_name == "quad" else layout.SHAPE_DISK
+            shape = make_planar(kind, node, m, material)
+        where = node.get("transform") or node
+        _check_extent(where, shape.center, "the shape's centre")
+        if type_name == "sphere":
+            _check_size(node.get("radius") or where, shape.radius, "the sphere's radius")
+        else:
+            for axis in (shape.axis_u, shape.axis_v):
+                _check_size(node.get("size") or node.get("radius") or where, axis, "the shape")
+        scene.shapes.append(shape)
+        return
+    if type_name == "triangle":
+        mesh = make_triangle(node, m, material)
+        if mesh.normals is not None and np.any(np.linalg.norm(mesh.normals, axis=1) == 0.0):
+            node.child("normals").fail("a normal has zero length")
     else:
-        scene.meshes.append(load_mesh(node, m, material, scene_dir))
+        mesh = load_mesh(node, m, material, scene_dir)
+    where = node.get("positions") or node.get("filename") or node
+    far = np.flatnonzero(np.abs(mesh.positions).max(axis=1) > MAX_COORDINATE)
+    if len(far):
+        where.fail(
+            f"vertex {far[0]} is at {mesh.positions[far[0]].tolist()} (after the transform), "
+            f"beyond the supported range +-{MAX_COORDINATE:g}"
+        )
+    scene.meshes.append(mesh)
+
+
+# Geometry is stored and intersected in float32; squared distances must not overflow, and
+# sizes must not round to zero. Far wider than the 1e-3 .. 1e5 scene scales pyrt is tested on.
+MAX_COORDINATE = 1e15
+MIN_SIZE = 1e-15
+MAX_SAMPLES = 2**31 - 1
+
+
+def _check_extent(node: Node, value: np.ndarray | float, what: str) -> None:
+    v = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    if not np.all(np.isfinite(v)) or np.abs(v).max() > MAX_COORDINATE:
+        node.fail(f"{what} ({_format(v)}) is beyond the supported range +-{MAX_COORDINATE:g}")
+
+
+def _check_size(node: Node, value: np.ndarray | float, what: str) -> None:
+    size = float(np.abs(np.atleast_1d(value)).max())
+    if not MIN_SIZE <= size <= MAX_COORDINATE:
+        node.fail(
+            f"{what} has size {size:g} after its transform; "
+            f"supported sizes are {MIN_SIZE:g} .. {MAX_COORDINATE:g}"
+        )
+
+
+def _format(v: np.ndarray) -> str:
+    return ", ".join(f"{x:g}" for x in v)

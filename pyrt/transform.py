@@ -62,6 +62,7 @@ def parse_one(node: Node) -> np.ndarray:
                 m[:3, column] = node.vector(key)
         if "o" in keys:
             m[:3, 3] = node.vector("o")
+        _check_invertible(m, node, "the frame's axes are degenerate (zero or parallel)")
         return m
     if len(keys) != 1:
         node.fail(
@@ -84,11 +85,23 @@ def parse_one(node: Node) -> np.ndarray:
     if key == "matrix":
         values = node.child("matrix").floats(16)
         m = np.array(values, dtype=np.float64).reshape(4, 4)
-        if abs(np.linalg.det(m[:3, :3])) < 1e-300:
-            node.child("matrix").fail("the matrix is singular")
+        if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+            node.child("matrix").fail(
+                "the last row must be [0, 0, 0, 1] (projective transforms are not supported)"
+            )
+        _check_invertible(m, node.child("matrix"), "the matrix is singular")
         return m
     node.child(key).fail(f"unknown transform '{key}'")
     raise AssertionError  # unreachable: fail raises
+
+
+def _check_invertible(m: np.ndarray, node: Node, message: str) -> None:
+    """Finite, and the 3x3 part far from singular relative to its own scale."""
+    if not np.all(np.isfinite(m)):
+        node.fail("the transform overflows (non-finite entries)")
+    singular = np.linalg.svd(m[:3, :3], compute_uv=False)
+    if not singular.min() > 1e-12 * singular.max():
+        node.fail(message)
 
 
 def parse_transform(node: Node | None) -> np.ndarray:
@@ -99,6 +112,7 @@ def parse_transform(node: Node | None) -> np.ndarray:
         m = np.eye(4)
         for item in node.items():
             m = parse_one(item) @ m
+        _check_invertible(m, node, "the composed transform is singular")
         return m
     return parse_one(node)
 
