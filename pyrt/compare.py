@@ -1,0 +1,499 @@
+"""Cross-checks against Mitsuba 3: export a loaded pyrt Scene as a Mitsuba scene dict, render it,
+and compare images statistically.
+
+Mitsuba is an optional dependency (the ``test`` and ``compare`` extras): it is imported inside
+the functions only. The dict holds Mitsuba objects (transforms, in-memory meshes) of the variant
+that is active when it is built; ``scalar_rgb`` is set if no variant is.
+
+The mapping (anything without an exact Mitsuba equivalent raises a ValueError naming it):
+
+- camera: ``perspective`` (``thinlens`` with an aperture), ``fov_axis`` "y", a ``box`` pixel
+  filter as pyrt's. pyrt cameras look along local -z with x to the right, Mitsuba's along +z
+  with x to the left, so ``to_world = pyrt_to_world @ diag(-1, 1, -1, 1)``.
+- integrator: ``path`` with ``max_depth = max bounces + 1`` (Mitsuba counts path segments,
+  pyrt scattering events) and ``rr_depth`` equal to pyrt's Russian roulette start depth.
+- quad: ``rectangle`` (spans [-1, 1]^2, normal +z), or a two-triangle mesh for a sheared quad;
+  disk: ``disk`` (an ellipse is brought to principal axes); sphere: ``sphere``; triangles and
+  meshes: an in-memory ``mi.Mesh`` with vertex normals when pyrt has them.
+- diffuse: ``twosided`` ``diffuse``; dielectric: ``dielectric`` (int_ior = ior, ext_ior = 1,
+  reflectance/transmittance tints); darts metal with roughness 0: a two-sided perfect mirror
+  (``conductor``, material "none") tinted by its color; emission: a black BSDF with a one-sided
+  ``area`` emitter on the front side (the side of the normal, in both renderers).
+- background: ``constant``; point light: ``point`` (intensity power / (4 pi)) or, with a
+  radius, a ``sphere`` with an ``area`` emitter of radiance power / (4 pi^2 r^2); spot light with
+  blur 0 and radius 0: ``spot`` (cutoff_angle = beam_width = the cutoff); sun light with angle
+  0: ``directional`` (irradiance E, same direction of travel).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+
+from . import layout
+from .geometry import Mesh, Shape
+from .lights import PunctualLight
+from .materials import Material
+from .render import RenderResult
+from .scene import Scene
+
+# Russian roulette in kernels/path.cl starts after the scattering event at this depth
+# (RR_START_DEPTH); Mitsuba's path integrator applies it once its depth counter, incremented
+# after each scattering event, reaches rr_depth: the same vertex.
+PYRT_RR_START_DEPTH = 3
+NO_RUSSIAN_ROULETTE_DEPTH = 2**31 - 1
+
+MATERIAL_NAMES = {
+    layout.MAT_DIFFUSE: "diffuse",
+    layout.MAT_METAL: "metal",
+    layout.MAT_DIELECTRIC: "dielectric",
+    layout.MAT_PHONG: "phong",
+    layout.MAT_BLINN_PHONG: "blinn-phong",
+    layout.MAT_EMISSION: "emission",
+    layout.MAT_CONDUCTOR: "conductor",
+    layout.MAT_ROUGH_CONDUCTOR: "rough conductor",
+}
+
+
+def _mitsuba():
+    import mitsuba as mi
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    return mi
+
+
+def _rgb(value) -> dict:
+    return {"type": "rgb", "value": [float(c) for c in np.broadcast_to(value, 3)]}
+
+
+def _transform(mi, matrix: np.ndarray):
+    return mi.ScalarTransform4f(np.asarray(matrix, dtype=np.float64))
+
+
+def _material_label(material: Material, index: int) -> str:
+    name = f" '{material.name}'" if material.name else ""
+    return f"material {index}{name} ({MATERIAL_NAMES.get(material.type, material.type)})"
+
+
+# ---------------------------------------------------------------------------------------------
+# Materials
+
+
+def _conductor_bsdf(material: Material) -> dict:
+    """Mitsuba BSDF of a ``conductor`` / ``rough conductor`` material (the rough-conductor
+    work fills this in: ``conductor`` or ``roughconductor`` with ``distribution`` "ggx", the
+    same alpha, eta, k and tint)."""
+    raise ValueError(
+        f"{MATERIAL_NAMES.get(material.type, material.type)} materials have no Mitsuba export yet"
+    )
+
+
+def _bsdf(material: Material, index: int) -> dict:
+    kind = material.type
+    if kind == layout.MAT_DIFFUSE:
+        return {
+            "type": "twosided",
+            "bsdf": {"type": "diffuse", "reflectance": _rgb(material.color)},
+        }
+    if kind == layout.MAT_DIELECTRIC:
+        return {
+            "type": "dielectric",
+            "int_ior": float(material.ior),
+            "ext_ior": 1.0,
+            "specular_reflectance": _rgb(material.color),
+            "specular_transmittance": _rgb(material.color2),
+        }
+    if kind == layout.MAT_METAL:
+        if material.roughness != 0.0:
+            raise ValueError(
+                f"{_material_label(material, index)}: darts' fuzzy metal (roughness "
+                f"{material.roughness:g} > 0) has no Mitsuba equivalent"
+            )
+        # roughness 0 is a perfect mirror whose sample weight is the color
+        mirror = {
+            "type": "conductor",
+            "material": "none",
+            "specular_reflectance": _rgb(material.color),
+        }
+        return {"type": "twosided", "bsdf": mirror}
+    if kind == layout.MAT_EMISSION:
+        # pyrt's emitters absorb everything that hits them, on both sides
+        return {"type": "diffuse", "reflectance": _rgb(0.0)}
+    if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
+        return _conductor_bsdf(material)
+    raise ValueError(f"{_material_label(material, index)} has no Mitsuba equivalent")
+
+
+def _area_emitter(material: Material) -> dict | None:
+    if material.type == layout.MAT_EMISSION and material.is_emissive:
+        return {"type": "area", "radiance": _rgb(material.color)}
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Shapes
+
+
+def _right_handed_frame(
+    a: np.ndarray, b: np.ndarray, normal: np.ndarray, center: np.ndarray
+) -> np.ndarray:
+    """Columns a, b, unit normal, center; b is negated if needed so that a x b points along the
+    normal (the rectangle and the disk are symmetric under b -> -b)."""
+    n = normal / np.linalg.norm(normal)
+    if np.dot(np.cross(a, b), n) < 0.0:
+        b = -b
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = a, b, n, center
+    return m
+
+
+def _planar_mesh(shape: Shape) -> Mesh:
+    """A parallelogram quad as two triangles wound so that their normal is the quad's."""
+    c, u, v = shape.center, shape.axis_u, shape.axis_v
+    corners = np.array(
+        [c - 0.5 * u - 0.5 * v, c + 0.5 * u - 0.5 * v, c + 0.5 * u + 0.5 * v, c - 0.5 * u + 0.5 * v]
+    )
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    if np.dot(np.cross(u, v), shape.normal) < 0.0:
+        faces = faces[:, ::-1]
+    return Mesh(corners, faces, shape.material)
+
+
+def _is_sheared_quad(shape: Shape) -> bool:
+    """Mitsuba's rectangle refuses a shear: such a quad is exported as a mesh."""
+    if shape.type != layout.SHAPE_QUAD:
+        return False
+    u, v = shape.axis_u, shape.axis_v
+    return abs(np.dot(u, v)) > 1e-6 * np.linalg.norm(u) * np.linalg.norm(v)
+
+
+def _shape_dict(mi, shape: Shape) -> dict:
+    """An analytic shape that is not a sheared quad, without its BSDF."""
+    if shape.type == layout.SHAPE_SPHERE:
+        return {
+            "type": "sphere",
+            "center": [float(x) for x in shape.center],
+            "radius": float(shape.radius),
+        }
+    u, v = shape.axis_u, shape.axis_v
+    if shape.type == layout.SHAPE_QUAD:
+        frame = _right_handed_frame(0.5 * u, 0.5 * v, shape.normal, shape.center)
+        return {"type": "rectangle", "to_world": _transform(mi, frame)}
+    # c + cos(t) u + sin(t) v is the same ellipse as c + cos(s) s0 e0 + sin(s) s1 e1 with the
+    # singular values s and left singular vectors e of [u v]: principal axes, no shear.
+    left, singular, _ = np.linalg.svd(np.column_stack([u, v]), full_matrices=False)
+    frame = _right_handed_frame(
+        left[:, 0] * singular[0], left[:, 1] * singular[1], shape.normal, shape.center
+    )
+    return {"type": "disk", "to_world": _transform(mi, frame)}
+
+
+def _mitsuba_mesh(mi, mesh: Mesh, name: str, bsdf: dict | None = None, emitter: dict | None = None):
+    props = mi.Properties()
+    if bsdf is not None:
+        props["bsdf"] = mi.load_dict(bsdf)
+    if emitter is not None:
+        props["emitter"] = mi.load_dict(emitter)
+    has_normals = mesh.normals is not None
+    out = mi.Mesh(
+        name, len(mesh.positions), len(mesh.indices), props, has_vertex_normals=has_normals
+    )
+    params = mi.traverse(out)
+    float_array, index_array = type(params["vertex_positions"]), type(params["faces"])
+    params["vertex_positions"] = float_array(np.asarray(mesh.positions, np.float32).ravel())
+    params["faces"] = index_array(np.asarray(mesh.indices, np.uint32).ravel())
+    if has_normals:
+        normals = np.asarray(mesh.normals, np.float64)
+        lengths = np.linalg.norm(normals, axis=1, keepdims=True)
+        normals = normals / np.where(lengths > 0.0, lengths, 1.0)
+        params["vertex_normals"] = float_array(normals.astype(np.float32).ravel())
+    params.update()
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Lights
+
+
+def _light_dicts(mi, light: PunctualLight, index: int) -> dict:
+    label = f"light {index}"
+    if light.type == layout.LIGHT_POINT:
+        if light.radius > 0.0:
+            return {
+                "type": "sphere",
+                "center": [float(x) for x in light.position],
+                "radius": float(light.radius),
+                "bsdf": {"type": "diffuse", "reflectance": _rgb(0.0)},
+                "emitter": {"type": "area", "radiance": _rgb(light.sphere_radiance)},
+            }
+        return {
+            "type": "point",
+            "position": [float(x) for x in light.position],
+            "intensity": _rgb(light.power / (4.0 * math.pi)),
+        }
+    if light.type == layout.LIGHT_SPOT:
+        if light.radius > 0.0:
+            raise ValueError(f"{label}: a spot light with a radius has no Mitsuba equivalent")
+        if light.blur > 0.0:
+            raise ValueError(
+                f"{label}: a spot light with cutoff blur {light.blur:g} > 0 (Blender's smoothstep "
+                "falloff) has no Mitsuba equivalent"
+            )
+        cutoff = math.degrees(math.acos(max(-1.0, min(1.0, light.cos_cutoff))))
+        return {
+            "type": "spot",
+            "to_world": _transform(mi, _frame_along(light.position, light.direction)),
+            "cutoff_angle": cutoff,
+            "beam_width": cutoff,
+            "intensity": _rgb(light.power / (4.0 * math.pi)),
+        }
+    if light.type == layout.LIGHT_SUN:
+        if light.angle_degrees > 0.0:
+            raise ValueError(
+                f"{label}: a sun light with angle {light.angle_degrees:g} > 0 has no Mitsuba "
+                "equivalent"
+            )
+        return {
+            "type": "directional",
+            "direction": [float(x) for x in light.direction],
+            "irradiance": _rgb(light.power),
+        }
+    raise ValueError(f"{label}: light type {light.type} has no Mitsuba equivalent")
+
+
+def _frame_along(origin: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A rotation whose local +z is ``z`` (Mitsuba's spot axis), placed at ``origin``."""
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, np.cross(z, x), z, origin
+    return m
+
+
+# ---------------------------------------------------------------------------------------------
+# Camera and scene
+
+
+def _scene_extent(scene: Scene, eye: np.ndarray) -> float:
+    """Distance from the eye to the farthest corner of the scene's bounds (1 if empty)."""
+    corners = []
+    for s in scene.shapes:
+        corners.extend(s.bounds())
+    for m in scene.meshes:
+        corners.extend([m.positions.min(axis=0), m.positions.max(axis=0)])
+    for light in scene.lights:
+        if light.type == layout.LIGHT_POINT and light.radius > 0.0:
+            corners.extend([light.position - light.radius, light.position + light.radius])
+    if not corners:
+        return 1.0
+    lo, hi = np.min(corners, axis=0), np.max(corners, axis=0)
+    box = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    return max(float(np.linalg.norm(box - eye, axis=1).max()), 1e-6)
+
+
+def _sensor_dict(mi, scene: Scene, spp: int, seed: int) -> dict:
+    cam = scene.camera
+    # pyrt normalizes the frame's axes (Camera.record); do the same before flipping x and z
+    axes = [cam.to_world[:3, i] / np.linalg.norm(cam.to_world[:3, i]) for i in range(3)]
+    to_world = np.eye(4)
+    to_world[:3, 0], to_world[:3, 1], to_world[:3, 2] = -axes[0], axes[1], -axes[2]
+    to_world[:3, 3] = cam.to_world[:3, 3]
+    extent = _scene_extent(scene, to_world[:3, 3])
+    sensor = {
+        "type": "perspective",
+        "fov_axis": "y",
+        "fov": float(cam.vertical_fov),
+        "to_world": _transform(mi, to_world),
+        "near_clip": 1e-5 * extent,
+        "far_clip": 10.0 * extent,
+        "film": {
+            "type": "hdrfilm",
+            "width": int(cam.width),
+            "height": int(cam.height),
+            "rfilter": {"type": "box"},
+            "pixel_format": "rgb",
+            "component_format": "float32",
+        },
+        "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
+    }
+    if cam.aperture_radius > 0.0:
+        if cam.aperture_blades >= 3:
+            raise ValueError(
+                "camera: a polygonal aperture (aperture blades) has no Mitsuba equivalent"
+            )
+        if cam.aperture_ratio != 1.0:
+            raise ValueError("camera: an aperture ratio other than 1 has no Mitsuba equivalent")
+        sensor["type"] = "thinlens"
+        sensor["aperture_radius"] = float(cam.aperture_radius)
+        sensor["focus_distance"] = float(cam.focus_distance)
+    return sensor
+
+
+def mitsuba_scene_dict(scene: Scene, spp: int | None = None, seed: int = 0) -> dict:
+    """A Mitsuba 3 scene dict (for ``mi.load_dict``) equivalent to a loaded pyrt scene.
+
+    ``spp`` defaults to the scene's sampler count. Raises ValueError for anything without an
+    exact Mitsuba equivalent (phong, blinn-phong, fuzzy metal, spot blur, sun angle, ...).
+    """
+    mi = _mitsuba()
+    integ = scene.integrator
+    out: dict = {
+        "type": "scene",
+        "integrator": {
+            "type": "path",
+            "max_depth": int(integ.max_bounces) + 1,
+            "rr_depth": PYRT_RR_START_DEPTH
+            if integ.russian_roulette
+            else NO_RUSSIAN_ROULETTE_DEPTH,
+        },
+        "sensor": _sensor_dict(mi, scene, scene.samples if spp is None else spp, seed),
+    }
+    if np.any(np.asarray(scene.background) > 0.0):
+        out["background"] = {"type": "constant", "radiance": _rgb(scene.background)}
+
+    bsdfs = [None] * len(scene.materials)
+
+    def bsdf_of(index: int) -> dict:
+        if bsdfs[index] is None:
+            bsdfs[index] = _bsdf(scene.materials[index], index)
+        return bsdfs[index]
+
+    for i, shape in enumerate(scene.shapes):
+        material = scene.materials[shape.material]
+        if _is_sheared_quad(shape):  # an in-memory mesh takes its BSDF and emitter up front
+            entry = _mitsuba_mesh(
+                mi,
+                _planar_mesh(shape),
+                f"shape_{i}",
+                bsdf_of(shape.material),
+                _area_emitter(material),
+            )
+        else:
+            entry = _shape_dict(mi, shape)
+            entry["bsdf"] = bsdf_of(shape.material)
+            emitter = _area_emitter(material)
+            if emitter is not None:
+                entry["emitter"] = emitter
+        out[f"shape_{i}"] = entry
+    for i, mesh in enumerate(scene.meshes):
+        material = scene.materials[mesh.material]
+        out[f"mesh_{i}"] = _mitsuba_mesh(
+            mi, mesh, f"mesh_{i}", bsdf_of(mesh.material), _area_emitter(material)
+        )
+    for i, light in enumerate(scene.lights):
+        out[f"light_{i}"] = _light_dicts(mi, light, i)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Rendering
+
+
+def render_mitsuba_seeds(
+    scene: Scene, spp: int, seeds: list[int] | range, variant: str = "scalar_rgb"
+) -> np.ndarray:
+    """Independent Mitsuba renders, one per seed, of the scene loaded once: (K, H, W, 3) float32."""
+    import mitsuba as mi
+
+    mi.set_variant(variant)
+    loaded = mi.load_dict(mitsuba_scene_dict(scene, spp, 0))
+    images = [
+        np.asarray(mi.render(loaded, spp=int(spp), seed=int(s)), dtype=np.float32)[..., :3]
+        for s in seeds
+    ]
+    return np.stack(images)
+
+
+def render_mitsuba(
+    scene: Scene, spp: int, seed: int = 0, variant: str = "scalar_rgb"
+) -> np.ndarray:
+    """Render the scene with Mitsuba 3: the (H, W, 3) float32 mean radiance."""
+    return render_mitsuba_seeds(scene, spp, [seed], variant)[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Statistical comparison
+
+
+@dataclass
+class Comparison:
+    """Region means of pyrt and Mitsuba and their z-scores (difference / standard error)."""
+
+    pyrt_means: np.ndarray  # (blocks_y, blocks_x, 3), then the whole image as (3,)
+    mitsuba_means: np.ndarray
+    z: np.ndarray  # same shape as the means
+    image_z: np.ndarray  # (3,) for the whole-image means
+    image_means: tuple[np.ndarray, np.ndarray]
+    threshold: float
+
+    @property
+    def max_z(self) -> float:
+        return float(max(np.abs(self.z).max(), np.abs(self.image_z).max()))
+
+    @property
+    def ok(self) -> bool:
+        return self.max_z <= self.threshold
+
+    def report(self) -> str:
+        by, bx, c = np.unravel_index(int(np.argmax(np.abs(self.z))), self.z.shape)
+        return (
+            f"max |z| {self.max_z:.2f} (threshold {self.threshold:.2f}); worst block ({by}, {bx}) "
+            f"channel {c}: pyrt {self.pyrt_means[by, bx, c]:.5f} vs Mitsuba "
+            f"{self.mitsuba_means[by, bx, c]:.5f} (z {self.z[by, bx, c]:.2f}); whole image pyrt "
+            f"{np.round(self.image_means[0], 5)} vs Mitsuba {np.round(self.image_means[1], 5)} "
+            f"(z {np.round(self.image_z, 2)})"
+        )
+
+
+def _block_sums(a: np.ndarray, blocks: int) -> np.ndarray:
+    h, w = a.shape[:2]
+    ys = np.linspace(0, h, blocks + 1).astype(int)
+    xs = np.linspace(0, w, blocks + 1).astype(int)
+    return np.array(
+        [
+            [a[ys[i] : ys[i + 1], xs[j] : xs[j + 1]].sum(axis=(0, 1)) for j in range(blocks)]
+            for i in range(blocks)
+        ]
+    )
+
+
+def compare_images(
+    pyrt_result: RenderResult, mitsuba_images: np.ndarray, blocks: int = 4, alpha: float = 1e-4
+) -> Comparison:
+    """Compare pyrt's image with K independent Mitsuba renders (K, H, W, 3), K >= 2.
+
+    Each of the blocks x blocks regions (and the whole image) is compared per channel: the
+    standard error of a region mean is sqrt of the sum of its pixels' variances of the mean
+    over the pixel count squared (pixels are independent in both renderers); pyrt's comes from
+    its Welford statistics, Mitsuba's from the spread of the K renders at each pixel. The
+    threshold is the two-sided normal quantile at the Sidak-corrected level for all the tests,
+    so the whole comparison fails by chance with probability about ``alpha``.
+    """
+    k = mitsuba_images.shape[0]
+    if k < 2:
+        raise ValueError("compare_images needs at least 2 Mitsuba renders for their variance")
+    m_mean = mitsuba_images.mean(axis=0)
+    m_var = mitsuba_images.var(axis=0, ddof=1) / k
+    p_mean = pyrt_result.image.astype(np.float64)
+    p_var = pyrt_result.variance_of_mean.astype(np.float64)
+    counts = _block_sums(np.ones(p_mean.shape[:2] + (1,)), blocks)
+    pyrt_means = _block_sums(p_mean, blocks) / counts
+    mitsuba_means = _block_sums(m_mean, blocks) / counts
+    variance = (_block_sums(p_var, blocks) + _block_sums(m_var, blocks)) / counts**2
+    z = (pyrt_means - mitsuba_means) / np.sqrt(np.maximum(variance, 1e-30))
+    n_pixels = p_mean.shape[0] * p_mean.shape[1]
+    image_p, image_m = p_mean.mean(axis=(0, 1)), m_mean.mean(axis=(0, 1))
+    image_var = (p_var.sum(axis=(0, 1)) + m_var.sum(axis=(0, 1))) / n_pixels**2
+    image_z = (image_p - image_m) / np.sqrt(np.maximum(image_var, 1e-30))
+    tests = z.size + image_z.size
+    per_test = 1.0 - (1.0 - alpha) ** (1.0 / tests)
+    threshold = NormalDist().inv_cdf(1.0 - per_test / 2.0)
+    return Comparison(pyrt_means, mitsuba_means, z, image_z, (image_p, image_m), threshold)
