@@ -43,6 +43,20 @@ inline Frame frame_from_normal(float3 n) {
     make_frame(n, &f.t, &f.b);
     return f;
 }
+/* A basis around n whose first axis is the tangent t made orthogonal to n (Gram-Schmidt), so
+ * anisotropic BSDFs line up with a surface's parameterization; where t is zero or parallel to
+ * n, the frame of frame_from_normal. */
+inline Frame frame_from_normal_tangent(float3 n, float3 t) {
+    float3 tp = t - dot(t, n) * n;
+    float len2 = dot(tp, tp);
+    if (!(len2 > 1e-12f * dot(t, t))) return frame_from_normal(n);
+    Frame f;
+    f.n = n;
+    f.t = tp * rsqrt(len2);
+    f.b = cross(n, f.t);
+    return f;
+}
+
 inline float3 to_local(Frame f, float3 v) { return (float3)(dot(v, f.t), dot(v, f.b), dot(v, f.n)); }
 inline float3 to_world(Frame f, float3 v) { return v.x * f.t + v.y * f.b + v.z * f.n; }
 

@@ -131,4 +131,17 @@ typedef struct Surface {
     float2 uv;
     int material;
     int light;
+#ifdef HAS_ANISOTROPY
+    float3 dpdu; /* tangent for anisotropic BSDFs: dP/du, or a fallback (kernels/scene.cl) */
+#endif
 } Surface;
+
+#ifdef HAS_ANISOTROPY
+/* dP/du of a triangle from its edges e1, e2 and their uv differences d1, d2; where the uvs
+ * span no area, the fallback. Only the direction matters (the frame normalizes it). */
+inline float3 triangle_dpdu(float3 e1, float3 e2, float2 d1, float2 d2, float3 fallback) {
+    float det = d1.x * d2.y - d1.y * d2.x;
+    if (det == 0.0f) return fallback;
+    return (det > 0.0f ? 1.0f : -1.0f) * (d2.y * e1 - d1.y * e2);
+}
+#endif

@@ -28,18 +28,7 @@ inline float3 trace_path(const SceneData* scene, Ray ray, Rng* rng, PathAovs* ao
         if (!intersect_scene(scene, ray, INF_F, false, &hit)) {
             radiance += throughput * scene->background;
 #ifdef HAS_LIGHT_SUN
-            float sun_pdf;
-            float3 sun = sun_radiance(scene, ray.dir, &sun_pdf);
-            if (!is_black(sun)) {
-#if defined(INTEGRATOR_MATS)
-                float w = 1.0f;
-#elif defined(INTEGRATOR_NEE)
-                float w = specular_bounce ? 1.0f : 0.0f;
-#else
-                float w = specular_bounce ? 1.0f : mis_weight(bsdf_pdf_prev, sun_pdf);
-#endif
-                radiance += throughput * sun * w;
-            }
+            radiance += throughput * sun_radiance(scene, ray.dir, specular_bounce, bsdf_pdf_prev);
 #endif
             break;
         }
@@ -79,7 +68,12 @@ inline float3 trace_path(const SceneData* scene, Ray ray, Rng* rng, PathAovs* ao
             ns = -ns;
             ng = -ng;
         }
+#ifdef HAS_ANISOTROPY
+        Frame frame = mat->alpha_u != mat->alpha_v ? frame_from_normal_tangent(ns, sf.dpdu)
+                                                   : frame_from_normal(ns);
+#else
         Frame frame = frame_from_normal(ns);
+#endif
         float3 wo = to_local(frame, wo_world);
         bool delta_material = material_is_delta(mat);
 

@@ -159,6 +159,8 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add("HAS_TRIANGLES")
     for m in materials:
         flags.add(MATERIAL_FLAGS[m.type])
+        if m.is_anisotropic:
+            flags.add("HAS_ANISOTROPY")
     for r in records:
         flags.add(LIGHT_FLAGS[int(r["type"])])
     integ = scene.integrator

@@ -7,6 +7,18 @@ Parameters, by ``"type"``:
 - ``dielectric``: ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1).
 - ``phong`` and ``blinn-phong``: ``color`` (default 1), ``exponent`` (default 20).
 - ``emission``: ``color``, the emitted radiance of the front side (default 1).
+- ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
+  tint, default 1); the complex index of refraction as ``eta`` and ``k`` (colors, both or
+  neither) or ``material``, a named metal (pyrt/metals.py: Cu, Au, Ag, Al, Cr, stainless, none);
+  with neither, a perfect mirror (F = 1). ``rough conductor`` adds ``distribution`` (only
+  ``"ggx"``) and the roughness, one of: ``roughness`` r (GGX alpha = r^2, Blender), ``alpha``
+  (GGX alpha directly, Mitsuba and pbrt), or ``alpha u`` and ``alpha v`` (anisotropic, along the
+  tangent dP/du and the bitangent). ``anisotropy`` a in [-1, 1] with ``roughness`` (or
+  ``alpha``) maps as Cycles' Glossy BSDF does: a clamped to [-0.99, 0.99], then
+  alpha_u = alpha (1 - a), alpha_v = alpha / (1 - a) for a >= 0 and alpha_u = alpha / (1 + a),
+  alpha_v = alpha (1 + a) for a < 0. Default alpha 0.1 (Mitsuba's). A rough conductor whose
+  alphas are both 0 is the smooth conductor; other alphas below 1e-4 act as 1e-4 in the
+  kernels (kernels/conductor.cl).
 """
 
 from __future__ import annotations
@@ -15,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import layout
+from . import layout, metals
 from .jsonpath import Node
 
 TYPES = {
@@ -27,6 +39,8 @@ TYPES = {
     "blinn-phong": layout.MAT_BLINN_PHONG,
     "emission": layout.MAT_EMISSION,
     "diffuse light": layout.MAT_EMISSION,
+    "conductor": layout.MAT_CONDUCTOR,
+    "rough conductor": layout.MAT_ROUGH_CONDUCTOR,
 }
 
 # Feature flag compiled in when a material type occurs in the scene.
@@ -59,6 +73,11 @@ class Material:
     @property
     def is_emissive(self) -> bool:
         return self.type == layout.MAT_EMISSION and bool(np.any(self.color > 0))
+
+    @property
+    def is_anisotropic(self) -> bool:
+        """Needs a tangent frame (compiled in with HAS_ANISOTROPY)."""
+        return self.type == layout.MAT_ROUGH_CONDUCTOR and self.alpha_u != self.alpha_v
 
 
 def _nonnegative_color(node: Node, key: str, default: float) -> np.ndarray:
@@ -104,9 +123,92 @@ def parse_material(node: Node) -> Material:
         if exponent < 0.0:
             node.child("exponent").fail("exponent must be >= 0")
         return Material(kind, name, color=_nonnegative_color(node, "color", 1.0), exponent=exponent)
+    if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
+        return _parse_conductor(node, kind, name)
     node.check_keys(common | {"color", "emit"})
     key = "emit" if node.has("emit") else "color"
     return Material(kind, name, color=_nonnegative_color(node, key, 1.0))
+
+
+CONDUCTOR_KEYS = {"type", "name", "color", "eta", "k", "material"}
+ROUGHNESS_KEYS = {"distribution", "roughness", "alpha", "alpha u", "alpha v", "anisotropy"}
+DEFAULT_ALPHA = 0.1
+
+
+def _parse_conductor(node: Node, kind: int, name: str) -> Material:
+    rough = kind == layout.MAT_ROUGH_CONDUCTOR
+    node.check_keys(CONDUCTOR_KEYS | (ROUGHNESS_KEYS if rough else set()))
+    tint = _nonnegative_color(node, "color", 1.0)
+    eta, k = _conductor_ior(node)
+    if not rough:
+        return Material(kind, name, color=tint, eta=eta, k=k)
+    distribution = node.string("distribution", "ggx")
+    if distribution.lower() != "ggx":
+        node.child("distribution").fail(
+            f"unsupported distribution '{distribution}' (supported: ggx)"
+        )
+    alpha_u, alpha_v = _ggx_alphas(node)
+    if alpha_u == 0.0 and alpha_v == 0.0:
+        kind = layout.MAT_CONDUCTOR  # no roughness at all: the smooth mirror
+    return Material(kind, name, color=tint, eta=eta, k=k, alpha_u=alpha_u, alpha_v=alpha_v)
+
+
+def _conductor_ior(node: Node) -> tuple[np.ndarray, np.ndarray]:
+    """(eta, k) from ``material`` or ``eta`` + ``k``; a perfect mirror when none is given."""
+    given = [key for key in ("eta", "k") if node.has(key)]
+    if node.has("material"):
+        if given:
+            node.child(given[0]).fail("give a named 'material' or 'eta' and 'k', not both")
+        metal = node.child("material")
+        found = metals.lookup(metal.as_str())
+        if found is None:
+            metal.fail(f"unknown metal '{metal.value}' (known: {', '.join(metals.names())})")
+        return found
+    if len(given) == 1:
+        missing = "k" if given[0] == "eta" else "eta"
+        node.child(given[0]).fail(f"'{given[0]}' needs '{missing}' too (a conductor's eta + i k)")
+    if not given:
+        return metals.lookup("none")  # type: ignore[return-value]
+    return _nonnegative_color(node, "eta", 0.0), _nonnegative_color(node, "k", 0.0)
+
+
+def _nonnegative(node: Node, key: str) -> float:
+    value = node.number(key)
+    if value < 0.0:
+        node.child(key).fail(f"'{key}' must be >= 0")
+    return value
+
+
+def _ggx_alphas(node: Node) -> tuple[float, float]:
+    """(alpha_u, alpha_v) from one of: alpha u + alpha v, roughness, alpha (+ anisotropy)."""
+    uv_keys = [key for key in ("alpha u", "alpha v") if node.has(key)]
+    if uv_keys:
+        for key in ("roughness", "alpha", "anisotropy"):
+            if node.has(key):
+                node.child(key).fail(f"give '{key}' or 'alpha u' and 'alpha v', not both")
+        if len(uv_keys) == 1:
+            node.child(uv_keys[0]).fail("'alpha u' and 'alpha v' go together")
+        return _nonnegative(node, "alpha u"), _nonnegative(node, "alpha v")
+    if node.has("roughness") and node.has("alpha"):
+        node.child("alpha").fail("give 'roughness' (alpha = roughness^2) or 'alpha', not both")
+    if node.has("roughness"):
+        roughness = node.number("roughness")
+        if not 0.0 <= roughness <= 1.0:
+            node.child("roughness").fail("roughness must be in [0, 1]")
+        alpha = roughness * roughness
+    elif node.has("alpha"):
+        alpha = _nonnegative(node, "alpha")
+    else:
+        alpha = DEFAULT_ALPHA
+    if not node.has("anisotropy"):
+        return alpha, alpha
+    anisotropy = node.number("anisotropy")
+    if not -1.0 <= anisotropy <= 1.0:
+        node.child("anisotropy").fail("anisotropy must be in [-1, 1]")
+    a = min(max(anisotropy, -0.99), 0.99)  # Cycles' Glossy BSDF mapping
+    if a >= 0.0:
+        return alpha * (1.0 - a), alpha / (1.0 - a)
+    return alpha / (1.0 + a), alpha * (1.0 + a)
 
 
 def material_records(materials: list[Material]) -> np.ndarray:

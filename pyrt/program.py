@@ -31,6 +31,7 @@ KERNEL_FILES = [
     "metal.cl",
     "dielectric.cl",
     "phong.cl",
+    "conductor.cl",
     "bsdf.cl",
     "lights.cl",
     "path.cl",
