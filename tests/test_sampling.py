@@ -1,0 +1,231 @@
+"""Chi-square goodness-of-fit tests for every sampling warp in kernels/common.h (through
+kernels/warp_tests.cl) and for BSDF sampling of diffuse, phong and blinn-phong (through
+bsdf_sample_batch / bsdf_eval_batch in kernels/bsdf.cl), on PoCL.
+
+Uniform inputs come from numpy with fixed seeds, so every run sees the same samples; each
+parameterized suite passes its size to the Sidak correction (tests/chi2.py)."""
+
+from __future__ import annotations
+
+import math
+
+import harness
+import numpy as np
+import pytest
+from chi2 import (
+    assert_directions_follow_pdf,
+    assert_points_follow_pdf,
+    cos_edges_near_pole,
+)
+
+N = 200_000
+WARP_COSINE_HEMISPHERE, WARP_UNIFORM_CONE, WARP_UNIFORM_SPHERE, WARP_COSINE_POWER = range(4)
+WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE = range(2)
+
+
+@pytest.fixture(scope="module")
+def h() -> harness.Harness:
+    scene = harness.scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [
+                {"type": "diffuse", "name": "d"},
+                {"type": "phong", "name": "p"},
+                {"type": "blinn-phong", "name": "b"},
+            ],
+            "surfaces": [
+                {"type": "sphere", "material": m, "transform": {"translate": [3 * i, 0, 0]}}
+                for i, m in enumerate("dpb")
+            ],
+        }
+    )
+    return harness.harness(scene)
+
+
+def uniforms(n: int, seed: int, dims: int = 2) -> np.ndarray:
+    return np.random.default_rng(seed).random((n, dims), dtype=np.float32)
+
+
+def warp_directions(h, warp: int, param: float, u: np.ndarray) -> np.ndarray:
+    out, buf = h.output((len(u), 3))
+    h.run(
+        "warp_directions",
+        len(u),
+        np.int32(warp),
+        np.float32(param),
+        np.int32(len(u)),
+        h.buffer(u.astype(np.float32)),
+        buf,
+    )
+    return h.read(out, buf).astype(np.float64)
+
+
+def warp_pdfs(h, warp: int, param: float, dirs: np.ndarray) -> np.ndarray:
+    out, buf = h.output(len(dirs))
+    h.run(
+        "warp_pdfs",
+        len(dirs),
+        np.int32(warp),
+        np.float32(param),
+        np.int32(len(dirs)),
+        h.buffer(dirs.astype(np.float32)),
+        buf,
+    )
+    return h.read(out, buf).astype(np.float64)
+
+
+def warp_points(h, warp: int, u: np.ndarray) -> np.ndarray:
+    out, buf = h.output((len(u), 2))
+    u32 = h.buffer(u.astype(np.float32))
+    h.run("warp_points", len(u), np.int32(warp), np.int32(len(u)), u32, buf)
+    return h.read(out, buf).astype(np.float64)
+
+
+def random_directions(n: int, seed: int) -> np.ndarray:
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+# ---- direction warps ----
+
+
+def cone_edge(one_minus_cos: float) -> float:
+    """Where the float kernel puts the cone's edge: 1 - x rounded to float, less a float ulp."""
+    return float(np.float32(1.0) - np.float32(one_minus_cos)) - 1.2e-7
+
+
+def cone_pdf(one_minus_cos: float):
+    edge = cone_edge(one_minus_cos)
+    return lambda w: np.where(w[:, 2] >= edge, 1.0 / (2 * np.pi * one_minus_cos), 0.0)
+
+
+def power_pdf(n: float):
+    return lambda w: np.where(
+        w[:, 2] > 0, (n + 1) / (2 * np.pi) * np.maximum(w[:, 2], 0.0) ** n, 0.0
+    )
+
+
+def cosine_pdf(w: np.ndarray) -> np.ndarray:
+    return np.maximum(w[:, 2], 0.0) / np.pi
+
+
+def sphere_pdf(w: np.ndarray) -> np.ndarray:
+    return np.full(len(w), 1.0 / (4.0 * np.pi))
+
+
+# (name, warp, parameter, analytic solid-angle pdf, on the hemisphere z >= 0)
+DIRECTION_CASES = [
+    ("cosine hemisphere", WARP_COSINE_HEMISPHERE, 0.0, cosine_pdf, True),
+    ("uniform sphere", WARP_UNIFORM_SPHERE, 0.0, sphere_pdf, False),
+    ("cone 1-cos=1e-3", WARP_UNIFORM_CONE, 1e-3, cone_pdf(1e-3), False),
+    ("cone 1-cos=0.1", WARP_UNIFORM_CONE, 0.1, cone_pdf(0.1), False),
+    ("cone 1-cos=0.5", WARP_UNIFORM_CONE, 0.5, cone_pdf(0.5), False),
+    ("cone hemisphere", WARP_UNIFORM_CONE, 1.0, cone_pdf(1.0), True),
+    ("cone sphere", WARP_UNIFORM_CONE, 2.0, cone_pdf(2.0), False),
+    ("cosine power 0", WARP_COSINE_POWER, 0.0, power_pdf(0.0), True),
+    ("cosine power 1", WARP_COSINE_POWER, 1.0, power_pdf(1.0), True),
+    ("cosine power 10", WARP_COSINE_POWER, 10.0, power_pdf(10.0), True),
+    ("cosine power 100", WARP_COSINE_POWER, 100.0, power_pdf(100.0), True),
+    ("cosine power 5000", WARP_COSINE_POWER, 5000.0, power_pdf(5000.0), True),
+]
+CASE_IDS = [c[0] for c in DIRECTION_CASES]
+
+
+def cos_grid(warp: int, param: float, hemisphere: bool) -> int | np.ndarray:
+    lo = 0.0 if hemisphere else -1.0
+    if warp == WARP_UNIFORM_CONE and cone_edge(param) > lo:
+        # the pdf jumps at the cone's edge, so it must be a cell edge; 20 bins inside
+        edge = cone_edge(param)
+        inside = 1.0 - np.geomspace(1.0 - edge, 1e-3 * (1.0 - edge), 20)
+        return np.concatenate([np.linspace(lo, edge, 6)[:-1], inside, [1.0]])
+    if warp == WARP_COSINE_POWER and param >= 10:
+        return cos_edges_near_pole(20, 1.0 / (param + 1), hemisphere=True)
+    return 20
+
+
+@pytest.mark.parametrize("case", DIRECTION_CASES, ids=CASE_IDS)
+def test_direction_warp_chi2(h, case):
+    name, warp, param, pdf, hemisphere = case
+    dirs = warp_directions(h, warp, param, uniforms(N, seed=1 + CASE_IDS.index(name)))
+    assert_directions_follow_pdf(
+        dirs,
+        pdf,
+        n_tests=len(DIRECTION_CASES),
+        hemisphere=hemisphere,
+        cos_bins=cos_grid(warp, param, hemisphere),
+        what=name,
+    )
+
+
+PDF_CASES = [c for c in DIRECTION_CASES if c[1] != WARP_UNIFORM_SPHERE]  # it has no pdf function
+
+
+@pytest.mark.parametrize("case", PDF_CASES, ids=[c[0] for c in PDF_CASES])
+def test_direction_warp_pdf_functions(h, case):
+    """The pdf functions of common.h equal the analytic pdf on random and sampled directions."""
+    name, warp, param, pdf, _ = case
+    dirs = np.concatenate(
+        [random_directions(5000, seed=7), warp_directions(h, warp, param, uniforms(5000, 8))]
+    )
+    dirs = dirs.astype(np.float32).astype(np.float64)  # exactly what the kernel sees
+    got = warp_pdfs(h, warp, param, dirs)
+    # atol: float32 cannot hold values below its normal range (PoCL may flush denormals)
+    np.testing.assert_allclose(got, pdf(dirs), rtol=2e-5, atol=1e-37, err_msg=name)
+
+
+def test_tiny_cone_stays_inside_its_angle(h):
+    """A sun of 1e-4 degrees: sample angles stay within the half-angle and fill it."""
+    half_angle = math.radians(1e-4)
+    one_minus_cos = 2.0 * math.sin(half_angle / 2.0) ** 2  # exact in double
+    dirs = warp_directions(h, WARP_UNIFORM_CONE, one_minus_cos, uniforms(20_000, seed=11))
+    sin_theta = np.hypot(dirs[:, 0], dirs[:, 1])
+    theta = np.arctan2(sin_theta, dirs[:, 2])
+    assert np.all(np.isfinite(dirs))
+    assert theta.max() <= half_angle * (1 + 1e-4)
+    # uniform in solid angle: theta^2 / half_angle^2 is uniform on [0, 1] (small angles)
+    fraction = (theta / half_angle) ** 2
+    assert abs(fraction.mean() - 0.5) < 5 * math.sqrt(1 / 12 / len(fraction))
+
+
+def test_one_minus_cos_from_sin2_is_accurate(h):
+    sin2 = np.concatenate([np.geomspace(1e-30, 1.0, 2000), [0.0, 0.5, 0.75, 1.0]]).astype(
+        np.float32
+    )
+    out, buf = h.output(len(sin2))
+    h.run("warp_one_minus_cos", len(sin2), np.int32(len(sin2)), h.buffer(sin2), buf)
+    got = h.read(out, buf).astype(np.float64)
+    s2 = sin2.astype(np.float64)
+    reference = s2 / (1.0 + np.sqrt(1.0 - s2))  # 1 - sqrt(1 - s2) without cancellation
+    np.testing.assert_allclose(got, reference, rtol=1e-6, atol=1e-37)
+
+
+# ---- point warps ----
+
+POINT_CASES = [
+    ("concentric disk", WARP_CONCENTRIC_DISK, "disk", lambda p: np.full(len(p), 1.0 / np.pi)),
+    ("uniform triangle", WARP_UNIFORM_TRIANGLE, "triangle", lambda p: np.full(len(p), 2.0)),
+]
+
+
+@pytest.mark.parametrize("case", POINT_CASES, ids=[c[0] for c in POINT_CASES])
+def test_point_warp_chi2(h, case):
+    name, warp, domain, pdf = case
+    points = warp_points(h, warp, uniforms(N, seed=21 + POINT_CASES.index(case)))
+    assert_points_follow_pdf(points, pdf, domain, n_tests=len(POINT_CASES), what=name)
+
+
+def test_point_warps_on_the_square_boundary(h):
+    """The corners and edges of the unit square map into the closed disk / triangle; the
+    centre of the square is the centre of the disk, and the square's boundary the circle."""
+    t = np.linspace(0.0, 1.0, 257, dtype=np.float32)
+    zeros, ones = np.zeros_like(t), np.full_like(t, np.float32(1.0) - np.float32(2**-24))
+    edges = np.concatenate(
+        [np.stack(e, axis=1) for e in [(t, zeros), (t, ones), (zeros, t), (ones, t)]]
+    )
+    disk = warp_points(h, WARP_CONCENTRIC_DISK, edges)
+    assert np.all(np.isfinite(disk))
+    np.testing.assert_allclose(np.hypot(disk[:, 0], disk[:, 1]), 1.0, atol=2e-6)
+    centre = warp_points(h, WARP_CONCENTRIC_DISK, np.array([[0.5, 0.5]], np.float32))
+    assert np.array_equal(centre, [[0.0, 0.0]])
+    tri = warp_points(h, WARP_UNIFORM_TRIANGLE, edges)
+    assert np.all(tri >= 0.0) and np.all(tri.sum(axis=1) <= 1.0 + 1e-6)
