@@ -2,11 +2,25 @@
  * picks a light in proportion to its power in O(1). Physics as in shared/scene-format.md:
  * point lights have intensity power / (4 pi); spot lights add Blender's smoothstep falloff;
  * the sun gives irradiance E, spread as radiance E / (pi sin^2 a) over a cone of half-angle a.
- * Point and spot lights with a radius are emissive spheres, so BSDF rays can hit them. */
+ * Point and spot lights with a radius are emissive spheres, so BSDF rays can hit them.
+ *
+ * Feature flags (pyrt/flatten.py): HAS_LIGHT_POINT, HAS_LIGHT_SPOT, HAS_LIGHT_SUN (any light of
+ * that kind), HAS_LIGHT_AREA (emissive surfaces), HAS_LIGHT_SPHERE (a point or spot light with
+ * a radius), HAS_LIGHT_DELTA_POINT (a point or spot light of radius 0). The extended suns come
+ * first in the light array, so escaped rays look at the suns only. */
+
+#if defined(HAS_LIGHT_AREA) || defined(HAS_LIGHT_SPHERE)
+#define HAS_PRIMITIVE_LIGHTS
+#endif
+
+/* Shadow rays towards a point on an extended light stop this far (relative to the magnitude of
+ * the point's coordinates) before it: a few float ulps, more than the rounding error of the
+ * computed distance, so the light never shadows itself, even from 1e-5 away. */
+#define LIGHT_SHADOW_END_EPS 2e-6f
 
 typedef struct LightSample {
     float3 wi;    /* world direction towards the light */
-    float dist;   /* distance to the sampled point (INF for the sun) */
+    float dist;   /* length of the shadow ray (INF for the sun) */
     float3 li;    /* incident radiance (delta lights: irradiance-like I / d^2 or E) */
     float pdf;    /* solid-angle pdf including the selection probability; pmf for deltas */
     int delta;
@@ -18,15 +32,37 @@ inline int pick_light(const SceneData* scene, float2 u) {
     return u.y < scene->alias_probability[i] ? i : scene->alias_index[i];
 }
 
-/* Blender's spot falloff of the emission direction (unit) about the spot axis. */
+/* 1 - cos of the angle between unit vectors a and b as |a - b|^2 / 2: free of the cancellation
+ * of 1 - dot(a, b), so a sun of 1e-4 degrees or a spot of 0.1 degrees stays exact in float. */
+inline float one_minus_cos_between(float3 a, float3 b) {
+    float3 d = a - b;
+    return 0.5f * dot(d, d);
+}
+
+/* Weight of emission that a BSDF-sampled ray found, given the solid-angle pdf with which light
+ * sampling would have produced the same direction (selection included). */
+inline float emission_weight(bool specular_bounce, float bsdf_pdf, float light_pdf) {
+#if defined(INTEGRATOR_MATS)
+    return 1.0f;
+#elif defined(INTEGRATOR_NEE)
+    return specular_bounce ? 1.0f : 0.0f;
+#else
+    return specular_bounce ? 1.0f : mis_weight(bsdf_pdf, light_pdf);
+#endif
+}
+
+#ifdef HAS_LIGHT_SPOT
+/* Blender's spot falloff of the emission direction (unit) about the spot axis: with
+ * t = cos(theta) - cos(cutoff) and s = (1 - cos(cutoff)) blur, 0 for t <= 0, smoothstep(t / s)
+ * for t < s, else 1. one_minus_cos_angle holds 1 - cos(cutoff), blur_width s. */
 inline float spot_falloff(__global const Light* l, float3 emit_dir) {
-    float cos_t = dot(emit_dir, V3(l->direction));
-    if (cos_t <= l->cos_cutoff) return 0.0f;
-    float t = cos_t - l->cos_cutoff;
+    float t = l->one_minus_cos_angle - one_minus_cos_between(emit_dir, V3(l->direction));
+    if (t <= 0.0f) return 0.0f;
     if (t >= l->blur_width) return 1.0f;
     float x = t / l->blur_width;
     return x * x * (3.0f - 2.0f * x);
 }
+#endif
 
 /* Radiance scale of an emitting primitive towards a reference point (1 except for spots). */
 inline float emission_scale(__global const Light* l, float3 center, float3 ref) {
@@ -41,34 +77,46 @@ inline float emission_scale(__global const Light* l, float3 center, float3 ref) 
  * everything else by area. */
 inline float primitive_light_pdf(const SceneData* scene, __global const Light* l, float3 ref,
                                  float3 hit, float3 hit_normal) {
+#ifdef HAS_PRIMITIVE_LIGHTS
     float3 to = hit - ref;
     float d2 = dot(to, to);
     float cos_l = fabs(dot(hit_normal, to)) / sqrt(d2);
     float area;
+#ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
         __global const Triangle* tri = &scene->triangles[l->primitive];
         float3 p0 = vertex_position(scene, tri->v[0]);
         area = 0.5f * length(cross(vertex_position(scene, tri->v[1]) - p0, vertex_position(scene, tri->v[2]) - p0));
-    } else {
+    } else
+#endif
+    {
         __global const Shape* s = &scene->shapes[l->primitive];
+#ifdef HAS_SPHERE
         if (s->type == SHAPE_SPHERE) {
-            float3 c = V3(s->center);
-            float3 rc = c - ref;
+            float3 rc = V3(s->center) - ref;
             float dc2 = dot(rc, rc);
             float r2 = s->radius * s->radius;
             if (dc2 > r2) return uniform_cone_pdf(one_minus_cos_from_sin2(r2 / dc2));
         }
+#endif
         area = s->area;
     }
-    return cos_l > 0.0f ? d2 / (area * cos_l) : 0.0f;
+    float pdf = d2 / (area * cos_l);
+    return cos_l > 0.0f && isfinite(pdf) ? pdf : 0.0f;
+#else
+    return 0.0f;
+#endif
 }
 
-/* Sample a point on an emitting shape or triangle as seen from ref. */
+#ifdef HAS_PRIMITIVE_LIGHTS
+/* Sample a point on an emitting shape or triangle as seen from ref: spheres by the cone of
+ * directions they subtend (ref outside), planar shapes and triangles uniformly by area. */
 inline bool sample_primitive_light(const SceneData* scene, __global const Light* l, float3 ref,
                                    float2 u, LightSample* ls) {
     float3 p, n;
     float area;
     float3 center;
+#ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
         __global const Triangle* tri = &scene->triangles[l->primitive];
         float3 p0 = vertex_position(scene, tri->v[0]);
@@ -80,31 +128,34 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
         area = 0.5f * length(c);
         n = normalize(c);
         center = p;
-    } else {
+    } else
+#endif
+    {
         __global const Shape* s = &scene->shapes[l->primitive];
         center = V3(s->center);
+#ifdef HAS_SPHERE
         if (s->type == SHAPE_SPHERE) {
             float3 rc = center - ref;
             float dc2 = dot(rc, rc);
-            float r2 = s->radius * s->radius;
-            if (dc2 <= r2) return false; /* inside: the one-sided sphere emits outwards only */
+            float r = s->radius, r2 = r * r;
+            if (!(dc2 > r2)) return false; /* inside: the one-sided sphere emits outwards only */
             float dc = sqrt(dc2);
             float omc = one_minus_cos_from_sin2(r2 / dc2);
-            Frame f = frame_from_normal(rc / dc);
             float3 cone_dir = sample_uniform_cone(u, omc);
-            float3 wi = to_world(f, cone_dir);
-            /* distance to the near side of the sphere along wi */
-            float cos_t = cone_dir.z;
-            float sin2_t = fmax(0.0f, 1.0f - cos_t * cos_t);
-            float dist = dc * cos_t - safe_sqrt(r2 - dc2 * sin2_t);
-            dist = fmax(dist, 0.0f);
+            float3 wi = to_world(frame_from_normal(rc / dc), cone_dir);
+            /* distance to the near side along wi, (dc^2 - r^2) / (dc cos + sqrt(r^2 - dc^2 sin^2)):
+             * the root without cancellation, accurate when ref almost touches the sphere */
+            float sin2_t = cone_dir.x * cone_dir.x + cone_dir.y * cone_dir.y;
+            float dist = (dc - r) * (dc + r) / (dc * cone_dir.z + safe_sqrt(r2 - dc2 * sin2_t));
+            float margin = LIGHT_SHADOW_END_EPS * (max_abs_component(center) + r);
             ls->wi = wi;
-            ls->dist = dist;
+            ls->dist = fmax(dist - margin, 0.0f);
             ls->pdf = uniform_cone_pdf(omc);
             ls->li = V3(l->radiance) * emission_scale(l, center, ref);
             ls->delta = 0;
-            return ls->pdf > 0.0f;
+            return ls->pdf > 0.0f && isfinite(ls->pdf) && dist >= 0.0f;
         }
+#endif
         if (s->type == SHAPE_QUAD) {
             p = center + (u.x - 0.5f) * V3(s->axis_u) + (u.y - 0.5f) * V3(s->axis_v);
         } else {
@@ -122,75 +173,83 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
     float cos_l = -dot(n, wi);
     if (cos_l <= 0.0f) return false; /* one-sided emission: ref is behind the light */
     ls->wi = wi;
-    ls->dist = dist;
+    ls->dist = fmax(dist - LIGHT_SHADOW_END_EPS * max_abs_component(p), 0.0f);
     ls->pdf = d2 / (area * cos_l);
     ls->li = V3(l->radiance) * emission_scale(l, center, ref);
     ls->delta = 0;
     return isfinite(ls->pdf) && ls->pdf > 0.0f;
 }
+#endif
+
+#ifdef HAS_LIGHT_DELTA_POINT
+/* A point or spot light of radius 0: a delta direction, inverse square law. */
+inline bool sample_point_light(__global const Light* l, float3 ref, LightSample* ls) {
+    float3 to = V3(l->position) - ref;
+    float d2 = dot(to, to);
+    if (!(d2 > 0.0f)) return false;
+    float dist = sqrt(d2);
+    ls->wi = to / dist;
+    ls->dist = dist;
+    float scale = 1.0f;
+#ifdef HAS_LIGHT_SPOT
+    if (l->type == LIGHT_SPOT) scale = spot_falloff(l, -ls->wi);
+#endif
+    ls->li = V3(l->radiance) * (scale / d2);
+    ls->pdf = 1.0f;
+    ls->delta = 1;
+    return scale > 0.0f && all_finite(ls->li);
+}
+#endif
+
+#ifdef HAS_LIGHT_SUN
+/* The sun: a delta direction (angle 0) or a uniform cone of directions around it. */
+inline bool sample_sun_light(__global const Light* l, float2 u, LightSample* ls) {
+    float3 to_sun = -V3(l->direction);
+    ls->dist = INF_F;
+    ls->li = V3(l->radiance);
+    if (l->one_minus_cos_angle <= 0.0f) {
+        ls->wi = to_sun;
+        ls->pdf = 1.0f;
+        ls->delta = 1;
+    } else {
+        ls->wi = to_world(frame_from_normal(to_sun), sample_uniform_cone(u, l->one_minus_cos_angle));
+        ls->pdf = uniform_cone_pdf(l->one_minus_cos_angle);
+        ls->delta = 0;
+    }
+    return true;
+}
+#endif
 
 /* Pick a light in proportion to power and sample it from the shading point ref. */
 inline bool sample_light(const SceneData* scene, float3 ref, float4 u, LightSample* ls) {
     if (scene->light_count == 0) return false;
     __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
     bool ok = false;
-    if (l->primitive >= 0) {
-        ok = sample_primitive_light(scene, l, ref, u.zw, ls);
-    }
-#if defined(HAS_LIGHT_POINT) || defined(HAS_LIGHT_SPOT)
-    else if (l->type == LIGHT_POINT || l->type == LIGHT_SPOT) {
-        float3 to = V3(l->position) - ref;
-        float d2 = dot(to, to);
-        if (!(d2 > 0.0f)) return false;
-        float dist = sqrt(d2);
-        ls->wi = to / dist;
-        ls->dist = dist;
-        float scale = 1.0f;
-#ifdef HAS_LIGHT_SPOT
-        if (l->type == LIGHT_SPOT) scale = spot_falloff(l, -ls->wi);
+#ifdef HAS_PRIMITIVE_LIGHTS
+    if (l->primitive >= 0) ok = sample_primitive_light(scene, l, ref, u.zw, ls);
 #endif
-        ls->li = V3(l->radiance) * (scale / d2);
-        ls->pdf = 1.0f;
-        ls->delta = 1;
-        ok = scale > 0.0f;
-    }
+#ifdef HAS_LIGHT_DELTA_POINT
+    if (l->primitive < 0 && (l->type == LIGHT_POINT || l->type == LIGHT_SPOT))
+        ok = sample_point_light(l, ref, ls);
 #endif
 #ifdef HAS_LIGHT_SUN
-    else if (l->type == LIGHT_SUN) {
-        float3 to_sun = -V3(l->direction);
-        ls->dist = INF_F;
-        if (l->one_minus_cos_angle <= 0.0f) {
-            ls->wi = to_sun;
-            ls->li = V3(l->radiance);
-            ls->pdf = 1.0f;
-            ls->delta = 1;
-        } else {
-            Frame f = frame_from_normal(to_sun);
-            ls->wi = to_world(f, sample_uniform_cone(u.zw, l->one_minus_cos_angle));
-            ls->li = V3(l->radiance);
-            ls->pdf = uniform_cone_pdf(l->one_minus_cos_angle);
-            ls->delta = 0;
-        }
-        ok = true;
-    }
+    if (l->type == LIGHT_SUN) ok = sample_sun_light(l, u.zw, ls);
 #endif
     ls->pdf *= l->pmf;
     return ok && ls->pdf > 0.0f;
 }
 
-/* Radiance of extended suns seen by a ray that left the scene, with the solid-angle pdf with
- * which light sampling would have produced that direction (for MIS). */
-inline float3 sun_radiance(const SceneData* scene, float3 dir, float* light_pdf) {
+/* Radiance of the extended suns seen along a ray that left the scene, each weighted against
+ * light sampling as the integrator requires (per light, so overlapping suns stay unbiased). */
+inline float3 sun_radiance(const SceneData* scene, float3 dir, bool specular_bounce, float bsdf_pdf) {
     float3 total = (float3)(0.0f);
-    *light_pdf = 0.0f;
 #ifdef HAS_LIGHT_SUN
     for (int i = 0; i < scene->light_count; ++i) {
         __global const Light* l = &scene->lights[i];
-        if (l->type != LIGHT_SUN || l->one_minus_cos_angle <= 0.0f) continue;
-        if (1.0f - dot(dir, -V3(l->direction)) <= l->one_minus_cos_angle) {
-            total += V3(l->radiance);
-            *light_pdf += l->pmf * uniform_cone_pdf(l->one_minus_cos_angle);
-        }
+        if (l->type != LIGHT_SUN) break; /* the suns come first */
+        float omc = l->one_minus_cos_angle;
+        if (omc <= 0.0f || one_minus_cos_between(dir, -V3(l->direction)) > omc) continue;
+        total += V3(l->radiance) * emission_weight(specular_bounce, bsdf_pdf, l->pmf * uniform_cone_pdf(omc));
     }
 #endif
     return total;
@@ -211,4 +270,17 @@ __kernel void light_sample_batch(SCENE_ARGS, int count, __global const float* re
     dist_out[i] = ok ? ls.dist : 0.0f;
     vstore3(ok ? ls.li : (float3)(0.0f), i, li_out);
     pdf_out[i] = ok ? ls.pdf : 0.0f;
+}
+
+/* For tests: the pdf with which sample_light produces direction wi from ref when the ray along
+ * wi hits the light's primitive at hit (normal hit_normal), selection included. */
+__kernel void light_pdf_batch(SCENE_ARGS, int count, __global const int* light_in,
+                              __global const float* ref_in, __global const float* hit_in,
+                              __global const float* normal_in, __global float* pdf_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    SCENE_INIT;
+    __global const Light* l = &scene.lights[light_in[i]];
+    pdf_out[i] = l->pmf * primitive_light_pdf(&scene, l, vload3(i, ref_in), vload3(i, hit_in),
+                                              vload3(i, normal_in));
 }

@@ -26,6 +26,19 @@ LIGHT_FLAGS = {
 SHAPE_FLAGS = {layout.SHAPE_SPHERE: "HAS_SPHERE", layout.SHAPE_QUAD: "HAS_QUAD", layout.SHAPE_DISK: "HAS_DISK"}
 
 
+def light_flags(lights: np.ndarray) -> set[str]:
+    """The light kinds present (kernels/lights.cl compiles only those): one flag per kind, plus
+    HAS_LIGHT_SPHERE for point/spot lights with a radius (emissive spheres) and
+    HAS_LIGHT_DELTA_POINT for those of radius 0."""
+    flags = {LIGHT_FLAGS[int(t)] for t in np.unique(lights["type"])}
+    point_like = np.isin(lights["type"], [layout.LIGHT_POINT, layout.LIGHT_SPOT])
+    if np.any(point_like & (lights["primitive"] >= 0)):
+        flags.add("HAS_LIGHT_SPHERE")
+    if np.any(point_like & (lights["primitive"] < 0)):
+        flags.add("HAS_LIGHT_DELTA_POINT")
+    return flags
+
+
 @dataclass
 class FlatScene:
     shapes: np.ndarray
@@ -113,41 +126,54 @@ def flatten(scene: Scene) -> FlatScene:
         scene_radius = 1.0
     scene_radius = max(scene_radius, 1e-6)
 
-    # Lights: emissive shapes and triangles, then point/spot/sun lights.
-    records, powers = [], []
+    # Lights: the suns first (escaped rays look only at that prefix, kernels/lights.cl), then
+    # emissive shapes and triangles, then point and spot lights.
+    records: list[np.ndarray] = []  # chunks of LIGHT records
+    powers: list[np.ndarray] = []
+    count = 0
+
+    def add(chunk: np.ndarray, power) -> int:
+        nonlocal count
+        records.append(np.atleast_1d(chunk))
+        powers.append(np.atleast_1d(np.asarray(power, dtype=np.float64)))
+        count += len(records[-1])
+        return count - len(records[-1])
+
+    sphere_of = dict(sphere_lights)
+    suns = [i for i, light in enumerate(scene.lights) if light.type == layout.LIGHT_SUN]
+    others = [i for i, light in enumerate(scene.lights) if light.type != layout.LIGHT_SUN]
+    for i in suns:
+        add(*light_record(scene.lights[i], -1, scene_radius))
+    sphere_shapes = set(sphere_of.values())
     for index, s in enumerate(shapes):
-        if materials[s.material].is_emissive and not any(si == index for _, si in sphere_lights):
-            s.light = len(records)
-            r, p = area_light_record(layout.LIGHT_SHAPE, index, materials[s.material].color, s.area)
-            records.append(r)
-            powers.append(p)
+        if materials[s.material].is_emissive and index not in sphere_shapes:
+            color = materials[s.material].color
+            s.light = add(*area_light_record(layout.LIGHT_SHAPE, index, color, s.area))
     if n_tri:
         emissive = np.array([m.is_emissive for m in materials] or [False])
         tri_ids = np.flatnonzero(emissive[triangles["material"][:n_tri]])
         if len(tri_ids):
             corners = pos[triangles["v"][tri_ids]]
-            areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+            areas = 0.5 * np.linalg.norm(
+                np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+            )
             tri_records = np.zeros(len(tri_ids), dtype=layout.LIGHT)
             tri_records["type"] = layout.LIGHT_TRIANGLE
             tri_records["primitive"] = tri_ids
             radiance = np.array([m.color for m in materials])[triangles["material"][tri_ids]]
             tri_records["radiance"] = radiance
-            triangles["light"][tri_ids] = len(records) + np.arange(len(tri_ids))
-            records.extend(tri_records)
             lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
-            powers.extend(lum * math.pi * areas)
-    sphere_of = dict(sphere_lights)
-    for i, light in enumerate(scene.lights):
+            first = add(tri_records, lum * math.pi * areas)
+            triangles["light"][tri_ids] = first + np.arange(len(tri_ids))
+    for i in others:
         prim = sphere_of.get(i, -1)
+        index = add(*light_record(scene.lights[i], prim, scene_radius))
         if prim >= 0:
-            shapes[prim].light = len(records)
-        r, p = light_record(light, prim, scene_radius)
-        records.append(r)
-        powers.append(p)
-    lights = np.zeros(max(len(records), 1), dtype=layout.LIGHT)
+            shapes[prim].light = index
+    lights = np.zeros(max(count, 1), dtype=layout.LIGHT)
     if records:
-        lights[: len(records)] = np.array(records, dtype=layout.LIGHT)
-    prob, alias, pmf = alias_table(np.array(powers))
+        lights[:count] = np.concatenate(records)
+    prob, alias, pmf = alias_table(np.concatenate(powers) if powers else np.zeros(0))
     lights["pmf"][: len(pmf)] = pmf
 
     flags: set[str] = set()
@@ -161,8 +187,7 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add(MATERIAL_FLAGS[m.type])
         if m.is_anisotropic:
             flags.add("HAS_ANISOTROPY")
-    for r in records:
-        flags.add(LIGHT_FLAGS[int(r["type"])])
+    flags |= light_flags(lights[:count])
     integ = scene.integrator
     flags.add({"mats": "INTEGRATOR_MATS", "nee": "INTEGRATOR_NEE", "mis": "INTEGRATOR_MIS"}[integ.kind])
     if integ.russian_roulette:
@@ -185,7 +210,7 @@ def flatten(scene: Scene) -> FlatScene:
         background=scene.background.astype(np.float32),
         scene_radius=scene_radius,
         shape_count=len(shapes),
-        light_count=len(records),
+        light_count=count,
         flags=flags,
         defines={"MAX_BOUNCES": integ.max_bounces},
     )

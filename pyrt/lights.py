@@ -78,7 +78,9 @@ def parse_light(node: Node, type_name: str, m: np.ndarray) -> PunctualLight:
     node.check_keys(common | {"irradiance", "angle"})
     angle = node.number("angle", 0.0)
     if not 0.0 <= angle < 90.0:
-        node.child("angle").fail("angle (the half-angle of the sun's disk) must be in [0, 90) degrees")
+        node.child("angle").fail(
+            "angle (the half-angle of the sun's disk) must be in [0, 90) degrees"
+        )
     return PunctualLight(
         layout.LIGHT_SUN, _power(node, "irradiance"), position, direction, angle_degrees=angle
     )
@@ -102,8 +104,12 @@ def luminance(c: np.ndarray) -> float:
     return float(0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2])
 
 
-def light_record(light: PunctualLight, primitive: int, scene_radius: float) -> tuple[np.void, float]:
-    """The device record of a point/spot/sun light and its power for light selection."""
+def light_record(
+    light: PunctualLight, primitive: int, scene_radius: float
+) -> tuple[np.void, float]:
+    """The device record of a point/spot/sun light and its power for light selection.
+
+    ``primitive`` is the emissive sphere of a point or spot light with a radius (else -1)."""
     r = np.zeros(1, dtype=layout.LIGHT)[0]
     r["type"] = light.type
     r["primitive"] = primitive
@@ -112,21 +118,29 @@ def light_record(light: PunctualLight, primitive: int, scene_radius: float) -> t
     r["radius"] = light.radius
     if light.type == layout.LIGHT_SUN:
         half = math.radians(light.angle_degrees)
-        one_minus_cos = 2.0 * math.sin(half / 2.0) ** 2
+        one_minus_cos = 2.0 * math.sin(half / 2.0) ** 2  # exact for tiny suns, unlike 1 - cos
         r["one_minus_cos_angle"] = one_minus_cos
         r["cos_angle"] = 1.0 - one_minus_cos
-        r["radiance"] = light.power if half == 0.0 else light.power / (math.pi * math.sin(half) ** 2)
+        # a disk of half-angle a and radiance L gives E = L pi sin^2(a) on a facing surface
+        r["radiance"] = (
+            light.power if half == 0.0 else light.power / (math.pi * math.sin(half) ** 2)
+        )
+        # the power a sun delivers into the scene's bounding sphere
         return r, luminance(light.power) * math.pi * scene_radius**2
     r["radiance"] = light.sphere_radiance if primitive >= 0 else light.power / (4.0 * math.pi)
     power = luminance(light.power)
     if light.type == layout.LIGHT_SPOT:
+        one_minus_cos = 1.0 - light.cos_cutoff  # float64: exact enough for a 0.1 degree cone
         r["cos_cutoff"] = light.cos_cutoff
-        r["blur_width"] = (1.0 - light.cos_cutoff) * light.blur
-        power *= max((1.0 - light.cos_cutoff) / 2.0, 1e-9)  # the fraction of directions lit
+        r["one_minus_cos_angle"] = one_minus_cos
+        r["blur_width"] = one_minus_cos * light.blur
+        power *= max(one_minus_cos / 2.0, 1e-9)  # the fraction of directions it lights
     return r, power
 
 
-def area_light_record(kind: int, primitive: int, radiance: np.ndarray, area: float) -> tuple[np.void, float]:
+def area_light_record(
+    kind: int, primitive: int, radiance: np.ndarray, area: float
+) -> tuple[np.void, float]:
     r = np.zeros(1, dtype=layout.LIGHT)[0]
     r["type"] = kind
     r["primitive"] = primitive
@@ -135,9 +149,18 @@ def area_light_record(kind: int, primitive: int, radiance: np.ndarray, area: flo
 
 
 def alias_table(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vose's alias method: (probability, alias, pmf) for sampling proportional to weights."""
-    n = len(weights)
-    w = np.asarray(weights, dtype=np.float64)
+    """Walker's alias table for sampling in proportion to ``weights``: (probability, alias, pmf).
+
+    Cell i of n keeps item i with probability[i] and gives the rest to alias[i]. Built without
+    a Python loop (1e6 lights in well under a second): with scaled = n pmf, the "small" items
+    (scaled < 1) need d = 1 - scaled from the "large" ones, which can give e = scaled - 1. Lay
+    the deficits end to end (ends D) and the excesses too (ends E). Large j serves every small
+    whose deficit starts in [E[j-1], E[j]); it has then given S[j] - E[j] >= 0 more than its
+    excess, where S[j] is the first deficit end >= E[j], so it becomes a cell of its own with
+    probability 1 - (S[j] - E[j]), whose alias is large j + 1 (which serves that overflow
+    first). This is the order Vose's method visits the items in, in closed form."""
+    w = np.asarray(weights, dtype=np.float64).ravel()
+    n = len(w)
     if n == 0:
         return np.ones(1, np.float32), np.zeros(1, np.int32), np.zeros(0)
     w = np.where(np.isfinite(w) & (w > 0), w, 0.0)
@@ -146,12 +169,29 @@ def alias_table(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     scaled = pmf * n
     prob = np.ones(n)
     alias = np.arange(n)
-    small = [i for i in range(n) if scaled[i] < 1.0]
-    large = [i for i in range(n) if scaled[i] >= 1.0]
-    while small and large:
-        s, g = small.pop(), large.pop()
-        prob[s] = scaled[s]
-        alias[s] = g
-        scaled[g] = scaled[g] + scaled[s] - 1.0
-        (small if scaled[g] < 1.0 else large).append(g)
+    small = np.flatnonzero(scaled < 1.0)
+    large = np.flatnonzero(scaled > 1.0)
+    if len(small) and len(large):
+        deficit_end = np.cumsum(1.0 - scaled[small])
+        excess_end = np.cumsum(scaled[large] - 1.0)
+        deficit_start = deficit_end - (1.0 - scaled[small])
+        server = np.minimum(
+            np.searchsorted(excess_end, deficit_start, side="right"), len(large) - 1
+        )
+        prob[small] = scaled[small]
+        alias[small] = large[server]
+        first_end = np.minimum(
+            np.searchsorted(deficit_end, excess_end, side="left"), len(small) - 1
+        )
+        overflow = np.maximum(deficit_end[first_end] - excess_end, 0.0)
+        prob[large[:-1]] = np.clip(1.0 - overflow[:-1], 0.0, 1.0)
+        alias[large[:-1]] = large[1:]
     return prob.astype(np.float32), alias.astype(np.int32), pmf
+
+
+def alias_table_pmf(probability: np.ndarray, alias: np.ndarray) -> np.ndarray:
+    """The distribution an alias table samples: cell i gives probability[i] / n to item i and
+    the rest to alias[i] (to check a table against the pmf it was built for)."""
+    n = len(probability)
+    p = np.asarray(probability, dtype=np.float64)
+    return (p + np.bincount(alias, weights=1.0 - p, minlength=n)) / n
