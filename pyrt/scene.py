@@ -103,6 +103,13 @@ def load_scene(path: str | Path) -> Scene:
 
 
 def parse_scene(root: Node, scene_dir: Path) -> Scene:
+    """Validate a parsed scene. Overflow in the arithmetic (a scale of 1e300) gives inf, which
+    the checks report with a JSON path; numpy's warnings about it would only add lines."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _parse_scene(root, scene_dir)
+
+
+def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     check_tree(root)
     root.check_keys(TOP_LEVEL_KEYS)
     if root.has("media"):
@@ -248,10 +255,7 @@ def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Pa
         return
     node.check_keys({"type", "name", "transform", "material"} | SURFACE_KEYS[type_name])
     material = _material_index(node, scene, named)
-    # Overflow in baking a huge shape gives inf, which the range checks below report; numpy's
-    # warnings about it would only add lines to the one-line error.
-    with np.errstate(over="ignore", invalid="ignore"):
-        _add_geometry(node, type_name, m, material, scene, scene_dir)
+    _add_geometry(node, type_name, m, material, scene, scene_dir)
 
 
 def _add_geometry(

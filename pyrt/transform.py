@@ -16,12 +16,12 @@ from .jsonpath import Node
 def _normalized(v: np.ndarray, node: Node, what: str) -> np.ndarray:
     length = float(np.linalg.norm(v))
     if not math.isfinite(length) or length <= 0.0:
-        node.fail(f"{what} has zero length")
+        node.fail(f"{what} has zero length" if length == 0.0 else f"{what} is too long")
     return v / length
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray, node: Node) -> np.ndarray:
-    """Frame at ``eye`` whose local z points from ``target`` to ``eye`` (a camera looks along -z)."""
+    """Frame at ``eye`` whose local z points from ``target`` to ``eye`` (cameras look along -z)."""
     z = _normalized(eye - target, node, "'from' - 'at'")
     x = np.cross(up, z)
     if np.linalg.norm(x) <= 1e-12 * max(1.0, float(np.linalg.norm(up))):
