@@ -18,6 +18,8 @@ from chi2 import (
     cos_edges_near_pole,
 )
 
+from pyrt import layout
+
 N = 200_000
 WARP_COSINE_HEMISPHERE, WARP_UNIFORM_CONE, WARP_UNIFORM_SPHERE, WARP_COSINE_POWER = range(4)
 WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE = range(2)
@@ -229,3 +231,180 @@ def test_point_warps_on_the_square_boundary(h):
     assert np.array_equal(centre, [[0.0, 0.0]])
     tri = warp_points(h, WARP_UNIFORM_TRIANGLE, edges)
     assert np.all(tri >= 0.0) and np.all(tri.sum(axis=1) <= 1.0 + 1e-6)
+
+
+# ---- BSDF sampling: bsdf_sample_batch against bsdf_pdf and the analytic pdfs ----
+
+COLOR = np.array([0.8, 0.5, 0.2])
+
+
+def material_table() -> tuple[np.ndarray, dict[tuple[str, float], int]]:
+    """One record per (type, exponent) of the BSDF cases."""
+    entries = [("diffuse", 0.0)] + [(t, n) for t in ("phong", "blinn-phong") for n in EXPONENTS]
+    kinds = {"diffuse": layout.MAT_DIFFUSE, "phong": layout.MAT_PHONG}
+    kinds["blinn-phong"] = layout.MAT_BLINN_PHONG
+    table = np.zeros(len(entries), dtype=layout.MATERIAL)
+    for i, (kind, n) in enumerate(entries):
+        table[i]["type"] = kinds[kind]
+        table[i]["color"] = COLOR
+        table[i]["exponent"] = n
+        table[i]["medium_inside"] = -1
+    return table, {e: i for i, e in enumerate(entries)}
+
+
+EXPONENTS = [1.0, 10.0, 100.0]
+VIEW_ANGLES = [0.0, 40.0, 80.0]  # degrees from the normal
+BSDF_CASES = [("diffuse", 0.0, a) for a in (0.0, 45.0, 89.0)] + [
+    (kind, n, a) for kind in ("phong", "blinn-phong") for n in EXPONENTS for a in VIEW_ANGLES
+]
+BSDF_IDS = [f"{k}-n{n:g}-theta{a:g}" for k, n, a in BSDF_CASES]
+
+
+def view_direction(theta_degrees: float) -> np.ndarray:
+    theta, phi = math.radians(theta_degrees), math.radians(30.0)  # off-axis phi on purpose
+    return np.array(
+        [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
+    )
+
+
+def analytic_pdf(kind: str, n: float, wo: np.ndarray, wi: np.ndarray) -> np.ndarray:
+    """Solid-angle pdfs of darts' lobes (phong.cl's header comment), written independently."""
+    above = (wi[:, 2] > 0) & (wo[2] > 0)
+    if kind == "diffuse":
+        return np.where(above, np.maximum(wi[:, 2], 0.0) / np.pi, 0.0)
+    if kind == "phong":
+        mirror = np.array([-wo[0], -wo[1], wo[2]])
+        c = wi @ mirror
+        lobe = (n + 1) / (2 * np.pi) * np.maximum(c, 0.0) ** n
+        return np.where(above & (c > 0), lobe, 0.0)
+    half = wi + wo
+    half /= np.linalg.norm(half, axis=1, keepdims=True)
+    wo_h = half @ wo
+    lobe = (n + 1) / (2 * np.pi) * np.maximum(half[:, 2], 0.0) ** n / (4 * np.maximum(wo_h, 1e-30))
+    return np.where(above & (wo_h > 0) & (half[:, 2] > 0), lobe, 0.0)
+
+
+@pytest.fixture(scope="module")
+def bsdfs(h):
+    table, index = material_table()
+    return h, h.buffer(table), index
+
+
+def bsdf_sample(bsdfs, kind, n, wo, u):
+    h, table, index = bsdfs
+    count = len(u)
+    wo_all = np.tile(wo.astype(np.float32), (count, 1))
+    wi, wib = h.output((count, 3))
+    weight, wb = h.output((count, 3))
+    pdf, pb = h.output(count)
+    eval_pdf, epb = h.output(count)
+    value, vb = h.output((count, 3))
+    h.run(
+        "bsdf_sample_batch",
+        count,
+        table,
+        np.int32(index[(kind, n)]),
+        np.int32(count),
+        h.buffer(wo_all),
+        h.buffer(u.astype(np.float32)),
+        wib,
+        wb,
+        pb,
+        epb,
+        vb,
+    )
+    return tuple(
+        h.read(a, b).astype(np.float64)
+        for a, b in [(wi, wib), (weight, wb), (pdf, pb), (eval_pdf, epb), (value, vb)]
+    )
+
+
+def bsdf_eval(bsdfs, kind, n, wo, wi):
+    h, table, index = bsdfs
+    count = len(wi)
+    wo_all = np.tile(wo.astype(np.float32), (count, 1))
+    pdf, pb = h.output(count)
+    value, vb = h.output((count, 3))
+    h.run(
+        "bsdf_eval_batch",
+        count,
+        table,
+        np.int32(index[(kind, n)]),
+        np.int32(count),
+        h.buffer(wo_all),
+        h.buffer(wi.astype(np.float32)),
+        pb,
+        vb,
+    )
+    return h.read(pdf, pb).astype(np.float64), h.read(value, vb).astype(np.float64)
+
+
+@pytest.mark.parametrize("case", BSDF_CASES, ids=BSDF_IDS)
+def test_bsdf_sampling_chi2(bsdfs, case):
+    """Sampled directions follow bsdf_pdf (the pdf MIS uses); rejected samples (below the
+    horizon) are counted against the lobe's mass below it."""
+    kind, n, angle = case
+    wo = view_direction(angle)
+    u = uniforms(N, seed=100 + BSDF_CASES.index(case), dims=4)
+    wi, _, pdf, _, _ = bsdf_sample(bsdfs, kind, n, wo, u)
+    ok = pdf > 0
+    if n >= 100 and angle == 0.0:
+        edges = cos_edges_near_pole(20, 1.0 / (n + 1), hemisphere=True)
+    else:
+        edges = 20 if n < 100 else 40
+
+    def device_pdf(dirs: np.ndarray) -> np.ndarray:
+        return bsdf_eval(bsdfs, kind, n, wo, dirs)[0]
+
+    result = assert_directions_follow_pdf(
+        wi[ok],
+        device_pdf,
+        n_tests=len(BSDF_CASES),
+        hemisphere=True,
+        n_samples=N,
+        cos_bins=edges,
+        phi_bins=40 if n < 100 else 80,
+        sub=10,  # the lobes have kinks (max(0, cos)) and cut-offs inside cells
+        what=f"{kind} n={n:g} at {angle:g} deg",
+    )
+    assert result.total_probability <= 1.0 + 1e-4
+
+
+@pytest.mark.parametrize("case", BSDF_CASES, ids=BSDF_IDS)
+def test_bsdf_pdf_eval_and_weight(bsdfs, case):
+    """bsdf_pdf equals the analytic pdf; a sample's pdf is bsdf_pdf at its direction; its
+    weight is f cos / pdf from bsdf_eval; for these lobes f cos = color * pdf."""
+    kind, n, angle = case
+    wo = view_direction(angle).astype(np.float32).astype(np.float64)
+    wi = random_directions(20_000, seed=3).astype(np.float32).astype(np.float64)
+    pdf, value = bsdf_eval(bsdfs, kind, n, wo, wi)
+    reference = analytic_pdf(kind, n, wo, wi)
+    # float32: a cosine computed from float directions is off by a few ulps of 1 (2.4e-7),
+    # and d pdf / d cos <= n * max pdf, plus pow's relative error
+    max_pdf = (n + 1) / (2 * np.pi) if kind != "diffuse" else 1 / np.pi
+    atol = (n + 1) * max_pdf * 2.4e-7 / (4 * 0.08 if kind == "blinn-phong" else 1.0)
+    np.testing.assert_allclose(pdf, reference, rtol=1e-5, atol=atol)
+    f_cos = reference if kind != "diffuse" else np.maximum(wi[:, 2], 0) / np.pi * (wo[2] > 0)
+    np.testing.assert_allclose(value, COLOR * f_cos[:, None], rtol=1e-5, atol=atol)
+
+    u = uniforms(20_000, seed=4, dims=4)
+    wi_s, weight, pdf_s, eval_pdf, value_s = bsdf_sample(bsdfs, kind, n, wo, u)
+    ok = pdf_s > 0
+    assert ok.sum() > 5000  # the acceptance rate itself is tested by the chi-square
+    assert np.all(weight[~ok] == 0)
+    np.testing.assert_allclose(np.linalg.norm(wi_s[ok], axis=1), 1.0, atol=1e-5)
+    assert np.all(wi_s[ok, 2] > 0)
+    np.testing.assert_allclose(pdf_s[ok], eval_pdf[ok], rtol=1e-4)
+    np.testing.assert_allclose(weight[ok], value_s[ok] / pdf_s[ok, None], rtol=1e-4)
+    np.testing.assert_allclose(weight[ok], np.broadcast_to(COLOR, weight[ok].shape), rtol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["diffuse", "phong", "blinn-phong"])
+def test_bsdf_sampling_from_below_fails(bsdfs, kind):
+    """wo below the shading frame's horizon: no sample, zero pdf and zero value."""
+    n = 0.0 if kind == "diffuse" else 10.0
+    wo = np.array([0.3, 0.2, -0.9]) / np.linalg.norm([0.3, 0.2, -0.9])
+    _, weight, pdf, _, _ = bsdf_sample(bsdfs, kind, n, wo, uniforms(1000, seed=5, dims=4))
+    assert np.all(pdf == 0) and np.all(weight == 0)
+    pdf_e, value = bsdf_eval(bsdfs, kind, n, wo, random_directions(1000, seed=6))
+    assert np.all(pdf_e == 0) and np.all(value == 0)
