@@ -172,6 +172,9 @@ class Renderer:
         run.seconds = time.perf_counter() - start
         run.samples_per_pixel = done
         cl.enqueue_copy(self.queue, stats, stats_buf)
+        if run.interrupted:  # the pass Ctrl-C cut short still ran to its end on the device
+            done = int((stats["count"] + stats["dropped"]).max())
+            run.samples_per_pixel = done
         h, w = self.height, self.width
         count_px = stats["count"].reshape(h, w)
         mean = stats["mean"].reshape(h, w, 3)
