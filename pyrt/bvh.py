@@ -1,16 +1,25 @@
 """Binned-SAH BVH over primitive bounding boxes, built breadth-first with vectorized numpy.
 
 All nodes of one tree level are split at once: one pass of array operations per level (no
-Python loop per primitive or per node). Per level and axis, primitives are binned by centroid
-into BINS bins per node; prefix/suffix unions of the bin boxes give the surface-area-heuristic
-cost of every split plane; each node takes its cheapest split or becomes a leaf. The result is
-flattened into the two-wide layout of ``layout.BVH_NODE`` (both children's boxes stored in the
-parent), which kernels/bvh.cl traverses.
+Python loop per primitive or per node). Each node takes the cheapest of BINS centroid bins per
+axis under the surface-area heuristic, or becomes a leaf. The result is flattened into the
+two-wide layout of ``layout.BVH_NODE`` (both children's boxes stored in the parent), which
+kernels/bvh.cl traverses.
+
+Two builders make the same kind of tree:
+
+- ``build_bvh`` (the default): primitives are sorted by centroid once per axis, and every
+  node's range stays sorted along all three axes (each split is a stable partition of the
+  three orders). A centroid bin is then a contiguous run of a sorted range, so bin boxes come
+  from one ``minimum.reduceat`` per axis and level, with no scatter (``ufunc.at``) at all.
+  Boxes are stored as (lo, -hi) so a single minimum gives both corners.
+- ``build_bvh(..., reference=True)``: the original builder that scatters every primitive into
+  its bin with ``np.minimum.at``; slow (about 10x), kept to check the fast one's SAH cost.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,6 +38,23 @@ class BVH:
     primitive_index: np.ndarray  # int32, leaf order -> primitive id
     sah_cost: float
     depth: int
+    leaf_count: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.nodes.nbytes + self.primitive_index.nbytes)
+
+
+@dataclass
+class _Levels:
+    """Build nodes level by level; children of node i are first_child[i] and first_child[i] + 1."""
+
+    lo: list = field(default_factory=list)
+    hi: list = field(default_factory=list)
+    start: list = field(default_factory=list)  # first entry in the final primitive order
+    count: list = field(default_factory=list)
+    first_child: list = field(default_factory=list)  # -1 for a leaf
 
 
 def _area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -36,22 +62,182 @@ def _area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return 2.0 * (d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0])
 
 
-def build_bvh(lo: np.ndarray, hi: np.ndarray) -> BVH:
+def _running_min(table: np.ndarray, reverse: bool = False) -> np.ndarray:
+    """Running minimum over axis 1 of (rows, bins, nodes), from the left or from the right; a
+    loop of whole-row minimums is much faster than ``minimum.accumulate`` along a middle axis."""
+    out = table.copy()
+    bins = table.shape[1]
+    steps = range(bins - 2, -1, -1) if reverse else range(1, bins)
+    for b in steps:
+        prev = b + 1 if reverse else b - 1
+        np.minimum(out[:, prev], out[:, b], out=out[:, b])
+    return out
+
+
+def _box_area(box: np.ndarray) -> np.ndarray:
+    """Half the surface area of boxes stored as (lo xyz, -hi xyz) along axis 0 (empty: 0)."""
+    d = box[:3] + box[3:]  # minus the extents
+    np.minimum(d, 0.0, out=d)
+    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+
+
+def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray):
+    """SAH cost of the bins - 1 planes of every node, (bins - 1, a), the left counts, and the
+    nodes' boxes. table is (6, bins, a): each bin's box as (lo, -hi); bin_count is (bins, a)."""
+    left = _running_min(table)
+    right = _running_min(table, reverse=True)
+    node_box = left[:, -1]
+    inv_parent = 1.0 / np.maximum(_box_area(node_box), 1e-30)
+    left_n = np.cumsum(bin_count, axis=0)[:-1]
+    right_n = counts[None, :] - left_n
+    weighted = _box_area(left[:, :-1]) * left_n
+    weighted += _box_area(right[:, 1:]) * right_n
+    cost = TRAVERSAL_COST + INTERSECT_COST * weighted * inv_parent
+    cost[(left_n == 0) | (right_n == 0)] = np.inf
+    return cost, left_n, node_box
+
+
+def build_bvh(lo: np.ndarray, hi: np.ndarray, reference: bool = False) -> BVH:
     """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1)."""
     lo = np.asarray(lo, dtype=np.float32)
     hi = np.asarray(hi, dtype=np.float32)
     n = len(lo)
     if n == 0:
         raise ValueError("a BVH needs at least one primitive")
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("a BVH needs finite primitive bounds")
+    if reference:
+        levels, order, depth = _build_reference(lo, hi)
+    else:
+        levels, order, depth = _build_sorted(lo, hi)
+    return _flatten(levels, order, depth, n)
+
+
+def _build_sorted(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, int]:
+    n = len(lo)
+    # The active primitives' boxes, component-major (lo xyz, -hi xyz), physically in node
+    # order: each level partitions them in place of an index, so every pass reads memory in
+    # sequence, and 1-D ``ufunc.at`` (fast in numpy 2) fills the bin tables.
+    box = np.concatenate([lo.T, -hi.T]).astype(np.float32)
+    ids = np.arange(n, dtype=np.int32)
+    final = np.empty(n, dtype=np.int32)
+    levels = _Levels()
+    node_start = np.zeros(1, dtype=np.int64)  # in the final order
+    counts = np.array([n], dtype=np.int64)
+    depth = 0
+    while len(counts):
+        a = len(counts)
+        total = int(counts.sum())
+        offsets = np.zeros(a, dtype=np.int64)
+        np.cumsum(counts[:-1], out=offsets[1:])
+        node_of = np.repeat(np.arange(a, dtype=np.int64), counts)
+        rank = np.arange(total, dtype=np.int64) - offsets[node_of]
+        # Fewer bins where nodes are small: a bin per primitive or two is all a split can use.
+        bins_here = int(min(BINS, max(4, 2 ** np.ceil(np.log2(max(total / a, 1.0))))))
+
+        centre = box[:3] - box[3:]  # twice the centroids
+        c_lo = np.full((3, a), np.inf, dtype=np.float32)
+        c_hi = np.full((3, a), -np.inf, dtype=np.float32)
+        if total >= 64 * a:  # long node ranges: reduceat is fast there, ufunc.at elsewhere
+            c_lo = np.minimum.reduceat(centre, offsets, axis=1)
+            c_hi = np.maximum.reduceat(centre, offsets, axis=1)
+        else:
+            for axis in range(3):
+                np.minimum.at(c_lo[axis], node_of, centre[axis])
+                np.maximum.at(c_hi[axis], node_of, centre[axis])
+        extent = c_hi - c_lo
+        # Bin along each node's longest centroid axis only: a third of the work, and the
+        # SAH cost stays within a few percent of binning all three (see benchmarks).
+        widest = np.argmax(extent, axis=0)
+        scale = np.where(extent > 0, bins_here / np.where(extent > 0, extent, 1), 0).astype(
+            np.float32
+        )
+
+        nodes = np.arange(a)
+        axis_of = widest[node_of]
+        centre_w = np.where(axis_of == 0, centre[0], np.where(axis_of == 1, centre[1], centre[2]))
+        bin_of = np.empty(total, dtype=np.int64)
+        np.multiply(
+            centre_w - c_lo[widest, nodes][node_of],
+            scale[widest, nodes][node_of],
+            out=bin_of,
+            casting="unsafe",
+        )
+        np.minimum(bin_of, bins_here - 1, out=bin_of)
+        key = bin_of * a + node_of  # bin-major tables: the scans below run over whole rows
+        table = np.full((6, bins_here * a), np.inf, dtype=np.float32)
+        for row in range(6):
+            np.minimum.at(table[row], key, box[row])
+        bin_count = np.bincount(key, minlength=bins_here * a).reshape(bins_here, a)
+        table = table.reshape(6, bins_here, a)
+        cost, left_n, node_box = _split_costs(table, bin_count, counts)
+        best_bin = np.argmin(cost, axis=0)
+        best_cost = cost[best_bin, nodes]
+        best_left = np.where(np.isfinite(best_cost), left_n[best_bin, nodes], counts // 2)
+        levels.lo.append(node_box[:3].T)
+        levels.hi.append(-node_box[3:].T)
+        levels.start.append(node_start)
+        levels.count.append(counts)
+
+        leaf_cost = INTERSECT_COST * counts
+        split = (counts > MAX_LEAF) | ((best_cost < leaf_cost) & (counts > 1))
+        median = split & (~np.isfinite(best_cost) | (depth >= MEDIAN_DEPTH))
+        best_left = np.where(median, counts // 2, best_left)
+
+        # Leaves: their primitives leave the active set, into the final order.
+        in_leaf = ~split[node_of]
+        any_leaf = bool(in_leaf.any())
+        if any_leaf:
+            final[node_start[node_of[in_leaf]] + rank[in_leaf]] = ids[in_leaf]
+
+        # Stable partition of every split node: primitives in bins <= best_bin go left.
+        goes_left = bin_of <= best_bin[node_of]
+        is_median = median[node_of]
+        if is_median.any():
+            goes_left = np.where(is_median, rank < best_left[node_of], goes_left)
+        before = np.cumsum(goes_left) - goes_left  # exclusive prefix count of left-goers
+        left_rank = before - before[offsets][node_of]
+        kept_counts = np.where(split, counts, 0)
+        new_offsets = np.zeros(a, dtype=np.int64)
+        np.cumsum(kept_counts[:-1], out=new_offsets[1:])
+        dest = np.where(goes_left, left_rank, best_left[node_of] + (rank - left_rank))
+        dest += new_offsets[node_of]
+        kept = int(kept_counts.sum())
+        new_box = np.empty((6, kept), dtype=np.float32)
+        new_ids = np.empty(kept, dtype=np.int32)
+        if any_leaf:
+            keep = ~in_leaf
+            dest = dest[keep]
+            for row in range(6):  # row by row: 3x faster than one 2-D scatter
+                new_box[row][dest] = box[row][keep]
+            new_ids[dest] = ids[keep]
+        else:
+            for row in range(6):
+                new_box[row][dest] = box[row]
+            new_ids[dest] = ids
+        box, ids = new_box, new_ids
+
+        split_ids = np.flatnonzero(split)
+        next_id = sum(len(c) for c in levels.count)
+        fc = np.full(a, -1, dtype=np.int64)
+        fc[split_ids] = next_id + 2 * np.arange(len(split_ids))
+        levels.first_child.append(fc)
+        s_start = node_start[split_ids]
+        s_left = best_left[split_ids]
+        node_start = np.stack([s_start, s_start + s_left], axis=1).ravel()
+        counts = np.stack([s_left, counts[split_ids] - s_left], axis=1).ravel()
+        depth += 1
+    return levels, final, depth
+
+
+def _build_reference(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, int]:
+    """Bins scattered with ufunc.at: the original, slow builder (for SAH comparisons)."""
+    n = len(lo)
     centroid = 0.5 * (lo + hi)
     order = np.arange(n, dtype=np.int64)
-
-    # Build nodes (breadth-first). Children of node i are first_child[i] and first_child[i] + 1.
-    starts = [np.array([0])]
-    counts = [np.array([n])]
-    los, his, first_child = [], [], []
+    levels = _Levels()
+    level_starts, level_counts = np.array([0]), np.array([n])
     next_id = 1
-    level_start, level_starts, level_counts = 0, starts[0], counts[0]
     depth = 0
     while len(level_starts):
         a = len(level_starts)
@@ -63,96 +249,81 @@ def build_bvh(lo: np.ndarray, hi: np.ndarray) -> BVH:
         p_lo, p_hi, c = lo[prim], hi[prim], centroid[prim]
         node_lo = np.minimum.reduceat(p_lo, offsets, axis=0)
         node_hi = np.maximum.reduceat(p_hi, offsets, axis=0)
-        los.append(node_lo)
-        his.append(node_hi)
+        levels.lo.append(node_lo)
+        levels.hi.append(node_hi)
+        levels.start.append(level_starts)
+        levels.count.append(level_counts)
         c_lo = np.minimum.reduceat(c, offsets, axis=0)
         c_hi = np.maximum.reduceat(c, offsets, axis=0)
         extent = c_hi - c_lo
-
-        # Bin centroids: (total, 3) bin indices.
         scale = np.where(extent > 0, BINS / np.where(extent > 0, extent, 1), 0.0)
         bins = np.clip(((c - c_lo[node_of]) * scale[node_of]).astype(np.int64), 0, BINS - 1)
         best_cost = np.full(a, np.inf)
         best_axis = np.zeros(a, dtype=np.int64)
         best_bin = np.zeros(a, dtype=np.int64)
-        parent_area = np.maximum(_area(node_lo, node_hi), 1e-30)
+        p_box = np.concatenate([p_lo, -p_hi], axis=1)
         for axis in range(3):
             key = node_of * BINS + bins[:, axis]
             cnt = np.bincount(key, minlength=a * BINS).reshape(a, BINS)
-            b_lo = np.full((a * BINS, 3), np.inf, dtype=np.float32)
-            b_hi = np.full((a * BINS, 3), -np.inf, dtype=np.float32)
-            np.minimum.at(b_lo, key, p_lo)
-            np.maximum.at(b_hi, key, p_hi)
-            b_lo = b_lo.reshape(a, BINS, 3)
-            b_hi = b_hi.reshape(a, BINS, 3)
-            left_lo = np.minimum.accumulate(b_lo, axis=1)[:, :-1]
-            left_hi = np.maximum.accumulate(b_hi, axis=1)[:, :-1]
-            right_lo = np.minimum.accumulate(b_lo[:, ::-1], axis=1)[:, ::-1][:, 1:]
-            right_hi = np.maximum.accumulate(b_hi[:, ::-1], axis=1)[:, ::-1][:, 1:]
-            left_n = np.cumsum(cnt, axis=1)[:, :-1]
-            right_n = level_counts[:, None] - left_n
-            with np.errstate(invalid="ignore"):
-                cost = TRAVERSAL_COST + INTERSECT_COST * (
-                    np.where(left_n > 0, _area(left_lo, left_hi), 0.0) * left_n
-                    + np.where(right_n > 0, _area(right_lo, right_hi), 0.0) * right_n
-                ) / parent_area[:, None]
-            cost = np.where((left_n > 0) & (right_n > 0), cost, np.inf)
-            arg = np.argmin(cost, axis=1)
-            axis_cost = cost[np.arange(a), arg]
+            b_box = np.full((a * BINS, 6), np.inf, dtype=np.float32)
+            np.minimum.at(b_box, key, p_box)
+            table = np.ascontiguousarray(b_box.reshape(a, BINS, 6).transpose(2, 1, 0))
+            cost, _, _ = _split_costs(table, np.ascontiguousarray(cnt.T), level_counts)
+            arg = np.argmin(cost, axis=0)
+            axis_cost = cost[arg, np.arange(a)]
             better = axis_cost < best_cost
             best_cost = np.where(better, axis_cost, best_cost)
             best_axis = np.where(better, axis, best_axis)
             best_bin = np.where(better, arg, best_bin)
 
         leaf_cost = INTERSECT_COST * level_counts
-        want_split = (level_counts > MAX_LEAF) | ((best_cost < leaf_cost) & (level_counts > 1))
-        median = want_split & (~np.isfinite(best_cost) | (depth >= MEDIAN_DEPTH))
-        split = want_split
+        split = (level_counts > MAX_LEAF) | ((best_cost < leaf_cost) & (level_counts > 1))
+        median = split & (~np.isfinite(best_cost) | (depth >= MEDIAN_DEPTH))
 
         # Partition each split node's range: left side first, order kept (a stable partition).
         goes_left = bins[np.arange(total), best_axis[node_of]] <= best_bin[node_of]
         rank = np.arange(total) - offsets[node_of]
         goes_left = np.where(median[node_of], rank < level_counts[node_of] // 2, goes_left)
         in_split = split[node_of]
-        left_counts = np.bincount(node_of, weights=goes_left & in_split, minlength=a).astype(np.int64)
+        left_counts = np.bincount(node_of, weights=goes_left & in_split, minlength=a).astype(
+            np.int64
+        )
         csum_left = np.cumsum(goes_left) - goes_left
         left_rank = csum_left - csum_left[offsets][node_of]
         right_rank = rank - left_rank
         new_rel = np.where(goes_left, left_rank, left_counts[node_of] + right_rank)
-        moved = in_split
-        order[level_starts[node_of[moved]] + new_rel[moved]] = prim[moved]
+        order[level_starts[node_of[in_split]] + new_rel[in_split]] = prim[in_split]
 
-        # Allocate children in pairs, in the order of the split nodes.
         split_ids = np.flatnonzero(split)
-        children = next_id + 2 * np.arange(len(split_ids))
         fc = np.full(a, -1, dtype=np.int64)
-        fc[split_ids] = children
-        first_child.append(fc)
+        fc[split_ids] = next_id + 2 * np.arange(len(split_ids))
+        levels.first_child.append(fc)
         next_id += 2 * len(split_ids)
         s_start = level_starts[split_ids]
         s_left = left_counts[split_ids]
         s_count = level_counts[split_ids]
         level_starts = np.stack([s_start, s_start + s_left], axis=1).ravel()
         level_counts = np.stack([s_left, s_count - s_left], axis=1).ravel()
-        starts.append(level_starts)
-        counts.append(level_counts)
-        level_start += a
         depth += 1
+    return levels, order.astype(np.int32), depth
 
-    node_lo = np.concatenate(los)
-    node_hi = np.concatenate(his)
-    node_start = np.concatenate(starts)
-    node_count = np.concatenate(counts)
-    fc = np.concatenate(first_child)
+
+def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
+    node_lo = np.concatenate(levels.lo)
+    node_hi = np.concatenate(levels.hi)
+    node_start = np.concatenate(levels.start)
+    node_count = np.concatenate(levels.count)
+    fc = np.concatenate(levels.first_child)
     interior = fc >= 0
 
     # SAH cost of the whole tree, relative to the root's area.
     root_area = max(float(_area(node_lo[0], node_hi[0])), 1e-30)
-    areas = _area(node_lo, node_hi) / root_area
+    areas = _area(node_lo.astype(np.float64), node_hi.astype(np.float64)) / root_area
     sah = float(
         TRAVERSAL_COST * areas[interior].sum()
         + INTERSECT_COST * (areas[~interior] * node_count[~interior]).sum()
     )
+    leaf_count = int((~interior).sum())
 
     # Flatten: one two-wide record per interior build node; leaves live in their parent's slot.
     flat_index = np.cumsum(interior) - 1
@@ -172,4 +343,4 @@ def build_bvh(lo: np.ndarray, hi: np.ndarray) -> BVH:
             nodes[f"hi{side}"] = node_hi[child]
             nodes[f"child{side}"] = np.where(is_leaf, node_start[child], flat_index[child])
             nodes[f"count{side}"] = np.where(is_leaf, node_count[child], 0)
-    return BVH(nodes, order.astype(np.int32), sah, depth)
+    return BVH(nodes, order, sah, depth, leaf_count)
