@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 
-EXIT_BAD_INPUT = 2
+from .errors import one_line
+
+EXIT_BAD_INPUT = 2  # bad arguments or a bad scene: nothing was rendered or written
+EXIT_WRITE_FAILED = 1  # rendered, but an output could not be written
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT), after saving what was rendered, if anything
+NOTHING_RENDERED = "pyrt: interrupted before any samples were rendered; nothing written"
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -41,26 +50,57 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pyrt", description="Render darts JSON scenes with OpenCL.")
+    parser = argparse.ArgumentParser(
+        prog="pyrt", description="Render darts JSON scenes with OpenCL."
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to EXR and/or PNG")
     r.add_argument("scene", help="darts JSON scene file")
-    r.add_argument("-o", "--output", action="append", help="output .exr or .png (repeatable; default SCENE.exr)")
-    r.add_argument("-s", "--spp", type=_positive_int, help="samples per pixel (default: the scene's sampler)")
-    r.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    r.add_argument("--resolution", type=_resolution, help="override the camera resolution, WIDTHxHEIGHT")
-    r.add_argument("--time", type=_positive_float, help="time budget in seconds (stops early; with no --spp, renders until then)")
-    r.add_argument("--device", help="OpenCL device: 'P:D' index or a name substring (default: PoCL CPU)")
+    r.add_argument(
+        "-o",
+        "--output",
+        action="append",
+        help="output .exr or .png (repeatable; default SCENE.exr)",
+    )
+    r.add_argument(
+        "-s", "--spp", type=_positive_int, help="samples per pixel (default: the scene's sampler)"
+    )
+    r.add_argument("--seed", type=_seed, default=0, help="random seed, 0 .. 2^32-1 (default 0)")
+    r.add_argument(
+        "--resolution", type=_resolution, help="override the camera resolution, WIDTHxHEIGHT"
+    )
+    r.add_argument(
+        "--time",
+        type=_positive_float,
+        help="time budget in seconds (stops early; with no --spp, renders until then)",
+    )
+    r.add_argument(
+        "--device", help="OpenCL device: 'P:D' index or a name substring (default: PoCL CPU)"
+    )
     r.add_argument("--threads", type=_positive_int, help="CPU threads (PoCL; default all cores)")
-    r.add_argument("--aov", default="", help="extra EXR layers: comma list of albedo,normal,variance,samples")
-    r.add_argument("--print-kernel-flags", action="store_true", help="print the kernel feature flags and exit")
+    r.add_argument(
+        "--aov", default="", help="extra EXR layers: comma list of albedo,normal,variance,samples"
+    )
+    r.add_argument(
+        "--print-kernel-flags", action="store_true", help="print the kernel feature flags and exit"
+    )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("devices", help="list OpenCL devices")
     return parser
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError("must be in [0, 2^32 - 1]")
+    return value
+
+
 def _error(message: str) -> int:
-    print(f"pyrt: error: {message}", file=sys.stderr)
+    print(f"pyrt: error: {one_line(message)}", file=sys.stderr)
     return EXIT_BAD_INPUT
 
 
@@ -68,30 +108,55 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if getattr(args, "threads", None):
         os.environ["POCL_MAX_PTHREAD_COUNT"] = str(args.threads)  # read when PoCL starts
-    if args.command == "devices":
-        from .device import DeviceError, list_devices
+    try:
+        if args.command == "devices":
+            return devices_command()
+        return render_command(args)
+    except KeyboardInterrupt:
+        # Ctrl-C before the first pass finished (loading, kernel build): nothing to save, and
+        # existing outputs stay as they were.
+        print(NOTHING_RENDERED, file=sys.stderr)
+        return EXIT_INTERRUPTED
 
-        try:
-            for ident, dev in list_devices():
-                print(f"{ident}  {dev.platform.name}: {dev.name} ({dev.max_compute_units} compute units)")
-        except DeviceError as exc:
-            return _error(str(exc))
-        return 0
-    return render_command(args)
+
+def devices_command() -> int:
+    from .device import DeviceError, list_devices
+
+    try:
+        devices = list_devices()
+    except DeviceError as exc:
+        return _error(str(exc))
+    for ident, dev in devices:
+        print(f"{ident}  {dev.platform.name}: {dev.name} ({dev.max_compute_units} compute units)")
+    return 0
+
+
+def _check_outputs(outputs: list[Path]) -> str | None:
+    """Why the outputs cannot be written, before any time is spent rendering."""
+    from .image_io import SUFFIXES
+
+    for out in outputs:
+        if out.suffix.lower() not in SUFFIXES:
+            return f"{out}: unsupported output format (use .exr or .png)"
+        folder = out.parent
+        if not folder.is_dir():
+            return f"{out}: folder '{folder}' does not exist"
+        if out.is_dir():
+            return f"{out}: is a folder"
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return f"{out}: folder '{folder}' is not writable"
+    return None
 
 
 def render_command(args: argparse.Namespace) -> int:
     from .errors import SceneError
-    from .image_io import SUFFIXES
     from .render import AOVS
     from .scene import load_scene
 
     outputs = [Path(p) for p in (args.output or [Path(args.scene).with_suffix(".exr").name])]
-    for out in outputs:
-        if out.suffix.lower() not in SUFFIXES:
-            return _error(f"{out}: unsupported output format (use .exr or .png)")
-        if not out.parent.exists() and str(out.parent) != "":
-            return _error(f"{out}: folder '{out.parent}' does not exist")
+    problem = _check_outputs(outputs)
+    if problem:
+        return _error(problem)
     aovs = tuple(a for a in (s.strip() for s in args.aov.split(",")) if a)
     for a in aovs:
         if a not in AOVS:
@@ -115,7 +180,9 @@ def render_command(args: argparse.Namespace) -> int:
             from .program import build_options
 
             flat = flatten(scene)
-            flags = set(flat.flags) | {f"AOV_{a.upper()}" for a in aovs if a in ("albedo", "normal")}
+            flags = set(flat.flags) | {
+                f"AOV_{a.upper()}" for a in aovs if a in ("albedo", "normal")
+            }
             print(" ".join(build_options(flags, flat.defines)))
             return 0
         renderer = Renderer(scene, device=args.device, threads=args.threads, aovs=aovs)
@@ -125,13 +192,23 @@ def render_command(args: argparse.Namespace) -> int:
     spp = args.spp if args.spp is not None else (None if args.time else scene.samples)
     result = _render_with_progress(renderer, spp, args)
     stats = result.stats
+    if stats.samples_per_pixel == 0:  # interrupted before the first pass ended
+        print(NOTHING_RENDERED, file=sys.stderr)
+        return EXIT_INTERRUPTED
 
+    # Ctrl-C while the files are written is deferred to the end, so that every output is
+    # either the new image or (if writing it failed) the old file, never a part of one.
     layers = {a: result.aovs[a] for a in aovs}
-    from .image_io import write_image
+    with _deferred_interrupt() as interrupted:
+        from .image_io import write_image
 
-    for out in outputs:
-        write_image(out, result.image, layers if out.suffix.lower() == ".exr" else None)
-    note = " (interrupted: partial image saved)" if stats.interrupted else ""
+        for out in outputs:
+            try:
+                write_image(out, result.image, layers if out.suffix.lower() == ".exr" else None)
+            except OSError as exc:
+                print(f"pyrt: error: {out}: cannot write: {exc.strerror or exc}", file=sys.stderr)
+                return EXIT_WRITE_FAILED
+    note = " (interrupted: partial image saved)" if stats.interrupted or interrupted else ""
     print(
         f"pyrt: {scene.camera.width}x{scene.camera.height}, {stats.samples_per_pixel} spp in "
         f"{stats.seconds:.2f} s: {stats.msamples_per_second:.2f} Msamples/s; "
@@ -139,17 +216,30 @@ def render_command(args: argparse.Namespace) -> int:
         f"{' (cached)' if stats.build_cached else ''}; wrote {', '.join(map(str, outputs))}{note}",
         file=sys.stderr,
     )
-    return 130 if stats.interrupted else 0
+    return EXIT_INTERRUPTED if stats.interrupted or interrupted else 0
 
 
-def _render_with_progress(renderer, spp, args):
-    if args.no_progress or not sys.stderr.isatty() and os.environ.get("CI"):
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[list[int]]:
+    """SIGINT recorded (the list becomes non-empty) instead of raised, in the main thread."""
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _render_with_progress(renderer, spp: int | None, args: argparse.Namespace):
+    if args.no_progress or (not sys.stderr.isatty() and os.environ.get("CI")):
         return renderer.render(spp=spp, seed=args.seed, time_budget=args.time)
     from tqdm import tqdm
 
     pixels = renderer.pixel_count
-    total = spp if spp is not None else None
-    with tqdm(total=total, unit="spp", desc="rendering", file=sys.stderr, leave=False) as bar:
+    with tqdm(total=spp, unit="spp", desc="rendering", file=sys.stderr, leave=False) as bar:
 
         def progress(done: int, target: int, elapsed: float) -> None:
             bar.update(done - bar.n)
