@@ -9,6 +9,10 @@
 inline float box_entry(float3 lo, float3 hi, float3 origin, float3 inv_dir, float tmax) {
     float3 t0 = (lo - origin) * inv_dir;
     float3 t1 = (hi - origin) * inv_dir;
+    /* a ray in a slab's boundary plane with a zero direction component gives 0 * inf = NaN;
+     * it stays in that (closed) slab for every t, so the axis must not constrain it */
+    t0 = select(t0, -inv_dir, isnan(t0));
+    t1 = select(t1, inv_dir, isnan(t1));
     float3 tn = fmin(t0, t1), tf = fmax(t0, t1);
     float enter = fmax(fmax(tn.x, tn.y), fmax(tn.z, 0.0f));
     /* 1 + 2 gamma(3) keeps the slab test conservative under rounding (pbrt's bound) */
