@@ -81,7 +81,10 @@ inline float3 trace_path(const SceneData* scene, Ray ray, Rng* rng, PathAovs* ao
         float4 u_light = rng_next4(rng);
         if (!delta_material) {
             LightSample ls;
-            if (sample_light(scene, sf.p, u_light, &ls)) {
+            /* Sample from the shadow ray's origin: sampled from sf.p but tested from the offset
+             * point, rays near a sphere light's silhouette hit the sphere early (0.1-0.5% dark). */
+            float3 p_front = offset_origin(sf.p, ng, ng);
+            if (sample_light(scene, p_front, u_light, &ls)) {
 #if defined(INTEGRATOR_MATS)
                 bool use = ls.delta;
 #else
@@ -93,7 +96,8 @@ inline float3 trace_path(const SceneData* scene, Ray ray, Rng* rng, PathAovs* ao
                 if (use && consistent) {
                     float3 f = bsdf_eval(mat, wo, wi);
                     if (!is_black(f)) {
-                        Ray shadow = {offset_origin(sf.p, ng, ls.wi), ls.wi};
+                        float3 o = dot(ls.wi, ng) >= 0.0f ? p_front : offset_origin(sf.p, ng, ls.wi);
+                        Ray shadow = {o, ls.wi};
                         float max_t = isinf(ls.dist) ? INF_F : ls.dist * (1.0f - 1e-4f);
                         if (visible(scene, shadow, max_t)) {
 #if defined(INTEGRATOR_MIS)

@@ -84,12 +84,28 @@ def _material_label(material: Material, index: int) -> str:
 
 
 def _conductor_bsdf(material: Material) -> dict:
-    """Mitsuba BSDF of a ``conductor`` / ``rough conductor`` material (the rough-conductor
-    work fills this in: ``conductor`` or ``roughconductor`` with ``distribution`` "ggx", the
-    same alpha, eta, k and tint)."""
-    raise ValueError(
-        f"{MATERIAL_NAMES.get(material.type, material.type)} materials have no Mitsuba export yet"
-    )
+    """Mitsuba BSDF of a ``conductor`` / ``rough conductor`` material: ``conductor`` or
+    ``roughconductor`` (distribution "ggx", visible-normal sampling) with the same eta, k and
+    tint, and the alphas the kernels use (raised to GGX_MIN_ALPHA = 1e-4 in
+    kernels/conductor.cl). Mitsuba's conductors reflect on the front side only and pyrt's on
+    both, hence ``twosided``. Mitsuba aligns alpha_u with dP/du, as pyrt does."""
+    min_alpha = 1e-4  # GGX_MIN_ALPHA of kernels/conductor.cl
+    common = {
+        "eta": _rgb(material.eta),
+        "k": _rgb(material.k),
+        "specular_reflectance": _rgb(material.color),
+    }
+    if material.type == layout.MAT_CONDUCTOR:
+        return {"type": "twosided", "bsdf": {"type": "conductor", **common}}
+    rough = {
+        "type": "roughconductor",
+        "distribution": "ggx",
+        "sample_visible": True,
+        "alpha_u": max(float(material.alpha_u), min_alpha),
+        "alpha_v": max(float(material.alpha_v), min_alpha),
+        **common,
+    }
+    return {"type": "twosided", "bsdf": rough}
 
 
 def _bsdf(material: Material, index: int) -> dict:
@@ -432,6 +448,7 @@ class Comparison:
     z: np.ndarray  # same shape as the means
     image_z: np.ndarray  # (3,) for the whole-image means
     image_means: tuple[np.ndarray, np.ndarray]
+    image_sigma: np.ndarray  # (3,) standard error of the whole-image difference
     threshold: float
 
     @property
@@ -466,7 +483,11 @@ def _block_sums(a: np.ndarray, blocks: int) -> np.ndarray:
 
 
 def compare_images(
-    pyrt_result: RenderResult, mitsuba_images: np.ndarray, blocks: int = 4, alpha: float = 1e-4
+    pyrt_result: RenderResult,
+    mitsuba_images: np.ndarray,
+    blocks: int = 4,
+    alpha: float = 1e-4,
+    rounding: float = 1e-5,
 ) -> Comparison:
     """Compare pyrt's image with K independent Mitsuba renders (K, H, W, 3), K >= 2.
 
@@ -475,7 +496,9 @@ def compare_images(
     over the pixel count squared (pixels are independent in both renderers); pyrt's comes from
     its Welford statistics, Mitsuba's from the spread of the K renders at each pixel. The
     threshold is the two-sided normal quantile at the Sidak-corrected level for all the tests,
-    so the whole comparison fails by chance with probability about ``alpha``.
+    so the whole comparison fails by chance with probability about ``alpha``. A relative
+    ``rounding`` term is added to each standard error for float32 accumulation, so regions
+    without noise (the background) compare equal when they agree to float precision.
     """
     k = mitsuba_images.shape[0]
     if k < 2:
@@ -488,12 +511,17 @@ def compare_images(
     pyrt_means = _block_sums(p_mean, blocks) / counts
     mitsuba_means = _block_sums(m_mean, blocks) / counts
     variance = (_block_sums(p_var, blocks) + _block_sums(m_var, blocks)) / counts**2
+    variance += (rounding * np.maximum(np.abs(pyrt_means), np.abs(mitsuba_means))) ** 2
     z = (pyrt_means - mitsuba_means) / np.sqrt(np.maximum(variance, 1e-30))
     n_pixels = p_mean.shape[0] * p_mean.shape[1]
     image_p, image_m = p_mean.mean(axis=(0, 1)), m_mean.mean(axis=(0, 1))
     image_var = (p_var.sum(axis=(0, 1)) + m_var.sum(axis=(0, 1))) / n_pixels**2
-    image_z = (image_p - image_m) / np.sqrt(np.maximum(image_var, 1e-30))
+    image_var += (rounding * np.maximum(np.abs(image_p), np.abs(image_m))) ** 2
+    image_sigma = np.sqrt(np.maximum(image_var, 1e-30))
+    image_z = (image_p - image_m) / image_sigma
     tests = z.size + image_z.size
     per_test = 1.0 - (1.0 - alpha) ** (1.0 / tests)
     threshold = NormalDist().inv_cdf(1.0 - per_test / 2.0)
-    return Comparison(pyrt_means, mitsuba_means, z, image_z, (image_p, image_m), threshold)
+    return Comparison(
+        pyrt_means, mitsuba_means, z, image_z, (image_p, image_m), image_sigma, threshold
+    )

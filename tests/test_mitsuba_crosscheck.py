@@ -1,0 +1,354 @@
+"""Cross-checks against Mitsuba 3 (scalar_rgb): small scenes rendered by both renderers through
+pyrt.compare's exporter, compared region by region within bounds from both estimators' variances
+(pyrt's Welford statistics; the spread of K independent Mitsuba renders), Sidak-corrected."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from harness import scene_from_dict
+
+import pyrt
+from pyrt.compare import (
+    compare_images,
+    mitsuba_scene_dict,
+    render_mitsuba,
+    render_mitsuba_seeds,
+)
+
+MITSUBA_RENDERS = 8  # K independent Mitsuba seeds per scene
+ALPHA = 1e-4  # chance that one whole comparison fails although the renderers agree
+
+WHITE = {"name": "white", "type": "diffuse", "color": [0.73, 0.73, 0.73]}
+RED = {"name": "red", "type": "diffuse", "color": [0.65, 0.05, 0.05]}
+GREEN = {"name": "green", "type": "diffuse", "color": [0.12, 0.45, 0.15]}
+
+
+def box_scene(light: dict, extra: list[dict] | None = None, materials: list[dict] | None = None):
+    """An open-front Cornell-style box (unit cube, floor y = 0) with the given light surface."""
+    walls = [
+        {"type": "quad", "size": 1, "material": "white", "transform": [{"rotate": [-90, 1, 0, 0]}]},
+        {
+            "type": "quad",
+            "size": 1,
+            "material": "white",
+            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 1, 0]}],
+        },
+        {
+            "type": "quad",
+            "size": 1,
+            "material": "white",
+            "transform": {"translate": [0, 0.5, -0.5]},
+        },
+        {
+            "type": "quad",
+            "size": 1,
+            "material": "red",
+            "transform": [{"rotate": [90, 0, 1, 0]}, {"translate": [-0.5, 0.5, 0]}],
+        },
+        {
+            "type": "quad",
+            "size": 1,
+            "material": "green",
+            "transform": [{"rotate": [-90, 0, 1, 0]}, {"translate": [0.5, 0.5, 0]}],
+        },
+    ]
+    return {
+        "camera": {
+            "transform": {"from": [0, 0.5, 1.95], "at": [0, 0.5, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [32, 32],
+        },
+        "integrator": {"type": "path tracer mis", "max bounces": 8},
+        "materials": [WHITE, RED, GREEN, *(materials or [])],
+        "surfaces": [*walls, light, *(extra or [])],
+    }
+
+
+def floor_scene(lights: list[dict], extra: list[dict] | None = None, **top) -> dict:
+    """A diffuse floor and a diffuse sphere seen from above and in front."""
+    scene = {
+        "camera": {
+            "transform": {"from": [0, 2.2, 3.2], "at": [0, 0.3, 0], "up": [0, 1, 0]},
+            "vertical fov": 45,
+            "resolution": [32, 32],
+        },
+        "integrator": {"type": "path tracer mis", "max bounces": 6},
+        "materials": [WHITE, {"name": "orange", "type": "diffuse", "color": [0.8, 0.45, 0.1]}],
+        "surfaces": [
+            {
+                "type": "quad",
+                "size": 6,
+                "material": "white",
+                "transform": {"rotate": [-90, 1, 0, 0]},
+            },
+            {
+                "type": "sphere",
+                "radius": 0.5,
+                "material": "orange",
+                "transform": {"translate": [0, 0.5, 0]},
+            },
+            *lights,
+            *(extra or []),
+        ],
+    }
+    scene.update(top)
+    return scene
+
+
+def crosscheck(data: dict, pyrt_spp: int, mitsuba_spp: int, seed: int = 1):
+    """Render with both and compare; the comparison must also be sharp enough to mean something:
+    the whole-image mean's standard error below 1% of the mean."""
+    scene = scene_from_dict(data)
+    result = pyrt.render(scene, spp=pyrt_spp, seed=seed)
+    assert result.stats.dropped_samples == 0
+    images = render_mitsuba_seeds(scene, mitsuba_spp, range(seed, seed + MITSUBA_RENDERS))
+    comparison = compare_images(result, images, blocks=4, alpha=ALPHA)
+    image_mean = comparison.image_means[1]
+    assert np.all(image_mean > 0.0), "the scene renders black: nothing is compared"
+    too_noisy = comparison.image_sigma >= 0.01 * image_mean
+    assert not np.any(too_noisy), f"too noisy to compare: {comparison.report()}"
+    print(comparison.report())  # shown with pytest -s
+    assert comparison.ok, comparison.report()
+    return scene, result, images, comparison
+
+
+def test_diffuse_box_lit_by_a_quad_emitter():
+    light = {
+        "type": "quad",
+        "size": [0.4, 0.3],
+        "material": {"type": "emission", "color": [17, 12, 4]},
+        "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 0.999, 0]}],
+    }
+    spheres = [
+        {
+            "type": "sphere",
+            "radius": 0.17,
+            "material": "white",
+            "transform": {"translate": [-0.2, 0.17, 0.1]},
+        },
+        {
+            "type": "sphere",
+            "radius": 0.15,
+            "material": "white",
+            "transform": {"translate": [0.22, 0.15, -0.2]},
+        },
+    ]
+    _, result, images, comparison = crosscheck(box_scene(light, spheres), 128, 16)
+    # the check has power: a 3% brighter Mitsuba image is rejected
+    assert not compare_images(result, images * 1.03, blocks=4, alpha=ALPHA).ok
+
+
+def test_diffuse_sphere_lit_by_a_sphere_emitter_with_background():
+    lamp = {
+        "type": "sphere",
+        "radius": 0.3,
+        "material": {"type": "emission", "color": [12, 10, 8]},
+        "transform": {"translate": [1.0, 1.4, 0.4]},
+    }
+    crosscheck(floor_scene([lamp], background=[0.05, 0.07, 0.1]), 128, 16)
+
+
+def test_dielectric_sphere_in_a_lit_box():
+    light = {
+        "type": "quad",
+        "size": [0.5, 0.5],
+        "material": {"type": "emission", "color": [8, 8, 8]},
+        "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 0.999, 0]}],
+    }
+    glass = {"name": "glass", "type": "dielectric", "ior": 1.5, "transmittance": [1.0, 0.9, 0.8]}
+    sphere = {
+        "type": "sphere",
+        "radius": 0.25,
+        "material": "glass",
+        "transform": {"translate": [0, 0.25, 0]},
+    }
+    crosscheck(box_scene(light, [sphere], [glass]), 192, 24)
+
+
+def test_sheared_disk_emitter():
+    # a tilted elliptical disk with sheared axes: exported through its principal axes
+    shear = [1, 0.4, 0, 0, 0, 0.6, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    disk = {
+        "type": "disk",
+        "radius": 0.4,
+        "material": {"type": "emission", "color": [9, 9, 7]},
+        "transform": [
+            {"matrix": shear},
+            {"rotate": [120, 1, 0, 0]},
+            {"translate": [-0.6, 1.3, 0.3]},
+        ],
+    }
+    crosscheck(floor_scene([disk]), 128, 16)
+
+
+def test_point_light():
+    point = {
+        "type": "point light",
+        "power": [60, 50, 40],
+        "transform": {"translate": [0.8, 2.0, 1.0]},
+    }
+    crosscheck(floor_scene([point]), 64, 8)
+
+
+def test_point_light_with_radius():
+    # low and out of view, so the image is smooth: sharp enough to see the 0.3% of light that
+    # shadow rays from an offset origin lost near the sphere's silhouette (kernels/path.cl)
+    point = {
+        "type": "point light",
+        "power": [60, 50, 40],
+        "radius": 0.1,
+        "transform": {"translate": [1.5, 1.0, 1.5]},
+    }
+    crosscheck(floor_scene([point]), 128, 16)
+
+
+def test_spot_light_without_blur():
+    spot = {
+        "type": "spot light",
+        "power": 150,
+        "cutoff angle": 25,
+        "transform": {"from": [0.6, 2.5, 0.8], "at": [0.0, 0.0, 0.2], "up": [0, 1, 0]},
+    }
+    crosscheck(floor_scene([spot]), 64, 8)
+
+
+def test_sun_light_and_thin_lens():
+    sun = {
+        "type": "sun light",
+        "irradiance": [3, 2.8, 2.5],
+        "transform": {"from": [1, 2, 1.5], "at": [0, 0, 0], "up": [0, 1, 0]},
+    }
+    data = floor_scene([sun])
+    data["camera"]["aperture diameter"] = 0.15
+    data["camera"]["focus distance"] = 3.0
+    crosscheck(data, 64, 8)
+
+
+def test_triangle_mesh_and_sheared_quad_emitter():
+    # triangles with vertex normals become an in-memory Mitsuba mesh; a sheared quad a mesh too
+    triangles = [
+        {
+            "type": "triangle",
+            "positions": [[-1.0, 0.0, -0.8], [1.0, 0.0, -0.8], [0.0, 1.2, -0.4]],
+            "normals": [[0, 0.2, 1], [0, 0.2, 1], [0, 0.4, 1]],
+            "material": "orange",
+        },
+        {
+            "type": "triangle",
+            "positions": [[0.9, 0.05, 0.6], [0.3, 0.05, 1.0], [0.7, 0.9, 0.9]],
+            "material": {"type": "emission", "color": [6, 8, 10]},
+        },
+    ]
+    shear = [1, 0.5, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    quad = {
+        "type": "quad",
+        "size": [0.6, 0.4],
+        "material": {"type": "emission", "color": [10, 7, 4]},
+        "transform": [
+            {"matrix": shear},
+            {"rotate": [100, 1, 0, 0]},
+            {"translate": [-0.7, 1.4, 0.5]},
+        ],
+    }
+    crosscheck(floor_scene([quad], triangles), 192, 24)
+
+
+def test_camera_rays_match_mitsuba_sensor():
+    import mitsuba as mi
+
+    data = floor_scene([])
+    data["camera"] = {
+        "transform": [{"from": [0.3, 1.0, 2.0], "at": [-0.4, 0.2, -0.3], "up": [0.2, 1, 0]}],
+        "vertical fov": 35,
+        "resolution": [40, 24],
+    }
+    scene = scene_from_dict(data)
+    mi.set_variant("scalar_rgb")
+    sensor = mi.load_dict(mitsuba_scene_dict(scene, spp=1)["sensor"])
+    cam = scene.camera.record()[0]
+    rng = np.random.default_rng(5)
+    for fx, fy in [(0.0, 0.0), (1.0, 1.0), (0.5, 0.5), *rng.random((20, 2))]:
+        ray, _ = sensor.sample_ray(0.0, 0.5, mi.ScalarPoint2f(fx, fy), mi.ScalarPoint2f(0.5, 0.5))
+        # kernels/camera.cl at film position (px, py) = (fx W, fy H), pixel (0, 0) top-left
+        sx = (2.0 * fx - 1.0) * cam["tan_half_fov"] * cam["aspect"]
+        sy = (1.0 - 2.0 * fy) * cam["tan_half_fov"]
+        d = sx * cam["right"] + sy * cam["up"] + cam["forward"]
+        d /= np.linalg.norm(d)
+        np.testing.assert_allclose(np.array(ray.d), d, atol=2e-6)
+        # Mitsuba starts the ray on its near plane, on the ray from pyrt's origin
+        offset = np.array(ray.o) - cam["origin"]
+        assert np.linalg.norm(np.cross(offset, d)) < 1e-5
+
+
+def test_small_sphere_off_centre_lands_on_the_same_pixels():
+    lamp = {
+        "type": "sphere",
+        "radius": 0.1,
+        "material": {"type": "emission", "color": 1},
+        "transform": {"translate": [-0.9, 0.75, -0.4]},
+    }
+    data = {
+        "camera": {
+            "transform": {"from": [0.2, 0.4, 3.0], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [48, 32],
+        },
+        "integrator": {"type": "path tracer mis", "max bounces": 0},
+        "surfaces": [lamp],
+    }
+    scene = scene_from_dict(data)
+    result = pyrt.render(scene, spp=256, seed=2)
+    pyrt_image = result.image[..., 0]
+    mitsuba_image = render_mitsuba(scene, spp=256, seed=2)[..., 0]
+    # pixel coverage is the only noise; Mitsuba's variance is the same as pyrt's
+    sigma_sum = math.sqrt(2.0 * float(result.variance_of_mean[..., 0].sum()))
+    y, x = np.indices(pyrt_image.shape)
+    centroids = []
+    for image in (pyrt_image, mitsuba_image):
+        assert image.sum() > 3.0
+        centroids.append(np.array([(image * x).sum(), (image * y).sum()]) / image.sum())
+    # off centre, up and to the left in both (pixel (0, 0) is the top-left corner)
+    assert centroids[0][0] < 20 and centroids[0][1] < 12
+    np.testing.assert_allclose(centroids[0], centroids[1], atol=0.05)
+    assert np.unravel_index(pyrt_image.argmax(), pyrt_image.shape) == np.unravel_index(
+        mitsuba_image.argmax(), mitsuba_image.shape
+    )
+    # the sphere's apparent area (the summed coverage) agrees within 5 sigma
+    assert abs(pyrt_image.sum() - mitsuba_image.sum()) <= 5.0 * sigma_sum
+
+
+@pytest.mark.parametrize(
+    "material, words",
+    [
+        ({"type": "phong", "color": 0.5, "exponent": 10}, "phong"),
+        ({"type": "blinn-phong", "color": 0.5, "exponent": 10}, "blinn-phong"),
+        ({"type": "metal", "color": 0.9, "roughness": 0.3}, "metal"),
+    ],
+)
+def test_materials_without_a_mitsuba_equivalent_are_refused(material, words):
+    data = floor_scene([{"type": "sphere", "radius": 0.2, "material": material}])
+    with pytest.raises(ValueError, match=words):
+        mitsuba_scene_dict(scene_from_dict(data))
+
+
+@pytest.mark.parametrize(
+    "light, words",
+    [
+        ({"type": "spot light", "power": 10, "cutoff blur": 0.2}, "cutoff blur"),
+        ({"type": "spot light", "power": 10, "radius": 0.1}, "radius"),
+        ({"type": "sun light", "irradiance": 2, "angle": 1.0}, "angle"),
+    ],
+)
+def test_lights_without_a_mitsuba_equivalent_are_refused(light, words):
+    with pytest.raises(ValueError, match=words):
+        mitsuba_scene_dict(scene_from_dict(floor_scene([light])))
+
+
+def test_polygonal_aperture_is_refused():
+    data = floor_scene([])
+    data["camera"].update({"aperture diameter": 0.1, "aperture blades": 6})
+    with pytest.raises(ValueError, match="aperture blades"):
+        mitsuba_scene_dict(scene_from_dict(data))
