@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +58,43 @@ def program_source() -> str:
     return "\n".join(parts)
 
 
+def pocl_library_cpu(device: cl.Device) -> str | None:
+    """The CPU that a PoCL "DISTRO" build's built-in library was compiled for on this host.
+
+    Such a PoCL ships its built-ins (dot, fmin, sqrt, ...) compiled for a few x86 CPUs and
+    picks one by the host's features, but compiles kernels for the CPU its own LLVM detects.
+    When that LLVM predates the host (LLVM 14 takes Zen 4 for znver3, without AVX-512), the
+    library's features are not a subset of the kernel's, LLVM inlines no built-in at all, and
+    the path tracer ran 1.35x slower (benchmarks/README.md). None where this does not apply.
+    """
+    pocl = "portable computing language" in device.platform.name.lower()
+    if not pocl or "DISTRO" not in device.platform.version:
+        return None
+    if not device.type & cl.device_type.CPU or platform.machine() not in ("x86_64", "AMD64"):
+        return None
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        flags = next(ln for ln in lines if ln.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return None
+    # the library variants and their CPUs as PoCL's build defines them
+    if "avx512f" in flags:
+        return "skylake-avx512"
+    if {"avx2", "fma", "bmi1", "bmi2", "f16c", "popcnt", "abm"} <= set(flags):
+        return "haswell"
+    return None
+
+
+def device_source(device: cl.Device) -> str:
+    """program_source(), with every function compiled for pocl_library_cpu() where that is set."""
+    cpu = pocl_library_cpu(device)
+    if cpu is None:
+        return program_source()
+    attribute = f'__attribute__((target("arch={cpu}")))'
+    push = f"#pragma clang attribute push({attribute}, apply_to = function)\n"
+    return push + program_source() + "\n#pragma clang attribute pop\n"
+
+
 def build_options(flags: set[str], defines: dict[str, int]) -> list[str]:
     options = [f"-D{f}" for f in sorted(flags)]
     options += [f"-D{k}={v}" for k, v in sorted(defines.items())]
@@ -82,7 +120,7 @@ class BuildResult:
 def build_program(context: cl.Context, device: cl.Device, flags: set[str], defines: dict[str, int]) -> BuildResult:
     """Build (or load from the cache) the program for these feature flags."""
     start = time.perf_counter()
-    source = program_source()
+    source = device_source(device)
     options = build_options(flags, defines)
     ident = "\n".join(
         [source, " ".join(options), device.name, device.platform.name, device.driver_version, device.version]

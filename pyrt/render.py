@@ -23,6 +23,8 @@ from .program import build_program
 from .scene import Scene
 
 PASS_SECONDS = 0.25
+# Work-items per work-group of render_pass (one pixel each); None lets the driver choose.
+LOCAL_SIZE: int | None = 64
 AOVS = ("albedo", "normal", "variance", "samples")
 
 
@@ -95,9 +97,49 @@ class Renderer:
         self.kernel = cl.Kernel(build.program, "render_pass")
         self.scene_buffers = DeviceScene.upload(self.context, self.flat)
         mf = cl.mem_flags
-        self.camera_buffer = cl.Buffer(self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self.flat.camera)
+        self.camera_buffer = cl.Buffer(
+            self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self.flat.camera
+        )
         self.width = int(self.flat.camera["width"][0])
         self.height = int(self.flat.camera["height"][0])
+        self.local_size = LOCAL_SIZE
+        self.global_size = -(-self.pixel_count // LOCAL_SIZE) * LOCAL_SIZE
+        # PoCL compiles a kernel for its work-group size at the first launch; an empty pass
+        # does that here, so it counts as build time and not as render time.
+        t0 = time.perf_counter()
+        scratch = self._buffers()
+        self._launch(scratch, 0, 0, 0)
+        self.build_seconds = build.seconds + time.perf_counter() - t0
+
+    def _buffers(self) -> dict[str, cl.Buffer]:
+        """Zeroed per-pixel statistics, and the AOV sums asked for."""
+        n = self.pixel_count
+        mf = cl.mem_flags
+        stats = np.zeros(n, dtype=layout.PIXEL_STATS)
+        bufs = {"stats": cl.Buffer(self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=stats)}
+        for name in ("albedo", "normal"):
+            if name in self.aovs:
+                zeros = np.zeros(3 * n, np.float32)
+                bufs[name] = cl.Buffer(
+                    self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=zeros
+                )
+        return bufs
+
+    def _launch(self, bufs: dict[str, cl.Buffer], begin: int, end: int, seed: int) -> None:
+        """Add samples [begin, end) to every pixel and wait for the device."""
+        args = [
+            *self.scene_buffers.args,
+            self.camera_buffer,
+            np.uint32(begin),
+            np.uint32(end),
+            np.uint32(seed),
+            bufs["stats"],
+        ]
+        args += [bufs[a] for a in ("albedo", "normal") if a in bufs]
+        self.kernel.set_args(*args)
+        local = (self.local_size,) if self.local_size else None
+        cl.enqueue_nd_range_kernel(self.queue, self.kernel, (self.global_size,), local)
+        self.queue.finish()
 
     @property
     def pixel_count(self) -> int:
@@ -120,22 +162,18 @@ class Renderer:
         fixes the samples per pass (default: grow until a pass takes about PASS_SECONDS); the
         image does not depend on it.
         """
-        target = spp if spp is not None else (self.scene.samples if time_budget is None else 2**31 - 1)
+        target = (
+            spp if spp is not None else (self.scene.samples if time_budget is None else 2**31 - 1)
+        )
         n = self.pixel_count
-        mf = cl.mem_flags
+        bufs = self._buffers()
         stats = np.zeros(n, dtype=layout.PIXEL_STATS)
-        stats_buf = cl.Buffer(self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=stats)
-        aov_bufs = {}
-        for name in ("albedo", "normal"):
-            if name in self.aovs:
-                aov_bufs[name] = cl.Buffer(
-                    self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(3 * n, np.float32)
-                )
+        units = self.device.max_compute_units
         run = RenderStats(
-            build_seconds=self.build.seconds,
+            build_seconds=self.build_seconds,
             build_cached=self.build.cached,
             flatten_seconds=self.flatten_seconds,
-            device=f"{self.device.platform.name}: {self.device.name} ({self.device.max_compute_units} CUs)",
+            device=f"{self.device.platform.name}: {self.device.name} ({units} CUs)",
         )
         run._pixels = n
         done = 0
@@ -145,13 +183,8 @@ class Renderer:
             while done < target:
                 count = min(batch, target - done)
                 begin = first_sample + done
-                args = [*self.scene_buffers.args, self.camera_buffer, np.uint32(begin),
-                        np.uint32(begin + count), np.uint32(seed), stats_buf]
-                args += [aov_bufs[a] for a in ("albedo", "normal") if a in aov_bufs]
                 t_pass = time.perf_counter()
-                self.kernel.set_args(*args)
-                cl.enqueue_nd_range_kernel(self.queue, self.kernel, (n,), None)
-                self.queue.finish()
+                self._launch(bufs, begin, begin + count, seed)
                 elapsed_pass = time.perf_counter() - t_pass
                 done += count
                 run.passes += 1
@@ -171,7 +204,7 @@ class Renderer:
             run.interrupted = True
         run.seconds = time.perf_counter() - start
         run.samples_per_pixel = done
-        cl.enqueue_copy(self.queue, stats, stats_buf)
+        cl.enqueue_copy(self.queue, stats, bufs["stats"])
         if run.interrupted:  # the pass Ctrl-C cut short still ran to its end on the device
             done = int((stats["count"] + stats["dropped"]).max())
             run.samples_per_pixel = done
@@ -180,8 +213,13 @@ class Renderer:
         mean = stats["mean"].reshape(h, w, 3)
         variance = stats["m2"].reshape(h, w, 3) / np.maximum(count_px - 1, 1)[..., None]
         run.dropped_samples = int(stats["dropped"].sum())
-        result = RenderResult(mean.astype(np.float32), variance.astype(np.float32), count_px, stats=run)
-        for name, b in aov_bufs.items():
+        result = RenderResult(
+            mean.astype(np.float32), variance.astype(np.float32), count_px, stats=run
+        )
+        for name in ("albedo", "normal"):
+            if name not in bufs:
+                continue
+            b = bufs[name]
             host = np.empty(3 * n, np.float32)
             cl.enqueue_copy(self.queue, host, b)
             result.aovs[name] = host.reshape(h, w, 3) / max(done, 1)
