@@ -151,6 +151,38 @@ def test_diffuse_sphere_lit_by_a_sphere_emitter_with_background():
     crosscheck(floor_scene([lamp], background=[0.05, 0.07, 0.1]), 128, 16)
 
 
+@pytest.mark.parametrize("integrator", ["path tracer nee", "path tracer mats"])
+def test_other_integrators_match_mitsuba(integrator):
+    lamp = {
+        "type": "sphere",
+        "radius": 0.4,
+        "material": {"type": "emission", "color": [8, 7, 6]},
+        "transform": {"translate": [1.0, 1.4, 0.4]},
+    }
+    data = floor_scene([lamp])
+    data["integrator"]["type"] = integrator
+    crosscheck(data, 128, 16)
+
+
+@pytest.mark.parametrize("bounces, roulette", [(1, True), (2, True), (12, False)])
+def test_max_bounces_and_russian_roulette_map_to_mitsuba(bounces, roulette):
+    # Mitsuba's max_depth counts segments (max bounces + 1): an off-by-one changes the
+    # indirect light by far more than the bound
+    light = {
+        "type": "quad",
+        "size": [0.4, 0.3],
+        "material": {"type": "emission", "color": [17, 12, 4]},
+        "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 0.999, 0]}],
+    }
+    data = box_scene(light)
+    data["integrator"].update({"max bounces": bounces, "russian roulette": roulette})
+    scene, result, _, _ = crosscheck(data, 192, 24)
+    if bounces <= 2:  # one more bounce in Mitsuba is rejected
+        scene.integrator.max_bounces += 1
+        images = render_mitsuba_seeds(scene, 24, range(1, 1 + MITSUBA_RENDERS))
+        assert not compare_images(result, images, blocks=4, alpha=ALPHA).ok
+
+
 def test_dielectric_sphere_in_a_lit_box():
     light = {
         "type": "quad",
