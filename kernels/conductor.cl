@@ -30,7 +30,7 @@ inline float3 fresnel_conductor(float cos_i, float3 eta, float3 k) {
     float c2 = c * c;
     float s2 = 1.0f - c2;
     float3 eta2 = eta * eta, k2 = k * k;
-    float3 t0 = eta2 - k2 - s2;
+    float3 t0 = (eta2 - k2 - 1.0f) + c2; /* eta^2 - k^2 - sin^2, exact for eta = 1 at grazing */
     float3 a2b2 = sqrt(t0 * t0 + 4.0f * eta2 * k2); /* |n^2 - sin^2| */
     float3 a2_plus = 0.5f * (a2b2 + t0);
     float3 a2_minus = 2.0f * eta2 * k2 / fmax(a2b2 - t0, 1e-30f);
@@ -103,7 +103,10 @@ inline bool rough_conductor_sample(__global const Material* m, float3 wo, float4
     float so = ggx_projected_roughness(wo, alpha);
     float si = ggx_projected_roughness(wi, alpha);
     s->wi = wi;
-    s->pdf = ggx_d(h, alpha) / (2.0f * (wo.z + so));
+    /* the pdf from wo + wi, exactly as rough_conductor_pdf computes it, so MIS sees one value
+     * for a direction whichever strategy produced it (at grazing angles and tiny alphas the
+     * float32 round trip h -> wi -> h moves D by a few percent) */
+    s->pdf = ggx_d(normalize(wo + wi), alpha) / (2.0f * (wo.z + so));
     s->weight = conductor_reflectance(m, wo_h) * (wi.z * (wo.z + so) / fmax(so * wi.z + si * wo.z, 1e-30f));
     s->delta = 0;
     return s->pdf > 0.0f;
