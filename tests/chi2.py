@@ -178,6 +178,8 @@ def _grid_chi2(
 
 def _check(result: Chi2Result, n_tests: int, alpha: float, what: str) -> None:
     level = sidak_alpha(alpha, n_tests)
+    if result.total_probability > 1.0 + 1e-3:
+        raise AssertionError(f"{what}: the pdf integrates to more than 1; {result.describe()}")
     if result.impossible:
         raise AssertionError(
             f"{what}: {result.impossible} samples where the pdf is 0; {result.describe()}"

@@ -408,3 +408,32 @@ def test_bsdf_sampling_from_below_fails(bsdfs, kind):
     assert np.all(pdf == 0) and np.all(weight == 0)
     pdf_e, value = bsdf_eval(bsdfs, kind, n, wo, random_directions(1000, seed=6))
     assert np.all(pdf_e == 0) and np.all(value == 0)
+
+
+# ---- the chi-square helper itself (tests/chi2.py) can fail ----
+
+
+def test_chi2_helper_rejects_wrong_distributions():
+    """numpy samples of known distributions pass against their own pdfs and fail against
+    slightly different ones, so a pass above means something."""
+    u = np.random.default_rng(12).random((N, 2))
+    c = u[:, 0] ** (1 / 11)  # cosine power 10
+    s = np.sqrt(1 - c * c)
+    phi = 2 * np.pi * u[:, 1]
+    dirs = np.stack([s * np.cos(phi), s * np.sin(phi), c], axis=1)
+    edges = cos_edges_near_pole(20, 1 / 11, hemisphere=True)
+    assert_directions_follow_pdf(dirs, power_pdf(10.0), hemisphere=True, cos_bins=edges)
+    with pytest.raises(AssertionError, match="does not follow"):
+        assert_directions_follow_pdf(dirs, power_pdf(10.5), hemisphere=True, cos_bins=edges)
+    with pytest.raises(AssertionError, match="integrates to more than 1"):
+        assert_directions_follow_pdf(dirs, lambda w: 1.01 * power_pdf(10.0)(w), hemisphere=True)
+    # half the samples "rejected": passes only when they are accounted for
+    kept = dirs[dirs[:, 0] > 0]
+    half_pdf = lambda w: np.where(w[:, 0] > 0, power_pdf(10.0)(w), 0.0)  # noqa: E731
+    assert_directions_follow_pdf(kept, half_pdf, hemisphere=True, n_samples=N, cos_bins=edges)
+    with pytest.raises(AssertionError, match="does not follow"):
+        assert_directions_follow_pdf(kept[: len(kept) // 2], half_pdf, hemisphere=True, n_samples=N)
+    # triangle: the wrong (non-square-root) parameterization is caught
+    wrong = np.stack([1 - u[:, 0], u[:, 1] * u[:, 0]], axis=1)
+    with pytest.raises(AssertionError, match="does not follow"):
+        assert_points_follow_pdf(wrong, lambda p: np.full(len(p), 2.0), "triangle")
