@@ -84,18 +84,33 @@ inline float mis_weight(float pdf_a, float pdf_b) {
 
 /* ---- Warping functions: unit square to common domains ---- */
 
+/* (cos t, sin t) for |t| <= pi/4: Taylor series to t^10 and t^9 are within 1 ulp there and
+ * need no argument reduction (PoCL's cos and sin reduce every argument, which cost about 10%
+ * of a diffuse path in sample_concentric_disk). */
+inline float2 cos_sin_quarter(float t) {
+    float t2 = t * t;
+    float s = 1.0f / 362880.0f;
+    s = s * t2 - 1.0f / 5040.0f;
+    s = s * t2 + 1.0f / 120.0f;
+    s = s * t2 - 1.0f / 6.0f;
+    s = s * t2 + 1.0f;
+    float c = -1.0f / 3628800.0f;
+    c = c * t2 + 1.0f / 40320.0f;
+    c = c * t2 - 1.0f / 720.0f;
+    c = c * t2 + 1.0f / 24.0f;
+    c = c * t2 - 0.5f;
+    c = c * t2 + 1.0f;
+    return (float2)(c, s * t);
+}
+
 inline float2 sample_concentric_disk(float2 u) {
     float2 o = 2.0f * u - (float2)(1.0f, 1.0f);
     if (o.x == 0.0f && o.y == 0.0f) return (float2)(0.0f, 0.0f);
-    float r, theta;
-    if (fabs(o.x) > fabs(o.y)) {
-        r = o.x;
-        theta = (PI / 4.0f) * (o.y / o.x);
-    } else {
-        r = o.y;
-        theta = (PI / 2.0f) - (PI / 4.0f) * (o.x / o.y);
-    }
-    return r * (float2)(cos(theta), sin(theta));
+    /* the angle is t (x-major) or pi/2 - t (y-major: cos and sin swap), t in [-pi/4, pi/4] */
+    bool x_major = fabs(o.x) > fabs(o.y);
+    float r = x_major ? o.x : o.y;
+    float2 cs = cos_sin_quarter((PI / 4.0f) * (x_major ? o.y / o.x : o.x / o.y));
+    return r * (x_major ? cs : cs.yx);
 }
 
 inline float3 sample_cosine_hemisphere(float2 u) {
