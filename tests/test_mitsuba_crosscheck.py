@@ -200,6 +200,24 @@ def test_dielectric_sphere_in_a_lit_box():
     crosscheck(box_scene(light, [sphere], [glass]), 192, 24)
 
 
+def test_smooth_metal_mirror_sphere_in_a_lit_box():
+    # darts' metal with roughness 0 is a tinted perfect mirror: Mitsuba's conductor "none"
+    light = {
+        "type": "quad",
+        "size": [0.5, 0.5],
+        "material": {"type": "emission", "color": [8, 8, 8]},
+        "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 0.999, 0]}],
+    }
+    mirror = {"name": "mirror", "type": "metal", "color": [0.9, 0.8, 0.6], "roughness": 0}
+    sphere = {
+        "type": "sphere",
+        "radius": 0.25,
+        "material": "mirror",
+        "transform": {"translate": [0.1, 0.25, 0]},
+    }
+    crosscheck(box_scene(light, [sphere], [mirror]), 128, 16)
+
+
 def test_sheared_disk_emitter():
     # a tilted elliptical disk with sheared axes: exported through its principal axes
     shear = [1, 0.4, 0, 0, 0, 0.6, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
