@@ -151,9 +151,13 @@ def _grid_chi2(
     fine = _cell_integrals(density, a_edges, b_edges, 2 * sub)
     error = n_total * np.abs(fine - prob) / np.sqrt(np.maximum(n_total * fine, 1.0))
     if error.max() > 0.1:
+        i, j = np.unravel_index(int(np.argmax(error)), error.shape)
         raise ValueError(
-            f"the pdf is not integrated accurately on this grid (error {error.max():.2f} sigma "
-            "in a cell); use finer bins where it is peaked (cos_edges_near_pole) or a larger sub"
+            f"the pdf is not integrated accurately on this grid: {error.max():.2f} sigma in the "
+            f"cell {axis_names[0]} [{a_edges[i]:.4g}, {a_edges[i + 1]:.4g}] {axis_names[1]} "
+            f"[{b_edges[j]:.4g}, {b_edges[j + 1]:.4g}] (expected {n_total * fine[i, j]:.1f} "
+            f"samples, {n_total * prob[i, j]:.1f} with half the nodes); use finer bins where it "
+            "is peaked (cos_edges_near_pole), cell edges at its discontinuities, or a larger sub"
         )
     prob = fine
     total = float(prob.sum())
