@@ -396,6 +396,10 @@ def test_bsdf_pdf_eval_and_weight(bsdfs, case):
     assert np.all(wi_s[ok, 2] > 0)
     np.testing.assert_allclose(pdf_s[ok], eval_pdf[ok], rtol=1e-4)
     np.testing.assert_allclose(weight[ok], value_s[ok] / pdf_s[ok, None], rtol=1e-4)
+    # the same through bsdf_eval_batch, the entry point the integrator's MIS side uses
+    pdf_e, value_e = bsdf_eval(bsdfs, kind, n, wo, wi_s[ok])
+    np.testing.assert_allclose(pdf_e, pdf_s[ok], rtol=1e-4)
+    np.testing.assert_allclose(weight[ok], value_e / pdf_e[:, None], rtol=1e-4)
     np.testing.assert_allclose(weight[ok], np.broadcast_to(COLOR, weight[ok].shape), rtol=1e-6)
 
 
