@@ -5,6 +5,11 @@ Mitsuba is an optional dependency (the ``test`` and ``compare`` extras): it is i
 the functions only. The dict holds Mitsuba objects (transforms, in-memory meshes) of the variant
 that is active when it is built; ``scalar_rgb`` is set if no variant is.
 
+Use ``mitsuba_scene_dict(scene)`` for ``mi.load_dict``, ``render_mitsuba(scene, spp, seed)``
+for one image, ``render_mitsuba_seeds(scene, spp, seeds)`` for K independent images of a scene
+loaded once, and ``compare_images(pyrt_result, mitsuba_images)`` for the region-mean test
+(bounds from both estimators' variances) that tests/test_mitsuba_crosscheck.py uses.
+
 The mapping (anything without an exact Mitsuba equivalent raises a ValueError naming it):
 
 - camera: ``perspective`` (``thinlens`` with an aperture), ``fov_axis`` "y", a ``box`` pixel
