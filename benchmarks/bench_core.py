@@ -18,7 +18,8 @@ renderers in the same run and prints:
 
 Every measurement is repeated (``--repeats``); the table shows the median and the range. The
 machine is shared, so each run also records its process CPU seconds per wall second (about 2
-for an undisturbed 2-thread run). The numbers go to benchmarks/results/core.json.
+for an undisturbed 2-thread run) and samples per CPU second, which other processes disturb
+less than samples per wall second. The numbers go to benchmarks/results/core.json.
 """
 
 from __future__ import annotations
@@ -49,7 +50,11 @@ def work_pyrt(spp: int, seed: int, fission_threads: int | None) -> dict:
 
     scene = pyrt.load_scene(SCENE)
     renderer = pyrt.Renderer(scene, threads=fission_threads)
-    out: dict = {"build_seconds": renderer.build_seconds, "build_cached": renderer.build.cached}
+    out: dict = {
+        "build_seconds": renderer.build_seconds,
+        "build_cached": renderer.build.cached,
+        "program_key": renderer.build.key,
+    }
     if spp > 0:
         renderer.render(spp=1, seed=seed + 1)  # first touch of buffers, like Mitsuba's warm-up
         cpu0 = time.process_time()
@@ -58,6 +63,7 @@ def work_pyrt(spp: int, seed: int, fission_threads: int | None) -> dict:
         out["samples_per_second"] = result.stats.samples / result.stats.seconds
         out["seconds"] = result.stats.seconds
         out["cpu_per_wall"] = cpu / result.stats.seconds
+        out["samples_per_cpu_second"] = result.stats.samples / cpu
         out["image_mean"] = float(result.image.mean())
         out["device"] = result.stats.device
     return out
@@ -91,6 +97,7 @@ def work_mitsuba(spp: int, seed: int, threads: int) -> dict:
         "seconds": wall,
         "samples_per_second": width * height * spp / wall,
         "cpu_per_wall": cpu / wall,
+        "samples_per_cpu_second": width * height * spp / cpu,
         "image_mean": mean,
         "mitsuba": mi.__version__,
     }
@@ -175,8 +182,13 @@ def main() -> None:
             runs["pyrt_1_thread"].append(run_worker([*pyrt_args, "0"], one))
         runs["pyrt_fission_1"].append(run_worker(["pyrt", str(spp), str(seed), "1"], caches))
 
-    def rates(name: str) -> list[float]:
-        return [run["samples_per_second"] for run in runs[name]]
+    def rates(name: str, key: str = "samples_per_second") -> list[float]:
+        return [run[key] for run in runs[name]]
+
+    per_cpu = {
+        name: {k: v / 1e6 for k, v in summary(rates(name, "samples_per_cpu_second")).items()}
+        for name in ("pyrt_2_threads", "mitsuba_2_threads", "pyrt_1_thread")
+    }
 
     pyrt2, pyrt1, mitsuba2 = (
         summary(rates("pyrt_2_threads")),
@@ -206,7 +218,10 @@ def main() -> None:
             "mitsuba_llvm_ad_rgb_2_threads": {k: v / 1e6 for k, v in mitsuba2.items()},
             "pyrt_1_thread": {k: v / 1e6 for k, v in pyrt1.items()},
         },
+        "msamples_per_cpu_second": per_cpu,
         "pyrt_over_mitsuba": pyrt2["median"] / mitsuba2["median"],
+        "pyrt_over_mitsuba_per_cpu_second": per_cpu["pyrt_2_threads"]["median"]
+        / per_cpu["mitsuba_2_threads"]["median"],
         "pyrt_speedup_1_to_2_threads": pyrt2["median"] / pyrt1["median"],
         "build_seconds": {"cold": cold, "warm": warm},
         "fission_threads_1": {
@@ -248,13 +263,25 @@ def print_table(result: dict, runs: dict[str, list[dict]]) -> None:
     for label, key in (("pyrt build, cold (s)", "cold"), ("pyrt build, warm (s)", "warm")):
         s = result["build_seconds"][key]
         print(f"{label:34} {s['median']:9.3f} {s['min']:8.3f}-{s['max']:<8.3f}")
+    for label, key in (
+        ("pyrt, 2 threads", "pyrt_2_threads"),
+        ("Mitsuba, 2 threads", "mitsuba_2_threads"),
+    ):
+        s = result["msamples_per_cpu_second"][key]
+        label = f"{label} (Msamples/CPU s)"
+        print(f"{label:34} {s['median']:9.3f} {s['min']:8.3f}-{s['max']:<8.3f}")
     print(f"{'pyrt / Mitsuba samples/s':34} {result['pyrt_over_mitsuba']:9.3f}")
+    ratio = result["pyrt_over_mitsuba_per_cpu_second"]
+    print(f"{'pyrt / Mitsuba samples/CPU s':34} {ratio:9.3f}")
     print(f"{'pyrt speed-up, 1 -> 2 threads':34} {result['pyrt_speedup_1_to_2_threads']:9.3f}")
     f = result["fission_threads_1"]
     print(
         f"{'pyrt Renderer(threads=1) fission':34} {f['msamples_per_second']:9.3f}"
         f"{'':19}{f['cpu_per_wall']:.2f}  (not limited to 1 core if > 1)"
     )
+    keys = {run["program_key"] for name in ("build_cold", "build_warm") for run in runs[name]}
+    if len(keys) > 1 or not all(run["build_cached"] for run in runs["build_warm"]):
+        print("warning: the kernel source changed during the run; warm builds are not all warm")
     means = result["image_mean"]
     print(f"image mean: pyrt {means['pyrt']:.5f}, Mitsuba {means['mitsuba']:.5f}")
 
