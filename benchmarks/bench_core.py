@@ -45,8 +45,12 @@ LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 # Workers: each runs in a fresh process and prints one JSON line.
 
 
-def work_pyrt(spp: int, seed: int, fission_threads: int | None) -> dict:
+def work_pyrt(spp: int, seed: int, fission_threads: int | None, library_cpu: bool = True) -> dict:
     import pyrt
+    import pyrt.program
+
+    if not library_cpu:  # ablation: kernels compiled for the CPU PoCL's LLVM detects
+        pyrt.program.pocl_library_cpu = lambda device: None
 
     scene = pyrt.load_scene(SCENE)
     renderer = pyrt.Renderer(scene, threads=fission_threads)
@@ -136,14 +140,19 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs of each measurement")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-write", action="store_true", help="do not write results/core.json")
+    parser.add_argument(
+        "--ablation",
+        action="store_true",
+        help="also render with kernels not compiled for PoCL's library CPU (pyrt/program.py)",
+    )
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     opts = parser.parse_args()
 
     if opts.worker:
         kind, *rest = opts.worker
         if kind == "pyrt":
-            spp, seed, fission = (int(v) for v in rest)
-            print(json.dumps(work_pyrt(spp, seed, fission or None)))
+            spp, seed, fission, library_cpu = (int(v) for v in rest)
+            print(json.dumps(work_pyrt(spp, seed, fission or None, bool(library_cpu))))
         else:
             spp, seed, threads = (int(v) for v in rest)
             print(json.dumps(work_mitsuba(spp, seed, threads)))
@@ -158,6 +167,7 @@ def main() -> None:
         "pyrt_1_thread": [],
         "pyrt_fission_1": [],
         "mitsuba_2_threads": [],
+        "pyrt_2_threads_no_library_cpu": [],
     }
     with tempfile.TemporaryDirectory(prefix="pyrt-bench-") as tmp:
         for r in range(opts.repeats):
@@ -165,8 +175,8 @@ def main() -> None:
                 "PYRT_CACHE_DIR": os.path.join(tmp, f"pyrt{r}"),
                 "POCL_CACHE_DIR": os.path.join(tmp, f"pocl{r}"),
             }
-            runs["build_cold"].append(run_worker(["pyrt", "0", "0", "0"], caches))
-            runs["build_warm"].append(run_worker(["pyrt", "0", "0", "0"], caches))
+            runs["build_cold"].append(run_worker(["pyrt", "0", "0", "0", "1"], caches))
+            runs["build_warm"].append(run_worker(["pyrt", "0", "0", "0", "1"], caches))
         caches = {
             "PYRT_CACHE_DIR": os.path.join(tmp, "pyrt0"),
             "POCL_CACHE_DIR": os.path.join(tmp, "pocl0"),
@@ -175,19 +185,29 @@ def main() -> None:
             two = {**caches, "POCL_MAX_PTHREAD_COUNT": "2"}
             one = {**caches, "POCL_MAX_PTHREAD_COUNT": "1"}
             pyrt_args = ["pyrt", str(spp), str(seed)]
-            runs["pyrt_2_threads"].append(run_worker([*pyrt_args, "0"], two))
+            runs["pyrt_2_threads"].append(run_worker([*pyrt_args, "0", "1"], two))
             runs["mitsuba_2_threads"].append(
                 run_worker(["mitsuba", str(spp), str(seed), "2"], {"DRJIT_LIBLLVM_PATH": LIBLLVM})
             )
-            runs["pyrt_1_thread"].append(run_worker([*pyrt_args, "0"], one))
-        runs["pyrt_fission_1"].append(run_worker(["pyrt", str(spp), str(seed), "1"], caches))
+            runs["pyrt_1_thread"].append(run_worker([*pyrt_args, "0", "1"], one))
+            if opts.ablation:
+                runs["pyrt_2_threads_no_library_cpu"].append(
+                    run_worker([*pyrt_args, "0", "0"], two)
+                )
+        runs["pyrt_fission_1"].append(run_worker(["pyrt", str(spp), str(seed), "1", "1"], caches))
 
     def rates(name: str, key: str = "samples_per_second") -> list[float]:
         return [run[key] for run in runs[name]]
 
     per_cpu = {
         name: {k: v / 1e6 for k, v in summary(rates(name, "samples_per_cpu_second")).items()}
-        for name in ("pyrt_2_threads", "mitsuba_2_threads", "pyrt_1_thread")
+        for name in (
+            "pyrt_2_threads",
+            "mitsuba_2_threads",
+            "pyrt_1_thread",
+            "pyrt_2_threads_no_library_cpu",
+        )
+        if runs[name]
     }
 
     pyrt2, pyrt1, mitsuba2 = (
@@ -200,6 +220,7 @@ def main() -> None:
     fission = runs["pyrt_fission_1"][0]
     result = {
         "command": "python benchmarks/bench_core.py"
+        + (" --ablation" if opts.ablation else "")
         + (f" --spp {spp}" if spp != 16 else "")
         + (f" --repeats {opts.repeats}" if opts.repeats != 3 else ""),
         "started": started,
@@ -273,6 +294,12 @@ def print_table(result: dict, runs: dict[str, list[dict]]) -> None:
     print(f"{'pyrt / Mitsuba samples/s':34} {result['pyrt_over_mitsuba']:9.3f}")
     ratio = result["pyrt_over_mitsuba_per_cpu_second"]
     print(f"{'pyrt / Mitsuba samples/CPU s':34} {ratio:9.3f}")
+    if "pyrt_2_threads_no_library_cpu" in result["msamples_per_cpu_second"]:
+        s = result["msamples_per_cpu_second"]["pyrt_2_threads_no_library_cpu"]
+        gain = result["msamples_per_cpu_second"]["pyrt_2_threads"]["median"] / s["median"]
+        label = "ablation: no library CPU (M/CPU s)"
+        spread = f"{s['min']:8.3f}-{s['max']:<8.3f}"
+        print(f"{label:34} {s['median']:9.3f} {spread}  pyrt is {gain:.2f}x that")
     print(f"{'pyrt speed-up, 1 -> 2 threads':34} {result['pyrt_speedup_1_to_2_threads']:9.3f}")
     f = result["fission_threads_1"]
     print(
@@ -284,6 +311,8 @@ def print_table(result: dict, runs: dict[str, list[dict]]) -> None:
         print("warning: the kernel source changed during the run; warm builds are not all warm")
     means = result["image_mean"]
     print(f"image mean: pyrt {means['pyrt']:.5f}, Mitsuba {means['mitsuba']:.5f}")
+    if abs(means["pyrt"] / means["mitsuba"] - 1.0) > 0.01:  # far beyond the noise of 300k pixels
+        print("warning: pyrt and Mitsuba rendered different images; the rates do not compare")
 
 
 if __name__ == "__main__":
