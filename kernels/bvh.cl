@@ -1,7 +1,10 @@
 /* BVH traversal: a two-wide tree whose nodes hold both children's boxes (pyrt/bvh.py builds
- * it). Closest-hit visits the nearer child first; any-hit (shadow rays) returns at the first
- * hit. The stack holds far children; 64 entries cover any tree the builder makes (its depth
- * is bounded by the builder's MAX_DEPTH). */
+ * it). Closest-hit visits the nearer child first and pushes the farther one with its entry
+ * distance, so it is skipped on the way back when a closer hit was found meanwhile; any-hit
+ * (shadow rays) returns at the first hit. 64 stack entries cover any tree the builder makes:
+ * from depth pyrt.bvh.MEDIAN_DEPTH = 32 on it splits in halves, so its depth is below 32 + 31.
+ * (Measured on PoCL: this branchy form with small arrays runs ~50x faster than a select-based
+ * rewrite with scalars, which PoCL's work-group vectorizer turns into very slow code.) */
 
 #define BVH_STACK_SIZE 64
 
@@ -9,6 +12,8 @@
 inline float box_entry(float3 lo, float3 hi, float3 origin, float3 inv_dir, float tmax) {
     float3 t0 = (lo - origin) * inv_dir;
     float3 t1 = (hi - origin) * inv_dir;
+    t0 = select(t0, -inv_dir, isnan(t0));
+    t1 = select(t1, inv_dir, isnan(t1));
     /* a ray in a slab's boundary plane with a zero direction component gives 0 * inf = NaN;
      * it stays in that (closed) slab for every t, so the axis must not constrain it */
     t0 = select(t0, -inv_dir, isnan(t0));
@@ -38,11 +43,45 @@ inline bool intersect_primitive(const SceneData* scene, int prim, Ray ray, RayTr
 #endif
 }
 
+/* Test the primitives first..first+count-1 of the leaf order; tmax shrinks to each closer hit. */
+inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray, RayTri rt,
+                           bool any_hit, float* tmax, Hit* hit) {
+    bool found = false;
+    for (int i = first; i < first + count; ++i) {
+        int prim = scene->primitive_index[i];
+        float t, u, v;
+        bool ok = false;
+#ifdef HAS_SHAPES
+        if (prim < scene->shape_count) {
+            ok = intersect_shape(&scene->shapes[prim], ray, 0.0f, *tmax, &t, &u, &v);
+        } else
+#endif
+        {
+#ifdef HAS_TRIANGLES
+            __global const Triangle* tri = &scene->triangles[prim - scene->shape_count];
+            ok = intersect_triangle_indexed(scene->positions, tri->v[0], tri->v[1], tri->v[2], rt, 0.0f,
+                                            *tmax, &t, &u, &v);
+#endif
+        }
+        if (ok) {
+            *tmax = t;
+            hit->t = t;
+            hit->primitive = prim;
+            hit->u = u;
+            hit->v = v;
+            found = true;
+            if (any_hit) return true;
+        }
+    }
+    return found;
+}
+
 /* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
 inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
     float3 inv_dir = 1.0f / ray.dir; /* +-inf for axis-parallel rays is what the slab test wants */
-    RayTri rt = ray_tri_setup(ray.dir);
+    RayTri rt = ray_tri_setup(ray.origin, ray.dir);
     int stack[BVH_STACK_SIZE];
+    float stack_entry[BVH_STACK_SIZE];
     int sp = 0;
     int node = 0;
     bool found = false;
@@ -60,33 +99,31 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
                 descend[side] = true;
                 continue;
             }
-            for (int i = children[side]; i < children[side] + counts[side]; ++i) {
-                int prim = scene->primitive_index[i];
-                float t, u, v;
-                if (intersect_primitive(scene, prim, ray, rt, 0.0f, tmax, &t, &u, &v)) {
-                    tmax = t;
-                    hit->t = t;
-                    hit->primitive = prim;
-                    hit->u = u;
-                    hit->v = v;
-                    found = true;
-                    if (any_hit) return true;
-                }
+            if (intersect_leaf(scene, children[side], counts[side], ray, rt, any_hit, &tmax, hit)) {
+                found = true;
+                if (any_hit) return true;
             }
         }
         /* a closer hit found in a leaf may rule out the interior sibling */
         bool go0 = descend[0] && entries[0] <= tmax, go1 = descend[1] && entries[1] <= tmax;
         if (go0 && go1) {
             int near = entries[0] <= entries[1] ? 0 : 1;
-            if (sp < BVH_STACK_SIZE) stack[sp++] = children[1 - near];
+            if (sp < BVH_STACK_SIZE) {
+                stack_entry[sp] = entries[1 - near];
+                stack[sp++] = children[1 - near];
+            }
             node = children[near];
         } else if (go0) {
             node = children[0];
         } else if (go1) {
             node = children[1];
         } else {
-            if (sp == 0) break;
-            node = stack[--sp];
+            /* pop, skipping nodes entered beyond a hit found after they were pushed */
+            do {
+                if (sp == 0) return found;
+                --sp;
+            } while (stack_entry[sp] > tmax);
+            node = stack[sp];
         }
     }
     return found;

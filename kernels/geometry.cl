@@ -7,21 +7,24 @@ typedef struct Hit {
     float u, v;    /* planar (u, v) or triangle barycentrics of v1, v2 */
 } Hit;
 
-/* Precomputed per-ray data for the watertight triangle test (Woop, Benthin, Wald 2013). */
+/* Precomputed per-ray data for the watertight triangle test (Woop, Benthin, Wald 2013): the
+ * axes permuted so that z is the ray's dominant axis, the shear that maps the ray onto +z, and
+ * the origin in the permuted axes (vertices are then read straight into ray space). */
 typedef struct RayTri {
     int kx, ky, kz;
     float sx, sy, sz;
+    float ox, oy, oz;
 } RayTri;
 
 inline float component(float3 v, int k) { return k == 0 ? v.x : (k == 1 ? v.y : v.z); }
 
-inline RayTri ray_tri_setup(float3 d) {
+inline RayTri ray_tri_setup(float3 origin, float3 d) {
     RayTri r;
     float3 a = fabs(d);
     r.kz = (a.x > a.y) ? (a.x > a.z ? 0 : 2) : (a.y > a.z ? 1 : 2);
     r.kx = r.kz == 2 ? 0 : r.kz + 1;
     r.ky = r.kx == 2 ? 0 : r.kx + 1;
-    if (component(d, r.kz) < 0.0f) {
+    if (component(d, r.kz) < 0.0f) { /* keep the winding: a mirrored frame swaps x and y */
         int tmp = r.kx;
         r.kx = r.ky;
         r.ky = tmp;
@@ -30,6 +33,9 @@ inline RayTri ray_tri_setup(float3 d) {
     r.sx = component(d, r.kx) / dz;
     r.sy = component(d, r.ky) / dz;
     r.sz = 1.0f / dz;
+    r.ox = component(origin, r.kx);
+    r.oy = component(origin, r.ky);
+    r.oz = component(origin, r.kz);
     return r;
 }
 
@@ -98,21 +104,27 @@ inline bool intersect_shape(__global const Shape* s, Ray ray, float tmin, float 
 #endif
 }
 
-/* Watertight ray-triangle test: edges shared by two triangles are hit by exactly one of them
- * or both, never neither, so closed meshes do not leak. Returns barycentrics of v1 and v2. */
-inline bool intersect_triangle(float3 p0, float3 p1, float3 p2, Ray ray, RayTri rt, float tmin,
-                               float tmax, float* t_out, float* b1_out, float* b2_out) {
-    float3 a = p0 - ray.origin, b = p1 - ray.origin, c = p2 - ray.origin;
-    float az = component(a, rt.kz), bz = component(b, rt.kz), cz = component(c, rt.kz);
-    float ax = component(a, rt.kx) - rt.sx * az, ay = component(a, rt.ky) - rt.sy * az;
-    float bx = component(b, rt.kx) - rt.sx * bz, by = component(b, rt.ky) - rt.sy * bz;
-    float cx = component(c, rt.kx) - rt.sx * cz, cy = component(c, rt.ky) - rt.sy * cz;
-    float e0 = bx * cy - by * cx; /* weight of p0 */
-    float e1 = cx * ay - cy * ax; /* weight of p1 */
-    float e2 = ax * by - ay * bx; /* weight of p2 */
+/* Watertight ray-triangle test on vertices already relative to the ray origin, in the
+ * permuted axes of rt. The edge functions of an edge shared by two triangles are computed from
+ * the same two sheared vertices in both, and without contraction into fused multiply-adds
+ * they are exact negatives of each other: a ray through the edge hits one triangle or both,
+ * never neither, so closed meshes do not leak. Returns barycentrics of the 2nd and 3rd vertex. */
+inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by, float bz, float cx,
+                               float cy, float cz, RayTri rt, float tmin, float tmax, float* t_out,
+                               float* b1_out, float* b2_out) {
+#pragma OPENCL FP_CONTRACT OFF
+    ax -= rt.sx * az;
+    ay -= rt.sy * az;
+    bx -= rt.sx * bz;
+    by -= rt.sy * bz;
+    cx -= rt.sx * cz;
+    cy -= rt.sy * cz;
+    float e0 = bx * cy - by * cx; /* weight of the 1st vertex */
+    float e1 = cx * ay - cy * ax; /* weight of the 2nd vertex */
+    float e2 = ax * by - ay * bx; /* weight of the 3rd vertex */
     if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return false;
     float det = e0 + e1 + e2;
-    if (det == 0.0f) return false;
+    if (det == 0.0f) return false; /* degenerate, or the ray lies in the triangle's plane */
     float t_scaled = rt.sz * (e0 * az + e1 * bz + e2 * cz);
     float inv_det = 1.0f / det;
     float t = t_scaled * inv_det;
@@ -121,6 +133,29 @@ inline bool intersect_triangle(float3 p0, float3 p1, float3 p2, Ray ray, RayTri 
     *b1_out = e1 * inv_det;
     *b2_out = e2 * inv_det;
     return true;
+}
+
+inline bool intersect_triangle(float3 p0, float3 p1, float3 p2, Ray ray, RayTri rt, float tmin,
+                               float tmax, float* t_out, float* b1_out, float* b2_out) {
+    float3 a = p0 - ray.origin, b = p1 - ray.origin, c = p2 - ray.origin;
+    return triangle_ray_space(component(a, rt.kx), component(a, rt.ky), component(a, rt.kz),
+                              component(b, rt.kx), component(b, rt.ky), component(b, rt.kz),
+                              component(c, rt.kx), component(c, rt.ky), component(c, rt.kz), rt,
+                              tmin, tmax, t_out, b1_out, b2_out);
+}
+
+/* The same test reading the three vertices of a triangle from the flat position array: the axis
+ * permutation is folded into the load addresses (no per-component selects). */
+inline bool intersect_triangle_indexed(__global const float* positions, int i0, int i1, int i2,
+                                       RayTri rt, float tmin, float tmax, float* t_out,
+                                       float* b1_out, float* b2_out) {
+    __global const float* p0 = positions + 3 * i0;
+    __global const float* p1 = positions + 3 * i1;
+    __global const float* p2 = positions + 3 * i2;
+    return triangle_ray_space(p0[rt.kx] - rt.ox, p0[rt.ky] - rt.oy, p0[rt.kz] - rt.oz,
+                              p1[rt.kx] - rt.ox, p1[rt.ky] - rt.oy, p1[rt.kz] - rt.oz,
+                              p2[rt.kx] - rt.ox, p2[rt.ky] - rt.oy, p2[rt.kz] - rt.oz, rt, tmin,
+                              tmax, t_out, b1_out, b2_out);
 }
 
 /* What the integrator needs to know about a hit point. */

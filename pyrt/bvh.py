@@ -27,7 +27,7 @@ from . import layout
 
 BINS = 16
 MAX_LEAF = 4  # a node with more primitives is always split
-MEDIAN_DEPTH = 40  # from this depth on, split in halves: keeps the depth within the kernel's stack
+MEDIAN_DEPTH = 32  # from this depth on, split in halves: depth <= 32 + 31 < BVH_STACK_SIZE (64)
 TRAVERSAL_COST = 1.0
 INTERSECT_COST = 1.0
 
