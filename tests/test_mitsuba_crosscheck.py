@@ -164,6 +164,35 @@ def test_other_integrators_match_mitsuba(integrator):
     crosscheck(data, 128, 16)
 
 
+@pytest.mark.parametrize("integrator", ["path tracer mis", "path tracer mats"])
+def test_several_kinds_of_light_together(integrator):
+    # light selection by power over delta and area lights; BSDF sampling alone still samples
+    # the delta lights, which nothing else can reach
+    lights = [
+        {"type": "point light", "power": 20, "transform": {"translate": [-1.0, 1.5, 0.8]}},
+        {
+            "type": "spot light",
+            "power": [80, 60, 40],
+            "cutoff angle": 30,
+            "transform": {"from": [0.8, 2.0, 0.6], "at": [0.2, 0.0, 0.0], "up": [0, 1, 0]},
+        },
+        {
+            "type": "sun light",
+            "irradiance": [0.6, 0.7, 0.9],
+            "transform": {"from": [-1, 2, -1], "at": [0, 0, 0], "up": [0, 1, 0]},
+        },
+        {
+            "type": "sphere",
+            "radius": 0.5,
+            "material": {"type": "emission", "color": [3, 2.5, 2]},
+            "transform": {"translate": [1.2, 1.0, -0.8]},
+        },
+    ]
+    data = floor_scene(lights)
+    data["integrator"]["type"] = integrator
+    crosscheck(data, 128, 16)
+
+
 @pytest.mark.parametrize("bounces, roulette", [(1, True), (2, True), (12, False)])
 def test_max_bounces_and_russian_roulette_map_to_mitsuba(bounces, roulette):
     # Mitsuba's max_depth counts segments (max bounces + 1): an off-by-one changes the
