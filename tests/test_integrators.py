@@ -1,7 +1,8 @@
 """Integrator-level correctness on PoCL, with bounds from the renderer's own variance estimates:
 
 - the three path tracers (mats, nee, mis; power and balance heuristics) converge to the same
-  image: region means agree within a Sidak-corrected normal bound (about 5 sigma);
+  image (diffuse, phong, blinn-phong and glass lit by quad, sphere, disk and triangle
+  emitters): region means agree within a Sidak-corrected normal bound (about 5 sigma);
 - white furnace: albedo-1 surfaces (diffuse, and phong/blinn-phong where their lobes stay
   above the surface, glass) under a uniform background of radiance 1 give exactly 1, with
   Russian roulette on (unbiased, noisy) and off;
@@ -64,6 +65,7 @@ MIXED = {
         {"name": "glass", "type": "dielectric", "ior": 1.5},
         {"name": "panel", "type": "emission", "color": 4},
         {"name": "bulb", "type": "emission", "color": [8, 6, 3]},
+        {"name": "ring", "type": "emission", "color": [2, 3, 5]},
     ],
     "surfaces": [
         {"type": "quad", "size": 4, "material": "floor", "transform": {"rotate": [-90, 1, 0, 0]}},
@@ -78,6 +80,10 @@ MIXED = {
          "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 2, 0]}]},
         {"type": "sphere", "radius": 0.15, "material": "bulb",
          "transform": {"translate": [0.8, 1.3, 0.3]}},
+        {"type": "disk", "radius": 0.25, "material": "ring",
+         "transform": [{"rotate": [60, 0, 1, 0]}, {"translate": [-1.2, 1.0, 0.2]}]},
+        {"type": "triangle", "positions": [[1.0, 0.2, -0.8], [1.6, 0.2, -0.6], [1.3, 1.0, -0.7]],
+         "material": "ring"},
     ],
 }  # fmt: skip
 
