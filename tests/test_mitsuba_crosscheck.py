@@ -362,6 +362,48 @@ def test_camera_rays_match_mitsuba_sensor():
         assert np.linalg.norm(np.cross(offset, d)) < 1e-5
 
 
+def test_planar_shapes_keep_their_area_bounds_and_front_side():
+    import mitsuba as mi
+
+    shear = [1, 0.5, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    emission = {"type": "emission", "color": 1}
+    surfaces = [
+        {"type": "quad", "size": [0.6, 0.3], "transform": [{"rotate": [70, 1, 2, 0]}]},
+        {
+            "type": "quad",
+            "size": [0.6, 0.4],
+            "transform": [{"matrix": shear}, {"rotate": [-100, 1, 0, 0]}],
+        },
+        {
+            "type": "disk",
+            "radius": 0.4,
+            "transform": [{"matrix": shear}, {"rotate": [120, 1, 0, 1]}],
+        },
+        {
+            "type": "disk",
+            "radius": 0.3,
+            "transform": [{"scale": [1, 2, 1]}, {"rotate": [-30, 0, 1, 1]}],
+        },
+    ]
+    data = floor_scene([])
+    data["surfaces"] = [{**s, "material": emission} for s in surfaces]
+    scene = scene_from_dict(data)
+    exported = mitsuba_scene_dict(scene, spp=1)
+    mi.set_variant("scalar_rgb")
+    for i, shape in enumerate(scene.shapes):
+        entry = exported[f"shape_{i}"]
+        mitsuba_shape = entry if isinstance(entry, mi.Shape) else mi.load_dict(entry)
+        assert math.isclose(mitsuba_shape.surface_area(), shape.area, rel_tol=1e-5)
+        box = mitsuba_shape.bbox()
+        lo, hi = shape.bounds()
+        np.testing.assert_allclose(np.array(box.min), lo, atol=1e-5)
+        np.testing.assert_allclose(np.array(box.max), hi, atol=1e-5)
+        # Mitsuba's emitting side is the side of its normal: the same as pyrt's
+        sample = mitsuba_shape.sample_position(0.0, mi.ScalarPoint2f(0.3, 0.6))
+        unit_normal = shape.normal / np.linalg.norm(shape.normal)
+        np.testing.assert_allclose(np.array(sample.n), unit_normal, atol=1e-5)
+
+
 def test_small_sphere_off_centre_lands_on_the_same_pixels():
     lamp = {
         "type": "sphere",
