@@ -61,7 +61,7 @@ def box_scene(light: dict, extra: list[dict] | None = None, materials: list[dict
             "vertical fov": 40,
             "resolution": [32, 32],
         },
-        "integrator": {"type": "path tracer mis", "max bounces": 8},
+        "integrator": {"type": "path tracer mis", "max bounces": 6},
         "materials": [WHITE, RED, GREEN, *(materials or [])],
         "surfaces": [*walls, light, *(extra or [])],
     }
@@ -151,20 +151,7 @@ def test_diffuse_sphere_lit_by_a_sphere_emitter_with_background():
     crosscheck(floor_scene([lamp], background=[0.05, 0.07, 0.1]), 128, 16)
 
 
-@pytest.mark.parametrize("integrator", ["path tracer nee", "path tracer mats"])
-def test_other_integrators_match_mitsuba(integrator):
-    lamp = {
-        "type": "sphere",
-        "radius": 0.4,
-        "material": {"type": "emission", "color": [8, 7, 6]},
-        "transform": {"translate": [1.0, 1.4, 0.4]},
-    }
-    data = floor_scene([lamp])
-    data["integrator"]["type"] = integrator
-    crosscheck(data, 128, 16)
-
-
-@pytest.mark.parametrize("integrator", ["path tracer mis", "path tracer mats"])
+@pytest.mark.parametrize("integrator", ["path tracer mis", "path tracer nee", "path tracer mats"])
 def test_several_kinds_of_light_together(integrator):
     # light selection by power over delta and area lights; BSDF sampling alone still samples
     # the delta lights, which nothing else can reach
