@@ -76,6 +76,9 @@ def check_tree(root: Node) -> None:
 
 
 _MAX_INT = 2**63 - 1
+# The device computes in float32 (up to 3.4e38); a value this large in a color or a power
+# could only overflow there, so it is an error here. (Coordinates have a tighter bound.)
+MAX_NUMBER = 1e30
 
 
 class Node:
@@ -142,6 +145,8 @@ class Node:
             self.fail("the number is too large")
         if not math.isfinite(value):
             self.fail(f"expected a finite number, got {value}")
+        if abs(value) > MAX_NUMBER:
+            self.fail(f"the number {value:g} is out of range (at most {MAX_NUMBER:g} in magnitude)")
         return value
 
     def as_int(self, lo: int | None = None, hi: int | None = None) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import pyrt
+from pyrt.flatten import flatten
 
 BASE: dict[str, Any] = {
     "camera": {"transform": {"from": [0, 0, 3], "at": [0, 0, 0]}, "resolution": [8, 8]},
@@ -486,9 +487,11 @@ def _leaves(value: Any, prefix: tuple = ()) -> list[tuple]:
     return out
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # would be extra lines on the CLI's stderr
 def test_random_corruptions_load_or_raise_scene_error(tmp_path: Path) -> None:
-    """Every value of a richer scene replaced by random wrong values: loading either works or
-    raises SceneError, never another exception (fixed seed, so repeatable)."""
+    """Values of a richer scene replaced by random wrong values, keys deleted or misspelt:
+    loading either works (and the scene flattens) or raises SceneError, never another
+    exception (fixed seed, so repeatable)."""
     (tmp_path / "tri.obj").write_text(GOOD_OBJ)
     rich = {
         "camera": {
@@ -551,21 +554,29 @@ def test_random_corruptions_load_or_raise_scene_error(tmp_path: Path) -> None:
     rng = np.random.default_rng(20261213)
     leaves = _leaves(rich)
     errors = 0
-    for trial in range(400):
+    for trial in range(600):
         scene = copy.deepcopy(rich)
         keys = leaves[rng.integers(len(leaves))]
         target = scene
         for key in keys[:-1]:
             target = target[key]
-        target[keys[-1]] = _mutations(rng, target[keys[-1]])
+        action = rng.integers(4)
+        if action == 0 and isinstance(target, dict):
+            del target[keys[-1]]  # a missing key (required or optional)
+            change = "deleted"
+        elif action == 1 and isinstance(target, dict):
+            target[f"{keys[-1]}x"] = target.pop(keys[-1])  # a misspelt key
+            change = "renamed"
+        else:
+            target[keys[-1]] = _mutations(rng, target[keys[-1]])
+            change = repr(target[keys[-1]])
         path.write_text(json.dumps(scene))
         try:
-            pyrt.load_scene(path)
+            flat = flatten(pyrt.load_scene(path))  # a scene that loads also flattens
+            assert all(np.all(np.isfinite(flat.camera[k])) for k in ("origin", "forward"))
         except pyrt.SceneError as exc:
             errors += 1
             assert exc.file == str(path) and "\n" not in str(exc)
         except Exception as exc:
-            pytest.fail(
-                f"trial {trial}: {keys} = {target[keys[-1]]!r}: {type(exc).__name__}: {exc}"
-            )
-    assert errors > 100  # most corruptions are errors; the loop exercised the error paths
+            pytest.fail(f"trial {trial}: {keys} {change}: {type(exc).__name__}: {exc}")
+    assert errors > 200  # most corruptions are errors; the loop exercised the error paths
