@@ -189,10 +189,21 @@ def test_point_light_follows_inverse_square_and_cosine_law(position):
 
 
 @pytest.mark.parametrize(
-    "cutoff, blur",
-    [(25.0, 0.0), (25.0, 0.5), (25.0, 1.0), (89.9, 0.0), (89.9, 1.0)],
+    "cutoff, blur, radius",
+    [
+        (25.0, 0.0, 0.0),
+        (25.0, 0.5, 0.0),
+        (25.0, 1.0, 0.0),
+        (89.9, 0.0, 0.0),
+        (89.9, 1.0, 0.0),
+        (25.0, 0.5, 0.1),
+        (25.0, 0.0, 0.1),
+    ],
 )
-def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur):
+def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur, radius):
+    # with a radius the spot is a sphere whose radiance towards p carries the falloff of the
+    # direction from its centre to p, so E is the same closed form (the sphere is above p's
+    # horizon; it sits above the camera, which does not see it)
     position = np.array([0.1, 0.2, 1.2])
     target = np.array([0.4, 0.0, 0.0])  # a tilted axis: the lit region is an ellipse
     power = np.array([50.0, 40.0, 30.0])
@@ -201,9 +212,10 @@ def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur
         "power": power.tolist(),
         "cutoff angle": cutoff,
         "cutoff blur": blur,
+        "radius": radius,
         "transform": {"from": position.tolist(), "at": target.tolist(), "up": [0, 1, 0]},
     }
-    data = plane_scene([light])
+    data = plane_scene([light], height=2.0 if radius == 0 else 1.0)
     spp = 32
     result = render(data, spp)
     falloff = spot_falloff(target - position, cutoff, blur)
