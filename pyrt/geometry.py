@@ -175,10 +175,10 @@ def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh
     if not meshes:
         filename_node.fail(f"mesh '{filename}' contains no triangles")
     positions, indices, normals, uvs = [], [], [], []
-    has_normals = all(_has_file_normals(mm) for mm in meshes)
-    has_uvs = all(_uvs_of(mm) is not None for mm in meshes)
+    has_normals = all(_has_file_normals(mm) for mm, _ in meshes)
+    has_uvs = all(_uvs_of(mm) is not None for mm, _ in meshes)
     offset = 0
-    for mm in meshes:
+    for mm, node_transform in meshes:
         v = np.asarray(mm.vertices, dtype=np.float64)
         f = np.asarray(mm.faces, dtype=np.int64)
         if not np.all(np.isfinite(v)):
@@ -188,31 +188,54 @@ def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh
             )
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             filename_node.fail(f"mesh '{filename}' has a face index out of range")
-        positions.append(v)
+        to_world = m @ node_transform  # the object's placement in the file, then the scene's
+        positions.append(transform_point(to_world, v))
         indices.append(f + offset)
         if has_normals:
-            normals.append(np.asarray(mm.vertex_normals, dtype=np.float64))
+            normals.append(transform_normal(to_world, np.asarray(mm.vertex_normals, np.float64)))
         if has_uvs:
             uvs.append(_uvs_of(mm))
         offset += len(v)
-    world = transform_point(m, np.concatenate(positions))
-    return Mesh(
-        world,
-        np.concatenate(indices),
-        material,
-        transform_normal(m, np.concatenate(normals)) if has_normals else None,
-        np.concatenate(uvs) if has_uvs else None,
+    world = np.concatenate(positions)
+    if not np.all(np.isfinite(world)):
+        filename_node.fail(f"mesh '{filename}' has a vertex that is not finite after its transform")
+    faces = np.concatenate(indices)
+    corners = world[faces]
+    doubled_area = np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
     )
+    if not np.any(doubled_area > 0.0):
+        filename_node.fail(
+            f"mesh '{filename}' has zero area (all {len(faces)} triangles are degenerate)"
+        )
+    shading_normals = None
+    if has_normals:
+        # A zero or non-finite normal becomes 0: the kernel then shades with the geometric one.
+        shading_normals = np.concatenate(normals)
+        shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
+    texcoords = None
+    if has_uvs:
+        texcoords = np.concatenate(uvs)
+        texcoords[~np.isfinite(texcoords)] = 0.0
+    return Mesh(world, faces, material, shading_normals, texcoords)
 
 
 def _collect_meshes(loaded) -> list:
+    """(trimesh.Trimesh, 4x4 placement in the file) for every triangle mesh in what was loaded."""
     import trimesh
 
     if isinstance(loaded, trimesh.Trimesh):
-        return [loaded] if len(loaded.faces) else []
+        return [(loaded, np.eye(4))] if len(loaded.faces) else []
     if isinstance(loaded, trimesh.Scene):
-        # several objects per file: bake each node's transform
-        return [g for g in loaded.dump(concatenate=False) if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        # several objects per file, each instance with its node's transform; the transform is
+        # applied here (not with Scene.dump) so the file's own normals survive
+        out = []
+        for node_name in loaded.graph.nodes_geometry:
+            transform, geometry_name = loaded.graph[node_name]
+            geometry = loaded.geometry.get(geometry_name)
+            if isinstance(geometry, trimesh.Trimesh) and len(geometry.faces):
+                out.append((geometry, np.asarray(transform, dtype=np.float64)))
+        return out
     return []
 
 

@@ -25,8 +25,9 @@ class GeneratedMesh:
     def triangle_count(self) -> int:
         return len(self.indices)
 
-    def write(self, path: str | Path) -> Path:
-        """Write the mesh with trimesh (the format follows the suffix: .ply, .obj, .stl, .glb)."""
+    def write(self, path: str | Path, ascii: bool = False) -> Path:
+        """Write the mesh with trimesh (the format follows the suffix: .ply, .obj, .stl, .glb);
+        ``ascii`` selects ASCII PLY or STL."""
         import trimesh
 
         mesh = trimesh.Trimesh(
@@ -35,7 +36,14 @@ class GeneratedMesh:
         if self.uvs is not None:
             mesh.visual = trimesh.visual.TextureVisuals(uv=self.uvs)
         path = Path(path)
-        mesh.export(str(path))
+        suffix = path.suffix.lower()[1:]
+        if ascii and suffix == "ply":
+            data = mesh.export(file_type="ply", encoding="ascii")
+        elif ascii and suffix == "stl":
+            data = mesh.export(file_type="stl_ascii")
+        else:
+            data = mesh.export(file_type=suffix)
+        path.write_bytes(data if isinstance(data, bytes) else data.encode())
         return path
 
 
