@@ -221,6 +221,13 @@ CASES = [
         "finite",
     ),
     Case(
+        "color beyond float32 range",
+        edit(set_in(("materials", 0, "color"), [0.5, 1e35, 0.5])),
+        "materials[0].color[1]",
+        "out of range",
+        cli=False,
+    ),
+    Case(
         "negative max bounces",
         edit(set_in(("integrator",), {"max bounces": -1})),
         "integrator.max bounces",
@@ -327,7 +334,7 @@ CASES = [
     ),
     Case(
         "sphere beyond float32 range",
-        edit(set_in(("surfaces", 0, "transform"), {"translate": 1e300})),
+        edit(set_in(("surfaces", 0, "transform"), {"translate": 1e20})),
         "surfaces[0].transform",
         "beyond the supported range",
     ),
