@@ -1,0 +1,792 @@
+"""Conductors (kernels/conductor.cl): complex Fresnel against numpy, GGX sampling against its
+pdf (chi-square), reciprocity, energy bounds, a furnace with a known answer, extremes, scene
+parsing, the tangent frame, and a statistical cross-check against Mitsuba's roughconductor.
+
+The kernels are driven through bsdf_sample_batch / bsdf_eval_batch (kernels/bsdf.cl). Uniform
+inputs come from numpy with fixed seeds, so every run sees the same samples."""
+
+from __future__ import annotations
+
+import math
+
+import harness
+import numpy as np
+import pytest
+from chi2 import assert_directions_follow_pdf
+from scipy.ndimage import binary_dilation
+
+import pyrt
+from pyrt import SceneError, layout, metals
+
+NAMED = ["Cu", "Au", "Ag", "Al", "Cr", "stainless"]
+
+# Materials of the test program, by index in the scene's material list.
+MATERIALS: list[dict] = []
+
+
+def _material(entry: dict) -> int:
+    MATERIALS.append({"name": f"m{len(MATERIALS)}", **entry})
+    return len(MATERIALS) - 1
+
+
+MIRROR_OF = {name: _material({"type": "conductor", "material": name}) for name in NAMED}
+EXTREME_IOR = [(1.0, 0.0), (1.0, 100.0), (0.2, 0.0), (1.5, 3.0), (0.0, 1.0)]
+MIRROR_EXTREME = {
+    ek: _material({"type": "conductor", "eta": ek[0], "k": ek[1]}) for ek in EXTREME_IOR
+}
+ISO_ALPHAS = [0.001, 0.01, 0.1, 0.5, 1.0]
+ANISO_ALPHAS = [(0.01, 0.3), (0.5, 0.05), (0.001, 0.1)]
+ALPHA_PAIRS = [(a, a) for a in ISO_ALPHAS] + ANISO_ALPHAS
+# F = 1 exactly (eta 0, k 1): the sampling tests see the bare GGX lobe.
+ROUGH_WHITE = {
+    ab: _material({"type": "rough conductor", "alpha u": ab[0], "alpha v": ab[1]})
+    for ab in ALPHA_PAIRS + [(1e-4, 1e-4), (1e-4, 1.0), (0.2, 0.4)]
+}
+ROUGH_GOLD = {
+    ab: _material({"type": "rough conductor", "material": "Au", "alpha u": ab[0], "alpha v": ab[1]})
+    for ab in [(0.2, 0.2), (0.05, 0.4)]
+}
+ROUGH_K100 = {
+    a: _material({"type": "rough conductor", "eta": 1.0, "k": 100.0, "alpha": a})
+    for a in (0.001, 0.01)
+}
+ROUGH_EXTREME = {
+    (a, ek): _material({"type": "rough conductor", "eta": ek[0], "k": ek[1], "alpha": a})
+    for a in (1e-4, 1.0)
+    for ek in EXTREME_IOR
+}
+
+THETAS = [0.0, 30.0, 60.0, 80.0, 89.9]  # incident angles, degrees
+PHI_O = 0.7  # azimuth of wo, away from the tangent axes so anisotropy shows
+
+
+@pytest.fixture(scope="module")
+def h() -> harness.Harness:
+    scene = harness.scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": MATERIALS,
+            "surfaces": [{"type": "sphere", "material": "m0"}],
+        }
+    )
+    flat = harness.flatten(scene)
+    assert {"HAS_MAT_CONDUCTOR", "HAS_MAT_ROUGH_CONDUCTOR"} <= flat.flags
+    return harness.harness(flat)
+
+
+def direction(theta_deg: float, phi: float = PHI_O) -> np.ndarray:
+    t = math.radians(theta_deg)
+    return np.array([math.sin(t) * math.cos(phi), math.sin(t) * math.sin(phi), math.cos(t)])
+
+
+def sample(h: harness.Harness, material: int, wo: np.ndarray, u: np.ndarray) -> dict:
+    """bsdf_sample_batch: wi, weight, pdf (from sampling), eval_pdf and eval (at wi)."""
+    n = len(u)
+    wo = np.broadcast_to(np.asarray(wo, dtype=np.float32), (n, 3))
+    outs = {
+        "wi": h.output((n, 3)),
+        "weight": h.output((n, 3)),
+        "pdf": h.output(n),
+        "eval_pdf": h.output(n),
+        "eval": h.output((n, 3)),
+    }
+    h.run(
+        "bsdf_sample_batch", n, h.buffer(h.flat.materials),
+        np.int32(material), np.int32(n), h.buffer(wo), h.buffer(u.astype(np.float32)),
+        *[buf for _, buf in outs.values()],
+    )
+    return {name: h.read(host, buf).astype(np.float64) for name, (host, buf) in outs.items()}
+
+
+def evaluate(h: harness.Harness, material: int, wo: np.ndarray, wi: np.ndarray):
+    """bsdf_eval_batch: (pdf, f cos theta_i) for pairs of directions."""
+    wo = np.ascontiguousarray(np.broadcast_to(wo, wi.shape), dtype=np.float32)
+    n = len(wi)
+    pdf, pb = h.output(n)
+    f, fb = h.output((n, 3))
+    h.run(
+        "bsdf_eval_batch", n, h.buffer(h.flat.materials), np.int32(material), np.int32(n),
+        h.buffer(wo), h.buffer(wi.astype(np.float32)), pb, fb,
+    )
+    return h.read(pdf, pb).astype(np.float64), h.read(f, fb).astype(np.float64)
+
+
+def uniforms(n: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).random((n, 4), dtype=np.float32)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+# ---- numpy references (float64, textbook forms, independent of the kernel's algebra) ----
+
+
+def fresnel_complex(cos_i: np.ndarray, eta: float, k: float) -> np.ndarray:
+    """Unpolarized reflectance of a conductor n = eta + i k from the complex Fresnel equations."""
+    n = complex(eta, k)
+    cos_i = np.asarray(cos_i, dtype=np.complex128)
+    cos_t = np.sqrt(1.0 - (1.0 - cos_i**2) / n**2)
+    rs = (cos_i - n * cos_t) / (cos_i + n * cos_t)
+    rp = (n * cos_i - cos_t) / (n * cos_i + cos_t)
+    return 0.5 * (np.abs(rs) ** 2 + np.abs(rp) ** 2)
+
+
+def ggx_reference(wo: np.ndarray, wi: np.ndarray, au: float, av: float) -> tuple:
+    """(f cos theta_i, pdf of visible-normal sampling) with F = 1, from D, Lambda and G1 in
+    their tan-theta forms (Heitz 2014)."""
+    h = unit(wo + wi)
+    cos2 = h[:, 2] ** 2
+    tan2 = (h[:, 0] ** 2 + h[:, 1] ** 2) / cos2
+    cos_phi2 = h[:, 0] ** 2 / np.maximum(h[:, 0] ** 2 + h[:, 1] ** 2, 1e-300)
+    e = tan2 * (cos_phi2 / au**2 + (1.0 - cos_phi2) / av**2)
+    d = 1.0 / (np.pi * au * av * cos2**2 * (1.0 + e) ** 2)
+
+    def lam(w):
+        tan2_w = (w[:, 0] ** 2 + w[:, 1] ** 2) / w[:, 2] ** 2
+        c2 = w[:, 0] ** 2 / np.maximum(w[:, 0] ** 2 + w[:, 1] ** 2, 1e-300)
+        a2 = c2 * au**2 + (1.0 - c2) * av**2
+        return 0.5 * (-1.0 + np.sqrt(1.0 + a2 * tan2_w))
+
+    lo, li = lam(wo), lam(wi)
+    g2 = 1.0 / (1.0 + lo + li)
+    g1 = 1.0 / (1.0 + lo)
+    f_cos = d * g2 / (4.0 * wo[:, 2])
+    wo_h = np.sum(wo * h, axis=1)
+    pdf = g1 * wo_h * d / wo[:, 2] / (4.0 * wo_h)
+    ok = (wo[:, 2] > 0) & (wi[:, 2] > 0)
+    return np.where(ok, f_cos, 0.0), np.where(ok, pdf, 0.0)
+
+
+def random_hemisphere(n: int, seed: int, min_cos: float = 0.02) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(min_cos, 1.0, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    s = np.sqrt(1 - z**2)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
+# ---- Fresnel ----
+
+
+@pytest.mark.parametrize("name", NAMED)
+def test_fresnel_matches_complex_equations(h, name):
+    eta, k = metals.lookup(name)
+    cos_i = np.concatenate([np.linspace(0.0, 1.0, 201), [1e-6, 1e-4, 1e-3]])
+    wo = np.stack([np.sqrt(1 - cos_i**2), np.zeros_like(cos_i), cos_i], axis=1)
+    # the smooth conductor's sample weight is tint * F(cos theta_o)
+    out = sample(h, MIRROR_OF[name], wo, uniforms(len(cos_i), 1))
+    ok = cos_i > 0
+    expected = np.stack([fresnel_complex(cos_i, eta[c], k[c]) for c in range(3)], axis=1)
+    np.testing.assert_allclose(out["weight"][ok], expected[ok], atol=2e-6, rtol=1e-5)
+    mirror = np.stack([-wo[:, 0], -wo[:, 1], wo[:, 2]], axis=1)
+    np.testing.assert_allclose(out["wi"][ok], mirror[ok], atol=1e-6)
+
+
+@pytest.mark.parametrize("eta_k", EXTREME_IOR)
+def test_fresnel_extreme_ior(h, eta_k):
+    cos_i = np.concatenate([np.linspace(1e-6, 1.0, 101), [1e-6, 1e-5]])
+    wo = np.stack([np.sqrt(1 - cos_i**2), np.zeros_like(cos_i), cos_i], axis=1)
+    out = sample(h, MIRROR_EXTREME[eta_k], wo, uniforms(len(cos_i), 2))
+    assert np.all(np.isfinite(out["weight"]))
+    expected = fresnel_complex(cos_i, *eta_k)
+    np.testing.assert_allclose(out["weight"][:, 1], expected, atol=2e-5, rtol=1e-4)
+
+
+# ---- GGX against the textbook formulas ----
+
+
+@pytest.mark.parametrize("ab", ALPHA_PAIRS)
+def test_eval_and_pdf_match_reference(h, ab):
+    wo = random_hemisphere(4000, 3)
+    wi = random_hemisphere(4000, 4)
+    pdf, f_cos = evaluate(h, ROUGH_WHITE[ab], wo, wi)
+    ref_f, ref_pdf = ggx_reference(wo, wi, *ab)
+    # float32 kernels: relative error grows with the slope of D (1/alpha) in the far tail
+    np.testing.assert_allclose(f_cos[:, 0], ref_f, rtol=2e-3, atol=1e-30)
+    np.testing.assert_allclose(pdf, ref_pdf, rtol=2e-3, atol=1e-30)
+
+
+@pytest.mark.parametrize("ab", ALPHA_PAIRS)
+@pytest.mark.parametrize("theta", THETAS)
+def test_sample_weight_pdf_and_eval_agree(h, ab, theta):
+    out = sample(h, ROUGH_WHITE[ab], direction(theta), uniforms(20000, 5))
+    ok = out["pdf"] > 0
+    assert ok.mean() > 0.2
+    # the pdf returned by sampling is the pdf the integrator evaluates for MIS
+    np.testing.assert_allclose(out["eval_pdf"][ok], out["pdf"][ok], rtol=1e-6)
+    # weight = f cos / pdf, and with F = 1 it is G2 / G1 <= 1
+    np.testing.assert_allclose(out["weight"][ok], out["eval"][ok] / out["pdf"][ok, None], rtol=2e-3)
+    assert out["weight"].max() <= 1.0 + 1e-6
+
+
+# ---- chi-square: sampling against the kernel's own pdf ----
+
+# (alpha_u, alpha_v), theta, phi of wo. Anisotropic lobes: (0.5, 0.05) with its wide axis in
+# the plane of incidence, and (0.2, 0.4) at an azimuth between the axes at all angles. Not
+# chi-square tested (LobeWarp cannot resolve them: quadrature errors of several sigma in the
+# cells at the pole, where the thin ridge of a strongly anisotropic tail crosses the
+# singular azimuth): aspect ratios of 30 and more, (0.5, 0.05) at 89.9 degrees, and
+# anisotropic lobes at normal incidence. Those are covered by the eval/pdf reference test,
+# the sample/eval agreement test and the Mitsuba cross-check.
+CHI2_CASES = (
+    [((a, a), t, PHI_O) for a in ISO_ALPHAS for t in THETAS]
+    + [((0.5, 0.05), t, 0.0) for t in (30.0, 60.0, 80.0)]
+    + [((0.2, 0.4), t, PHI_O) for t in THETAS]
+)
+N_CHI2 = 100_000
+
+
+class CauchyMap:
+    """x' = truncated Cauchy CDF on [0, 1], centred on c with scale s (closed-form inverse)."""
+
+    def __init__(self, c: float, s: float) -> None:
+        self.c, self.s = c, s
+        self.lo, self.hi = math.atan(-c / s), math.atan((1.0 - c) / s)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        return (np.arctan((x - self.c) / self.s) - self.lo) / (self.hi - self.lo)
+
+    def inverse(self, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.tan(self.lo + xp * (self.hi - self.lo))
+        return self.c + self.s * t, 1.0 / ((self.hi - self.lo) * self.s * (1.0 + t * t))
+
+
+class LogMap:
+    """x' = log(1 + x / eps) / log(1 + 1 / eps): every decade of x above eps gets the same
+    share of the grid (a lobe pressed against the horizon at grazing incidence)."""
+
+    def __init__(self, eps: float) -> None:
+        self.eps, self.norm = eps, math.log1p(1.0 / eps)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        return np.log1p(x / self.eps) / self.norm
+
+    def inverse(self, xp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = self.eps * np.expm1(xp * self.norm)
+        return x, 1.0 / ((x + self.eps) * self.norm)
+
+
+# Azimuth warp: the lobe's wrapped Cauchy, the same at the opposite azimuth (a lobe reaching
+# over the pole), and a uniform floor, so the density never falls below 0.1 / (2 pi).
+PHI_SHARES = (0.6, 0.3, 0.1)
+
+
+class LobeWarp:
+    """A smooth bijection of the hemisphere that spreads a peaked lobe over the whole grid, in
+    (x = cos theta, phi) coordinates: x' = G(x) (CauchyMap or LogMap, G(0) = 0, G(1) = 1);
+    phi' = 2 pi W(phi; x), the CDF of a wrapped Cauchy centred on the lobe's azimuth, whose
+    concentration rho(x) = exp(-gamma(x)) may depend on x (near the horizon a grazing lobe
+    narrows in azimuth), mixed with the same at the opposite azimuth (a lobe may reach over
+    the pole) and a uniform share (PHI_SHARES). x' depends on x alone, so the horizon x = 0,
+    where the GGX lobe is cut off, stays a grid edge and the pdf is smooth inside every cell.
+    The Jacobian d omega' / d omega = G'(x) d phi' / d phi is triangular; chi-square on the
+    warped samples tests the original ones, since the map is a bijection."""
+
+    def __init__(self, x_map, phi_center: float, gamma) -> None:
+        self.x_map, self.mu, self.gamma = x_map, phi_center, gamma
+
+    def _c(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rho = np.exp(-np.minimum(self.gamma(x), 50.0))
+        return rho, (1.0 - rho) / (1.0 + rho)
+
+    def forward(self, d: np.ndarray) -> np.ndarray:
+        x = np.clip(d[:, 2], 0.0, 1.0)
+        phi = np.arctan2(d[:, 1], d[:, 0])
+        _, c = self._c(x)
+        dphi = np.mod(phi - self.mu + np.pi, 2.0 * np.pi) - np.pi
+        u = self._phi_cdf(dphi, c)
+        return _direction_from(np.clip(self.x_map.forward(x), 0.0, 1.0), 2.0 * np.pi * u)
+
+    @staticmethod
+    def _wrapped_cdf(dphi: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """CDF on [-pi, pi) of a wrapped Cauchy centred on 0, c = (1 - rho) / (1 + rho)."""
+        return 0.5 + np.arctan(np.tan(0.5 * dphi) / c) / np.pi
+
+    def _phi_cdf(self, dphi: np.ndarray, c: np.ndarray) -> np.ndarray:
+        # the opposite peak's CDF: its mass from -pi to dphi is that of the centred one from 0
+        # to dphi + pi (taken modulo the full turn)
+        back = self._wrapped_cdf(np.mod(dphi + 2.0 * np.pi, 2.0 * np.pi) - np.pi, c)
+        back = np.where(dphi >= 0.0, back + 0.5, back - 0.5)
+        return (
+            PHI_SHARES[0] * self._wrapped_cdf(dphi, c)
+            + PHI_SHARES[1] * back
+            + PHI_SHARES[2] * (dphi + np.pi) / (2.0 * np.pi)
+        )
+
+    def _phi_density(self, dphi: np.ndarray, rho: np.ndarray) -> np.ndarray:
+        def wrapped(d):
+            return (1.0 - rho**2) / (2.0 * np.pi * (1.0 + rho**2 - 2.0 * rho * np.cos(d)))
+
+        return (
+            PHI_SHARES[0] * wrapped(dphi)
+            + PHI_SHARES[1] * wrapped(dphi + np.pi)
+            + PHI_SHARES[2] / (2.0 * np.pi)
+        )
+
+    def inverse(self, dp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(original directions, Jacobian d omega' / d omega) at warped directions."""
+        xp = np.clip(dp[:, 2], 0.0, 1.0)
+        u = np.mod(np.arctan2(dp[:, 1], dp[:, 0]), 2.0 * np.pi) / (2.0 * np.pi)
+        x, g_prime = self.x_map.inverse(xp)
+        x = np.clip(x, 0.0, 1.0)
+        rho, c = self._c(x)
+        lo, hi = np.full_like(u, -np.pi), np.full_like(u, np.pi)
+        for _ in range(30):  # the mixture's CDF has no closed-form inverse: bisection
+            mid = 0.5 * (lo + hi)
+            below = self._phi_cdf(mid, c) < u
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        dphi = 0.5 * (lo + hi)
+        p_phi = self._phi_density(dphi, rho)
+        return _direction_from(x, self.mu + dphi), g_prime * 2.0 * np.pi * p_phi
+
+
+def _direction_from(cos_theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta**2))
+    return np.stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta], axis=-1)
+
+
+def lobe_warp(ab: tuple[float, float], theta_deg: float, phi: float) -> LobeWarp:
+    """The warp for the lobe around the mirror direction of direction(theta_deg, phi). A half
+    vector tilted by dx along the plane of incidence and dy across it reflects wo to wi with
+    wi_z ~ cos(theta) + 2 sin(theta) dx and wi_across ~ 2 (wo.h) dy: the lobe spans
+    2 alpha_in sin(theta) + 2 alpha_in^2 in cos theta and 2 alpha_across (cos(theta) +
+    alpha_in) / sin(theta) in azimuth. At grazing incidence wo.h ~ (wi_z + cos(theta)) / 2,
+    so the azimuthal width shrinks towards the horizon: a wedge, warped with LogMap in x and
+    a width proportional to x + cos(theta)."""
+    au, av = ab
+    sin_t = math.sin(math.radians(theta_deg))
+    cos_t = math.cos(math.radians(theta_deg))
+    if au == av or phi in (0.0, 0.5 * math.pi):
+        alpha_in, alpha_across = (au, av) if phi == 0.0 or au == av else (av, au)
+    else:
+        alpha_in = alpha_across = min(au, av)
+
+    def gamma(x: np.ndarray) -> np.ndarray:
+        # wi_across ~ (wi_z + cos(theta) + 2 alpha_in) alpha_across, over the radius sin(theta_i)
+        # of the circle of azimuths at wi_z = x: wide towards the pole, narrow at the horizon
+        sin_i = np.maximum(np.sqrt(np.maximum(1.0 - x**2, 0.0)), 1e-12)
+        return alpha_across * (x + cos_t + 2.0 * alpha_in) / sin_i
+
+    if theta_deg >= 89.0:
+        return LobeWarp(LogMap(0.5 * cos_t), phi + math.pi, gamma)
+    scale = 2.0 * alpha_in * sin_t + 2.0 * alpha_in**2
+    return LobeWarp(CauchyMap(cos_t, scale), phi + math.pi, gamma)
+
+
+@pytest.mark.parametrize(("ab", "theta", "phi"), CHI2_CASES)
+def test_sampling_follows_pdf_chi2(h, ab, theta, phi):
+    """Sampled directions against the GGX visible-normal pdf, Pearson's chi-square with a
+    Sidak-corrected level over all cases, on the hemisphere warped by LobeWarp so that a grid
+    of 20 x 40 cells resolves lobes from alpha 0.001 to 1 at incident angles up to 89.9
+    degrees. Rejected samples (reflected below the horizon) are a cell of their own, expected
+    n * (1 - integral of the pdf).
+
+    The expected density is the float64 reference (ggx_reference), not the kernel's float32
+    pdf: at 89.9 degrees and alpha 0.001 the pdf changes by percents between neighbouring
+    float32 directions (h = normalize(wo + wi) cancels), which is noise to the quadrature.
+    That the kernel's pdf is this pdf, and is what sampling reports, is tested above."""
+    au, av = ab
+    material = ROUGH_WHITE[ab]
+    wo = direction(theta, phi)
+    warp = lobe_warp(ab, theta, phi)
+    out = sample(h, material, wo, uniforms(N_CHI2, 6))
+    ok = out["pdf"] > 0
+    warped = warp.forward(unit(out["wi"][ok]))
+
+    def pdf_warped(dp: np.ndarray) -> np.ndarray:
+        d, jacobian = warp.inverse(dp)
+        _, pdf = ggx_reference(np.broadcast_to(wo, d.shape), d, au, av)
+        return np.where(jacobian > 0, pdf / np.maximum(jacobian, 1e-300), 0.0)
+
+    assert_directions_follow_pdf(
+        warped, pdf_warped, n_tests=len(CHI2_CASES), hemisphere=True, n_samples=N_CHI2,
+        cos_bins=20, phi_bins=40, sub=8, what=f"GGX samples, alpha {ab}, theta {theta}",
+    )
+
+
+# ---- reciprocity, energy, extremes ----
+
+
+@pytest.mark.parametrize("material", [ROUGH_WHITE[(0.1, 0.1)], ROUGH_WHITE[(0.01, 0.3)],
+                                      ROUGH_GOLD[(0.2, 0.2)], ROUGH_GOLD[(0.05, 0.4)]])
+def test_reciprocity(h, material):
+    wo = random_hemisphere(5000, 11)
+    wi = random_hemisphere(5000, 12)
+    _, f_cos_1 = evaluate(h, material, wo, wi)
+    _, f_cos_2 = evaluate(h, material, wi, wo)
+    f1 = f_cos_1 / wi[:, 2:3]
+    f2 = f_cos_2 / wo[:, 2:3]
+    np.testing.assert_allclose(f1, f2, rtol=1e-4, atol=1e-30)
+    assert np.all(f1 > 0)
+
+
+ALBEDO_THETAS = [0.0, 45.0, 70.0, 85.0, 89.0]
+
+
+@pytest.mark.parametrize("ab", ALPHA_PAIRS)
+def test_directional_albedo_at_most_one(h, ab):
+    """With F = 1, a sample's weight is G2 / G1 <= 1, so the albedo (its mean) is too."""
+    n = 100_000
+    for theta in ALBEDO_THETAS:
+        out = sample(h, ROUGH_WHITE[ab], direction(theta), uniforms(n, 13))
+        w = out["weight"][:, 0]  # rejected samples count as 0
+        assert w.max() <= 1.0 + 1e-6
+        mean, sigma = w.mean(), w.std(ddof=1) / math.sqrt(n)
+        assert mean <= 1.0 + 1e-6 and mean > 0.0, (theta, mean, sigma)
+
+
+@pytest.mark.parametrize("alpha", [0.001, 0.01])
+def test_albedo_close_to_one_for_smooth_strong_metal(h, alpha):
+    """k = 100 makes F > 0.9996 at every angle; small alpha loses almost nothing to masking,
+    so the albedo is within a few 1e-3 of 1 (0.4% lower bound below 80 degrees)."""
+    n = 100_000
+    for theta in [0.0, 30.0, 60.0, 80.0]:
+        out = sample(h, ROUGH_K100[alpha], direction(theta), uniforms(n, 14))
+        w = out["weight"]
+        assert np.all(w <= 1.0 + 1e-6)
+        mean = w.mean(axis=0)
+        sigma = w.std(axis=0, ddof=1) / math.sqrt(n)
+        assert np.all(mean <= 1.0 + 1e-6)
+        assert np.all(mean > 0.996 - 5 * sigma), (theta, mean)
+
+
+@pytest.mark.parametrize("case", list(ROUGH_EXTREME) + ["smooth"])
+def test_extremes_are_finite(h, case):
+    """alpha 1e-4 and 1, cos theta down to 1e-6, k = 0 and 100, eta = 1: finite values,
+    weights within [0, 1] (F <= 1 and G2 <= G1), pdfs >= 0."""
+    cos_o = np.array([1.0, 0.5, 1e-2, 1e-4, 1e-6])
+    materials = (
+        list(MIRROR_EXTREME.values()) if case == "smooth" else [ROUGH_EXTREME[case]]
+    ) + ([ROUGH_WHITE[(1e-4, 1e-4)], ROUGH_WHITE[(1e-4, 1.0)]] if case == "smooth" else [])
+    for material in materials:
+        for c in cos_o:
+            wo = np.array([math.sqrt(1 - c * c), 0.0, c])
+            out = sample(h, material, wo, uniforms(5000, 15))
+            for key, value in out.items():
+                assert np.all(np.isfinite(value)), (material, c, key)
+            assert np.all(out["weight"] >= 0) and np.all(out["weight"] <= 1.0 + 1e-5)
+            assert np.all(out["pdf"] >= 0)
+            wi = random_hemisphere(2000, 16, min_cos=0.0)
+            wi[:5, 2] = [1e-6, 1e-5, 0.0, 1e-6, 1.0]
+            wi[:5] = unit(wi[:5])
+            pdf, f = evaluate(h, material, wo, wi)
+            assert np.all(np.isfinite(pdf)) and np.all(np.isfinite(f)), (material, c)
+            assert np.all(pdf >= 0) and np.all(f >= 0)
+
+
+# ---- furnace: a sphere of F = 1 under a uniform sky of radiance 1 ----
+
+
+def furnace_scene(material: dict, size: int = 32) -> dict:
+    return {
+        "camera": {
+            "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 30,
+            "resolution": [size, size],
+        },
+        "background": 1.0,
+        "integrator": {"type": "path tracer mats", "max bounces": 3, "russian roulette": False},
+        "materials": [{"name": "metal", **material}],
+        "surfaces": [{"type": "sphere", "radius": 1.0, "material": "metal"}],
+    }
+
+
+def albedo_reference(alpha: float, cos_o: np.ndarray) -> np.ndarray:
+    """Directional albedo of isotropic GGX with F = 1: the integral of f cos over the
+    hemisphere (Gauss-Legendre in cos theta_i and phi_i, float64, textbook formulas)."""
+    nodes, weights = np.polynomial.legendre.leggauss(200)
+    mu, wmu = 0.5 * (nodes + 1), 0.5 * weights
+    phi, wphi = np.pi * (nodes + 1), np.pi * weights
+    m, p = np.meshgrid(mu, phi, indexing="ij")
+    wi = _direction_from(m.ravel(), p.ravel())
+    w = np.outer(wmu, wphi).ravel()
+    out = []
+    for c in cos_o:
+        wo = np.broadcast_to([math.sqrt(max(0.0, 1 - c * c)), 0.0, c], wi.shape)
+        f_cos, _ = ggx_reference(np.ascontiguousarray(wo), wi, alpha, alpha)
+        out.append(float(np.sum(f_cos * w)))
+    return np.array(out)
+
+
+def furnace_expectation(size: int, fov_deg: float, albedo):
+    """Per pixel: the expected value (albedo at the view angle, averaged over 4 x 4 points of
+    the pixel's box filter), whether the whole pixel sees the sphere, and whether any of it
+    does."""
+    tan_half = math.tan(math.radians(fov_deg) / 2)
+    sub = (np.arange(4) + 0.5) / 4
+    px = (np.arange(size)[:, None] + sub[None, :]).ravel()  # (size * 4,)
+    sx = (2 * px / size - 1) * tan_half
+    sy = (1 - 2 * px / size) * tan_half
+    dx, dy = np.meshgrid(sx, sy)  # rows: y
+    d = unit(np.stack([dx, dy, -np.ones_like(dx)], axis=-1))
+    o = np.array([0.0, 0.0, 4.0])
+    b = d @ o
+    disc = b**2 - (o @ o - 1.0)
+    hit = disc > 0
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    n = o + t[..., None] * d
+    cos_o = np.clip(np.sum(-d * n, axis=-1), 0, 1)
+    value = np.where(hit, albedo(cos_o.ravel()).reshape(cos_o.shape), 1.0)
+    value = value.reshape(size, 4, size, 4).mean(axis=(1, 3))
+    inside = hit.reshape(size, 4, size, 4).all(axis=(1, 3))
+    touched = hit.reshape(size, 4, size, 4).any(axis=(1, 3))
+    return value, inside, touched
+
+
+def test_smooth_conductor_with_unit_fresnel_is_invisible_in_the_furnace():
+    result = pyrt.render(harness.scene_from_dict(furnace_scene({"type": "conductor"})), spp=4)
+    np.testing.assert_allclose(result.image, 1.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.5, 1.0])
+def test_rough_conductor_furnace_matches_albedo(alpha):
+    """eta 0, k 1 give F = 1, so each sphere pixel is the single-scattering albedo at its view
+    angle (the sphere is convex: one bounce, then the sky). Pixels are grouped by that angle;
+    each group's mean must match the numpy albedo within 5 sigma of pyrt's own variance."""
+    size = 32
+    material = {"type": "rough conductor", "eta": 0.0, "k": 1.0, "alpha": alpha}
+    result = pyrt.render(harness.scene_from_dict(furnace_scene(material, size)), spp=64, seed=3)
+    assert result.stats.dropped_samples == 0
+    if alpha >= 0.5:  # a lobe the quadrature resolves
+        table_cos = np.linspace(1e-3, 1.0, 200)
+        table = albedo_reference(alpha, table_cos)
+        assert np.all(table <= 1.0 + 1e-9)
+    else:  # hardly any masking: the furnace is white (albedo 1 up to ~0.3% at cos 0.1)
+        table_cos, table = np.array([0.0, 1.0]), np.array([1.0, 1.0])
+    albedo = lambda c: np.interp(c, table_cos, table)  # noqa: E731
+    expected, inside, touched = furnace_expectation(size, 30.0, albedo)
+    view_cos, _, _ = furnace_expectation(size, 30.0, lambda c: c)
+    image = result.image[..., 1].astype(np.float64)
+    var = result.variance_of_mean[..., 1].astype(np.float64)
+    sky = ~binary_dilation(touched, iterations=2)  # pixels far from the silhouette
+    np.testing.assert_allclose(image[sky], 1.0, rtol=1e-6)
+    groups = np.digitize(view_cos, np.quantile(view_cos[inside], [0.2, 0.4, 0.6, 0.8]))
+    for g in range(5):
+        cell = inside & (groups == g)
+        count = cell.sum()
+        assert count > 10
+        mean, ref = image[cell].mean(), expected[cell].mean()
+        sigma = math.sqrt(var[cell].sum()) / count + 2e-4 * ref  # + table interpolation
+        if alpha >= 0.5:
+            assert abs(mean - ref) <= 5 * sigma, (alpha, g, mean, ref, sigma)
+        else:
+            assert 0.99 - 5 * sigma <= mean <= 1.0 + 5 * sigma, (alpha, g, mean, sigma)
+
+
+# ---- Mitsuba cross-check ----
+
+MITSUBA_RENDERS = 8
+
+
+def spheres_scene(metals: list[dict], fov: float = 30.0) -> dict:
+    """Metal spheres on a grey floor, lit by a quad area light, seen from the front."""
+    return {
+        "camera": {
+            "transform": {"from": [0, 1.0, 3.6], "at": [0, 0.4, 0], "up": [0, 1, 0]},
+            "vertical fov": fov,
+            "resolution": [40, 24],
+        },
+        "background": 0.1,
+        "integrator": {"type": "path tracer mis", "max bounces": 4},
+        "materials": [
+            {"name": "floor", "type": "diffuse", "color": 0.5},
+            {"name": "lamp", "type": "emission", "color": 8.0},
+            *[{"name": f"metal{i}", **m} for i, m in enumerate(metals)],
+        ],
+        "surfaces": [
+            {"type": "quad", "size": 6, "material": "floor",
+             "transform": {"rotate": [-90, 1, 0, 0]}},
+            {"type": "quad", "size": [2.0, 1.0], "material": "lamp",
+             "transform": [{"rotate": [120, 1, 0, 0]}, {"translate": [0, 2.2, 1.5]}]},
+            *[
+                {"type": "sphere", "radius": 0.4, "material": f"metal{i}",
+                 "transform": {"translate": [(i - (len(metals) - 1) / 2) * 0.9, 0.4, 0]}}
+                for i in range(len(metals))
+            ],
+        ],
+    }
+
+
+@pytest.mark.parametrize(
+    "metals",
+    [
+        [
+            {"type": "rough conductor", "material": "Cu", "alpha": 0.2},
+            {"type": "rough conductor", "material": "Au", "alpha": 0.05},
+            {"type": "conductor", "material": "stainless"},
+        ],
+        [
+            {"type": "rough conductor", "material": "Au", "alpha u": 0.05, "alpha v": 0.4},
+            {"type": "rough conductor", "material": "Ag", "alpha u": 0.4, "alpha v": 0.08},
+        ],
+    ],
+    ids=["isotropic", "anisotropic"],
+)
+def test_matches_mitsuba_roughconductor(metals):
+    """Region means of pyrt and of 8 Mitsuba renders (scalar_rgb) agree within Sidak-corrected
+    bounds from both variances. For the anisotropic spheres, the same scene with alpha_u and
+    alpha_v swapped must disagree: the tangent (dP/du, around the world z axis on spheres)
+    lines up with Mitsuba's, and the comparison is sharp enough to see it."""
+    from pyrt.compare import compare_images, render_mitsuba_seeds
+
+    scene = harness.scene_from_dict(spheres_scene(metals, fov=16.0))
+    result = pyrt.render(scene, spp=256, seed=1)
+    assert result.stats.dropped_samples == 0
+    images = render_mitsuba_seeds(scene, 64, range(1, 1 + MITSUBA_RENDERS))
+    comparison = compare_images(result, images, blocks=4, alpha=1e-4)
+    mean = comparison.image_means[1]
+    assert np.all(comparison.image_sigma < 0.01 * mean), comparison.report()
+    assert comparison.ok, comparison.report()
+    if any("alpha u" in m for m in metals):
+        swapped = [{**m, "alpha u": m["alpha v"], "alpha v": m["alpha u"]} for m in metals]
+        other = pyrt.render(harness.scene_from_dict(spheres_scene(swapped, fov=16.0)), spp=256)
+        assert not compare_images(other, images, blocks=4, alpha=1e-4).ok
+
+
+# ---- tangent frame ----
+
+
+def plate_scene(plate: list[dict]) -> dict:
+    """An anisotropic plate in the y = 0 plane under a quad light, seen at an angle."""
+    return {
+        "camera": {
+            "transform": {"from": [0.3, 1.2, 1.6], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 45,
+            "resolution": [24, 24],
+        },
+        "integrator": {"type": "path tracer mis", "max bounces": 2},
+        "materials": [
+            {"name": "brushed", "type": "rough conductor", "material": "Al",
+             "alpha u": 0.03, "alpha v": 0.5},
+            {"name": "lamp", "type": "emission", "color": 5.0},
+        ],
+        "surfaces": [
+            *plate,
+            {"type": "quad", "size": [0.6, 0.3], "material": "lamp",
+             "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [-0.2, 1.0, -0.5]}]},
+        ],
+    }
+
+
+QUAD_PLATE = [{"type": "quad", "size": 2, "material": "brushed",
+               "transform": {"rotate": [-90, 1, 0, 0]}}]  # local x (u) = world x
+
+
+def triangle_plate(uv_of) -> list[dict]:
+    """The same plate as two triangles; uv_of(x, z) gives a vertex's uv (None: no uvs)."""
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    out = []
+    for tri in ((0, 2, 1), (0, 3, 2)):
+        entry = {"type": "triangle", "material": "brushed",
+                 "positions": [[corners[i][0], 0, corners[i][1]] for i in tri]}
+        if uv_of is not None:
+            entry["uvs"] = [list(uv_of(*corners[i])) for i in tri]
+        out.append(entry)
+    return out
+
+
+def max_z_between(a, b, blocks: int = 4) -> float:
+    """Largest |difference| / standard error of block means of two independent renders."""
+    h, w = a.image.shape[:2]
+    ys, xs = np.linspace(0, h, blocks + 1).astype(int), np.linspace(0, w, blocks + 1).astype(int)
+    worst = 0.0
+    for i in range(blocks):
+        for j in range(blocks):
+            sl = (slice(ys[i], ys[i + 1]), slice(xs[j], xs[j + 1]))
+            n = a.image[sl].shape[0] * a.image[sl].shape[1]
+            diff = a.image[sl].mean(axis=(0, 1)) - b.image[sl].mean(axis=(0, 1))
+            var = a.variance_of_mean[sl].sum(axis=(0, 1)) + b.variance_of_mean[sl].sum(axis=(0, 1))
+            worst = max(worst, float(np.max(np.abs(diff) / np.sqrt(var / n**2 + 1e-30))))
+    return worst
+
+
+def test_tangent_follows_uvs_and_falls_back_to_world_x():
+    """Triangles whose u runs along world x render as the analytic quad (whose dP/du is world
+    x); without uvs the tangent is world x projected onto the plane, the same image; with u
+    along world z the highlight turns, a different image. Bound: 5 sigma, Sidak over the 16
+    blocks x 3 channels (about 4.3 sigma at 1e-4 would do)."""
+    spp = 128
+    quad = pyrt.render(harness.scene_from_dict(plate_scene(QUAD_PLATE)), spp=spp, seed=1)
+    along_x = pyrt.render(
+        harness.scene_from_dict(plate_scene(triangle_plate(lambda x, z: (0.5 * x, 0.5 * z)))),
+        spp=spp, seed=2,
+    )
+    no_uvs = pyrt.render(
+        harness.scene_from_dict(plate_scene(triangle_plate(None))), spp=spp, seed=3
+    )
+    along_z = pyrt.render(
+        harness.scene_from_dict(plate_scene(triangle_plate(lambda x, z: (0.5 * z, 0.5 * x)))),
+        spp=spp, seed=4,
+    )
+    assert max_z_between(quad, along_x) < 5.0
+    assert max_z_between(quad, no_uvs) < 5.0
+    assert max_z_between(quad, along_z) > 10.0
+
+
+# ---- scene parsing ----
+
+
+def conductor_of(material: dict) -> pyrt.materials.Material:
+    scene = harness.scene_from_dict(
+        {"camera": {"resolution": [4, 4]}, "materials": [{"name": "m", **material}],
+         "surfaces": [{"type": "sphere", "material": "m"}]}
+    )
+    return scene.materials[0]
+
+
+def test_parse_roughness_conventions():
+    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "material": "Au"})
+    assert m.type == layout.MAT_ROUGH_CONDUCTOR
+    assert (m.alpha_u, m.alpha_v) == (0.25, 0.25)  # Blender: alpha = roughness^2
+    np.testing.assert_allclose(m.eta, metals.METALS["Au"][0])
+    np.testing.assert_allclose(m.k, metals.METALS["Au"][1])
+    m = conductor_of({"type": "rough conductor", "alpha": 0.3, "eta": [1, 2, 3], "k": 4})
+    assert (m.alpha_u, m.alpha_v) == (0.3, 0.3)
+    np.testing.assert_allclose(m.eta, [1, 2, 3])
+    np.testing.assert_allclose(m.k, [4, 4, 4])
+    m = conductor_of({"type": "rough conductor", "alpha u": 0.1, "alpha v": 0.2})
+    assert (m.alpha_u, m.alpha_v) == (0.1, 0.2) and m.is_anisotropic
+    np.testing.assert_allclose(m.eta, 0.0)  # no metal given: the perfect mirror
+    np.testing.assert_allclose(m.k, 1.0)
+    # Cycles' Glossy BSDF anisotropy mapping
+    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": 0.5})
+    np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.125, 0.5))
+    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": -0.5})
+    np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.5, 0.125))
+    m = conductor_of({"type": "rough conductor", "alpha": 0.2, "anisotropy": 1.0})
+    np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.002, 20.0))  # clamped to 0.99
+    m = conductor_of({"type": "rough conductor", "roughness": 0, "material": "Cu"})
+    assert m.type == layout.MAT_CONDUCTOR  # no roughness at all: the smooth mirror
+    m = conductor_of({"type": "conductor", "material": "gold", "color": [1, 0.5, 0.5]})
+    assert m.type == layout.MAT_CONDUCTOR
+    np.testing.assert_allclose(m.color, [1, 0.5, 0.5])
+    np.testing.assert_allclose(m.eta, metals.METALS["Au"][0])
+
+
+@pytest.mark.parametrize(
+    ("material", "words"),
+    [
+        ({"roughness": 0.2, "alpha": 0.1}, "not both"),
+        ({"alpha u": 0.1}, "go together"),
+        ({"alpha u": 0.1, "alpha v": 0.2, "roughness": 0.3}, "not both"),
+        ({"distribution": "beckmann"}, "unsupported distribution"),
+        ({"material": "unobtainium"}, "unknown metal"),
+        ({"material": "Cu", "eta": 1.0, "k": 2.0}, "not both"),
+        ({"eta": 1.0}, "needs 'k'"),
+        ({"k": -1.0, "eta": 1.0}, ">= 0"),
+        ({"roughness": 1.5}, r"\[0, 1\]"),
+        ({"alpha": -0.1}, ">= 0"),
+        ({"anisotropy": 2.0}, r"\[-1, 1\]"),
+        ({"shininess": 2.0}, "unknown key"),
+    ],
+)
+def test_parse_errors_name_the_json_path(material, words):
+    with pytest.raises(SceneError, match=words) as info:
+        conductor_of({"type": "rough conductor", **material})
+    assert "materials[0]" in str(info.value)
+
+
+def test_smooth_conductor_rejects_roughness():
+    with pytest.raises(SceneError, match="unknown key 'roughness'"):
+        conductor_of({"type": "conductor", "roughness": 0.2})
