@@ -91,8 +91,13 @@ def sample(h: harness.Harness, material: int, wo: np.ndarray, u: np.ndarray) -> 
         "eval": h.output((n, 3)),
     }
     h.run(
-        "bsdf_sample_batch", n, h.buffer(h.flat.materials),
-        np.int32(material), np.int32(n), h.buffer(wo), h.buffer(u.astype(np.float32)),
+        "bsdf_sample_batch",
+        n,
+        h.buffer(h.flat.materials),
+        np.int32(material),
+        np.int32(n),
+        h.buffer(wo),
+        h.buffer(u.astype(np.float32)),
         *[buf for _, buf in outs.values()],
     )
     return {name: h.read(host, buf).astype(np.float64) for name, (host, buf) in outs.items()}
@@ -105,8 +110,15 @@ def evaluate(h: harness.Harness, material: int, wo: np.ndarray, wi: np.ndarray):
     pdf, pb = h.output(n)
     f, fb = h.output((n, 3))
     h.run(
-        "bsdf_eval_batch", n, h.buffer(h.flat.materials), np.int32(material), np.int32(n),
-        h.buffer(wo), h.buffer(wi.astype(np.float32)), pb, fb,
+        "bsdf_eval_batch",
+        n,
+        h.buffer(h.flat.materials),
+        np.int32(material),
+        np.int32(n),
+        h.buffer(wo),
+        h.buffer(wi.astype(np.float32)),
+        pb,
+        fb,
     )
     return h.read(pdf, pb).astype(np.float64), h.read(f, fb).astype(np.float64)
 
@@ -400,16 +412,30 @@ def test_sampling_follows_pdf_chi2(h, ab, theta, phi):
         return np.where(jacobian > 0, pdf / np.maximum(jacobian, 1e-300), 0.0)
 
     assert_directions_follow_pdf(
-        warped, pdf_warped, n_tests=len(CHI2_CASES), hemisphere=True, n_samples=N_CHI2,
-        cos_bins=20, phi_bins=40, sub=8, what=f"GGX samples, alpha {ab}, theta {theta}",
+        warped,
+        pdf_warped,
+        n_tests=len(CHI2_CASES),
+        hemisphere=True,
+        n_samples=N_CHI2,
+        cos_bins=20,
+        phi_bins=40,
+        sub=8,
+        what=f"GGX samples, alpha {ab}, theta {theta}",
     )
 
 
 # ---- reciprocity, energy, extremes ----
 
 
-@pytest.mark.parametrize("material", [ROUGH_WHITE[(0.1, 0.1)], ROUGH_WHITE[(0.01, 0.3)],
-                                      ROUGH_GOLD[(0.2, 0.2)], ROUGH_GOLD[(0.05, 0.4)]])
+@pytest.mark.parametrize(
+    "material",
+    [
+        ROUGH_WHITE[(0.1, 0.1)],
+        ROUGH_WHITE[(0.01, 0.3)],
+        ROUGH_GOLD[(0.2, 0.2)],
+        ROUGH_GOLD[(0.05, 0.4)],
+    ],
+)
 def test_reciprocity(h, material):
     wo = random_hemisphere(5000, 11)
     wi = random_hemisphere(5000, 12)
@@ -456,9 +482,9 @@ def test_extremes_are_finite(h, case):
     """alpha 1e-4 and 1, cos theta down to 1e-6, k = 0 and 100, eta = 1: finite values,
     weights within [0, 1] (F <= 1 and G2 <= G1), pdfs >= 0."""
     cos_o = np.array([1.0, 0.5, 1e-2, 1e-4, 1e-6])
-    materials = (
-        list(MIRROR_EXTREME.values()) if case == "smooth" else [ROUGH_EXTREME[case]]
-    ) + ([ROUGH_WHITE[(1e-4, 1e-4)], ROUGH_WHITE[(1e-4, 1.0)]] if case == "smooth" else [])
+    materials = (list(MIRROR_EXTREME.values()) if case == "smooth" else [ROUGH_EXTREME[case]]) + (
+        [ROUGH_WHITE[(1e-4, 1e-4)], ROUGH_WHITE[(1e-4, 1.0)]] if case == "smooth" else []
+    )
     for material in materials:
         for c in cos_o:
             wo = np.array([math.sqrt(1 - c * c), 0.0, c])
@@ -595,13 +621,25 @@ def spheres_scene(metals: list[dict], fov: float = 30.0) -> dict:
             *[{"name": f"metal{i}", **m} for i, m in enumerate(metals)],
         ],
         "surfaces": [
-            {"type": "quad", "size": 6, "material": "floor",
-             "transform": {"rotate": [-90, 1, 0, 0]}},
-            {"type": "quad", "size": [2.0, 1.0], "material": "lamp",
-             "transform": [{"rotate": [120, 1, 0, 0]}, {"translate": [0, 2.2, 1.5]}]},
+            {
+                "type": "quad",
+                "size": 6,
+                "material": "floor",
+                "transform": {"rotate": [-90, 1, 0, 0]},
+            },
+            {
+                "type": "quad",
+                "size": [2.0, 1.0],
+                "material": "lamp",
+                "transform": [{"rotate": [120, 1, 0, 0]}, {"translate": [0, 2.2, 1.5]}],
+            },
             *[
-                {"type": "sphere", "radius": 0.4, "material": f"metal{i}",
-                 "transform": {"translate": [(i - (len(metals) - 1) / 2) * 0.9, 0.4, 0]}}
+                {
+                    "type": "sphere",
+                    "radius": 0.4,
+                    "material": f"metal{i}",
+                    "transform": {"translate": [(i - (len(metals) - 1) / 2) * 0.9, 0.4, 0]},
+                }
                 for i in range(len(metals))
             ],
         ],
@@ -657,20 +695,30 @@ def plate_scene(plate: list[dict]) -> dict:
         },
         "integrator": {"type": "path tracer mis", "max bounces": 2},
         "materials": [
-            {"name": "brushed", "type": "rough conductor", "material": "Al",
-             "alpha u": 0.03, "alpha v": 0.5},
+            {
+                "name": "brushed",
+                "type": "rough conductor",
+                "material": "Al",
+                "alpha u": 0.03,
+                "alpha v": 0.5,
+            },
             {"name": "lamp", "type": "emission", "color": 5.0},
         ],
         "surfaces": [
             *plate,
-            {"type": "quad", "size": [0.6, 0.3], "material": "lamp",
-             "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [-0.2, 1.0, -0.5]}]},
+            {
+                "type": "quad",
+                "size": [0.6, 0.3],
+                "material": "lamp",
+                "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [-0.2, 1.0, -0.5]}],
+            },
         ],
     }
 
 
-QUAD_PLATE = [{"type": "quad", "size": 2, "material": "brushed",
-               "transform": {"rotate": [-90, 1, 0, 0]}}]  # local x (u) = world x
+QUAD_PLATE = [
+    {"type": "quad", "size": 2, "material": "brushed", "transform": {"rotate": [-90, 1, 0, 0]}}
+]  # local x (u) = world x
 
 
 def triangle_plate(uv_of) -> list[dict]:
@@ -678,8 +726,11 @@ def triangle_plate(uv_of) -> list[dict]:
     corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
     out = []
     for tri in ((0, 2, 1), (0, 3, 2)):
-        entry = {"type": "triangle", "material": "brushed",
-                 "positions": [[corners[i][0], 0, corners[i][1]] for i in tri]}
+        entry = {
+            "type": "triangle",
+            "material": "brushed",
+            "positions": [[corners[i][0], 0, corners[i][1]] for i in tri],
+        }
         if uv_of is not None:
             entry["uvs"] = [list(uv_of(*corners[i])) for i in tri]
         out.append(entry)
@@ -710,14 +761,16 @@ def test_tangent_follows_uvs_and_falls_back_to_world_x():
     quad = pyrt.render(harness.scene_from_dict(plate_scene(QUAD_PLATE)), spp=spp, seed=1)
     along_x = pyrt.render(
         harness.scene_from_dict(plate_scene(triangle_plate(lambda x, z: (0.5 * x, 0.5 * z)))),
-        spp=spp, seed=2,
+        spp=spp,
+        seed=2,
     )
     no_uvs = pyrt.render(
         harness.scene_from_dict(plate_scene(triangle_plate(None))), spp=spp, seed=3
     )
     along_z = pyrt.render(
         harness.scene_from_dict(plate_scene(triangle_plate(lambda x, z: (0.5 * z, 0.5 * x)))),
-        spp=spp, seed=4,
+        spp=spp,
+        seed=4,
     )
     assert max_z_between(quad, along_x) < 5.0
     assert max_z_between(quad, no_uvs) < 5.0
@@ -729,8 +782,11 @@ def test_tangent_follows_uvs_and_falls_back_to_world_x():
 
 def conductor_of(material: dict) -> pyrt.materials.Material:
     scene = harness.scene_from_dict(
-        {"camera": {"resolution": [4, 4]}, "materials": [{"name": "m", **material}],
-         "surfaces": [{"type": "sphere", "material": "m"}]}
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [{"name": "m", **material}],
+            "surfaces": [{"type": "sphere", "material": "m"}],
+        }
     )
     return scene.materials[0]
 
