@@ -4,6 +4,7 @@ pyrt.compare's exporter, compared region by region within bounds from both estim
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -115,7 +116,23 @@ def crosscheck(data: dict, pyrt_spp: int, mitsuba_spp: int, seed: int = 1):
     return scene, result, images, comparison
 
 
-def test_diffuse_box_lit_by_a_quad_emitter():
+def scaled(data: dict, scale: float) -> dict:
+    """The same scene with every length multiplied by scale (radiance, hence the image, kept)."""
+    data = copy.deepcopy(data)
+    for surface in data["surfaces"]:
+        transform = surface.get("transform", [])
+        surface["transform"] = [*(transform if isinstance(transform, list) else [transform])]
+        surface["transform"].append({"scale": scale})
+    look = data["camera"]["transform"]
+    look["from"] = [scale * x for x in look["from"]]
+    look["at"] = [scale * x for x in look["at"]]
+    return data
+
+
+# Mitsuba leaks light through the box's edges at scale 1e-3 (its ray epsilon does not shrink
+# with the scene), so only pyrt's robustness at large scales is cross-checked here.
+@pytest.mark.parametrize("scale", [1.0, 1e4])
+def test_diffuse_box_lit_by_a_quad_emitter(scale):
     light = {
         "type": "quad",
         "size": [0.4, 0.3],
@@ -136,7 +153,7 @@ def test_diffuse_box_lit_by_a_quad_emitter():
             "transform": {"translate": [0.22, 0.15, -0.2]},
         },
     ]
-    _, result, images, comparison = crosscheck(box_scene(light, spheres), 128, 16)
+    _, result, images, comparison = crosscheck(scaled(box_scene(light, spheres), scale), 128, 16)
     # the check has power: a 3% brighter Mitsuba image is rejected
     assert not compare_images(result, images * 1.03, blocks=4, alpha=ALPHA).ok
 
