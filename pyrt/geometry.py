@@ -166,11 +166,13 @@ def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh
     filename = filename_node.as_str()
     path = (scene_dir / filename).resolve()
     if not path.is_file():
-        filename_node.fail(f"mesh file '{filename}' not found (looked in {path})")
+        problem = "is not a file" if path.exists() else "not found"
+        filename_node.fail(f"mesh file '{filename}' {problem} (looked in {path})")
     try:
         loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises many exception types for bad files
-        filename_node.fail(f"cannot read mesh '{filename}': {type(exc).__name__}: {exc}".splitlines()[0])
+        reason = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        filename_node.fail(f"cannot read mesh '{filename}': {reason}{_first_bad_vertex_line(path)}")
     meshes = _collect_meshes(loaded)
     if not meshes:
         filename_node.fail(f"mesh '{filename}' contains no triangles")

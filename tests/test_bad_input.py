@@ -356,6 +356,13 @@ CASES = [
         cli=False,
     ),
     Case(
+        "OBJ with a word for a coordinate",
+        mesh("word.obj"),
+        "surfaces[1].filename",
+        "line 2: v 1 one 0",
+        {"word.obj": b"v 0 0 0\nv 1 one 0\nv 0 1 0\nf 1 2 3\n"},
+    ),
+    Case(
         "garbage mesh",
         mesh("garbage.obj"),
         "surfaces[1].filename",
@@ -387,7 +394,7 @@ CASES = [
         "mesh path is a folder",
         mesh("folder.obj"),
         "surfaces[1].filename",
-        "folder.obj",
+        "is not a file",
         {"folder.obj": None},
     ),
 ]
