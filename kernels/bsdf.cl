@@ -71,6 +71,7 @@ inline float bsdf_pdf(__global const Material* m, float3 wo, float3 wi) {
     }
 }
 
+#ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
 /* For tests: sample, evaluate and pdf of one material for a batch of (wo, u). */
 __kernel void bsdf_sample_batch(__global const Material* materials, int material, int count,
                                 __global const float* wo_in, __global const float4* u_in,
@@ -101,3 +102,4 @@ __kernel void bsdf_eval_batch(__global const Material* materials, int material, 
     pdf_out[i] = bsdf_pdf(m, wo, wi);
     vstore3(bsdf_eval(m, wo, wi), i, eval_out);
 }
+#endif

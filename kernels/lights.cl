@@ -255,6 +255,7 @@ inline float3 sun_radiance(const SceneData* scene, float3 dir, bool specular_bou
     return total;
 }
 
+#ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
 /* For tests: light samples from a batch of reference points. */
 __kernel void light_sample_batch(SCENE_ARGS, int count, __global const float* ref_in,
                                  __global const float4* u_in, __global float* wi_out,
@@ -284,3 +285,4 @@ __kernel void light_pdf_batch(SCENE_ARGS, int count, __global const int* light_i
     pdf_out[i] = l->pmf * primitive_light_pdf(&scene, l, vload3(i, ref_in), vload3(i, hit_in),
                                               vload3(i, normal_in));
 }
+#endif

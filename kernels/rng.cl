@@ -32,6 +32,7 @@ inline float4 rng_next4(Rng* r) {
     return convert_float4(h >> 8u) * (1.0f / 16777216.0f);
 }
 
+#ifdef TEST_KERNELS /* tests/harness.py builds it; renders leave it out */
 __kernel void rng_fill(uint pixel_count, uint sample, uint dimension, uint seed,
                        __global float4* out) {
     uint i = get_global_id(0);
@@ -40,3 +41,4 @@ __kernel void rng_fill(uint pixel_count, uint sample, uint dimension, uint seed,
     r.dimension = dimension;
     out[i] = rng_next4(&r);
 }
+#endif

@@ -1,6 +1,8 @@
 /* For tests (tests/test_sampling.py): the sampling warps of common.h applied to a batch of
  * unit-square points, and their pdfs evaluated on a batch of directions. */
 
+#ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
+
 #define WARP_COSINE_HEMISPHERE 0
 #define WARP_UNIFORM_CONE 1 /* param: 1 - cos(half-angle) */
 #define WARP_UNIFORM_SPHERE 2
@@ -62,3 +64,5 @@ __kernel void warp_one_minus_cos(int count, __global const float* sin2, __global
     if (i >= count) return;
     out[i] = one_minus_cos_from_sin2(sin2[i]);
 }
+
+#endif

@@ -61,7 +61,8 @@ class Harness:
 def harness(scene: Scene | FlatScene, extra_flags: set[str] | None = None) -> Harness:
     flat = scene if isinstance(scene, FlatScene) else flatten(scene)
     device, ctx, queue = context()
-    build = build_program(ctx, device, set(flat.flags) | (extra_flags or set()), flat.defines)
+    flags = set(flat.flags) | {"TEST_KERNELS"} | (extra_flags or set())
+    build = build_program(ctx, device, flags, flat.defines)
     return Harness(flat, build.program, ctx, queue, DeviceScene.upload(ctx, flat).args)
 
 
