@@ -388,6 +388,31 @@ def test_sun_with_angle_gives_irradiance_e_on_a_facing_surface():
         assert_matches(result, expected, np.zeros_like(expected), spp, what=f"sun of {angle}")
 
 
+def test_overlapping_suns_add_up_under_mis():
+    # two extended suns whose disks overlap: BSDF-sampled rays that see both are weighted
+    # against each sun's own light-sampling pdf, so the sum stays unbiased
+    suns = [
+        {
+            "type": "sun light",
+            "irradiance": 1.5,
+            "angle": 25.0,
+            "transform": {"from": [0.2, 0.0, 1.0], "at": [0, 0, 0], "up": [0, 1, 0]},
+        },
+        {
+            "type": "sun light",
+            "irradiance": 0.7,
+            "angle": 35.0,
+            "transform": {"from": [0.0, 0.3, 1.0], "at": [0, 0, 0], "up": [0, 1, 0]},
+        },
+    ]
+    data = plane_scene(suns, res=8)
+    spp = 128
+    result = render(data, spp)
+    e = 1.5 / math.sqrt(1.04) + 0.7 / math.sqrt(1.09)  # each disk is above the horizon
+    expected = np.full(result.image.shape, RHO / math.pi * e)
+    assert_matches(result, expected, np.zeros_like(expected), spp, block=4, what="two suns")
+
+
 def occluded_scene(light: dict) -> dict:
     # a black square above the camera (which does not see it) casts a shadow on the plane
     blocker = {
