@@ -846,3 +846,22 @@ def test_parse_errors_name_the_json_path(material, words):
 def test_smooth_conductor_rejects_roughness():
     with pytest.raises(SceneError, match="unknown key 'roughness'"):
         conductor_of({"type": "conductor", "roughness": 0.2})
+
+
+def test_bsdf_sampling_light_sampling_and_mis_agree():
+    """The three integrators weight the same paths differently; they agree only if the GGX
+    pdf used for MIS and light sampling is the density that BSDF sampling draws from."""
+    metals_list = [
+        {"type": "rough conductor", "material": "Cu", "alpha": 0.15},
+        {"type": "rough conductor", "material": "Au", "alpha u": 0.08, "alpha v": 0.3},
+    ]
+    results = {}
+    for kind in ("mats", "nee", "mis"):
+        data = spheres_scene(metals_list, fov=16.0)
+        data["integrator"]["type"] = f"path tracer {kind}"
+        results[kind] = pyrt.render(harness.scene_from_dict(data), spp=256, seed=5)
+        assert results[kind].stats.dropped_samples == 0
+    # 3 pairs x 16 blocks x 3 channels: 5 sigma is Sidak-safe (about 4.2 at 1e-3)
+    assert max_z_between(results["mats"], results["mis"]) < 5.0
+    assert max_z_between(results["nee"], results["mis"]) < 5.0
+    assert max_z_between(results["mats"], results["nee"]) < 5.0
