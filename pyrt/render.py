@@ -65,7 +65,12 @@ class RenderResult:
 
 
 class Renderer:
-    """A scene on a device, ready to render passes. Reuse it to render again without rebuilding."""
+    """A scene on a device, ready to render passes. Reuse it to render again without rebuilding.
+
+    ``threads`` limits the device by fission; PoCL 3.0 accepts the sub-device but still runs
+    its kernels on its whole thread pool (benchmarks/README.md), so there only
+    POCL_MAX_PTHREAD_COUNT, set before the process first touches OpenCL, limits the cores.
+    """
 
     def __init__(
         self,
