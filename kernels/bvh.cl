@@ -9,38 +9,22 @@
 #define BVH_STACK_SIZE 64
 
 /* Entry distance of the ray into a box, or INF when it misses within (0, tmax). */
-inline float box_entry(float3 lo, float3 hi, float3 origin, float3 inv_dir, float tmax) {
+inline float box_entry(float3 lo, float3 hi, float3 origin, float3 inv_dir, float tmax,
+                       bool axis_parallel) {
     float3 t0 = (lo - origin) * inv_dir;
     float3 t1 = (hi - origin) * inv_dir;
-    t0 = select(t0, -inv_dir, isnan(t0));
-    t1 = select(t1, inv_dir, isnan(t1));
     /* a ray in a slab's boundary plane with a zero direction component gives 0 * inf = NaN;
-     * it stays in that (closed) slab for every t, so the axis must not constrain it */
-    t0 = select(t0, -inv_dir, isnan(t0));
-    t1 = select(t1, inv_dir, isnan(t1));
+     * it stays in that (closed) slab for every t, so the axis must not constrain it (only
+     * rays with a zero component can get there: a branch, not selects, for all others) */
+    if (axis_parallel) {
+        t0 = select(t0, -inv_dir, isnan(t0));
+        t1 = select(t1, inv_dir, isnan(t1));
+    }
     float3 tn = fmin(t0, t1), tf = fmax(t0, t1);
     float enter = fmax(fmax(tn.x, tn.y), fmax(tn.z, 0.0f));
     /* 1 + 2 gamma(3) keeps the slab test conservative under rounding (pbrt's bound) */
     float leave = fmin(fmin(tf.x, tf.y), fmin(tf.z, tmax)) * 1.0000004f;
     return enter <= leave ? enter : INF_F;
-}
-
-inline bool intersect_primitive(const SceneData* scene, int prim, Ray ray, RayTri rt, float tmin,
-                                float tmax, float* t, float* u, float* v) {
-    if (prim < scene->shape_count) {
-#ifdef HAS_SHAPES
-        return intersect_shape(&scene->shapes[prim], ray, tmin, tmax, t, u, v);
-#else
-        return false;
-#endif
-    }
-#ifdef HAS_TRIANGLES
-    __global const Triangle* tri = &scene->triangles[prim - scene->shape_count];
-    return intersect_triangle(vertex_position(scene, tri->v[0]), vertex_position(scene, tri->v[1]),
-                              vertex_position(scene, tri->v[2]), ray, rt, tmin, tmax, t, u, v);
-#else
-    return false;
-#endif
 }
 
 /* Test the primitives first..first+count-1 of the leaf order; tmax shrinks to each closer hit. */
@@ -79,6 +63,7 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 /* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
 inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
     float3 inv_dir = 1.0f / ray.dir; /* +-inf for axis-parallel rays is what the slab test wants */
+    bool axis_parallel = ray.dir.x == 0.0f || ray.dir.y == 0.0f || ray.dir.z == 0.0f;
     RayTri rt = ray_tri_setup(ray.origin, ray.dir);
     int stack[BVH_STACK_SIZE];
     float stack_entry[BVH_STACK_SIZE];
@@ -87,8 +72,8 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
     bool found = false;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
-        float t0 = n->count0 < 0 ? INF_F : box_entry(V3(n->lo0), V3(n->hi0), ray.origin, inv_dir, tmax);
-        float t1 = n->count1 < 0 ? INF_F : box_entry(V3(n->lo1), V3(n->hi1), ray.origin, inv_dir, tmax);
+        float t0 = n->count0 < 0 ? INF_F : box_entry(V3(n->lo0), V3(n->hi0), ray.origin, inv_dir, tmax, axis_parallel);
+        float t1 = n->count1 < 0 ? INF_F : box_entry(V3(n->lo1), V3(n->hi1), ray.origin, inv_dir, tmax, axis_parallel);
         int children[2] = {n->child0, n->child1};
         int counts[2] = {n->count0, n->count1};
         float entries[2] = {t0, t1};

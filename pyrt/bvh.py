@@ -326,7 +326,9 @@ def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
     leaf_count = int((~interior).sum())
 
     # Flatten: one two-wide record per interior build node; leaves live in their parent's slot.
-    flat_index = np.cumsum(interior) - 1
+    # Records are in depth-first order (a node's first child right after it), so a traversal
+    # going down mostly reads the next cache lines instead of a far-away breadth-first level.
+    flat_index = _depth_first_index(levels, fc, interior)
     if not interior[0]:
         nodes = np.zeros(1, dtype=layout.BVH_NODE)
         nodes["lo0"], nodes["hi0"] = node_lo[0], node_hi[0]
@@ -335,6 +337,7 @@ def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
         nodes["child1"], nodes["count1"] = 0, -1
     else:
         ids = np.flatnonzero(interior)
+        ids = ids[np.argsort(flat_index[ids])]
         nodes = np.zeros(len(ids), dtype=layout.BVH_NODE)
         for side in (0, 1):
             child = fc[ids] + side
@@ -344,3 +347,23 @@ def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
             nodes[f"child{side}"] = np.where(is_leaf, node_start[child], flat_index[child])
             nodes[f"count{side}"] = np.where(is_leaf, node_count[child], 0)
     return BVH(nodes, order, sah, depth, leaf_count)
+
+
+def _depth_first_index(levels: _Levels, fc: np.ndarray, interior: np.ndarray) -> np.ndarray:
+    """Pre-order position of every interior build node among the interior nodes, from subtree
+    sizes: a left child comes right after its parent, the right child after the left subtree.
+    One vectorized pass per level, bottom-up for the sizes and top-down for the positions."""
+    bounds = np.cumsum([0] + [len(c) for c in levels.count])
+    size = interior.astype(np.int64)  # interior nodes in each subtree
+    for level in range(len(levels.count) - 1, -1, -1):
+        ids = np.arange(bounds[level], bounds[level + 1])
+        ids = ids[interior[ids]]
+        size[ids] += size[fc[ids]] + size[fc[ids] + 1]
+    order = np.zeros(len(fc), dtype=np.int64)
+    for level in range(len(levels.count)):
+        ids = np.arange(bounds[level], bounds[level + 1])
+        ids = ids[interior[ids]]
+        left = fc[ids]
+        order[left] = order[ids] + 1
+        order[left + 1] = order[ids] + 1 + size[left]
+    return order
