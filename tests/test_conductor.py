@@ -232,19 +232,28 @@ def test_sample_weight_pdf_and_eval_agree(h, ab, theta):
     assert out["weight"].max() <= 1.0 + 1e-6
 
 
-# ---- chi-square: sampling against the kernel's own pdf ----
+# ---- chi-square: sampling against the GGX visible-normal pdf ----
 
-# (alpha_u, alpha_v), theta, phi of wo. Anisotropic lobes: (0.5, 0.05) with its wide axis in
-# the plane of incidence, and (0.2, 0.4) at an azimuth between the axes at all angles. Not
-# chi-square tested (LobeWarp cannot resolve them: quadrature errors of several sigma in the
-# cells at the pole, where the thin ridge of a strongly anisotropic tail crosses the
-# singular azimuth): aspect ratios of 30 and more, (0.5, 0.05) at 89.9 degrees, and
-# anisotropic lobes at normal incidence. Those are covered by the eval/pdf reference test,
-# the sample/eval agreement test and the Mitsuba cross-check.
-CHI2_CASES = (
-    [((a, a), t, PHI_O) for a in ISO_ALPHAS for t in THETAS]
-    + [((0.5, 0.05), t, 0.0) for t in (30.0, 60.0, 80.0)]
-    + [((0.2, 0.4), t, PHI_O) for t in THETAS]
+# (alpha_u, alpha_v), theta, phi of wo. Isotropic lobes and a mildly anisotropic one at an
+# azimuth between its axes are tested on LobeWarp (pole = the normal); strongly anisotropic
+# lobes on SideWarp, with wo in the plane of one of their axes (phi 0: the tangent, alpha_u,
+# lies in the plane of incidence; phi pi / 2: alpha_v does).
+CHI2_CASES = [((a, a), t, PHI_O) for a in ISO_ALPHAS for t in THETAS] + [
+    ((0.2, 0.4), t, PHI_O) for t in THETAS
+]
+HALF_PI = 0.5 * math.pi
+# Strongly anisotropic lobes on SideWarp. Covered: the wide axis in the plane of incidence at
+# every angle (for (0.5, 0.05) up to 80 degrees), and (0.5, 0.05) with its wide axis across
+# the plane from 30 to 89.9 degrees. Not covered (quadrature errors of several sigma: a lobe
+# wide across the plane and thin in it bends towards the horizon as it spreads, which a
+# warp along the two axes does not follow): (0.01, 0.3) and (0.001, 0.1) with the wide axis
+# across, (0.5, 0.05) in-plane at 89.9 and across at 0 degrees; the eval/pdf reference test,
+# the sample/eval agreement test and the Mitsuba cross-check cover those lobes.
+SIDE_CASES = (
+    [((0.01, 0.3), t, HALF_PI) for t in THETAS]
+    + [((0.001, 0.1), t, HALF_PI) for t in THETAS]
+    + [((0.5, 0.05), t, 0.0) for t in THETAS[:4]]
+    + [((0.5, 0.05), t, HALF_PI) for t in THETAS[1:]]
 )
 N_CHI2 = 100_000
 
@@ -356,6 +365,68 @@ class LobeWarp:
 def _direction_from(cos_theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta**2))
     return np.stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta], axis=-1)
+
+
+class IntervalCauchy:
+    """t' = CDF on [lo, hi] of a Cauchy centred on c with scale s, and its inverse."""
+
+    def __init__(self, lo: float, hi: float, c, s) -> None:
+        self.c, self.s = c, s
+        self.a, self.b = np.arctan((lo - c) / s), np.arctan((hi - c) / s)
+
+    def forward(self, t: np.ndarray) -> np.ndarray:
+        return (np.arctan((t - self.c) / self.s) - self.a) / (self.b - self.a)
+
+    def inverse(self, tp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(t, dt'/dt at t)."""
+        q = np.tan(self.a + tp * (self.b - self.a))
+        return self.c + self.s * q, 1.0 / ((self.b - self.a) * self.s * (1.0 + q * q))
+
+
+class SideWarp:
+    """Spherical coordinates whose pole is the axis across the plane of incidence: a = wi .
+    e_across in [-1, 1] and psi = atan2(wi_z, wi . e_in) in [0, pi] (d omega = da dpsi). The
+    horizon is psi = 0 and psi = pi, so it stays a grid edge, and the lobe sits on the equator,
+    far from the singular pole, with its in-plane and across extents along the two axes
+    (anisotropic lobes whose axes lie in and across the plane of incidence). psi' = a Cauchy
+    CDF around the mirror direction psi_r = pi / 2 - theta (scale 2 alpha_in), then a' = a
+    Cauchy CDF around 0 whose scale 2 alpha_across (wo.h) follows psi (wo.h = cos of half the
+    angle from wo: the lobe narrows towards grazing reflections). The helper sees the
+    direction with cos theta = 2 a' - 1 and phi = 2 pi psi'; d omega' / d omega =
+    4 pi (da'/da) (dpsi'/dpsi)."""
+
+    def __init__(self, theta_deg: float, phi: float, alpha_in: float, alpha_across: float):
+        t = math.radians(theta_deg)
+        self.e_in = -np.array([math.cos(phi), math.sin(phi), 0.0])
+        self.e_across = np.array([-math.sin(phi), math.cos(phi), 0.0])
+        self.psi_o = 0.5 * math.pi + t
+        self.alpha_across = alpha_across
+        self.psi_map = IntervalCauchy(0.0, math.pi, 0.5 * math.pi - t, 2.0 * alpha_in)
+
+    def _a_given_psi(self, psi: np.ndarray) -> IntervalCauchy:
+        wo_h = np.cos(0.5 * (self.psi_o - psi))
+        return IntervalCauchy(-1.0, 1.0, 0.0, 2.0 * self.alpha_across * wo_h + 1e-9)
+
+    def forward(self, d: np.ndarray) -> np.ndarray:
+        a = np.clip(d @ self.e_across, -1.0, 1.0)
+        psi = np.arctan2(np.maximum(d[:, 2], 0.0), d @ self.e_in)
+        psi_p, a_p = self.psi_map.forward(psi), self._a_given_psi(psi).forward(a)
+        return _direction_from(np.clip(2.0 * a_p - 1.0, -1.0, 1.0), 2.0 * np.pi * psi_p)
+
+    def inverse(self, dp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a_p = 0.5 * (np.clip(dp[:, 2], -1.0, 1.0) + 1.0)
+        psi_p = np.mod(np.arctan2(dp[:, 1], dp[:, 0]), 2.0 * np.pi) / (2.0 * np.pi)
+        psi, dpsi = self.psi_map.inverse(psi_p)
+        a, da = self._a_given_psi(psi).inverse(a_p)
+        a = np.clip(a, -1.0, 1.0)
+        r = np.sqrt(np.maximum(1.0 - a * a, 0.0))
+        n = np.array([0.0, 0.0, 1.0])
+        d = (
+            a[:, None] * self.e_across
+            + (r * np.cos(psi))[:, None] * self.e_in
+            + (r * np.sin(psi))[:, None] * n
+        )
+        return d, 4.0 * np.pi * da * dpsi
 
 
 def lobe_warp(ab: tuple[float, float], theta_deg: float, phi: float) -> LobeWarp:
@@ -865,3 +936,32 @@ def test_bsdf_sampling_light_sampling_and_mis_agree():
     assert max_z_between(results["mats"], results["mis"]) < 5.0
     assert max_z_between(results["nee"], results["mis"]) < 5.0
     assert max_z_between(results["mats"], results["nee"]) < 5.0
+
+
+@pytest.mark.parametrize(("ab", "theta", "phi"), SIDE_CASES)
+def test_anisotropic_sampling_follows_pdf_chi2(h, ab, theta, phi):
+    """As test_sampling_follows_pdf_chi2, for strongly anisotropic lobes (aspect ratios 10 to
+    100) on SideWarp's grid, all incident angles, both axes in the plane of incidence."""
+    au, av = ab
+    alpha_in, alpha_across = (au, av) if phi == 0.0 else (av, au)
+    warp = SideWarp(theta, phi, alpha_in, alpha_across)
+    wo = direction(theta, phi)
+    out = sample(h, ROUGH_WHITE[ab], wo, uniforms(N_CHI2, 9))
+    ok = out["pdf"] > 0
+    warped = warp.forward(unit(out["wi"][ok]))
+
+    def pdf_warped(dp: np.ndarray) -> np.ndarray:
+        d, jacobian = warp.inverse(dp)
+        _, pdf = ggx_reference(np.broadcast_to(wo, d.shape), d, au, av)
+        return np.where((jacobian > 0) & (d[:, 2] > 0), pdf / np.maximum(jacobian, 1e-300), 0.0)
+
+    assert_directions_follow_pdf(
+        warped,
+        pdf_warped,
+        n_tests=len(SIDE_CASES),
+        n_samples=N_CHI2,
+        cos_bins=20,
+        phi_bins=40,
+        sub=8,
+        what=f"GGX samples, alpha {ab}, theta {theta}, phi {phi:.3f}",
+    )
