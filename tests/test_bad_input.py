@@ -443,8 +443,8 @@ def test_cli_reports_one_line_and_keeps_output(case: Case, tmp_path: Path) -> No
         env=cli_env(),
         cwd=tmp_path,
     )
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert proc.returncode == 2, f"exit code {proc.returncode}: {proc.stderr}"
+    assert "Traceback" not in proc.stderr, proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1, proc.stderr
     line = lines[0]
@@ -454,9 +454,10 @@ def test_cli_reports_one_line_and_keeps_output(case: Case, tmp_path: Path) -> No
         shown = case.path.replace("\n", "\\n")
         assert line.startswith(f"pyrt: error: {scene}: {shown}: "), line
     assert case.message in line, line
-    assert proc.stdout == ""
-    assert out.read_bytes() == OUTPUT_BYTES
-    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary files left
+    assert proc.stdout == "", proc.stdout
+    assert out.read_bytes() == OUTPUT_BYTES, "the existing output was changed"
+    after = sorted(p.name for p in tmp_path.iterdir())
+    assert after == before, f"files changed: {before} -> {after}"  # no temporary files left
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
