@@ -10,8 +10,8 @@ Parameters, by ``"type"``:
 - ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
   tint, default 1); the complex index of refraction as ``eta`` and ``k`` (colors, both or
   neither) or ``material``, a named metal (pyrt/metals.py: Cu, Au, Ag, Al, Cr, stainless, none);
-  with neither, a perfect mirror (F = 1). ``rough conductor`` adds ``distribution`` (only
-  ``"ggx"``) and the roughness, one of: ``roughness`` r (GGX alpha = r^2, Blender), ``alpha``
+  with neither, a perfect mirror (F = 1). Both take ``distribution`` (only ``"ggx"``) and the
+  roughness (a ``conductor`` without one is the smooth mirror), one of: ``roughness`` r (GGX alpha = r^2, Blender), ``alpha``
   (GGX alpha directly, Mitsuba and pbrt), or ``alpha u`` and ``alpha v`` (anisotropic, along the
   tangent dP/du and the bitangent). ``anisotropy`` a in [-1, 1] with ``roughness`` (or
   ``alpha``) maps as Cycles' Glossy BSDF does: a clamped to [-0.99, 0.99], then
@@ -136,12 +136,14 @@ DEFAULT_ALPHA = 0.1
 
 
 def _parse_conductor(node: Node, kind: int, name: str) -> Material:
-    rough = kind == layout.MAT_ROUGH_CONDUCTOR
-    node.check_keys(CONDUCTOR_KEYS | (ROUGHNESS_KEYS if rough else set()))
+    # Both names take the roughness keys (the exporter writes them with either); a
+    # ``conductor`` without any is the smooth mirror.
+    node.check_keys(CONDUCTOR_KEYS | ROUGHNESS_KEYS)
     tint = _nonnegative_color(node, "color", 1.0)
     eta, k = _conductor_ior(node)
-    if not rough:
+    if kind == layout.MAT_CONDUCTOR and not any(node.has(key) for key in ROUGHNESS_KEYS):
         return Material(kind, name, color=tint, eta=eta, k=k)
+    kind = layout.MAT_ROUGH_CONDUCTOR
     distribution = node.string("distribution", "ggx")
     if distribution.lower() != "ggx":
         node.child("distribution").fail(

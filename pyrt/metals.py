@@ -4,8 +4,8 @@ Each entry is the complex index of refraction eta + i k in linear sRGB (the R, G
 relative to vacuum/air.
 
 - ``Cu``, ``Au`` and ``stainless``: the RGB values this project's seed used (listed in the shared
-  scene-format notes). They agree to 3-4 digits with the reduction below applied to the same
-  tabulated data, so all six names come from one method.
+  scene-format notes; their source is not stated there). Cu and Au agree to 3-4 digits with
+  the reduction below of the same metals' tabulated data.
 - ``Ag``, ``Al``, ``Cr``: the spectral optical constants n(lambda), k(lambda) shipped with
   Mitsuba 3 (``mitsuba/data/ior/{Ag,Al,Cr}.{eta,k}.spd``, taken from the luxpop.com database,
   which compiles Palik's *Handbook of Optical Constants of Solids*), reduced to linear sRGB by

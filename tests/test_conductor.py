@@ -914,9 +914,14 @@ def test_parse_errors_name_the_json_path(material, words):
     assert "materials[0]" in str(info.value)
 
 
-def test_smooth_conductor_rejects_roughness():
-    with pytest.raises(SceneError, match="unknown key 'roughness'"):
-        conductor_of({"type": "conductor", "roughness": 0.2})
+def test_conductor_with_a_roughness_is_rough():
+    m = conductor_of({"type": "conductor", "roughness": 0.3, "distribution": "ggx"})
+    assert m.type == layout.MAT_ROUGH_CONDUCTOR
+    np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.09, 0.09))
+    assert conductor_of({"type": "conductor", "roughness": 0.0}).type == layout.MAT_CONDUCTOR
+    assert conductor_of({"type": "conductor"}).type == layout.MAT_CONDUCTOR
+    with pytest.raises(SceneError, match="unknown key 'ior'"):
+        conductor_of({"type": "conductor", "ior": 1.5})
 
 
 def test_bsdf_sampling_light_sampling_and_mis_agree():
