@@ -70,6 +70,7 @@ def work_pyrt(spp: int, seed: int, fission_threads: int | None, library_cpu: boo
         out["samples_per_cpu_second"] = result.stats.samples / cpu
         out["image_mean"] = float(result.image.mean())
         out["device"] = result.stats.device
+        out["pyrt_path"] = str(Path(pyrt.__file__).resolve().parent)
     return out
 
 
@@ -112,7 +113,9 @@ def work_mitsuba(spp: int, seed: int, threads: int) -> dict:
 
 
 def run_worker(args: list[str], env: dict[str, str]) -> dict:
-    full_env = {**os.environ, **env}
+    # the pyrt of this checkout, whatever is installed
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    full_env = {**os.environ, **env, "PYTHONPATH": path}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
     proc = subprocess.run(cmd, env=full_env, capture_output=True, text=True, cwd=ROOT)
     if proc.returncode != 0:
