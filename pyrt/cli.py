@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -149,7 +150,7 @@ def _check_outputs(outputs: list[Path]) -> str | None:
 
 
 def render_command(args: argparse.Namespace) -> int:
-    from .errors import SceneError
+    from .errors import SceneError, SceneWarning
     from .render import AOVS
     from .scene import load_scene
 
@@ -165,9 +166,13 @@ def render_command(args: argparse.Namespace) -> int:
         return _error("--aov needs an .exr output")
 
     try:
-        scene = load_scene(args.scene)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SceneWarning)
+            scene = load_scene(args.scene)
     except SceneError as exc:
         return _error(str(exc))
+    for w in caught:
+        print(f"pyrt: warning: {w.message}", file=sys.stderr)
     if args.resolution:
         scene.camera.width, scene.camera.height = args.resolution
 

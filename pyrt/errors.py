@@ -17,3 +17,10 @@ class SceneError(Exception):
         self.message = message
         parts = [file, path, message] if path else [file, message]
         super().__init__(": ".join(one_line(part) for part in parts))
+
+
+class SceneWarning(UserWarning):
+    """Something darts accepts that pyrt accepts too but reports (``file: path: message``)."""
+
+    def __init__(self, file: str, path: str, message: str) -> None:
+        super().__init__(": ".join(one_line(part) for part in (file, path, message)))

@@ -5,19 +5,20 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Iterator
 from typing import Any, NoReturn
 
 import numpy as np
 
-from .errors import SceneError
+from .errors import SceneError, SceneWarning
 
 _MISSING = object()
 
 
 class _KeyedObject(dict):
-    """A JSON object that remembers keys it held more than once (the last value wins in
-    Python's parser, silently; pyrt reports them instead)."""
+    """A JSON object that remembers keys it held more than once (the last value wins, as in
+    darts; pyrt warns about them)."""
 
     duplicates: list[str]
 
@@ -36,8 +37,8 @@ def parse_json(data: bytes, file: str) -> Node:
     """Parse a scene file's bytes into a Node tree; a problem is a SceneError.
 
     Python's parser accepts NaN, Infinity and numbers like 1e400 (which become inf), and lets
-    a repeated key silently replace the first; check_tree (run by parse_scene) reports those
-    at their JSON path.
+    a repeated key replace the first; check_tree (run by parse_scene) rejects the former and
+    warns about the latter at their JSON path.
     """
     try:
         text = data.decode("utf-8-sig")  # a byte-order mark (some Windows editors) is fine
@@ -57,15 +58,23 @@ def parse_json(data: bytes, file: str) -> Node:
 
 
 def check_tree(root: Node) -> None:
-    """Reject non-finite or out-of-range numbers and repeated keys anywhere in the tree
-    (also in values pyrt would otherwise not read), naming the first one's JSON path."""
+    """Reject non-finite or out-of-range numbers anywhere in the tree (also in values pyrt
+    would otherwise not read), naming the first one's JSON path. A repeated key is a
+    SceneWarning: darts reads such files (the last value wins), so pyrt must too."""
     stack = [root]
     while stack:
         node = stack.pop()
         v = node.value
         if isinstance(v, dict):
             for key in getattr(v, "duplicates", ()):
-                node.child(key).fail(f"the key '{key}' appears more than once")
+                warnings.warn(
+                    SceneWarning(
+                        node.file,
+                        node.child(key).path,
+                        f"the key '{key}' appears more than once; the last value is used",
+                    ),
+                    stacklevel=2,
+                )
             stack.extend(reversed([node.child(key) for key in v]))
         elif isinstance(v, list):
             stack.extend(reversed(list(node.items())))

@@ -85,7 +85,6 @@ CASES = [
     Case("not utf-8", b'{"camera": "\xff\xfe"}', "", "not UTF-8"),
     Case("directory instead of a file", None, "", "cannot read the scene"),
     Case("top level is a list", "[1, 2, 3]", "(top level)", "expected an object"),
-    Case("repeated key", '{"camera": {}, "camera": {}}', "camera", "more than once"),
     # --- structure ----------------------------------------------------------------------
     Case("unknown top-level key", edit(set_in(("lights",), [])), "lights", "unknown key"),
     Case("missing camera", edit(drop(("camera",))), "(top level)", "missing required key 'camera'"),
@@ -595,3 +594,22 @@ def test_random_corruptions_load_or_raise_scene_error(tmp_path: Path) -> None:
         except Exception as exc:
             pytest.fail(f"trial {trial}: {keys} {change}: {type(exc).__name__}: {exc}")
     assert errors > 200  # most corruptions are errors; the loop exercised the error paths
+
+
+def test_repeated_key_is_a_warning_and_the_last_value_wins(tmp_path: Path) -> None:
+    """darts reads files with a repeated key (the last value wins), so pyrt must load them
+    too; it says so in one warning naming the JSON path."""
+    import warnings
+
+    import pyrt
+    from pyrt.errors import SceneWarning
+
+    path = tmp_path / "repeated.json"
+    path.write_text('{"camera": {"resolution": [8, 8], "resolution": [6, 4]}, "surfaces": []}')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scene = pyrt.load_scene(path)
+    assert (scene.camera.width, scene.camera.height) == (6, 4)
+    messages = [str(w.message) for w in caught if issubclass(w.category, SceneWarning)]
+    expected = f"{path}: camera.resolution: the key 'resolution' appears more than once; "
+    assert messages == [expected + "the last value is used"]
