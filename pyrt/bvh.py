@@ -1,20 +1,22 @@
 """Binned-SAH BVH over primitive bounding boxes, built breadth-first with vectorized numpy.
 
 All nodes of one tree level are split at once: one pass of array operations per level (no
-Python loop per primitive or per node). Each node takes the cheapest of BINS centroid bins per
-axis under the surface-area heuristic, or becomes a leaf. The result is flattened into the
-two-wide layout of ``layout.BVH_NODE`` (both children's boxes stored in the parent), which
-kernels/bvh.cl traverses.
+Python loop per primitive or per node). Each node takes the cheapest of up to BINS centroid
+bins under the surface-area heuristic, or becomes a leaf. The result is flattened, in
+depth-first order, into the two-wide layout of ``layout.BVH_NODE`` (both children's boxes
+stored in the parent), which kernels/bvh.cl traverses.
 
 Two builders make the same kind of tree:
 
-- ``build_bvh`` (the default): primitives are sorted by centroid once per axis, and every
-  node's range stays sorted along all three axes (each split is a stable partition of the
-  three orders). A centroid bin is then a contiguous run of a sorted range, so bin boxes come
-  from one ``minimum.reduceat`` per axis and level, with no scatter (``ufunc.at``) at all.
-  Boxes are stored as (lo, -hi) so a single minimum gives both corners.
-- ``build_bvh(..., reference=True)``: the original builder that scatters every primitive into
-  its bin with ``np.minimum.at``; slow (about 10x), kept to check the fast one's SAH cost.
+- ``build_bvh`` (the default, ~1M triangles in 2-3 s here): the active primitives' boxes are
+  kept component-major (lo xyz, -hi xyz) and physically in node order, so every pass reads
+  memory in sequence; each level partitions them stably (row-wise scatters, no index
+  indirection). Bins are filled with 1-D ``np.minimum.at`` (fast in numpy 2) into bin-major
+  tables whose prefix/suffix scans are whole-row minimums. Each node bins along its widest
+  centroid axis only, and levels whose nodes are small use fewer bins (4..16).
+- ``build_bvh(..., reference=True)``: the original full binned SAH (16 bins on all three
+  axes, 2-D ``ufunc.at``), about 8x slower; kept to check the fast one's SAH cost (within
+  ~3-4% of it on the meshes of tests/test_bvh_scale.py and benchmarks/bench_meshes.py).
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ class BVH:
     sah_cost: float
     depth: int
     leaf_count: int = 0
-    timings: dict[str, float] = field(default_factory=dict)
 
     @property
     def nbytes(self) -> int:

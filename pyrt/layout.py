@@ -45,9 +45,8 @@ TRIANGLE = np.dtype(
         ("material", I),
         ("light", I),
         ("flags", I),  # TRI_HAS_NORMALS | TRI_HAS_UVS
-        ("pad", I, 2),
     ]
-)
+)  # 24 bytes: no padding, it counts against the mesh memory budget (issue 5)
 
 # Two-wide BVH node that stores both children's boxes, so a traversal step tests two boxes
 # with one node fetch. child[i] is a node index when count[i] == 0, else the first entry of a
