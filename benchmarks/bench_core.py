@@ -12,9 +12,8 @@ renderers in the same run and prints:
 - pyrt's kernel build time, cold (fresh, empty PYRT_CACHE_DIR and POCL_CACHE_DIR) and warm
   (the same directories again, in a new process);
 - pyrt's speed-up from 1 thread to 2 threads. Each measurement runs in its own process;
-  threads are limited with POCL_MAX_PTHREAD_COUNT, because PoCL 3.0's device fission
-  (``pyrt.Renderer(scene, threads=1)``) does not limit its thread pool: a fission run is
-  measured too and its CPU time per wall second shows it.
+  threads are limited with POCL_MAX_PTHREAD_COUNT, which PoCL reads when the process first
+  uses OpenCL (PoCL 3.0 ignores device fission; pyrt.device.limit_threads says so).
 
 Every measurement is repeated (``--repeats``); the table shows the median and the range. The
 machine is shared, so each run also records its process CPU seconds per wall second (about 2
@@ -45,7 +44,7 @@ LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 # Workers: each runs in a fresh process and prints one JSON line.
 
 
-def work_pyrt(spp: int, seed: int, fission_threads: int | None, library_cpu: bool = True) -> dict:
+def work_pyrt(spp: int, seed: int, library_cpu: bool = True) -> dict:
     import pyrt
     import pyrt.program
 
@@ -53,7 +52,7 @@ def work_pyrt(spp: int, seed: int, fission_threads: int | None, library_cpu: boo
         pyrt.program.pocl_library_cpu = lambda device: None
 
     scene = pyrt.load_scene(SCENE)
-    renderer = pyrt.Renderer(scene, threads=fission_threads)
+    renderer = pyrt.Renderer(scene)
     out: dict = {
         "build_seconds": renderer.build_seconds,
         "build_cached": renderer.build.cached,
@@ -154,8 +153,8 @@ def main() -> None:
     if opts.worker:
         kind, *rest = opts.worker
         if kind == "pyrt":
-            spp, seed, fission, library_cpu = (int(v) for v in rest)
-            print(json.dumps(work_pyrt(spp, seed, fission or None, bool(library_cpu))))
+            spp, seed, library_cpu = (int(v) for v in rest)
+            print(json.dumps(work_pyrt(spp, seed, bool(library_cpu))))
         else:
             spp, seed, threads = (int(v) for v in rest)
             print(json.dumps(work_mitsuba(spp, seed, threads)))
@@ -168,7 +167,6 @@ def main() -> None:
         "build_warm": [],
         "pyrt_2_threads": [],
         "pyrt_1_thread": [],
-        "pyrt_fission_1": [],
         "mitsuba_2_threads": [],
         "pyrt_2_threads_no_library_cpu": [],
     }
@@ -178,8 +176,8 @@ def main() -> None:
                 "PYRT_CACHE_DIR": os.path.join(tmp, f"pyrt{r}"),
                 "POCL_CACHE_DIR": os.path.join(tmp, f"pocl{r}"),
             }
-            runs["build_cold"].append(run_worker(["pyrt", "0", "0", "0", "1"], caches))
-            runs["build_warm"].append(run_worker(["pyrt", "0", "0", "0", "1"], caches))
+            runs["build_cold"].append(run_worker(["pyrt", "0", "0", "1"], caches))
+            runs["build_warm"].append(run_worker(["pyrt", "0", "0", "1"], caches))
         caches = {
             "PYRT_CACHE_DIR": os.path.join(tmp, "pyrt0"),
             "POCL_CACHE_DIR": os.path.join(tmp, "pocl0"),
@@ -188,16 +186,13 @@ def main() -> None:
             two = {**caches, "POCL_MAX_PTHREAD_COUNT": "2"}
             one = {**caches, "POCL_MAX_PTHREAD_COUNT": "1"}
             pyrt_args = ["pyrt", str(spp), str(seed)]
-            runs["pyrt_2_threads"].append(run_worker([*pyrt_args, "0", "1"], two))
+            runs["pyrt_2_threads"].append(run_worker([*pyrt_args, "1"], two))
             runs["mitsuba_2_threads"].append(
                 run_worker(["mitsuba", str(spp), str(seed), "2"], {"DRJIT_LIBLLVM_PATH": LIBLLVM})
             )
-            runs["pyrt_1_thread"].append(run_worker([*pyrt_args, "0", "1"], one))
+            runs["pyrt_1_thread"].append(run_worker([*pyrt_args, "1"], one))
             if opts.ablation:
-                runs["pyrt_2_threads_no_library_cpu"].append(
-                    run_worker([*pyrt_args, "0", "0"], two)
-                )
-        runs["pyrt_fission_1"].append(run_worker(["pyrt", str(spp), str(seed), "1", "1"], caches))
+                runs["pyrt_2_threads_no_library_cpu"].append(run_worker([*pyrt_args, "0"], two))
 
     def rates(name: str, key: str = "samples_per_second") -> list[float]:
         return [run[key] for run in runs[name]]
@@ -220,7 +215,6 @@ def main() -> None:
     )
     cold = summary([run["build_seconds"] for run in runs["build_cold"]])
     warm = summary([run["build_seconds"] for run in runs["build_warm"]])
-    fission = runs["pyrt_fission_1"][0]
     result = {
         "command": "python benchmarks/bench_core.py"
         + (" --ablation" if opts.ablation else "")
@@ -248,10 +242,6 @@ def main() -> None:
         / per_cpu["mitsuba_2_threads"]["median"],
         "pyrt_speedup_1_to_2_threads": pyrt2["median"] / pyrt1["median"],
         "build_seconds": {"cold": cold, "warm": warm},
-        "fission_threads_1": {
-            "msamples_per_second": fission["samples_per_second"] / 1e6,
-            "cpu_per_wall": fission["cpu_per_wall"],
-        },
         "image_mean": {
             "pyrt": runs["pyrt_2_threads"][0]["image_mean"],
             "mitsuba": runs["mitsuba_2_threads"][0]["image_mean"],
@@ -304,11 +294,6 @@ def print_table(result: dict, runs: dict[str, list[dict]]) -> None:
         spread = f"{s['min']:8.3f}-{s['max']:<8.3f}"
         print(f"{label:34} {s['median']:9.3f} {spread}  pyrt is {gain:.2f}x that")
     print(f"{'pyrt speed-up, 1 -> 2 threads':34} {result['pyrt_speedup_1_to_2_threads']:9.3f}")
-    f = result["fission_threads_1"]
-    print(
-        f"{'pyrt Renderer(threads=1) fission':34} {f['msamples_per_second']:9.3f}"
-        f"{'':19}{f['cpu_per_wall']:.2f}  (not limited to 1 core if > 1)"
-    )
     keys = {run["program_key"] for name in ("build_cold", "build_warm") for run in runs[name]}
     if len(keys) > 1 or not all(run["build_cached"] for run in runs["build_warm"]):
         print("warning: the kernel source changed during the run; warm builds are not all warm")

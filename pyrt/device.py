@@ -2,8 +2,11 @@
 
 The default device is PoCL's CPU device. ``device`` picks another by index ("0:1" =
 platform 0, device 1) or by a case-insensitive substring of the platform or device name
-("cuda", "nvidia", "pocl"). ``threads`` limits a CPU device to that many compute units with
-device fission (a sub-device), so one process can measure 1-thread and all-core renders.
+("cuda", "nvidia", "pocl"). ``threads`` limits a CPU device to that many compute units.
+PoCL fixes its thread pool when a process first touches OpenCL (from POCL_MAX_PTHREAD_COUNT)
+and ignores device fission, so for PoCL the limit must be set before then: the CLI's
+``--threads`` does that; in Python, set the variable before the first render. Other devices
+are limited with device fission (a sub-device).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def choose_device(spec: str | None = None) -> cl.Device:
         raise DeviceError("no OpenCL device found; install pyopencl[pocl]")
     if spec is None:
         for _, dev in devices:
-            if "portable computing language" in dev.platform.name.lower() and dev.type & cl.device_type.CPU:
+            if is_pocl(dev) and dev.type & cl.device_type.CPU:
                 return dev
         return devices[0][1]
     for ident, dev in devices:
@@ -51,15 +54,27 @@ def choose_device(spec: str | None = None) -> cl.Device:
     raise DeviceError(f"no OpenCL device matches '{spec}' (available: {names})")
 
 
+def is_pocl(device: cl.Device) -> bool:
+    return "portable computing language" in device.platform.name.lower()
+
+
 def limit_threads(device: cl.Device, threads: int | None) -> cl.Device:
+    if threads is not None and threads < 1:
+        raise DeviceError("threads must be >= 1")
     if not threads or threads >= device.max_compute_units:
         return device
-    if threads < 1:
-        raise DeviceError("threads must be >= 1")
+    if is_pocl(device):
+        raise DeviceError(
+            f"PoCL already runs {device.max_compute_units} threads in this process; its thread "
+            "count is fixed when a process first uses OpenCL: set "
+            f"POCL_MAX_PTHREAD_COUNT={threads} before that (pyrt render --threads does)"
+        )
     try:
         return device.create_sub_devices([cl.device_partition_property.EQUALLY, threads])[0]
     except cl.Error as exc:
-        raise DeviceError(f"device '{device.name}' cannot be limited to {threads} threads: {exc}") from None
+        raise DeviceError(
+            f"device '{device.name}' cannot be limited to {threads} threads: {exc}"
+        ) from None
 
 
 @dataclass
@@ -73,7 +88,9 @@ class DeviceScene:
         mf = cl.mem_flags
 
         def buf(a: np.ndarray) -> cl.Buffer:
-            return cl.Buffer(context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a))
+            return cl.Buffer(
+                context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a)
+            )
 
         background = np.array([*flat.background, flat.scene_radius], dtype=np.float32)
         args = [

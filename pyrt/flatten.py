@@ -23,7 +23,11 @@ LIGHT_FLAGS = {
     layout.LIGHT_SHAPE: "HAS_LIGHT_AREA",
     layout.LIGHT_TRIANGLE: "HAS_LIGHT_AREA",
 }
-SHAPE_FLAGS = {layout.SHAPE_SPHERE: "HAS_SPHERE", layout.SHAPE_QUAD: "HAS_QUAD", layout.SHAPE_DISK: "HAS_DISK"}
+SHAPE_FLAGS = {
+    layout.SHAPE_SPHERE: "HAS_SPHERE",
+    layout.SHAPE_QUAD: "HAS_QUAD",
+    layout.SHAPE_DISK: "HAS_DISK",
+}
 
 
 def light_flags(lights: np.ndarray) -> set[str]:
@@ -73,7 +77,9 @@ def flatten(scene: Scene) -> FlatScene:
     for i, light in enumerate(scene.lights):
         if light.type in (layout.LIGHT_POINT, layout.LIGHT_SPOT) and light.radius > 0:
             materials.append(Material(layout.MAT_EMISSION, color=light.sphere_radiance))
-            shapes.append(Shape(layout.SHAPE_SPHERE, len(materials) - 1, light.position, light.radius))
+            shapes.append(
+                Shape(layout.SHAPE_SPHERE, len(materials) - 1, light.position, light.radius)
+            )
             sphere_lights.append((i, len(shapes) - 1))
 
     # Triangles from all meshes, one vertex array.
@@ -87,7 +93,9 @@ def flatten(scene: Scene) -> FlatScene:
         positions.append(mesh.positions)
         flag = 0
         if any_normals:
-            normals.append(mesh.normals if mesh.normals is not None else np.zeros_like(mesh.positions))
+            normals.append(
+                mesh.normals if mesh.normals is not None else np.zeros_like(mesh.positions)
+            )
             flag |= layout.TRI_HAS_NORMALS if mesh.normals is not None else 0
         if any_uvs:
             uvs.append(mesh.uvs if mesh.uvs is not None else np.zeros((len(mesh.positions), 2)))
@@ -189,7 +197,9 @@ def flatten(scene: Scene) -> FlatScene:
             flags.add("HAS_ANISOTROPY")
     flags |= light_flags(lights[:count])
     integ = scene.integrator
-    flags.add({"mats": "INTEGRATOR_MATS", "nee": "INTEGRATOR_NEE", "mis": "INTEGRATOR_MIS"}[integ.kind])
+    flags.add(
+        {"mats": "INTEGRATOR_MATS", "nee": "INTEGRATOR_NEE", "mis": "INTEGRATOR_MIS"}[integ.kind]
+    )
     if integ.russian_roulette:
         flags.add("RUSSIAN_ROULETTE")
     if integ.mis_heuristic == "balance":
@@ -199,7 +209,9 @@ def flatten(scene: Scene) -> FlatScene:
         shapes=shape_records(shapes),
         triangles=triangles,
         positions=pos.astype(np.float32).ravel(),
-        normals=(np.concatenate(normals) if normals else np.zeros((1, 3))).astype(np.float32).ravel(),
+        normals=(np.concatenate(normals) if normals else np.zeros((1, 3)))
+        .astype(np.float32)
+        .ravel(),
         uvs=(np.concatenate(uvs) if uvs else np.zeros((1, 2))).astype(np.float32).ravel(),
         bvh=bvh,
         materials=material_records(materials),

@@ -48,7 +48,11 @@ class Shape:
             return self.center - self.radius, self.center + self.radius
         if self.type == layout.SHAPE_QUAD:
             corners = np.array(
-                [self.center + su * self.axis_u + sv * self.axis_v for su in (-0.5, 0.5) for sv in (-0.5, 0.5)]
+                [
+                    self.center + su * self.axis_u + sv * self.axis_v
+                    for su in (-0.5, 0.5)
+                    for sv in (-0.5, 0.5)
+                ]
             )
             return corners.min(axis=0), corners.max(axis=0)
         # An ellipse c + cos(t) a + sin(t) b spans +-sqrt(a_i^2 + b_i^2) along axis i.

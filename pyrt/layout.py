@@ -143,7 +143,9 @@ TRI_HAS_NORMALS, TRI_HAS_UVS = 1, 2
 ENUMS: dict[str, int] = {
     name: value
     for name, value in globals().items()
-    if name.isupper() and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI") and isinstance(value, int)
+    if name.isupper()
+    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI")
+    and isinstance(value, int)
 }
 
 STRUCTS: dict[str, np.dtype] = {

@@ -11,13 +11,13 @@ Parameters, by ``"type"``:
   tint, default 1); the complex index of refraction as ``eta`` and ``k`` (colors, both or
   neither) or ``material``, a named metal (pyrt/metals.py: Cu, Au, Ag, Al, Cr, stainless, none);
   with neither, a perfect mirror (F = 1). Both take ``distribution`` (only ``"ggx"``) and the
-  roughness (a ``conductor`` without one is the smooth mirror), one of: ``roughness`` r (GGX alpha = r^2, Blender), ``alpha``
-  (GGX alpha directly, Mitsuba and pbrt), or ``alpha u`` and ``alpha v`` (anisotropic, along the
-  tangent dP/du and the bitangent). ``anisotropy`` a in [-1, 1] with ``roughness`` (or
-  ``alpha``) maps as Cycles' Glossy BSDF does: a clamped to [-0.99, 0.99], then
-  alpha_u = alpha (1 - a), alpha_v = alpha / (1 - a) for a >= 0 and alpha_u = alpha / (1 + a),
-  alpha_v = alpha (1 + a) for a < 0. Default alpha 0.1 (Mitsuba's). A rough conductor whose
-  alphas are both 0 is the smooth conductor; other alphas below 1e-4 act as 1e-4 in the
+  roughness (a ``conductor`` without one is the smooth mirror), one of: ``roughness`` r (GGX
+  alpha = r^2, Blender), ``alpha`` (GGX alpha directly, Mitsuba and pbrt), or ``alpha u`` and
+  ``alpha v`` (anisotropic, along the tangent dP/du and the bitangent). ``anisotropy`` a in [-1,
+  1] with ``roughness`` (or ``alpha``) maps as Cycles' Glossy BSDF does: a clamped to [-0.99,
+  0.99], then alpha_u = alpha (1 - a), alpha_v = alpha / (1 - a) for a >= 0 and alpha_u = alpha
+  / (1 + a), alpha_v = alpha (1 + a) for a < 0. Default alpha 0.1 (Mitsuba's). A rough conductor
+  whose alphas are both 0 is the smooth conductor; other alphas below 1e-4 act as 1e-4 in the
   kernels (kernels/conductor.cl).
 """
 
@@ -104,7 +104,9 @@ def parse_material(node: Node) -> Material:
         roughness = node.number("roughness", 0.0)
         if not 0.0 <= roughness <= 1.0:
             node.child("roughness").fail("roughness must be in [0, 1]")
-        return Material(kind, name, color=_nonnegative_color(node, "color", 1.0), roughness=roughness)
+        return Material(
+            kind, name, color=_nonnegative_color(node, "color", 1.0), roughness=roughness
+        )
     if kind == layout.MAT_DIELECTRIC:
         node.check_keys(common | {"ior", "reflectance", "transmittance"})
         ior = node.number("ior", 1.5)

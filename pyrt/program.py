@@ -117,13 +117,22 @@ class BuildResult:
     key: str
 
 
-def build_program(context: cl.Context, device: cl.Device, flags: set[str], defines: dict[str, int]) -> BuildResult:
+def build_program(
+    context: cl.Context, device: cl.Device, flags: set[str], defines: dict[str, int]
+) -> BuildResult:
     """Build (or load from the cache) the program for these feature flags."""
     start = time.perf_counter()
     source = device_source(device)
     options = build_options(flags, defines)
     ident = "\n".join(
-        [source, " ".join(options), device.name, device.platform.name, device.driver_version, device.version]
+        [
+            source,
+            " ".join(options),
+            device.name,
+            device.platform.name,
+            device.driver_version,
+            device.version,
+        ]
     )
     key = hashlib.sha256(ident.encode()).hexdigest()[:32]
     path = cache_dir() / f"{key}.bin"

@@ -67,9 +67,9 @@ class RenderResult:
 class Renderer:
     """A scene on a device, ready to render passes. Reuse it to render again without rebuilding.
 
-    ``threads`` limits the device by fission; PoCL 3.0 accepts the sub-device but still runs
-    its kernels on its whole thread pool (benchmarks/README.md), so there only
-    POCL_MAX_PTHREAD_COUNT, set before the process first touches OpenCL, limits the cores.
+    ``threads`` limits the device's cores (see pyrt/device.py): on PoCL it must match the
+    thread pool set by POCL_MAX_PTHREAD_COUNT before the process first used OpenCL (PoCL
+    ignores device fission), else a DeviceError says so; other devices use fission.
     """
 
     def __init__(

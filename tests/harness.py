@@ -41,7 +41,9 @@ class Harness:
 
     def buffer(self, array: np.ndarray) -> cl.Buffer:
         mf = cl.mem_flags
-        return cl.Buffer(self.ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
+        return cl.Buffer(
+            self.ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array)
+        )
 
     def output(self, shape, dtype=np.float32) -> tuple[np.ndarray, cl.Buffer]:
         host = np.zeros(shape, dtype=dtype)
@@ -73,8 +75,15 @@ def trace(h: Harness, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = Fal
     p, pb = h.output(n, np.int32)
     uv, ub = h.output((n, 2))
     h.run(
-        "trace_rays", n, *h.scene_args,
-        h.buffer(origins.astype(np.float32)), h.buffer(dirs.astype(np.float32)),
-        np.int32(n), np.int32(int(any_hit)), tb, pb, ub,
+        "trace_rays",
+        n,
+        *h.scene_args,
+        h.buffer(origins.astype(np.float32)),
+        h.buffer(dirs.astype(np.float32)),
+        np.int32(n),
+        np.int32(int(any_hit)),
+        tb,
+        pb,
+        ub,
     )
     return h.read(t, tb), h.read(p, pb), h.read(uv, ub)

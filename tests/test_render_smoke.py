@@ -37,3 +37,32 @@ def test_pass_split_is_bit_identical():
     # the seed matters: another seed gives another image
     other = renderer.render(spp=6, seed=4, pass_samples=6)
     assert not np.array_equal(whole.image, other.image)
+
+
+def test_threads_limit_pocl_through_its_thread_pool():
+    """PoCL ignores device fission, so a thread limit below its pool is an error that says
+    how to set it, and POCL_MAX_PTHREAD_COUNT set before OpenCL starts does limit it."""
+    import os
+    import subprocess
+    import sys
+
+    import pytest
+
+    from pyrt.device import DeviceError, choose_device
+
+    cores = choose_device(None).max_compute_units
+    if cores > 1:
+        with pytest.raises(DeviceError, match="POCL_MAX_PTHREAD_COUNT=1"):
+            pyrt.Renderer(small_cornell(), threads=1)
+    code = (
+        "import sys; sys.path.insert(0, 'tests'); import pyrt;"
+        " from test_render_smoke import small_cornell;"
+        " r = pyrt.Renderer(small_cornell(), threads=1); print(r.device.max_compute_units)"
+    )
+    env = {**os.environ, "POCL_MAX_PTHREAD_COUNT": "1"}
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "1"
