@@ -12,7 +12,7 @@ import math
 import harness
 import numpy as np
 import pytest
-from chi2 import assert_directions_follow_pdf
+from chi2 import Chi2Result, assert_directions_follow_pdf, points_chi2, sidak_alpha
 from scipy.ndimage import binary_dilation
 
 import pyrt
@@ -45,6 +45,18 @@ ROUGH_WHITE = {
 ROUGH_GOLD = {
     ab: _material({"type": "rough conductor", "material": "Au", "alpha u": ab[0], "alpha v": ab[1]})
     for ab in [(0.2, 0.2), (0.05, 0.4)]
+}
+# The slope-space chi-square's negative check: both alphas 5% too large.
+WRONG_ALPHA_SCALE = 1.05
+ROUGH_WHITE_WRONG = {
+    ab: _material(
+        {
+            "type": "rough conductor",
+            "alpha u": WRONG_ALPHA_SCALE * ab[0],
+            "alpha v": WRONG_ALPHA_SCALE * ab[1],
+        }
+    )
+    for ab in ANISO_ALPHAS
 }
 ROUGH_K100 = {
     a: _material({"type": "rough conductor", "eta": 1.0, "k": 100.0, "alpha": a})
@@ -244,11 +256,11 @@ CHI2_CASES = [((a, a), t, PHI_O) for a in ISO_ALPHAS for t in THETAS] + [
 HALF_PI = 0.5 * math.pi
 # Strongly anisotropic lobes on SideWarp. Covered: the wide axis in the plane of incidence at
 # every angle (for (0.5, 0.05) up to 80 degrees), and (0.5, 0.05) with its wide axis across
-# the plane from 30 to 89.9 degrees. Not covered (quadrature errors of several sigma: a lobe
-# wide across the plane and thin in it bends towards the horizon as it spreads, which a
-# warp along the two axes does not follow): (0.01, 0.3) and (0.001, 0.1) with the wide axis
-# across, (0.5, 0.05) in-plane at 89.9 and across at 0 degrees; the eval/pdf reference test,
-# the sample/eval agreement test and the Mitsuba cross-check cover those lobes.
+# the plane from 30 to 89.9 degrees. SideWarp does not resolve (quadrature errors of several
+# sigma: a lobe wide across the plane and thin in it bends towards the horizon as it spreads,
+# which a warp along the two axes does not follow) (0.01, 0.3) and (0.001, 0.1) with the wide
+# axis across, (0.5, 0.05) in-plane at 89.9 and across at 0 degrees: SLOPE_CASES tests those
+# in the slope space of the half vector (SlopeWarp), against the kernel's own pdf.
 SIDE_CASES = (
     [((0.01, 0.3), t, HALF_PI) for t in THETAS]
     + [((0.001, 0.1), t, HALF_PI) for t in THETAS]
@@ -970,3 +982,159 @@ def test_anisotropic_sampling_follows_pdf_chi2(h, ab, theta, phi):
         sub=8,
         what=f"GGX samples, alpha {ab}, theta {theta}, phi {phi:.3f}",
     )
+
+
+# ---- chi-square in the slope space of the half vector ----
+
+# The strongly anisotropic lobes SideWarp does not resolve. wo lies in the plane of a tangent
+# axis (phi 0: alpha_u in the plane of incidence; phi pi / 2: alpha_v), so the lobe's axes
+# are the in-plane and across axes of the slope plane.
+SLOPE_CASES = (
+    [((0.01, 0.3), t, 0.0) for t in THETAS]
+    + [((0.001, 0.1), t, 0.0) for t in THETAS]
+    + [((0.5, 0.05), 89.9, 0.0), ((0.5, 0.05), 0.0, HALF_PI)]
+)
+SLOPE_BINS = (20, 20)
+
+
+class SlopeWarp:
+    """A bijection of the reflected directions onto the unit square through the slope of the
+    half vector, h = (m_x, m_y, 1) / sqrt(1 + m^2), where GGX is an ellipse of semi-axes
+    (alpha_u, alpha_v) (stretched: isotropic, 1 / (pi (1 + s^2)^2)). The reflection
+    wi = 2 (wo.h) h - wo lies above the horizon exactly inside the circle |m - c| < R,
+    c = wo_xy / wo_z, R = |wo| / wo_z. With m_e, m_a the slopes in and across the plane of
+    incidence, m_e = c_e - R cos(gamma), gamma in [0, pi], and the circle's chord at m_e is
+    m_a in c_a +- R sin(gamma). e' = a Cauchy CDF of gamma centred on the ridge m_e = 0 with
+    the lobe's width alpha_in in gamma; a' = a Cauchy CDF of m_a on the chord (scale
+    alpha_across sqrt(1 + (m_e / alpha_in)^2), the conditional width of GGX). The horizon is
+    the square's edges a' = 0, a' = 1 (and the chord's length R sin(gamma) times
+    dm_e / dgamma = R sin(gamma) keeps the density smooth at e' = 0), so the pdf is smooth in
+    every cell however thin or grazing the lobe is. d omega_wi / d m = 4 (wo.h) h_z^3
+    (reflection times the gnomonic map); the triangular map's Jacobian is
+    (de' / dm_e) (da' / dm_a)."""
+
+    def __init__(self, wo: np.ndarray, phi: float, alpha_in: float, alpha_across: float):
+        self.wo = np.asarray(wo, dtype=np.float64)  # the float32 wo the kernel sees
+        self.length = float(np.linalg.norm(self.wo))
+        self.e, self.a = (0, 1) if phi == 0.0 else (1, 0)
+        self.alpha_in, self.alpha_across = alpha_in, alpha_across
+        wz = self.wo[2]
+        self.c_e, self.c_a = self.wo[self.e] / wz, self.wo[self.a] / wz
+        self.radius = self.length / wz
+        # R - c_e without cancellation at grazing incidence: R^2 - c_e^2 = 1 + (wo_a / wo_z)^2
+        self.r_minus_c = (1.0 + self.c_a**2) / (self.radius + self.c_e)
+        # the ridge m_e = 0 and the gamma that moves m_e by alpha_in from it
+        gamma0 = 2.0 * math.asin(math.sqrt(self.r_minus_c / (2.0 * self.radius)))
+        r_sin, r_cos = self.radius * math.sin(gamma0), self.radius * abs(math.cos(gamma0))
+        width = 2.0 * alpha_in / (r_sin + math.sqrt(r_sin**2 + 2.0 * r_cos * alpha_in))
+        self.e_map = IntervalCauchy(0.0, math.pi, gamma0, width)
+
+    def _a_map(self, m_e: np.ndarray, gamma: np.ndarray) -> IntervalCauchy:
+        half = self.radius * np.sin(gamma)
+        scale = self.alpha_across * np.sqrt(1.0 + (m_e / self.alpha_in) ** 2)
+        return IntervalCauchy(self.c_a - half, self.c_a + half, 0.0, scale)
+
+    def forward(self, wi: np.ndarray) -> np.ndarray:
+        """Unit square points of sampled directions (float32 from the kernel)."""
+        wi = np.array(wi, dtype=np.float64)
+        length = np.linalg.norm(wi, axis=1)
+        assert np.all(np.abs(length - self.length) < 1e-5), "sampled wi are not unit length"
+        # Reflection keeps |wi| = |wo|. The component nearest +-1 (wi_x ~ -wo_x at grazing
+        # incidence) holds a float32 rounding that is a large part of wo + wi there; take it
+        # from the others, which carry their full precision.
+        rows = np.arange(len(wi))
+        k = np.argmax(np.abs(wi), axis=1)
+        others = np.sum(wi**2, axis=1) - wi[rows, k] ** 2
+        wi[rows, k] = np.sign(wi[rows, k]) * np.sqrt(np.maximum(self.length**2 - others, 0.0))
+        half = self.wo + wi
+        m = half[:, :2] / half[:, 2:3]
+        m_e, m_a = m[:, self.e], m[:, self.a]
+        # m_e = c_e - R + 2 R sin^2(gamma / 2)
+        u = np.clip((m_e + self.r_minus_c) / (2.0 * self.radius), 0.0, 1.0)
+        gamma = 2.0 * np.arcsin(np.sqrt(u))
+        points = np.stack([self.e_map.forward(gamma), self._a_map(m_e, gamma).forward(m_a)], axis=1)
+        assert np.all((points > -1e-6) & (points < 1.0 + 1e-6)), "samples outside the circle"
+        return np.clip(points, 0.0, 1.0)
+
+    def inverse(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(directions wi, d(unit square) / d omega_wi) at unit square points."""
+        gamma, dgamma = self.e_map.inverse(points[:, 0])
+        m_e = 2.0 * self.radius * np.sin(0.5 * gamma) ** 2 - self.r_minus_c
+        de = dgamma / (self.radius * np.sin(gamma))
+        m_a, da = self._a_map(m_e, gamma).inverse(points[:, 1])
+        m = np.zeros((len(points), 2))
+        m[:, self.e], m[:, self.a] = m_e, m_a
+        h = np.concatenate([m, np.ones((len(m), 1))], axis=1)
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        wo_h = h @ self.wo
+        wi = 2.0 * wo_h[:, None] * h - self.wo  # wo + wi is exactly along h
+        domega_dm = 4.0 * (wo_h / self.length) * h[:, 2] ** 3
+        return wi, de * da / domega_dm
+
+
+def float32_with_same_half_vector(wo: np.ndarray, wi: np.ndarray) -> np.ndarray:
+    """float32 directions wi' with wo + wi' along wo + wi (wo: float32 values).
+
+    Rounding wi to float32 moves wo + wi by half an ulp of its largest component, which at
+    grazing incidence (wi_x ~ -wo_x ~ -1) is a percent of a thin lobe's width in slope, so
+    the pdf would be sampled at a jittered half vector. The GGX pdf depends on wi only through
+    h = normalize(wo + wi); wi' = wi + t (wo + wi) with t chosen so that that component is
+    exactly a float32 keeps h (the kernel's wo_k + wi'_k is exact, by Sterbenz), and moves
+    |wi'| by lambda^2 t, at most 1e-6 here."""
+    rows = np.arange(len(wi))
+    k = np.argmax(np.abs(wi), axis=1)
+    rounded = wi[rows, k].astype(np.float32).astype(np.float64)
+    total = wo[k] + wi[rows, k]
+    safe = np.where(total == 0.0, 1.0, total)
+    t = np.where(total == 0.0, 0.0, (rounded - wi[rows, k]) / safe)
+    moved = wi + t[:, None] * (wo + wi)
+    moved[rows, k] = rounded
+    keep = (
+        (np.abs(t) <= 1.0)
+        & (np.abs(np.linalg.norm(moved, axis=1) - np.linalg.norm(wi, axis=1)) < 1e-6)
+        & (np.sign(moved[:, 2]) == np.sign(wi[:, 2]))
+    )
+    return np.where(keep[:, None], moved, wi).astype(np.float32)
+
+
+def slope_chi2(
+    h: harness.Harness, ab: tuple, theta: float, phi: float, pdf_material: int
+) -> Chi2Result:
+    """Samples of the white rough conductor with alphas ab, against the pdf that the kernel
+    (bsdf_eval_batch) reports for pdf_material, on SlopeWarp's square."""
+    au, av = ab
+    alpha_in, alpha_across = (au, av) if phi == 0.0 else (av, au)
+    wo = direction(theta, phi).astype(np.float32).astype(np.float64)
+    warp = SlopeWarp(wo, phi, alpha_in, alpha_across)
+    out = sample(h, ROUGH_WHITE[ab], wo, uniforms(N_CHI2, 17))
+    ok = out["pdf"] > 0
+    points = warp.forward(out["wi"][ok])
+
+    def pdf_square(p: np.ndarray) -> np.ndarray:
+        wi, jacobian = warp.inverse(p)
+        pdf, _ = evaluate(h, pdf_material, wo, float32_with_same_half_vector(wo, wi))
+        return pdf / jacobian
+
+    return points_chi2(points, pdf_square, "square", n_samples=N_CHI2, bins=SLOPE_BINS, sub=8)
+
+
+@pytest.mark.parametrize(("ab", "theta", "phi"), SLOPE_CASES)
+def test_anisotropic_sampling_follows_pdf_in_slope_space_chi2(h, ab, theta, phi):
+    """The lobes that neither direction-space grid resolves, in the slope space of the half
+    vector (SlopeWarp), against the kernel's own pdf: Pearson's chi-square, Sidak-corrected
+    over SLOPE_CASES; rejected samples (wi below the horizon) are a cell of their own."""
+    result = slope_chi2(h, ab, theta, phi, ROUGH_WHITE[ab])
+    level = sidak_alpha(0.01, len(SLOPE_CASES))
+    assert result.total_probability <= 1.0 + 1e-3, result.describe()
+    assert result.impossible == 0, result.describe()
+    assert result.p_value >= level, f"p < {level:.3g}: {result.describe()}"
+
+
+@pytest.mark.parametrize(
+    ("ab", "theta", "phi"),
+    [((0.01, 0.3), 0.0, 0.0), ((0.001, 0.1), 89.9, 0.0), ((0.5, 0.05), 89.9, 0.0)],
+)
+def test_slope_space_chi2_rejects_a_pdf_with_alphas_5_percent_off(h, ab, theta, phi):
+    """The same samples against the pdf of alphas scaled by 1.05 fail the test above."""
+    result = slope_chi2(h, ab, theta, phi, ROUGH_WHITE_WRONG[ab])
+    assert result.p_value < sidak_alpha(0.01, len(SLOPE_CASES)), result.describe()
