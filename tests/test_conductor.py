@@ -1101,12 +1101,15 @@ def slope_chi2(
     h: harness.Harness, ab: tuple, theta: float, phi: float, pdf_material: int
 ) -> Chi2Result:
     """Samples of the white rough conductor with alphas ab, against the pdf that the kernel
-    (bsdf_eval_batch) reports for pdf_material, on SlopeWarp's square."""
+    (bsdf_eval_batch) reports for pdf_material, on SlopeWarp's square. Each case has its own
+    seed: SlopeWarp nearly inverts the sampler, so cases sharing uniforms would share their
+    statistic, and the Sidak level assumes independent tests."""
     au, av = ab
     alpha_in, alpha_across = (au, av) if phi == 0.0 else (av, au)
     wo = direction(theta, phi).astype(np.float32).astype(np.float64)
     warp = SlopeWarp(wo, phi, alpha_in, alpha_across)
-    out = sample(h, ROUGH_WHITE[ab], wo, uniforms(N_CHI2, 17))
+    seed = 100 + SLOPE_CASES.index((ab, theta, phi))
+    out = sample(h, ROUGH_WHITE[ab], wo, uniforms(N_CHI2, seed))
     ok = out["pdf"] > 0
     points = warp.forward(out["wi"][ok])
 
