@@ -67,7 +67,7 @@ inline float3 reflect_about(float3 w, float3 n) { return 2.0f * dot(w, n) * n - 
  * of the point's coordinates (float error in p is relative to |p|), so tiny and huge scenes
  * both avoid self-intersection. */
 inline float3 offset_origin(float3 p, float3 geometric_normal, float3 dir) {
-    float eps = 2e-5f * fmax(max_abs_component(p), 1e-4f);
+    float eps = 2e-6f * fmax(max_abs_component(p), 1e-4f);
     return p + (dot(dir, geometric_normal) >= 0.0f ? eps : -eps) * geometric_normal;
 }
 

@@ -526,13 +526,14 @@ def test_light_inside_a_closed_sphere(light_radius):
         ((0.0, 0.0), "path tracer mis"),
         ((0.0, 0.0), "path tracer mats"),
         ((0.3, 0.2), "path tracer nee"),
+        ((2.5, -1.5), "path tracer mis"),
     ],
 )
 def test_shading_point_1e_5_from_a_sphere_light(camera_xy, integrator):
     # the camera sits in the 1e-5 gap between the plane and a sphere light of radius 1 and
     # looks down: E = pi L sin^2(alpha) cos(theta) exactly (the sphere is above the plane).
-    # Ray origins are offset by 2e-5 |p| (kernels/common.h), so the shading point's
-    # coordinates must stay below 0.5 for the offset point to stay outside the light
+    # Ray origins are offset by 2e-6 |p| (kernels/common.h), so the shading point's
+    # coordinates must stay below 5 for the offset point to stay outside the light
     gap, radius, power = 1e-5, 1.0, 50.0
     cx, cy = camera_xy
     centre = (cx, cy, radius + gap)
