@@ -163,7 +163,6 @@ typedef struct Surface {
     float3 p;
     float3 ng; /* geometric normal, the primitive's own orientation (front side) */
     float3 ns; /* shading normal, on the same side as ng */
-    float2 uv;
     int material;
     int light;
 #ifdef HAS_ANISOTROPY

@@ -24,7 +24,6 @@ inline float3 vertex_position(const SceneData* s, int i) { return vload3(i, s->p
 inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     Surface sf;
     sf.p = ray.origin + hit.t * ray.dir;
-    sf.uv = (float2)(hit.u, hit.v);
     if (hit.primitive < scene->shape_count) {
         __global const Shape* s = &scene->shapes[hit.primitive];
         sf.material = s->material;
@@ -34,16 +33,13 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
             sf.ng = normalize(sf.p - c);
             /* re-project onto the sphere: removes the error of the quadratic's root */
             sf.p = c + s->radius * sf.ng;
-            float3 d = sf.ng;
-            sf.uv = (float2)(atan2(d.y, d.x) * INV_TWO_PI + 0.5f, safe_acos(d.z) * INV_PI);
 #ifdef HAS_ANISOTROPY
-            sf.dpdu = (float3)(-d.y, d.x, 0.0f); /* along u = phi / (2 pi): around world z */
+            sf.dpdu = (float3)(-sf.ng.y, sf.ng.x, 0.0f); /* along u = phi / (2 pi): around world z */
 #endif
         } else {
             sf.ng = V3(s->normal);
             float3 c = V3(s->center);
             sf.p -= dot(sf.p - c, sf.ng) * sf.ng; /* re-project onto the plane */
-            sf.uv = s->type == SHAPE_QUAD ? sf.uv + (float2)(0.5f, 0.5f) : sf.uv;
 #ifdef HAS_ANISOTROPY
             sf.dpdu = V3(s->axis_u);
 #endif
@@ -73,18 +69,12 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #ifdef HAS_ANISOTROPY
         /* without uvs: world x, projected onto the tangent plane when the frame is built */
         sf.dpdu = (float3)(1.0f, 0.0f, 0.0f);
-#endif
         if (tri->flags & TRI_HAS_UVS) {
-            sf.uv = b0 * vload2(tri->v[0], scene->uvs) + b1 * vload2(tri->v[1], scene->uvs) +
-                    b2 * vload2(tri->v[2], scene->uvs);
-#ifdef HAS_ANISOTROPY
             float2 uv0 = vload2(tri->v[0], scene->uvs);
             sf.dpdu = triangle_dpdu(p1 - p0, p2 - p0, vload2(tri->v[1], scene->uvs) - uv0,
                                     vload2(tri->v[2], scene->uvs) - uv0, sf.dpdu);
-#endif
-        } else {
-            sf.uv = (float2)(b1, b2);
         }
+#endif
     }
     return sf;
 }
