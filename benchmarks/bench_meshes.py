@@ -130,7 +130,7 @@ def bench_throughput(triangles: int, rays: int) -> None:
     device = choose_device(None)
     ctx = cl.Context([device])
     queue = cl.CommandQueue(ctx)
-    program = build_program(ctx, device, set(flat.flags), flat.defines).program
+    program = build_program(ctx, device, set(flat.flags) | {"TEST_KERNELS"}, flat.defines).program
     args = DeviceScene.upload(ctx, flat).args
     rng = np.random.default_rng(7)
     lo, hi = g.positions.min(axis=0), g.positions.max(axis=0)

@@ -120,6 +120,7 @@ inline bool visible(const SceneData* scene, Ray ray, float dist) {
     return !intersect_scene(scene, ray, dist, true, &h);
 }
 
+#ifdef TEST_KERNELS /* tests and benchmarks/bench_meshes.py build it; renders leave it out */
 /* For tests: closest hit for a batch of rays (t = INF, primitive = -1 on a miss). */
 __kernel void trace_rays(SCENE_ARGS, __global const float* origins,
                          __global const float* dirs, int count, int any_hit,
@@ -134,3 +135,4 @@ __kernel void trace_rays(SCENE_ARGS, __global const float* origins,
     prim_out[i] = ok ? h.primitive : -1;
     uv_out[i] = ok ? (float2)(h.u, h.v) : (float2)(0.0f, 0.0f);
 }
+#endif
