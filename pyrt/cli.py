@@ -14,7 +14,9 @@ from pathlib import Path
 
 from .errors import one_line
 
-EXIT_BAD_INPUT = 2  # bad arguments or a bad scene: nothing was rendered or written
+# bad arguments, a bad scene, or a request the device cannot run (no such device, out of
+# memory, a kernel that does not build): nothing was rendered or written
+EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1  # rendered, but an output could not be written
 EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT), after saving what was rendered, if anything
 NOTHING_RENDERED = "pyrt: interrupted before any samples were rendered; nothing written"
@@ -47,6 +49,7 @@ def _whole_number(low: int, high: int | None = None):
 
 
 _positive_int = _whole_number(1)
+_spp = _whole_number(1, 2**32 - 1)  # the kernels' sample index is 32 bits
 _seed = _whole_number(0, 2**32 - 1)
 
 
@@ -74,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output .exr or .png (repeatable; default SCENE.exr)",
     )
     r.add_argument(
-        "-s", "--spp", type=_positive_int, help="samples per pixel (default: the scene's sampler)"
+        "-s", "--spp", type=_spp, help="samples per pixel (default: the scene's sampler)"
     )
     r.add_argument("--seed", type=_seed, default=0, help="random seed, 0 .. 2^32-1 (default 0)")
     r.add_argument(
@@ -113,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "devices":
             return devices_command()
         return render_command(args)
+    except MemoryError:  # the host ran out while loading (rendering reports its own)
+        return _error("out of host memory")
     except KeyboardInterrupt:
         # Ctrl-C before the first pass finished (loading, kernel build): nothing to save, and
         # existing outputs stay as they were.
@@ -195,7 +200,10 @@ def render_command(args: argparse.Namespace) -> int:
         return _error(str(exc))
 
     spp = args.spp if args.spp is not None else (None if args.time else scene.samples)
-    result = _render_with_progress(renderer, spp, args)
+    try:
+        result = _render_with_progress(renderer, spp, args)
+    except DeviceError as exc:  # out of device memory, a launch the device refused
+        return _error(str(exc))
     stats = result.stats
     if stats.samples_per_pixel == 0:  # interrupted before the first pass ended
         print(NOTHING_RENDERED, file=sys.stderr)
@@ -212,6 +220,9 @@ def render_command(args: argparse.Namespace) -> int:
                 write_image(out, result.image, layers if out.suffix.lower() == ".exr" else None)
             except OSError as exc:
                 print(f"pyrt: error: {out}: cannot write: {exc.strerror or exc}", file=sys.stderr)
+                return EXIT_WRITE_FAILED
+            except MemoryError:  # the old file stays: write_image replaces it only when done
+                print(f"pyrt: error: {out}: cannot write: out of host memory", file=sys.stderr)
                 return EXIT_WRITE_FAILED
     note = " (interrupted: partial image saved)" if stats.interrupted or interrupted else ""
     print(

@@ -8,15 +8,22 @@ driver), so a second render of a similar scene skips compilation.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import platform
+import re
+import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pyopencl as cl
 
+from .device import DeviceError
+from .errors import one_line
 from .layout import c_declarations
 
 # Order matters: each file may use what the files before it define.
@@ -142,7 +149,15 @@ def build_program(
             return BuildResult(program, time.perf_counter() - start, True, key)
         except (cl.Error, cl.RuntimeError):
             path.unlink(missing_ok=True)  # stale or corrupt: rebuild below
-    program = cl.Program(context, source).build(options=options, devices=[device], cache_dir=False)
+    try:
+        with _captured_stderr() as compiler_output:
+            program = cl.Program(context, source).build(
+                options=options, devices=[device], cache_dir=False
+            )
+    except cl.Error as exc:
+        raise build_failure(exc, source, options, device, key, "".join(compiler_output)) from None
+    if compiler_output and compiler_output[0]:
+        sys.stderr.write(compiler_output[0])  # warnings of a build that worked stay visible
     try:
         binary = program.get_info(cl.program_info.BINARIES)[0]
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -152,3 +167,111 @@ def build_program(
     except OSError:
         pass  # a read-only cache directory only costs the next build its time
     return BuildResult(program, time.perf_counter() - start, False, key)
+
+
+class KernelBuildError(DeviceError):
+    """The OpenCL compiler rejected the program. The message is one line: the device, the first
+    compiler error (at its kernel file and line) and the file that holds the full build log."""
+
+    def __init__(self, message: str, log_path: Path | None) -> None:
+        super().__init__(one_line(message))
+        self.log_path = log_path
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """What the compiler writes to file descriptor 2 while the block runs, in the list once it
+    ends. PoCL's clang prints its own "N errors generated." there, past Python's sys.stderr."""
+    captured: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to capture
+        yield captured
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.append(sink.read().decode(errors="replace"))
+
+
+_PART_MARKER = re.compile(r"/\* ---- (\S+) ---- \*/")
+# "FILE.cl:LINE:COL" as clang writes a location (PoCL compiles a temporary copy of the source)
+_LOCATION = re.compile(r"\S+?\.cl:(\d+)(?::(\d+))?")
+
+
+def source_location(source: str, line: int) -> str:
+    """``NAME:LINE`` in the kernel file that holds ``line`` (1-based) of the assembled source."""
+    lines = source.splitlines()
+    for index in range(min(line, len(lines)) - 1, -1, -1):
+        marker = _PART_MARKER.fullmatch(lines[index])
+        if marker:  # the part's first line follows its marker line (line index + 1)
+            return f"{marker.group(1)}:{line - index - 1}"
+    return f"generated declarations (pyrt/layout.py) line {line}"
+
+
+def first_error(log: str, source: str) -> str | None:
+    """The build log's first error line, its location moved from the assembled source to the
+    kernel file; else its first non-empty line; None for an empty log."""
+    lines = [ln.strip() for ln in log.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if re.search(r"\berror\b", ln, re.IGNORECASE)]
+    chosen = errors[0] if errors else (lines[0] if lines else None)
+    if chosen is None:
+        return None
+
+    def relocate(match: re.Match[str]) -> str:
+        column = f":{match.group(2)}" if match.group(2) else ""
+        return source_location(source, int(match.group(1))) + column
+
+    return _LOCATION.sub(relocate, chosen, count=1)
+
+
+def build_failure(
+    exc: cl.Error,
+    source: str,
+    options: list[str],
+    device: cl.Device,
+    key: str,
+    compiler_output: str = "",
+) -> KernelBuildError:
+    """A KernelBuildError for a failed build, with the full log and the source written to the
+    cache directory (or the temporary directory where that is not writable)."""
+    report = str(exc)
+    # pyopencl's message: "clBuildProgram failed: ...\n\nBuild on <device>:\n\n<log>..."
+    log = report.split(">:", 1)[1] if "\nBuild on " in report else report
+    summary = first_error(log, source) or first_error(compiler_output, source)
+    summary = summary or (report.splitlines()[0] if report.strip() else type(exc).__name__)
+    text = "\n".join(
+        [
+            f"OpenCL kernel build failed on {device.platform.name}: {device.name}",
+            f"first error: {summary}",
+            f"options: {' '.join(options)}",
+            "line numbers in the log are those of the assembled source, "
+            f"build-{key}.cl next to this file",
+            "",
+            "---- build log ----",
+            report,
+            "",
+            "---- compiler output on stderr ----",
+            compiler_output,
+        ]
+    )
+    log_path: Path | None = None
+    for folder in (cache_dir(), Path(tempfile.gettempdir())):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / f"build-{key}.cl").write_text(source)
+            candidate = folder / f"build-{key}.log"
+            candidate.write_text(text)
+            log_path = candidate
+            break
+        except OSError:
+            continue
+    where = f"full build log: {log_path}" if log_path else "the build log could not be written"
+    message = f"OpenCL kernel build failed on {device.name}: {summary} ({where})"
+    return KernelBuildError(message, log_path)

@@ -9,15 +9,17 @@ the time budget and Ctrl-C responsive.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 import pyopencl as cl
 
 from . import layout
-from .device import DeviceScene, choose_device, limit_threads
+from .device import DeviceError, DeviceScene, choose_device, limit_threads
 from .flatten import FlatScene, flatten
 from .program import build_program
 from .scene import Scene
@@ -26,6 +28,106 @@ PASS_SECONDS = 0.25
 # Work-items per work-group of render_pass (one pixel each); None lets the driver choose.
 LOCAL_SIZE: int | None = 64
 AOVS = ("albedo", "normal", "variance", "samples")
+# The kernels index pixels and samples with 32-bit unsigned ints (kernels/accumulate.cl).
+MAX_PIXELS = 2**32 - 1
+MAX_SAMPLE_END = 2**32 - 1
+
+
+class DeviceMemoryError(DeviceError):
+    """The buffers of a render do not fit in the device's memory (or the host's)."""
+
+
+# OpenCL status codes that mean the memory asked for is not there
+_ALLOCATION_FAILURES = {
+    cl.status_code.MEM_OBJECT_ALLOCATION_FAILURE,
+    cl.status_code.OUT_OF_RESOURCES,
+    cl.status_code.OUT_OF_HOST_MEMORY,
+    cl.status_code.INVALID_BUFFER_SIZE,
+}
+
+
+def _gb(size: int) -> str:
+    return f"{size / 1e9:.1f} GB"
+
+
+def _host_memory_available() -> int | None:
+    """MemAvailable from /proc/meminfo in bytes; None where there is no such file."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_image_fits(device: cl.Device, width: int, height: int, aovs: tuple[str, ...]) -> None:
+    """Raise DeviceMemoryError (before anything is allocated) when the per-pixel buffers of a
+    width x height render cannot fit: one buffer over the device's max_mem_alloc_size, all of
+    them over its global_mem_size, or (a lower bound) more host memory than is available."""
+    pixels = width * height
+    image = f"a {width}x{height} image"
+    where = f"{device.name} ({device.platform.name})"
+    stats_bytes = pixels * layout.PIXEL_STATS.itemsize
+    aov_bytes = pixels * 3 * 4  # float3 sums of albedo and normal
+    device_bytes = stats_bytes + aov_bytes * sum(a in aovs for a in ("albedo", "normal"))
+    largest = stats_bytes
+    if largest > device.max_mem_alloc_size:
+        raise DeviceMemoryError(
+            f"cannot allocate {_gb(device_bytes)} of device memory for {image} on {where}: its "
+            f"{_gb(largest)} statistics buffer is over the device's limit of "
+            f"{_gb(device.max_mem_alloc_size)} per buffer"
+        )
+    if device_bytes > device.global_mem_size:
+        raise DeviceMemoryError(
+            f"cannot allocate {_gb(device_bytes)} of device memory for {image} on {where}: "
+            f"the device has {_gb(device.global_mem_size)}"
+        )
+    # Read back: the statistics, then mean and variance images (float3) and the AOV images.
+    host_bytes = stats_bytes + 2 * aov_bytes + aov_bytes * len(aovs)
+    if device.type & cl.device_type.CPU:  # its "device memory" is host memory too
+        host_bytes += device_bytes
+    available = _host_memory_available()
+    if available is not None and host_bytes > available:
+        raise DeviceMemoryError(
+            f"cannot allocate {_gb(host_bytes)} of host memory for {image} rendered on "
+            f"{where}: {_gb(available)} is available"
+        )
+    if pixels > MAX_PIXELS:
+        raise DeviceError(
+            f"{image} has {pixels} pixels; the kernels index at most {MAX_PIXELS} (32 bits)"
+        )
+
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _memory_errors(method: Callable[_P, _R]) -> Callable[_P, _R]:
+    """A Renderer method whose failed allocations (OpenCL's or numpy's) raise one
+    DeviceMemoryError naming the image and the device, instead of a driver error."""
+
+    @functools.wraps(method)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        try:
+            return method(*args, **kwargs)
+        except (MemoryError, cl.Error) as exc:
+            if isinstance(exc, cl.Error) and exc.code not in _ALLOCATION_FAILURES:
+                raise
+            renderer = args[0]
+            width, height = getattr(renderer, "width", "?"), getattr(renderer, "height", "?")
+            image = f"a {width}x{height} image"
+            if isinstance(exc, MemoryError):
+                problem = f"out of host memory for {image}"
+            else:
+                device = getattr(renderer, "device", None)
+                where = f" on {device.name}" if device is not None else ""
+                problem = f"cannot allocate device memory for {image}{where}"
+            detail = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise DeviceMemoryError(f"{problem}: {detail}") from None
+
+    return wrapper
 
 
 @dataclass
@@ -72,6 +174,7 @@ class Renderer:
     ignores device fission), else a DeviceError says so; other devices use fission.
     """
 
+    @_memory_errors
     def __init__(
         self,
         scene: Scene,
@@ -84,11 +187,14 @@ class Renderer:
         self.scene = scene
         self.flat = flat if flat is not None else flatten(scene)
         self.flatten_seconds = time.perf_counter() - t0
+        self.width = int(self.flat.camera["width"][0])
+        self.height = int(self.flat.camera["height"][0])
         for a in aovs:
             if a not in AOVS:
                 raise ValueError(f"unknown AOV '{a}' (choose from {', '.join(AOVS)})")
         self.aovs = tuple(aovs)
         self.device = limit_threads(choose_device(device), threads)
+        check_image_fits(self.device, self.width, self.height, self.aovs)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context)
         flags = set(self.flat.flags)
@@ -105,8 +211,6 @@ class Renderer:
         self.camera_buffer = cl.Buffer(
             self.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self.flat.camera
         )
-        self.width = int(self.flat.camera["width"][0])
-        self.height = int(self.flat.camera["height"][0])
         self.local_size = LOCAL_SIZE
         self.global_size = -(-self.pixel_count // LOCAL_SIZE) * LOCAL_SIZE
         # PoCL compiles a kernel for its work-group size at the first launch; an empty pass
@@ -150,6 +254,7 @@ class Renderer:
     def pixel_count(self) -> int:
         return self.width * self.height
 
+    @_memory_errors
     def render(
         self,
         spp: int | None = None,
@@ -170,6 +275,11 @@ class Renderer:
         target = (
             spp if spp is not None else (self.scene.samples if time_budget is None else 2**31 - 1)
         )
+        if first_sample < 0 or first_sample + target > MAX_SAMPLE_END:
+            raise ValueError(
+                f"samples [{first_sample}, {first_sample + target}) are outside the kernels' "
+                f"32-bit sample index range [0, {MAX_SAMPLE_END})"
+            )
         n = self.pixel_count
         bufs = self._buffers()
         stats = np.zeros(n, dtype=layout.PIXEL_STATS)
