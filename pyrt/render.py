@@ -65,18 +65,18 @@ def _host_memory_available() -> int | None:
 def check_image_fits(device: cl.Device, width: int, height: int, aovs: tuple[str, ...]) -> None:
     """Raise DeviceMemoryError (before anything is allocated) when the per-pixel buffers of a
     width x height render cannot fit: one buffer over the device's max_mem_alloc_size, all of
-    them over its global_mem_size, or (a lower bound) more host memory than is available."""
+    them over its global_mem_size, or (estimated) more host memory than is available now.
+    The scene's own buffers are not counted: they are small beside a too-large image."""
     pixels = width * height
     image = f"a {width}x{height} image"
     where = f"{device.name} ({device.platform.name})"
     stats_bytes = pixels * layout.PIXEL_STATS.itemsize
     aov_bytes = pixels * 3 * 4  # float3 sums of albedo and normal
     device_bytes = stats_bytes + aov_bytes * sum(a in aovs for a in ("albedo", "normal"))
-    largest = stats_bytes
-    if largest > device.max_mem_alloc_size:
+    if stats_bytes > device.max_mem_alloc_size:
         raise DeviceMemoryError(
             f"cannot allocate {_gb(device_bytes)} of device memory for {image} on {where}: its "
-            f"{_gb(largest)} statistics buffer is over the device's limit of "
+            f"{_gb(stats_bytes)} statistics buffer is over the device's limit of "
             f"{_gb(device.max_mem_alloc_size)} per buffer"
         )
     if device_bytes > device.global_mem_size:
@@ -84,8 +84,9 @@ def check_image_fits(device: cl.Device, width: int, height: int, aovs: tuple[str
             f"cannot allocate {_gb(device_bytes)} of device memory for {image} on {where}: "
             f"the device has {_gb(device.global_mem_size)}"
         )
-    # Read back: the statistics, then mean and variance images (float3) and the AOV images.
-    host_bytes = stats_bytes + 2 * aov_bytes + aov_bytes * len(aovs)
+    # The peak of reading back (measured 101 bytes a pixel on PoCL with no AOVs): the statistics,
+    # three float3 images (mean, variance and its temporary), a float count, the AOV images.
+    host_bytes = stats_bytes + 3 * aov_bytes + pixels * 4 + aov_bytes * len(aovs)
     if device.type & cl.device_type.CPU:  # its "device memory" is host memory too
         host_bytes += device_bytes
     available = _host_memory_available()

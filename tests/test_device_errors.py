@@ -91,8 +91,10 @@ def test_check_image_fits_names_the_limit_it_hits(monkeypatch) -> None:
         r"\(Fake Platform\): the device has 0\.1 GB$",
     ):
         check_image_fits(fake_device(10**9, 56 * 10**6 - 1), 1000, 1000, ("albedo", "normal"))
-    # the host reads back the statistics and two float3 images, 56 MB, more than available
-    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 55 * 10**6)
+    # reading back: the statistics, three float3 images and a float count: 72 MB
+    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 72 * 10**6)
+    check_image_fits(fake_device(10**9, 10**9), 1000, 1000, ())
+    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 72 * 10**6 - 1)
     with pytest.raises(DeviceMemoryError, match=r"0\.1 GB of host memory .*: 0\.1 GB is avail"):
         check_image_fits(fake_device(10**9, 10**9), 1000, 1000, ())
     # memory enough for 2^32 pixels, but the kernels' pixel index is 32 bits
@@ -107,10 +109,10 @@ def test_check_image_fits_names_the_limit_it_hits(monkeypatch) -> None:
 def test_check_on_a_cpu_device_counts_its_buffers_as_host_memory(monkeypatch) -> None:
     device = choose_device(None)  # PoCL: CPU
     assert device.type & cl.device_type.CPU
-    # 1000x1000: 56 MB read back on the host plus 32 MB of device buffers in host memory
-    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 88 * 10**6)
+    # 1000x1000: 72 MB read back on the host plus 32 MB of device buffers in host memory
+    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 104 * 10**6)
     check_image_fits(device, 1000, 1000, ())
-    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 88 * 10**6 - 1)
+    monkeypatch.setattr(render_module, "_host_memory_available", lambda: 104 * 10**6 - 1)
     with pytest.raises(DeviceMemoryError, match="host memory"):
         check_image_fits(device, 1000, 1000, ())
 
