@@ -1,30 +1,78 @@
-/* BVH traversal: a two-wide tree whose nodes hold both children's boxes (pyrt/bvh.py builds
- * it). Closest-hit visits the nearer child first and pushes the farther one with its entry
- * distance, so it is skipped on the way back when a closer hit was found meanwhile; any-hit
- * (shadow rays) returns at the first hit. 64 stack entries cover any tree the builder makes:
- * from depth pyrt.bvh.MEDIAN_DEPTH = 32 on it splits in halves, so its depth is below 32 + 31.
- * (Measured on PoCL: this branchy form with small arrays runs ~50x faster than a select-based
- * rewrite with scalars, which PoCL's work-group vectorizer turns into very slow code.) */
+/* BVH traversal of a BVH_WIDTH-wide tree whose nodes hold all children's boxes, component-
+ * major (pyrt/bvh.py builds it, pyrt/layout.py declares it). One step tests the ray against
+ * every child box at once with vector operations (the SIMD lanes of a CPU serve one ray, as
+ * PoCL cannot vectorize the branchy traversal across work items), tests leaf children's
+ * primitives straight away, and continues with the nearest interior child that was hit; the
+ * others go on the stack farthest first, with their entry distances, so that they are skipped
+ * on the way back when a closer hit was found meanwhile. Any-hit (shadow rays) returns at the
+ * first hit. BVH_STACK_SIZE (pyrt/flatten.py) is at least the tree's worst case. */
 
+#ifndef BVH_STACK_SIZE
 #define BVH_STACK_SIZE 64
+#endif
 
-/* Entry distance of the ray into a box, or INF when it misses within (0, tmax). */
-inline float box_entry(float3 lo, float3 hi, float3 origin, float3 inv_dir, float tmax,
-                       bool axis_parallel) {
-    float3 t0 = (lo - origin) * inv_dir;
-    float3 t1 = (hi - origin) * inv_dir;
-    /* a ray in a slab's boundary plane with a zero direction component gives 0 * inf = NaN;
-     * it stays in that (closed) slab for every t, so the axis must not constrain it (only
-     * rays with a zero component can get there: a branch, not selects, for all others) */
-    if (axis_parallel) {
-        t0 = select(t0, -inv_dir, isnan(t0));
-        t1 = select(t1, inv_dir, isnan(t1));
-    }
-    float3 tn = fmin(t0, t1), tf = fmax(t0, t1);
-    float enter = fmax(fmax(tn.x, tn.y), fmax(tn.z, 0.0f));
+#if BVH_WIDTH == 4
+typedef float4 floatw;
+typedef int4 intw;
+#define vloadw vload4
+#define vstorew vstore4
+#define lane_mask(m) (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8))
+#elif BVH_WIDTH == 8
+typedef float8 floatw;
+typedef int8 intw;
+#define vloadw vload8
+#define vstorew vstore8
+#define lane_mask(m)                                                                            \
+    (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
+     ((m).s6 & 64) | ((m).s7 & 128))
+#endif
+
+/* Per ray: for each axis, which of a slab's planes is entered first (by the sign of 1/d, so
+ * that -0 counts as negative), and the origin and 1/d broadcast to every lane. */
+typedef struct BoxRay {
+    floatw ox, oy, oz;
+    floatw ix, iy, iz;
+    int near_x, near_y, near_z; /* 0: lo is the near plane, 1: hi is */
+} BoxRay;
+
+inline BoxRay box_ray_setup(Ray ray) {
+    BoxRay b;
+    float3 inv_dir = 1.0f / ray.dir; /* +-inf for a zero component: what the slab test wants */
+    b.ox = (floatw)(ray.origin.x);
+    b.oy = (floatw)(ray.origin.y);
+    b.oz = (floatw)(ray.origin.z);
+    b.ix = (floatw)(inv_dir.x);
+    b.iy = (floatw)(inv_dir.y);
+    b.iz = (floatw)(inv_dir.z);
+    b.near_x = signbit(inv_dir.x) ? 1 : 0;
+    b.near_y = signbit(inv_dir.y) ? 1 : 0;
+    b.near_z = signbit(inv_dir.z) ? 1 : 0;
+    return b;
+}
+
+/* a > b ? a : b, which is the x86 max instruction; with a NaN in a it keeps b. */
+inline floatw max_keep(floatw a, floatw b) { return select(b, a, a > b); }
+inline floatw min_keep(floatw a, floatw b) { return select(b, a, a < b); }
+
+/* Entry distances of the ray into every child box of a node, and the mask of boxes it enters
+ * within (0, tmax). A ray in a slab's boundary plane with a zero direction component gives
+ * 0 * inf = NaN for that plane; it stays in that (closed) slab for every t, so the plane must
+ * not constrain it: max_keep and min_keep drop NaN distances. */
+__attribute__((always_inline)) inline int box_entries(__global const BVHNode* n, const BoxRay* b,
+                                                      float tmax, floatw* entry) {
+    __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
+    floatw nx = (vloadw(0, planes[b->near_x]) - b->ox) * b->ix;
+    floatw ny = (vloadw(1, planes[b->near_y]) - b->oy) * b->iy;
+    floatw nz = (vloadw(2, planes[b->near_z]) - b->oz) * b->iz;
+    floatw fx = (vloadw(0, planes[1 - b->near_x]) - b->ox) * b->ix;
+    floatw fy = (vloadw(1, planes[1 - b->near_y]) - b->oy) * b->iy;
+    floatw fz = (vloadw(2, planes[1 - b->near_z]) - b->oz) * b->iz;
+    floatw enter = max_keep(nz, max_keep(ny, max_keep(nx, (floatw)(0.0f))));
+    floatw leave = min_keep(fz, min_keep(fy, min_keep(fx, (floatw)(tmax))));
     /* 1 + 2 gamma(3) keeps the slab test conservative under rounding (pbrt's bound) */
-    float leave = fmin(fmin(tf.x, tf.y), fmin(tf.z, tmax)) * 1.0000004f;
-    return enter <= leave ? enter : INF_F;
+    *entry = enter;
+    intw inside = enter <= leave * 1.0000004f;
+    return lane_mask(inside);
 }
 
 /* Test the primitives first..first+count-1 of the leaf order; tmax shrinks to each closer hit. */
@@ -62,8 +110,7 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 
 /* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
 inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
-    float3 inv_dir = 1.0f / ray.dir; /* +-inf for axis-parallel rays is what the slab test wants */
-    bool axis_parallel = ray.dir.x == 0.0f || ray.dir.y == 0.0f || ray.dir.z == 0.0f;
+    BoxRay box_ray = box_ray_setup(ray);
     RayTri rt = ray_tri_setup(ray.origin, ray.dir);
     int stack[BVH_STACK_SIZE];
     float stack_entry[BVH_STACK_SIZE];
@@ -72,36 +119,44 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
     bool found = false;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
-        float t0 = n->count0 < 0 ? INF_F : box_entry(V3(n->lo0), V3(n->hi0), ray.origin, inv_dir, tmax, axis_parallel);
-        float t1 = n->count1 < 0 ? INF_F : box_entry(V3(n->lo1), V3(n->hi1), ray.origin, inv_dir, tmax, axis_parallel);
-        int children[2] = {n->child0, n->child1};
-        int counts[2] = {n->count0, n->count1};
-        float entries[2] = {t0, t1};
-        bool descend[2] = {false, false};
-        for (int side = 0; side < 2; ++side) {
-            if (entries[side] == INF_F) continue; /* missed, or an empty slot */
-            if (counts[side] == 0) {
-                descend[side] = true;
-                continue;
-            }
-            if (intersect_leaf(scene, children[side], counts[side], ray, rt, any_hit, &tmax, hit)) {
-                found = true;
-                if (any_hit) return true;
+        floatw entry_w;
+        int mask = box_entries(n, &box_ray, tmax, &entry_w);
+        float entries[BVH_WIDTH];
+        vstorew(entry_w, 0, entries);
+        /* leaves now; interior children kept, sorted nearest first */
+        int next[BVH_WIDTH];
+        float next_entry[BVH_WIDTH];
+        int k = 0;
+        while (mask != 0) {
+            int slot = 31 - clz(mask & -mask);
+            mask &= mask - 1;
+            int count = n->count[slot];
+            if (count > 0) {
+                if (intersect_leaf(scene, n->child[slot], count, ray, rt, any_hit, &tmax, hit)) {
+                    found = true;
+                    if (any_hit) return true;
+                }
+            } else {
+                float e = entries[slot];
+                int j = k++;
+                for (; j > 0 && next_entry[j - 1] > e; --j) {
+                    next[j] = next[j - 1];
+                    next_entry[j] = next_entry[j - 1];
+                }
+                next[j] = n->child[slot];
+                next_entry[j] = e;
             }
         }
-        /* a closer hit found in a leaf may rule out the interior sibling */
-        bool go0 = descend[0] && entries[0] <= tmax, go1 = descend[1] && entries[1] <= tmax;
-        if (go0 && go1) {
-            int near = entries[0] <= entries[1] ? 0 : 1;
-            if (sp < BVH_STACK_SIZE) {
-                stack_entry[sp] = entries[1 - near];
-                stack[sp++] = children[1 - near];
+        /* a closer hit found in a leaf may rule out interior children */
+        while (k > 0 && next_entry[k - 1] > tmax) --k;
+        if (k > 0) {
+            for (int j = k - 1; j > 0; --j) {
+                if (sp < BVH_STACK_SIZE) {
+                    stack_entry[sp] = next_entry[j];
+                    stack[sp++] = next[j];
+                }
             }
-            node = children[near];
-        } else if (go0) {
-            node = children[0];
-        } else if (go1) {
-            node = children[1];
+            node = next[0];
         } else {
             /* pop, skipping nodes entered beyond a hit found after they were pushed */
             do {

@@ -1,5 +1,17 @@
 /* The scene as the kernels see it: the flattened arrays uploaded by pyrt/flatten.py. */
 
+/* The BVH's width is chosen per scene by pyrt/bvh.py (pyrt/flatten.py defines it). */
+#ifndef BVH_WIDTH
+#define BVH_WIDTH 4
+#endif
+#if BVH_WIDTH == 4
+typedef BVHNode4 BVHNode;
+#elif BVH_WIDTH == 8
+typedef BVHNode8 BVHNode;
+#else
+#error "BVH_WIDTH must be 4 or 8"
+#endif
+
 typedef struct SceneData {
     __global const Shape* shapes;
     __global const Triangle* triangles;

@@ -2,9 +2,10 @@
 
 All nodes of one tree level are split at once: one pass of array operations per level (no
 Python loop per primitive or per node). Each node takes the cheapest of up to BINS centroid
-bins under the surface-area heuristic, or becomes a leaf. The result is flattened, in
-depth-first order, into the two-wide layout of ``layout.BVH_NODE`` (both children's boxes
-stored in the parent), which kernels/bvh.cl traverses.
+bins under the surface-area heuristic, or becomes a leaf. The binary tree is then collapsed
+into a 4- or 8-wide tree (``tree_shape``) in the layout ``layout.bvh_node`` (all children's
+boxes stored in the parent, component-major, so kernels/bvh.cl tests them with one vector
+operation per plane), numbered depth-first.
 
 Two builders make the same kind of tree:
 
@@ -28,19 +29,44 @@ import numpy as np
 from . import layout
 
 BINS = 16
-MAX_LEAF = 4  # a node with more primitives is always split
-MEDIAN_DEPTH = 32  # from this depth on, split in halves: depth <= 32 + 31 < BVH_STACK_SIZE (64)
-TRAVERSAL_COST = 1.0
+MEDIAN_DEPTH = 32  # from this depth on, split in halves: a binary depth below 32 + 31
 INTERSECT_COST = 1.0
+
+
+@dataclass(frozen=True)
+class TreeShape:
+    """How wide the flattened tree is, and the SAH parameters its binary build tree uses."""
+
+    width: int  # children per node: one of layout.BVH_WIDTHS
+    traversal_cost: float  # SAH cost of visiting a node, relative to one primitive test
+    max_leaf: int  # a node with more primitives is always split
+
+
+# Measured on PoCL here (in-process A/B, benchmarks/README.md): 8-wide nodes with leaves of up
+# to 8 traced displaced-sphere meshes of 2k to 1M triangles 3-12% faster than 4-wide ones; on
+# scenes of a few shapes neither won (cornell_diffuse 0.85x, cornell_box 1.22x), and 4-wide
+# nodes take less memory per primitive there.
+NARROW = TreeShape(width=4, traversal_cost=1.0, max_leaf=4)
+WIDE = TreeShape(width=8, traversal_cost=1.5, max_leaf=8)
+WIDE_FROM = 10_000  # primitives
+
+
+def tree_shape(primitives: int) -> TreeShape:
+    return WIDE if primitives >= WIDE_FROM else NARROW
 
 
 @dataclass
 class BVH:
-    nodes: np.ndarray  # layout.BVH_NODE
+    nodes: np.ndarray  # layout.bvh_node(width)
     primitive_index: np.ndarray  # int32, leaf order -> primitive id
     sah_cost: float
-    depth: int
+    depth: int  # of the binary build tree
     leaf_count: int = 0
+    stack_bound: int = 0  # traversal stack entries the wide tree can need at most
+
+    @property
+    def width(self) -> int:
+        return int(self.nodes.dtype["child"].shape[0])
 
     @property
     def nbytes(self) -> int:
@@ -82,7 +108,7 @@ def _box_area(box: np.ndarray) -> np.ndarray:
     return d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
 
 
-def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray):
+def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray, shape: TreeShape):
     """SAH cost of the bins - 1 planes of every node, (bins - 1, a), the left counts, and the
     nodes' boxes. table is (6, bins, a): each bin's box as (lo, -hi); bin_count is (bins, a)."""
     left = _running_min(table)
@@ -93,13 +119,16 @@ def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray):
     right_n = counts[None, :] - left_n
     weighted = _box_area(left[:, :-1]) * left_n
     weighted += _box_area(right[:, 1:]) * right_n
-    cost = TRAVERSAL_COST + INTERSECT_COST * weighted * inv_parent
+    cost = shape.traversal_cost + INTERSECT_COST * weighted * inv_parent
     cost[(left_n == 0) | (right_n == 0)] = np.inf
     return cost, left_n, node_box
 
 
-def build_bvh(lo: np.ndarray, hi: np.ndarray, reference: bool = False) -> BVH:
-    """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1)."""
+def build_bvh(
+    lo: np.ndarray, hi: np.ndarray, reference: bool = False, shape: TreeShape | None = None
+) -> BVH:
+    """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1), of the shape
+    ``tree_shape(N)`` unless one is given."""
     lo = np.asarray(lo, dtype=np.float32)
     hi = np.asarray(hi, dtype=np.float32)
     n = len(lo)
@@ -107,14 +136,17 @@ def build_bvh(lo: np.ndarray, hi: np.ndarray, reference: bool = False) -> BVH:
         raise ValueError("a BVH needs at least one primitive")
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("a BVH needs finite primitive bounds")
+    shape = shape or tree_shape(n)
     if reference:
-        levels, order, depth = _build_reference(lo, hi)
+        levels, order, depth = _build_reference(lo, hi, shape)
     else:
-        levels, order, depth = _build_sorted(lo, hi)
-    return _flatten(levels, order, depth, n)
+        levels, order, depth = _build_sorted(lo, hi, shape)
+    return _flatten(levels, order, depth, n, shape)
 
 
-def _build_sorted(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, int]:
+def _build_sorted(
+    lo: np.ndarray, hi: np.ndarray, shape: TreeShape
+) -> tuple[_Levels, np.ndarray, int]:
     n = len(lo)
     # The active primitives' boxes, component-major (lo xyz, -hi xyz), physically in node
     # order: each level partitions them in place of an index, so every pass reads memory in
@@ -171,7 +203,7 @@ def _build_sorted(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, 
             np.minimum.at(table[row], key, box[row])
         bin_count = np.bincount(key, minlength=bins_here * a).reshape(bins_here, a)
         table = table.reshape(6, bins_here, a)
-        cost, left_n, node_box = _split_costs(table, bin_count, counts)
+        cost, left_n, node_box = _split_costs(table, bin_count, counts, shape)
         best_bin = np.argmin(cost, axis=0)
         best_cost = cost[best_bin, nodes]
         best_left = np.where(np.isfinite(best_cost), left_n[best_bin, nodes], counts // 2)
@@ -181,7 +213,7 @@ def _build_sorted(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, 
         levels.count.append(counts)
 
         leaf_cost = INTERSECT_COST * counts
-        split = (counts > MAX_LEAF) | ((best_cost < leaf_cost) & (counts > 1))
+        split = (counts > shape.max_leaf) | ((best_cost < leaf_cost) & (counts > 1))
         median = split & (~np.isfinite(best_cost) | (depth >= MEDIAN_DEPTH))
         best_left = np.where(median, counts // 2, best_left)
 
@@ -231,7 +263,9 @@ def _build_sorted(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, 
     return levels, final, depth
 
 
-def _build_reference(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarray, int]:
+def _build_reference(
+    lo: np.ndarray, hi: np.ndarray, shape: TreeShape
+) -> tuple[_Levels, np.ndarray, int]:
     """Bins scattered with ufunc.at: the original, slow builder (for SAH comparisons)."""
     n = len(lo)
     centroid = 0.5 * (lo + hi)
@@ -269,7 +303,7 @@ def _build_reference(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarra
             b_box = np.full((a * BINS, 6), np.inf, dtype=np.float32)
             np.minimum.at(b_box, key, p_box)
             table = np.ascontiguousarray(b_box.reshape(a, BINS, 6).transpose(2, 1, 0))
-            cost, _, _ = _split_costs(table, np.ascontiguousarray(cnt.T), level_counts)
+            cost, _, _ = _split_costs(table, np.ascontiguousarray(cnt.T), level_counts, shape)
             arg = np.argmin(cost, axis=0)
             axis_cost = cost[arg, np.arange(a)]
             better = axis_cost < best_cost
@@ -278,7 +312,7 @@ def _build_reference(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarra
             best_bin = np.where(better, arg, best_bin)
 
         leaf_cost = INTERSECT_COST * level_counts
-        split = (level_counts > MAX_LEAF) | ((best_cost < leaf_cost) & (level_counts > 1))
+        split = (level_counts > shape.max_leaf) | ((best_cost < leaf_cost) & (level_counts > 1))
         median = split & (~np.isfinite(best_cost) | (depth >= MEDIAN_DEPTH))
 
         # Partition each split node's range: left side first, order kept (a stable partition).
@@ -309,7 +343,7 @@ def _build_reference(lo: np.ndarray, hi: np.ndarray) -> tuple[_Levels, np.ndarra
     return levels, order.astype(np.int32), depth
 
 
-def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
+def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int, shape: TreeShape) -> BVH:
     node_lo = np.concatenate(levels.lo)
     node_hi = np.concatenate(levels.hi)
     node_start = np.concatenate(levels.start)
@@ -321,33 +355,104 @@ def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int) -> BVH:
     root_area = max(float(_area(node_lo[0], node_hi[0])), 1e-30)
     areas = _area(node_lo.astype(np.float64), node_hi.astype(np.float64)) / root_area
     sah = float(
-        TRAVERSAL_COST * areas[interior].sum()
+        shape.traversal_cost * areas[interior].sum()
         + INTERSECT_COST * (areas[~interior] * node_count[~interior]).sum()
     )
     leaf_count = int((~interior).sum())
+    nodes, stack_bound = _collapse(node_lo, node_hi, node_start, node_count, fc, areas, shape)
+    return BVH(nodes, order, sah, depth, leaf_count, stack_bound)
 
-    # Flatten: one two-wide record per interior build node; leaves live in their parent's slot.
-    # Records are in depth-first order (a node's first child right after it), so a traversal
-    # going down mostly reads the next cache lines instead of a far-away breadth-first level.
-    flat_index = _depth_first_index(levels, fc, interior)
-    if not interior[0]:
-        nodes = np.zeros(1, dtype=layout.BVH_NODE)
-        nodes["lo0"], nodes["hi0"] = node_lo[0], node_hi[0]
-        nodes["child0"], nodes["count0"] = 0, n
-        nodes["lo1"], nodes["hi1"] = np.inf, -np.inf
-        nodes["child1"], nodes["count1"] = 0, -1
+
+def empty_bvh() -> BVH:
+    """A tree over nothing: one node whose slots are all empty (every ray misses)."""
+    nodes = np.zeros(1, dtype=layout.bvh_node(NARROW.width))
+    nodes["lo"], nodes["hi"], nodes["count"] = np.inf, -np.inf, -1
+    return BVH(nodes, np.zeros(1, dtype=np.int32), 0.0, 0)
+
+
+def _collapse(
+    node_lo: np.ndarray,
+    node_hi: np.ndarray,
+    node_start: np.ndarray,
+    node_count: np.ndarray,
+    fc: np.ndarray,
+    areas: np.ndarray,
+    shape: TreeShape,
+) -> tuple[np.ndarray, int]:
+    """The binary build tree as a shape.width-wide tree, and the traversal stack it needs.
+
+    Each wide node starts from a binary node's two children and repeatedly replaces its
+    interior child of largest surface area (the one a ray most likely enters) by that child's
+    two children, until it has shape.width slots or only leaves. The interior children left in
+    its slots become the next wave of wide nodes: one vectorized pass per wave. Records are
+    then numbered depth-first (a node's first interior child right after it), so a descending
+    traversal mostly reads the next cache lines."""
+    width = shape.width
+    interior = fc >= 0
+    if not interior[0]:  # a single leaf: one node with one slot
+        waves = [(np.zeros(1, np.int64), np.full((1, width), -1, np.int64))]
+        waves[0][1][0, 0] = 0
     else:
-        ids = np.flatnonzero(interior)
-        ids = ids[np.argsort(flat_index[ids])]
-        nodes = np.zeros(len(ids), dtype=layout.BVH_NODE)
-        for side in (0, 1):
-            child = fc[ids] + side
-            is_leaf = ~interior[child]
-            nodes[f"lo{side}"] = node_lo[child]
-            nodes[f"hi{side}"] = node_hi[child]
-            nodes[f"child{side}"] = np.where(is_leaf, node_start[child], flat_index[child])
-            nodes[f"count{side}"] = np.where(is_leaf, node_count[child], 0)
-    return BVH(nodes, order, sah, depth, leaf_count)
+        waves = []
+        frontier = np.zeros(1, dtype=np.int64)
+        while len(frontier):
+            slots = np.full((len(frontier), width), -1, dtype=np.int64)
+            slots[:, 0], slots[:, 1] = fc[frontier], fc[frontier] + 1
+            for k in range(2, width):
+                used = slots[:, :k]
+                expandable = (used >= 0) & interior[np.maximum(used, 0)]
+                score = np.where(expandable, areas[np.maximum(used, 0)], -1.0)
+                best = np.argmax(score, axis=1)
+                rows = np.flatnonzero(score[np.arange(len(slots)), best] >= 0.0)
+                opened = slots[rows, best[rows]]
+                slots[rows, best[rows]] = fc[opened]
+                slots[rows, k] = fc[opened] + 1
+            waves.append((frontier, slots))
+            inner = slots[(slots >= 0) & interior[np.maximum(slots, 0)]]
+            frontier = inner  # row-major: the next wave in slot order
+
+    # Breadth-first ids of the wide nodes, then their depth-first positions from subtree sizes.
+    total = sum(len(f) for f, _ in waves)
+    wide_of = np.full(len(fc), -1, dtype=np.int64)
+    offset = 0
+    for frontier, _ in waves:
+        wide_of[frontier] = offset + np.arange(len(frontier))
+        offset += len(frontier)
+    size = np.ones(total, dtype=np.int64)  # wide nodes in each subtree
+    pushes = np.zeros(total, dtype=np.int64)  # stack entries a visit of the node may add
+    for frontier, slots in reversed(waves):
+        is_inner = (slots >= 0) & interior[np.maximum(slots, 0)]
+        child = np.where(is_inner, wide_of[np.maximum(slots, 0)], 0)
+        size[wide_of[frontier]] += np.where(is_inner, size[child], 0).sum(axis=1)
+        pushes[wide_of[frontier]] = np.maximum(is_inner.sum(axis=1) - 1, 0)
+    position = np.zeros(total, dtype=np.int64)
+    stack = np.zeros(total, dtype=np.int64)  # stack depth on entering the node
+    for frontier, slots in waves:
+        is_inner = (slots >= 0) & interior[np.maximum(slots, 0)]
+        child = np.where(is_inner, wide_of[np.maximum(slots, 0)], 0)
+        before = np.cumsum(np.where(is_inner, size[child], 0), axis=1) - np.where(
+            is_inner, size[child], 0
+        )
+        parent = wide_of[frontier]
+        position[child[is_inner]] = (position[parent][:, None] + 1 + before)[is_inner]
+        stack[child[is_inner]] = np.broadcast_to(
+            (stack[parent] + pushes[parent])[:, None], child.shape
+        )[is_inner]
+
+    nodes = np.zeros(total, dtype=layout.bvh_node(width))
+    for frontier, slots in waves:
+        record = nodes[position[wide_of[frontier]]]
+        safe = np.maximum(slots, 0)
+        empty = slots < 0
+        inner = ~empty & interior[safe]
+        record["lo"] = np.where(empty[:, None, :], np.inf, node_lo[safe].transpose(0, 2, 1))
+        record["hi"] = np.where(empty[:, None, :], -np.inf, node_hi[safe].transpose(0, 2, 1))
+        record["child"] = np.where(
+            inner, position[wide_of[safe]], np.where(empty, 0, node_start[safe])
+        )
+        record["count"] = np.where(empty, -1, np.where(inner, 0, node_count[safe]))
+        nodes[position[wide_of[frontier]]] = record
+    return nodes, int((stack + pushes).max())
 
 
 def _depth_first_index(levels: _Levels, fc: np.ndarray, interior: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import layout
-from .bvh import BVH, build_bvh
+from .bvh import BVH, build_bvh, empty_bvh
 from .geometry import Shape, shape_records
 from .lights import alias_table, area_light_record, light_record
 from .materials import FLAGS as MATERIAL_FLAGS
@@ -66,6 +66,12 @@ class FlatScene:
     @property
     def triangle_count(self) -> int:
         return 0 if "HAS_TRIANGLES" not in self.flags else len(self.triangles)
+
+
+def stack_size_define(bvh: BVH) -> int:
+    """BVH_STACK_SIZE for kernels/bvh.cl: the tree's worst case rounded up to a multiple of 64,
+    so the trees of nearly every scene (64 entries) share one kernel binary."""
+    return 64 * max(1, -(-bvh.stack_bound // 64))
 
 
 def flatten(scene: Scene) -> FlatScene:
@@ -128,11 +134,11 @@ def flatten(scene: Scene) -> FlatScene:
         scene_lo, scene_hi = prim_lo.min(axis=0), prim_hi.max(axis=0)
         scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
     else:
-        empty = np.zeros(1, dtype=layout.BVH_NODE)
-        empty["count0"] = empty["count1"] = -1
-        bvh = BVH(empty, np.zeros(1, dtype=np.int32), 0.0, 0)
+        bvh = empty_bvh()
         scene_radius = 1.0
     scene_radius = max(scene_radius, 1e-6)
+    normal_array = np.concatenate(normals) if normals else np.zeros((1, 3))
+    uv_array = np.concatenate(uvs) if uvs else np.zeros((1, 2))
 
     # Lights: the suns first (escaped rays look only at that prefix, kernels/lights.cl), then
     # emissive shapes and triangles, then point and spot lights.
@@ -209,10 +215,8 @@ def flatten(scene: Scene) -> FlatScene:
         shapes=shape_records(shapes),
         triangles=triangles,
         positions=pos.astype(np.float32).ravel(),
-        normals=(np.concatenate(normals) if normals else np.zeros((1, 3)))
-        .astype(np.float32)
-        .ravel(),
-        uvs=(np.concatenate(uvs) if uvs else np.zeros((1, 2))).astype(np.float32).ravel(),
+        normals=normal_array.astype(np.float32).ravel(),
+        uvs=uv_array.astype(np.float32).ravel(),
         bvh=bvh,
         materials=material_records(materials),
         lights=lights,
@@ -224,5 +228,9 @@ def flatten(scene: Scene) -> FlatScene:
         shape_count=len(shapes),
         light_count=count,
         flags=flags,
-        defines={"MAX_BOUNCES": integ.max_bounces},
+        defines={
+            "MAX_BOUNCES": integ.max_bounces,
+            "BVH_WIDTH": bvh.width,
+            "BVH_STACK_SIZE": stack_size_define(bvh),
+        },
     )

@@ -48,21 +48,26 @@ TRIANGLE = np.dtype(
     ]
 )  # 24 bytes: no padding, it counts against the mesh memory budget (issue 5)
 
-# Two-wide BVH node that stores both children's boxes, so a traversal step tests two boxes
-# with one node fetch. child[i] is a node index when count[i] == 0, else the first entry of a
-# leaf's primitive range in the primitive index array; count[i] < 0 marks an empty slot.
-BVH_NODE = np.dtype(
-    [
-        ("lo0", F, 3),
-        ("child0", I),
-        ("hi0", F, 3),
-        ("count0", I),
-        ("lo1", F, 3),
-        ("child1", I),
-        ("hi1", F, 3),
-        ("count1", I),
-    ]
-)
+# Wide BVH node: the boxes of up to `width` children, component-major (lo[axis][slot]), so
+# the kernel tests a ray against all of them with one vector operation per slab plane (what a
+# CPU's SIMD units do for a single ray; children's boxes live in the parent, one fetch per
+# step). child[i] is a node index when count[i] == 0, else the first entry of a leaf's
+# primitive range in the primitive index array; count[i] < 0 marks an empty slot, whose box
+# is (+inf, -inf) so that every ray misses it. pyrt/bvh.py picks the width per scene; the
+# kernel is built for that one (BVH_WIDTH, and BVHNode is BVHNode4 or BVHNode8).
+BVH_WIDTHS = (4, 8)
+
+
+def bvh_node(width: int) -> np.dtype:
+    return np.dtype(
+        [
+            ("lo", F, (3, width)),
+            ("hi", F, (3, width)),
+            ("child", I, width),
+            ("count", I, width),
+        ]
+    )
+
 
 MATERIAL = np.dtype(
     [
@@ -151,7 +156,7 @@ ENUMS: dict[str, int] = {
 STRUCTS: dict[str, np.dtype] = {
     "Shape": SHAPE,
     "Triangle": TRIANGLE,
-    "BVHNode": BVH_NODE,
+    **{f"BVHNode{w}": bvh_node(w) for w in BVH_WIDTHS},
     "Material": MATERIAL,
     "Light": LIGHT,
     "PixelStats": PIXEL_STATS,

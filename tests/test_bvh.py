@@ -14,9 +14,17 @@ import numpy as np
 import pytest
 from test_intersections import f32, normalized, ref_planar, ref_sphere, ref_triangle
 
-from pyrt import layout
+from pyrt import bvh, layout
+from pyrt.flatten import flatten
 
 MATERIALS = [{"type": "diffuse", "name": "grey", "color": 0.5}]
+
+
+@pytest.fixture(autouse=True, params=[bvh.NARROW.width, bvh.WIDE.width])
+def tree_width(request, monkeypatch):
+    """Every test runs on both tree shapes pyrt/bvh.py makes (it picks one by scene size)."""
+    monkeypatch.setattr(bvh, "WIDE_FROM", 0 if request.param == bvh.WIDE.width else 10**12)
+    return request.param
 
 
 def scene_harness(surfaces: list[dict]) -> harness.Harness:
@@ -252,4 +260,25 @@ def test_everything_in_one_plane():
         s["material"] = "grey"
     h = scene_harness(surfaces)
     origins, dirs = random_rays(rng, 3000, 10.0, inside=0.0, targets=primitive_centres(h))
+    check_traversal(h, origins, dirs)
+
+
+def test_a_stack_of_exactly_the_trees_bound_suffices(tree_width):
+    """pyrt/bvh.py's stack_bound sizes the kernel's traversal stack (pyrt/flatten.py): built
+    with exactly that many entries, traversal still equals brute force for both hit kinds."""
+    rng = np.random.default_rng(12)
+    flat = flatten(
+        harness.scene_from_dict(
+            {
+                "camera": {"resolution": [4, 4]},
+                "materials": MATERIALS,
+                "surfaces": random_surfaces(rng, 500),
+            }
+        )
+    )
+    assert flat.bvh.stack_bound >= 2, "the scene is too simple to exercise the stack"
+    assert flat.defines["BVH_WIDTH"] == flat.bvh.width == tree_width
+    flat.defines["BVH_STACK_SIZE"] = flat.bvh.stack_bound
+    h = harness.harness(flat)
+    origins, dirs = random_rays(rng, 3000, 10.0, targets=primitive_centres(h))
     check_traversal(h, origins, dirs)
