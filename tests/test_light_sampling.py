@@ -273,7 +273,9 @@ def test_mesh_light_picks_triangles_by_area_and_samples_them_uniformly():
     # emission is on the side of cross(p1 - p0, p2 - p0): the second triangle faces away, so
     # the table picks it (power ~ area) but sampling rejects it
     front = ((ref - corners[:, 0]) * normals).sum(axis=1) > 0
-    assert list(front) == [True, False, True, True]
+    front_in_input_order = np.empty_like(front)
+    front_in_input_order[h.flat.triangle_source] = front  # stored in BVH leaf order
+    assert list(front_in_input_order) == [True, False, True, True]
     pmf = areas / areas.sum()
     wi, dist, li, pdf = sample(h, ref, uniforms(N, 13))
 
@@ -315,8 +317,9 @@ def test_mesh_light_picks_triangles_by_area_and_samples_them_uniformly():
     expected = N * np.r_[np.where(front, pmf, 0.0), pmf[~front].sum()]
     _, _, p_value, worst = pearson_pooled(counts[expected > 0], expected[expected > 0])
     assert p_value >= sidak_alpha(0.01, CHI2_TESTS), f"p = {p_value:.3g}: {worst}"
+    largest = int(np.flatnonzero(h.flat.triangle_source == 0)[0])  # the input's first one
     assert_points_follow_pdf(
-        np.clip(bary[hit_k == 0], 0.0, 1.0),
+        np.clip(bary[hit_k == largest], 0.0, 1.0),
         lambda q: np.full(q.shape[:-1], 2.0),
         "triangle",
         CHI2_TESTS,

@@ -70,6 +70,63 @@ def random_rays(rng: np.random.Generator, count: int, lo, hi):
 # ---- traversal -----------------------------------------------------------------------------
 
 
+def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
+    """pyrt/flatten.py stores triangles in BVH leaf order and vertices in order of first use;
+    the same triangles, with the same vertex positions, normals, uvs and materials, must come
+    out, whatever the order of the input mesh (here a shuffled soup, with an unused vertex)."""
+    rng = np.random.default_rng(21)
+    g = meshgen.triangle_soup(3000, seed=5)
+    order = rng.permutation(len(g.indices))
+    indices = g.indices[order]
+    positions = np.vstack([g.positions, [[9.0, 9.0, 9.0]]])  # the last vertex is unused
+    normals = rng.normal(size=positions.shape)
+    uvs = rng.uniform(size=(len(positions), 2))
+    scene = scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [
+                {"type": "diffuse", "name": "a", "color": 0.5},
+                {"type": "diffuse", "name": "b", "color": 0.2},
+            ],
+            "surfaces": [{"type": "sphere", "radius": 0.3, "material": "a"}],
+        }
+    )
+    half = len(indices) // 2
+    scene.meshes.append(Mesh(positions, indices[:half], 0, normals, uvs))
+    scene.meshes.append(Mesh(positions, indices[half:], 1, normals, uvs))
+    flat = pyrt.flatten.flatten(scene)
+
+    def records(pos, nrm, uv, tri, material):
+        cols = [pos[tri].reshape(len(tri), -1), nrm[tri].reshape(len(tri), -1)]
+        cols += [uv[tri].reshape(len(tri), -1), material[:, None]]
+        rows = np.round(np.hstack(cols).astype(np.float64), 5)
+        return rows[np.lexsort(rows.T[::-1])]
+
+    n = flat.triangle_count
+    offset = np.r_[np.zeros(half, int), np.full(len(indices) - half, len(positions))]
+    tri_in = indices + offset[:, None]
+    two = np.vstack([positions, positions]), np.vstack([normals, normals]), np.vstack([uvs, uvs])
+    expected = records(*two, tri_in, np.r_[np.zeros(half), np.ones(len(indices) - half)])
+    got = records(
+        flat.positions.reshape(-1, 3),
+        flat.normals.reshape(-1, 3),
+        flat.uvs.reshape(-1, 2),
+        flat.triangles["v"][:n],
+        flat.triangles["material"][:n].astype(np.float64),
+    )
+    np.testing.assert_allclose(got, expected, atol=2e-5)
+    # triangle_source maps each stored triangle back to the input's numbering
+    stored = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
+    np.testing.assert_allclose(stored, two[0][tri_in[flat.triangle_source]], atol=1e-6)
+    # leaf order: the triangles' entries in the BVH's primitive index count up from the shapes
+    index = flat.bvh.primitive_index
+    tri_entries = index[index >= flat.shape_count]
+    assert np.array_equal(tri_entries, flat.shape_count + np.arange(n))
+    # vertices numbered by first use: the first-use positions increase
+    _, first = np.unique(flat.triangles["v"][:n].ravel(), return_index=True)
+    assert np.all(np.diff(first) > 0)
+
+
 def test_soup_closest_and_any_hit_equal_brute_force():
     soup = meshgen.triangle_soup(400, seed=3, size=1.0, scale=0.2)
     h = harness(mesh_scene([soup]))
@@ -92,12 +149,14 @@ def test_soup_closest_and_any_hit_equal_brute_force():
     assert 0.2 < any_ref[clear].mean() < 0.95  # the rays test both hits and misses
 
     t, prim, _ = trace(h, origins, dirs)
+    source = h.flat.triangle_source  # the kernel numbers triangles in leaf order
     assert np.array_equal(np.isfinite(t)[clear], any_ref[clear])
     hits = clear & any_ref
-    assert np.array_equal(prim[hits], nearest[hits])
+    assert np.array_equal(source[prim[hits]], nearest[hits])
     np.testing.assert_allclose(t[hits], t_ref[hits, nearest[hits]], rtol=1e-4, atol=1e-6)
 
     t_any, prim_any, _ = trace(h, origins, dirs, any_hit=True)
+    prim_any = np.where(prim_any >= 0, source[prim_any], -1)
     assert np.array_equal(np.isfinite(t_any)[clear], any_ref[clear])
     found = np.flatnonzero(np.isfinite(t_any) & clear)
     # any-hit may report any of the hits, but it must be a real one at its true distance
