@@ -13,6 +13,7 @@ inline void welford_add(PixelStats* st, float3 x) {
     st->m2[0] = m2.x; st->m2[1] = m2.y; st->m2[2] = m2.z;
 }
 
+#ifndef PACKET_PATHS
 __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample_begin,
                           uint sample_end, uint seed, __global PixelStats* stats
 #ifdef AOV_ALBEDO
@@ -60,3 +61,120 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
     vstore3(vload3(pixel, normal_out) + normal_sum, pixel, normal_out);
 #endif
 }
+#else /* PACKET_PATHS: work item i owns the pixels i * PACKET_LANES + lane */
+
+__kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample_begin,
+                          uint sample_end, uint seed, __global PixelStats* stats
+#ifdef AOV_ALBEDO
+                          , __global float* albedo_out
+#endif
+#ifdef AOV_NORMAL
+                          , __global float* normal_out
+#endif
+) {
+    uint width = (uint)camera->width;
+    uint pixel_count = width * (uint)camera->height;
+    uint first = get_global_id(0) * PACKET_LANES;
+    if (first >= pixel_count) return;
+    SCENE_INIT;
+    int lanes = (int)min((uint)PACKET_LANES, pixel_count - first);
+    PixelStats st[PACKET_LANES];
+    float3 albedo_sum[PACKET_LANES], normal_sum[PACKET_LANES];
+    for (int k = 0; k < lanes; ++k) {
+        st[k] = stats[first + k];
+        albedo_sum[k] = (float3)(0.0f);
+        normal_sum[k] = (float3)(0.0f);
+    }
+    for (uint s = sample_begin; s < sample_end; ++s) {
+        PathState path[PACKET_LANES];
+        for (int k = 0; k < PACKET_LANES; ++k) {
+            uint pixel = first + (uint)k;
+            if (k < lanes) {
+                Rng rng = rng_make(pixel, s, seed);
+                float4 u = rng_next4(&rng);
+                uint x = pixel % width, y = pixel / width;
+                path[k] = path_start(camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw), rng);
+            } else {
+                path[k].alive = false;
+            }
+        }
+        for (;;) {
+            /* the rays of the live paths, as rows of lanes; tmax < 0 marks no ray */
+            float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
+            bool any_alive = false;
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                Ray r = path[k].ray;
+                origin[k] = r.origin.x;
+                origin[PACKET_LANES + k] = r.origin.y;
+                origin[2 * PACKET_LANES + k] = r.origin.z;
+                dir[k] = r.dir.x;
+                dir[PACKET_LANES + k] = r.dir.y;
+                dir[2 * PACKET_LANES + k] = r.dir.z;
+                tmax[k] = path[k].alive ? INF_F : -1.0f;
+                any_alive |= path[k].alive;
+            }
+            if (!any_alive) break;
+            RayPacket rays = ray_packet(origin, dir);
+            floatp t, u, v;
+            intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), false, &t, &u, &v);
+            float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
+            int shape_lane[PACKET_LANES];
+            vstore8(t, 0, t_lane);
+            vstore8(u, 0, u_lane);
+            vstore8(v, 0, v_lane);
+            vstore8(shape, 0, shape_lane);
+
+            ShadowQuery shadow[PACKET_LANES];
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                shadow[k].pending = false;
+                if (!path[k].alive) continue;
+                Hit hit = {t_lane[k], shape_lane[k], u_lane[k], v_lane[k]};
+                path_step(&scene, &path[k], shape_lane[k] >= 0, hit, &shadow[k]);
+            }
+            bool any_shadow = false;
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                Ray r = shadow[k].ray;
+                bool pending = shadow[k].pending;
+                origin[k] = pending ? r.origin.x : 0.0f;
+                origin[PACKET_LANES + k] = pending ? r.origin.y : 0.0f;
+                origin[2 * PACKET_LANES + k] = pending ? r.origin.z : 0.0f;
+                dir[k] = pending ? r.dir.x : 1.0f;
+                dir[PACKET_LANES + k] = pending ? r.dir.y : 0.0f;
+                dir[2 * PACKET_LANES + k] = pending ? r.dir.z : 0.0f;
+                tmax[k] = pending ? shadow[k].max_t : -1.0f;
+                any_shadow |= pending;
+            }
+            if (any_shadow) {
+                RayPacket shadow_rays = ray_packet(origin, dir);
+                intp blocker = intersect_packet(&scene, &shadow_rays, vloadp(0, tmax), true, &t, &u, &v);
+                vstore8(blocker, 0, shape_lane);
+                for (int k = 0; k < PACKET_LANES; ++k) {
+                    if (shadow[k].pending && shape_lane[k] < 0) {
+                        path[k].radiance += shadow[k].contribution;
+                    }
+                }
+            }
+        }
+        for (int k = 0; k < lanes; ++k) {
+            float3 L = path[k].radiance;
+            if (all_finite(L)) {
+                welford_add(&st[k], L);
+            } else {
+                st[k].dropped += 1.0f;
+            }
+            albedo_sum[k] += path[k].aovs.albedo;
+            normal_sum[k] += path[k].aovs.normal;
+        }
+    }
+    for (int k = 0; k < lanes; ++k) {
+        uint pixel = first + (uint)k;
+        stats[pixel] = st[k];
+#ifdef AOV_ALBEDO
+        vstore3(vload3(pixel, albedo_out) + albedo_sum[k], pixel, albedo_out);
+#endif
+#ifdef AOV_NORMAL
+        vstore3(vload3(pixel, normal_out) + normal_sum[k], pixel, normal_out);
+#endif
+    }
+}
+#endif /* PACKET_PATHS */

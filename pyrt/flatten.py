@@ -112,6 +112,12 @@ def _in_leaf_order(
     )
 
 
+# Scenes of analytic shapes only, at most this many, are rendered by the packet path tracer
+# (kernels/packet.cl), which intersects the rays of 8 paths with each shape in vector code.
+PACKET_MAX_SHAPES = 32
+PACKET_LANES = 8
+
+
 def stack_size_define(bvh: BVH) -> int:
     """BVH_STACK_SIZE for kernels/bvh.cl: the tree's worst case rounded up to a multiple of 64,
     so the trees of nearly every scene (64 entries) share one kernel binary."""
@@ -259,6 +265,14 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add("RUSSIAN_ROULETTE")
     if integ.mis_heuristic == "balance":
         flags.add("MIS_BALANCE")
+    defines = {
+        "MAX_BOUNCES": integ.max_bounces,
+        "BVH_WIDTH": bvh.width,
+        "BVH_STACK_SIZE": stack_size_define(bvh),
+    }
+    if not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
+        flags.add("PACKET_PATHS")
+        defines["PACKET_LANES"] = PACKET_LANES
 
     return FlatScene(
         shapes=shape_records(shapes),
@@ -277,10 +291,6 @@ def flatten(scene: Scene) -> FlatScene:
         shape_count=len(shapes),
         light_count=count,
         flags=flags,
-        defines={
-            "MAX_BOUNCES": integ.max_bounces,
-            "BVH_WIDTH": bvh.width,
-            "BVH_STACK_SIZE": stack_size_define(bvh),
-        },
+        defines=defines,
         triangle_source=triangle_source,
     )

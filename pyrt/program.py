@@ -43,6 +43,7 @@ KERNEL_FILES = [
     "bsdf.cl",
     "lights.cl",
     "path.cl",
+    "packet.cl",
     "accumulate.cl",
     "warp_tests.cl",
 ]

@@ -68,15 +68,24 @@ def harness(scene: Scene | FlatScene, extra_flags: set[str] | None = None) -> Ha
     return Harness(flat, build.program, ctx, queue, DeviceScene.upload(ctx, flat).args)
 
 
-def trace(h: Harness, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = False):
-    """Closest (or any) hit per ray: (t, primitive, uv); t = inf and primitive = -1 on a miss."""
+def trace(
+    h: Harness,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    any_hit: bool = False,
+    kernel: str = "trace_rays",
+    rays_per_item: int = 1,
+):
+    """Closest (or any) hit per ray: (t, primitive, uv); t = inf and primitive = -1 on a miss.
+    kernel="trace_rays_packet", rays_per_item=8 traces with the packet tracer's intersection
+    (kernels/packet.cl) instead of the BVH traversal."""
     n = len(origins)
     t, tb = h.output(n)
     p, pb = h.output(n, np.int32)
     uv, ub = h.output((n, 2))
     h.run(
-        "trace_rays",
-        n,
+        kernel,
+        -(-n // rays_per_item),
         *h.scene_args,
         h.buffer(origins.astype(np.float32)),
         h.buffer(dirs.astype(np.float32)),

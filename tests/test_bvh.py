@@ -54,7 +54,9 @@ def brute_force(h: harness.Harness, origins: np.ndarray, dirs: np.ndarray):
     return np.stack(columns_t, axis=1), np.stack(columns_margin, axis=1)
 
 
-def check_traversal(h: harness.Harness, origins: np.ndarray, dirs: np.ndarray, min_hits=0.1):
+def check_traversal(
+    h: harness.Harness, origins: np.ndarray, dirs: np.ndarray, min_hits=0.1, trace=harness.trace
+):
     """Closest hit and any hit agree with brute force on every ray that no primitive's edge
     makes ambiguous (within 1e-4 of a boundary in its own coordinates)."""
     t_all, margin = brute_force(h, origins, dirs)
@@ -66,7 +68,7 @@ def check_traversal(h: harness.Harness, origins: np.ndarray, dirs: np.ndarray, m
     scale = np.abs(origins).max(axis=1) + np.where(ref_hit, t_ref, 0.0) + 1.0
     tol = 1e-5 * scale
 
-    t, prim, _ = harness.trace(h, origins, dirs)
+    t, prim, _ = trace(h, origins, dirs)
     hit = np.isfinite(t)
     wrong = clear & (hit != ref_hit)
     assert not wrong.any(), (
@@ -80,7 +82,7 @@ def check_traversal(h: harness.Harness, origins: np.ndarray, dirs: np.ndarray, m
     np.testing.assert_array_less(np.abs(t_all[rows, prim[rows]] - t_ref[rows]), tol[rows])
     assert np.all(prim[~hit] == -1)
 
-    t_any, prim_any, _ = harness.trace(h, origins, dirs, any_hit=True)
+    t_any, prim_any, _ = trace(h, origins, dirs, any_hit=True)
     hit_any = np.isfinite(t_any)
     wrong = clear & (hit_any != ref_hit)
     assert not wrong.any(), f"any hit: {int(wrong.sum())} rays disagree with brute force"

@@ -1,0 +1,146 @@
+/* Packet path tracing for scenes of a few analytic shapes (pyrt/flatten.py sets PACKET_PATHS):
+ * a work item traces the paths of PACKET_LANES neighbouring pixels in lockstep, one vertex at
+ * a time. The rays of all live paths are intersected together, each shape against all lanes
+ * with vector operations (brute force: such scenes need no BVH), and so are the shadow rays;
+ * the shading in between is the scalar path_step of kernels/path.cl, lane by lane. PoCL runs
+ * one path per work item in scalar code, so this is what puts the CPU's SIMD lanes to work on
+ * the intersections, which are most of the time in such scenes. */
+
+#ifdef PACKET_PATHS
+
+#if PACKET_LANES != 8
+#error "PACKET_LANES must be 8"
+#endif
+typedef float8 floatp;
+typedef int8 intp;
+#define vloadp vload8
+
+/* Rays of the lanes, component by component. */
+typedef struct RayPacket {
+    floatp ox, oy, oz, dx, dy, dz;
+} RayPacket;
+
+inline RayPacket ray_packet(const float* origin_xyz, const float* dir_xyz) {
+    /* origin_xyz, dir_xyz: 3 rows of PACKET_LANES floats */
+    RayPacket p;
+    p.ox = vloadp(0, origin_xyz);
+    p.oy = vloadp(1, origin_xyz);
+    p.oz = vloadp(2, origin_xyz);
+    p.dx = vloadp(0, dir_xyz);
+    p.dy = vloadp(1, dir_xyz);
+    p.dz = vloadp(2, dir_xyz);
+    return p;
+}
+
+/* Nearest root in (0, tmax) of every lane's ray with a sphere (INF where none); the same
+ * arithmetic as kernels/geometry.cl intersect_sphere, lane-wise. */
+inline floatp sphere_packet(float3 center, float radius, const RayPacket* r, floatp tmax) {
+    floatp fx = r->ox - center.x, fy = r->oy - center.y, fz = r->oz - center.z;
+    floatp b = fx * r->dx + fy * r->dy + fz * r->dz;
+    floatp px = fx - b * r->dx, py = fy - b * r->dy, pz = fz - b * r->dz;
+    floatp disc = radius * radius - (px * px + py * py + pz * pz);
+    floatp root = sqrt(fmax(disc, 0.0f));
+    floatp c = (fx * fx + fy * fy + fz * fz) - radius * radius;
+    floatp q = select(-b + root, -b - root, b > 0.0f);
+    floatp t0 = select((floatp)(0.0f), c / q, q != 0.0f);
+    intp swap = t0 > q;
+    floatp near = select(t0, q, swap), far = select(q, t0, swap);
+    floatp t = select((floatp)(INF_F), far, (far > 0.0f) & (far < tmax));
+    t = select(t, near, (near > 0.0f) & (near < tmax));
+    return select((floatp)(INF_F), t, disc >= 0.0f);
+}
+
+/* Plane hit in (0, tmax) of every lane's ray with a quad or disk, and its (u, v); INF where
+ * none. The arithmetic of kernels/geometry.cl intersect_planar, lane-wise. */
+inline floatp planar_packet(__global const Shape* s, const RayPacket* r, floatp tmax, floatp* u,
+                            floatp* v) {
+    float3 n = V3(s->normal), c = V3(s->center), du = V3(s->dual_u), dv = V3(s->dual_v);
+    floatp denom = n.x * r->dx + n.y * r->dy + n.z * r->dz;
+    floatp t = ((c.x - r->ox) * n.x + (c.y - r->oy) * n.y + (c.z - r->oz) * n.z) / denom;
+    floatp rx = r->ox + t * r->dx - c.x, ry = r->oy + t * r->dy - c.y;
+    floatp rz = r->oz + t * r->dz - c.z;
+    *u = rx * du.x + ry * du.y + rz * du.z;
+    *v = rx * dv.x + ry * dv.y + rz * dv.z;
+    intp inside = s->type == SHAPE_QUAD ? (fabs(*u) <= 0.5f) & (fabs(*v) <= 0.5f)
+                                        : (*u * *u + *v * *v <= 1.0f);
+    intp ok = (denom != 0.0f) & (t > 0.0f) & (t < tmax) & inside;
+    return select((floatp)(INF_F), t, ok);
+}
+
+/* Closest hit of every lane within (0, tmax) (tmax < 0 for lanes without a ray): t, shape and
+ * (u, v) per lane, t = INF and shape -1 on a miss. Any hit instead, when any_hit is set:
+ * then only whether each lane is occluded counts, and the loop stops once all are. */
+inline intp intersect_packet(const SceneData* scene, const RayPacket* r, floatp tmax, bool any_hit,
+                             floatp* t_out, floatp* u_out, floatp* v_out) {
+    floatp best = tmax;
+    floatp best_u = (floatp)(0.0f), best_v = (floatp)(0.0f);
+    intp shape = (intp)(-1);
+    intp wanted = tmax > 0.0f;
+    for (int i = 0; i < scene->shape_count; ++i) {
+        __global const Shape* s = &scene->shapes[i];
+        floatp t, u = (floatp)(0.0f), v = (floatp)(0.0f);
+#ifdef HAS_SPHERE
+        if (s->type == SHAPE_SPHERE) {
+            t = sphere_packet(V3(s->center), s->radius, r, best);
+        } else
+#endif
+        {
+#if defined(HAS_QUAD) || defined(HAS_DISK)
+            t = planar_packet(s, r, best, &u, &v);
+#else
+            t = (floatp)(INF_F);
+#endif
+        }
+        intp closer = t < best;
+        best = select(best, t, closer);
+        best_u = select(best_u, u, closer);
+        best_v = select(best_v, v, closer);
+        shape = select(shape, (intp)(i), closer);
+        if (any_hit && !any(wanted & (shape < 0))) break;
+    }
+    *t_out = best;
+    *u_out = best_u;
+    *v_out = best_v;
+    return shape;
+}
+
+#ifdef TEST_KERNELS /* tests/test_packet.py: trace_rays of kernels/bvh.cl, PACKET_LANES rays an item */
+__kernel void trace_rays_packet(SCENE_ARGS, __global const float* origins,
+                                __global const float* dirs, int count, int any_hit,
+                                __global float* t_out, __global int* prim_out,
+                                __global float2* uv_out) {
+    int first = get_global_id(0) * PACKET_LANES;
+    if (first >= count) return;
+    SCENE_INIT;
+    float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
+    for (int k = 0; k < PACKET_LANES; ++k) {
+        bool live = first + k < count;
+        float3 o = live ? vload3(first + k, origins) : (float3)(0.0f);
+        float3 d = live ? vload3(first + k, dirs) : (float3)(1.0f, 0.0f, 0.0f);
+        origin[k] = o.x;
+        origin[PACKET_LANES + k] = o.y;
+        origin[2 * PACKET_LANES + k] = o.z;
+        dir[k] = d.x;
+        dir[PACKET_LANES + k] = d.y;
+        dir[2 * PACKET_LANES + k] = d.z;
+        tmax[k] = live ? INF_F : -1.0f;
+    }
+    RayPacket rays = ray_packet(origin, dir);
+    floatp t, u, v;
+    intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), any_hit != 0, &t, &u, &v);
+    float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
+    int shape_lane[PACKET_LANES];
+    vstore8(t, 0, t_lane);
+    vstore8(u, 0, u_lane);
+    vstore8(v, 0, v_lane);
+    vstore8(shape, 0, shape_lane);
+    for (int k = 0; k < PACKET_LANES && first + k < count; ++k) {
+        bool hit = shape_lane[k] >= 0;
+        t_out[first + k] = hit ? t_lane[k] : INF_F;
+        prim_out[first + k] = shape_lane[k];
+        uv_out[first + k] = hit ? (float2)(u_lane[k], v_lane[k]) : (float2)(0.0f, 0.0f);
+    }
+}
+#endif
+
+#endif /* PACKET_PATHS */
