@@ -86,20 +86,19 @@ def _in_leaf_order(
     the old number of each new triangle, then the renumbered arrays.
 
     A leaf's triangles are then consecutive records and their vertices mostly a few nearby
-    cache lines, whatever the order of the mesh file: traversal of large meshes waits for
-    memory more than it computes. Measured on 1M triangles (500k incoherent rays, one
-    process): 1.76 -> 1.83 Mrays/s for the generator's already coherent order, and 1.59 for
-    the same mesh in random order, which this turns into the 1.83 case. Nothing else refers to
-    triangle or vertex numbers yet (mesh lights are assigned after this)."""
+    cache lines, whatever the order of the mesh file. Measured on 1M triangles (500k
+    incoherent rays, one process): 1.76 -> 1.83 Mrays/s for the generator's already coherent
+    order, and 1.59 for the same mesh in random order, which this turns into the 1.83 case.
+    Nothing else refers to triangle or vertex numbers yet (mesh lights come after this)."""
     index = bvh.primitive_index
     is_triangle = index >= shape_count
     order = index[is_triangle] - shape_count  # new triangle i is old triangle order[i]
     index[is_triangle] = shape_count + np.arange(len(order), dtype=index.dtype)
     triangles = triangles[order]
     used = triangles["v"].ravel()
-    vertices, first_use = np.unique(used, return_index=True)
-    unused = np.setdiff1d(np.arange(len(positions)), vertices)
-    vertex_order = np.concatenate([vertices[np.argsort(first_use)], unused])
+    first_use = np.full(len(positions), len(used), dtype=np.int64)  # unused: after all others
+    np.minimum.at(first_use, used, np.arange(len(used)))
+    vertex_order = np.argsort(first_use, kind="stable")
     new_number = np.empty(len(positions), dtype=np.int64)
     new_number[vertex_order] = np.arange(len(positions))
     triangles["v"] = new_number[triangles["v"]]
