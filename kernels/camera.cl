@@ -28,7 +28,8 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
         origin = (float3)(lens.x, lens.y, 0.0f);
         d = focus - origin;
     }
-    d = normalize(d);
+    /* one normalization, after the linear map to world space: scaling d first would not
+     * change the direction */
     Ray ray;
     ray.origin = V3(cam->origin) + origin.x * V3(cam->right) + origin.y * V3(cam->up);
     ray.dir = normalize(d.x * V3(cam->right) + d.y * V3(cam->up) + d.z * V3(cam->forward));
