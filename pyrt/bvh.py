@@ -42,13 +42,13 @@ class TreeShape:
     max_leaf: int  # a node with more primitives is always split
 
 
-# Measured on PoCL here (in-process A/B, benchmarks/README.md): 8-wide nodes with leaves of up
-# to 8 traced displaced-sphere meshes of 2k to 1M triangles 3-12% faster than 4-wide ones; on
-# scenes of a few shapes neither won (cornell_diffuse 0.85x, cornell_box 1.22x), and 4-wide
-# nodes take less memory per primitive there.
+# Measured on PoCL here (`python benchmarks/bench_ab.py bvh-width`, in one process): 8-wide
+# nodes with leaves of up to 8 traced displaced-sphere meshes of 288 to 1M triangles 6-17%
+# faster than 4-wide ones; scenes of a few shapes went either way (cornell_diffuse 0.85x,
+# cornell_box 1.22x; those now take the packet tracer, kernels/packet.cl).
 NARROW = TreeShape(width=4, traversal_cost=1.0, max_leaf=4)
 WIDE = TreeShape(width=8, traversal_cost=1.5, max_leaf=8)
-WIDE_FROM = 10_000  # primitives
+WIDE_FROM = 256  # primitives
 
 
 def tree_shape(primitives: int) -> TreeShape:

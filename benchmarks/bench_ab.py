@@ -1,0 +1,132 @@
+"""In-process A/B comparisons of pyrt's own design choices, for numbers that do not drift with
+the machine's load: both variants are built in one process and their runs interleaved (best
+of --repeats), so a ratio compares like with like.
+
+    python benchmarks/bench_ab.py packets [--spp 8] [--repeats 4]
+        the packet path tracer (kernels/packet.cl) against the scalar one-path-per-work-item
+        tracer on the shipped scenes of analytic shapes (pyrt.flatten.PACKET_MAX_SHAPES = 0
+        turns packets off)
+    python benchmarks/bench_ab.py bvh-width [--sizes 2000,20000,200000,1000000] [--repeats 7]
+        4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.WIDE), incoherent
+        closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pyopencl as cl
+
+import pyrt
+from pyrt import bvh, meshgen
+from pyrt import flatten as flatten_module
+from pyrt.device import DeviceScene, choose_device
+from pyrt.program import build_program
+
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
+PACKET_SCENES = ["cornell_diffuse", "cornell_box", "metals_spheres", "lights_spot"]
+
+
+def ab_packets(spp: int, repeats: int) -> None:
+    print(f"== packet against scalar path tracer, {spp} spp, best of {repeats} ==")
+    default_limit = flatten_module.PACKET_MAX_SHAPES
+    for name in PACKET_SCENES:
+        scene = pyrt.load_scene(SCENES / f"{name}.json")
+        renderers = {}
+        for variant, limit in (("scalar", 0), ("packet", default_limit)):
+            flatten_module.PACKET_MAX_SHAPES = limit
+            renderer = pyrt.Renderer(scene)
+            renderer.render(spp=1, seed=9)  # first launch
+            renderers[variant] = renderer
+        flatten_module.PACKET_MAX_SHAPES = default_limit
+        best = dict.fromkeys(renderers, 0.0)
+        means = {}
+        for _ in range(repeats):
+            for variant, renderer in renderers.items():
+                result = renderer.render(spp=spp, seed=0)
+                rate = result.stats.samples / result.stats.seconds / 1e6
+                best[variant] = max(best[variant], rate)
+                means[variant] = float(result.image.mean())
+        print(
+            f"{name:16s} scalar {best['scalar']:6.3f}  packet {best['packet']:6.3f} Msamples/s"
+            f"  ratio {best['packet'] / best['scalar']:.2f}  (image means "
+            f"{means['scalar']:.5f} / {means['packet']:.5f})",
+            flush=True,
+        )
+
+
+def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_meshes import mesh_scene
+
+    print(f"== 4- against 8-wide BVH nodes, {rays} incoherent rays, best of {repeats} ==")
+    device = choose_device(None)
+    ctx = cl.Context([device])
+    queue = cl.CommandQueue(ctx)
+    mf = cl.mem_flags
+    default_from = bvh.WIDE_FROM
+    for triangles in sizes:
+        g = meshgen.displaced_sphere(triangles, seed=1)
+        rng = np.random.default_rng(7)
+        lo, hi = g.positions.min(axis=0), g.positions.max(axis=0)
+        origins = rng.uniform(lo, hi, size=(rays, 3)).astype(np.float32)
+        dirs = rng.normal(size=(rays, 3))
+        dirs = (dirs / np.linalg.norm(dirs, axis=1, keepdims=True)).astype(np.float32)
+        ray_bufs = [
+            cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a) for a in (origins, dirs)
+        ]
+        variants = {}
+        for width, wide_from in ((4, 10**12), (8, 0)):
+            bvh.WIDE_FROM = wide_from
+            flat = flatten_module.flatten(mesh_scene(g))
+            program = build_program(
+                ctx, device, set(flat.flags) | {"TEST_KERNELS"}, flat.defines
+            ).program
+            scene = DeviceScene.upload(ctx, flat)
+            outs = [cl.Buffer(ctx, mf.WRITE_ONLY, rays * s) for s in (4, 4, 8)]
+            kernel = cl.Kernel(program, "trace_rays")
+            kernel.set_args(*scene.args, *ray_bufs, np.int32(rays), np.int32(0), *outs)
+            # the scene's buffers must outlive the kernel's use of them
+            variants[width] = (kernel, scene, outs, flat.bvh.nodes.nbytes / len(g.indices))
+        bvh.WIDE_FROM = default_from
+        best = dict.fromkeys(variants, np.inf)
+        for _ in range(repeats):
+            for width, (kernel, *_rest) in variants.items():
+                start = time.perf_counter()
+                cl.enqueue_nd_range_kernel(queue, kernel, (rays,), None)
+                queue.finish()
+                best[width] = min(best[width], time.perf_counter() - start)
+        hits = {}
+        for width, (_k, _s, outs, _b) in variants.items():
+            t = np.empty(rays, dtype=np.float32)
+            cl.enqueue_copy(queue, t, outs[0])
+            hits[width] = t
+        same = np.array_equal(hits[4], hits[8])
+        print(
+            f"{len(g.indices):>8} triangles: 4-wide {rays / best[4] / 1e6:5.2f} Mrays/s "
+            f"({variants[4][3]:.1f} B/tri of nodes), 8-wide {rays / best[8] / 1e6:5.2f} "
+            f"({variants[8][3]:.1f} B/tri); 8/4 {best[4] / best[8]:.3f}; same hits: {same}",
+            flush=True,
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("which", choices=["packets", "bvh-width"])
+    parser.add_argument("--spp", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--sizes", default="2000,20000,200000,1000000")
+    args = parser.parse_args()
+    if args.which == "packets":
+        ab_packets(args.spp, args.repeats or 4)
+    else:
+        ab_bvh_width([int(s) for s in args.sizes.split(",")], args.repeats or 7)
+
+
+if __name__ == "__main__":
+    main()
