@@ -13,16 +13,32 @@ inline void welford_add(PixelStats* st, float3 x) {
     st->m2[0] = m2.x; st->m2[1] = m2.y; st->m2[2] = m2.z;
 }
 
-#ifndef PACKET_PATHS
-__kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample_begin,
-                          uint sample_end, uint seed, __global PixelStats* stats
+/* A finished sample of a pixel: into its statistics, or counted and dropped if not finite. */
+inline void add_sample(PixelStats* st, float3 radiance) {
+    if (all_finite(radiance)) {
+        welford_add(st, radiance);
+    } else {
+        st->dropped += 1.0f;
+    }
+}
+
+/* render_pass's arguments; the AOV sums only where asked for. */
 #ifdef AOV_ALBEDO
-                          , __global float* albedo_out
+#define ALBEDO_ARG , __global float *albedo_out
+#else
+#define ALBEDO_ARG
 #endif
 #ifdef AOV_NORMAL
-                          , __global float* normal_out
+#define NORMAL_ARG , __global float *normal_out
+#else
+#define NORMAL_ARG
 #endif
-) {
+#define RENDER_PASS_ARGS                                                                        \
+    SCENE_ARGS, __global const Camera *camera, uint sample_begin, uint sample_end, uint seed,    \
+        __global PixelStats *stats ALBEDO_ARG NORMAL_ARG
+
+#ifndef PACKET_PATHS
+__kernel void render_pass(RENDER_PASS_ARGS) {
     uint pixel = get_global_id(0);
     uint width = (uint)camera->width;
     if (pixel >= width * (uint)camera->height) return;
@@ -41,11 +57,7 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
         Ray ray = camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw);
         PathAovs aovs;
         float3 L = trace_path(&scene, ray, &rng, &aovs);
-        if (all_finite(L)) {
-            welford_add(&st, L);
-        } else {
-            st.dropped += 1.0f;
-        }
+        add_sample(&st, L);
 #ifdef AOV_ALBEDO
         albedo_sum += aovs.albedo;
 #endif
@@ -63,15 +75,7 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
 }
 #else /* PACKET_PATHS: work item i owns the pixels i * PACKET_LANES + lane */
 
-__kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample_begin,
-                          uint sample_end, uint seed, __global PixelStats* stats
-#ifdef AOV_ALBEDO
-                          , __global float* albedo_out
-#endif
-#ifdef AOV_NORMAL
-                          , __global float* normal_out
-#endif
-) {
+__kernel void render_pass(RENDER_PASS_ARGS) {
     uint width = (uint)camera->width;
     uint pixel_count = width * (uint)camera->height;
     uint first = get_global_id(0) * PACKET_LANES;
@@ -103,13 +107,7 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
             float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
             bool any_alive = false;
             for (int k = 0; k < PACKET_LANES; ++k) {
-                Ray r = path[k].ray;
-                origin[k] = r.origin.x;
-                origin[PACKET_LANES + k] = r.origin.y;
-                origin[2 * PACKET_LANES + k] = r.origin.z;
-                dir[k] = r.dir.x;
-                dir[PACKET_LANES + k] = r.dir.y;
-                dir[2 * PACKET_LANES + k] = r.dir.z;
+                packet_set_ray(origin, dir, k, path[k].ray);
                 tmax[k] = path[k].alive ? INF_F : -1.0f;
                 any_alive |= path[k].alive;
             }
@@ -119,10 +117,7 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
             intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), false, &t, &u, &v);
             float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
             int shape_lane[PACKET_LANES];
-            vstore8(t, 0, t_lane);
-            vstore8(u, 0, u_lane);
-            vstore8(v, 0, v_lane);
-            vstore8(shape, 0, shape_lane);
+            packet_store_hits(t, u, v, shape, t_lane, u_lane, v_lane, shape_lane);
 
             ShadowQuery shadow[PACKET_LANES];
             for (int k = 0; k < PACKET_LANES; ++k) {
@@ -133,21 +128,15 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
             }
             bool any_shadow = false;
             for (int k = 0; k < PACKET_LANES; ++k) {
-                Ray r = shadow[k].ray;
                 bool pending = shadow[k].pending;
-                origin[k] = pending ? r.origin.x : 0.0f;
-                origin[PACKET_LANES + k] = pending ? r.origin.y : 0.0f;
-                origin[2 * PACKET_LANES + k] = pending ? r.origin.z : 0.0f;
-                dir[k] = pending ? r.dir.x : 1.0f;
-                dir[PACKET_LANES + k] = pending ? r.dir.y : 0.0f;
-                dir[2 * PACKET_LANES + k] = pending ? r.dir.z : 0.0f;
+                packet_set_ray(origin, dir, k, pending ? shadow[k].ray : NO_RAY);
                 tmax[k] = pending ? shadow[k].max_t : -1.0f;
                 any_shadow |= pending;
             }
             if (any_shadow) {
                 RayPacket shadow_rays = ray_packet(origin, dir);
                 intp blocker = intersect_packet(&scene, &shadow_rays, vloadp(0, tmax), true, &t, &u, &v);
-                vstore8(blocker, 0, shape_lane);
+                vstorep(blocker, 0, shape_lane);
                 for (int k = 0; k < PACKET_LANES; ++k) {
                     if (shadow[k].pending && shape_lane[k] < 0) {
                         path[k].radiance += shadow[k].contribution;
@@ -156,12 +145,7 @@ __kernel void render_pass(SCENE_ARGS, __global const Camera* camera, uint sample
             }
         }
         for (int k = 0; k < lanes; ++k) {
-            float3 L = path[k].radiance;
-            if (all_finite(L)) {
-                welford_add(&st[k], L);
-            } else {
-                st[k].dropped += 1.0f;
-            }
+            add_sample(&st[k], path[k].radiance);
             albedo_sum[k] += path[k].aovs.albedo;
             normal_sum[k] += path[k].aovs.normal;
         }

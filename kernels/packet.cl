@@ -14,11 +14,34 @@
 typedef float8 floatp;
 typedef int8 intp;
 #define vloadp vload8
+#define vstorep vstore8
 
 /* Rays of the lanes, component by component. */
 typedef struct RayPacket {
     floatp ox, oy, oz, dx, dy, dz;
 } RayPacket;
+
+/* What masked lanes trace (with tmax < 0, so nothing is hit): any finite ray. */
+#define NO_RAY ((Ray){(float3)(0.0f), (float3)(1.0f, 0.0f, 0.0f)})
+
+/* Lane k's ray into the rows of origin_xyz and dir_xyz. */
+inline void packet_set_ray(float* origin_xyz, float* dir_xyz, int k, Ray r) {
+    origin_xyz[k] = r.origin.x;
+    origin_xyz[PACKET_LANES + k] = r.origin.y;
+    origin_xyz[2 * PACKET_LANES + k] = r.origin.z;
+    dir_xyz[k] = r.dir.x;
+    dir_xyz[PACKET_LANES + k] = r.dir.y;
+    dir_xyz[2 * PACKET_LANES + k] = r.dir.z;
+}
+
+/* intersect_packet's results as one value per lane. */
+inline void packet_store_hits(floatp t, floatp u, floatp v, intp shape, float* t_lane,
+                              float* u_lane, float* v_lane, int* shape_lane) {
+    vstorep(t, 0, t_lane);
+    vstorep(u, 0, u_lane);
+    vstorep(v, 0, v_lane);
+    vstorep(shape, 0, shape_lane);
+}
 
 inline RayPacket ray_packet(const float* origin_xyz, const float* dir_xyz) {
     /* origin_xyz, dir_xyz: 3 rows of PACKET_LANES floats */
@@ -115,14 +138,8 @@ __kernel void trace_rays_packet(SCENE_ARGS, __global const float* origins,
     float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
     for (int k = 0; k < PACKET_LANES; ++k) {
         bool live = first + k < count;
-        float3 o = live ? vload3(first + k, origins) : (float3)(0.0f);
-        float3 d = live ? vload3(first + k, dirs) : (float3)(1.0f, 0.0f, 0.0f);
-        origin[k] = o.x;
-        origin[PACKET_LANES + k] = o.y;
-        origin[2 * PACKET_LANES + k] = o.z;
-        dir[k] = d.x;
-        dir[PACKET_LANES + k] = d.y;
-        dir[2 * PACKET_LANES + k] = d.z;
+        Ray r = live ? (Ray){vload3(first + k, origins), vload3(first + k, dirs)} : NO_RAY;
+        packet_set_ray(origin, dir, k, r);
         tmax[k] = live ? INF_F : -1.0f;
     }
     RayPacket rays = ray_packet(origin, dir);
@@ -130,10 +147,7 @@ __kernel void trace_rays_packet(SCENE_ARGS, __global const float* origins,
     intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), any_hit != 0, &t, &u, &v);
     float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
     int shape_lane[PACKET_LANES];
-    vstore8(t, 0, t_lane);
-    vstore8(u, 0, u_lane);
-    vstore8(v, 0, v_lane);
-    vstore8(shape, 0, shape_lane);
+    packet_store_hits(t, u, v, shape, t_lane, u_lane, v_lane, shape_lane);
     for (int k = 0; k < PACKET_LANES && first + k < count; ++k) {
         bool hit = shape_lane[k] >= 0;
         t_out[first + k] = hit ? t_lane[k] : INF_F;
