@@ -135,17 +135,8 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
     return true;
 }
 
-inline bool intersect_triangle(float3 p0, float3 p1, float3 p2, Ray ray, RayTri rt, float tmin,
-                               float tmax, float* t_out, float* b1_out, float* b2_out) {
-    float3 a = p0 - ray.origin, b = p1 - ray.origin, c = p2 - ray.origin;
-    return triangle_ray_space(component(a, rt.kx), component(a, rt.ky), component(a, rt.kz),
-                              component(b, rt.kx), component(b, rt.ky), component(b, rt.kz),
-                              component(c, rt.kx), component(c, rt.ky), component(c, rt.kz), rt,
-                              tmin, tmax, t_out, b1_out, b2_out);
-}
-
-/* The same test reading the three vertices of a triangle from the flat position array: the axis
- * permutation is folded into the load addresses (no per-component selects). */
+/* The test on a triangle of the flat position array: the axis permutation is folded into the
+ * load addresses (no per-component selects). */
 inline bool intersect_triangle_indexed(__global const float* positions, int i0, int i1, int i2,
                                        RayTri rt, float tmin, float tmax, float* t_out,
                                        float* b1_out, float* b2_out) {
