@@ -6,6 +6,10 @@ of --repeats), so a ratio compares like with like.
         the packet path tracer (kernels/packet.cl) against the scalar one-path-per-work-item
         tracer on the shipped scenes of analytic shapes (pyrt.flatten.PACKET_MAX_SHAPES = 0
         turns packets off)
+    python benchmarks/bench_ab.py packet-limit [--shapes 16,32,64,128] [--spp 8] [--repeats 3]
+        the same on generated scenes of N shapes (spheres on a floor under a quad light), to
+        place pyrt.flatten.PACKET_MAX_SHAPES: the packet tracer tests every shape, the scalar
+        one culls with the BVH
     python benchmarks/bench_ab.py bvh-width [--sizes 2000,20000,200000,1000000] [--repeats 7]
         4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.WIDE), incoherent
         closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
@@ -25,18 +29,59 @@ from pyrt import bvh, meshgen
 from pyrt import flatten as flatten_module
 from pyrt.device import DeviceScene, choose_device
 from pyrt.program import build_program
+from pyrt.scene import Scene
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 PACKET_SCENES = ["cornell_diffuse", "cornell_box", "metals_spheres", "lights_spot"]
 
 
-def ab_packets(spp: int, repeats: int) -> None:
+def spheres_scene(shapes: int) -> Scene:
+    """A floor, a quad light and shapes - 2 random diffuse spheres, 320x240."""
+    from pyrt.jsonpath import Node
+    from pyrt.scene import parse_scene
+
+    rng = np.random.default_rng(1)
+    surfaces = [
+        {"type": "quad", "size": 20, "transform": [{"rotate": [-90, 1, 0, 0]}], "material": "grey"},
+        {
+            "type": "quad",
+            "size": 2,
+            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 6, 0]}],
+            "material": "lamp",
+        },
+    ]
+    for _ in range(shapes - 2):
+        x, z = rng.uniform(-5, 5, 2)
+        r = float(rng.uniform(0.2, 0.6))
+        surfaces.append(
+            {"type": "sphere", "radius": r, "transform": {"translate": [float(x), r, float(z)]}}
+        )
+        surfaces[-1]["material"] = "grey"
+    data = {
+        "camera": {
+            "transform": {"from": [0, 4, 12], "at": [0, 0.5, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [320, 240],
+        },
+        "integrator": {"type": "path tracer mis", "max bounces": 8, "russian roulette": True},
+        "materials": [
+            {"name": "grey", "type": "diffuse", "color": 0.6},
+            {"name": "lamp", "type": "emission", "color": 20},
+        ],
+        "surfaces": surfaces,
+    }
+    return parse_scene(Node(data, f"<{shapes} shapes>"), Path("."))
+
+
+def ab_packets(spp: int, repeats: int, scenes: dict | None = None) -> None:
     print(f"== packet against scalar path tracer, {spp} spp, best of {repeats} ==")
     default_limit = flatten_module.PACKET_MAX_SHAPES
-    for name in PACKET_SCENES:
-        scene = pyrt.load_scene(SCENES / f"{name}.json")
+    if scenes is None:
+        scenes = {name: pyrt.load_scene(SCENES / f"{name}.json") for name in PACKET_SCENES}
+    for name, scene in scenes.items():
         renderers = {}
-        for variant, limit in (("scalar", 0), ("packet", default_limit)):
+        # a packet limit above the scene's shape count, so that every scene takes packets
+        for variant, limit in (("scalar", 0), ("packet", max(default_limit, 10**6))):
             flatten_module.PACKET_MAX_SHAPES = limit
             renderer = pyrt.Renderer(scene)
             renderer.render(spp=1, seed=9)  # first launch
@@ -117,13 +162,17 @@ def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["packets", "bvh-width"])
+    parser.add_argument("which", choices=["packets", "packet-limit", "bvh-width"])
+    parser.add_argument("--shapes", default="16,32,64,128")
     parser.add_argument("--spp", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=None)
     parser.add_argument("--sizes", default="2000,20000,200000,1000000")
     args = parser.parse_args()
     if args.which == "packets":
         ab_packets(args.spp, args.repeats or 4)
+    elif args.which == "packet-limit":
+        counts = [int(n) for n in args.shapes.split(",")]
+        ab_packets(args.spp, args.repeats or 3, {f"{n} shapes": spheres_scene(n) for n in counts})
     else:
         ab_bvh_width([int(s) for s in args.sizes.split(",")], args.repeats or 7)
 

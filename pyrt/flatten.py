@@ -112,7 +112,9 @@ def _in_leaf_order(
 
 
 # Scenes of analytic shapes only, at most this many, are rendered by the packet path tracer
-# (kernels/packet.cl), which intersects the rays of 8 paths with each shape in vector code.
+# (kernels/packet.cl), which intersects the rays of 8 paths with every shape in vector code.
+# Against the scalar tracer, which culls with the BVH (`python benchmarks/bench_ab.py
+# packet-limit`): 1.39x at 16 shapes, 1.29x at 32, 0.95x at 64, 0.69x at 128.
 PACKET_MAX_SHAPES = 32
 PACKET_LANES = 8
 
