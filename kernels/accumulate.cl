@@ -107,7 +107,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
             bool any_alive = false;
             for (int k = 0; k < PACKET_LANES; ++k) {
-                packet_set_ray(origin, dir, k, path[k].ray);
+                packet_set_ray(origin, dir, k, path[k].alive ? path[k].ray : NO_RAY);
                 tmax[k] = path[k].alive ? INF_F : -1.0f;
                 any_alive |= path[k].alive;
             }
