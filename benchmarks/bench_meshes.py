@@ -108,7 +108,7 @@ def bytes_per_triangle(flat) -> dict[str, float]:
         "positions": flat.positions.nbytes,
         "normals": flat.normals.nbytes,
         "bvh nodes": flat.bvh.nodes.nbytes,
-        "leaf index": flat.bvh.primitive_index.nbytes,
+        "leaf index": flat.leaf_index.nbytes,
     }
     return {k: v / n for k, v in parts.items()}
 

@@ -108,6 +108,29 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
     return found;
 }
 
+#ifdef HAS_TRIANGLES
+/* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only). */
+inline bool intersect_triangle_run(const SceneData* scene, int first, int count, RayTri rt,
+                                   bool any_hit, float* tmax, Hit* hit) {
+    bool found = false;
+    for (int i = first; i < first + count; ++i) {
+        __global const Triangle* tri = &scene->triangles[i];
+        float t, u, v;
+        if (intersect_triangle_indexed(scene->positions, tri->v[0], tri->v[1], tri->v[2], rt,
+                                       0.0f, *tmax, &t, &u, &v)) {
+            *tmax = t;
+            hit->t = t;
+            hit->primitive = scene->shape_count + i;
+            hit->u = u;
+            hit->v = v;
+            found = true;
+            if (any_hit) return true;
+        }
+    }
+    return found;
+}
+#endif
+
 /* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
 inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
     BoxRay box_ray = box_ray_setup(ray);
@@ -132,7 +155,18 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
             mask &= mask - 1;
             int count = n->count[slot];
             if (count > 0) {
-                if (intersect_leaf(scene, n->child[slot], count, ray, rt, any_hit, &tmax, hit)) {
+#ifdef HAS_TRIANGLES
+                bool leaf_hit = (count & LEAF_TRIANGLE_RUN)
+                                    ? intersect_triangle_run(scene, n->child[slot],
+                                                             count & ~LEAF_TRIANGLE_RUN, rt,
+                                                             any_hit, &tmax, hit)
+                                    : intersect_leaf(scene, n->child[slot], count, ray, rt,
+                                                     any_hit, &tmax, hit);
+#else
+                bool leaf_hit =
+                    intersect_leaf(scene, n->child[slot], count, ray, rt, any_hit, &tmax, hit);
+#endif
+                if (leaf_hit) {
                     found = true;
                     if (any_hit) return true;
                 }

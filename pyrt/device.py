@@ -100,7 +100,7 @@ class DeviceScene:
             buf(flat.normals),
             buf(flat.uvs),
             buf(flat.bvh.nodes),
-            buf(flat.bvh.primitive_index),
+            buf(flat.leaf_index),
             buf(flat.materials),
             buf(flat.lights),
             buf(flat.alias_probability),

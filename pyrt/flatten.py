@@ -70,6 +70,31 @@ class FlatScene:
     def triangle_count(self) -> int:
         return 0 if "HAS_TRIANGLES" not in self.flags else len(self.triangles)
 
+    @property
+    def leaf_index(self) -> np.ndarray:
+        """What the kernel's primitive index holds: the BVH's, unless every leaf is a run of
+        triangles (layout.LEAF_TRIANGLE_RUN), which reads none; then one unused entry."""
+        leaf = self.bvh.nodes["count"] > 0
+        if np.all(self.bvh.nodes["count"][leaf] & layout.LEAF_TRIANGLE_RUN):
+            return np.zeros(1, dtype=np.int32)
+        return self.bvh.primitive_index
+
+
+def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
+    """Point every leaf slot of triangles only straight at its first triangle, flagged with
+    layout.LEAF_TRIANGLE_RUN (the leaf-order numbering makes its triangles consecutive): the
+    kernel then loads the triangles without the primitive index in between."""
+    nodes, index = bvh.nodes, bvh.primitive_index
+    count, child = nodes["count"], nodes["child"]
+    leaf = count > 0
+    first, n = child[leaf], count[leaf]
+    # a leaf holds only triangles when its first entry does and it has no shape: the number
+    # of shapes in every leaf from a prefix count over the leaf order
+    shapes_before = np.concatenate([[0], np.cumsum(index < shape_count)])
+    only_triangles = (shapes_before[first + n] - shapes_before[first]) == 0
+    child[leaf] = np.where(only_triangles, index[first] - shape_count, first)
+    count[leaf] = np.where(only_triangles, n | layout.LEAF_TRIANGLE_RUN, n)
+
 
 def _in_leaf_order(
     bvh: BVH,
@@ -82,7 +107,8 @@ def _in_leaf_order(
     has_uvs: bool,
 ):
     """Triangles renumbered in the order the BVH's leaves list them, and vertices in the order
-    of their first use by those triangles (bvh.primitive_index is updated to match). Returns
+    of their first use by those triangles (bvh.primitive_index is updated to match, and the
+    leaves of triangles only point straight at them: _mark_triangle_runs). Returns
     the old number of each new triangle, then the renumbered arrays.
 
     A leaf's triangles are then consecutive records and their vertices mostly a few nearby
@@ -94,6 +120,7 @@ def _in_leaf_order(
     is_triangle = index >= shape_count
     order = index[is_triangle] - shape_count  # new triangle i is old triangle order[i]
     index[is_triangle] = shape_count + np.arange(len(order), dtype=index.dtype)
+    _mark_triangle_runs(bvh, shape_count)
     triangles = triangles[order]
     used = triangles["v"].ravel()
     first_use = np.full(len(positions), len(used), dtype=np.int64)  # unused: after all others

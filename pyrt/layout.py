@@ -144,12 +144,16 @@ MAT_DIFFUSE, MAT_METAL, MAT_DIELECTRIC, MAT_PHONG, MAT_BLINN_PHONG, MAT_EMISSION
 MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR = 6, 7
 LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
 TRI_HAS_NORMALS, TRI_HAS_UVS = 1, 2
+# A BVH leaf slot whose count carries this bit holds only triangles, and its child is the first
+# of them in the triangle array (they are consecutive there: pyrt/flatten.py _in_leaf_order),
+# so the kernel skips the primitive index for it.
+LEAF_TRIANGLE_RUN = 1 << 24
 
 ENUMS: dict[str, int] = {
     name: value
     for name, value in globals().items()
     if name.isupper()
-    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI")
+    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF")
     and isinstance(value, int)
 }
 

@@ -20,7 +20,7 @@ import pytest
 from harness import harness, scene_from_dict, trace
 
 import pyrt
-from pyrt import meshgen
+from pyrt import layout, meshgen
 from pyrt.errors import SceneError
 from pyrt.geometry import Mesh
 
@@ -52,9 +52,13 @@ def brute_force(corners: np.ndarray, origins: np.ndarray, dirs: np.ndarray):
     return np.where(ok, t, np.inf), np.where(np.isfinite(margin), margin, -np.inf)
 
 
-def mesh_scene(meshes: list[meshgen.GeneratedMesh]):
+def mesh_scene(meshes: list[meshgen.GeneratedMesh], surfaces: list | None = None):
     scene = scene_from_dict(
-        {"camera": {"resolution": [4, 4]}, "materials": [DIFFUSE | {"name": "m"}]}
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [DIFFUSE | {"name": "m"}],
+            "surfaces": [s | {"material": "m"} for s in surfaces or []],
+        }
     )
     for g in meshes:
         scene.meshes.append(Mesh(g.positions, g.indices, 0, g.normals, g.uvs))
@@ -125,6 +129,46 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
     # vertices numbered by first use: the first-use positions increase
     _, first = np.unique(flat.triangles["v"][:n].ravel(), return_index=True)
     assert np.all(np.diff(first) > 0)
+
+
+def leaf_slots(flat):
+    """(first, count, is_triangle_run) of every leaf slot of the flattened BVH."""
+    count, child = flat.bvh.nodes["count"], flat.bvh.nodes["child"]
+    leaf = count > 0
+    run = (count[leaf] & layout.LEAF_TRIANGLE_RUN) != 0
+    return child[leaf], count[leaf] & ~layout.LEAF_TRIANGLE_RUN, run
+
+
+@pytest.mark.parametrize("spheres", [0, 40])
+def test_leaves_of_triangles_point_straight_at_them(spheres):
+    """Leaves of triangles only name their first triangle (no primitive index lookup); mixed
+    leaves keep the index. Together they still cover every primitive exactly once."""
+    soup = meshgen.triangle_soup(600, seed=4, size=1.0, scale=0.1)
+    rng = np.random.default_rng(2)
+    surfaces = [
+        {"type": "sphere", "radius": 0.05, "transform": {"translate": list(rng.uniform(-1, 1, 3))}}
+        for _ in range(spheres)
+    ]
+    flat = pyrt.flatten.flatten(mesh_scene([soup], surfaces=surfaces))
+    first, count, run = leaf_slots(flat)
+    covered = []
+    for f, c, r in zip(first, count, run, strict=True):
+        if r:
+            covered.extend(flat.shape_count + f + np.arange(c))
+        else:
+            covered.extend(flat.bvh.primitive_index[f : f + c])
+    assert np.array_equal(np.sort(covered), np.arange(flat.shape_count + flat.triangle_count))
+    if spheres:
+        assert run.any() and not run.all()  # both kinds of leaf occur
+        mixed = [
+            flat.bvh.primitive_index[f : f + c]
+            for f, c in zip(first[~run], count[~run], strict=True)
+        ]
+        assert all((leaf < flat.shape_count).any() for leaf in mixed)
+        assert np.array_equal(flat.leaf_index, flat.bvh.primitive_index)
+    else:
+        assert run.all()
+        assert len(flat.leaf_index) == 1  # the kernel reads no primitive index
 
 
 def test_soup_closest_and_any_hit_equal_brute_force():
