@@ -13,6 +13,9 @@ of --repeats), so a ratio compares like with like.
     python benchmarks/bench_ab.py bvh-width [--sizes 2000,20000,200000,1000000] [--repeats 7]
         4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.WIDE), incoherent
         closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
+    python benchmarks/bench_ab.py define NAME [--scenes cornell_diffuse] [--spp 8] [--repeats 5]
+        a kernel change behind a temporary preprocessor define: the scenes rendered by
+        programs built with and without -DNAME, with the largest pixel difference
 """
 
 from __future__ import annotations
@@ -103,6 +106,42 @@ def ab_packets(spp: int, repeats: int, scenes: dict | None = None) -> None:
         )
 
 
+def ab_define(name: str, scene_names: list[str], spp: int, repeats: int) -> None:
+    print(f"== -D{name} against without, {spp} spp, best of {repeats} ==")
+    for scene_name in scene_names:
+        scene = pyrt.load_scene(SCENES / f"{scene_name}.json")
+        renderers = {}
+        for variant in ("without", "with"):
+            flat = flatten_module.flatten(scene)
+            if variant == "with":
+                flat.defines = {**flat.defines, name: 1}
+            renderer = pyrt.Renderer(scene, flat=flat)
+            renderer.render(spp=1, seed=9)  # first launch
+            renderers[variant] = renderer
+        # wall time and the process's CPU time (PoCL's threads included), best of each: CPU
+        # time hardly moves when another job shares the cores, wall time does
+        best = dict.fromkeys(renderers, 0.0)
+        best_cpu = dict.fromkeys(renderers, 0.0)
+        images = {}
+        for _ in range(repeats):
+            for variant, renderer in renderers.items():
+                cpu0 = time.process_time()
+                result = renderer.render(spp=spp, seed=0)
+                cpu = time.process_time() - cpu0
+                best[variant] = max(best[variant], result.stats.samples / result.stats.seconds)
+                best_cpu[variant] = max(best_cpu[variant], result.stats.samples / cpu)
+                images[variant] = result.image
+        diff = float(np.abs(images["with"] - images["without"]).max())
+        print(
+            f"{scene_name:16s} without {best['without'] / 1e6:6.3f}  with "
+            f"{best['with'] / 1e6:6.3f} Msamples/s, ratio {best['with'] / best['without']:.3f}"
+            f"; per CPU s {best_cpu['with'] / best_cpu['without']:.3f}  (image means "
+            f"{images['without'].mean():.6f} / {images['with'].mean():.6f}, largest pixel "
+            f"difference {diff:.2e})",
+            flush=True,
+        )
+
+
 def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
     import sys
 
@@ -162,7 +201,9 @@ def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["packets", "packet-limit", "bvh-width"])
+    parser.add_argument("which", choices=["packets", "packet-limit", "bvh-width", "define"])
+    parser.add_argument("name", nargs="?", help="define: the preprocessor name to A/B")
+    parser.add_argument("--scenes", default="cornell_diffuse")
     parser.add_argument("--shapes", default="16,32,64,128")
     parser.add_argument("--spp", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=None)
@@ -173,6 +214,10 @@ def main() -> None:
     elif args.which == "packet-limit":
         counts = [int(n) for n in args.shapes.split(",")]
         ab_packets(args.spp, args.repeats or 3, {f"{n} shapes": spheres_scene(n) for n in counts})
+    elif args.which == "define":
+        if not args.name:
+            parser.error("define needs the preprocessor NAME")
+        ab_define(args.name, args.scenes.split(","), args.spp, args.repeats or 5)
     else:
         ab_bvh_width([int(s) for s in args.sizes.split(",")], args.repeats or 7)
 

@@ -28,6 +28,8 @@ typedef struct LightSample {
 
 inline int pick_light(const SceneData* scene, float2 u) {
     int n = scene->light_count;
+    /* one light: the same pick, without the table loads that everything after waits on */
+    if (n == 1) return 0;
     int i = min((int)(u.x * (float)n), n - 1);
     return u.y < scene->alias_probability[i] ? i : scene->alias_index[i];
 }
