@@ -49,9 +49,18 @@ class TreeShape:
 NARROW = TreeShape(width=4, traversal_cost=1.0, max_leaf=4)
 WIDE = TreeShape(width=8, traversal_cost=1.5, max_leaf=8)
 WIDE_FROM = 256  # primitives
+# Large meshes: a node costs more against a triangle (the tree is out of cache; a leaf of
+# triangles is one run of records, pyrt/flatten.py), so fewer, fuller leaves. Measured in one
+# process (200k incoherent rays, 1 thread, median of 11 paired runs) against WIDE:
+# 100k triangles 1.08x, 200k 1.12x, 400k 0.98x, 1M 1.08-1.11x; 50k 0.99x and 2k-20k 0.91-0.97x,
+# hence only from 100k. Node memory at 1M: 39.9 -> 19.0 bytes per triangle.
+LARGE = TreeShape(width=8, traversal_cost=2.5, max_leaf=8)
+LARGE_FROM = 100_000  # primitives
 
 
 def tree_shape(primitives: int) -> TreeShape:
+    if primitives >= LARGE_FROM:
+        return LARGE
     return WIDE if primitives >= WIDE_FROM else NARROW
 
 

@@ -20,11 +20,12 @@ from pyrt.flatten import flatten
 MATERIALS = [{"type": "diffuse", "name": "grey", "color": 0.5}]
 
 
-@pytest.fixture(autouse=True, params=[bvh.NARROW.width, bvh.WIDE.width])
+@pytest.fixture(autouse=True, params=["NARROW", "WIDE", "LARGE"], ids=lambda name: name.lower())
 def tree_width(request, monkeypatch):
-    """Every test runs on both tree shapes pyrt/bvh.py makes (it picks one by scene size)."""
-    monkeypatch.setattr(bvh, "WIDE_FROM", 0 if request.param == bvh.WIDE.width else 10**12)
-    return request.param
+    """Every test runs on every tree shape pyrt/bvh.py makes (it picks one by scene size)."""
+    shape = getattr(bvh, request.param)
+    monkeypatch.setattr(bvh, "tree_shape", lambda primitives: shape)
+    return shape.width
 
 
 def scene_harness(surfaces: list[dict]) -> harness.Harness:

@@ -12,7 +12,10 @@ from pyrt import bvh, meshgen
 BVH_STACK_SIZE = 64  # kernels/bvh.cl's default; pyrt/flatten.py raises it for deeper trees
 
 
-@pytest.fixture(params=[bvh.NARROW, bvh.WIDE], ids=lambda s: f"width{s.width}")
+@pytest.fixture(
+    params=[bvh.NARROW, bvh.WIDE, bvh.LARGE],
+    ids=lambda s: f"width{s.width}-cost{s.traversal_cost}",
+)
 def shape(request) -> bvh.TreeShape:
     return request.param
 
