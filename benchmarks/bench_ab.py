@@ -123,19 +123,25 @@ def ab_define(name: str, scene_names: list[str], spp: int, repeats: int) -> None
         best = dict.fromkeys(renderers, 0.0)
         best_cpu = dict.fromkeys(renderers, 0.0)
         images = {}
-        for _ in range(repeats):
-            for variant, renderer in renderers.items():
+        pair_ratios = []  # with / without of back-to-back runs, which drift alike
+        for repeat in range(repeats):
+            order = list(renderers.items())
+            rate = {}
+            for variant, renderer in order if repeat % 2 else order[::-1]:
                 cpu0 = time.process_time()
                 result = renderer.render(spp=spp, seed=0)
                 cpu = time.process_time() - cpu0
-                best[variant] = max(best[variant], result.stats.samples / result.stats.seconds)
+                rate[variant] = result.stats.samples / result.stats.seconds
+                best[variant] = max(best[variant], rate[variant])
                 best_cpu[variant] = max(best_cpu[variant], result.stats.samples / cpu)
                 images[variant] = result.image
+            pair_ratios.append(rate["with"] / rate["without"])
         diff = float(np.abs(images["with"] - images["without"]).max())
         print(
             f"{scene_name:16s} without {best['without'] / 1e6:6.3f}  with "
             f"{best['with'] / 1e6:6.3f} Msamples/s, ratio {best['with'] / best['without']:.3f}"
-            f"; per CPU s {best_cpu['with'] / best_cpu['without']:.3f}  (image means "
+            f"; per CPU s {best_cpu['with'] / best_cpu['without']:.3f}; median of pairs "
+            f"{float(np.median(pair_ratios)):.3f}  (image means "
             f"{images['without'].mean():.6f} / {images['with'].mean():.6f}, largest pixel "
             f"difference {diff:.2e})",
             flush=True,

@@ -102,46 +102,58 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
                 path[k].alive = false;
             }
         }
+        ShadowQuery shadow[PACKET_LANES];
+        for (int k = 0; k < PACKET_LANES; ++k) shadow[k].pending = false;
         for (;;) {
-            /* the rays of the live paths, as rows of lanes; tmax < 0 marks no ray */
+            /* the rays of the live paths and the pending shadow rays (of the previous
+             * vertices), as rows of lanes; tmax < 0 marks no ray */
             float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
-            bool any_alive = false;
+            float shadow_origin[3 * PACKET_LANES], shadow_dir[3 * PACKET_LANES];
+            float shadow_tmax[PACKET_LANES];
+            bool any_alive = false, any_shadow = false;
             for (int k = 0; k < PACKET_LANES; ++k) {
                 packet_set_ray(origin, dir, k, path[k].alive ? path[k].ray : NO_RAY);
                 tmax[k] = path[k].alive ? INF_F : -1.0f;
                 any_alive |= path[k].alive;
-            }
-            if (!any_alive) break;
-            RayPacket rays = ray_packet(origin, dir);
-            floatp t, u, v;
-            intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), false, &t, &u, &v);
-            float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
-            int shape_lane[PACKET_LANES];
-            packet_store_hits(t, u, v, shape, t_lane, u_lane, v_lane, shape_lane);
-
-            ShadowQuery shadow[PACKET_LANES];
-            for (int k = 0; k < PACKET_LANES; ++k) {
-                shadow[k].pending = false;
-                if (!path[k].alive) continue;
-                Hit hit = {t_lane[k], shape_lane[k], u_lane[k], v_lane[k]};
-                path_step(&scene, &path[k], shape_lane[k] >= 0, hit, &shadow[k]);
-            }
-            bool any_shadow = false;
-            for (int k = 0; k < PACKET_LANES; ++k) {
                 bool pending = shadow[k].pending;
-                packet_set_ray(origin, dir, k, pending ? shadow[k].ray : NO_RAY);
-                tmax[k] = pending ? shadow[k].max_t : -1.0f;
+                packet_set_ray(shadow_origin, shadow_dir, k, pending ? shadow[k].ray : NO_RAY);
+                shadow_tmax[k] = pending ? shadow[k].max_t : -1.0f;
                 any_shadow |= pending;
             }
+            if (!any_alive && !any_shadow) break;
+            RayPacket rays = ray_packet(origin, dir);
+            RayPacket shadow_rays = ray_packet(shadow_origin, shadow_dir);
+            floatp t, u, v;
+            intp shape, blocked = (intp)(0);
+            if (!any_shadow) {
+                shape = intersect_packet(&scene, &rays, vloadp(0, tmax), false, &t, &u, &v);
+            } else if (!any_alive) {
+                shape = intersect_packet(&scene, &shadow_rays, vloadp(0, shadow_tmax), true, &t, &u,
+                                         &v);
+                blocked = shape >= 0;
+            } else {
+                shape = intersect_occlude_packet(&scene, &rays, vloadp(0, tmax), &shadow_rays,
+                                                 vloadp(0, shadow_tmax), &t, &blocked);
+            }
+            float t_lane[PACKET_LANES];
+            int shape_lane[PACKET_LANES], blocked_lane[PACKET_LANES];
+            vstorep(t, 0, t_lane);
+            vstorep(shape, 0, shape_lane);
             if (any_shadow) {
-                RayPacket shadow_rays = ray_packet(origin, dir);
-                intp blocker = intersect_packet(&scene, &shadow_rays, vloadp(0, tmax), true, &t, &u, &v);
-                vstorep(blocker, 0, shape_lane);
+                vstorep(blocked, 0, blocked_lane);
                 for (int k = 0; k < PACKET_LANES; ++k) {
-                    if (shadow[k].pending && shape_lane[k] < 0) {
+                    if (shadow[k].pending && !blocked_lane[k]) {
                         path[k].radiance += shadow[k].contribution;
                     }
                 }
+            }
+            if (!any_alive) break;
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                shadow[k].pending = false;
+                if (!path[k].alive) continue;
+                /* (u, v) are read for triangles only, which packet scenes have none of */
+                Hit hit = {t_lane[k], shape_lane[k], 0.0f, 0.0f};
+                path_step(&scene, &path[k], shape_lane[k] >= 0, hit, &shadow[k]);
             }
         }
         for (int k = 0; k < lanes; ++k) {

@@ -1,8 +1,8 @@
 /* Packet path tracing for scenes of a few analytic shapes (pyrt/flatten.py sets PACKET_PATHS):
  * a work item traces the paths of PACKET_LANES neighbouring pixels in lockstep, one vertex at
  * a time. The rays of all live paths are intersected together, each shape against all lanes
- * with vector operations (brute force: such scenes need no BVH), and so are the shadow rays;
- * the shading in between is the scalar path_step of kernels/path.cl, lane by lane. PoCL runs
+ * with vector operations (brute force: such scenes need no BVH), and so are the shadow rays,
+ * in the same pass over the shapes as the rays of the next vertices; the shading in between is the scalar path_step of kernels/path.cl, lane by lane. PoCL runs
  * one path per work item in scalar code, so this is what puts the CPU's SIMD lanes to work on
  * the intersections, which are most of the time in such scenes. */
 
@@ -124,6 +124,43 @@ inline intp intersect_packet(const SceneData* scene, const RayPacket* r, floatp 
     *t_out = best;
     *u_out = best_u;
     *v_out = best_v;
+    return shape;
+}
+
+/* The closest hits of one packet (as intersect_packet) and the occlusion of a second (the
+ * shadow rays), in one pass over the shapes: each shape's data is loaded once for both. */
+inline intp intersect_occlude_packet(const SceneData* scene, const RayPacket* r, floatp tmax,
+                                     const RayPacket* sr, floatp shadow_tmax, floatp* t_out,
+                                     intp* occluded) {
+    floatp best = tmax;
+    intp shape = (intp)(-1);
+    intp blocked = (intp)(0);
+    for (int i = 0; i < scene->shape_count; ++i) {
+        __global const Shape* s = &scene->shapes[i];
+        floatp t, ts;
+#ifdef HAS_SPHERE
+        if (s->type == SHAPE_SPHERE) {
+            float3 c = V3(s->center);
+            t = sphere_packet(c, s->radius, r, best);
+            ts = sphere_packet(c, s->radius, sr, shadow_tmax);
+        } else
+#endif
+        {
+#if defined(HAS_QUAD) || defined(HAS_DISK)
+            floatp u, v;
+            t = planar_packet(s, r, best, &u, &v);
+            ts = planar_packet(s, sr, shadow_tmax, &u, &v);
+#else
+            t = ts = (floatp)(INF_F);
+#endif
+        }
+        intp closer = t < best;
+        best = select(best, t, closer);
+        shape = select(shape, (intp)(i), closer);
+        blocked |= ts < shadow_tmax;
+    }
+    *t_out = best;
+    *occluded = blocked;
     return shape;
 }
 
