@@ -2,9 +2,10 @@
  * a work item traces the paths of PACKET_LANES neighbouring pixels in lockstep, one vertex at
  * a time. The rays of all live paths are intersected together, each shape against all lanes
  * with vector operations (brute force: such scenes need no BVH), and so are the shadow rays,
- * in the same pass over the shapes as the rays of the next vertices; the shading in between is the scalar path_step of kernels/path.cl, lane by lane. PoCL runs
- * one path per work item in scalar code, so this is what puts the CPU's SIMD lanes to work on
- * the intersections, which are most of the time in such scenes. */
+ * in the same pass over the shapes as the rays of the next vertices; the shading in between
+ * is the scalar path_step of kernels/path.cl, lane by lane. PoCL runs one path per work item
+ * in scalar code, so this is what puts the CPU's SIMD lanes to work on the intersections,
+ * which are most of the time in such scenes. */
 
 #ifdef PACKET_PATHS
 
