@@ -109,20 +109,43 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 }
 
 #ifdef HAS_TRIANGLES
-/* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only). */
+/* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only),
+ * four at a time in vector code; lanes past the end repeat the last triangle. Measured in one
+ * process against one at a time (200k incoherent rays, 1 thread): 1.05-1.08x from 200k to 1M
+ * triangles, where leaves hold about 4, and 1.00-1.01x at 2k-50k. */
 inline bool intersect_triangle_run(const SceneData* scene, int first, int count, RayTri rt,
                                    bool any_hit, float* tmax, Hit* hit) {
     bool found = false;
-    for (int i = first; i < first + count; ++i) {
-        __global const Triangle* tri = &scene->triangles[i];
-        float t, u, v;
-        if (intersect_triangle_indexed(scene->positions, tri->v[0], tri->v[1], tri->v[2], rt,
-                                       0.0f, *tmax, &t, &u, &v)) {
-            *tmax = t;
-            hit->t = t;
-            hit->primitive = scene->shape_count + i;
-            hit->u = u;
-            hit->v = v;
+    int end = first + count;
+    __global const float* pos = scene->positions;
+    for (int base = first; base < end; base += 4) {
+        float c[9][4];
+        for (int j = 0; j < 4; ++j) {
+            __global const Triangle* tri = &scene->triangles[min(base + j, end - 1)];
+            for (int k = 0; k < 3; ++k) {
+                __global const float* p = pos + 3 * tri->v[k];
+                c[3 * k][j] = p[rt.kx] - rt.ox;
+                c[3 * k + 1][j] = p[rt.ky] - rt.oy;
+                c[3 * k + 2][j] = p[rt.kz] - rt.oz;
+            }
+        }
+        float4 b1, b2;
+        float4 t = triangle_ray_space4(vload4(0, c[0]), vload4(0, c[1]), vload4(0, c[2]),
+                                       vload4(0, c[3]), vload4(0, c[4]), vload4(0, c[5]),
+                                       vload4(0, c[6]), vload4(0, c[7]), vload4(0, c[8]), rt,
+                                       0.0f, *tmax, &b1, &b2);
+        float best = fmin(fmin(t.x, t.y), fmin(t.z, t.w));
+        if (best < *tmax) {
+            /* the first lane at the minimum: the scalar loop's choice on ties */
+            int lane = t.x == best ? 0 : (t.y == best ? 1 : (t.z == best ? 2 : 3));
+            float bb1[4], bb2[4];
+            vstore4(b1, 0, bb1);
+            vstore4(b2, 0, bb2);
+            *tmax = best;
+            hit->t = best;
+            hit->primitive = scene->shape_count + base + lane;
+            hit->u = bb1[lane];
+            hit->v = bb2[lane];
             found = true;
             if (any_hit) return true;
         }

@@ -149,6 +149,32 @@ inline bool intersect_triangle_indexed(__global const float* positions, int i0, 
                               tmax, t_out, b1_out, b2_out);
 }
 
+/* triangle_ray_space for 4 triangles at once, lane by lane (the same operations, so the same
+ * results bit for bit): the lanes' t where the ray hits within (tmin, tmax), else INF, and the
+ * barycentrics of their 2nd and 3rd vertices. */
+inline float4 triangle_ray_space4(float4 ax, float4 ay, float4 az, float4 bx, float4 by,
+                                  float4 bz, float4 cx, float4 cy, float4 cz, RayTri rt,
+                                  float tmin, float tmax, float4* b1_out, float4* b2_out) {
+#pragma OPENCL FP_CONTRACT OFF
+    ax -= rt.sx * az;
+    ay -= rt.sy * az;
+    bx -= rt.sx * bz;
+    by -= rt.sy * bz;
+    cx -= rt.sx * cz;
+    cy -= rt.sy * cz;
+    float4 e0 = bx * cy - by * cx;
+    float4 e1 = cx * ay - cy * ax;
+    float4 e2 = ax * by - ay * bx;
+    int4 outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
+    float4 det = e0 + e1 + e2;
+    float4 inv_det = 1.0f / det;
+    float4 t = (rt.sz * (e0 * az + e1 * bz + e2 * cz)) * inv_det;
+    int4 ok = ~outside & (det != 0.0f) & (t > tmin) & (t < tmax);
+    *b1_out = e1 * inv_det;
+    *b2_out = e2 * inv_det;
+    return select((float4)(INF_F), t, ok);
+}
+
 /* What the integrator needs to know about a hit point. */
 typedef struct Surface {
     float3 p;
