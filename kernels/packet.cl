@@ -193,6 +193,49 @@ __kernel void trace_rays_packet(SCENE_ARGS, __global const float* origins,
         uv_out[first + k] = hit ? (float2)(u_lane[k], v_lane[k]) : (float2)(0.0f, 0.0f);
     }
 }
+
+/* For tests: intersect_occlude_packet on rays [8i, 8i + 8) (closest hit, tmax INF; tmax < 0
+ * for a lane leaves it out, as render_pass does for dead paths) together with shadow rays
+ * (occluded within their shadow_tmax, < 0 for none): t and shape as trace_rays_packet,
+ * occluded 0 or 1. */
+__kernel void trace_occlude_packet(SCENE_ARGS, __global const float* origins,
+                                   __global const float* dirs, __global const float* tmax_in,
+                                   __global const float* shadow_origins,
+                                   __global const float* shadow_dirs,
+                                   __global const float* shadow_tmax_in, int count,
+                                   __global float* t_out, __global int* prim_out,
+                                   __global int* occluded_out) {
+    int first = get_global_id(0) * PACKET_LANES;
+    if (first >= count) return;
+    SCENE_INIT;
+    float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
+    float shadow_origin[3 * PACKET_LANES], shadow_dir[3 * PACKET_LANES];
+    float shadow_tmax[PACKET_LANES];
+    for (int k = 0; k < PACKET_LANES; ++k) {
+        bool live = first + k < count;
+        int i = live ? first + k : 0;
+        packet_set_ray(origin, dir, k, live ? (Ray){vload3(i, origins), vload3(i, dirs)} : NO_RAY);
+        tmax[k] = live ? tmax_in[i] : -1.0f;
+        packet_set_ray(shadow_origin, shadow_dir, k,
+                       live ? (Ray){vload3(i, shadow_origins), vload3(i, shadow_dirs)} : NO_RAY);
+        shadow_tmax[k] = live ? shadow_tmax_in[i] : -1.0f;
+    }
+    RayPacket rays = ray_packet(origin, dir), shadow_rays = ray_packet(shadow_origin, shadow_dir);
+    floatp t;
+    intp occluded;
+    intp shape = intersect_occlude_packet(&scene, &rays, vloadp(0, tmax), &shadow_rays,
+                                          vloadp(0, shadow_tmax), &t, &occluded);
+    float t_lane[PACKET_LANES];
+    int shape_lane[PACKET_LANES], occluded_lane[PACKET_LANES];
+    vstorep(t, 0, t_lane);
+    vstorep(shape, 0, shape_lane);
+    vstorep(occluded, 0, occluded_lane);
+    for (int k = 0; k < PACKET_LANES && first + k < count; ++k) {
+        t_out[first + k] = shape_lane[k] >= 0 ? t_lane[k] : INF_F;
+        prim_out[first + k] = shape_lane[k];
+        occluded_out[first + k] = occluded_lane[k] != 0;
+    }
+}
 #endif
 
 #endif /* PACKET_PATHS */
