@@ -24,6 +24,18 @@ inline float clamp_cos(float x) { return clamp(x, -1.0f, 1.0f); }
 inline bool is_black(float3 c) { return c.x <= 0.0f && c.y <= 0.0f && c.z <= 0.0f; }
 inline bool all_finite(float3 c) { return isfinite(c.x) && isfinite(c.y) && isfinite(c.z); }
 
+/* Ask for the cache lines of `bytes` bytes at p ahead of their use. PoCL's CPU device compiles
+ * for the host, whose address spaces are all one: there the compiler's prefetch instruction
+ * (OpenCL's prefetch() is a no-op in PoCL); elsewhere OpenCL's, a hint a driver may ignore. */
+inline void prefetch_bytes(__global const void* p, int bytes) {
+    __global const char* c = (__global const char*)p;
+#if defined(__x86_64__) || defined(__aarch64__)
+    for (int i = 0; i < bytes; i += 64) __builtin_prefetch((const void*)(size_t)(c + i));
+#else
+    prefetch(c, (size_t)bytes);
+#endif
+}
+
 /* An orthonormal basis around a unit vector n (Duff et al. 2017, branchless, no singularity). */
 inline void make_frame(float3 n, float3* t, float3* b) {
     float sign = n.z >= 0.0f ? 1.0f : -1.0f;
