@@ -100,29 +100,29 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
                 path[k] = path_start(camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw), rng);
             } else {
                 path[k].alive = false;
+                path[k].ray = NO_RAY; /* traced masked: any ray will do */
             }
         }
         ShadowQuery shadow[PACKET_LANES];
-        for (int k = 0; k < PACKET_LANES; ++k) shadow[k].pending = false;
+        for (int k = 0; k < PACKET_LANES; ++k) {
+            shadow[k].pending = false;
+            shadow[k].ray = NO_RAY;
+        }
         for (;;) {
-            /* the rays of the live paths and the pending shadow rays (of the previous
-             * vertices), as rows of lanes; tmax < 0 marks no ray */
-            float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
-            float shadow_origin[3 * PACKET_LANES], shadow_dir[3 * PACKET_LANES];
-            float shadow_tmax[PACKET_LANES];
+            /* the rays of the paths and the shadow rays of the previous vertices as packets;
+             * a lane without a live one keeps a stale ray, which tmax < 0 masks */
+            float tmax[PACKET_LANES], shadow_tmax[PACKET_LANES];
             bool any_alive = false, any_shadow = false;
             for (int k = 0; k < PACKET_LANES; ++k) {
-                packet_set_ray(origin, dir, k, path[k].alive ? path[k].ray : NO_RAY);
                 tmax[k] = path[k].alive ? INF_F : -1.0f;
                 any_alive |= path[k].alive;
                 bool pending = shadow[k].pending;
-                packet_set_ray(shadow_origin, shadow_dir, k, pending ? shadow[k].ray : NO_RAY);
                 shadow_tmax[k] = pending ? shadow[k].max_t : -1.0f;
                 any_shadow |= pending;
             }
             if (!any_alive && !any_shadow) break;
-            RayPacket rays = ray_packet(origin, dir);
-            RayPacket shadow_rays = ray_packet(shadow_origin, shadow_dir);
+            RayPacket rays = ray_packet(LANES_OF(path, .ray));
+            RayPacket shadow_rays = ray_packet(LANES_OF(shadow, .ray));
             floatp t, u, v;
             intp shape, blocked = (intp)(0);
             if (!any_shadow) {

@@ -25,16 +25,6 @@ typedef struct RayPacket {
 /* What masked lanes trace (with tmax < 0, so nothing is hit): any finite ray. */
 #define NO_RAY ((Ray){(float3)(0.0f), (float3)(1.0f, 0.0f, 0.0f)})
 
-/* Lane k's ray into the rows of origin_xyz and dir_xyz. */
-inline void packet_set_ray(float* origin_xyz, float* dir_xyz, int k, Ray r) {
-    origin_xyz[k] = r.origin.x;
-    origin_xyz[PACKET_LANES + k] = r.origin.y;
-    origin_xyz[2 * PACKET_LANES + k] = r.origin.z;
-    dir_xyz[k] = r.dir.x;
-    dir_xyz[PACKET_LANES + k] = r.dir.y;
-    dir_xyz[2 * PACKET_LANES + k] = r.dir.z;
-}
-
 /* intersect_packet's results as one value per lane. */
 inline void packet_store_hits(floatp t, floatp u, floatp v, intp shape, float* t_lane,
                               float* u_lane, float* v_lane, int* shape_lane) {
@@ -44,17 +34,35 @@ inline void packet_store_hits(floatp t, floatp u, floatp v, intp shape, float* t
     vstorep(shape, 0, shape_lane);
 }
 
-inline RayPacket ray_packet(const float* origin_xyz, const float* dir_xyz) {
-    /* origin_xyz, dir_xyz: 3 rows of PACKET_LANES floats */
+/* Rows x, y, z of eight 3-vectors, one a lane, built in registers: a 4x4 transpose in each
+ * half of the 8-wide rows. (Scalar stores into rows in memory and a vector load of each row
+ * stall: store-to-load forwarding cannot merge eight stores; 5-7% of a render.) */
+inline void rows_of_lanes(float3 a0, float3 a1, float3 a2, float3 a3, float3 a4, float3 a5,
+                          float3 a6, float3 a7, floatp* x, floatp* y, floatp* z) {
+    /* as_float4: a float3 is stored as 4 floats; the 4th is never read back */
+    floatp v0 = (floatp)(as_float4(a0), as_float4(a4)), v1 = (floatp)(as_float4(a1), as_float4(a5));
+    floatp v2 = (floatp)(as_float4(a2), as_float4(a6)), v3 = (floatp)(as_float4(a3), as_float4(a7));
+    const uint8 lo = (uint8)(0, 8, 1, 9, 4, 12, 5, 13), hi = (uint8)(2, 10, 3, 11, 6, 14, 7, 15);
+    floatp t0 = shuffle2(v0, v1, lo), t1 = shuffle2(v0, v1, hi); /* x0 x1 y0 y1 | x4 x5 y4 y5 */
+    floatp t2 = shuffle2(v2, v3, lo), t3 = shuffle2(v2, v3, hi);
+    const uint8 even = (uint8)(0, 1, 8, 9, 4, 5, 12, 13), odd = (uint8)(2, 3, 10, 11, 6, 7, 14, 15);
+    *x = shuffle2(t0, t2, even);
+    *y = shuffle2(t0, t2, odd);
+    *z = shuffle2(t1, t3, even);
+}
+
+/* The packet of eight rays, one a lane. */
+inline RayPacket ray_packet(Ray r0, Ray r1, Ray r2, Ray r3, Ray r4, Ray r5, Ray r6, Ray r7) {
     RayPacket p;
-    p.ox = vloadp(0, origin_xyz);
-    p.oy = vloadp(1, origin_xyz);
-    p.oz = vloadp(2, origin_xyz);
-    p.dx = vloadp(0, dir_xyz);
-    p.dy = vloadp(1, dir_xyz);
-    p.dz = vloadp(2, dir_xyz);
+    rows_of_lanes(r0.origin, r1.origin, r2.origin, r3.origin, r4.origin, r5.origin, r6.origin,
+                  r7.origin, &p.ox, &p.oy, &p.oz);
+    rows_of_lanes(r0.dir, r1.dir, r2.dir, r3.dir, r4.dir, r5.dir, r6.dir, r7.dir, &p.dx, &p.dy,
+                  &p.dz);
     return p;
 }
+
+/* a[0] f, ..., a[7] f: the arguments of ray_packet from an array (f: a member, or nothing) */
+#define LANES_OF(a, f) a[0] f, a[1] f, a[2] f, a[3] f, a[4] f, a[5] f, a[6] f, a[7] f
 
 /* Nearest root in (0, tmax) of every lane's ray with a sphere (INF where none); the same
  * arithmetic as kernels/geometry.cl intersect_sphere, lane-wise. */
@@ -173,14 +181,14 @@ __kernel void trace_rays_packet(SCENE_ARGS, __global const float* origins,
     int first = get_global_id(0) * PACKET_LANES;
     if (first >= count) return;
     SCENE_INIT;
-    float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
+    Ray lane_ray[PACKET_LANES];
+    float tmax[PACKET_LANES];
     for (int k = 0; k < PACKET_LANES; ++k) {
         bool live = first + k < count;
-        Ray r = live ? (Ray){vload3(first + k, origins), vload3(first + k, dirs)} : NO_RAY;
-        packet_set_ray(origin, dir, k, r);
+        lane_ray[k] = live ? (Ray){vload3(first + k, origins), vload3(first + k, dirs)} : NO_RAY;
         tmax[k] = live ? INF_F : -1.0f;
     }
-    RayPacket rays = ray_packet(origin, dir);
+    RayPacket rays = ray_packet(LANES_OF(lane_ray, ));
     floatp t, u, v;
     intp shape = intersect_packet(&scene, &rays, vloadp(0, tmax), any_hit != 0, &t, &u, &v);
     float t_lane[PACKET_LANES], u_lane[PACKET_LANES], v_lane[PACKET_LANES];
@@ -208,19 +216,18 @@ __kernel void trace_occlude_packet(SCENE_ARGS, __global const float* origins,
     int first = get_global_id(0) * PACKET_LANES;
     if (first >= count) return;
     SCENE_INIT;
-    float origin[3 * PACKET_LANES], dir[3 * PACKET_LANES], tmax[PACKET_LANES];
-    float shadow_origin[3 * PACKET_LANES], shadow_dir[3 * PACKET_LANES];
-    float shadow_tmax[PACKET_LANES];
+    Ray lane_ray[PACKET_LANES], lane_shadow_ray[PACKET_LANES];
+    float tmax[PACKET_LANES], shadow_tmax[PACKET_LANES];
     for (int k = 0; k < PACKET_LANES; ++k) {
         bool live = first + k < count;
         int i = live ? first + k : 0;
-        packet_set_ray(origin, dir, k, live ? (Ray){vload3(i, origins), vload3(i, dirs)} : NO_RAY);
+        lane_ray[k] = live ? (Ray){vload3(i, origins), vload3(i, dirs)} : NO_RAY;
         tmax[k] = live ? tmax_in[i] : -1.0f;
-        packet_set_ray(shadow_origin, shadow_dir, k,
-                       live ? (Ray){vload3(i, shadow_origins), vload3(i, shadow_dirs)} : NO_RAY);
+        lane_shadow_ray[k] = live ? (Ray){vload3(i, shadow_origins), vload3(i, shadow_dirs)} : NO_RAY;
         shadow_tmax[k] = live ? shadow_tmax_in[i] : -1.0f;
     }
-    RayPacket rays = ray_packet(origin, dir), shadow_rays = ray_packet(shadow_origin, shadow_dir);
+    RayPacket rays = ray_packet(LANES_OF(lane_ray, ));
+    RayPacket shadow_rays = ray_packet(LANES_OF(lane_shadow_ray, ));
     floatp t;
     intp occluded;
     intp shape = intersect_occlude_packet(&scene, &rays, vloadp(0, tmax), &shadow_rays,
