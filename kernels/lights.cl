@@ -86,9 +86,9 @@ inline float primitive_light_pdf(const SceneData* scene, __global const Light* l
     float area;
 #ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
-        __global const Triangle* tri = &scene->triangles[l->primitive];
-        float3 p0 = vertex_position(scene, tri->v[0]);
-        area = 0.5f * length(cross(vertex_position(scene, tri->v[1]) - p0, vertex_position(scene, tri->v[2]) - p0));
+        float3 p0 = triangle_corner(scene, l->primitive, 0);
+        area = 0.5f * length(cross(triangle_corner(scene, l->primitive, 1) - p0,
+                                   triangle_corner(scene, l->primitive, 2) - p0));
     } else
 #endif
     {
@@ -120,10 +120,9 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
     float3 center;
 #ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
-        __global const Triangle* tri = &scene->triangles[l->primitive];
-        float3 p0 = vertex_position(scene, tri->v[0]);
-        float3 p1 = vertex_position(scene, tri->v[1]);
-        float3 p2 = vertex_position(scene, tri->v[2]);
+        float3 p0 = triangle_corner(scene, l->primitive, 0);
+        float3 p1 = triangle_corner(scene, l->primitive, 1);
+        float3 p2 = triangle_corner(scene, l->primitive, 2);
         float2 b = sample_uniform_triangle(u);
         p = (1.0f - b.x - b.y) * p0 + b.x * p1 + b.y * p2;
         float3 c = cross(p1 - p0, p2 - p0);
