@@ -105,7 +105,7 @@ def bytes_per_triangle(flat) -> dict[str, float]:
     n = len(flat.triangles)
     parts = {
         "triangles": flat.triangles.nbytes,
-        "positions": flat.positions.nbytes,
+        "corners": flat.corners.nbytes,
         "normals": flat.normals.nbytes,
         "bvh nodes": flat.bvh.nodes.nbytes,
         "leaf index": flat.leaf_index.nbytes,

@@ -90,9 +90,8 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 #endif
         {
 #ifdef HAS_TRIANGLES
-            __global const Triangle* tri = &scene->triangles[prim - scene->shape_count];
-            ok = intersect_triangle_indexed(scene->positions, tri->v[0], tri->v[1], tri->v[2], rt, 0.0f,
-                                            *tmax, &t, &u, &v);
+            ok = intersect_triangle_corners(scene->corners + 9 * (prim - scene->shape_count), rt,
+                                            0.0f, *tmax, &t, &u, &v);
 #endif
         }
         if (ok) {
@@ -117,13 +116,12 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
                                    bool any_hit, float* tmax, Hit* hit) {
     bool found = false;
     int end = first + count;
-    __global const float* pos = scene->positions;
     for (int base = first; base < end; base += 4) {
         float c[9][4];
         for (int j = 0; j < 4; ++j) {
-            __global const Triangle* tri = &scene->triangles[min(base + j, end - 1)];
+            __global const float* corners = scene->corners + 9 * min(base + j, end - 1);
             for (int k = 0; k < 3; ++k) {
-                __global const float* p = pos + 3 * tri->v[k];
+                __global const float* p = corners + 3 * k;
                 c[3 * k][j] = p[rt.kx] - rt.ox;
                 c[3 * k + 1][j] = p[rt.ky] - rt.oy;
                 c[3 * k + 2][j] = p[rt.kz] - rt.oz;
@@ -173,12 +171,19 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
         int next[BVH_WIDTH];
         float next_entry[BVH_WIDTH];
         int k = 0;
-        /* Interior children's nodes are fetched while the leaves come first: the traversal
-         * waits on memory, not arithmetic, in large meshes (1.10-1.19x at 1M triangles, in
-         * one process; 1.01-1.02x at 20k-50k). */
+        /* The nodes of the interior children hit, and the corners of the leaves of triangles
+         * hit, are fetched while the leaves come first: the traversal waits on memory, not
+         * arithmetic, in large meshes. In one process, against no prefetch: nodes 1.10-1.19x
+         * at 1M triangles (1.01-1.02x at 20k-50k); corners on top 1.09-1.20x at 200k-1M
+         * (0.98-1.01x at 2k-20k). */
         for (int m = mask; m != 0; m &= m - 1) {
             int slot = 31 - clz(m & -m);
             if (n->count[slot] == 0) prefetch_bytes(&scene->nodes[n->child[slot]], sizeof(BVHNode));
+#ifdef HAS_TRIANGLES
+            else if (n->count[slot] & LEAF_TRIANGLE_RUN)
+                prefetch_bytes(scene->corners + 9 * n->child[slot],
+                               36 * (n->count[slot] & ~LEAF_TRIANGLE_RUN));
+#endif
         }
         while (mask != 0) {
             int slot = 31 - clz(mask & -mask);

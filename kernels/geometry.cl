@@ -135,18 +135,14 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
     return true;
 }
 
-/* The test on a triangle of the flat position array: the axis permutation is folded into the
+/* The test on a triangle's 9 corner coordinates: the axis permutation is folded into the
  * load addresses (no per-component selects). */
-inline bool intersect_triangle_indexed(__global const float* positions, int i0, int i1, int i2,
-                                       RayTri rt, float tmin, float tmax, float* t_out,
-                                       float* b1_out, float* b2_out) {
-    __global const float* p0 = positions + 3 * i0;
-    __global const float* p1 = positions + 3 * i1;
-    __global const float* p2 = positions + 3 * i2;
-    return triangle_ray_space(p0[rt.kx] - rt.ox, p0[rt.ky] - rt.oy, p0[rt.kz] - rt.oz,
-                              p1[rt.kx] - rt.ox, p1[rt.ky] - rt.oy, p1[rt.kz] - rt.oz,
-                              p2[rt.kx] - rt.ox, p2[rt.ky] - rt.oy, p2[rt.kz] - rt.oz, rt, tmin,
-                              tmax, t_out, b1_out, b2_out);
+inline bool intersect_triangle_corners(__global const float* c, RayTri rt, float tmin, float tmax,
+                                       float* t_out, float* b1_out, float* b2_out) {
+    return triangle_ray_space(c[rt.kx] - rt.ox, c[rt.ky] - rt.oy, c[rt.kz] - rt.oz,
+                              c[3 + rt.kx] - rt.ox, c[3 + rt.ky] - rt.oy, c[3 + rt.kz] - rt.oz,
+                              c[6 + rt.kx] - rt.ox, c[6 + rt.ky] - rt.oy, c[6 + rt.kz] - rt.oz,
+                              rt, tmin, tmax, t_out, b1_out, b2_out);
 }
 
 /* triangle_ray_space for 4 triangles at once, lane by lane (the same operations, so the same

@@ -15,7 +15,7 @@ typedef BVHNode8 BVHNode;
 typedef struct SceneData {
     __global const Shape* shapes;
     __global const Triangle* triangles;
-    __global const float* positions; /* 3 floats per vertex */
+    __global const float* corners;   /* 9 floats per triangle: its corners' positions */
     __global const float* normals;   /* 3 floats per vertex, where TRI_HAS_NORMALS */
     __global const float* uvs;       /* 2 floats per vertex, where TRI_HAS_UVS */
     __global const BVHNode* nodes;
@@ -30,7 +30,8 @@ typedef struct SceneData {
     float scene_radius;
 } SceneData;
 
-inline float3 vertex_position(const SceneData* s, int i) { return vload3(i, s->positions); }
+/* Corner k (0-2) of triangle t. */
+inline float3 triangle_corner(const SceneData* s, int t, int k) { return vload3(3 * t + k, s->corners); }
 
 /* Fill in the surface description of a hit found by the traversal. */
 inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
@@ -58,17 +59,21 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         }
         sf.ns = sf.ng;
     } else {
-        __global const Triangle* tri = &scene->triangles[hit.primitive - scene->shape_count];
-        sf.material = tri->material;
-        sf.light = tri->light;
-        float3 p0 = vertex_position(scene, tri->v[0]);
-        float3 p1 = vertex_position(scene, tri->v[1]);
-        float3 p2 = vertex_position(scene, tri->v[2]);
+        int t = hit.primitive - scene->shape_count;
+        __global const Triangle* tri = &scene->triangles[t];
+        int info = tri->info;
+        int index = info & TRI_INDEX_MASK;
+        bool emissive = (info & TRI_EMISSIVE) != 0;
+        sf.light = emissive ? index : -1;
+        sf.material = emissive ? scene->lights[index].material : index;
+        float3 p0 = triangle_corner(scene, t, 0);
+        float3 p1 = triangle_corner(scene, t, 1);
+        float3 p2 = triangle_corner(scene, t, 2);
         float b1 = hit.u, b2 = hit.v, b0 = 1.0f - b1 - b2;
         sf.p = b0 * p0 + b1 * p1 + b2 * p2;
         sf.ng = normalize(cross(p1 - p0, p2 - p0));
         sf.ns = sf.ng;
-        if (tri->flags & TRI_HAS_NORMALS) {
+        if (info & TRI_HAS_NORMALS) {
             float3 n = b0 * vload3(tri->v[0], scene->normals) + b1 * vload3(tri->v[1], scene->normals) +
                        b2 * vload3(tri->v[2], scene->normals);
             float len = length(n);
@@ -81,7 +86,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #ifdef HAS_ANISOTROPY
         /* without uvs: world x, projected onto the tangent plane when the frame is built */
         sf.dpdu = (float3)(1.0f, 0.0f, 0.0f);
-        if (tri->flags & TRI_HAS_UVS) {
+        if (info & TRI_HAS_UVS) {
             float2 uv0 = vload2(tri->v[0], scene->uvs);
             sf.dpdu = triangle_dpdu(p1 - p0, p2 - p0, vload2(tri->v[1], scene->uvs) - uv0,
                                     vload2(tri->v[2], scene->uvs) - uv0, sf.dpdu);
@@ -94,7 +99,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 /* Kernel arguments that carry the scene, in the order pyrt/device.py passes them. */
 #define SCENE_ARGS                                                                              \
     __global const Shape *shapes, __global const Triangle *triangles,                           \
-        __global const float *positions, __global const float *normals,                         \
+        __global const float *corners, __global const float *normals,                           \
         __global const float *uvs, __global const BVHNode *nodes,                               \
         __global const int *primitive_index, __global const Material *materials,                \
         __global const Light *lights, __global const float *alias_probability,                  \
@@ -104,7 +109,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     SceneData scene;                                                                            \
     scene.shapes = shapes;                                                                      \
     scene.triangles = triangles;                                                                \
-    scene.positions = positions;                                                                \
+    scene.corners = corners;                                                                    \
     scene.normals = normals;                                                                    \
     scene.uvs = uvs;                                                                            \
     scene.nodes = nodes;                                                                        \

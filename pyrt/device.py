@@ -96,7 +96,7 @@ class DeviceScene:
         args = [
             buf(flat.shapes),
             buf(flat.triangles),
-            buf(flat.positions),
+            buf(flat.corners),
             buf(flat.normals),
             buf(flat.uvs),
             buf(flat.bvh.nodes),

@@ -47,7 +47,7 @@ def light_flags(lights: np.ndarray) -> set[str]:
 class FlatScene:
     shapes: np.ndarray
     triangles: np.ndarray
-    positions: np.ndarray  # float32 (V * 3)
+    positions: np.ndarray  # float32 (V * 3); on the host only, the device has `corners`
     normals: np.ndarray
     uvs: np.ndarray
     bvh: BVH
@@ -65,10 +65,21 @@ class FlatScene:
     # triangle i of `triangles` is triangle triangle_source[i] of the scene's meshes, counted
     # over all meshes in order (they are stored in BVH leaf order: _in_leaf_order)
     triangle_source: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    # float32, 9 per triangle: its corners' positions (what traversal reads; `positions` and
+    # the vertex indices are for shading attributes and the host)
+    corners: np.ndarray = field(default_factory=lambda: np.zeros(9, dtype=np.float32))
 
     @property
     def triangle_count(self) -> int:
         return 0 if "HAS_TRIANGLES" not in self.flags else len(self.triangles)
+
+    @property
+    def triangle_material(self) -> np.ndarray:
+        """The material index of every triangle (emissive ones name it in their light)."""
+        info = self.triangles["info"][: self.triangle_count]
+        index = info & layout.TRI_INDEX_MASK
+        emissive = (info & layout.TRI_EMISSIVE) != 0
+        return np.where(emissive, self.lights["material"][np.where(emissive, index, 0)], index)
 
     @property
     def leaf_index(self) -> np.ndarray:
@@ -78,6 +89,24 @@ class FlatScene:
         if np.all(self.bvh.nodes["count"][leaf] & layout.LEAF_TRIANGLE_RUN):
             return np.zeros(1, dtype=np.int32)
         return self.bvh.primitive_index
+
+
+# Triangles while the scene is flattened: material, light and flags apart, packed into
+# layout.TRIANGLE's info word at the end (_packed_triangles).
+_TRIANGLE_BUILD = np.dtype(
+    [("v", np.int32, 3), ("material", np.int32), ("light", np.int32), ("flags", np.int32)]
+)
+
+
+def _packed_triangles(build: np.ndarray) -> np.ndarray:
+    emissive = build["light"] >= 0
+    index = np.where(emissive, build["light"], build["material"])
+    if len(index) and int(index.max()) > layout.TRI_INDEX_MASK:
+        raise ValueError(f"more than {layout.TRI_INDEX_MASK} materials or triangle lights")
+    packed = np.zeros(len(build), dtype=layout.TRIANGLE)
+    packed["v"] = build["v"]
+    packed["info"] = index | build["flags"] | np.where(emissive, layout.TRI_EMISSIVE, 0)
+    return packed
 
 
 def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
@@ -187,7 +216,7 @@ def flatten(scene: Scene) -> FlatScene:
         tri_flags.append(np.full(len(mesh.indices), flag))
         vertex_offset += len(mesh.positions)
     n_tri = sum(len(t) for t in tri_v)
-    triangles = np.zeros(max(n_tri, 1), dtype=layout.TRIANGLE)
+    triangles = np.zeros(max(n_tri, 1), dtype=_TRIANGLE_BUILD)
     pos = np.concatenate(positions) if positions else np.zeros((1, 3))
     if n_tri:
         triangles["v"][:n_tri] = np.concatenate(tri_v)
@@ -257,6 +286,7 @@ def flatten(scene: Scene) -> FlatScene:
             tri_records = np.zeros(len(tri_ids), dtype=layout.LIGHT)
             tri_records["type"] = layout.LIGHT_TRIANGLE
             tri_records["primitive"] = tri_ids
+            tri_records["material"] = triangles["material"][tri_ids]
             radiance = np.array([m.color for m in materials])[triangles["material"][tri_ids]]
             tri_records["radiance"] = radiance
             lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
@@ -304,7 +334,7 @@ def flatten(scene: Scene) -> FlatScene:
 
     return FlatScene(
         shapes=shape_records(shapes),
-        triangles=triangles,
+        triangles=_packed_triangles(triangles),
         positions=pos.astype(np.float32).ravel(),
         normals=normal_array.astype(np.float32).ravel(),
         uvs=uv_array.astype(np.float32).ravel(),
@@ -321,4 +351,7 @@ def flatten(scene: Scene) -> FlatScene:
         flags=flags,
         defines=defines,
         triangle_source=triangle_source,
+        corners=pos.astype(np.float32)[triangles["v"][:n_tri]].ravel()
+        if n_tri
+        else np.zeros(9, np.float32),
     )

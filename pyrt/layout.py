@@ -38,15 +38,13 @@ SHAPE = np.dtype(
     ]
 )
 
-# Triangles index a shared vertex array. Vertex attributes are separate flat arrays.
-TRIANGLE = np.dtype(
-    [
-        ("v", I, 3),  # vertex indices
-        ("material", I),
-        ("light", I),
-        ("flags", I),  # TRI_HAS_NORMALS | TRI_HAS_UVS
-    ]
-)  # 24 bytes: no padding, it counts against the mesh memory budget (issue 5)
+# Triangles: their vertices' indices into the per-vertex attribute arrays (normals, uvs) and
+# one packed word, `info`: the low TRI_INDEX_BITS bits hold the material index, or for an
+# emissive triangle (TRI_EMISSIVE) its light index (the light record names the material); the
+# bits above are TRI_* flags. The corners' positions are a separate array, 9 floats per
+# triangle in the same order (FlatScene.corners), which is all that traversal reads: no vertex
+# index lookup in between. 16 bytes: it counts against the mesh memory budget (issue 5).
+TRIANGLE = np.dtype([("v", I, 3), ("info", I)])
 
 # Wide BVH node: the boxes of up to `width` children, component-major (lo[axis][slot]), so
 # the kernel tests a ray against all of them with one vector operation per slab plane (what a
@@ -94,7 +92,8 @@ LIGHT = np.dtype(
     [
         ("type", I),
         ("primitive", I),  # shape index, or triangle index for LIGHT_TRIANGLE
-        ("pad0", I, 2),
+        ("material", I),  # LIGHT_TRIANGLE: the triangle's material (its info holds the light)
+        ("pad0", I),
         ("radiance", F, 3),  # area and sphere lights: L; point/spot: intensity I; sun: L or E
         ("pmf", F),
         ("position", F, 3),
@@ -143,7 +142,9 @@ SHAPE_SPHERE, SHAPE_QUAD, SHAPE_DISK = 0, 1, 2
 MAT_DIFFUSE, MAT_METAL, MAT_DIELECTRIC, MAT_PHONG, MAT_BLINN_PHONG, MAT_EMISSION = range(6)
 MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR = 6, 7
 LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
-TRI_HAS_NORMALS, TRI_HAS_UVS = 1, 2
+TRI_INDEX_BITS = 27
+TRI_INDEX_MASK = (1 << TRI_INDEX_BITS) - 1
+TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = 1 << 27, 1 << 28, 1 << 29
 # A BVH leaf slot whose count carries this bit holds only triangles, and its child is the first
 # of them in the triangle array (they are consecutive there: pyrt/flatten.py _in_leaf_order),
 # so the kernel skips the primitive index for it.

@@ -116,9 +116,12 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
         flat.normals.reshape(-1, 3),
         flat.uvs.reshape(-1, 2),
         flat.triangles["v"][:n],
-        flat.triangles["material"][:n].astype(np.float64),
+        flat.triangle_material.astype(np.float64),
     )
     np.testing.assert_allclose(got, expected, atol=2e-5)
+    # what traversal reads: every triangle's corners, in the same order
+    corners = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
+    assert np.array_equal(flat.corners.reshape(-1, 3, 3), corners)
     # triangle_source maps each stored triangle back to the input's numbering
     stored = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
     np.testing.assert_allclose(stored, two[0][tri_in[flat.triangle_source]], atol=1e-6)
