@@ -3,7 +3,7 @@
 
     python benchmarks/bench_meshes.py [--sizes 100000,1000000,4000000] [--rays 1000000]
                                       [--render-triangles 1000000] [--resolution 128x128]
-                                      [--spp 16] [--no-reference]
+                                      [--spp 16] [--repeats 5] [--no-reference]
 
 All meshes come from pyrt.meshgen.displaced_sphere (closed, bumpy, with vertex normals).
 
@@ -17,7 +17,8 @@ All meshes come from pyrt.meshgen.displaced_sphere (closed, bumpy, with vertex n
    hit distances of both are compared as a check.
 3. Render: the mesh on a floor under a point light, path tracer with NEE, 4 bounces, against
    Mitsuba 3 ``llvm_ad_rgb`` (2 threads) on the same scene exported by pyrt.compare; build and
-   JIT time excluded (each renders once before the timed render).
+   JIT time excluded (each renders once before the timed renders); medians of --repeats
+   interleaved runs of both.
 """
 
 from __future__ import annotations
@@ -175,19 +176,20 @@ def bench_throughput(triangles: int, rays: int) -> None:
     )
 
 
-def bench_render(triangles: int, resolution: tuple[int, int], spp: int) -> None:
+def bench_render(triangles: int, resolution: tuple[int, int], spp: int, repeats: int) -> None:
     import drjit as dr
     import mitsuba as mi
 
     import pyrt
 
-    print(f"== render: {triangles}-triangle mesh, {resolution[0]}x{resolution[1]}, {spp} spp ==")
+    print(
+        f"== render: {triangles}-triangle mesh, {resolution[0]}x{resolution[1]}, {spp} spp, "
+        f"median of {repeats} interleaved runs =="
+    )
     g = meshgen.displaced_sphere(triangles, seed=1)
     scene = mesh_scene(g, resolution, floor=True)
     renderer = pyrt.Renderer(scene)
     renderer.render(spp=1, seed=99)  # warm-up
-    result = renderer.render(spp=spp, seed=0)
-    pyrt_rate = result.stats.samples / result.stats.seconds / 1e6
 
     mi.set_variant("llvm_ad_rgb")
     dr.set_thread_count(2)
@@ -195,17 +197,22 @@ def bench_render(triangles: int, resolution: tuple[int, int], spp: int) -> None:
 
     mi_scene = mi.load_dict(mitsuba_scene_dict(scene, spp, 0))
     np.array(mi.render(mi_scene, spp=spp, seed=1))  # JIT compile
-    start = time.perf_counter()
-    image = np.array(mi.render(mi_scene, spp=spp, seed=0))[..., :3]
-    mitsuba_seconds = time.perf_counter() - start
-    mitsuba_rate = resolution[0] * resolution[1] * spp / mitsuba_seconds / 1e6
+    samples = resolution[0] * resolution[1] * spp
+    pyrt_rates, mitsuba_rates = [], []
+    for _ in range(repeats):
+        result = renderer.render(spp=spp, seed=0)
+        pyrt_rates.append(result.stats.samples / result.stats.seconds / 1e6)
+        start = time.perf_counter()
+        image = np.array(mi.render(mi_scene, spp=spp, seed=0))[..., :3]
+        mitsuba_rates.append(samples / (time.perf_counter() - start) / 1e6)
+    pyrt_rate, mitsuba_rate = float(np.median(pyrt_rates)), float(np.median(mitsuba_rates))
     print(
-        f"pyrt    {pyrt_rate:.3f} Msamples/s (flatten + BVH {renderer.flatten_seconds:.2f} s), "
-        f"image mean {result.image.mean():.4f}"
+        f"pyrt    {pyrt_rate:.3f} Msamples/s ({min(pyrt_rates):.3f}-{max(pyrt_rates):.3f}; "
+        f"flatten + BVH {renderer.flatten_seconds:.2f} s), image mean {result.image.mean():.4f}"
     )
     print(
-        f"Mitsuba {mitsuba_rate:.3f} Msamples/s (llvm_ad_rgb, 2 threads), "
-        f"image mean {image.mean():.4f}"
+        f"Mitsuba {mitsuba_rate:.3f} Msamples/s ({min(mitsuba_rates):.3f}-"
+        f"{max(mitsuba_rates):.3f}; llvm_ad_rgb, 2 threads), image mean {image.mean():.4f}"
     )
     print(f"ratio pyrt / Mitsuba {pyrt_rate / mitsuba_rate:.2f}", flush=True)
 
@@ -217,6 +224,7 @@ def main() -> None:
     parser.add_argument("--render-triangles", type=int, default=1_000_000)
     parser.add_argument("--resolution", default="128x128")
     parser.add_argument("--spp", type=int, default=16)
+    parser.add_argument("--repeats", type=int, default=5, help="render runs of each renderer")
     parser.add_argument(
         "--no-reference", action="store_true", help="skip the slow reference builds"
     )
@@ -229,7 +237,7 @@ def main() -> None:
         bench_throughput(args.render_triangles, args.rays)
     if args.only in (None, "render"):
         w, h = (int(v) for v in args.resolution.split("x"))
-        bench_render(args.render_triangles, (w, h), args.spp)
+        bench_render(args.render_triangles, (w, h), args.spp, args.repeats)
 
 
 if __name__ == "__main__":
