@@ -134,6 +134,37 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
     assert np.all(np.diff(first) > 0)
 
 
+def test_triangle_info_names_material_or_light_and_flags():
+    """A triangle's packed info word: the material index, or for an emissive triangle its
+    light, whose record names the triangle and the material; plus the attribute flags."""
+    lamp = meshgen.displaced_sphere(100, seed=6)
+    statue = meshgen.displaced_sphere(300, seed=7)
+    scene = scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [
+                DIFFUSE | {"name": "stone"},
+                {"type": "emission", "name": "lamp", "color": 3.0},
+            ],
+        }
+    )
+    scene.meshes.append(Mesh(statue.positions, statue.indices, 0, statue.normals))
+    scene.meshes.append(Mesh(lamp.positions + 3.0, lamp.indices, 1, None, lamp.uvs))
+    flat = pyrt.flatten.flatten(scene)
+    n = flat.triangle_count
+    info = flat.triangles["info"][:n]
+    source_mesh = (flat.triangle_source >= len(statue.indices)).astype(int)  # 0 statue, 1 lamp
+    assert np.array_equal(flat.triangle_material, source_mesh)
+    emissive = (info & layout.TRI_EMISSIVE) != 0
+    assert np.array_equal(emissive, source_mesh == 1)
+    lights = flat.lights[info[emissive] & layout.TRI_INDEX_MASK]
+    assert np.all(lights["type"] == layout.LIGHT_TRIANGLE)
+    assert np.array_equal(lights["primitive"], np.flatnonzero(emissive))
+    assert np.all(lights["material"] == 1)
+    assert np.array_equal((info & layout.TRI_HAS_NORMALS) != 0, source_mesh == 0)
+    assert np.array_equal((info & layout.TRI_HAS_UVS) != 0, source_mesh == 1)
+
+
 def leaf_slots(flat):
     """(first, count, is_triangle_run) of every leaf slot of the flattened BVH."""
     count, child = flat.bvh.nodes["count"], flat.bvh.nodes["child"]
