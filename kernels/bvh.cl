@@ -90,8 +90,8 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 #endif
         {
 #ifdef HAS_TRIANGLES
-            ok = intersect_triangle_corners(scene->corners + 9 * (prim - scene->shape_count), rt,
-                                            0.0f, *tmax, &t, &u, &v);
+            ok = intersect_triangle_corners(corner_row(scene, prim - scene->shape_count, 0),
+                                            CORNER_BLOCK, rt, 0.0f, *tmax, &t, &u, &v);
 #endif
         }
         if (ok) {
@@ -108,42 +108,46 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 }
 
 #ifdef HAS_TRIANGLES
-/* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only),
- * four at a time in vector code; lanes past the end repeat the last triangle. Measured in one
- * process against one at a time (200k incoherent rays, 1 thread): 1.05-1.08x from 200k to 1M
- * triangles, where leaves hold about 4, and 1.00-1.01x at 2k-50k. */
+#if CORNER_BLOCK != 8
+#error "CORNER_BLOCK must be 8"
+#endif
+/* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only):
+ * the corner blocks it overlaps, 8 triangles at a time in vector code from 9 row loads, lanes
+ * outside the leaf masked. In one process against one triangle's 9 coordinates after another
+ * gathered 4 triangles at a time (200k incoherent rays): 1.06-1.19x from 2k to 1M triangles,
+ * 1.09x on the 1M-triangle render of benchmarks/bench_meshes.py. */
 inline bool intersect_triangle_run(const SceneData* scene, int first, int count, RayTri rt,
                                    bool any_hit, float* tmax, Hit* hit) {
     bool found = false;
     int end = first + count;
-    for (int base = first; base < end; base += 4) {
-        float c[9][4];
-        for (int j = 0; j < 4; ++j) {
-            __global const float* corners = scene->corners + 9 * min(base + j, end - 1);
-            for (int k = 0; k < 3; ++k) {
-                __global const float* p = corners + 3 * k;
-                c[3 * k][j] = p[rt.kx] - rt.ox;
-                c[3 * k + 1][j] = p[rt.ky] - rt.oy;
-                c[3 * k + 2][j] = p[rt.kz] - rt.oz;
-            }
-        }
-        float4 b1, b2;
-        float4 t = triangle_ray_space4(vload4(0, c[0]), vload4(0, c[1]), vload4(0, c[2]),
-                                       vload4(0, c[3]), vload4(0, c[4]), vload4(0, c[5]),
-                                       vload4(0, c[6]), vload4(0, c[7]), vload4(0, c[8]), rt,
-                                       0.0f, *tmax, &b1, &b2);
-        float best = fmin(fmin(t.x, t.y), fmin(t.z, t.w));
+    const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+    for (int block = first / 8; 8 * block < end; ++block) {
+        __global const float* rows = scene->corners + 72 * block;
+        float8 b1, b2;
+        float8 t = triangle_ray_space8(
+            vload8(0, rows + 8 * rt.kx) - rt.ox, vload8(0, rows + 8 * rt.ky) - rt.oy,
+            vload8(0, rows + 8 * rt.kz) - rt.oz, vload8(0, rows + 8 * (3 + rt.kx)) - rt.ox,
+            vload8(0, rows + 8 * (3 + rt.ky)) - rt.oy, vload8(0, rows + 8 * (3 + rt.kz)) - rt.oz,
+            vload8(0, rows + 8 * (6 + rt.kx)) - rt.ox, vload8(0, rows + 8 * (6 + rt.ky)) - rt.oy,
+            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, *tmax, &b1, &b2);
+        int8 index = 8 * block + lane;
+        t = select((float8)(INF_F), t, (index >= first) & (index < end));
+        float4 half_min = fmin(t.lo, t.hi);
+        float2 quarter_min = fmin(half_min.lo, half_min.hi);
+        float best = fmin(quarter_min.x, quarter_min.y);
         if (best < *tmax) {
             /* the first lane at the minimum: the scalar loop's choice on ties */
-            int lane = t.x == best ? 0 : (t.y == best ? 1 : (t.z == best ? 2 : 3));
-            float bb1[4], bb2[4];
-            vstore4(b1, 0, bb1);
-            vstore4(b2, 0, bb2);
+            float lanes_t[8], lanes_b1[8], lanes_b2[8];
+            vstore8(t, 0, lanes_t);
+            int k = 0;
+            while (lanes_t[k] != best) ++k;
+            vstore8(b1, 0, lanes_b1);
+            vstore8(b2, 0, lanes_b2);
             *tmax = best;
             hit->t = best;
-            hit->primitive = scene->shape_count + base + lane;
-            hit->u = bb1[lane];
-            hit->v = bb2[lane];
+            hit->primitive = scene->shape_count + 8 * block + k;
+            hit->u = lanes_b1[k];
+            hit->v = lanes_b2[k];
             found = true;
             if (any_hit) return true;
         }
@@ -180,9 +184,12 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
             int slot = 31 - clz(m & -m);
             if (n->count[slot] == 0) prefetch_bytes(&scene->nodes[n->child[slot]], sizeof(BVHNode));
 #ifdef HAS_TRIANGLES
-            else if (n->count[slot] & LEAF_TRIANGLE_RUN)
-                prefetch_bytes(scene->corners + 9 * n->child[slot],
-                               36 * (n->count[slot] & ~LEAF_TRIANGLE_RUN));
+            else if (n->count[slot] & LEAF_TRIANGLE_RUN) {
+                int first = n->child[slot], last = first + (n->count[slot] & ~LEAF_TRIANGLE_RUN) - 1;
+                prefetch_bytes(corner_row(scene, first - first % CORNER_BLOCK, 0),
+                               36 * CORNER_BLOCK *
+                                   (last / CORNER_BLOCK - first / CORNER_BLOCK + 1));
+            }
 #endif
         }
         while (mask != 0) {

@@ -135,22 +135,22 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
     return true;
 }
 
-/* The test on a triangle's 9 corner coordinates: the axis permutation is folded into the
- * load addresses (no per-component selects). */
-inline bool intersect_triangle_corners(__global const float* c, RayTri rt, float tmin, float tmax,
-                                       float* t_out, float* b1_out, float* b2_out) {
-    return triangle_ray_space(c[rt.kx] - rt.ox, c[rt.ky] - rt.oy, c[rt.kz] - rt.oz,
-                              c[3 + rt.kx] - rt.ox, c[3 + rt.ky] - rt.oy, c[3 + rt.kz] - rt.oz,
-                              c[6 + rt.kx] - rt.ox, c[6 + rt.ky] - rt.oy, c[6 + rt.kz] - rt.oz,
-                              rt, tmin, tmax, t_out, b1_out, b2_out);
+/* The test on a triangle's 9 corner coordinates, coordinate `axis` of corner k at
+ * c[(3 k + axis) * stride]: the axis permutation is folded into the load addresses (no
+ * per-component selects). */
+inline bool intersect_triangle_corners(__global const float* c, int stride, RayTri rt, float tmin,
+                                       float tmax, float* t_out, float* b1_out, float* b2_out) {
+    int x = rt.kx * stride, y = rt.ky * stride, z = rt.kz * stride, next = 3 * stride;
+    return triangle_ray_space(c[x] - rt.ox, c[y] - rt.oy, c[z] - rt.oz, c[next + x] - rt.ox,
+                              c[next + y] - rt.oy, c[next + z] - rt.oz, c[2 * next + x] - rt.ox,
+                              c[2 * next + y] - rt.oy, c[2 * next + z] - rt.oz, rt, tmin, tmax,
+                              t_out, b1_out, b2_out);
 }
 
-/* triangle_ray_space for 4 triangles at once, lane by lane (the same operations, so the same
- * results bit for bit): the lanes' t where the ray hits within (tmin, tmax), else INF, and the
- * barycentrics of their 2nd and 3rd vertices. */
-inline float4 triangle_ray_space4(float4 ax, float4 ay, float4 az, float4 bx, float4 by,
-                                  float4 bz, float4 cx, float4 cy, float4 cz, RayTri rt,
-                                  float tmin, float tmax, float4* b1_out, float4* b2_out) {
+/* triangle_ray_space for 8 triangles at once, lane by lane (the same results bit for bit). */
+inline float8 triangle_ray_space8(float8 ax, float8 ay, float8 az, float8 bx, float8 by,
+                                  float8 bz, float8 cx, float8 cy, float8 cz, RayTri rt,
+                                  float tmin, float tmax, float8* b1_out, float8* b2_out) {
 #pragma OPENCL FP_CONTRACT OFF
     ax -= rt.sx * az;
     ay -= rt.sy * az;
@@ -158,17 +158,17 @@ inline float4 triangle_ray_space4(float4 ax, float4 ay, float4 az, float4 bx, fl
     by -= rt.sy * bz;
     cx -= rt.sx * cz;
     cy -= rt.sy * cz;
-    float4 e0 = bx * cy - by * cx;
-    float4 e1 = cx * ay - cy * ax;
-    float4 e2 = ax * by - ay * bx;
-    int4 outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
-    float4 det = e0 + e1 + e2;
-    float4 inv_det = 1.0f / det;
-    float4 t = (rt.sz * (e0 * az + e1 * bz + e2 * cz)) * inv_det;
-    int4 ok = ~outside & (det != 0.0f) & (t > tmin) & (t < tmax);
+    float8 e0 = bx * cy - by * cx;
+    float8 e1 = cx * ay - cy * ax;
+    float8 e2 = ax * by - ay * bx;
+    int8 outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
+    float8 det = e0 + e1 + e2;
+    float8 inv_det = 1.0f / det;
+    float8 t = (rt.sz * (e0 * az + e1 * bz + e2 * cz)) * inv_det;
+    int8 ok = ~outside & (det != 0.0f) & (t > tmin) & (t < tmax);
     *b1_out = e1 * inv_det;
     *b2_out = e2 * inv_det;
-    return select((float4)(INF_F), t, ok);
+    return select((float8)(INF_F), t, ok);
 }
 
 /* What the integrator needs to know about a hit point. */

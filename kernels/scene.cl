@@ -15,7 +15,7 @@ typedef BVHNode8 BVHNode;
 typedef struct SceneData {
     __global const Shape* shapes;
     __global const Triangle* triangles;
-    __global const float* corners;   /* 9 floats per triangle: its corners' positions */
+    __global const float* corners;   /* 9 floats per triangle, in blocks: corner_row */
     __global const float* normals;   /* 3 floats per vertex, where TRI_HAS_NORMALS */
     __global const float* uvs;       /* 2 floats per vertex, where TRI_HAS_UVS */
     __global const BVHNode* nodes;
@@ -30,8 +30,24 @@ typedef struct SceneData {
     float scene_radius;
 } SceneData;
 
+#ifndef CORNER_BLOCK
+#define CORNER_BLOCK 8
+#endif
+
+/* Triangles' corners are stored in blocks of CORNER_BLOCK triangles (pyrt/flatten.py), row by
+ * row: row 3 k + axis of a block holds that coordinate of corner k of its triangles, so the
+ * triangles of a leaf are tested with vector loads. Row `row` of triangle t, whose next
+ * entries are CORNER_BLOCK apart: */
+inline __global const float* corner_row(const SceneData* s, int t, int row) {
+    return s->corners + (t / CORNER_BLOCK) * (9 * CORNER_BLOCK) + row * CORNER_BLOCK +
+           t % CORNER_BLOCK;
+}
+
 /* Corner k (0-2) of triangle t. */
-inline float3 triangle_corner(const SceneData* s, int t, int k) { return vload3(3 * t + k, s->corners); }
+inline float3 triangle_corner(const SceneData* s, int t, int k) {
+    __global const float* x = corner_row(s, t, 3 * k);
+    return (float3)(x[0], x[CORNER_BLOCK], x[2 * CORNER_BLOCK]);
+}
 
 /* Fill in the surface description of a hit found by the traversal. */
 inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {

@@ -65,8 +65,8 @@ class FlatScene:
     # triangle i of `triangles` is triangle triangle_source[i] of the scene's meshes, counted
     # over all meshes in order (they are stored in BVH leaf order: _in_leaf_order)
     triangle_source: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    # float32, 9 per triangle: its corners' positions (what traversal reads; `positions` and
-    # the vertex indices are for shading attributes and the host)
+    # float32, 9 per triangle: its corners' positions in blocks (corner_blocks; what traversal
+    # reads; `positions` and the vertex indices are for shading attributes and the host)
     corners: np.ndarray = field(default_factory=lambda: np.zeros(9, dtype=np.float32))
 
     @property
@@ -89,6 +89,23 @@ class FlatScene:
         if np.all(self.bvh.nodes["count"][leaf] & layout.LEAF_TRIANGLE_RUN):
             return np.zeros(1, dtype=np.int32)
         return self.bvh.primitive_index
+
+
+# Triangle corners are stored in blocks of this many triangles, row by row (corner_blocks), so
+# that kernels/bvh.cl tests a leaf's triangles 8 at a time with vector loads (the kernels are
+# written for 8: a leaf holds at most 8 triangles, bvh.WIDE and bvh.LARGE).
+CORNER_BLOCK = 8
+
+
+def corner_blocks(corners: np.ndarray, block: int | None = None) -> np.ndarray:
+    """The (T, 3, 3) corners as the kernels read them (kernels/scene.cl corner_row): blocks of
+    `block` triangles, each 9 rows (3 k + axis) of `block` floats; the last block padded with
+    zeros (degenerate triangles, which no leaf names)."""
+    block = block or CORNER_BLOCK
+    blocks = max(1, -(-len(corners) // block))
+    padded = np.zeros((blocks * block, 9), dtype=np.float32)
+    padded[: len(corners)] = corners.reshape(len(corners), 9)
+    return np.ascontiguousarray(padded.reshape(blocks, block, 9).transpose(0, 2, 1)).ravel()
 
 
 # Triangles while the scene is flattened: material, light and flags apart, packed into
@@ -327,6 +344,7 @@ def flatten(scene: Scene) -> FlatScene:
         "MAX_BOUNCES": integ.max_bounces,
         "BVH_WIDTH": bvh.width,
         "BVH_STACK_SIZE": stack_size_define(bvh),
+        "CORNER_BLOCK": CORNER_BLOCK,
     }
     if not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
         flags.add("PACKET_PATHS")
@@ -351,7 +369,5 @@ def flatten(scene: Scene) -> FlatScene:
         flags=flags,
         defines=defines,
         triangle_source=triangle_source,
-        corners=pos.astype(np.float32)[triangles["v"][:n_tri]].ravel()
-        if n_tri
-        else np.zeros(9, np.float32),
+        corners=corner_blocks(pos.astype(np.float32)[triangles["v"][:n_tri]]),
     )

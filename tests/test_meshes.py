@@ -119,9 +119,13 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
         flat.triangle_material.astype(np.float64),
     )
     np.testing.assert_allclose(got, expected, atol=2e-5)
-    # what traversal reads: every triangle's corners, in the same order
+    # what traversal reads: every triangle's corners, in the same order, in blocks of
+    # CORNER_BLOCK triangles whose row 3 k + axis holds that coordinate of corner k
     corners = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
-    assert np.array_equal(flat.corners.reshape(-1, 3, 3), corners)
+    block = pyrt.flatten.CORNER_BLOCK
+    rows = flat.corners.reshape(-1, 9, block).transpose(0, 2, 1).reshape(-1, 3, 3)
+    assert np.array_equal(rows[:n], corners)
+    assert not rows[n:].any()  # the last block's padding
     # triangle_source maps each stored triangle back to the input's numbering
     stored = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
     np.testing.assert_allclose(stored, two[0][tri_in[flat.triangle_source]], atol=1e-6)
