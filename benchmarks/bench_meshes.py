@@ -83,7 +83,7 @@ def bench_build(sizes: list[int], reference: bool, ctx: cl.Context) -> None:
         indices = g.indices.astype(np.int32)
         start = time.perf_counter()
         corners = positions[indices]
-        tree = bvh.build_bvh(corners.min(axis=1), corners.max(axis=1))
+        tree = bvh.build_bvh(corners.min(axis=1), corners.max(axis=1), triangles=len(indices))
         mf = cl.mem_flags
         for array in (tree.nodes, tree.primitive_index):
             cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=array)
@@ -91,7 +91,9 @@ def bench_build(sizes: list[int], reference: bool, ctx: cl.Context) -> None:
         ref_cost, ref_seconds, ratio = float("nan"), float("nan"), float("nan")
         if reference and size <= 1_000_000:
             start = time.perf_counter()
-            ref = bvh.build_bvh(corners.min(axis=1), corners.max(axis=1), reference=True)
+            ref = bvh.build_bvh(
+                corners.min(axis=1), corners.max(axis=1), reference=True, triangles=len(indices)
+            )
             ref_seconds = time.perf_counter() - start
             ref_cost, ratio = ref.sah_cost, tree.sah_cost / ref.sah_cost
         n = len(indices)

@@ -49,19 +49,20 @@ class TreeShape:
 NARROW = TreeShape(width=4, traversal_cost=1.0, max_leaf=4)
 WIDE = TreeShape(width=8, traversal_cost=1.5, max_leaf=8)
 WIDE_FROM = 256  # primitives
-# Large meshes: a node costs more against a triangle (the tree is out of cache; a leaf of
-# triangles is one run of records, pyrt/flatten.py), so fewer, fuller leaves. Measured in one
-# process (200k incoherent rays, 1 thread, median of 11 paired runs) against WIDE:
-# 100k triangles 1.08x, 200k 1.12x, 400k 0.98x, 1M 1.08-1.11x; 50k 0.99x and 2k-20k 0.91-0.97x,
-# hence only from 100k. Node memory at 1M: 39.9 -> 19.0 bytes per triangle.
-LARGE = TreeShape(width=8, traversal_cost=2.5, max_leaf=8)
-LARGE_FROM = 100_000  # primitives
+# Scenes mostly of triangles: kernels/bvh.cl tests a leaf's triangles 8 at a time (their
+# corners stored in blocks of 8), so a leaf of 8 costs about what one triangle did, and fuller
+# leaves pay. SAH node cost 4 against WIDE's 1.5, measured in one process (200k incoherent
+# rays on displaced spheres): 2k triangles 1.05x, 20k 1.07x, 200k 1.17-1.20x, 1M 1.15-1.16x;
+# node costs 6 and 8 gave the same within 2-4%, 2.5 was 0.9-1.0x of 4. Not for analytic shapes,
+# tested one at a time in a leaf: 400 spheres rendered 0.86x as fast with it.
+MESH = TreeShape(width=8, traversal_cost=4.0, max_leaf=8)
 
 
-def tree_shape(primitives: int) -> TreeShape:
-    if primitives >= LARGE_FROM:
-        return LARGE
-    return WIDE if primitives >= WIDE_FROM else NARROW
+def tree_shape(primitives: int, triangles: int = 0) -> TreeShape:
+    """The tree for `primitives` boxes, `triangles` of which are triangles."""
+    if primitives < WIDE_FROM:
+        return NARROW
+    return MESH if 2 * triangles >= primitives else WIDE
 
 
 @dataclass
@@ -134,10 +135,14 @@ def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray, s
 
 
 def build_bvh(
-    lo: np.ndarray, hi: np.ndarray, reference: bool = False, shape: TreeShape | None = None
+    lo: np.ndarray,
+    hi: np.ndarray,
+    reference: bool = False,
+    shape: TreeShape | None = None,
+    triangles: int = 0,
 ) -> BVH:
-    """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1), of the shape
-    ``tree_shape(N)`` unless one is given."""
+    """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1), `triangles` of
+    which bound triangles, of the shape ``tree_shape(N, triangles)`` unless one is given."""
     lo = np.asarray(lo, dtype=np.float32)
     hi = np.asarray(hi, dtype=np.float32)
     n = len(lo)
@@ -145,7 +150,7 @@ def build_bvh(
         raise ValueError("a BVH needs at least one primitive")
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("a BVH needs finite primitive bounds")
-    shape = shape or tree_shape(n)
+    shape = shape or tree_shape(n, triangles)
     if reference:
         levels, order, depth = _build_reference(lo, hi, shape)
     else:

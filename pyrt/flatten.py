@@ -93,7 +93,7 @@ class FlatScene:
 
 # Triangle corners are stored in blocks of this many triangles, row by row (corner_blocks), so
 # that kernels/bvh.cl tests a leaf's triangles 8 at a time with vector loads (the kernels are
-# written for 8: a leaf holds at most 8 triangles, bvh.WIDE and bvh.LARGE).
+# written for 8: a leaf holds at most 8 triangles, bvh.WIDE and bvh.MESH).
 CORNER_BLOCK = 8
 
 
@@ -254,7 +254,7 @@ def flatten(scene: Scene) -> FlatScene:
     if lo_parts:
         prim_lo = np.concatenate(lo_parts)
         prim_hi = np.concatenate(hi_parts)
-        bvh = build_bvh(prim_lo, prim_hi)
+        bvh = build_bvh(prim_lo, prim_hi, triangles=n_tri)
         scene_lo, scene_hi = prim_lo.min(axis=0), prim_hi.max(axis=0)
         scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
     else:

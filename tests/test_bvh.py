@@ -20,11 +20,11 @@ from pyrt.flatten import flatten
 MATERIALS = [{"type": "diffuse", "name": "grey", "color": 0.5}]
 
 
-@pytest.fixture(autouse=True, params=["NARROW", "WIDE", "LARGE"], ids=lambda name: name.lower())
+@pytest.fixture(autouse=True, params=["NARROW", "WIDE", "MESH"], ids=lambda name: name.lower())
 def tree_width(request, monkeypatch):
     """Every test runs on every tree shape pyrt/bvh.py makes (it picks one by scene size)."""
     shape = getattr(bvh, request.param)
-    monkeypatch.setattr(bvh, "tree_shape", lambda primitives: shape)
+    monkeypatch.setattr(bvh, "tree_shape", lambda primitives, triangles=0: shape)
     return shape.width
 
 

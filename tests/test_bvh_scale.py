@@ -13,7 +13,7 @@ BVH_STACK_SIZE = 64  # kernels/bvh.cl's default; pyrt/flatten.py raises it for d
 
 
 @pytest.fixture(
-    params=[bvh.NARROW, bvh.WIDE, bvh.LARGE],
+    params=[bvh.NARROW, bvh.WIDE, bvh.MESH],
     ids=lambda s: f"width{s.width}-cost{s.traversal_cost}",
 )
 def shape(request) -> bvh.TreeShape:
