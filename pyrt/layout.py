@@ -42,8 +42,9 @@ SHAPE = np.dtype(
 # one packed word, `info`: the low TRI_INDEX_BITS bits hold the material index, or for an
 # emissive triangle (TRI_EMISSIVE) its light index (the light record names the material); the
 # bits above are TRI_* flags. The corners' positions are a separate array, 9 floats per
-# triangle in the same order (FlatScene.corners), which is all that traversal reads: no vertex
-# index lookup in between. 16 bytes: it counts against the mesh memory budget (issue 5).
+# triangle in the same order, in blocks of 8 triangles (FlatScene.corners, kernels/scene.cl
+# corner_row), which is all that traversal reads: no vertex index lookup in between.
+# 16 bytes: it counts against the mesh memory budget (issue 5).
 TRIANGLE = np.dtype([("v", I, 3), ("info", I)])
 
 # Wide BVH node: the boxes of up to `width` children, component-major (lo[axis][slot]), so
