@@ -171,56 +171,60 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
         int mask = box_entries(n, &box_ray, tmax, &entry_w);
         float entries[BVH_WIDTH];
         vstorew(entry_w, 0, entries);
-        /* leaves now; interior children kept, sorted nearest first */
+        /* One pass over the children hit: interior ones kept, sorted nearest first, leaves
+         * listed, and the memory of both prefetched, so that it arrives while the leaves are
+         * tested (the traversal waits on memory, not arithmetic, in large meshes). In one
+         * process, against no prefetch: nodes 1.10-1.19x at 1M triangles (1.01-1.02x at
+         * 20k-50k); leaf corners on top 1.09-1.20x at 200k-1M (0.98-1.01x at 2k-20k). One pass
+         * instead of a prefetch pass and a test pass: 1.02-1.03x on the mesh render. */
         int next[BVH_WIDTH];
         float next_entry[BVH_WIDTH];
         int k = 0;
-        /* The nodes of the interior children hit, and the corners of the leaves of triangles
-         * hit, are fetched while the leaves come first: the traversal waits on memory, not
-         * arithmetic, in large meshes. In one process, against no prefetch: nodes 1.10-1.19x
-         * at 1M triangles (1.01-1.02x at 20k-50k); corners on top 1.09-1.20x at 200k-1M
-         * (0.98-1.01x at 2k-20k). */
-        for (int m = mask; m != 0; m &= m - 1) {
-            int slot = 31 - clz(m & -m);
-            if (n->count[slot] == 0) prefetch_bytes(&scene->nodes[n->child[slot]], sizeof(BVHNode));
-#ifdef HAS_TRIANGLES
-            else if (n->count[slot] & LEAF_TRIANGLE_RUN) {
-                int first = n->child[slot], last = first + (n->count[slot] & ~LEAF_TRIANGLE_RUN) - 1;
-                prefetch_bytes(corner_row(scene, first - first % CORNER_BLOCK, 0),
-                               36 * CORNER_BLOCK *
-                                   (last / CORNER_BLOCK - first / CORNER_BLOCK + 1));
-            }
-#endif
-        }
+        int leaf_first[BVH_WIDTH], leaf_size[BVH_WIDTH];
+        int leaves = 0;
         while (mask != 0) {
             int slot = 31 - clz(mask & -mask);
             mask &= mask - 1;
-            int count = n->count[slot];
+            int count = n->count[slot], child = n->child[slot];
             if (count > 0) {
+                leaf_first[leaves] = child;
+                leaf_size[leaves++] = count;
 #ifdef HAS_TRIANGLES
-                bool leaf_hit = (count & LEAF_TRIANGLE_RUN)
-                                    ? intersect_triangle_run(scene, n->child[slot],
-                                                             count & ~LEAF_TRIANGLE_RUN, rt,
-                                                             any_hit, &tmax, hit)
-                                    : intersect_leaf(scene, n->child[slot], count, ray, rt,
-                                                     any_hit, &tmax, hit);
-#else
-                bool leaf_hit =
-                    intersect_leaf(scene, n->child[slot], count, ray, rt, any_hit, &tmax, hit);
-#endif
-                if (leaf_hit) {
-                    found = true;
-                    if (any_hit) return true;
+                if (count & LEAF_TRIANGLE_RUN) {
+                    int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
+                    prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
+                                   36 * CORNER_BLOCK *
+                                       (last / CORNER_BLOCK - child / CORNER_BLOCK + 1));
                 }
+#endif
             } else {
+                prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
                 float e = entries[slot];
                 int j = k++;
                 for (; j > 0 && next_entry[j - 1] > e; --j) {
                     next[j] = next[j - 1];
                     next_entry[j] = next_entry[j - 1];
                 }
-                next[j] = n->child[slot];
+                next[j] = child;
                 next_entry[j] = e;
+            }
+        }
+        for (int i = 0; i < leaves; ++i) {
+            int count = leaf_size[i];
+#ifdef HAS_TRIANGLES
+            bool leaf_hit = (count & LEAF_TRIANGLE_RUN)
+                                ? intersect_triangle_run(scene, leaf_first[i],
+                                                         count & ~LEAF_TRIANGLE_RUN, rt, any_hit,
+                                                         &tmax, hit)
+                                : intersect_leaf(scene, leaf_first[i], count, ray, rt, any_hit,
+                                                 &tmax, hit);
+#else
+            bool leaf_hit =
+                intersect_leaf(scene, leaf_first[i], count, ray, rt, any_hit, &tmax, hit);
+#endif
+            if (leaf_hit) {
+                found = true;
+                if (any_hit) return true;
             }
         }
         /* a closer hit found in a leaf may rule out interior children */
