@@ -25,6 +25,9 @@ from .program import build_program
 from .scene import Scene
 
 PASS_SECONDS = 0.25
+# Without a time budget the first pass takes this many paths' worth of samples per pixel (at
+# least one): a small image is not split into passes of one sample (see next_pass_samples).
+FIRST_PASS_PATHS = 2**20
 # Work-items per work-group of render_pass (one pixel each); None lets the driver choose.
 LOCAL_SIZE: int | None = 64
 AOVS = ("albedo", "normal", "variance", "samples")
@@ -129,6 +132,18 @@ def _memory_errors(method: Callable[_P, _R]) -> Callable[_P, _R]:
             raise DeviceMemoryError(f"{problem}: {detail}") from None
 
     return wrapper
+
+
+def next_pass_samples(last: int, last_seconds: float, remaining: int) -> int:
+    """Samples per pixel of the next pass: about PASS_SECONDS' worth at the last pass's rate,
+    at most 8 times the last pass (a first pass of one sample can time badly), and all that
+    remains when less than half a pass would be left over. Few, long passes keep each work
+    item on one pixel's samples, whose rays share the scene's memory: on the 1M-triangle render
+    of benchmarks/bench_meshes.py, 16 spp ran 1.2x as fast in one pass as in passes of 1, 2, 4,
+    8 and 1 (the doubling this replaced)."""
+    want = int(PASS_SECONDS * last / last_seconds) if last_seconds > 0 else 8 * last
+    batch = max(last, min(8 * last, want), 1)
+    return remaining if remaining - batch < batch // 2 else batch
 
 
 @dataclass
@@ -299,7 +314,7 @@ class Renderer:
         )
         run._pixels = n
         done = 0
-        batch = pass_samples or 1
+        batch = pass_samples or (1 if time_budget is not None else max(1, FIRST_PASS_PATHS // n))
         start = time.perf_counter()
         try:
             while done < target:
@@ -315,8 +330,8 @@ class Renderer:
                     progress(done, target, elapsed)
                 if time_budget is not None and elapsed >= time_budget:
                     break
-                if pass_samples is None and elapsed_pass < PASS_SECONDS / 2:
-                    batch *= 2
+                if pass_samples is None:
+                    batch = next_pass_samples(count, elapsed_pass, target - done)
                 if time_budget is not None and elapsed_pass > 0:
                     per_sample = elapsed_pass / count
                     remaining = max(time_budget - elapsed, 0.0)

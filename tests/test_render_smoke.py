@@ -66,3 +66,21 @@ def test_threads_limit_pocl_through_its_thread_pool():
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "1"
+
+
+def test_pass_schedule():
+    """Pass sizes (pyrt.render.next_pass_samples): about PASS_SECONDS' worth at the last pass's
+    rate, at most 8x the last pass, never fewer samples than it, and the rest in one pass when
+    less than half a pass would be left over; a small image starts with a pass of many
+    samples, a time budget with one sample."""
+    from pyrt.render import PASS_SECONDS, next_pass_samples
+
+    assert next_pass_samples(1, PASS_SECONDS / 1000, 10**6) == 8  # capped at 8x
+    assert next_pass_samples(4, PASS_SECONDS / 2.5, 10**6) == 10  # fills PASS_SECONDS
+    assert next_pass_samples(8, PASS_SECONDS, 10**6) == 8  # never fewer than the last pass
+    assert next_pass_samples(8, PASS_SECONDS / 5, 12) == 12  # 12 - 40 < 20: all the rest
+    assert next_pass_samples(8, PASS_SECONDS / 5, 100) == 40
+    renderer = pyrt.Renderer(small_cornell())  # 48x36 pixels: 1728 paths per sample
+    assert renderer.render(spp=16, seed=3).stats.passes == 1
+    budget = renderer.render(spp=16, seed=3, time_budget=60.0)
+    assert budget.stats.passes > 1 and np.all(budget.sample_count == 16)
