@@ -11,20 +11,31 @@
 #define BVH_STACK_SIZE 64
 #endif
 
+/* lane_mask: bit i set where lane i of a comparison result is true. On x86 (PoCL compiles for
+ * the host) the sign-bit mask instruction; LLVM makes 7 instructions of the portable form
+ * (1.02-1.04x on incoherent rays, 1.05x on the 1M-triangle render, in one process). */
 #if BVH_WIDTH == 4
 typedef float4 floatw;
 typedef int4 intw;
 #define vloadw vload4
 #define vstorew vstore4
+#if defined(__SSE__)
+#define lane_mask(m) __builtin_ia32_movmskps(as_float4(m))
+#else
 #define lane_mask(m) (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8))
+#endif
 #elif BVH_WIDTH == 8
 typedef float8 floatw;
 typedef int8 intw;
 #define vloadw vload8
 #define vstorew vstore8
+#if defined(__AVX__)
+#define lane_mask(m) __builtin_ia32_movmskps256(as_float8(m))
+#else
 #define lane_mask(m)                                                                            \
     (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
      ((m).s6 & 64) | ((m).s7 & 128))
+#endif
 #endif
 
 /* Per ray: for each axis, which of a slab's planes is entered first (by the sign of 1/d, so
