@@ -10,6 +10,7 @@ import numpy as np
 
 from . import layout
 from .bvh import BVH, build_bvh, empty_bvh
+from .errors import SceneError
 from .geometry import Shape, shape_records
 from .lights import alias_table, area_light_record, light_record
 from .materials import FLAGS as MATERIAL_FLAGS
@@ -115,11 +116,13 @@ _TRIANGLE_BUILD = np.dtype(
 )
 
 
-def _packed_triangles(build: np.ndarray) -> np.ndarray:
+def _packed_triangles(build: np.ndarray, file: str) -> np.ndarray:
     emissive = build["light"] >= 0
     index = np.where(emissive, build["light"], build["material"])
     if len(index) and int(index.max()) > layout.TRI_INDEX_MASK:
-        raise ValueError(f"more than {layout.TRI_INDEX_MASK} materials or triangle lights")
+        raise SceneError(
+            file, "", f"more than {layout.TRI_INDEX_MASK} materials or emissive triangles"
+        )
     packed = np.zeros(len(build), dtype=layout.TRIANGLE)
     packed["v"] = build["v"]
     packed["info"] = index | build["flags"] | np.where(emissive, layout.TRI_EMISSIVE, 0)
@@ -352,7 +355,7 @@ def flatten(scene: Scene) -> FlatScene:
 
     return FlatScene(
         shapes=shape_records(shapes),
-        triangles=_packed_triangles(triangles),
+        triangles=_packed_triangles(triangles, scene.file),
         positions=pos.astype(np.float32).ravel(),
         normals=normal_array.astype(np.float32).ravel(),
         uvs=uv_array.astype(np.float32).ravel(),

@@ -600,3 +600,11 @@ def test_every_corpus_file_loads_and_renders_or_gives_a_one_line_error():
         worker.close()
     assert not failures, "\n".join(failures)
     assert loaded >= 40 and rendered >= 5 and errors >= 10, (loaded, rendered, errors)
+
+
+def test_too_many_materials_for_the_packed_triangle_info_is_a_scene_error():
+    build = np.zeros(2, dtype=pyrt.flatten._TRIANGLE_BUILD)
+    build["light"] = -1
+    build["material"] = [0, layout.TRI_INDEX_MASK + 1]
+    with pytest.raises(SceneError, match=r"^big\.json: more than \d+ materials"):
+        pyrt.flatten._packed_triangles(build, "big.json")
