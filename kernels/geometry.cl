@@ -104,6 +104,20 @@ inline bool intersect_shape(__global const Shape* s, Ray ray, float tmin, float 
 #endif
 }
 
+/* The shear of the triangle's vertices along the ray and the three edge functions e0, e1, e2
+ * (the weights of the 1st, 2nd and 3rd vertex), for one triangle (T float) or one per lane
+ * (T float8); both tests below use this one arithmetic, so they agree bit for bit. */
+#define TRIANGLE_EDGE_FUNCTIONS(T) \
+    ax -= rt.sx * az;              \
+    ay -= rt.sy * az;              \
+    bx -= rt.sx * bz;              \
+    by -= rt.sy * bz;              \
+    cx -= rt.sx * cz;              \
+    cy -= rt.sy * cz;              \
+    T e0 = bx * cy - by * cx;      \
+    T e1 = cx * ay - cy * ax;      \
+    T e2 = ax * by - ay * bx
+
 /* Watertight ray-triangle test on vertices already relative to the ray origin, in the
  * permuted axes of rt. The edge functions of an edge shared by two triangles are computed from
  * the same two sheared vertices in both, and without contraction into fused multiply-adds
@@ -113,15 +127,7 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
                                float cy, float cz, RayTri rt, float tmin, float tmax, float* t_out,
                                float* b1_out, float* b2_out) {
 #pragma OPENCL FP_CONTRACT OFF
-    ax -= rt.sx * az;
-    ay -= rt.sy * az;
-    bx -= rt.sx * bz;
-    by -= rt.sy * bz;
-    cx -= rt.sx * cz;
-    cy -= rt.sy * cz;
-    float e0 = bx * cy - by * cx; /* weight of the 1st vertex */
-    float e1 = cx * ay - cy * ax; /* weight of the 2nd vertex */
-    float e2 = ax * by - ay * bx; /* weight of the 3rd vertex */
+    TRIANGLE_EDGE_FUNCTIONS(float);
     if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return false;
     float det = e0 + e1 + e2;
     if (det == 0.0f) return false; /* degenerate, or the ray lies in the triangle's plane */
@@ -152,15 +158,7 @@ inline float8 triangle_ray_space8(float8 ax, float8 ay, float8 az, float8 bx, fl
                                   float8 bz, float8 cx, float8 cy, float8 cz, RayTri rt,
                                   float tmin, float tmax, float8* b1_out, float8* b2_out) {
 #pragma OPENCL FP_CONTRACT OFF
-    ax -= rt.sx * az;
-    ay -= rt.sy * az;
-    bx -= rt.sx * bz;
-    by -= rt.sy * bz;
-    cx -= rt.sx * cz;
-    cy -= rt.sy * cz;
-    float8 e0 = bx * cy - by * cx;
-    float8 e1 = cx * ay - cy * ax;
-    float8 e2 = ax * by - ay * bx;
+    TRIANGLE_EDGE_FUNCTIONS(float8);
     int8 outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
     float8 det = e0 + e1 + e2;
     float8 inv_det = 1.0f / det;
