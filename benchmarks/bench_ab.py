@@ -11,8 +11,8 @@ of --repeats), so a ratio compares like with like.
         place pyrt.flatten.PACKET_MAX_SHAPES: the packet tracer tests every shape, the scalar
         one culls with the BVH
     python benchmarks/bench_ab.py bvh-width [--sizes 2000,20000,200000,1000000] [--repeats 7]
-        4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.WIDE), incoherent
-        closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
+        4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.MESH, the tree meshes
+        get), incoherent closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
     python benchmarks/bench_ab.py define NAME [--scenes cornell_diffuse] [--spp 8] [--repeats 5]
         a kernel change behind a temporary preprocessor define: the scenes rendered by
         programs built with and without -DNAME, with the largest pixel difference
