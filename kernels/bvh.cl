@@ -1,8 +1,8 @@
 /* BVH traversal of a BVH_WIDTH-wide tree whose nodes hold all children's boxes, component-
  * major (pyrt/bvh.py builds it, pyrt/layout.py declares it). One step tests the ray against
  * every child box at once with vector operations (the SIMD lanes of a CPU serve one ray, as
- * PoCL cannot vectorize the branchy traversal across work items), tests leaf children's
- * primitives straight away, and continues with the nearest interior child that was hit; the
+ * PoCL cannot vectorize the branchy traversal across work items), tests the primitives of the
+ * leaf children it hits, and continues with the nearest interior child that was hit; the
  * others go on the stack farthest first, with their entry distances, so that they are skipped
  * on the way back when a closer hit was found meanwhile. Any-hit (shadow rays) returns at the
  * first hit. BVH_STACK_SIZE (pyrt/flatten.py) is at least the tree's worst case. */
@@ -132,8 +132,8 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
     bool found = false;
     int end = first + count;
     const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
-    for (int block = first / 8; 8 * block < end; ++block) {
-        __global const float* rows = scene->corners + 72 * block;
+    for (int base = first - first % CORNER_BLOCK; base < end; base += CORNER_BLOCK) {
+        __global const float* rows = corner_row(scene, base, 0);
         float8 b1, b2;
         float8 t = triangle_ray_space8(
             vload8(0, rows + 8 * rt.kx) - rt.ox, vload8(0, rows + 8 * rt.ky) - rt.oy,
@@ -141,7 +141,7 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
             vload8(0, rows + 8 * (3 + rt.ky)) - rt.oy, vload8(0, rows + 8 * (3 + rt.kz)) - rt.oz,
             vload8(0, rows + 8 * (6 + rt.kx)) - rt.ox, vload8(0, rows + 8 * (6 + rt.ky)) - rt.oy,
             vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, *tmax, &b1, &b2);
-        int8 index = 8 * block + lane;
+        int8 index = base + lane;
         t = select((float8)(INF_F), t, (index >= first) & (index < end));
         float4 half_min = fmin(t.lo, t.hi);
         float2 quarter_min = fmin(half_min.lo, half_min.hi);
@@ -156,7 +156,7 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
             vstore8(b2, 0, lanes_b2);
             *tmax = best;
             hit->t = best;
-            hit->primitive = scene->shape_count + 8 * block + k;
+            hit->primitive = scene->shape_count + base + k;
             hit->u = lanes_b1[k];
             hit->v = lanes_b2[k];
             found = true;

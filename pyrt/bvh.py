@@ -467,23 +467,3 @@ def _collapse(
         record["count"] = np.where(empty, -1, np.where(inner, 0, node_count[safe]))
         nodes[position[wide_of[frontier]]] = record
     return nodes, int((stack + pushes).max())
-
-
-def _depth_first_index(levels: _Levels, fc: np.ndarray, interior: np.ndarray) -> np.ndarray:
-    """Pre-order position of every interior build node among the interior nodes, from subtree
-    sizes: a left child comes right after its parent, the right child after the left subtree.
-    One vectorized pass per level, bottom-up for the sizes and top-down for the positions."""
-    bounds = np.cumsum([0] + [len(c) for c in levels.count])
-    size = interior.astype(np.int64)  # interior nodes in each subtree
-    for level in range(len(levels.count) - 1, -1, -1):
-        ids = np.arange(bounds[level], bounds[level + 1])
-        ids = ids[interior[ids]]
-        size[ids] += size[fc[ids]] + size[fc[ids] + 1]
-    order = np.zeros(len(fc), dtype=np.int64)
-    for level in range(len(levels.count)):
-        ids = np.arange(bounds[level], bounds[level + 1])
-        ids = ids[interior[ids]]
-        left = fc[ids]
-        order[left] = order[ids] + 1
-        order[left + 1] = order[ids] + 1 + size[left]
-    return order

@@ -51,7 +51,8 @@ TRIANGLE = np.dtype([("v", I, 3), ("info", I)])
 # the kernel tests a ray against all of them with one vector operation per slab plane (what a
 # CPU's SIMD units do for a single ray; children's boxes live in the parent, one fetch per
 # step). child[i] is a node index when count[i] == 0, else the first entry of a leaf's
-# primitive range in the primitive index array; count[i] < 0 marks an empty slot, whose box
+# primitive range in the primitive index array (or its first triangle, when count[i] carries
+# LEAF_TRIANGLE_RUN); count[i] < 0 marks an empty slot, whose box
 # is (+inf, -inf) so that every ray misses it. pyrt/bvh.py picks the width per scene; the
 # kernel is built for that one (BVH_WIDTH, and BVHNode is BVHNode4 or BVHNode8).
 BVH_WIDTHS = (4, 8)
@@ -145,7 +146,7 @@ MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR = 6, 7
 LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
 TRI_INDEX_BITS = 27
 TRI_INDEX_MASK = (1 << TRI_INDEX_BITS) - 1
-TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = 1 << 27, 1 << 28, 1 << 29
+TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = (1 << (TRI_INDEX_BITS + k) for k in range(3))
 # A BVH leaf slot whose count carries this bit holds only triangles, and its child is the first
 # of them in the triangle array (they are consecutive there: pyrt/flatten.py _in_leaf_order),
 # so the kernel skips the primitive index for it.
