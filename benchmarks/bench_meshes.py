@@ -107,9 +107,9 @@ def bench_build(sizes: list[int], reference: bool, ctx: cl.Context) -> None:
 def bytes_per_triangle(flat) -> dict[str, float]:
     n = len(flat.triangles)
     parts = {
-        "triangles": flat.triangles.nbytes,
+        "triangles (info, normals)": flat.triangles.nbytes,
         "corners": flat.corners.nbytes,
-        "normals": flat.normals.nbytes,
+        "uvs": flat.triangle_uvs.nbytes,
         "bvh nodes": flat.bvh.nodes.nbytes,
         "leaf index": flat.leaf_index.nbytes,
     }
@@ -128,7 +128,7 @@ def bench_throughput(triangles: int, rays: int) -> None:
     print(
         "bytes per triangle: "
         + ", ".join(f"{k} {v:.1f}" for k, v in per_tri.items())
-        + f"; total {total:.1f} ({total - per_tri['normals']:.1f} without normals)"
+        + f"; total {total:.1f}"
     )
     device = choose_device(None)
     ctx = cl.Context([device])

@@ -36,6 +36,21 @@ inline void prefetch_bytes(__global const void* p, int bytes) {
 #endif
 }
 
+/* A unit vector from 32 bits: two snorm16 coordinates of the octahedral map (Meyer et al. 2010;
+ * pyrt/flatten.py octahedral_encode), x in the low half. The octahedron |x| + |y| + |z| = 1
+ * is unfolded onto the square: its lower half (z < 0) onto the corners beyond the diagonals. */
+inline float3 octahedral_decode(uint word) {
+    float x = (float)(short)(word & 0xFFFFu) * (1.0f / 32767.0f);
+    float y = (float)(short)(word >> 16) * (1.0f / 32767.0f);
+    float z = 1.0f - fabs(x) - fabs(y);
+    if (z < 0.0f) {
+        float fx = (1.0f - fabs(y)) * (x >= 0.0f ? 1.0f : -1.0f);
+        y = (1.0f - fabs(x)) * (y >= 0.0f ? 1.0f : -1.0f);
+        x = fx;
+    }
+    return normalize((float3)(x, y, z));
+}
+
 /* An orthonormal basis around a unit vector n (Duff et al. 2017, branchless, no singularity). */
 inline void make_frame(float3 n, float3* t, float3* b) {
     float sign = n.z >= 0.0f ? 1.0f : -1.0f;

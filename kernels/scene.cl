@@ -16,8 +16,7 @@ typedef struct SceneData {
     __global const Shape* shapes;
     __global const Triangle* triangles;
     __global const float* corners;   /* 9 floats per triangle, in blocks: corner_row */
-    __global const float* normals;   /* 3 floats per vertex, where TRI_HAS_NORMALS */
-    __global const float* uvs;       /* 2 floats per vertex, where TRI_HAS_UVS */
+    __global const float* uvs;       /* 6 per triangle (its corners' u, v), where TRI_HAS_UVS */
     __global const BVHNode* nodes;
     __global const int* primitive_index; /* BVH leaf order -> primitive id */
     __global const Material* materials;
@@ -90,8 +89,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         sf.ng = normalize(cross(p1 - p0, p2 - p0));
         sf.ns = sf.ng;
         if (info & TRI_HAS_NORMALS) {
-            float3 n = b0 * vload3(tri->v[0], scene->normals) + b1 * vload3(tri->v[1], scene->normals) +
-                       b2 * vload3(tri->v[2], scene->normals);
+            float3 n = b0 * octahedral_decode(tri->normal[0]) +
+                       b1 * octahedral_decode(tri->normal[1]) +
+                       b2 * octahedral_decode(tri->normal[2]);
             float len = length(n);
             if (len > 0.0f) {
                 n /= len;
@@ -103,9 +103,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         /* without uvs: world x, projected onto the tangent plane when the frame is built */
         sf.dpdu = (float3)(1.0f, 0.0f, 0.0f);
         if (info & TRI_HAS_UVS) {
-            float2 uv0 = vload2(tri->v[0], scene->uvs);
-            sf.dpdu = triangle_dpdu(p1 - p0, p2 - p0, vload2(tri->v[1], scene->uvs) - uv0,
-                                    vload2(tri->v[2], scene->uvs) - uv0, sf.dpdu);
+            float2 uv0 = vload2(3 * t, scene->uvs);
+            sf.dpdu = triangle_dpdu(p1 - p0, p2 - p0, vload2(3 * t + 1, scene->uvs) - uv0,
+                                    vload2(3 * t + 2, scene->uvs) - uv0, sf.dpdu);
         }
 #endif
     }
@@ -115,8 +115,8 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 /* Kernel arguments that carry the scene, in the order pyrt/device.py passes them. */
 #define SCENE_ARGS                                                                              \
     __global const Shape *shapes, __global const Triangle *triangles,                           \
-        __global const float *corners, __global const float *normals,                           \
-        __global const float *uvs, __global const BVHNode *nodes,                               \
+        __global const float *corners, __global const float *uvs,                               \
+        __global const BVHNode *nodes,                                                          \
         __global const int *primitive_index, __global const Material *materials,                \
         __global const Light *lights, __global const float *alias_probability,                  \
         __global const int *alias_index, int shape_count, int light_count, float4 background_radius
@@ -126,7 +126,6 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     scene.shapes = shapes;                                                                      \
     scene.triangles = triangles;                                                                \
     scene.corners = corners;                                                                    \
-    scene.normals = normals;                                                                    \
     scene.uvs = uvs;                                                                            \
     scene.nodes = nodes;                                                                        \
     scene.primitive_index = primitive_index;                                                    \

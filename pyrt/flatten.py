@@ -47,10 +47,10 @@ def light_flags(lights: np.ndarray) -> set[str]:
 @dataclass
 class FlatScene:
     shapes: np.ndarray
-    triangles: np.ndarray
+    triangles: np.ndarray  # layout.TRIANGLE: info and corner normals, in leaf order
     positions: np.ndarray  # float32 (V * 3); on the host only, the device has `corners`
-    normals: np.ndarray
-    uvs: np.ndarray
+    normals: np.ndarray  # float32 (V * 3) per vertex; on the host only (triangles' normal)
+    uvs: np.ndarray  # float32 (V * 2) per vertex; on the host only (triangle_uvs)
     bvh: BVH
     materials: np.ndarray
     lights: np.ndarray
@@ -69,6 +69,11 @@ class FlatScene:
     # float32, 9 per triangle: its corners' positions in blocks (corner_blocks; what traversal
     # reads; `positions` and the vertex indices are for shading attributes and the host)
     corners: np.ndarray = field(default_factory=lambda: np.zeros(9, dtype=np.float32))
+    # int32 (T, 3): every triangle's vertex indices into positions, normals and uvs (host only)
+    triangle_vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
+    # float32, 6 per triangle where any has uvs (its corners' u, v), else one unused entry:
+    # per triangle like `triangles`, so that a hit reads no vertex indices
+    triangle_uvs: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.float32))
 
     @property
     def triangle_count(self) -> int:
@@ -116,7 +121,23 @@ _TRIANGLE_BUILD = np.dtype(
 )
 
 
-def _packed_triangles(build: np.ndarray, file: str) -> np.ndarray:
+def octahedral_encode(n: np.ndarray) -> np.ndarray:
+    """Unit vectors (N, 3) as uint32: the octahedral map's two coordinates (Meyer et al. 2010,
+    "On floating-point normal vectors") as snorm16, x in the low half. Decoded and normalized
+    (kernels/common.h octahedral_decode), a direction is off by at most about 4e-5 rad."""
+    n = np.asarray(n, dtype=np.float64)
+    length = np.abs(n).sum(axis=1, keepdims=True)
+    p = n[:, :2] / np.where(length > 0, length, 1.0)
+    # the lower half folds over the diagonals onto the square's corners
+    sign = np.where(p >= 0.0, 1.0, -1.0)
+    folded = (1.0 - np.abs(p[:, ::-1])) * sign
+    p = np.where(n[:, 2:3] < 0.0, folded, p)
+    q = np.round(np.clip(p, -1.0, 1.0) * 32767.0).astype(np.int64) & 0xFFFF
+    return (q[:, 0] | (q[:, 1] << 16)).astype(np.uint32)
+
+
+def _packed_triangles(build: np.ndarray, normals: np.ndarray | None, file: str) -> np.ndarray:
+    """The device records (layout.TRIANGLE) of the triangles being flattened."""
     emissive = build["light"] >= 0
     index = np.where(emissive, build["light"], build["material"])
     if len(index) and int(index.max()) > layout.TRI_INDEX_MASK:
@@ -124,8 +145,11 @@ def _packed_triangles(build: np.ndarray, file: str) -> np.ndarray:
             file, "", f"more than {layout.TRI_INDEX_MASK} materials or emissive triangles"
         )
     packed = np.zeros(len(build), dtype=layout.TRIANGLE)
-    packed["v"] = build["v"]
     packed["info"] = index | build["flags"] | np.where(emissive, layout.TRI_EMISSIVE, 0)
+    if normals is not None:
+        with_normals = (build["flags"] & layout.TRI_HAS_NORMALS) != 0
+        corner_normals = normals[build["v"][with_normals]].reshape(-1, 3)
+        packed["normal"][with_normals] = octahedral_encode(corner_normals).reshape(-1, 3)
     return packed
 
 
@@ -355,7 +379,9 @@ def flatten(scene: Scene) -> FlatScene:
 
     return FlatScene(
         shapes=shape_records(shapes),
-        triangles=_packed_triangles(triangles, scene.file),
+        triangles=_packed_triangles(
+            triangles, normal_array if any_normals and n_tri else None, scene.file
+        ),
         positions=pos.astype(np.float32).ravel(),
         normals=normal_array.astype(np.float32).ravel(),
         uvs=uv_array.astype(np.float32).ravel(),
@@ -373,4 +399,10 @@ def flatten(scene: Scene) -> FlatScene:
         defines=defines,
         triangle_source=triangle_source,
         corners=corner_blocks(pos.astype(np.float32)[triangles["v"][:n_tri]]),
+        triangle_vertices=triangles["v"][:n_tri].astype(np.int32),
+        triangle_uvs=(
+            uv_array.astype(np.float32)[triangles["v"][:n_tri]].ravel()
+            if any_uvs and n_tri
+            else np.zeros(6, dtype=np.float32)
+        ),
     )

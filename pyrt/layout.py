@@ -12,6 +12,7 @@ import numpy as np
 
 F = np.float32
 I = np.int32  # noqa: E741
+U = np.uint32
 
 # Analytic shapes: spheres, quads (parallelograms) and disks (ellipses), in world space.
 # Planar shapes are p = center + u * axis_u + v * axis_v; (u, v) are recovered from a hit point
@@ -38,14 +39,16 @@ SHAPE = np.dtype(
     ]
 )
 
-# Triangles: their vertices' indices into the per-vertex attribute arrays (normals, uvs) and
-# one packed word, `info`: the low TRI_INDEX_BITS bits hold the material index, or for an
-# emissive triangle (TRI_EMISSIVE) its light index (the light record names the material); the
-# bits above are TRI_* flags. The corners' positions are a separate array, 9 floats per
-# triangle in the same order, in blocks of 8 triangles (FlatScene.corners, kernels/scene.cl
-# corner_row), which is all that traversal reads: no vertex index lookup in between.
-# 16 bytes: it counts against the mesh memory budget (issue 5).
-TRIANGLE = np.dtype([("v", I, 3), ("info", I)])
+# Triangles on the device, in BVH leaf order: one packed word, `info` (the low TRI_INDEX_BITS
+# bits hold the material index, or for an emissive triangle (TRI_EMISSIVE) its light index,
+# whose light record names the material; the bits above are TRI_* flags), and the shading
+# normals of its three corners where TRI_HAS_NORMALS, each a unit vector in 32 bits (two snorm16
+# octahedral coordinates: pyrt/flatten.py octahedral_encode, kernels/common.h
+# octahedral_decode). So a hit's shading reads one 16-byte record and no vertex indices. The
+# corners' positions are a separate array, 9 floats per triangle in the same order, in blocks
+# of 8 triangles (FlatScene.corners, kernels/scene.cl corner_row), which is all that traversal
+# reads. 16 bytes: it counts against the mesh memory budget (issue 5).
+TRIANGLE = np.dtype([("info", I), ("normal", U, 3)])
 
 # Wide BVH node: the boxes of up to `width` children, component-major (lo[axis][slot]), so
 # the kernel tests a ray against all of them with one vector operation per slab plane (what a

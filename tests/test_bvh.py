@@ -48,8 +48,8 @@ def brute_force(h: harness.Harness, origins: np.ndarray, dirs: np.ndarray):
         columns_t.append(t)
         columns_margin.append(margin)
     positions = flat.positions.reshape(-1, 3).astype(np.float64)
-    for tri in flat.triangles[: flat.triangle_count]:
-        t, _, _, margin = ref_triangle(origins, dirs, *positions[tri["v"]])
+    for vertices in flat.triangle_vertices:
+        t, _, _, margin = ref_triangle(origins, dirs, *positions[vertices])
         columns_t.append(t)
         columns_margin.append(margin)
     return np.stack(columns_t, axis=1), np.stack(columns_margin, axis=1)
@@ -128,7 +128,7 @@ def primitive_centres(h: harness.Harness) -> np.ndarray:
     flat = h.flat
     centres = [flat.shapes["center"][: flat.shape_count].astype(np.float64)]
     positions = flat.positions.reshape(-1, 3).astype(np.float64)
-    centres.append(positions[flat.triangles["v"][: flat.triangle_count]].mean(axis=1))
+    centres.append(positions[flat.triangle_vertices].mean(axis=1))
     return np.concatenate(centres)
 
 

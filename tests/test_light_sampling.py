@@ -265,7 +265,7 @@ def test_mesh_light_picks_triangles_by_area_and_samples_them_uniformly():
     ]
     h = build(surfaces)
     positions = h.flat.positions.reshape(-1, 3).astype(np.float64)
-    corners = positions[h.flat.triangles["v"][: len(tris)]]
+    corners = positions[h.flat.triangle_vertices[: len(tris)]]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     areas = 0.5 * np.linalg.norm(normals, axis=1)
     normals /= 2 * areas[:, None]

@@ -115,26 +115,26 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
         flat.positions.reshape(-1, 3),
         flat.normals.reshape(-1, 3),
         flat.uvs.reshape(-1, 2),
-        flat.triangles["v"][:n],
+        flat.triangle_vertices,
         flat.triangle_material.astype(np.float64),
     )
     np.testing.assert_allclose(got, expected, atol=2e-5)
     # what traversal reads: every triangle's corners, in the same order, in blocks of
     # CORNER_BLOCK triangles whose row 3 k + axis holds that coordinate of corner k
-    corners = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
+    corners = flat.positions.reshape(-1, 3)[flat.triangle_vertices]
     block = pyrt.flatten.CORNER_BLOCK
     rows = flat.corners.reshape(-1, 9, block).transpose(0, 2, 1).reshape(-1, 3, 3)
     assert np.array_equal(rows[:n], corners)
     assert not rows[n:].any()  # the last block's padding
     # triangle_source maps each stored triangle back to the input's numbering
-    stored = flat.positions.reshape(-1, 3)[flat.triangles["v"][:n]]
+    stored = flat.positions.reshape(-1, 3)[flat.triangle_vertices]
     np.testing.assert_allclose(stored, two[0][tri_in[flat.triangle_source]], atol=1e-6)
     # leaf order: the triangles' entries in the BVH's primitive index count up from the shapes
     index = flat.bvh.primitive_index
     tri_entries = index[index >= flat.shape_count]
     assert np.array_equal(tri_entries, flat.shape_count + np.arange(n))
     # vertices numbered by first use: the first-use positions increase
-    _, first = np.unique(flat.triangles["v"][:n].ravel(), return_index=True)
+    _, first = np.unique(flat.triangle_vertices.ravel(), return_index=True)
     assert np.all(np.diff(first) > 0)
 
 
@@ -167,6 +167,41 @@ def test_triangle_info_names_material_or_light_and_flags():
     assert np.all(lights["material"] == 1)
     assert np.array_equal((info & layout.TRI_HAS_NORMALS) != 0, source_mesh == 0)
     assert np.array_equal((info & layout.TRI_HAS_UVS) != 0, source_mesh == 1)
+
+
+def test_shading_normals_are_interpolated_from_the_packed_corner_normals():
+    """The device keeps a triangle's corner normals octahedrally packed in its record
+    (pyrt.flatten.octahedral_encode, kernels/common.h octahedral_decode). A quad whose four
+    vertices share one normal, tilted from the face, shows that normal in every pixel's normal
+    AOV (facing the camera), for normals in all eight octants (both halves of the map)."""
+    rng = np.random.default_rng(11)
+    for octant in range(8):
+        signs = np.array([1.0 if octant & (1 << k) else -1.0 for k in range(3)])
+        face = signs * rng.uniform(0.3, 1.0, 3)
+        face /= np.linalg.norm(face)
+        shading = face + 0.3 * rng.normal(size=3)
+        shading /= np.linalg.norm(shading)
+        u = np.cross(face, [0.0, 0.0, 1.0] if abs(face[2]) < 0.9 else [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(face, u)
+        positions = np.array([-u - v, u - v, u + v, -u + v])
+        eye = 4.0 * face
+        scene = scene_from_dict(
+            {
+                "camera": {
+                    "transform": {"from": eye.tolist(), "at": [0, 0, 0], "up": u.tolist()},
+                    "vertical fov": 20,
+                    "resolution": [6, 6],
+                },
+                "materials": [DIFFUSE | {"name": "m"}],
+            }
+        )
+        normals = np.tile(shading, (4, 1))
+        scene.meshes.append(Mesh(positions, np.array([[0, 1, 2], [0, 2, 3]]), 0, normals))
+        result = pyrt.Renderer(scene, aovs=("normal",)).render(spp=1)
+        got = result.aovs["normal"].reshape(-1, 3)
+        # the map's snorm16 steps are 3e-5; interpolation and normalization add float32 rounding
+        np.testing.assert_allclose(got, np.tile(shading, (len(got), 1)), atol=2e-4)
 
 
 def leaf_slots(flat):
@@ -607,4 +642,4 @@ def test_too_many_materials_for_the_packed_triangle_info_is_a_scene_error():
     build["light"] = -1
     build["material"] = [0, layout.TRI_INDEX_MASK + 1]
     with pytest.raises(SceneError, match=r"^big\.json: more than \d+ materials"):
-        pyrt.flatten._packed_triangles(build, "big.json")
+        pyrt.flatten._packed_triangles(build, None, "big.json")
