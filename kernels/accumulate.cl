@@ -51,6 +51,47 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
 #ifdef AOV_NORMAL
     float3 normal_sum = (float3)(0.0f);
 #endif
+#ifdef RAY_BUNDLES
+    /* BUNDLE_RAYS samples at a time: their camera rays, then their first shadow rays, as
+     * bundles (kernels/bundle.cl); the rest of each path ray by ray */
+    for (uint s0 = sample_begin; s0 < sample_end; s0 += BUNDLE_RAYS) {
+        int count = (int)min((uint)BUNDLE_RAYS, sample_end - s0);
+        PathState path[BUNDLE_RAYS];
+        Ray rays[BUNDLE_RAYS];
+        for (int k = 0; k < count; ++k) {
+            Rng rng = rng_make(pixel, s0 + (uint)k, seed);
+            float4 u = rng_next4(&rng);
+            rays[k] = camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw);
+            path[k] = path_start(rays[k], rng);
+        }
+        Hit hits[BUNDLE_RAYS];
+        int found = intersect_rays(&scene, rays, count, hits);
+        ShadowQuery shadow[BUNDLE_RAYS];
+        Ray shadow_rays[BUNDLE_RAYS];
+        float shadow_t[BUNDLE_RAYS];
+        int pending = 0;
+        for (int k = 0; k < count; ++k) {
+            path_step(&scene, &path[k], (found >> k) & 1, hits[k], &shadow[k]);
+            if (shadow[k].pending) {
+                pending |= 1 << k;
+                shadow_rays[k] = shadow[k].ray;
+                shadow_t[k] = shadow[k].max_t;
+            }
+        }
+        int visible_bits = pending & ~occluded_rays(&scene, shadow_rays, shadow_t, pending);
+        for (int k = 0; k < count; ++k) {
+            if ((visible_bits >> k) & 1) path[k].radiance += shadow[k].contribution;
+            continue_path(&scene, &path[k]);
+            add_sample(&st, path[k].radiance);
+#ifdef AOV_ALBEDO
+            albedo_sum += path[k].aovs.albedo;
+#endif
+#ifdef AOV_NORMAL
+            normal_sum += path[k].aovs.normal;
+#endif
+        }
+    }
+#else
     for (uint s = sample_begin; s < sample_end; ++s) {
         Rng rng = rng_make(pixel, s, seed);
         float4 u = rng_next4(&rng);
@@ -65,6 +106,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         normal_sum += aovs.normal;
 #endif
     }
+#endif
     stats[pixel] = st;
 #ifdef AOV_ALBEDO
     vstore3(vload3(pixel, albedo_out) + albedo_sum, pixel, albedo_out);

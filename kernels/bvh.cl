@@ -86,6 +86,17 @@ __attribute__((always_inline)) inline int box_entries(__global const BVHNode* n,
     return lane_mask(inside);
 }
 
+/* The closest hit is the nearest, and among equally near ones the lowest primitive: the hit
+ * of a ray does not depend on the order in which nodes are visited (kernels/bundle.cl visits
+ * them in another). Tests take hits up to `hit_limit` (tmax, and tmax itself once a hit is
+ * found) and keep_hit settles ties. */
+inline float hit_limit(float tmax, const Hit* hit) {
+    return hit->primitive >= 0 ? nextafter(tmax, INF_F) : tmax;
+}
+inline bool keep_hit(float t, int prim, float tmax, const Hit* hit) {
+    return t < tmax || prim < hit->primitive;
+}
+
 /* Test the primitives first..first+count-1 of the leaf order; tmax shrinks to each closer hit. */
 inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray, RayTri rt,
                            bool any_hit, float* tmax, Hit* hit) {
@@ -94,18 +105,19 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
         int prim = scene->primitive_index[i];
         float t, u, v;
         bool ok = false;
+        float limit = hit_limit(*tmax, hit);
 #ifdef HAS_SHAPES
         if (prim < scene->shape_count) {
-            ok = intersect_shape(&scene->shapes[prim], ray, 0.0f, *tmax, &t, &u, &v);
+            ok = intersect_shape(&scene->shapes[prim], ray, 0.0f, limit, &t, &u, &v);
         } else
 #endif
         {
 #ifdef HAS_TRIANGLES
             ok = intersect_triangle_corners(corner_row(scene, prim - scene->shape_count, 0),
-                                            CORNER_BLOCK, rt, 0.0f, *tmax, &t, &u, &v);
+                                            CORNER_BLOCK, rt, 0.0f, limit, &t, &u, &v);
 #endif
         }
-        if (ok) {
+        if (ok && keep_hit(t, prim, *tmax, hit)) {
             *tmax = t;
             hit->t = t;
             hit->primitive = prim;
@@ -134,24 +146,26 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
     const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
     for (int base = first - first % CORNER_BLOCK; base < end; base += CORNER_BLOCK) {
         __global const float* rows = corner_row(scene, base, 0);
+        float limit = hit_limit(*tmax, hit);
         float8 b1, b2;
         float8 t = triangle_ray_space8(
             vload8(0, rows + 8 * rt.kx) - rt.ox, vload8(0, rows + 8 * rt.ky) - rt.oy,
             vload8(0, rows + 8 * rt.kz) - rt.oz, vload8(0, rows + 8 * (3 + rt.kx)) - rt.ox,
             vload8(0, rows + 8 * (3 + rt.ky)) - rt.oy, vload8(0, rows + 8 * (3 + rt.kz)) - rt.oz,
             vload8(0, rows + 8 * (6 + rt.kx)) - rt.ox, vload8(0, rows + 8 * (6 + rt.ky)) - rt.oy,
-            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, *tmax, &b1, &b2);
+            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, limit, &b1, &b2);
         int8 index = base + lane;
         t = select((float8)(INF_F), t, (index >= first) & (index < end));
         float4 half_min = fmin(t.lo, t.hi);
         float2 quarter_min = fmin(half_min.lo, half_min.hi);
         float best = fmin(quarter_min.x, quarter_min.y);
-        if (best < *tmax) {
-            /* the first lane at the minimum: the scalar loop's choice on ties */
+        if (best < limit) {
+            /* the first lane at the minimum: the lowest of equally near triangles */
             float lanes_t[8], lanes_b1[8], lanes_b2[8];
             vstore8(t, 0, lanes_t);
             int k = 0;
             while (lanes_t[k] != best) ++k;
+            if (!keep_hit(best, scene->shape_count + base + k, *tmax, hit)) continue;
             vstore8(b1, 0, lanes_b1);
             vstore8(b2, 0, lanes_b2);
             *tmax = best;
@@ -176,6 +190,7 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
     int sp = 0;
     int node = 0;
     bool found = false;
+    hit->primitive = -1;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
         floatw entry_w;

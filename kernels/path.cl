@@ -177,18 +177,23 @@ inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit
     st->alive = true;
 }
 
+/* The rest of a path, ray by ray. */
+inline void continue_path(const SceneData* scene, PathState* st) {
+    while (st->alive) {
+        Hit hit;
+        bool found = intersect_scene(scene, st->ray, INF_F, false, &hit);
+        ShadowQuery shadow;
+        path_step(scene, st, found, hit, &shadow);
+        if (shadow.pending && visible(scene, shadow.ray, shadow.max_t)) {
+            st->radiance += shadow.contribution;
+        }
+    }
+}
+
 /* One path, ray by ray. */
 inline float3 trace_path(const SceneData* scene, Ray ray, Rng* rng, PathAovs* aovs) {
     PathState st = path_start(ray, *rng);
-    while (st.alive) {
-        Hit hit;
-        bool found = intersect_scene(scene, st.ray, INF_F, false, &hit);
-        ShadowQuery shadow;
-        path_step(scene, &st, found, hit, &shadow);
-        if (shadow.pending && visible(scene, shadow.ray, shadow.max_t)) {
-            st.radiance += shadow.contribution;
-        }
-    }
+    continue_path(scene, &st);
     *rng = st.rng;
     *aovs = st.aovs;
     return st.radiance;

@@ -373,6 +373,11 @@ def flatten(scene: Scene) -> FlatScene:
         "BVH_STACK_SIZE": stack_size_define(bvh),
         "CORNER_BLOCK": CORNER_BLOCK,
     }
+    if n_tri:
+        # a pixel's camera rays, and their first shadow rays, traced 8 at a time through the
+        # BVH (kernels/bundle.cl): 1.13-1.16x on the 1M-triangle render of
+        # benchmarks/bench_meshes.py, with the same image bit for bit
+        flags.add("RAY_BUNDLES")
     if not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
         flags.add("PACKET_PATHS")
         defines["PACKET_LANES"] = PACKET_LANES

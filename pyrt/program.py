@@ -33,6 +33,7 @@ KERNEL_FILES = [
     "geometry.cl",
     "scene.cl",
     "bvh.cl",
+    "bundle.cl",
     "camera.cl",
     "bsdf_common.h",
     "diffuse.cl",

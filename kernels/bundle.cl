@@ -1,0 +1,444 @@
+/* Bundles: up to BUNDLE_RAYS rays traced through the BVH together, one ray per vector lane
+ * (pyrt/flatten.py sets RAY_BUNDLES for scenes of triangles). A work item of the scalar tracer
+ * owns one pixel and takes its samples BUNDLE_RAYS at a time (kernels/accumulate.cl): their
+ * camera rays leave one point in nearly one direction, and the shadow rays of their first hits
+ * run from nearby points towards one light, so each bundle visits nearly the same nodes. A
+ * bundle fetches a node once for all its rays and tests each child box and leaf triangle
+ * against all of them with vector operations; the child ordering and the stack work, most of
+ * the scalar traversal's cost per node, are done once per bundle instead of once per ray.
+ *
+ * Each lane gets the hit intersect_scene (kernels/bvh.cl) gives its ray alone. A lane takes
+ * part in a node only where its own box test admits it; box and triangle tests are that
+ * kernel's arithmetic, lane by lane; and ties go to the lowest primitive (hit_limit,
+ * keep_hit), so the order of the visits does not matter. A sample's image is then the same
+ * whatever samples share its bundle, as in any split into passes. Rays that disagree on
+ * their directions' signs or on the triangle test's axis permutation go ray by ray. */
+
+#ifdef RAY_BUNDLES
+
+/* 8 lanes: PoCL builds for AVX2 here, and 16-lane vectors as function arguments need
+ * AVX-512. */
+#define BUNDLE_RAYS 8
+/* A leaf of n triangles that fewer than n / BUNDLE_SPARSE_LEAVES of the lanes entered is tested
+ * ray by ray, 8 triangles at a time, instead of triangle by triangle against all lanes. On the
+ * camera rays of benchmarks/bench_meshes.py's render (1M triangles, one process, best of 9):
+ * 1.28x the one-ray traversal with no such leaves, 1.39x with 2 or 3, 1.37x with 5. */
+#ifndef BUNDLE_SPARSE_LEAVES
+#define BUNDLE_SPARSE_LEAVES 3
+#endif
+
+typedef float8 floatb;
+typedef int8 intb;
+#define vloadb vload8
+#define vstoreb vstore8
+#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
+/* bit k set where lane k of a comparison is true (kernels/bvh.cl lane_mask) */
+#if defined(__AVX__)
+#define bundle_mask(m) __builtin_ia32_movmskps256(as_float8(m))
+#else
+#define bundle_mask(m)                                                                          \
+    (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
+     ((m).s6 & 64) | ((m).s7 & 128))
+#endif
+inline float bundle_min(float8 a) {
+    float4 h = fmin(a.lo, a.hi);
+    float2 q = fmin(h.lo, h.hi);
+    return fmin(q.x, q.y);
+}
+inline float bundle_max(float8 a) {
+    float4 h = fmax(a.lo, a.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
+
+/* The lanes whose bit is set in `bits`, as a vector mask. */
+inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }
+
+inline floatb bundle_max_keep(floatb a, floatb b) { return select(b, a, a > b); }
+inline floatb bundle_min_keep(floatb a, floatb b) { return select(b, a, a < b); }
+
+
+/* The per-ray set-up of box_ray_setup and ray_tri_setup, lane by lane. */
+typedef struct BundleTri {
+    floatb sx, sy, sz; /* the shear, named as TRIANGLE_EDGE_FUNCTIONS reads it */
+} BundleTri;
+
+typedef struct Bundle {
+    floatb ox, oy, oz;             /* origins */
+    floatb ix, iy, iz;             /* 1 / direction */
+    floatb tri_ox, tri_oy, tri_oz; /* origins in the permuted axes of the triangle test */
+    BundleTri rt;
+    int near_x, near_y, near_z; /* shared: 0 where lo is the near plane */
+    int kx, ky, kz;             /* shared axis permutation */
+    /* each lane's shear and permuted origin, for leaves tested ray by ray (lane_ray_tri) */
+    float lane_sx[BUNDLE_RAYS], lane_sy[BUNDLE_RAYS], lane_sz[BUNDLE_RAYS];
+    float lane_ox[BUNDLE_RAYS], lane_oy[BUNDLE_RAYS], lane_oz[BUNDLE_RAYS];
+} Bundle;
+
+/* ray_tri_setup's result for lane k. */
+inline RayTri lane_ray_tri(const Bundle* b, int k) {
+    RayTri rt = {b->kx, b->ky, b->kz, b->lane_sx[k], b->lane_sy[k], b->lane_sz[k],
+                 b->lane_ox[k], b->lane_oy[k], b->lane_oz[k]};
+    return rt;
+}
+
+/* Component k (0-2) of the rows x, y, z. */
+inline floatb row_of(int k, floatb x, floatb y, floatb z) { return k == 0 ? x : (k == 1 ? y : z); }
+
+/* Is a lane mask all lanes (1) or none (0)? Else -1. */
+inline int all_or_none(int bits) {
+    return bits == (1 << BUNDLE_RAYS) - 1 ? 1 : (bits == 0 ? 0 : -1);
+}
+
+/* The bundle of rays[0..count-1] (lanes from count on repeat the last ray, and are left out
+ * by the caller's lane bits); false if the rays do not agree on signs and permutation. The
+ * set-up of box_ray_setup and ray_tri_setup, in vector code with the same arithmetic. */
+inline bool bundle_setup(const Ray* rays, int count, Bundle* b) {
+    float ox[BUNDLE_RAYS], oy[BUNDLE_RAYS], oz[BUNDLE_RAYS];
+    float dx[BUNDLE_RAYS], dy[BUNDLE_RAYS], dz[BUNDLE_RAYS];
+    for (int k = 0; k < BUNDLE_RAYS; ++k) {
+        Ray r = rays[min(k, count - 1)];
+        ox[k] = r.origin.x;
+        oy[k] = r.origin.y;
+        oz[k] = r.origin.z;
+        dx[k] = r.dir.x;
+        dy[k] = r.dir.y;
+        dz[k] = r.dir.z;
+    }
+    floatb d_x = vloadb(0, dx), d_y = vloadb(0, dy), d_z = vloadb(0, dz);
+    b->ox = vloadb(0, ox);
+    b->oy = vloadb(0, oy);
+    b->oz = vloadb(0, oz);
+    b->ix = 1.0f / d_x;
+    b->iy = 1.0f / d_y;
+    b->iz = 1.0f / d_z;
+    b->near_x = all_or_none(bundle_mask(signbit(b->ix)));
+    b->near_y = all_or_none(bundle_mask(signbit(b->iy)));
+    b->near_z = all_or_none(bundle_mask(signbit(b->iz)));
+    if (b->near_x < 0 || b->near_y < 0 || b->near_z < 0) return false;
+    /* the dominant axis, as ray_tri_setup picks it */
+    floatb ax = fabs(d_x), ay = fabs(d_y), az = fabs(d_z);
+    intb x_over_y = ax > ay;
+    int z_is_x = all_or_none(bundle_mask(x_over_y & (ax > az)));
+    int z_is_y = all_or_none(bundle_mask(~x_over_y & (ay > az)));
+    if (z_is_x < 0 || z_is_y < 0) return false;
+    b->kz = z_is_x ? 0 : (z_is_y ? 1 : 2);
+    b->kx = b->kz == 2 ? 0 : b->kz + 1;
+    b->ky = b->kx == 2 ? 0 : b->kx + 1;
+    floatb d_kz = row_of(b->kz, d_x, d_y, d_z);
+    int negative = all_or_none(bundle_mask(d_kz < 0.0f));
+    if (negative < 0) return false;
+    if (negative) { /* keep the winding: a mirrored frame swaps x and y */
+        int tmp = b->kx;
+        b->kx = b->ky;
+        b->ky = tmp;
+    }
+    b->rt.sx = row_of(b->kx, d_x, d_y, d_z) / d_kz;
+    b->rt.sy = row_of(b->ky, d_x, d_y, d_z) / d_kz;
+    b->rt.sz = 1.0f / d_kz;
+    b->tri_ox = row_of(b->kx, b->ox, b->oy, b->oz);
+    b->tri_oy = row_of(b->ky, b->ox, b->oy, b->oz);
+    b->tri_oz = row_of(b->kz, b->ox, b->oy, b->oz);
+    vstoreb(b->rt.sx, 0, b->lane_sx);
+    vstoreb(b->rt.sy, 0, b->lane_sy);
+    vstoreb(b->rt.sz, 0, b->lane_sz);
+    vstoreb(b->tri_ox, 0, b->lane_ox);
+    vstoreb(b->tri_oy, 0, b->lane_oy);
+    vstoreb(b->tri_oz, 0, b->lane_oz);
+    return true;
+}
+
+/* The closest hits so far, lane by lane (prim -1: none yet). */
+typedef struct BundleHits {
+    floatb t, u, v;
+    intb prim;
+} BundleHits;
+
+/* triangle_ray_space for one triangle (its corners' rows in `c`, CORNER_BLOCK apart) and every
+ * lane's ray: t where the lane's ray hits it within (0, limit), else INF. */
+inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb limit, floatb* b1,
+                              floatb* b2) {
+#pragma OPENCL FP_CONTRACT OFF
+    const BundleTri rt = b->rt;
+    int x = b->kx * CORNER_BLOCK, y = b->ky * CORNER_BLOCK, z = b->kz * CORNER_BLOCK;
+    int next = 3 * CORNER_BLOCK;
+    floatb ax = c[x] - b->tri_ox, ay = c[y] - b->tri_oy, az = c[z] - b->tri_oz;
+    floatb bx = c[next + x] - b->tri_ox, by = c[next + y] - b->tri_oy;
+    floatb bz = c[next + z] - b->tri_oz;
+    floatb cx = c[2 * next + x] - b->tri_ox, cy = c[2 * next + y] - b->tri_oy;
+    floatb cz = c[2 * next + z] - b->tri_oz;
+    TRIANGLE_EDGE_FUNCTIONS(floatb);
+    intb outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
+    floatb det = e0 + e1 + e2;
+    floatb inv_det = 1.0f / det;
+    floatb t = (rt.sz * (e0 * az + e1 * bz + e2 * cz)) * inv_det;
+    intb ok = ~outside & (det != 0.0f) & (t > 0.0f) & (t < limit);
+    *b1 = e1 * inv_det;
+    *b2 = e2 * inv_det;
+    return select((floatb)(INF_F), t, ok);
+}
+
+/* hit_limit, lane by lane. */
+inline floatb bundle_limit(const BundleHits* h) {
+    return select(h->t, nextafter(h->t, (floatb)(INF_F)), h->prim >= 0);
+}
+
+/* Keep the hits of primitive `prim` at t (INF where none) in the lanes `lanes` (vector mask)
+ * where keep_hit would; returns the bits of the lanes that took it. */
+inline int bundle_keep(BundleHits* h, intb lanes, floatb t, floatb u, floatb v, int prim) {
+    intb take = lanes & (t < INF_F) & ((t < h->t) | ((intb)(prim) < h->prim));
+    h->t = select(h->t, t, take);
+    h->u = select(h->u, u, take);
+    h->v = select(h->v, v, take);
+    h->prim = select(h->prim, (intb)(prim), take);
+    return bundle_mask(take);
+}
+
+/* The primitives of a leaf slot against the lanes `bits`; returns the lanes that hit one. */
+inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const Bundle* b,
+                                 int first, int count, int bits, BundleHits* h) {
+    intb lanes = lanes_of_bits(bits);
+    int hit_bits = 0;
+    bool run = (count & LEAF_TRIANGLE_RUN) != 0;
+    count &= ~LEAF_TRIANGLE_RUN;
+    if (run && popcount(bits) * BUNDLE_SPARSE_LEAVES < count) {
+        /* few of the lanes entered: each lane's ray against the leaf's triangles 8 at a time,
+         * intersect_triangle_run as the scalar traversal does it */
+        float t_l[BUNDLE_RAYS], u_l[BUNDLE_RAYS], v_l[BUNDLE_RAYS];
+        int prim_l[BUNDLE_RAYS];
+        vstoreb(h->t, 0, t_l);
+        vstoreb(h->u, 0, u_l);
+        vstoreb(h->v, 0, v_l);
+        vstoreb(h->prim, 0, prim_l);
+        for (int rest = bits; rest != 0; rest &= rest - 1) {
+            int k = 31 - clz(rest & -rest);
+            Hit lane_hit = {t_l[k], prim_l[k], u_l[k], v_l[k]};
+            if (intersect_triangle_run(scene, first, count, lane_ray_tri(b, k), false, &t_l[k],
+                                       &lane_hit)) {
+                hit_bits |= 1 << k;
+                prim_l[k] = lane_hit.primitive;
+                u_l[k] = lane_hit.u;
+                v_l[k] = lane_hit.v;
+            }
+        }
+        h->t = vloadb(0, t_l);
+        h->u = vloadb(0, u_l);
+        h->v = vloadb(0, v_l);
+        h->prim = vloadb(0, prim_l);
+        return hit_bits;
+    }
+    for (int i = first; i < first + count; ++i) {
+        int prim = run ? scene->shape_count + i : scene->primitive_index[i];
+        if (prim >= scene->shape_count) {
+            floatb u, v;
+            floatb limit = bundle_limit(h);
+            floatb t = triangle_bundle(corner_row(scene, prim - scene->shape_count, 0), b,
+                                       limit, &u, &v);
+            hit_bits |= bundle_keep(h, lanes, t, u, v, prim);
+        } else {
+#ifdef HAS_SHAPES
+            /* analytic shapes are few in scenes of triangles: ray by ray */
+            float t_l[BUNDLE_RAYS], u_l[BUNDLE_RAYS], v_l[BUNDLE_RAYS];
+            float limit_l[BUNDLE_RAYS];
+            vstoreb(bundle_limit(h), 0, limit_l);
+            for (int k = 0; k < BUNDLE_RAYS; ++k) {
+                t_l[k] = INF_F;
+                u_l[k] = v_l[k] = 0.0f;
+                float t, u, v;
+                if (((bits >> k) & 1) &&
+                    intersect_shape(&scene->shapes[prim], rays[k], 0.0f, limit_l[k], &t, &u, &v)) {
+                    t_l[k] = t;
+                    u_l[k] = u;
+                    v_l[k] = v;
+                }
+            }
+            hit_bits |= bundle_keep(h, lanes, vloadb(0, t_l), vloadb(0, u_l), vloadb(0, v_l), prim);
+#endif
+        }
+    }
+    return hit_bits;
+}
+
+/* Closest hits (or, with any_hit, whether there is any) of the lanes `live` (bits) within
+ * (0, tmax); returns the bits of the lanes that hit. */
+inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundle* b, int live,
+                            floatb tmax, bool any_hit, BundleHits* h) {
+    h->t = tmax;
+    h->u = h->v = (floatb)(0.0f);
+    h->prim = (intb)(-1);
+    int found = 0;
+    /* a stack entry: a node, the lanes that entered its box, the nearest of their entries */
+    int stack[BVH_STACK_SIZE], stack_lanes[BVH_STACK_SIZE];
+    float stack_entry[BVH_STACK_SIZE];
+    int sp = 0;
+    int node = 0, node_lanes = live;
+    for (;;) {
+        __global const BVHNode* n = &scene->nodes[node];
+        __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
+        intb in_node = lanes_of_bits(node_lanes);
+        int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
+        float next_entry[BVH_WIDTH];
+        int kept = 0;
+        int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
+        int leaves = 0;
+        for (int slot = 0; slot < BVH_WIDTH; ++slot) {
+            int count = n->count[slot];
+            if (count < 0) continue;
+            /* box_entries' arithmetic, lane by lane */
+            floatb nx = (planes[b->near_x][slot] - b->ox) * b->ix;
+            floatb ny = (planes[b->near_y][BVH_WIDTH + slot] - b->oy) * b->iy;
+            floatb nz = (planes[b->near_z][2 * BVH_WIDTH + slot] - b->oz) * b->iz;
+            floatb fx = (planes[1 - b->near_x][slot] - b->ox) * b->ix;
+            floatb fy = (planes[1 - b->near_y][BVH_WIDTH + slot] - b->oy) * b->iy;
+            floatb fz = (planes[1 - b->near_z][2 * BVH_WIDTH + slot] - b->oz) * b->iz;
+            floatb enter = bundle_max_keep(nz, bundle_max_keep(ny, bundle_max_keep(nx, (floatb)(0.0f))));
+            floatb leave = bundle_min_keep(fz, bundle_min_keep(fy, bundle_min_keep(fx, h->t)));
+            intb inside = in_node & (enter <= leave * 1.0000004f);
+            int bits = bundle_mask(inside);
+            if (bits == 0) continue;
+            int child = n->child[slot];
+            if (count > 0) {
+                leaf_first[leaves] = child;
+                leaf_count[leaves] = count;
+                leaf_lanes[leaves++] = bits;
+#ifdef HAS_TRIANGLES
+                if (count & LEAF_TRIANGLE_RUN) {
+                    int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
+                    prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
+                                   36 * CORNER_BLOCK *
+                                       (last / CORNER_BLOCK - child / CORNER_BLOCK + 1));
+                }
+#endif
+            } else {
+                prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
+                float e = bundle_min(select((floatb)(INF_F), enter, inside));
+                int j = kept++;
+                for (; j > 0 && next_entry[j - 1] > e; --j) {
+                    next[j] = next[j - 1];
+                    next_lanes[j] = next_lanes[j - 1];
+                    next_entry[j] = next_entry[j - 1];
+                }
+                next[j] = child;
+                next_lanes[j] = bits;
+                next_entry[j] = e;
+            }
+        }
+        for (int i = 0; i < leaves; ++i) {
+            int bits = leaf_lanes[i] & live;
+            if (bits == 0) continue;
+            found |= intersect_leaf_bundle(scene, rays, b, leaf_first[i], leaf_count[i], bits, h);
+            if (any_hit) {
+                live &= ~found; /* an occluded lane is done */
+                if (live == 0) return found;
+            }
+        }
+        /* the farthest hit of the lanes still searching bounds what is worth visiting */
+        float reach = bundle_max(select((floatb)(-INF_F), h->t, lanes_of_bits(live)));
+        while (kept > 0 && next_entry[kept - 1] > reach) --kept;
+        if (kept > 0) {
+            for (int j = kept - 1; j > 0; --j) {
+                if (sp < BVH_STACK_SIZE) {
+                    stack_entry[sp] = next_entry[j];
+                    stack_lanes[sp] = next_lanes[j];
+                    stack[sp++] = next[j];
+                }
+            }
+            node = next[0];
+            node_lanes = next_lanes[0] & live;
+        } else {
+            do {
+                if (sp == 0) return found;
+                --sp;
+            } while (stack_entry[sp] > reach || (stack_lanes[sp] & live) == 0);
+            node = stack[sp];
+            node_lanes = stack_lanes[sp] & live;
+        }
+    }
+}
+
+/* Closest hits of rays[0..count-1], as intersect_scene would give them one by one; returns
+ * the bits of the rays that hit. */
+inline int intersect_rays(const SceneData* scene, const Ray* rays, int count, Hit* hits) {
+    Bundle b;
+    int found = 0;
+    if (count > 1 && bundle_setup(rays, count, &b)) {
+        BundleHits h;
+        found = intersect_bundle(scene, rays, &b, (1 << count) - 1, (floatb)(INF_F), false, &h);
+        float t[BUNDLE_RAYS], u[BUNDLE_RAYS], v[BUNDLE_RAYS];
+        int prim[BUNDLE_RAYS];
+        vstoreb(h.t, 0, t);
+        vstoreb(h.u, 0, u);
+        vstoreb(h.v, 0, v);
+        vstoreb(h.prim, 0, prim);
+        for (int k = 0; k < count; ++k) {
+            hits[k].t = t[k];
+            hits[k].primitive = prim[k];
+            hits[k].u = u[k];
+            hits[k].v = v[k];
+        }
+    } else {
+        for (int k = 0; k < count; ++k) {
+            if (intersect_scene(scene, rays[k], INF_F, false, &hits[k])) found |= 1 << k;
+        }
+    }
+    return found;
+}
+
+/* Which of the segments rays[k] (of length max_t[k]) for the lanes `live` are blocked; the
+ * lanes of visible() with the distances as it is given them. */
+inline int occluded_rays(const SceneData* scene, const Ray* rays, const float* max_t, int live) {
+    if (live == 0) return 0;
+    int count = 32 - clz(live);
+    /* lanes not asked about repeat a live ray, so that they do not split the bundle */
+    Ray bundle_rays[BUNDLE_RAYS];
+    int first_live = 31 - clz(live & -live);
+    for (int k = 0; k < BUNDLE_RAYS; ++k) bundle_rays[k] = rays[((live >> k) & 1) ? k : first_live];
+    Bundle b;
+    if (popcount(live) > 1 && bundle_setup(bundle_rays, count, &b)) {
+        float tmax[BUNDLE_RAYS];
+        for (int k = 0; k < BUNDLE_RAYS; ++k) tmax[k] = ((live >> k) & 1) ? max_t[k] : 0.0f;
+        BundleHits h;
+        return intersect_bundle(scene, bundle_rays, &b, live, vloadb(0, tmax), true, &h);
+    }
+    int blocked = 0;
+    for (int k = 0; k < count; ++k) {
+        if (((live >> k) & 1) && !visible(scene, rays[k], max_t[k])) blocked |= 1 << k;
+    }
+    return blocked;
+}
+
+#ifdef TEST_KERNELS /* tests/test_bundles.py: trace_rays, BUNDLE_RAYS consecutive rays an item */
+__kernel void trace_rays_bundle(SCENE_ARGS, __global const float* origins,
+                                __global const float* dirs, int count, int any_hit,
+                                __global float* t_out, __global int* prim_out,
+                                __global float2* uv_out) {
+    int first = get_global_id(0) * BUNDLE_RAYS;
+    if (first >= count) return;
+    SCENE_INIT;
+    int n = min(BUNDLE_RAYS, count - first);
+    Ray rays[BUNDLE_RAYS];
+    for (int k = 0; k < n; ++k) rays[k] = (Ray){vload3(first + k, origins), vload3(first + k, dirs)};
+    if (any_hit) {
+        float max_t[BUNDLE_RAYS];
+        for (int k = 0; k < BUNDLE_RAYS; ++k) max_t[k] = INF_F;
+        int blocked = occluded_rays(&scene, rays, max_t, (1 << n) - 1);
+        for (int k = 0; k < n; ++k) {
+            bool hit = (blocked >> k) & 1;
+            t_out[first + k] = hit ? 0.0f : INF_F;
+            prim_out[first + k] = hit ? 0 : -1;
+            uv_out[first + k] = (float2)(0.0f, 0.0f);
+        }
+        return;
+    }
+    Hit hits[BUNDLE_RAYS];
+    int found = intersect_rays(&scene, rays, n, hits);
+    for (int k = 0; k < n; ++k) {
+        bool hit = (found >> k) & 1;
+        t_out[first + k] = hit ? hits[k].t : INF_F;
+        prim_out[first + k] = hit ? hits[k].primitive : -1;
+        uv_out[first + k] = hit ? (float2)(hits[k].u, hits[k].v) : (float2)(0.0f, 0.0f);
+    }
+}
+#endif
+
+#endif /* RAY_BUNDLES */

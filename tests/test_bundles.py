@@ -1,0 +1,164 @@
+"""Ray bundles (kernels/bundle.cl): rays traced through the BVH 8 at a time give every ray the
+hit the one-ray traversal gives it, bit for bit (distance, primitive, barycentrics), and
+whether it is occluded; ties between equally near primitives go to the lowest in both. So a
+render with bundles equals one without, and does not depend on which samples share a bundle
+(any split into passes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from harness import harness, scene_from_dict, trace
+from test_meshes import grid_mesh
+
+import pyrt
+from pyrt import meshgen
+from pyrt.geometry import Mesh
+
+
+def normalized(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def statue_scene(resolution=(16, 12), spp: int = 13) -> pyrt.Scene:
+    """A displaced-sphere statue on a floor quad under a point light and a quad light (leaves
+    of triangles only, and leaves mixing triangles with the analytic shapes)."""
+    scene = scene_from_dict(
+        {
+            "camera": {
+                "transform": {"from": [0, -3.5, 1.2], "at": [0, 0, 0], "up": [0, 0, 1]},
+                "vertical fov": 40,
+                "resolution": list(resolution),
+            },
+            "integrator": {"type": "path tracer nee", "max bounces": 3},
+            "sampler": {"samples": spp},
+            "background": 0.05,
+            "materials": [
+                {"type": "diffuse", "name": "stone", "color": 0.6},
+                {"type": "diffuse", "name": "grey", "color": 0.4},
+                {"type": "emission", "name": "lamp", "color": 4.0},
+            ],
+            "surfaces": [
+                {
+                    "type": "quad",
+                    "size": 8,
+                    "transform": {"translate": [0, 0, -1.2]},
+                    "material": "grey",
+                },
+                {
+                    "type": "quad",
+                    "size": 0.5,
+                    "transform": [{"rotate": [180, 1, 0, 0]}, {"translate": [-1.0, 0.5, 2.0]}],
+                    "material": "lamp",
+                },
+                {"type": "point light", "power": 60.0, "transform": {"translate": [2, -2, 3]}},
+            ],
+        }
+    )
+    g = meshgen.displaced_sphere(20_000, seed=3)
+    scene.meshes.append(Mesh(g.positions, g.indices, 0, g.normals))
+    return scene
+
+
+def bundled(h, origins, dirs, any_hit=False):
+    return trace(h, origins, dirs, any_hit, kernel="trace_rays_bundle", rays_per_item=8)
+
+
+def assert_same_hits(h, origins, dirs, min_hits=0.3):
+    """Closest hits bit for bit, and occlusion, of the bundled and the one-ray traversal."""
+    t, prim, uv = trace(h, origins, dirs)
+    t_b, prim_b, uv_b = bundled(h, origins, dirs)
+    assert np.isfinite(t).mean() > min_hits, "too few hits: the test's rays are badly chosen"
+    np.testing.assert_array_equal(prim_b, prim)
+    np.testing.assert_array_equal(t_b, t)
+    np.testing.assert_array_equal(uv_b, uv)
+    blocked = np.isfinite(trace(h, origins, dirs, any_hit=True)[0])
+    np.testing.assert_array_equal(np.isfinite(bundled(h, origins, dirs, any_hit=True)[0]), blocked)
+    return prim
+
+
+def test_camera_like_bundles_equal_one_ray_traversal():
+    """Bundles of 8 jittered rays from one point, as a pixel's samples, and of rays from 8
+    nearby points towards one light, as their shadow rays; a last partial bundle."""
+    scene = statue_scene()
+    assert "RAY_BUNDLES" in pyrt.flatten.flatten(scene).flags
+    h = harness(scene)
+    rng = np.random.default_rng(5)
+    pixels = 301
+    eye = np.array([0.0, -3.5, 1.2])
+    centre = normalized(rng.uniform([-0.4, 1.0, -0.5], [0.4, 1.0, 0.1], size=(pixels, 3)))
+    dirs = normalized(np.repeat(centre, 8, axis=0) + 0.004 * rng.normal(size=(8 * pixels, 3)))
+    origins = np.broadcast_to(eye, dirs.shape).copy()
+    assert_same_hits(h, origins[:-3], dirs[:-3])
+    t, _, _ = trace(h, origins, dirs)
+    hit = np.isfinite(t)
+    points = origins[hit] + t[hit, None] * dirs[hit]
+    to_light = normalized(np.array([2.0, -2.0, 3.0]) - points)
+    assert_same_hits(h, points + 1e-3 * to_light, to_light, min_hits=0.05)  # mostly unblocked
+
+
+def test_incoherent_bundles_equal_one_ray_traversal():
+    """Random rays inside the statue's bounds: most bundles disagree on direction signs and go
+    ray by ray, the rest are traced together with few lanes left in each leaf."""
+    h = harness(statue_scene())
+    rng = np.random.default_rng(6)
+    origins = rng.uniform(-1.3, 1.3, size=(4001, 3))
+    dirs = normalized(rng.normal(size=(4001, 3)))
+    assert_same_hits(h, origins, dirs)
+    # the same directions for every bundle of 8: all are traced together
+    dirs = np.repeat(dirs[::8], 8, axis=0)[: len(origins)]
+    assert_same_hits(h, origins, dirs)
+
+
+@pytest.mark.parametrize("offset", [[0.0, 0.0, 1.0], [0.5, 0.25, 1.0], [0.3, -0.7, -1.0]])
+def test_ties_at_shared_edges_and_vertices_go_to_the_lowest_primitive(offset):
+    """Rays aimed at a grid's vertices and edges hit several coplanar triangles at the same
+    distance: both traversals report the lowest of them, whatever order they visit them in."""
+    n = 8
+    scene = scene_from_dict(
+        {"camera": {"resolution": [4, 4]}, "materials": [{"type": "diffuse", "name": "m"}]}
+    )
+    grid = grid_mesh(n)
+    scene.meshes.append(Mesh(grid.positions, grid.indices, 0))
+    h = harness(scene)
+    ticks = np.arange(1, 2 * n) / 2.0
+    tx, ty = (a.ravel() for a in np.meshgrid(ticks, ticks, indexing="ij"))
+    targets = np.stack([tx, ty, np.zeros_like(tx)], 1)
+    origins = targets + np.array(offset)
+    dirs = targets - origins
+    prim = assert_same_hits(h, origins, dirs)
+    t = trace(h, origins, dirs)[0]
+    # the reported triangle is the lowest of those that the test hits at that distance: each
+    # stored triangle alone in a scene gives its own distance, by the same arithmetic
+    corners = h.flat.positions.reshape(-1, 3)[h.flat.triangle_vertices]
+    alone = []
+    for triangle in corners:
+        single = scene_from_dict(
+            {"camera": {"resolution": [4, 4]}, "materials": [{"type": "diffuse", "name": "m"}]}
+        )
+        single.meshes.append(Mesh(triangle, np.array([[0, 1, 2]]), 0))
+        alone.append(trace(harness(single), origins, dirs)[0])
+    ties = np.stack(alone, axis=1) == t[:, None]
+    assert np.all(np.isfinite(t))
+    assert np.any(ties.sum(axis=1) > 1), "no ties: the test's rays are badly chosen"
+    np.testing.assert_array_equal(prim - h.flat.shape_count, np.argmax(ties, axis=1))
+
+
+def test_render_with_bundles_equals_render_without_in_any_split():
+    """The statue rendered with bundles equals the one-ray render bit for bit, and so do
+    renders whose passes split the bundles differently (13 samples in passes of 13, 5 and 3)."""
+    scene = statue_scene()
+    flat = pyrt.flatten.flatten(scene)
+    with_bundles = pyrt.Renderer(scene, flat=flat, aovs=("albedo", "normal"))
+    plain = pyrt.flatten.flatten(scene)
+    plain.flags = plain.flags - {"RAY_BUNDLES"}
+    without = pyrt.Renderer(scene, flat=plain, aovs=("albedo", "normal"))
+    reference = without.render(spp=13, seed=2, pass_samples=13)
+    assert reference.image.mean() > 0.01
+    for pass_samples in (13, 5, 3):
+        result = with_bundles.render(spp=13, seed=2, pass_samples=pass_samples)
+        np.testing.assert_array_equal(result.image, reference.image)
+        np.testing.assert_array_equal(result.variance, reference.variance)
+        if pass_samples == 13:  # AOV sums are added up pass by pass: compare like with like
+            for name in ("albedo", "normal"):
+                np.testing.assert_array_equal(result.aovs[name], reference.aovs[name])
