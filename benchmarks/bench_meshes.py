@@ -107,8 +107,7 @@ def bench_build(sizes: list[int], reference: bool, ctx: cl.Context) -> None:
 def bytes_per_triangle(flat) -> dict[str, float]:
     n = len(flat.triangles)
     parts = {
-        "triangles (info, normals)": flat.triangles.nbytes,
-        "corners": flat.corners.nbytes,
+        "triangle blocks (corners, info, normals)": flat.corners.nbytes,
         "uvs": flat.triangle_uvs.nbytes,
         "bvh nodes": flat.bvh.nodes.nbytes,
         "leaf index": flat.leaf_index.nbytes,

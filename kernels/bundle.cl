@@ -281,9 +281,12 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
         int kept = 0;
         int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
         int leaves = 0;
+        /* every child's box against the lanes, without branches (empty slots' boxes are
+         * (+inf, -inf), which no ray enters), then the children that some lane entered */
+        int slot_lanes[BVH_WIDTH];
+        float slot_entry[BVH_WIDTH];
+        int slots = 0;
         for (int slot = 0; slot < BVH_WIDTH; ++slot) {
-            int count = n->count[slot];
-            if (count < 0) continue;
             /* box_entries' arithmetic, lane by lane */
             floatb nx = (planes[b->near_x][slot] - b->ox) * b->ix;
             floatb ny = (planes[b->near_y][BVH_WIDTH + slot] - b->oy) * b->iy;
@@ -295,8 +298,14 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
             floatb leave = bundle_min_keep(fz, bundle_min_keep(fy, bundle_min_keep(fx, h->t)));
             intb inside = in_node & (enter <= leave * 1.0000004f);
             int bits = bundle_mask(inside);
-            if (bits == 0) continue;
-            int child = n->child[slot];
+            slot_lanes[slot] = bits;
+            slot_entry[slot] = bundle_min(select((floatb)(INF_F), enter, inside));
+            slots |= (bits != 0) << slot;
+        }
+        while (slots != 0) {
+            int slot = 31 - clz(slots & -slots);
+            slots &= slots - 1;
+            int count = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
             if (count > 0) {
                 leaf_first[leaves] = child;
                 leaf_count[leaves] = count;
@@ -305,13 +314,12 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
                 if (count & LEAF_TRIANGLE_RUN) {
                     int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
                     prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                                   36 * CORNER_BLOCK *
-                                       (last / CORNER_BLOCK - child / CORNER_BLOCK + 1));
+                                   corner_span(child, last));
                 }
 #endif
             } else {
                 prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
-                float e = bundle_min(select((floatb)(INF_F), enter, inside));
+                float e = slot_entry[slot];
                 int j = kept++;
                 for (; j > 0 && next_entry[j - 1] > e; --j) {
                     next[j] = next[j - 1];

@@ -219,8 +219,7 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
                 if (count & LEAF_TRIANGLE_RUN) {
                     int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
                     prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                                   36 * CORNER_BLOCK *
-                                       (last / CORNER_BLOCK - child / CORNER_BLOCK + 1));
+                                   corner_span(child, last));
                 }
 #endif
             } else {

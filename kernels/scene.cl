@@ -14,8 +14,7 @@ typedef BVHNode8 BVHNode;
 
 typedef struct SceneData {
     __global const Shape* shapes;
-    __global const Triangle* triangles;
-    __global const float* corners;   /* 9 floats per triangle, in blocks: corner_row */
+    __global const float* corners;   /* BLOCK_ROWS per triangle, in blocks: corner_row */
     __global const float* uvs;       /* 6 per triangle (its corners' u, v), where TRI_HAS_UVS */
     __global const BVHNode* nodes;
     __global const int* primitive_index; /* BVH leaf order -> primitive id */
@@ -32,20 +31,37 @@ typedef struct SceneData {
 #ifndef CORNER_BLOCK
 #define CORNER_BLOCK 8
 #endif
+#ifndef BLOCK_ROWS
+#define BLOCK_ROWS 13
+#endif
 
-/* Triangles' corners are stored in blocks of CORNER_BLOCK triangles (pyrt/flatten.py), row by
- * row: row 3 k + axis of a block holds that coordinate of corner k of its triangles, so the
- * triangles of a leaf are tested with vector loads. Row `row` of triangle t, whose next
- * entries are CORNER_BLOCK apart: */
+/* Triangles are stored in blocks of CORNER_BLOCK (pyrt/flatten.py triangle_blocks), row by row:
+ * row 3 k + axis of a block holds that coordinate of corner k of its triangles, so that the
+ * triangles of a leaf are tested with vector loads; rows 9 to 12 hold their shading records
+ * (pyrt/layout.py TRIANGLE: info, then the three packed corner normals) as bit patterns. Row
+ * `row` of triangle t, whose next entries are CORNER_BLOCK apart: */
 inline __global const float* corner_row(const SceneData* s, int t, int row) {
-    return s->corners + (t / CORNER_BLOCK) * (9 * CORNER_BLOCK) + row * CORNER_BLOCK +
+    return s->corners + (t / CORNER_BLOCK) * (BLOCK_ROWS * CORNER_BLOCK) + row * CORNER_BLOCK +
            t % CORNER_BLOCK;
+}
+
+/* Bytes from the start of triangle first's block to the end of the corners of triangle last's:
+ * what a leaf's test reads. */
+inline int corner_span(int first, int last) {
+    int blocks = last / CORNER_BLOCK - first / CORNER_BLOCK;
+    return 4 * CORNER_BLOCK * (BLOCK_ROWS * blocks + 9);
 }
 
 /* Corner k (0-2) of triangle t. */
 inline float3 triangle_corner(const SceneData* s, int t, int k) {
     __global const float* x = corner_row(s, t, 3 * k);
     return (float3)(x[0], x[CORNER_BLOCK], x[2 * CORNER_BLOCK]);
+}
+
+/* The shading record of triangle t: its info word, and corner k's packed normal. */
+inline int triangle_info(const SceneData* s, int t) { return as_int(*corner_row(s, t, 9)); }
+inline uint triangle_normal(const SceneData* s, int t, int k) {
+    return as_uint(*corner_row(s, t, 10 + k));
 }
 
 /* Fill in the surface description of a hit found by the traversal. */
@@ -75,8 +91,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         sf.ns = sf.ng;
     } else {
         int t = hit.primitive - scene->shape_count;
-        __global const Triangle* tri = &scene->triangles[t];
-        int info = tri->info;
+        int info = triangle_info(scene, t);
         int index = info & TRI_INDEX_MASK;
         bool emissive = (info & TRI_EMISSIVE) != 0;
         sf.light = emissive ? index : -1;
@@ -89,9 +104,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         sf.ng = normalize(cross(p1 - p0, p2 - p0));
         sf.ns = sf.ng;
         if (info & TRI_HAS_NORMALS) {
-            float3 n = b0 * octahedral_decode(tri->normal[0]) +
-                       b1 * octahedral_decode(tri->normal[1]) +
-                       b2 * octahedral_decode(tri->normal[2]);
+            float3 n = b0 * octahedral_decode(triangle_normal(scene, t, 0)) +
+                       b1 * octahedral_decode(triangle_normal(scene, t, 1)) +
+                       b2 * octahedral_decode(triangle_normal(scene, t, 2));
             float len = length(n);
             if (len > 0.0f) {
                 n /= len;
@@ -114,17 +129,15 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 
 /* Kernel arguments that carry the scene, in the order pyrt/device.py passes them. */
 #define SCENE_ARGS                                                                              \
-    __global const Shape *shapes, __global const Triangle *triangles,                           \
-        __global const float *corners, __global const float *uvs,                               \
-        __global const BVHNode *nodes,                                                          \
-        __global const int *primitive_index, __global const Material *materials,                \
-        __global const Light *lights, __global const float *alias_probability,                  \
-        __global const int *alias_index, int shape_count, int light_count, float4 background_radius
+    __global const Shape *shapes, __global const float *corners, __global const float *uvs,     \
+        __global const BVHNode *nodes, __global const int *primitive_index,                     \
+        __global const Material *materials, __global const Light *lights,                       \
+        __global const float *alias_probability, __global const int *alias_index,               \
+        int shape_count, int light_count, float4 background_radius
 
 #define SCENE_INIT                                                                              \
     SceneData scene;                                                                            \
     scene.shapes = shapes;                                                                      \
-    scene.triangles = triangles;                                                                \
     scene.corners = corners;                                                                    \
     scene.uvs = uvs;                                                                            \
     scene.nodes = nodes;                                                                        \

@@ -95,7 +95,6 @@ class DeviceScene:
         background = np.array([*flat.background, flat.scene_radius], dtype=np.float32)
         args = [
             buf(flat.shapes),
-            buf(flat.triangles),
             buf(flat.corners),
             buf(flat.triangle_uvs),
             buf(flat.bvh.nodes),

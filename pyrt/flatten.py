@@ -47,7 +47,7 @@ def light_flags(lights: np.ndarray) -> set[str]:
 @dataclass
 class FlatScene:
     shapes: np.ndarray
-    triangles: np.ndarray  # layout.TRIANGLE: info and corner normals, in leaf order
+    triangles: np.ndarray  # layout.TRIANGLE: info and corner normals, in leaf order (host copy)
     positions: np.ndarray  # float32 (V * 3); on the host only, the device has `corners`
     normals: np.ndarray  # float32 (V * 3) per vertex; on the host only (triangles' normal)
     uvs: np.ndarray  # float32 (V * 2) per vertex; on the host only (triangle_uvs)
@@ -66,9 +66,9 @@ class FlatScene:
     # triangle i of `triangles` is triangle triangle_source[i] of the scene's meshes, counted
     # over all meshes in order (they are stored in BVH leaf order: _in_leaf_order)
     triangle_source: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    # float32, 9 per triangle: its corners' positions in blocks (corner_blocks; what traversal
-    # reads; `positions` and the vertex indices are for shading attributes and the host)
-    corners: np.ndarray = field(default_factory=lambda: np.zeros(9, dtype=np.float32))
+    # float32, BLOCK_ROWS per triangle in blocks (triangle_blocks): its corners' positions,
+    # which is what traversal reads, and its record (`triangles`); what the device gets of them
+    corners: np.ndarray = field(default_factory=lambda: np.zeros(BLOCK_ROWS, dtype=np.float32))
     # int32 (T, 3): every triangle's vertex indices into positions, normals and uvs (host only)
     triangle_vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int32))
     # float32, 6 per triangle where any has uvs (its corners' u, v), else one unused entry:
@@ -97,21 +97,33 @@ class FlatScene:
         return self.bvh.primitive_index
 
 
-# Triangle corners are stored in blocks of this many triangles, row by row (corner_blocks), so
-# that kernels/bvh.cl tests a leaf's triangles 8 at a time with vector loads (the kernels are
-# written for 8: a leaf holds at most 8 triangles, bvh.WIDE and bvh.MESH).
+# Triangles are stored in blocks of this many, row by row (triangle_blocks), so that
+# kernels/bvh.cl tests a leaf's triangles 8 at a time with vector loads (the kernels are
+# written for 8: a leaf holds at most 8 triangles, bvh.WIDE and bvh.MESH). A block's rows:
+# 9 of corner coordinates (3 k + axis), which is all traversal reads, then the shading record
+# (layout.TRIANGLE: info, then the 3 packed corner normals), which a hit reads next to them.
 CORNER_BLOCK = 8
+BLOCK_ROWS = 9 + 4
 
 
-def corner_blocks(corners: np.ndarray, block: int | None = None) -> np.ndarray:
-    """The (T, 3, 3) corners as the kernels read them (kernels/scene.cl corner_row): blocks of
-    `block` triangles, each 9 rows (3 k + axis) of `block` floats; the last block padded with
+def triangle_blocks(
+    corners: np.ndarray, records: np.ndarray | None = None, block: int | None = None
+) -> np.ndarray:
+    """The (T, 3, 3) corners and the T layout.TRIANGLE records as the kernels read them
+    (kernels/scene.cl corner_row): float32 blocks of `block` triangles, each BLOCK_ROWS rows of
+    `block` entries (the records' words as float32 bit patterns); the last block padded with
     zeros (degenerate triangles, which no leaf names)."""
     block = block or CORNER_BLOCK
     blocks = max(1, -(-len(corners) // block))
-    padded = np.zeros((blocks * block, 9), dtype=np.float32)
-    padded[: len(corners)] = corners.reshape(len(corners), 9)
-    return np.ascontiguousarray(padded.reshape(blocks, block, 9).transpose(0, 2, 1)).ravel()
+    padded = np.zeros((blocks * block, BLOCK_ROWS), dtype=np.float32)
+    padded[: len(corners), :9] = corners.reshape(len(corners), 9)
+    if records is not None and len(records):
+        words = np.zeros((len(records), 4), dtype=np.uint32)
+        words[:, 0] = records["info"].astype(np.int32).view(np.uint32)
+        words[:, 1:] = records["normal"]
+        padded[: len(records), 9:] = words.view(np.float32)
+    rows = padded.reshape(blocks, block, BLOCK_ROWS).transpose(0, 2, 1)
+    return np.ascontiguousarray(rows).ravel()
 
 
 # Triangles while the scene is flattened: material, light and flags apart, packed into
@@ -372,6 +384,7 @@ def flatten(scene: Scene) -> FlatScene:
         "BVH_WIDTH": bvh.width,
         "BVH_STACK_SIZE": stack_size_define(bvh),
         "CORNER_BLOCK": CORNER_BLOCK,
+        "BLOCK_ROWS": BLOCK_ROWS,
     }
     if n_tri:
         # a pixel's camera rays, and their first shadow rays, traced 8 at a time through the
@@ -382,11 +395,12 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add("PACKET_PATHS")
         defines["PACKET_LANES"] = PACKET_LANES
 
+    records = _packed_triangles(
+        triangles, normal_array if any_normals and n_tri else None, scene.file
+    )
     return FlatScene(
         shapes=shape_records(shapes),
-        triangles=_packed_triangles(
-            triangles, normal_array if any_normals and n_tri else None, scene.file
-        ),
+        triangles=records,
         positions=pos.astype(np.float32).ravel(),
         normals=normal_array.astype(np.float32).ravel(),
         uvs=uv_array.astype(np.float32).ravel(),
@@ -403,7 +417,7 @@ def flatten(scene: Scene) -> FlatScene:
         flags=flags,
         defines=defines,
         triangle_source=triangle_source,
-        corners=corner_blocks(pos.astype(np.float32)[triangles["v"][:n_tri]]),
+        corners=triangle_blocks(pos.astype(np.float32)[triangles["v"][:n_tri]], records[:n_tri]),
         triangle_vertices=triangles["v"][:n_tri].astype(np.int32),
         triangle_uvs=(
             uv_array.astype(np.float32)[triangles["v"][:n_tri]].ravel()

@@ -39,15 +39,15 @@ SHAPE = np.dtype(
     ]
 )
 
-# Triangles on the device, in BVH leaf order: one packed word, `info` (the low TRI_INDEX_BITS
-# bits hold the material index, or for an emissive triangle (TRI_EMISSIVE) its light index,
-# whose light record names the material; the bits above are TRI_* flags), and the shading
-# normals of its three corners where TRI_HAS_NORMALS, each a unit vector in 32 bits (two snorm16
-# octahedral coordinates: pyrt/flatten.py octahedral_encode, kernels/common.h
-# octahedral_decode). So a hit's shading reads one 16-byte record and no vertex indices. The
-# corners' positions are a separate array, 9 floats per triangle in the same order, in blocks
-# of 8 triangles (FlatScene.corners, kernels/scene.cl corner_row), which is all that traversal
-# reads. 16 bytes: it counts against the mesh memory budget (issue 5).
+# A triangle's shading record: one packed word, `info` (the low TRI_INDEX_BITS bits hold the
+# material index, or for an emissive triangle (TRI_EMISSIVE) its light index, whose light
+# record names the material; the bits above are TRI_* flags), and the shading normals of its
+# three corners where TRI_HAS_NORMALS, each a unit vector in 32 bits (two snorm16 octahedral
+# coordinates: pyrt/flatten.py octahedral_encode, kernels/common.h octahedral_decode). The
+# device keeps it in the triangle's block, in rows after its corners' positions
+# (pyrt/flatten.py triangle_blocks, kernels/scene.cl corner_row), so that a hit's shading
+# reads memory next to what its intersection test just read, and no vertex indices. 16 bytes:
+# it counts against the mesh memory budget (issue 5).
 TRIANGLE = np.dtype([("info", I), ("normal", U, 3)])
 
 # Wide BVH node: the boxes of up to `width` children, component-major (lo[axis][slot]), so
@@ -165,7 +165,6 @@ ENUMS: dict[str, int] = {
 
 STRUCTS: dict[str, np.dtype] = {
     "Shape": SHAPE,
-    "Triangle": TRIANGLE,
     **{f"BVHNode{w}": bvh_node(w) for w in BVH_WIDTHS},
     "Material": MATERIAL,
     "Light": LIGHT,

@@ -119,13 +119,19 @@ def test_flatten_renumbers_triangles_in_leaf_order_keeping_every_attribute():
         flat.triangle_material.astype(np.float64),
     )
     np.testing.assert_allclose(got, expected, atol=2e-5)
-    # what traversal reads: every triangle's corners, in the same order, in blocks of
-    # CORNER_BLOCK triangles whose row 3 k + axis holds that coordinate of corner k
+    # what the device reads: every triangle's corners, in the same order, in blocks of
+    # CORNER_BLOCK triangles whose row 3 k + axis holds that coordinate of corner k, and whose
+    # rows 9 to 12 hold the triangles' records (info, packed normals) bit for bit
     corners = flat.positions.reshape(-1, 3)[flat.triangle_vertices]
     block = pyrt.flatten.CORNER_BLOCK
-    rows = flat.corners.reshape(-1, 9, block).transpose(0, 2, 1).reshape(-1, 3, 3)
-    assert np.array_equal(rows[:n], corners)
-    assert not rows[n:].any()  # the last block's padding
+    blocks = flat.corners.reshape(-1, pyrt.flatten.BLOCK_ROWS, block).transpose(0, 2, 1)
+    blocks = blocks.reshape(-1, pyrt.flatten.BLOCK_ROWS)
+    assert np.array_equal(blocks[:n, :9].reshape(-1, 3, 3), corners)
+    words = blocks[:n, 9:].view(np.uint32)
+    assert np.array_equal(words[:, 0].view(np.int32), flat.triangles["info"][:n])
+    assert np.array_equal(words[:, 1:], flat.triangles["normal"][:n])
+    assert (words[:, 1:] != 0).mean() > 0.99  # the records hold the normals
+    assert not blocks[n:].any()  # the last block's padding
     # triangle_source maps each stored triangle back to the input's numbering
     stored = flat.positions.reshape(-1, 3)[flat.triangle_vertices]
     np.testing.assert_allclose(stored, two[0][tri_in[flat.triangle_source]], atol=1e-6)
