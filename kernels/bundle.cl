@@ -1,11 +1,12 @@
-/* Bundles: up to BUNDLE_RAYS rays traced through the BVH together, one ray per vector lane
- * (pyrt/flatten.py sets RAY_BUNDLES for scenes of triangles). A work item of the scalar tracer
- * owns one pixel and takes its samples BUNDLE_RAYS at a time (kernels/accumulate.cl): their
- * camera rays leave one point in nearly one direction, and the shadow rays of their first hits
- * run from nearby points towards one light, so each bundle visits nearly the same nodes. A
- * bundle fetches a node once for all its rays and tests each child box and leaf triangle
- * against all of them with vector operations; the child ordering and the stack work, most of
- * the scalar traversal's cost per node, are done once per bundle instead of once per ray.
+/* Bundles: up to BUNDLE_RAYS rays traced through the BVH together (pyrt/flatten.py sets
+ * RAY_BUNDLES for scenes of triangles). A work item of the scalar tracer owns one pixel and
+ * takes its samples BUNDLE_RAYS at a time (kernels/accumulate.cl): their camera rays leave one
+ * point in nearly one direction, and the shadow rays of their first hits run from nearby
+ * points towards one light, so each bundle visits nearly the same nodes. A bundle visits a
+ * node once for all its rays: each ray tests the node's child boxes as it would alone, and
+ * the child ordering, prefetches and stack work, most of the one-ray traversal's cost per
+ * node, are done once. A leaf's triangles are tested one at a time against all rays, one ray
+ * per vector lane, or where few rays entered the leaf, ray by ray 8 triangles at a time.
  *
  * Each lane gets the hit intersect_scene (kernels/bvh.cl) gives its ray alone. A lane takes
  * part in a node only where its own box test admits it; box and triangle tests are that
@@ -40,11 +41,6 @@ typedef int8 intb;
     (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
      ((m).s6 & 64) | ((m).s7 & 128))
 #endif
-inline float bundle_min(float8 a) {
-    float4 h = fmin(a.lo, a.hi);
-    float2 q = fmin(h.lo, h.hi);
-    return fmin(q.x, q.y);
-}
 inline float bundle_max(float8 a) {
     float4 h = fmax(a.lo, a.hi);
     float2 q = fmax(h.lo, h.hi);
@@ -54,8 +50,6 @@ inline float bundle_max(float8 a) {
 /* The lanes whose bit is set in `bits`, as a vector mask. */
 inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }
 
-inline floatb bundle_max_keep(floatb a, floatb b) { return select(b, a, a > b); }
-inline floatb bundle_min_keep(floatb a, floatb b) { return select(b, a, a < b); }
 
 
 /* The per-ray set-up of box_ray_setup and ray_tri_setup, lane by lane. */
@@ -70,6 +64,9 @@ typedef struct Bundle {
     BundleTri rt;
     int near_x, near_y, near_z; /* shared: 0 where lo is the near plane */
     int kx, ky, kz;             /* shared axis permutation */
+    /* each lane's origin and 1 / direction, for box tests lane by lane (lane_box_ray) */
+    float lane_bx[BUNDLE_RAYS], lane_by[BUNDLE_RAYS], lane_bz[BUNDLE_RAYS];
+    float lane_ix[BUNDLE_RAYS], lane_iy[BUNDLE_RAYS], lane_iz[BUNDLE_RAYS];
     /* each lane's shear and permuted origin, for leaves tested ray by ray (lane_ray_tri) */
     float lane_sx[BUNDLE_RAYS], lane_sy[BUNDLE_RAYS], lane_sz[BUNDLE_RAYS];
     float lane_ox[BUNDLE_RAYS], lane_oy[BUNDLE_RAYS], lane_oz[BUNDLE_RAYS];
@@ -80,6 +77,21 @@ inline RayTri lane_ray_tri(const Bundle* b, int k) {
     RayTri rt = {b->kx, b->ky, b->kz, b->lane_sx[k], b->lane_sy[k], b->lane_sz[k],
                  b->lane_ox[k], b->lane_oy[k], b->lane_oz[k]};
     return rt;
+}
+
+/* box_ray_setup's result for lane k. */
+inline BoxRay lane_box_ray(const Bundle* b, int k) {
+    BoxRay r;
+    r.ox = (floatw)(b->lane_bx[k]);
+    r.oy = (floatw)(b->lane_by[k]);
+    r.oz = (floatw)(b->lane_bz[k]);
+    r.ix = (floatw)(b->lane_ix[k]);
+    r.iy = (floatw)(b->lane_iy[k]);
+    r.iz = (floatw)(b->lane_iz[k]);
+    r.near_x = b->near_x;
+    r.near_y = b->near_y;
+    r.near_z = b->near_z;
+    return r;
 }
 
 /* Component k (0-2) of the rows x, y, z. */
@@ -139,6 +151,12 @@ inline bool bundle_setup(const Ray* rays, int count, Bundle* b) {
     b->tri_ox = row_of(b->kx, b->ox, b->oy, b->oz);
     b->tri_oy = row_of(b->ky, b->ox, b->oy, b->oz);
     b->tri_oz = row_of(b->kz, b->ox, b->oy, b->oz);
+    vstoreb(b->ox, 0, b->lane_bx);
+    vstoreb(b->oy, 0, b->lane_by);
+    vstoreb(b->oz, 0, b->lane_bz);
+    vstoreb(b->ix, 0, b->lane_ix);
+    vstoreb(b->iy, 0, b->lane_iy);
+    vstoreb(b->iz, 0, b->lane_iz);
     vstoreb(b->rt.sx, 0, b->lane_sx);
     vstoreb(b->rt.sy, 0, b->lane_sy);
     vstoreb(b->rt.sz, 0, b->lane_sz);
@@ -201,6 +219,7 @@ inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const 
     int hit_bits = 0;
     bool run = (count & LEAF_TRIANGLE_RUN) != 0;
     count &= ~LEAF_TRIANGLE_RUN;
+#ifdef HAS_TRIANGLES
     if (run && popcount(bits) * BUNDLE_SPARSE_LEAVES < count) {
         /* few of the lanes entered: each lane's ray against the leaf's triangles 8 at a time,
          * intersect_triangle_run as the scalar traversal does it */
@@ -227,6 +246,7 @@ inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const 
         h->prim = vloadb(0, prim_l);
         return hit_bits;
     }
+#endif
     for (int i = first; i < first + count; ++i) {
         int prim = run ? scene->shape_count + i : scene->primitive_index[i];
         if (prim >= scene->shape_count) {
@@ -274,34 +294,35 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
     int node = 0, node_lanes = live;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
-        __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
-        intb in_node = lanes_of_bits(node_lanes);
         int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
         float next_entry[BVH_WIDTH];
         int kept = 0;
         int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
         int leaves = 0;
-        /* every child's box against the lanes, without branches (empty slots' boxes are
-         * (+inf, -inf), which no ray enters), then the children that some lane entered */
+        /* Each lane in the node tests all children's boxes at once, as the one-ray traversal
+         * does (box_entries: the same decisions), and the results are gathered per child: the
+         * lanes that entered it and their nearest entry. Against every child's box tested
+         * against all 8 lanes in one vector, without branches: camera rays 1.54x against
+         * 1.46x the one-ray traversal, their shadow rays 1.30x against 1.21x, the 1M-triangle
+         * render 1.03-1.06x (one process). */
+        intw child_lanes = (intw)(0);
+        floatw child_entry = (floatw)(INF_F);
+        float lane_t[BUNDLE_RAYS];
+        vstoreb(h->t, 0, lane_t);
+        for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
+            int k = 31 - clz(rest & -rest);
+            BoxRay box_ray = lane_box_ray(b, k);
+            floatw entry;
+            int mask = box_entries(n, &box_ray, lane_t[k], &entry);
+            intw inside = ((intw)(mask) & SLOT_BITS) != 0;
+            child_lanes |= select((intw)(0), (intw)(1 << k), inside);
+            child_entry = select(child_entry, fmin(child_entry, entry), inside);
+        }
         int slot_lanes[BVH_WIDTH];
         float slot_entry[BVH_WIDTH];
-        int slots = 0;
-        for (int slot = 0; slot < BVH_WIDTH; ++slot) {
-            /* box_entries' arithmetic, lane by lane */
-            floatb nx = (planes[b->near_x][slot] - b->ox) * b->ix;
-            floatb ny = (planes[b->near_y][BVH_WIDTH + slot] - b->oy) * b->iy;
-            floatb nz = (planes[b->near_z][2 * BVH_WIDTH + slot] - b->oz) * b->iz;
-            floatb fx = (planes[1 - b->near_x][slot] - b->ox) * b->ix;
-            floatb fy = (planes[1 - b->near_y][BVH_WIDTH + slot] - b->oy) * b->iy;
-            floatb fz = (planes[1 - b->near_z][2 * BVH_WIDTH + slot] - b->oz) * b->iz;
-            floatb enter = bundle_max_keep(nz, bundle_max_keep(ny, bundle_max_keep(nx, (floatb)(0.0f))));
-            floatb leave = bundle_min_keep(fz, bundle_min_keep(fy, bundle_min_keep(fx, h->t)));
-            intb inside = in_node & (enter <= leave * 1.0000004f);
-            int bits = bundle_mask(inside);
-            slot_lanes[slot] = bits;
-            slot_entry[slot] = bundle_min(select((floatb)(INF_F), enter, inside));
-            slots |= (bits != 0) << slot;
-        }
+        vstorew(child_lanes, 0, slot_lanes);
+        vstorew(child_entry, 0, slot_entry);
+        int slots = lane_mask(child_lanes != 0);
         while (slots != 0) {
             int slot = 31 - clz(slots & -slots);
             slots &= slots - 1;

@@ -19,6 +19,7 @@ typedef float4 floatw;
 typedef int4 intw;
 #define vloadw vload4
 #define vstorew vstore4
+#define SLOT_BITS (int4)(1, 2, 4, 8)
 #if defined(__SSE__)
 #define lane_mask(m) __builtin_ia32_movmskps(as_float4(m))
 #else
@@ -29,6 +30,7 @@ typedef float8 floatw;
 typedef int8 intw;
 #define vloadw vload8
 #define vstorew vstore8
+#define SLOT_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
 #if defined(__AVX__)
 #define lane_mask(m) __builtin_ia32_movmskps256(as_float8(m))
 #else

@@ -386,14 +386,15 @@ def flatten(scene: Scene) -> FlatScene:
         "CORNER_BLOCK": CORNER_BLOCK,
         "BLOCK_ROWS": BLOCK_ROWS,
     }
-    if n_tri:
-        # a pixel's camera rays, and their first shadow rays, traced 8 at a time through the
-        # BVH (kernels/bundle.cl): 1.13-1.16x on the 1M-triangle render of
-        # benchmarks/bench_meshes.py, with the same image bit for bit
-        flags.add("RAY_BUNDLES")
     if not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
         flags.add("PACKET_PATHS")
         defines["PACKET_LANES"] = PACKET_LANES
+    elif n_tri or shapes:
+        # a pixel's camera rays, and their first shadow rays, traced 8 at a time through the
+        # BVH (kernels/bundle.cl), with the same image bit for bit: 1.13-1.16x on the
+        # 1M-triangle render of benchmarks/bench_meshes.py, 1.14x and 1.10x on 128 and 400
+        # spheres (one process each)
+        flags.add("RAY_BUNDLES")
 
     records = _packed_triangles(
         triangles, normal_array if any_normals and n_tri else None, scene.file

@@ -110,6 +110,32 @@ def test_incoherent_bundles_equal_one_ray_traversal():
     assert_same_hits(h, origins, dirs)
 
 
+def test_bundles_in_a_scene_mostly_of_shapes_equal_one_ray_traversal():
+    """400 random spheres, quads, disks and triangles: the tree for shapes (bvh.WIDE), whose
+    leaves mix shapes, which bundles test lane by lane, with triangles."""
+    from test_bvh import primitive_centres, random_rays, random_surfaces
+
+    rng = np.random.default_rng(8)
+    scene = scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [{"type": "diffuse", "name": "grey"}],
+            "surfaces": random_surfaces(rng, 400),
+        }
+    )
+    flat = pyrt.flatten.flatten(scene)
+    assert "RAY_BUNDLES" in flat.flags and flat.shape_count > 200
+    assert pyrt.bvh.tree_shape(400, flat.triangle_count) == pyrt.bvh.WIDE
+    h = harness(flat)
+    origins, dirs = random_rays(rng, 4000, 10.0, targets=primitive_centres(h))
+    assert_same_hits(h, origins, dirs)
+    # bundles of 8 rays from one point towards nearby targets, traced together
+    eye = np.repeat(rng.uniform(-30, 30, size=(500, 3)), 8, axis=0)
+    targets = np.repeat(primitive_centres(h)[rng.integers(0, 400, 500)], 8, axis=0)
+    targets += 0.05 * rng.normal(size=targets.shape)
+    assert_same_hits(h, eye, normalized(targets - eye))
+
+
 @pytest.mark.parametrize("offset", [[0.0, 0.0, 1.0], [0.5, 0.25, 1.0], [0.3, -0.7, -1.0]])
 def test_ties_at_shared_edges_and_vertices_go_to_the_lowest_primitive(offset):
     """Rays aimed at a grid's vertices and edges hit several coplanar triangles at the same
@@ -144,11 +170,40 @@ def test_ties_at_shared_edges_and_vertices_go_to_the_lowest_primitive(offset):
     np.testing.assert_array_equal(prim - h.flat.shape_count, np.argmax(ties, axis=1))
 
 
-def test_render_with_bundles_equals_render_without_in_any_split():
-    """The statue rendered with bundles equals the one-ray render bit for bit, and so do
-    renders whose passes split the bundles differently (13 samples in passes of 13, 5 and 3)."""
-    scene = statue_scene()
+def spheres_scene(count: int = 40) -> pyrt.Scene:
+    """More spheres on a floor than the packet tracer takes (pyrt.flatten.PACKET_MAX_SHAPES)."""
+    rng = np.random.default_rng(9)
+    surfaces = [{"type": "quad", "size": 20, "transform": {"translate": [0, 0, -1]}}]
+    for _ in range(count - 1):
+        x, y = rng.uniform(-4, 4, 2)
+        surfaces.append(
+            {"type": "sphere", "radius": 0.4, "transform": {"translate": [float(x), float(y), 0]}}
+        )
+    scene = scene_from_dict(
+        {
+            "camera": {
+                "transform": {"from": [0, -9, 5], "at": [0, 0, 0], "up": [0, 0, 1]},
+                "resolution": [16, 12],
+            },
+            "integrator": {"type": "path tracer nee", "max bounces": 3},
+            "background": 0.05,
+            "materials": [{"type": "diffuse", "name": "grey", "color": 0.5}],
+            "surfaces": [s | {"material": "grey"} for s in surfaces]
+            + [{"type": "point light", "power": 300.0, "transform": {"translate": [2, -2, 6]}}],
+        }
+    )
+    assert count > pyrt.flatten.PACKET_MAX_SHAPES
+    return scene
+
+
+@pytest.mark.parametrize("make_scene", [statue_scene, spheres_scene])
+def test_render_with_bundles_equals_render_without_in_any_split(make_scene):
+    """The statue, and a scene of spheres, rendered with bundles equal the one-ray render bit
+    for bit, and so do renders whose passes split the bundles differently (13 samples in passes
+    of 13, 5 and 3)."""
+    scene = make_scene()
     flat = pyrt.flatten.flatten(scene)
+    assert "RAY_BUNDLES" in flat.flags
     with_bundles = pyrt.Renderer(scene, flat=flat, aovs=("albedo", "normal"))
     plain = pyrt.flatten.flatten(scene)
     plain.flags = plain.flags - {"RAY_BUNDLES"}
