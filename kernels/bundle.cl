@@ -187,6 +187,10 @@ inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb l
     floatb cz = c[2 * next + z] - b->tri_oz;
     TRIANGLE_EDGE_FUNCTIONS(floatb);
     intb outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
+    if (bundle_mask(outside) == (1 << BUNDLE_RAYS) - 1) { /* mostly: skip the division */
+        *b1 = *b2 = (floatb)(0.0f);
+        return (floatb)(INF_F);
+    }
     floatb det = e0 + e1 + e2;
     floatb inv_det = 1.0f / det;
     floatb t = (rt.sz * (e0 * az + e1 * bz + e2 * cz)) * inv_det;
@@ -313,10 +317,9 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
             int k = 31 - clz(rest & -rest);
             BoxRay box_ray = lane_box_ray(b, k);
             floatw entry;
-            int mask = box_entries(n, &box_ray, lane_t[k], &entry);
-            intw inside = ((intw)(mask) & SLOT_BITS) != 0;
-            child_lanes |= select((intw)(0), (intw)(1 << k), inside);
-            child_entry = select(child_entry, fmin(child_entry, entry), inside);
+            intw inside = box_inside(n, &box_ray, lane_t[k], &entry);
+            child_lanes |= inside & (intw)(1 << k);
+            child_entry = select(child_entry, min_keep(entry, child_entry), inside);
         }
         int slot_lanes[BVH_WIDTH];
         float slot_entry[BVH_WIDTH];

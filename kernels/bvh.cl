@@ -19,7 +19,6 @@ typedef float4 floatw;
 typedef int4 intw;
 #define vloadw vload4
 #define vstorew vstore4
-#define SLOT_BITS (int4)(1, 2, 4, 8)
 #if defined(__SSE__)
 #define lane_mask(m) __builtin_ia32_movmskps(as_float4(m))
 #else
@@ -30,7 +29,6 @@ typedef float8 floatw;
 typedef int8 intw;
 #define vloadw vload8
 #define vstorew vstore8
-#define SLOT_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
 #if defined(__AVX__)
 #define lane_mask(m) __builtin_ia32_movmskps256(as_float8(m))
 #else
@@ -67,11 +65,12 @@ inline BoxRay box_ray_setup(Ray ray) {
 inline floatw max_keep(floatw a, floatw b) { return select(b, a, a > b); }
 inline floatw min_keep(floatw a, floatw b) { return select(b, a, a < b); }
 
-/* Entry distances of the ray into every child box of a node, and the mask of boxes it enters
- * within (0, tmax). A ray in a slab's boundary plane with a zero direction component gives
- * 0 * inf = NaN for that plane; it stays in that (closed) slab for every t, so the plane must
- * not constrain it: max_keep and min_keep drop NaN distances. */
-__attribute__((always_inline)) inline int box_entries(__global const BVHNode* n, const BoxRay* b,
+/* Entry distances of the ray into every child box of a node, and which boxes it enters within
+ * (0, tmax): a vector mask (box_inside) or bits (box_entries). A ray in a slab's boundary
+ * plane with a zero direction component gives 0 * inf = NaN for that plane; it stays in that
+ * (closed) slab for every t, so the plane must not constrain it: max_keep and min_keep drop
+ * NaN distances. */
+__attribute__((always_inline)) inline intw box_inside(__global const BVHNode* n, const BoxRay* b,
                                                       float tmax, floatw* entry) {
     __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
     floatw nx = (vloadw(0, planes[b->near_x]) - b->ox) * b->ix;
@@ -84,8 +83,11 @@ __attribute__((always_inline)) inline int box_entries(__global const BVHNode* n,
     floatw leave = min_keep(fz, min_keep(fy, min_keep(fx, (floatw)(tmax))));
     /* 1 + 2 gamma(3) keeps the slab test conservative under rounding (pbrt's bound) */
     *entry = enter;
-    intw inside = enter <= leave * 1.0000004f;
-    return lane_mask(inside);
+    return enter <= leave * 1.0000004f;
+}
+__attribute__((always_inline)) inline int box_entries(__global const BVHNode* n, const BoxRay* b,
+                                                      float tmax, floatw* entry) {
+    return lane_mask(box_inside(n, b, tmax, entry));
 }
 
 /* The closest hit is the nearest, and among equally near ones the lowest primitive: the hit
