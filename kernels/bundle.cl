@@ -64,7 +64,7 @@ typedef struct Bundle {
     BundleTri rt;
     int near_x, near_y, near_z; /* shared: 0 where lo is the near plane */
     int kx, ky, kz;             /* shared axis permutation */
-    /* each lane's origin and 1 / direction, for box tests lane by lane (lane_box_ray) */
+    /* each lane's origin and 1 / direction, for box tests lane by lane */
     float lane_bx[BUNDLE_RAYS], lane_by[BUNDLE_RAYS], lane_bz[BUNDLE_RAYS];
     float lane_ix[BUNDLE_RAYS], lane_iy[BUNDLE_RAYS], lane_iz[BUNDLE_RAYS];
     /* each lane's shear and permuted origin, for leaves tested ray by ray (lane_ray_tri) */
@@ -77,21 +77,6 @@ inline RayTri lane_ray_tri(const Bundle* b, int k) {
     RayTri rt = {b->kx, b->ky, b->kz, b->lane_sx[k], b->lane_sy[k], b->lane_sz[k],
                  b->lane_ox[k], b->lane_oy[k], b->lane_oz[k]};
     return rt;
-}
-
-/* box_ray_setup's result for lane k. */
-inline BoxRay lane_box_ray(const Bundle* b, int k) {
-    BoxRay r;
-    r.ox = (floatw)(b->lane_bx[k]);
-    r.oy = (floatw)(b->lane_by[k]);
-    r.oz = (floatw)(b->lane_bz[k]);
-    r.ix = (floatw)(b->lane_ix[k]);
-    r.iy = (floatw)(b->lane_iy[k]);
-    r.iz = (floatw)(b->lane_iz[k]);
-    r.near_x = b->near_x;
-    r.near_y = b->near_y;
-    r.near_z = b->near_z;
-    return r;
 }
 
 /* Component k (0-2) of the rows x, y, z. */
@@ -304,20 +289,34 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
         int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
         int leaves = 0;
         /* Each lane in the node tests all children's boxes at once, as the one-ray traversal
-         * does (box_entries: the same decisions), and the results are gathered per child: the
-         * lanes that entered it and their nearest entry. Against every child's box tested
-         * against all 8 lanes in one vector, without branches: camera rays 1.54x against
-         * 1.46x the one-ray traversal, their shadow rays 1.30x against 1.21x, the 1M-triangle
-         * render 1.03-1.06x (one process). */
+         * does (box_inside's arithmetic: the same decisions), and the results are gathered per
+         * child: the lanes that entered it and their nearest entry. Against every child's box
+         * tested against all 8 lanes in one vector, without branches: camera rays 1.54x
+         * against 1.46x the one-ray traversal, their shadow rays 1.30x against 1.21x, the
+         * 1M-triangle render 1.03-1.06x (one process). The lanes share their near planes, so
+         * the node's planes are loaded once for all: then 1.69x and 1.55x against 1.58x and
+         * 1.43x. */
         intw child_lanes = (intw)(0);
         floatw child_entry = (floatw)(INF_F);
         float lane_t[BUNDLE_RAYS];
         vstoreb(h->t, 0, lane_t);
+        /* the lanes share their near planes: the node's planes loaded once for all */
+        __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
+        floatw near_x = vloadw(0, planes[b->near_x]), far_x = vloadw(0, planes[1 - b->near_x]);
+        floatw near_y = vloadw(1, planes[b->near_y]), far_y = vloadw(1, planes[1 - b->near_y]);
+        floatw near_z = vloadw(2, planes[b->near_z]), far_z = vloadw(2, planes[1 - b->near_z]);
         for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
             int k = 31 - clz(rest & -rest);
-            BoxRay box_ray = lane_box_ray(b, k);
-            floatw entry;
-            intw inside = box_inside(n, &box_ray, lane_t[k], &entry);
+            floatw ox = (floatw)(b->lane_bx[k]), oy = (floatw)(b->lane_by[k]);
+            floatw oz = (floatw)(b->lane_bz[k]);
+            floatw ix = (floatw)(b->lane_ix[k]), iy = (floatw)(b->lane_iy[k]);
+            floatw iz = (floatw)(b->lane_iz[k]);
+            /* box_inside's arithmetic */
+            floatw nx = (near_x - ox) * ix, ny = (near_y - oy) * iy, nz = (near_z - oz) * iz;
+            floatw fx = (far_x - ox) * ix, fy = (far_y - oy) * iy, fz = (far_z - oz) * iz;
+            floatw entry = max_keep(nz, max_keep(ny, max_keep(nx, (floatw)(0.0f))));
+            floatw leave = min_keep(fz, min_keep(fy, min_keep(fx, (floatw)(lane_t[k]))));
+            intw inside = entry <= leave * 1.0000004f;
             child_lanes |= inside & (intw)(1 << k);
             child_entry = select(child_entry, min_keep(entry, child_entry), inside);
         }
