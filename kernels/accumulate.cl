@@ -53,7 +53,8 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
 #endif
 #ifdef RAY_BUNDLES
     /* BUNDLE_RAYS samples at a time: their camera rays, then their first shadow rays, as
-     * bundles (kernels/bundle.cl); the rest of each path ray by ray */
+     * bundles, then their bounce rays as a loose bundle (kernels/bundle.cl); the rest of each
+     * path ray by ray */
     for (uint s0 = sample_begin; s0 < sample_end; s0 += BUNDLE_RAYS) {
         int count = (int)min((uint)BUNDLE_RAYS, sample_end - s0);
         PathState path[BUNDLE_RAYS];
@@ -79,8 +80,31 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             }
         }
         int visible_bits = pending & ~occluded_rays(&scene, shadow_rays, shadow_t, pending);
+        /* the bounce rays from the first hits, of the paths that go on, as a loose bundle */
+        Ray bounce[BUNDLE_RAYS];
+        int lane_of[BUNDLE_RAYS];
+        int bounces = 0;
         for (int k = 0; k < count; ++k) {
             if ((visible_bits >> k) & 1) path[k].radiance += shadow[k].contribution;
+            if (path[k].alive) {
+                bounce[bounces] = path[k].ray;
+                lane_of[bounces++] = k;
+            }
+        }
+        int bounce_found = 0;
+        if (bounces > 1) {
+            bounce_found = intersect_loose(&scene, bounce, bounces, hits);
+        } else if (bounces == 1) {
+            bounce_found = intersect_scene(&scene, bounce[0], INF_F, false, &hits[0]) ? 1 : 0;
+        }
+        for (int j = 0; j < bounces; ++j) {
+            int k = lane_of[j];
+            path_step(&scene, &path[k], (bounce_found >> j) & 1, hits[j], &shadow[k]);
+            if (shadow[k].pending && visible(&scene, shadow[k].ray, shadow[k].max_t)) {
+                path[k].radiance += shadow[k].contribution;
+            }
+        }
+        for (int k = 0; k < count; ++k) {
             continue_path(&scene, &path[k]);
             add_sample(&st, path[k].radiance);
 #ifdef AOV_ALBEDO

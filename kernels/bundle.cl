@@ -438,6 +438,136 @@ inline int occluded_rays(const SceneData* scene, const Ray* rays, const float* m
     return blocked;
 }
 
+/* Loose bundles: rays that start near each other whatever their directions, as the bounce rays
+ * of a pixel's first hits. Every ray must descend through the nodes around its origin (it
+ * enters their boxes at 0); rays with nearby origins do that together, each ray with its own
+ * box and triangle tests (the one-ray traversal's: the same hits) but one node visit, child
+ * ordering and stack for all; below a node that fewer than LOOSE_MIN_LANES rays entered, each
+ * goes on alone (traverse_from). On the 1M-triangle render of benchmarks/bench_meshes.py,
+ * against tracing the bounce rays one by one (one process, same image): 1.03-1.05x with 2 or
+ * 3, 1.03x with 5. */
+#ifndef LOOSE_MIN_LANES
+#define LOOSE_MIN_LANES 2
+#endif
+
+/* Closest hits of rays[0..count-1]; returns the bits of the rays that hit. */
+inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, Hit* hits) {
+    BoxRay box[BUNDLE_RAYS];
+    RayTri rt[BUNDLE_RAYS];
+    float t[BUNDLE_RAYS];
+    for (int k = 0; k < count; ++k) {
+        box[k] = box_ray_setup(rays[k]);
+        rt[k] = ray_tri_setup(rays[k].origin, rays[k].dir);
+        t[k] = INF_F;
+        hits[k].primitive = -1;
+    }
+    int found = 0;
+    int stack[BVH_STACK_SIZE], stack_lanes[BVH_STACK_SIZE];
+    float stack_entry[BVH_STACK_SIZE];
+    int sp = 0;
+    int node = 0, node_lanes = (1 << count) - 1;
+    for (;;) {
+        int kept = 0;
+        int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
+        float next_entry[BVH_WIDTH];
+        if (popcount(node_lanes) < LOOSE_MIN_LANES) {
+            for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
+                int k = 31 - clz(rest & -rest);
+                if (traverse_from(scene, node, rays[k], box[k], rt[k], t[k], false, &hits[k])) {
+                    found |= 1 << k;
+                    t[k] = hits[k].t;
+                }
+            }
+        } else {
+            __global const BVHNode* n = &scene->nodes[node];
+            intw child_lanes = (intw)(0);
+            floatw child_entry = (floatw)(INF_F);
+            for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
+                int k = 31 - clz(rest & -rest);
+                floatw entry;
+                intw inside = box_inside(n, &box[k], t[k], &entry);
+                child_lanes |= inside & (intw)(1 << k);
+                child_entry = select(child_entry, min_keep(entry, child_entry), inside);
+            }
+            int slot_lanes[BVH_WIDTH];
+            float slot_entry[BVH_WIDTH];
+            vstorew(child_lanes, 0, slot_lanes);
+            vstorew(child_entry, 0, slot_entry);
+            int slots = lane_mask(child_lanes != 0);
+            int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
+            int leaves = 0;
+            while (slots != 0) {
+                int slot = 31 - clz(slots & -slots);
+                slots &= slots - 1;
+                int cnt = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
+                if (cnt > 0) {
+                    leaf_first[leaves] = child;
+                    leaf_count[leaves] = cnt;
+                    leaf_lanes[leaves++] = bits;
+#ifdef HAS_TRIANGLES
+                    if (cnt & LEAF_TRIANGLE_RUN) {
+                        int last = child + (cnt & ~LEAF_TRIANGLE_RUN) - 1;
+                        prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
+                                       corner_span(child, last));
+                    }
+#endif
+                } else {
+                    prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
+                    float e = slot_entry[slot];
+                    int j = kept++;
+                    for (; j > 0 && next_entry[j - 1] > e; --j) {
+                        next[j] = next[j - 1];
+                        next_lanes[j] = next_lanes[j - 1];
+                        next_entry[j] = next_entry[j - 1];
+                    }
+                    next[j] = child;
+                    next_lanes[j] = bits;
+                    next_entry[j] = e;
+                }
+            }
+            for (int i = 0; i < leaves; ++i) {
+                int cnt = leaf_count[i];
+                for (int rest = leaf_lanes[i]; rest != 0; rest &= rest - 1) {
+                    int k = 31 - clz(rest & -rest);
+#ifdef HAS_TRIANGLES
+                    bool hit = (cnt & LEAF_TRIANGLE_RUN)
+                                   ? intersect_triangle_run(scene, leaf_first[i],
+                                                            cnt & ~LEAF_TRIANGLE_RUN, rt[k],
+                                                            false, &t[k], &hits[k])
+                                   : intersect_leaf(scene, leaf_first[i], cnt, rays[k], rt[k],
+                                                    false, &t[k], &hits[k]);
+#else
+                    bool hit = intersect_leaf(scene, leaf_first[i], cnt, rays[k], rt[k], false,
+                                              &t[k], &hits[k]);
+#endif
+                    if (hit) found |= 1 << k;
+                }
+            }
+        }
+        float reach = -INF_F;
+        for (int k = 0; k < count; ++k) reach = fmax(reach, t[k]);
+        while (kept > 0 && next_entry[kept - 1] > reach) --kept;
+        if (kept > 0) {
+            for (int j = kept - 1; j > 0; --j) {
+                if (sp < BVH_STACK_SIZE) {
+                    stack_entry[sp] = next_entry[j];
+                    stack_lanes[sp] = next_lanes[j];
+                    stack[sp++] = next[j];
+                }
+            }
+            node = next[0];
+            node_lanes = next_lanes[0];
+        } else {
+            do {
+                if (sp == 0) return found;
+                --sp;
+            } while (stack_entry[sp] > reach);
+            node = stack[sp];
+            node_lanes = stack_lanes[sp];
+        }
+    }
+}
+
 #ifdef TEST_KERNELS /* tests/test_bundles.py: trace_rays, BUNDLE_RAYS consecutive rays an item */
 __kernel void trace_rays_bundle(SCENE_ARGS, __global const float* origins,
                                 __global const float* dirs, int count, int any_hit,
@@ -449,7 +579,7 @@ __kernel void trace_rays_bundle(SCENE_ARGS, __global const float* origins,
     int n = min(BUNDLE_RAYS, count - first);
     Ray rays[BUNDLE_RAYS];
     for (int k = 0; k < n; ++k) rays[k] = (Ray){vload3(first + k, origins), vload3(first + k, dirs)};
-    if (any_hit) {
+    if (any_hit == 1) {
         float max_t[BUNDLE_RAYS];
         for (int k = 0; k < BUNDLE_RAYS; ++k) max_t[k] = INF_F;
         int blocked = occluded_rays(&scene, rays, max_t, (1 << n) - 1);
@@ -462,7 +592,9 @@ __kernel void trace_rays_bundle(SCENE_ARGS, __global const float* origins,
         return;
     }
     Hit hits[BUNDLE_RAYS];
-    int found = intersect_rays(&scene, rays, n, hits);
+    /* any_hit 2: closest hits through a loose bundle */
+    int found = any_hit == 2 ? intersect_loose(&scene, rays, n, hits)
+                             : intersect_rays(&scene, rays, n, hits);
     for (int k = 0; k < n; ++k) {
         bool hit = (found >> k) & 1;
         t_out[first + k] = hit ? hits[k].t : INF_F;

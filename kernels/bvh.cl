@@ -185,16 +185,16 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
 }
 #endif
 
-/* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
-inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
-    BoxRay box_ray = box_ray_setup(ray);
-    RayTri rt = ray_tri_setup(ray.origin, ray.dir);
+/* The traversal of the subtree under `root` for a ray whose closest hit so far is `hit`
+ * (hit->primitive -1: none yet) within tmax: true if it found a closer one (with any_hit:
+ * any). */
+inline bool traverse_from(const SceneData* scene, int root, Ray ray, BoxRay box_ray, RayTri rt,
+                          float tmax, bool any_hit, Hit* hit) {
     int stack[BVH_STACK_SIZE];
     float stack_entry[BVH_STACK_SIZE];
     int sp = 0;
-    int node = 0;
+    int node = root;
     bool found = false;
-    hit->primitive = -1;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
         floatw entry_w;
@@ -276,6 +276,13 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
         }
     }
     return found;
+}
+
+/* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
+inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
+    hit->primitive = -1;
+    return traverse_from(scene, 0, ray, box_ray_setup(ray), ray_tri_setup(ray.origin, ray.dir),
+                         tmax, any_hit, hit);
 }
 
 /* Is the segment from origin along dir, of length dist, free of occluders? */

@@ -136,6 +136,35 @@ def test_bundles_in_a_scene_mostly_of_shapes_equal_one_ray_traversal():
     assert_same_hits(h, eye, normalized(targets - eye))
 
 
+def test_loose_bundles_equal_one_ray_traversal():
+    """Loose bundles (intersect_loose): 8 rays from nearby points of the statue's surface in
+    random directions, as the bounce rays of a pixel's first hits, get the one-ray hits bit
+    for bit; so do bundles of rays from one point and of rays from far apart."""
+    h = harness(statue_scene())
+    rng = np.random.default_rng(12)
+    eye = np.array([0.0, -3.5, 1.2])
+    aim = normalized(np.repeat(rng.uniform([-0.2, 1, -0.5], [0.2, 1, -0.2], (400, 3)), 8, 0))
+    aim = normalized(aim + 0.003 * rng.normal(size=aim.shape))
+    t, _, _ = trace(h, np.broadcast_to(eye, aim.shape).copy(), aim)
+    hit = np.isfinite(t)
+    assert hit.mean() > 0.8
+    points = eye + t[:, None] * aim
+    out = normalized(rng.normal(size=points.shape))
+    origins = np.where(hit[:, None], points + 1e-3 * out, eye)
+    cases = [
+        (origins, out),
+        (np.repeat(origins[::8], 8, axis=0), out),
+        (rng.uniform(-2, 2, size=origins.shape), out),
+    ]
+    for o, d in cases:
+        t1, p1, uv1 = trace(h, o[:-5], d[:-5])
+        t2, p2, uv2 = trace(h, o[:-5], d[:-5], 2, kernel="trace_rays_bundle", rays_per_item=8)
+        assert np.isfinite(t1).mean() > 0.1
+        np.testing.assert_array_equal(p2, p1)
+        np.testing.assert_array_equal(t2, t1)
+        np.testing.assert_array_equal(uv2, uv1)
+
+
 @pytest.mark.parametrize("offset", [[0.0, 0.0, 1.0], [0.5, 0.25, 1.0], [0.3, -0.7, -1.0]])
 def test_ties_at_shared_edges_and_vertices_go_to_the_lowest_primitive(offset):
     """Rays aimed at a grid's vertices and edges hit several coplanar triangles at the same
