@@ -268,6 +268,92 @@ inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const 
     return hit_bits;
 }
 
+/* The children of a node that some lane entered, from the lanes' box tests gathered per child
+ * slot (child_lanes: the bits of the lanes that entered it; child_entry: their nearest entry):
+ * leaves listed, interior children sorted nearest first, and the memory of both prefetched. */
+typedef struct NodeChildren {
+    int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
+    float next_entry[BVH_WIDTH];
+    int kept;
+    int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
+    int leaves;
+} NodeChildren;
+
+__attribute__((always_inline)) inline void sort_children(const SceneData* scene,
+                                                         __global const BVHNode* n,
+                                                         intw child_lanes, floatw child_entry,
+                                                         NodeChildren* c) {
+    int slot_lanes[BVH_WIDTH];
+    float slot_entry[BVH_WIDTH];
+    vstorew(child_lanes, 0, slot_lanes);
+    vstorew(child_entry, 0, slot_entry);
+    c->kept = c->leaves = 0;
+    for (int slots = lane_mask(child_lanes != 0); slots != 0; slots &= slots - 1) {
+        int slot = 31 - clz(slots & -slots);
+        int count = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
+        if (count > 0) {
+            c->leaf_first[c->leaves] = child;
+            c->leaf_count[c->leaves] = count;
+            c->leaf_lanes[c->leaves++] = bits;
+#ifdef HAS_TRIANGLES
+            if (count & LEAF_TRIANGLE_RUN) {
+                int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
+                prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
+                               corner_span(child, last));
+            }
+#endif
+        } else {
+            prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
+            float e = slot_entry[slot];
+            int j = c->kept++;
+            for (; j > 0 && c->next_entry[j - 1] > e; --j) {
+                c->next[j] = c->next[j - 1];
+                c->next_lanes[j] = c->next_lanes[j - 1];
+                c->next_entry[j] = c->next_entry[j - 1];
+            }
+            c->next[j] = child;
+            c->next_lanes[j] = bits;
+            c->next_entry[j] = e;
+        }
+    }
+}
+
+/* A bundle traversal's stack: nodes, the lanes that entered each, the nearest of their
+ * entries. */
+typedef struct BundleStack {
+    int node[BVH_STACK_SIZE], lanes[BVH_STACK_SIZE];
+    float entry[BVH_STACK_SIZE];
+    int size;
+} BundleStack;
+
+/* The next node and its lanes: the nearest interior child within `reach` (the farthest hit of
+ * the lanes still searching), the others pushed; else the top of the stack still within reach
+ * with a lane of `live`. False when there is none. */
+__attribute__((always_inline)) inline bool next_node(BundleStack* s, NodeChildren* c, float reach,
+                                                     int live, int* node, int* node_lanes) {
+    int kept = c->kept;
+    while (kept > 0 && c->next_entry[kept - 1] > reach) --kept;
+    if (kept > 0) {
+        for (int j = kept - 1; j > 0; --j) {
+            if (s->size < BVH_STACK_SIZE) {
+                s->entry[s->size] = c->next_entry[j];
+                s->lanes[s->size] = c->next_lanes[j];
+                s->node[s->size++] = c->next[j];
+            }
+        }
+        *node = c->next[0];
+        *node_lanes = c->next_lanes[0] & live;
+        return true;
+    }
+    do {
+        if (s->size == 0) return false;
+        --s->size;
+    } while (s->entry[s->size] > reach || (s->lanes[s->size] & live) == 0);
+    *node = s->node[s->size];
+    *node_lanes = s->lanes[s->size] & live;
+    return true;
+}
+
 /* Closest hits (or, with any_hit, whether there is any) of the lanes `live` (bits) within
  * (0, tmax); returns the bits of the lanes that hit. */
 inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundle* b, int live,
@@ -276,42 +362,32 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
     h->u = h->v = (floatb)(0.0f);
     h->prim = (intb)(-1);
     int found = 0;
-    /* a stack entry: a node, the lanes that entered its box, the nearest of their entries */
-    int stack[BVH_STACK_SIZE], stack_lanes[BVH_STACK_SIZE];
-    float stack_entry[BVH_STACK_SIZE];
-    int sp = 0;
+    BundleStack stack;
+    stack.size = 0;
     int node = 0, node_lanes = live;
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
-        int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
-        float next_entry[BVH_WIDTH];
-        int kept = 0;
-        int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
-        int leaves = 0;
         /* Each lane in the node tests all children's boxes at once, as the one-ray traversal
          * does (box_inside's arithmetic: the same decisions), and the results are gathered per
-         * child: the lanes that entered it and their nearest entry. Against every child's box
-         * tested against all 8 lanes in one vector, without branches: camera rays 1.54x
-         * against 1.46x the one-ray traversal, their shadow rays 1.30x against 1.21x, the
-         * 1M-triangle render 1.03-1.06x (one process). The lanes share their near planes, so
-         * the node's planes are loaded once for all: then 1.69x and 1.55x against 1.58x and
-         * 1.43x. */
-        intw child_lanes = (intw)(0);
-        floatw child_entry = (floatw)(INF_F);
-        float lane_t[BUNDLE_RAYS];
-        vstoreb(h->t, 0, lane_t);
-        /* the lanes share their near planes: the node's planes loaded once for all */
+         * child. Against every child's box tested against all 8 lanes in one vector, without
+         * branches: camera rays 1.54x against 1.46x the one-ray traversal, their shadow rays
+         * 1.30x against 1.21x, the 1M-triangle render 1.03-1.06x (one process). The lanes
+         * share their near planes, so the node's planes are loaded once for all: then 1.69x
+         * and 1.55x against 1.58x and 1.43x. */
         __global const float* planes[2] = {&n->lo[0][0], &n->hi[0][0]};
         floatw near_x = vloadw(0, planes[b->near_x]), far_x = vloadw(0, planes[1 - b->near_x]);
         floatw near_y = vloadw(1, planes[b->near_y]), far_y = vloadw(1, planes[1 - b->near_y]);
         floatw near_z = vloadw(2, planes[b->near_z]), far_z = vloadw(2, planes[1 - b->near_z]);
+        float lane_t[BUNDLE_RAYS];
+        vstoreb(h->t, 0, lane_t);
+        intw child_lanes = (intw)(0);
+        floatw child_entry = (floatw)(INF_F);
         for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
             int k = 31 - clz(rest & -rest);
             floatw ox = (floatw)(b->lane_bx[k]), oy = (floatw)(b->lane_by[k]);
             floatw oz = (floatw)(b->lane_bz[k]);
             floatw ix = (floatw)(b->lane_ix[k]), iy = (floatw)(b->lane_iy[k]);
             floatw iz = (floatw)(b->lane_iz[k]);
-            /* box_inside's arithmetic */
             floatw nx = (near_x - ox) * ix, ny = (near_y - oy) * iy, nz = (near_z - oz) * iz;
             floatw fx = (far_x - ox) * ix, fy = (far_y - oy) * iy, fz = (far_z - oz) * iz;
             floatw entry = max_keep(nz, max_keep(ny, max_keep(nx, (floatw)(0.0f))));
@@ -320,70 +396,20 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
             child_lanes |= inside & (intw)(1 << k);
             child_entry = select(child_entry, min_keep(entry, child_entry), inside);
         }
-        int slot_lanes[BVH_WIDTH];
-        float slot_entry[BVH_WIDTH];
-        vstorew(child_lanes, 0, slot_lanes);
-        vstorew(child_entry, 0, slot_entry);
-        int slots = lane_mask(child_lanes != 0);
-        while (slots != 0) {
-            int slot = 31 - clz(slots & -slots);
-            slots &= slots - 1;
-            int count = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
-            if (count > 0) {
-                leaf_first[leaves] = child;
-                leaf_count[leaves] = count;
-                leaf_lanes[leaves++] = bits;
-#ifdef HAS_TRIANGLES
-                if (count & LEAF_TRIANGLE_RUN) {
-                    int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
-                    prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                                   corner_span(child, last));
-                }
-#endif
-            } else {
-                prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
-                float e = slot_entry[slot];
-                int j = kept++;
-                for (; j > 0 && next_entry[j - 1] > e; --j) {
-                    next[j] = next[j - 1];
-                    next_lanes[j] = next_lanes[j - 1];
-                    next_entry[j] = next_entry[j - 1];
-                }
-                next[j] = child;
-                next_lanes[j] = bits;
-                next_entry[j] = e;
-            }
-        }
-        for (int i = 0; i < leaves; ++i) {
-            int bits = leaf_lanes[i] & live;
+        NodeChildren c;
+        sort_children(scene, n, child_lanes, child_entry, &c);
+        for (int i = 0; i < c.leaves; ++i) {
+            int bits = c.leaf_lanes[i] & live;
             if (bits == 0) continue;
-            found |= intersect_leaf_bundle(scene, rays, b, leaf_first[i], leaf_count[i], bits, h);
+            found |= intersect_leaf_bundle(scene, rays, b, c.leaf_first[i], c.leaf_count[i],
+                                           bits, h);
             if (any_hit) {
                 live &= ~found; /* an occluded lane is done */
                 if (live == 0) return found;
             }
         }
-        /* the farthest hit of the lanes still searching bounds what is worth visiting */
         float reach = bundle_max(select((floatb)(-INF_F), h->t, lanes_of_bits(live)));
-        while (kept > 0 && next_entry[kept - 1] > reach) --kept;
-        if (kept > 0) {
-            for (int j = kept - 1; j > 0; --j) {
-                if (sp < BVH_STACK_SIZE) {
-                    stack_entry[sp] = next_entry[j];
-                    stack_lanes[sp] = next_lanes[j];
-                    stack[sp++] = next[j];
-                }
-            }
-            node = next[0];
-            node_lanes = next_lanes[0] & live;
-        } else {
-            do {
-                if (sp == 0) return found;
-                --sp;
-            } while (stack_entry[sp] > reach || (stack_lanes[sp] & live) == 0);
-            node = stack[sp];
-            node_lanes = stack_lanes[sp] & live;
-        }
+        if (!next_node(&stack, &c, reach, live, &node, &node_lanes)) return found;
     }
 }
 
@@ -462,14 +488,13 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
         hits[k].primitive = -1;
     }
     int found = 0;
-    int stack[BVH_STACK_SIZE], stack_lanes[BVH_STACK_SIZE];
-    float stack_entry[BVH_STACK_SIZE];
-    int sp = 0;
-    int node = 0, node_lanes = (1 << count) - 1;
+    int all = (1 << count) - 1;
+    BundleStack stack;
+    stack.size = 0;
+    int node = 0, node_lanes = all;
     for (;;) {
-        int kept = 0;
-        int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
-        float next_entry[BVH_WIDTH];
+        NodeChildren c;
+        c.kept = 0;
         if (popcount(node_lanes) < LOOSE_MIN_LANES) {
             for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
                 int k = 31 - clz(rest & -rest);
@@ -489,56 +514,20 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
                 child_lanes |= inside & (intw)(1 << k);
                 child_entry = select(child_entry, min_keep(entry, child_entry), inside);
             }
-            int slot_lanes[BVH_WIDTH];
-            float slot_entry[BVH_WIDTH];
-            vstorew(child_lanes, 0, slot_lanes);
-            vstorew(child_entry, 0, slot_entry);
-            int slots = lane_mask(child_lanes != 0);
-            int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
-            int leaves = 0;
-            while (slots != 0) {
-                int slot = 31 - clz(slots & -slots);
-                slots &= slots - 1;
-                int cnt = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
-                if (cnt > 0) {
-                    leaf_first[leaves] = child;
-                    leaf_count[leaves] = cnt;
-                    leaf_lanes[leaves++] = bits;
-#ifdef HAS_TRIANGLES
-                    if (cnt & LEAF_TRIANGLE_RUN) {
-                        int last = child + (cnt & ~LEAF_TRIANGLE_RUN) - 1;
-                        prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                                       corner_span(child, last));
-                    }
-#endif
-                } else {
-                    prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
-                    float e = slot_entry[slot];
-                    int j = kept++;
-                    for (; j > 0 && next_entry[j - 1] > e; --j) {
-                        next[j] = next[j - 1];
-                        next_lanes[j] = next_lanes[j - 1];
-                        next_entry[j] = next_entry[j - 1];
-                    }
-                    next[j] = child;
-                    next_lanes[j] = bits;
-                    next_entry[j] = e;
-                }
-            }
-            for (int i = 0; i < leaves; ++i) {
-                int cnt = leaf_count[i];
-                for (int rest = leaf_lanes[i]; rest != 0; rest &= rest - 1) {
+            sort_children(scene, n, child_lanes, child_entry, &c);
+            for (int i = 0; i < c.leaves; ++i) {
+                int first = c.leaf_first[i], size = c.leaf_count[i];
+                for (int rest = c.leaf_lanes[i]; rest != 0; rest &= rest - 1) {
                     int k = 31 - clz(rest & -rest);
 #ifdef HAS_TRIANGLES
-                    bool hit = (cnt & LEAF_TRIANGLE_RUN)
-                                   ? intersect_triangle_run(scene, leaf_first[i],
-                                                            cnt & ~LEAF_TRIANGLE_RUN, rt[k],
-                                                            false, &t[k], &hits[k])
-                                   : intersect_leaf(scene, leaf_first[i], cnt, rays[k], rt[k],
-                                                    false, &t[k], &hits[k]);
+                    bool hit = (size & LEAF_TRIANGLE_RUN)
+                                   ? intersect_triangle_run(scene, first, size & ~LEAF_TRIANGLE_RUN,
+                                                            rt[k], false, &t[k], &hits[k])
+                                   : intersect_leaf(scene, first, size, rays[k], rt[k], false,
+                                                    &t[k], &hits[k]);
 #else
-                    bool hit = intersect_leaf(scene, leaf_first[i], cnt, rays[k], rt[k], false,
-                                              &t[k], &hits[k]);
+                    bool hit =
+                        intersect_leaf(scene, first, size, rays[k], rt[k], false, &t[k], &hits[k]);
 #endif
                     if (hit) found |= 1 << k;
                 }
@@ -546,25 +535,7 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
         }
         float reach = -INF_F;
         for (int k = 0; k < count; ++k) reach = fmax(reach, t[k]);
-        while (kept > 0 && next_entry[kept - 1] > reach) --kept;
-        if (kept > 0) {
-            for (int j = kept - 1; j > 0; --j) {
-                if (sp < BVH_STACK_SIZE) {
-                    stack_entry[sp] = next_entry[j];
-                    stack_lanes[sp] = next_lanes[j];
-                    stack[sp++] = next[j];
-                }
-            }
-            node = next[0];
-            node_lanes = next_lanes[0];
-        } else {
-            do {
-                if (sp == 0) return found;
-                --sp;
-            } while (stack_entry[sp] > reach);
-            node = stack[sp];
-            node_lanes = stack_lanes[sp];
-        }
+        if (!next_node(&stack, &c, reach, all, &node, &node_lanes)) return found;
     }
 }
 
