@@ -18,7 +18,8 @@ All meshes come from pyrt.meshgen.displaced_sphere (closed, bumpy, with vertex n
 3. Render: the mesh on a floor under a point light, path tracer with NEE, 4 bounces, against
    Mitsuba 3 ``llvm_ad_rgb`` (2 threads) on the same scene exported by pyrt.compare; build and
    JIT time excluded (each renders once before the timed renders); medians of --repeats
-   interleaved runs of both.
+   interleaved runs of both, each timed run 50 ms after the one before (Dr.Jit's idle workers
+   spin for a while after a render).
 """
 
 from __future__ import annotations
@@ -177,6 +178,9 @@ def bench_throughput(triangles: int, rays: int) -> None:
     )
 
 
+IDLE_SECONDS = 0.05  # before each timed render of bench_render (see there)
+
+
 def bench_render(triangles: int, resolution: tuple[int, int], spp: int, repeats: int) -> None:
     import drjit as dr
     import mitsuba as mi
@@ -201,8 +205,13 @@ def bench_render(triangles: int, resolution: tuple[int, int], spp: int, repeats:
     samples = resolution[0] * resolution[1] * spp
     pyrt_rates, mitsuba_rates = [], []
     for _ in range(repeats):
+        # Each timed render starts once the other renderer's threads are idle: Dr.Jit's
+        # workers spin after a render (20 ms of CPU in the 25 ms after one on 2 threads, none
+        # after 50 ms; pyrt's 0.1 ms), which took up to 10 ms from pyrt's next render.
+        time.sleep(IDLE_SECONDS)
         result = renderer.render(spp=spp, seed=0)
         pyrt_rates.append(result.stats.samples / result.stats.seconds / 1e6)
+        time.sleep(IDLE_SECONDS)
         start = time.perf_counter()
         image = np.array(mi.render(mi_scene, spp=spp, seed=0))[..., :3]
         mitsuba_rates.append(samples / (time.perf_counter() - start) / 1e6)
