@@ -498,7 +498,7 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
         if (popcount(node_lanes) < LOOSE_MIN_LANES) {
             for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
                 int k = 31 - clz(rest & -rest);
-                if (traverse_from(scene, node, rays[k], box[k], rt[k], t[k], false, &hits[k])) {
+                if (traverse_from(scene, node, rays[k], &box[k], rt[k], t[k], false, &hits[k])) {
                     found |= 1 << k;
                     t[k] = hits[k].t;
                 }

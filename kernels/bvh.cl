@@ -188,8 +188,8 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
 /* The traversal of the subtree under `root` for a ray whose closest hit so far is `hit`
  * (hit->primitive -1: none yet) within tmax: true if it found a closer one (with any_hit:
  * any). */
-inline bool traverse_from(const SceneData* scene, int root, Ray ray, BoxRay box_ray, RayTri rt,
-                          float tmax, bool any_hit, Hit* hit) {
+inline bool traverse_from(const SceneData* scene, int root, Ray ray, const BoxRay* box_ray,
+                          RayTri rt, float tmax, bool any_hit, Hit* hit) {
     int stack[BVH_STACK_SIZE];
     float stack_entry[BVH_STACK_SIZE];
     int sp = 0;
@@ -198,7 +198,7 @@ inline bool traverse_from(const SceneData* scene, int root, Ray ray, BoxRay box_
     for (;;) {
         __global const BVHNode* n = &scene->nodes[node];
         floatw entry_w;
-        int mask = box_entries(n, &box_ray, tmax, &entry_w);
+        int mask = box_entries(n, box_ray, tmax, &entry_w);
         float entries[BVH_WIDTH];
         vstorew(entry_w, 0, entries);
         /* One pass over the children hit: interior ones kept, sorted nearest first, leaves
@@ -281,8 +281,9 @@ inline bool traverse_from(const SceneData* scene, int root, Ray ray, BoxRay box_
 /* Closest hit along the ray within (0, tmax), or any hit when any_hit is set. */
 inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool any_hit, Hit* hit) {
     hit->primitive = -1;
-    return traverse_from(scene, 0, ray, box_ray_setup(ray), ray_tri_setup(ray.origin, ray.dir),
-                         tmax, any_hit, hit);
+    BoxRay box_ray = box_ray_setup(ray);
+    return traverse_from(scene, 0, ray, &box_ray, ray_tri_setup(ray.origin, ray.dir), tmax,
+                         any_hit, hit);
 }
 
 /* Is the segment from origin along dir, of length dist, free of occluders? */
