@@ -98,11 +98,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             bounce_found = intersect_scene(&scene, bounce[0], INF_F, false, &hits[0]) ? 1 : 0;
         }
         for (int j = 0; j < bounces; ++j) {
-            int k = lane_of[j];
-            path_step(&scene, &path[k], (bounce_found >> j) & 1, hits[j], &shadow[k]);
-            if (shadow[k].pending && visible(&scene, shadow[k].ray, shadow[k].max_t)) {
-                path[k].radiance += shadow[k].contribution;
-            }
+            path_vertex(&scene, &path[lane_of[j]], (bounce_found >> j) & 1, hits[j]);
         }
         for (int k = 0; k < count; ++k) {
             continue_path(&scene, &path[k]);

@@ -22,25 +22,16 @@
 #define BUNDLE_RAYS 8
 /* A leaf of n triangles that fewer than n / BUNDLE_SPARSE_LEAVES of the lanes entered is tested
  * ray by ray, 8 triangles at a time, instead of triangle by triangle against all lanes. On the
- * camera rays of benchmarks/bench_meshes.py's render (1M triangles, one process, best of 9):
- * 1.28x the one-ray traversal with no such leaves, 1.39x with 2 or 3, 1.37x with 5. */
-#ifndef BUNDLE_SPARSE_LEAVES
+ * camera rays of benchmarks/bench_meshes.py's render (1M triangles, one process, best of 9),
+ * against one ray at a time: 1.46x with 3, 1.40x with 2, 1.32x with 1, 1.36x with every leaf
+ * ray by ray. */
 #define BUNDLE_SPARSE_LEAVES 3
-#endif
 
 typedef float8 floatb;
 typedef int8 intb;
 #define vloadb vload8
 #define vstoreb vstore8
 #define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
-/* bit k set where lane k of a comparison is true (kernels/bvh.cl lane_mask) */
-#if defined(__AVX__)
-#define bundle_mask(m) __builtin_ia32_movmskps256(as_float8(m))
-#else
-#define bundle_mask(m)                                                                          \
-    (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
-     ((m).s6 & 64) | ((m).s7 & 128))
-#endif
 inline float bundle_max(float8 a) {
     float4 h = fmax(a.lo, a.hi);
     float2 q = fmax(h.lo, h.hi);
@@ -50,16 +41,12 @@ inline float bundle_max(float8 a) {
 /* The lanes whose bit is set in `bits`, as a vector mask. */
 inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }
 
-
-
 /* The per-ray set-up of box_ray_setup and ray_tri_setup, lane by lane. */
 typedef struct BundleTri {
     floatb sx, sy, sz; /* the shear, named as TRIANGLE_EDGE_FUNCTIONS reads it */
 } BundleTri;
 
 typedef struct Bundle {
-    floatb ox, oy, oz;             /* origins */
-    floatb ix, iy, iz;             /* 1 / direction */
     floatb tri_ox, tri_oy, tri_oz; /* origins in the permuted axes of the triangle test */
     BundleTri rt;
     int near_x, near_y, near_z; /* shared: 0 where lo is the near plane */
@@ -91,57 +78,49 @@ inline int all_or_none(int bits) {
  * by the caller's lane bits); false if the rays do not agree on signs and permutation. The
  * set-up of box_ray_setup and ray_tri_setup, in vector code with the same arithmetic. */
 inline bool bundle_setup(const Ray* rays, int count, Bundle* b) {
-    float ox[BUNDLE_RAYS], oy[BUNDLE_RAYS], oz[BUNDLE_RAYS];
     float dx[BUNDLE_RAYS], dy[BUNDLE_RAYS], dz[BUNDLE_RAYS];
     for (int k = 0; k < BUNDLE_RAYS; ++k) {
         Ray r = rays[min(k, count - 1)];
-        ox[k] = r.origin.x;
-        oy[k] = r.origin.y;
-        oz[k] = r.origin.z;
+        b->lane_bx[k] = r.origin.x;
+        b->lane_by[k] = r.origin.y;
+        b->lane_bz[k] = r.origin.z;
         dx[k] = r.dir.x;
         dy[k] = r.dir.y;
         dz[k] = r.dir.z;
     }
     floatb d_x = vloadb(0, dx), d_y = vloadb(0, dy), d_z = vloadb(0, dz);
-    b->ox = vloadb(0, ox);
-    b->oy = vloadb(0, oy);
-    b->oz = vloadb(0, oz);
-    b->ix = 1.0f / d_x;
-    b->iy = 1.0f / d_y;
-    b->iz = 1.0f / d_z;
-    b->near_x = all_or_none(bundle_mask(signbit(b->ix)));
-    b->near_y = all_or_none(bundle_mask(signbit(b->iy)));
-    b->near_z = all_or_none(bundle_mask(signbit(b->iz)));
+    floatb ix = 1.0f / d_x, iy = 1.0f / d_y, iz = 1.0f / d_z;
+    b->near_x = all_or_none(lane_mask8(signbit(ix)));
+    b->near_y = all_or_none(lane_mask8(signbit(iy)));
+    b->near_z = all_or_none(lane_mask8(signbit(iz)));
     if (b->near_x < 0 || b->near_y < 0 || b->near_z < 0) return false;
     /* the dominant axis, as ray_tri_setup picks it */
     floatb ax = fabs(d_x), ay = fabs(d_y), az = fabs(d_z);
     intb x_over_y = ax > ay;
-    int z_is_x = all_or_none(bundle_mask(x_over_y & (ax > az)));
-    int z_is_y = all_or_none(bundle_mask(~x_over_y & (ay > az)));
+    int z_is_x = all_or_none(lane_mask8(x_over_y & (ax > az)));
+    int z_is_y = all_or_none(lane_mask8(~x_over_y & (ay > az)));
     if (z_is_x < 0 || z_is_y < 0) return false;
     b->kz = z_is_x ? 0 : (z_is_y ? 1 : 2);
     b->kx = b->kz == 2 ? 0 : b->kz + 1;
     b->ky = b->kx == 2 ? 0 : b->kx + 1;
     floatb d_kz = row_of(b->kz, d_x, d_y, d_z);
-    int negative = all_or_none(bundle_mask(d_kz < 0.0f));
+    int negative = all_or_none(lane_mask8(d_kz < 0.0f));
     if (negative < 0) return false;
     if (negative) { /* keep the winding: a mirrored frame swaps x and y */
         int tmp = b->kx;
         b->kx = b->ky;
         b->ky = tmp;
     }
+    floatb ox = vloadb(0, b->lane_bx), oy = vloadb(0, b->lane_by), oz = vloadb(0, b->lane_bz);
     b->rt.sx = row_of(b->kx, d_x, d_y, d_z) / d_kz;
     b->rt.sy = row_of(b->ky, d_x, d_y, d_z) / d_kz;
     b->rt.sz = 1.0f / d_kz;
-    b->tri_ox = row_of(b->kx, b->ox, b->oy, b->oz);
-    b->tri_oy = row_of(b->ky, b->ox, b->oy, b->oz);
-    b->tri_oz = row_of(b->kz, b->ox, b->oy, b->oz);
-    vstoreb(b->ox, 0, b->lane_bx);
-    vstoreb(b->oy, 0, b->lane_by);
-    vstoreb(b->oz, 0, b->lane_bz);
-    vstoreb(b->ix, 0, b->lane_ix);
-    vstoreb(b->iy, 0, b->lane_iy);
-    vstoreb(b->iz, 0, b->lane_iz);
+    b->tri_ox = row_of(b->kx, ox, oy, oz);
+    b->tri_oy = row_of(b->ky, ox, oy, oz);
+    b->tri_oz = row_of(b->kz, ox, oy, oz);
+    vstoreb(ix, 0, b->lane_ix);
+    vstoreb(iy, 0, b->lane_iy);
+    vstoreb(iz, 0, b->lane_iz);
     vstoreb(b->rt.sx, 0, b->lane_sx);
     vstoreb(b->rt.sy, 0, b->lane_sy);
     vstoreb(b->rt.sz, 0, b->lane_sz);
@@ -172,7 +151,7 @@ inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb l
     floatb cz = c[2 * next + z] - b->tri_oz;
     TRIANGLE_EDGE_FUNCTIONS(floatb);
     intb outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
-    if (bundle_mask(outside) == (1 << BUNDLE_RAYS) - 1) { /* mostly: skip the division */
+    if (lane_mask8(outside) == (1 << BUNDLE_RAYS) - 1) { /* mostly: skip the division */
         *b1 = *b2 = (floatb)(0.0f);
         return (floatb)(INF_F);
     }
@@ -198,7 +177,7 @@ inline int bundle_keep(BundleHits* h, intb lanes, floatb t, floatb u, floatb v, 
     h->u = select(h->u, u, take);
     h->v = select(h->v, v, take);
     h->prim = select(h->prim, (intb)(prim), take);
-    return bundle_mask(take);
+    return lane_mask8(take);
 }
 
 /* The primitives of a leaf slot against the lanes `bits`; returns the lanes that hit one. */
@@ -268,54 +247,18 @@ inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const 
     return hit_bits;
 }
 
-/* The children of a node that some lane entered, from the lanes' box tests gathered per child
- * slot (child_lanes: the bits of the lanes that entered it; child_entry: their nearest entry):
- * leaves listed, interior children sorted nearest first, and the memory of both prefetched. */
-typedef struct NodeChildren {
-    int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
-    float next_entry[BVH_WIDTH];
-    int kept;
-    int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
-    int leaves;
-} NodeChildren;
-
-__attribute__((always_inline)) inline void sort_children(const SceneData* scene,
-                                                         __global const BVHNode* n,
-                                                         intw child_lanes, floatw child_entry,
-                                                         NodeChildren* c) {
+/* A bundle's box tests gathered per child slot (child_lanes: the bits of the lanes that entered
+ * it; child_entry: their nearest entry) as sort_children's input (kernels/bvh.cl). */
+__attribute__((always_inline)) inline void sort_bundle_children(const SceneData* scene,
+                                                                __global const BVHNode* n,
+                                                                intw child_lanes,
+                                                                floatw child_entry,
+                                                                NodeChildren* c) {
     int slot_lanes[BVH_WIDTH];
     float slot_entry[BVH_WIDTH];
     vstorew(child_lanes, 0, slot_lanes);
     vstorew(child_entry, 0, slot_entry);
-    c->kept = c->leaves = 0;
-    for (int slots = lane_mask(child_lanes != 0); slots != 0; slots &= slots - 1) {
-        int slot = 31 - clz(slots & -slots);
-        int count = n->count[slot], child = n->child[slot], bits = slot_lanes[slot];
-        if (count > 0) {
-            c->leaf_first[c->leaves] = child;
-            c->leaf_count[c->leaves] = count;
-            c->leaf_lanes[c->leaves++] = bits;
-#ifdef HAS_TRIANGLES
-            if (count & LEAF_TRIANGLE_RUN) {
-                int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
-                prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                               corner_span(child, last));
-            }
-#endif
-        } else {
-            prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
-            float e = slot_entry[slot];
-            int j = c->kept++;
-            for (; j > 0 && c->next_entry[j - 1] > e; --j) {
-                c->next[j] = c->next[j - 1];
-                c->next_lanes[j] = c->next_lanes[j - 1];
-                c->next_entry[j] = c->next_entry[j - 1];
-            }
-            c->next[j] = child;
-            c->next_lanes[j] = bits;
-            c->next_entry[j] = e;
-        }
-    }
+    sort_children(scene, n, lane_mask(child_lanes != 0), slot_entry, slot_lanes, c);
 }
 
 /* A bundle traversal's stack: nodes, the lanes that entered each, the nearest of their
@@ -397,7 +340,7 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
             child_entry = select(child_entry, min_keep(entry, child_entry), inside);
         }
         NodeChildren c;
-        sort_children(scene, n, child_lanes, child_entry, &c);
+        sort_bundle_children(scene, n, child_lanes, child_entry, &c);
         for (int i = 0; i < c.leaves; ++i) {
             int bits = c.leaf_lanes[i] & live;
             if (bits == 0) continue;
@@ -472,9 +415,7 @@ inline int occluded_rays(const SceneData* scene, const Ray* rays, const float* m
  * goes on alone (traverse_from). On the 1M-triangle render of benchmarks/bench_meshes.py,
  * against tracing the bounce rays one by one (one process, same image): 1.03-1.05x with 2 or
  * 3, 1.03x with 5. */
-#ifndef LOOSE_MIN_LANES
 #define LOOSE_MIN_LANES 2
-#endif
 
 /* Closest hits of rays[0..count-1]; returns the bits of the rays that hit. */
 inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, Hit* hits) {
@@ -514,7 +455,7 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
                 child_lanes |= inside & (intw)(1 << k);
                 child_entry = select(child_entry, min_keep(entry, child_entry), inside);
             }
-            sort_children(scene, n, child_lanes, child_entry, &c);
+            sort_bundle_children(scene, n, child_lanes, child_entry, &c);
             for (int i = 0; i < c.leaves; ++i) {
                 int first = c.leaf_first[i], size = c.leaf_count[i];
                 for (int rest = c.leaf_lanes[i]; rest != 0; rest &= rest - 1) {

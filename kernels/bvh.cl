@@ -13,7 +13,15 @@
 
 /* lane_mask: bit i set where lane i of a comparison result is true. On x86 (PoCL compiles for
  * the host) the sign-bit mask instruction; LLVM makes 7 instructions of the portable form
- * (1.02-1.04x on incoherent rays, 1.05x on the 1M-triangle render, in one process). */
+ * (1.02-1.04x on incoherent rays, 1.05x on the 1M-triangle render, in one process).
+ * lane_mask8 is the 8-lane one whatever the tree's width (kernels/bundle.cl's lanes). */
+#if defined(__AVX__)
+#define lane_mask8(m) __builtin_ia32_movmskps256(as_float8(m))
+#else
+#define lane_mask8(m)                                                                           \
+    (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
+     ((m).s6 & 64) | ((m).s7 & 128))
+#endif
 #if BVH_WIDTH == 4
 typedef float4 floatw;
 typedef int4 intw;
@@ -29,13 +37,7 @@ typedef float8 floatw;
 typedef int8 intw;
 #define vloadw vload8
 #define vstorew vstore8
-#if defined(__AVX__)
-#define lane_mask(m) __builtin_ia32_movmskps256(as_float8(m))
-#else
-#define lane_mask(m)                                                                            \
-    (((m).s0 & 1) | ((m).s1 & 2) | ((m).s2 & 4) | ((m).s3 & 8) | ((m).s4 & 16) | ((m).s5 & 32) | \
-     ((m).s6 & 64) | ((m).s7 & 128))
-#endif
+#define lane_mask(m) lane_mask8(m)
 #endif
 
 /* Per ray: for each axis, which of a slab's planes is entered first (by the sign of 1/d, so
@@ -185,6 +187,59 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
 }
 #endif
 
+/* The children of node n whose slots are set in `slots` (the ones a ray, or some lane of a
+ * bundle, entered; slot_entry: the nearest entry; slot_lanes: the lanes that entered each, or
+ * NULL for one ray): leaves listed, interior children sorted nearest first, and the memory of
+ * both prefetched, so that it arrives while the leaves are tested (the traversal waits on
+ * memory, not arithmetic, in large meshes). In one process, against no prefetch: nodes
+ * 1.10-1.19x at 1M triangles (1.01-1.02x at 20k-50k); leaf corners on top 1.09-1.20x at
+ * 200k-1M (0.98-1.01x at 2k-20k). One pass instead of a prefetch pass and a test pass:
+ * 1.02-1.03x on the mesh render. */
+typedef struct NodeChildren {
+    int next[BVH_WIDTH], next_lanes[BVH_WIDTH];
+    float next_entry[BVH_WIDTH];
+    int kept;
+    int leaf_first[BVH_WIDTH], leaf_count[BVH_WIDTH], leaf_lanes[BVH_WIDTH];
+    int leaves;
+} NodeChildren;
+
+__attribute__((always_inline)) inline void sort_children(const SceneData* scene,
+                                                         __global const BVHNode* n, int slots,
+                                                         const float* slot_entry,
+                                                         const int* slot_lanes,
+                                                         NodeChildren* c) {
+    c->kept = c->leaves = 0;
+    for (; slots != 0; slots &= slots - 1) {
+        int slot = 31 - clz(slots & -slots);
+        int count = n->count[slot], child = n->child[slot];
+        int bits = slot_lanes ? slot_lanes[slot] : 1;
+        if (count > 0) {
+            c->leaf_first[c->leaves] = child;
+            c->leaf_count[c->leaves] = count;
+            c->leaf_lanes[c->leaves++] = bits;
+#ifdef HAS_TRIANGLES
+            if (count & LEAF_TRIANGLE_RUN) {
+                int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
+                prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
+                               corner_span(child, last));
+            }
+#endif
+        } else {
+            prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
+            float e = slot_entry[slot];
+            int j = c->kept++;
+            for (; j > 0 && c->next_entry[j - 1] > e; --j) {
+                c->next[j] = c->next[j - 1];
+                c->next_lanes[j] = c->next_lanes[j - 1];
+                c->next_entry[j] = c->next_entry[j - 1];
+            }
+            c->next[j] = child;
+            c->next_lanes[j] = bits;
+            c->next_entry[j] = e;
+        }
+    }
+}
+
 /* The traversal of the subtree under `root` for a ray whose closest hit so far is `hit`
  * (hit->primitive -1: none yet) within tmax: true if it found a closer one (with any_hit:
  * any). */
@@ -201,55 +256,20 @@ inline bool traverse_from(const SceneData* scene, int root, Ray ray, const BoxRa
         int mask = box_entries(n, box_ray, tmax, &entry_w);
         float entries[BVH_WIDTH];
         vstorew(entry_w, 0, entries);
-        /* One pass over the children hit: interior ones kept, sorted nearest first, leaves
-         * listed, and the memory of both prefetched, so that it arrives while the leaves are
-         * tested (the traversal waits on memory, not arithmetic, in large meshes). In one
-         * process, against no prefetch: nodes 1.10-1.19x at 1M triangles (1.01-1.02x at
-         * 20k-50k); leaf corners on top 1.09-1.20x at 200k-1M (0.98-1.01x at 2k-20k). One pass
-         * instead of a prefetch pass and a test pass: 1.02-1.03x on the mesh render. */
-        int next[BVH_WIDTH];
-        float next_entry[BVH_WIDTH];
-        int k = 0;
-        int leaf_first[BVH_WIDTH], leaf_size[BVH_WIDTH];
-        int leaves = 0;
-        while (mask != 0) {
-            int slot = 31 - clz(mask & -mask);
-            mask &= mask - 1;
-            int count = n->count[slot], child = n->child[slot];
-            if (count > 0) {
-                leaf_first[leaves] = child;
-                leaf_size[leaves++] = count;
-#ifdef HAS_TRIANGLES
-                if (count & LEAF_TRIANGLE_RUN) {
-                    int last = child + (count & ~LEAF_TRIANGLE_RUN) - 1;
-                    prefetch_bytes(corner_row(scene, child - child % CORNER_BLOCK, 0),
-                                   corner_span(child, last));
-                }
-#endif
-            } else {
-                prefetch_bytes(&scene->nodes[child], sizeof(BVHNode));
-                float e = entries[slot];
-                int j = k++;
-                for (; j > 0 && next_entry[j - 1] > e; --j) {
-                    next[j] = next[j - 1];
-                    next_entry[j] = next_entry[j - 1];
-                }
-                next[j] = child;
-                next_entry[j] = e;
-            }
-        }
-        for (int i = 0; i < leaves; ++i) {
-            int count = leaf_size[i];
+        NodeChildren c;
+        sort_children(scene, n, mask, entries, NULL, &c);
+        for (int i = 0; i < c.leaves; ++i) {
+            int count = c.leaf_count[i];
 #ifdef HAS_TRIANGLES
             bool leaf_hit = (count & LEAF_TRIANGLE_RUN)
-                                ? intersect_triangle_run(scene, leaf_first[i],
+                                ? intersect_triangle_run(scene, c.leaf_first[i],
                                                          count & ~LEAF_TRIANGLE_RUN, rt, any_hit,
                                                          &tmax, hit)
-                                : intersect_leaf(scene, leaf_first[i], count, ray, rt, any_hit,
+                                : intersect_leaf(scene, c.leaf_first[i], count, ray, rt, any_hit,
                                                  &tmax, hit);
 #else
             bool leaf_hit =
-                intersect_leaf(scene, leaf_first[i], count, ray, rt, any_hit, &tmax, hit);
+                intersect_leaf(scene, c.leaf_first[i], count, ray, rt, any_hit, &tmax, hit);
 #endif
             if (leaf_hit) {
                 found = true;
@@ -257,15 +277,16 @@ inline bool traverse_from(const SceneData* scene, int root, Ray ray, const BoxRa
             }
         }
         /* a closer hit found in a leaf may rule out interior children */
-        while (k > 0 && next_entry[k - 1] > tmax) --k;
+        int k = c.kept;
+        while (k > 0 && c.next_entry[k - 1] > tmax) --k;
         if (k > 0) {
             for (int j = k - 1; j > 0; --j) {
                 if (sp < BVH_STACK_SIZE) {
-                    stack_entry[sp] = next_entry[j];
-                    stack[sp++] = next[j];
+                    stack_entry[sp] = c.next_entry[j];
+                    stack[sp++] = c.next[j];
                 }
             }
-            node = next[0];
+            node = c.next[0];
         } else {
             /* pop, skipping nodes entered beyond a hit found after they were pushed */
             do {

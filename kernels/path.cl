@@ -177,16 +177,21 @@ inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit
     st->alive = true;
 }
 
+/* A path vertex given the closest hit of its ray, with its shadow ray traced on its own. */
+inline void path_vertex(const SceneData* scene, PathState* st, bool found, Hit hit) {
+    ShadowQuery shadow;
+    path_step(scene, st, found, hit, &shadow);
+    if (shadow.pending && visible(scene, shadow.ray, shadow.max_t)) {
+        st->radiance += shadow.contribution;
+    }
+}
+
 /* The rest of a path, ray by ray. */
 inline void continue_path(const SceneData* scene, PathState* st) {
     while (st->alive) {
         Hit hit;
         bool found = intersect_scene(scene, st->ray, INF_F, false, &hit);
-        ShadowQuery shadow;
-        path_step(scene, st, found, hit, &shadow);
-        if (shadow.pending && visible(scene, shadow.ray, shadow.max_t)) {
-            st->radiance += shadow.contribution;
-        }
+        path_vertex(scene, st, found, hit);
     }
 }
 
