@@ -1,12 +1,16 @@
 /* Bundles: up to BUNDLE_RAYS rays traced through the BVH together (pyrt/flatten.py sets
- * RAY_BUNDLES for scenes of triangles). A work item of the scalar tracer owns one pixel and
- * takes its samples BUNDLE_RAYS at a time (kernels/accumulate.cl): their camera rays leave one
- * point in nearly one direction, and the shadow rays of their first hits run from nearby
- * points towards one light, so each bundle visits nearly the same nodes. A bundle visits a
- * node once for all its rays: each ray tests the node's child boxes as it would alone, and
- * the child ordering, prefetches and stack work, most of the one-ray traversal's cost per
- * node, are done once. A leaf's triangles are tested one at a time against all rays, one ray
- * per vector lane, or where few rays entered the leaf, ray by ray 8 triangles at a time.
+ * RAY_BUNDLES for scenes of triangles; pyrt/program.py bundle_rays sets BUNDLE_RAYS to the
+ * device's float vector lanes, 16 with AVX-512, else 8). A work item of the scalar tracer owns
+ * one pixel and takes its samples BUNDLE_RAYS at a time (kernels/accumulate.cl): their camera
+ * rays leave one point in nearly one direction, and the shadow rays of their first hits run
+ * from nearby points towards one light, so each bundle visits nearly the same nodes. A bundle
+ * visits a node once for all its rays: each ray tests the node's child boxes as it would
+ * alone, and the child ordering, prefetches and stack work, most of the one-ray traversal's
+ * cost per node, are done once. A leaf's triangles are tested one at a time against all rays,
+ * one ray per vector lane, or where few rays entered the leaf, ray by ray 8 triangles at a
+ * time. 16 lanes against 8 (a pixel's 16 samples in one bundle instead of two; one process,
+ * best of 9, same hits): camera rays 2.12x the one-ray traversal against 1.78x, their shadow
+ * rays 1.63x against 1.49x, the 1M-triangle render of benchmarks/bench_meshes.py 1.10x.
  *
  * Each lane gets the hit intersect_scene (kernels/bvh.cl) gives its ray alone. A lane takes
  * part in a node only where its own box test admits it; box and triangle tests are that
@@ -17,9 +21,52 @@
 
 #ifdef RAY_BUNDLES
 
-/* 8 lanes: PoCL builds for AVX2 here, and 16-lane vectors as function arguments need
- * AVX-512. */
+#ifndef BUNDLE_RAYS
 #define BUNDLE_RAYS 8
+#endif
+#if BUNDLE_RAYS == 8
+typedef float8 floatb;
+typedef int8 intb;
+#define vloadb vload8
+#define vloadb_int vload8
+#define vstoreb vstore8
+#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
+#define lane_maskb(m) lane_mask8(m)
+#define as_floatb as_float8
+#define as_intb as_int8
+inline float bundle_max(float8 a) {
+    float4 h = fmax(a.lo, a.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
+#elif BUNDLE_RAYS == 16
+typedef float16 floatb;
+typedef int16 intb;
+/* pyrt/program.py compiles these functions for the AVX-512 CPU of PoCL's built-in library,
+ * whose declarations lack that target, so no 16-lane vector goes to or from a built-in: loads
+ * and stores by halves, select, fabs, signbit and nextafter by operators. */
+#define vloadb(o, p) ((float16)(vload8(2 * (o), p), vload8(2 * (o) + 1, p)))
+#define vloadb_int(o, p) ((int16)(vload8(2 * (o), p), vload8(2 * (o) + 1, p)))
+#define vstoreb(v, o, p)                \
+    do {                                \
+        vstore8((v).lo, 2 * (o), (p));     \
+        vstore8((v).hi, 2 * (o) + 1, (p)); \
+    } while (0)
+#define LANE_BITS \
+    (int16)(1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768)
+#define lane_maskb(m) (lane_mask8((m).lo) | (lane_mask8((m).hi) << 8))
+#define as_floatb as_float16
+#define as_intb as_int16
+inline float bundle_max(float16 a) {
+    float8 e = fmax(a.lo, a.hi);
+    float4 h = fmax(e.lo, e.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
+#else
+#error "BUNDLE_RAYS must be 8 or 16"
+#endif
+
 /* A leaf of n triangles that fewer than n / BUNDLE_SPARSE_LEAVES of the lanes entered is tested
  * ray by ray, 8 triangles at a time, instead of triangle by triangle against all lanes. On the
  * camera rays of benchmarks/bench_meshes.py's render (1M triangles, one process, best of 9),
@@ -27,16 +74,8 @@
  * ray by ray. */
 #define BUNDLE_SPARSE_LEAVES 3
 
-typedef float8 floatb;
-typedef int8 intb;
-#define vloadb vload8
-#define vstoreb vstore8
-#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
-inline float bundle_max(float8 a) {
-    float4 h = fmax(a.lo, a.hi);
-    float2 q = fmax(h.lo, h.hi);
-    return fmax(q.x, q.y);
-}
+/* fabs, lane by lane */
+#define abs_lanes(x) as_floatb(as_intb(x) & 0x7fffffff)
 
 /* The lanes whose bit is set in `bits`, as a vector mask. */
 inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }
@@ -90,21 +129,21 @@ inline bool bundle_setup(const Ray* rays, int count, Bundle* b) {
     }
     floatb d_x = vloadb(0, dx), d_y = vloadb(0, dy), d_z = vloadb(0, dz);
     floatb ix = 1.0f / d_x, iy = 1.0f / d_y, iz = 1.0f / d_z;
-    b->near_x = all_or_none(lane_mask8(signbit(ix)));
-    b->near_y = all_or_none(lane_mask8(signbit(iy)));
-    b->near_z = all_or_none(lane_mask8(signbit(iz)));
+    b->near_x = all_or_none(lane_maskb(as_intb(ix) < 0));
+    b->near_y = all_or_none(lane_maskb(as_intb(iy) < 0));
+    b->near_z = all_or_none(lane_maskb(as_intb(iz) < 0));
     if (b->near_x < 0 || b->near_y < 0 || b->near_z < 0) return false;
     /* the dominant axis, as ray_tri_setup picks it */
-    floatb ax = fabs(d_x), ay = fabs(d_y), az = fabs(d_z);
+    floatb ax = abs_lanes(d_x), ay = abs_lanes(d_y), az = abs_lanes(d_z);
     intb x_over_y = ax > ay;
-    int z_is_x = all_or_none(lane_mask8(x_over_y & (ax > az)));
-    int z_is_y = all_or_none(lane_mask8(~x_over_y & (ay > az)));
+    int z_is_x = all_or_none(lane_maskb(x_over_y & (ax > az)));
+    int z_is_y = all_or_none(lane_maskb(~x_over_y & (ay > az)));
     if (z_is_x < 0 || z_is_y < 0) return false;
     b->kz = z_is_x ? 0 : (z_is_y ? 1 : 2);
     b->kx = b->kz == 2 ? 0 : b->kz + 1;
     b->ky = b->kx == 2 ? 0 : b->kx + 1;
     floatb d_kz = row_of(b->kz, d_x, d_y, d_z);
-    int negative = all_or_none(lane_mask8(d_kz < 0.0f));
+    int negative = all_or_none(lane_maskb(d_kz < 0.0f));
     if (negative < 0) return false;
     if (negative) { /* keep the winding: a mirrored frame swaps x and y */
         int tmp = b->kx;
@@ -151,7 +190,7 @@ inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb l
     floatb cz = c[2 * next + z] - b->tri_oz;
     TRIANGLE_EDGE_FUNCTIONS(floatb);
     intb outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
-    if (lane_mask8(outside) == (1 << BUNDLE_RAYS) - 1) { /* mostly: skip the division */
+    if (lane_maskb(outside) == (1 << BUNDLE_RAYS) - 1) { /* mostly: skip the division */
         *b1 = *b2 = (floatb)(0.0f);
         return (floatb)(INF_F);
     }
@@ -161,23 +200,24 @@ inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb l
     intb ok = ~outside & (det != 0.0f) & (t > 0.0f) & (t < limit);
     *b1 = e1 * inv_det;
     *b2 = e2 * inv_det;
-    return select((floatb)(INF_F), t, ok);
+    return ok ? t : (floatb)(INF_F);
 }
 
 /* hit_limit, lane by lane. */
 inline floatb bundle_limit(const BundleHits* h) {
-    return select(h->t, nextafter(h->t, (floatb)(INF_F)), h->prim >= 0);
+    /* nextafter towards INF, for the positive finite t of a hit */
+    return h->prim >= 0 ? as_floatb(as_intb(h->t) + 1) : h->t;
 }
 
 /* Keep the hits of primitive `prim` at t (INF where none) in the lanes `lanes` (vector mask)
  * where keep_hit would; returns the bits of the lanes that took it. */
 inline int bundle_keep(BundleHits* h, intb lanes, floatb t, floatb u, floatb v, int prim) {
     intb take = lanes & (t < INF_F) & ((t < h->t) | ((intb)(prim) < h->prim));
-    h->t = select(h->t, t, take);
-    h->u = select(h->u, u, take);
-    h->v = select(h->v, v, take);
-    h->prim = select(h->prim, (intb)(prim), take);
-    return lane_mask8(take);
+    h->t = take ? t : h->t;
+    h->u = take ? u : h->u;
+    h->v = take ? v : h->v;
+    h->prim = take ? (intb)(prim) : h->prim;
+    return lane_maskb(take);
 }
 
 /* The primitives of a leaf slot against the lanes `bits`; returns the lanes that hit one. */
@@ -211,7 +251,7 @@ inline int intersect_leaf_bundle(const SceneData* scene, const Ray* rays, const 
         h->t = vloadb(0, t_l);
         h->u = vloadb(0, u_l);
         h->v = vloadb(0, v_l);
-        h->prim = vloadb(0, prim_l);
+        h->prim = vloadb_int(0, prim_l);
         return hit_bits;
     }
 #endif
@@ -351,7 +391,7 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
                 if (live == 0) return found;
             }
         }
-        float reach = bundle_max(select((floatb)(-INF_F), h->t, lanes_of_bits(live)));
+        float reach = bundle_max(lanes_of_bits(live) ? h->t : (floatb)(-INF_F));
         if (!next_node(&stack, &c, reach, live, &node, &node_lanes)) return found;
     }
 }

@@ -393,7 +393,8 @@ def flatten(scene: Scene) -> FlatScene:
         # a pixel's camera rays, and their first shadow rays, traced 8 at a time through the
         # BVH (kernels/bundle.cl), with the same image bit for bit: 1.13-1.16x on the
         # 1M-triangle render of benchmarks/bench_meshes.py, 1.14x and 1.10x on 128 and 400
-        # spheres (one process each)
+        # spheres (one process each); 16 at a time where the device has 16-lane vectors
+        # (pyrt.program.bundle_rays), 1.10x more on that render
         flags.add("RAY_BUNDLES")
 
     records = _packed_triangles(

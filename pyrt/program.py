@@ -104,6 +104,15 @@ def device_source(device: cl.Device) -> str:
     return push + program_source() + "\n#pragma clang attribute pop\n"
 
 
+def bundle_rays(device: cl.Device) -> int:
+    """Rays per bundle (kernels/bundle.cl, BUNDLE_RAYS): 16 where the device's native float
+    vectors have 16 lanes (AVX-512), else 8. With 16 the node visits, child sorts and stack
+    work are shared by all of a pixel's 16 samples (benchmarks/bench_meshes.py renders);
+    without AVX-512 a 16-lane vector is two 8-lane ones, and the compiler warns about the
+    calling convention of every function that takes one."""
+    return 16 if device.native_vector_width_float >= 16 else 8
+
+
 def build_options(flags: set[str], defines: dict[str, int]) -> list[str]:
     options = [f"-D{f}" for f in sorted(flags)]
     options += [f"-D{k}={v}" for k, v in sorted(defines.items())]
@@ -132,6 +141,8 @@ def build_program(
     """Build (or load from the cache) the program for these feature flags."""
     start = time.perf_counter()
     source = device_source(device)
+    if "RAY_BUNDLES" in flags:
+        defines = {"BUNDLE_RAYS": bundle_rays(device), **defines}
     options = build_options(flags, defines)
     ident = "\n".join(
         [

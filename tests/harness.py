@@ -11,7 +11,7 @@ import pyopencl as cl
 from pyrt.device import DeviceScene, choose_device
 from pyrt.flatten import FlatScene, flatten
 from pyrt.jsonpath import Node
-from pyrt.program import build_program
+from pyrt.program import build_program, bundle_rays
 from pyrt.scene import Scene, parse_scene
 
 _CONTEXT: tuple[cl.Device, cl.Context, cl.CommandQueue] | None = None
@@ -38,6 +38,7 @@ class Harness:
     ctx: cl.Context
     queue: cl.CommandQueue
     scene_args: list
+    bundle_rays: int  # rays per bundle of trace_rays_bundle (kernels/bundle.cl)
 
     def buffer(self, array: np.ndarray) -> cl.Buffer:
         mf = cl.mem_flags
@@ -65,7 +66,8 @@ def harness(scene: Scene | FlatScene, extra_flags: set[str] | None = None) -> Ha
     device, ctx, queue = context()
     flags = set(flat.flags) | {"TEST_KERNELS"} | (extra_flags or set())
     build = build_program(ctx, device, flags, flat.defines)
-    return Harness(flat, build.program, ctx, queue, DeviceScene.upload(ctx, flat).args)
+    lanes = flat.defines.get("BUNDLE_RAYS", bundle_rays(device))
+    return Harness(flat, build.program, ctx, queue, DeviceScene.upload(ctx, flat).args, lanes)
 
 
 def trace(

@@ -1,4 +1,5 @@
-"""Ray bundles (kernels/bundle.cl): rays traced through the BVH 8 at a time give every ray the
+"""Ray bundles (kernels/bundle.cl): rays traced through the BVH 8 or 16 at a time (the
+device's vector lanes, pyrt.program.bundle_rays) give every ray the
 hit the one-ray traversal gives it, bit for bit (distance, primitive, barycentrics), and
 whether it is occluded; ties between equally near primitives go to the lowest in both. So a
 render with bundles equals one without, and does not depend on which samples share a bundle
@@ -61,7 +62,7 @@ def statue_scene(resolution=(16, 12), spp: int = 13) -> pyrt.Scene:
 
 
 def bundled(h, origins, dirs, any_hit=False):
-    return trace(h, origins, dirs, any_hit, kernel="trace_rays_bundle", rays_per_item=8)
+    return trace(h, origins, dirs, any_hit, kernel="trace_rays_bundle", rays_per_item=h.bundle_rays)
 
 
 def assert_same_hits(h, origins, dirs, min_hits=0.3):
@@ -77,17 +78,29 @@ def assert_same_hits(h, origins, dirs, min_hits=0.3):
     return prim
 
 
-def test_camera_like_bundles_equal_one_ray_traversal():
-    """Bundles of 8 jittered rays from one point, as a pixel's samples, and of rays from 8
-    nearby points towards one light, as their shadow rays; a last partial bundle."""
-    scene = statue_scene()
-    assert "RAY_BUNDLES" in pyrt.flatten.flatten(scene).flags
-    h = harness(scene)
+def statue_harness(lanes: int | None):
+    """The statue scene's test kernels with bundles of `lanes` rays (None: the device's)."""
+    flat = pyrt.flatten.flatten(statue_scene())
+    assert "RAY_BUNDLES" in flat.flags
+    if lanes is not None:
+        flat.defines["BUNDLE_RAYS"] = lanes
+    h = harness(flat)
+    assert lanes is None or h.bundle_rays == lanes
+    return h
+
+
+@pytest.mark.parametrize("lanes", [8, 16])
+def test_camera_like_bundles_equal_one_ray_traversal(lanes):
+    """Bundles of jittered rays from one point, as a pixel's samples, and of rays from nearby
+    points towards one light, as their shadow rays; a last partial bundle. Both widths, as
+    devices with and without 16-lane vectors build them."""
+    h = statue_harness(lanes)
     rng = np.random.default_rng(5)
     pixels = 301
     eye = np.array([0.0, -3.5, 1.2])
     centre = normalized(rng.uniform([-0.4, 1.0, -0.5], [0.4, 1.0, 0.1], size=(pixels, 3)))
-    dirs = normalized(np.repeat(centre, 8, axis=0) + 0.004 * rng.normal(size=(8 * pixels, 3)))
+    jitter = 0.004 * rng.normal(size=(lanes * pixels, 3))
+    dirs = normalized(np.repeat(centre, lanes, axis=0) + jitter)
     origins = np.broadcast_to(eye, dirs.shape).copy()
     assert_same_hits(h, origins[:-3], dirs[:-3])
     t, _, _ = trace(h, origins, dirs)
@@ -105,8 +118,8 @@ def test_incoherent_bundles_equal_one_ray_traversal():
     origins = rng.uniform(-1.3, 1.3, size=(4001, 3))
     dirs = normalized(rng.normal(size=(4001, 3)))
     assert_same_hits(h, origins, dirs)
-    # the same directions for every bundle of 8: all are traced together
-    dirs = np.repeat(dirs[::8], 8, axis=0)[: len(origins)]
+    # the same directions for every bundle: all are traced together
+    dirs = np.repeat(dirs[:: h.bundle_rays], h.bundle_rays, axis=0)[: len(origins)]
     assert_same_hits(h, origins, dirs)
 
 
@@ -129,21 +142,24 @@ def test_bundles_in_a_scene_mostly_of_shapes_equal_one_ray_traversal():
     h = harness(flat)
     origins, dirs = random_rays(rng, 4000, 10.0, targets=primitive_centres(h))
     assert_same_hits(h, origins, dirs)
-    # bundles of 8 rays from one point towards nearby targets, traced together
-    eye = np.repeat(rng.uniform(-30, 30, size=(500, 3)), 8, axis=0)
-    targets = np.repeat(primitive_centres(h)[rng.integers(0, 400, 500)], 8, axis=0)
+    # bundles of rays from one point towards nearby targets, traced together
+    lanes = h.bundle_rays
+    eye = np.repeat(rng.uniform(-30, 30, size=(500, 3)), lanes, axis=0)
+    targets = np.repeat(primitive_centres(h)[rng.integers(0, 400, 500)], lanes, axis=0)
     targets += 0.05 * rng.normal(size=targets.shape)
     assert_same_hits(h, eye, normalized(targets - eye))
 
 
-def test_loose_bundles_equal_one_ray_traversal():
-    """Loose bundles (intersect_loose): 8 rays from nearby points of the statue's surface in
+@pytest.mark.parametrize("lanes", [8, 16])
+def test_loose_bundles_equal_one_ray_traversal(lanes):
+    """Loose bundles (intersect_loose): rays from nearby points of the statue's surface in
     random directions, as the bounce rays of a pixel's first hits, get the one-ray hits bit
     for bit; so do bundles of rays from one point and of rays from far apart."""
-    h = harness(statue_scene())
+    h = statue_harness(lanes)
     rng = np.random.default_rng(12)
     eye = np.array([0.0, -3.5, 1.2])
-    aim = normalized(np.repeat(rng.uniform([-0.2, 1, -0.5], [0.2, 1, -0.2], (400, 3)), 8, 0))
+    aim = np.repeat(rng.uniform([-0.2, 1, -0.5], [0.2, 1, -0.2], (400, 3)), lanes, axis=0)
+    aim = normalized(aim)
     aim = normalized(aim + 0.003 * rng.normal(size=aim.shape))
     t, _, _ = trace(h, np.broadcast_to(eye, aim.shape).copy(), aim)
     hit = np.isfinite(t)
@@ -153,12 +169,14 @@ def test_loose_bundles_equal_one_ray_traversal():
     origins = np.where(hit[:, None], points + 1e-3 * out, eye)
     cases = [
         (origins, out),
-        (np.repeat(origins[::8], 8, axis=0), out),
+        (np.repeat(origins[::lanes], lanes, axis=0), out),
         (rng.uniform(-2, 2, size=origins.shape), out),
     ]
     for o, d in cases:
         t1, p1, uv1 = trace(h, o[:-5], d[:-5])
-        t2, p2, uv2 = trace(h, o[:-5], d[:-5], 2, kernel="trace_rays_bundle", rays_per_item=8)
+        t2, p2, uv2 = trace(
+            h, o[:-5], d[:-5], 2, kernel="trace_rays_bundle", rays_per_item=h.bundle_rays
+        )
         assert np.isfinite(t1).mean() > 0.1
         np.testing.assert_array_equal(p2, p1)
         np.testing.assert_array_equal(t2, t1)
