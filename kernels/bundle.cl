@@ -461,7 +461,8 @@ inline int occluded_rays(const SceneData* scene, const Ray* rays, const float* m
 inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, Hit* hits) {
     BoxRay box[BUNDLE_RAYS];
     RayTri rt[BUNDLE_RAYS];
-    float t[BUNDLE_RAYS];
+    float t[BUNDLE_RAYS]; /* each lane's closest hit so far; -INF for lanes past count */
+    for (int k = count; k < BUNDLE_RAYS; ++k) t[k] = -INF_F;
     for (int k = 0; k < count; ++k) {
         box[k] = box_ray_setup(rays[k]);
         rt[k] = ray_tri_setup(rays[k].origin, rays[k].dir);
@@ -514,8 +515,9 @@ inline int intersect_loose(const SceneData* scene, const Ray* rays, int count, H
                 }
             }
         }
-        float reach = -INF_F;
-        for (int k = 0; k < count; ++k) reach = fmax(reach, t[k]);
+        /* in vector code: a loop over the lanes is a chain of 16 dependent maxima per node
+         * (1.01-1.02x on the 1M-triangle render) */
+        float reach = bundle_max(vloadb(0, t));
         if (!next_node(&stack, &c, reach, all, &node, &node_lanes)) return found;
     }
 }
