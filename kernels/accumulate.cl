@@ -59,12 +59,9 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         int count = (int)min((uint)BUNDLE_RAYS, sample_end - s0);
         PathState path[BUNDLE_RAYS];
         Ray rays[BUNDLE_RAYS];
-        for (int k = 0; k < count; ++k) {
-            Rng rng = rng_make(pixel, s0 + (uint)k, seed);
-            float4 u = rng_next4(&rng);
-            rays[k] = camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw);
-            path[k] = path_start(rays[k], rng);
-        }
+        Rng rngs[BUNDLE_RAYS];
+        camera_rays(camera, pixel, x, y, s0, count, seed, rays, rngs);
+        for (int k = 0; k < count; ++k) path[k] = path_start(rays[k], rngs[k]);
         Hit hits[BUNDLE_RAYS];
         int found = intersect_rays(&scene, rays, count, hits);
         ShadowQuery shadow[BUNDLE_RAYS];

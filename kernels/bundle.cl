@@ -31,6 +31,10 @@ typedef int8 intb;
 #define vloadb_int vload8
 #define vstoreb vstore8
 #define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
+typedef uint8 uintb;
+#define LANE_INDEX (uint8)(0, 1, 2, 3, 4, 5, 6, 7)
+#define convert_floatb convert_float8
+#define sqrt_lanes sqrt
 #define lane_maskb(m) lane_mask8(m)
 #define as_floatb as_float8
 #define as_intb as_int8
@@ -54,6 +58,10 @@ typedef int16 intb;
     } while (0)
 #define LANE_BITS \
     (int16)(1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768)
+typedef uint16 uintb;
+#define LANE_INDEX (uint16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+#define convert_floatb(v) ((float16)(convert_float8((v).lo), convert_float8((v).hi)))
+#define sqrt_lanes(v) ((float16)(sqrt((v).lo), sqrt((v).hi)))
 #define lane_maskb(m) (lane_mask8((m).lo) | (lane_mask8((m).hi) << 8))
 #define as_floatb as_float16
 #define as_intb as_int16

@@ -243,11 +243,20 @@ def spheres_scene(count: int = 40) -> pyrt.Scene:
     return scene
 
 
-@pytest.mark.parametrize("make_scene", [statue_scene, spheres_scene])
+def statue_through_a_lens() -> pyrt.Scene:
+    """The statue seen through a thin lens: the camera rays of a bundle leave the lens from
+    different points (kernels/camera.cl camera_rays takes them one by one)."""
+    scene = statue_scene()
+    scene.camera.aperture_radius = 0.05
+    scene.camera.focus_distance = 3.5
+    return scene
+
+
+@pytest.mark.parametrize("make_scene", [statue_scene, spheres_scene, statue_through_a_lens])
 def test_render_with_bundles_equals_render_without_in_any_split(make_scene):
-    """The statue, and a scene of spheres, rendered with bundles equal the one-ray render bit
-    for bit, and so do renders whose passes split the bundles differently (13 samples in passes
-    of 13, 5 and 3)."""
+    """The statue, a scene of spheres and the statue through a lens, rendered with bundles,
+    equal the one-ray render bit for bit, and so do renders whose passes split the bundles
+    differently (13 samples in passes of 13, 5 and 3)."""
     scene = make_scene()
     flat = pyrt.flatten.flatten(scene)
     assert "RAY_BUNDLES" in flat.flags
