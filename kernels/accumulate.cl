@@ -68,8 +68,10 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         Ray shadow_rays[BUNDLE_RAYS];
         float shadow_t[BUNDLE_RAYS];
         int pending = 0;
+        float4 drawn[BUNDLE_RAYS][2]; /* the first vertices' random numbers, in vector code */
+        vertex_draws(pixel, s0, 0, seed, count, drawn);
         for (int k = 0; k < count; ++k) {
-            path_step(&scene, &path[k], (found >> k) & 1, hits[k], &shadow[k]);
+            path_step_drawn(&scene, &path[k], (found >> k) & 1, hits[k], drawn[k], &shadow[k]);
             if (shadow[k].pending) {
                 pending |= 1 << k;
                 shadow_rays[k] = shadow[k].ray;

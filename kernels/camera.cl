@@ -38,32 +38,6 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
 }
 
 #ifdef RAY_BUNDLES
-/* The first four uniforms (rng_next4 of a fresh rng_make) of samples sample .. sample +
- * BUNDLE_RAYS - 1 of a pixel, one sample per lane: pcg4d's integer arithmetic lane by lane. */
-inline void first_uniforms(uint pixel, uint sample, uint seed, floatb* u) {
-    uintb x = (uintb)(pixel), y = (uintb)(sample) + LANE_INDEX, z = (uintb)(0u), w = (uintb)(seed);
-    x = x * 1664525u + 1013904223u;
-    y = y * 1664525u + 1013904223u;
-    z = z * 1664525u + 1013904223u;
-    w = w * 1664525u + 1013904223u;
-    x += y * w;
-    y += z * x;
-    z += x * y;
-    w += y * z;
-    x ^= x >> 16u;
-    y ^= y >> 16u;
-    z ^= z >> 16u;
-    w ^= w >> 16u;
-    x += y * w;
-    y += z * x;
-    z += x * y;
-    w += y * z;
-    u[0] = convert_floatb(x >> 8u) * (1.0f / 16777216.0f);
-    u[1] = convert_floatb(y >> 8u) * (1.0f / 16777216.0f);
-    u[2] = convert_floatb(z >> 8u) * (1.0f / 16777216.0f);
-    u[3] = convert_floatb(w >> 8u) * (1.0f / 16777216.0f);
-}
-
 /* The camera rays of samples sample .. sample + count - 1 of pixel (x, y), and their random
  * number streams after the camera's draw: camera_ray's arithmetic lane by lane for a pinhole
  * camera, the loop of camera_ray calls for a lens. In vector code, against the loop: 1.04-1.05x
@@ -71,7 +45,7 @@ inline void first_uniforms(uint pixel, uint sample, uint seed, floatb* u) {
 inline void camera_rays(__global const Camera* cam, uint pixel, uint x, uint y, uint sample,
                         int count, uint seed, Ray* rays, Rng* rngs) {
     floatb u[4];
-    first_uniforms(pixel, sample, seed, u);
+    lane_uniforms(pixel, sample, 0u, seed, u);
     float lane_u[4][BUNDLE_RAYS];
     for (int i = 0; i < 4; ++i) vstoreb(u[i], 0, lane_u[i]);
     for (int k = 0; k < count; ++k) {

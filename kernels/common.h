@@ -14,6 +14,65 @@ typedef struct Ray {
     float3 dir; /* unit length */
 } Ray;
 
+#ifdef RAY_BUNDLES
+/* Bundle lanes: BUNDLE_RAYS samples of a pixel at a time, one per vector lane (kernels/bundle.cl
+ * traces their rays, kernels/rng.cl draws their random numbers, kernels/camera.cl makes their
+ * camera rays). pyrt/program.py bundle_rays picks 16 where the device has 16-lane vectors. */
+#ifndef BUNDLE_RAYS
+#define BUNDLE_RAYS 8
+#endif
+#if BUNDLE_RAYS == 8
+typedef float8 floatb;
+typedef int8 intb;
+typedef uint8 uintb;
+#define LANE_BITS (int8)(1, 2, 4, 8, 16, 32, 64, 128)
+#define LANE_INDEX (uint8)(0, 1, 2, 3, 4, 5, 6, 7)
+#define vloadb vload8
+#define vloadb_int vload8
+#define vstoreb vstore8
+#define convert_floatb convert_float8
+#define sqrt_lanes sqrt
+#define lane_maskb(m) lane_mask8(m)
+#define as_floatb as_float8
+#define as_intb as_int8
+inline float bundle_max(float8 a) {
+    float4 h = fmax(a.lo, a.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
+#elif BUNDLE_RAYS == 16
+typedef float16 floatb;
+typedef int16 intb;
+typedef uint16 uintb;
+#define LANE_BITS \
+    (int16)(1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768)
+#define LANE_INDEX (uint16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+/* pyrt/program.py compiles these functions for the AVX-512 CPU of PoCL's built-in library,
+ * whose declarations lack that target, so no 16-lane vector goes to or from a built-in: loads
+ * and stores by halves, select, fabs, signbit and nextafter by operators. */
+#define vloadb(o, p) ((float16)(vload8(2 * (o), p), vload8(2 * (o) + 1, p)))
+#define vloadb_int(o, p) ((int16)(vload8(2 * (o), p), vload8(2 * (o) + 1, p)))
+#define vstoreb(v, o, p)                \
+    do {                                \
+        vstore8((v).lo, 2 * (o), (p));     \
+        vstore8((v).hi, 2 * (o) + 1, (p)); \
+    } while (0)
+#define convert_floatb(v) ((float16)(convert_float8((v).lo), convert_float8((v).hi)))
+#define sqrt_lanes(v) ((float16)(sqrt((v).lo), sqrt((v).hi)))
+#define lane_maskb(m) (lane_mask8((m).lo) | (lane_mask8((m).hi) << 8))
+#define as_floatb as_float16
+#define as_intb as_int16
+inline float bundle_max(float16 a) {
+    float8 e = fmax(a.lo, a.hi);
+    float4 h = fmax(e.lo, e.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
+#else
+#error "BUNDLE_RAYS must be 8 or 16"
+#endif
+#endif /* RAY_BUNDLES */
+
 inline float max_component(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
 inline float max_abs_component(float3 v) { return max_component(fabs(v)); }
 inline float luminance(float3 c) { return 0.2126f * c.x + 0.7152f * c.y + 0.0722f * c.z; }

@@ -54,9 +54,11 @@ inline PathState path_start(Ray ray, Rng rng) {
 
 /* One path vertex, given the closest hit of st->ray (found or not): emission, the next-event
  * estimate (returned as a shadow query, so that a caller can trace the shadow rays of many
- * paths together), and the BSDF sample that continues the path (or ends it). */
-inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit,
-                      ShadowQuery* shadow) {
+ * paths together), and the BSDF sample that continues the path (or ends it). `drawn`: the
+ * vertex's two draws from st->rng (light sample, then BSDF sample) where the caller made them
+ * for many paths at once (kernels/accumulate.cl), else NULL. */
+inline void path_step_drawn(const SceneData* scene, PathState* st, bool found, Hit hit,
+                            const float4* drawn, ShadowQuery* shadow) {
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
@@ -117,7 +119,7 @@ inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit
     bool delta_material = material_is_delta(mat);
 
     /* Next-event estimation. */
-    float4 u_light = rng_next4(&st->rng);
+    float4 u_light = drawn ? drawn[0] : rng_next4(&st->rng);
     if (!delta_material) {
         LightSample ls;
         /* Sample from the shadow ray's origin: sampled from sf.p but tested from the offset
@@ -154,7 +156,8 @@ inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit
     /* Continue the path by sampling the BSDF. */
     st->alive = false;
     BsdfSample bs;
-    float4 u_bsdf = rng_next4(&st->rng);
+    float4 u_bsdf = drawn ? drawn[1] : rng_next4(&st->rng);
+    if (drawn) st->rng.dimension += 2u;
     if (!bsdf_sample(mat, wo, u_bsdf, &bs)) return;
     float3 wi_world = to_world(frame, bs.wi);
     if (dot(wi_world, ng) * bs.wi.z <= 0.0f && !(mat->type == MAT_DIELECTRIC)) return;
@@ -175,6 +178,11 @@ inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit
     st->ray.dir = wi_world;
     st->depth += 1;
     st->alive = true;
+}
+
+inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit,
+                      ShadowQuery* shadow) {
+    path_step_drawn(scene, st, found, hit, NULL, shadow);
 }
 
 /* A path vertex given the closest hit of its ray, with its shadow ray traced on its own. */

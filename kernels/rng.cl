@@ -32,6 +32,53 @@ inline float4 rng_next4(Rng* r) {
     return convert_float4(h >> 8u) * (1.0f / 16777216.0f);
 }
 
+#ifdef RAY_BUNDLES
+/* The four uniforms of `dimension` (rng_next4) of samples sample .. sample + BUNDLE_RAYS - 1
+ * of a pixel, one sample per lane: pcg4d's integer arithmetic lane by lane. */
+inline void lane_uniforms(uint pixel, uint sample, uint dimension, uint seed, floatb* u) {
+    uintb x = (uintb)(pixel), y = (uintb)(sample) + LANE_INDEX, z = (uintb)(dimension);
+    uintb w = (uintb)(seed);
+    x = x * 1664525u + 1013904223u;
+    y = y * 1664525u + 1013904223u;
+    z = z * 1664525u + 1013904223u;
+    w = w * 1664525u + 1013904223u;
+    x += y * w;
+    y += z * x;
+    z += x * y;
+    w += y * z;
+    x ^= x >> 16u;
+    y ^= y >> 16u;
+    z ^= z >> 16u;
+    w ^= w >> 16u;
+    x += y * w;
+    y += z * x;
+    z += x * y;
+    w += y * z;
+    u[0] = convert_floatb(x >> 8u) * (1.0f / 16777216.0f);
+    u[1] = convert_floatb(y >> 8u) * (1.0f / 16777216.0f);
+    u[2] = convert_floatb(z >> 8u) * (1.0f / 16777216.0f);
+    u[3] = convert_floatb(w >> 8u) * (1.0f / 16777216.0f);
+}
+
+/* The two draws of every lane's path vertex at `depth` (rng_next4 of dimensions 2 depth + 1
+ * and 2 depth + 2: the camera takes 0, every vertex before takes two), for path_step_drawn
+ * (kernels/path.cl). For the first vertices of a bundle, against each path drawing its own:
+ * 1.05x on the 1M-triangle render (16 lanes, one process, same image); for the second
+ * vertices, fewer of which are left, 1.00x more. */
+inline void vertex_draws(uint pixel, uint sample, int depth, uint seed, int count,
+                         float4 (*drawn)[2]) {
+    for (int d = 0; d < 2; ++d) {
+        floatb u[4];
+        lane_uniforms(pixel, sample, 2u * (uint)depth + 1u + (uint)d, seed, u);
+        float lane_u[4][BUNDLE_RAYS];
+        for (int i = 0; i < 4; ++i) vstoreb(u[i], 0, lane_u[i]);
+        for (int k = 0; k < count; ++k) {
+            drawn[k][d] = (float4)(lane_u[0][k], lane_u[1][k], lane_u[2][k], lane_u[3][k]);
+        }
+    }
+}
+#endif
+
 #ifdef TEST_KERNELS /* tests/harness.py builds it; renders leave it out */
 __kernel void rng_fill(uint pixel_count, uint sample, uint dimension, uint seed,
                        __global float4* out) {
