@@ -252,14 +252,19 @@ def statue_through_a_lens() -> pyrt.Scene:
     return scene
 
 
-@pytest.mark.parametrize("make_scene", [statue_scene, spheres_scene, statue_through_a_lens])
-def test_render_with_bundles_equals_render_without_in_any_split(make_scene):
-    """The statue, a scene of spheres and the statue through a lens, rendered with bundles,
-    equal the one-ray render bit for bit, and so do renders whose passes split the bundles
-    differently (13 samples in passes of 13, 5 and 3)."""
+@pytest.mark.parametrize(
+    "make_scene, lanes",
+    [(statue_scene, None), (statue_scene, 8), (spheres_scene, None), (statue_through_a_lens, None)],
+)
+def test_render_with_bundles_equals_render_without_in_any_split(make_scene, lanes):
+    """The statue, a scene of spheres and the statue through a lens, rendered with bundles (of
+    the device's width, and of 8 rays), equal the one-ray render bit for bit, and so do renders
+    whose passes split the bundles differently (13 samples in passes of 13, 5 and 3)."""
     scene = make_scene()
     flat = pyrt.flatten.flatten(scene)
     assert "RAY_BUNDLES" in flat.flags
+    if lanes is not None:
+        flat.defines["BUNDLE_RAYS"] = lanes
     with_bundles = pyrt.Renderer(scene, flat=flat, aovs=("albedo", "normal"))
     plain = pyrt.flatten.flatten(scene)
     plain.flags = plain.flags - {"RAY_BUNDLES"}
