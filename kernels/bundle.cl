@@ -21,16 +21,12 @@
 
 #ifdef RAY_BUNDLES
 
-
 /* A leaf of n triangles that fewer than n / BUNDLE_SPARSE_LEAVES of the lanes entered is tested
  * ray by ray, 8 triangles at a time, instead of triangle by triangle against all lanes. On the
  * camera rays of benchmarks/bench_meshes.py's render (1M triangles, one process, best of 9),
  * against one ray at a time: 1.46x with 3, 1.40x with 2, 1.32x with 1, 1.36x with every leaf
  * ray by ray. */
 #define BUNDLE_SPARSE_LEAVES 3
-
-/* fabs, lane by lane */
-#define abs_lanes(x) as_floatb(as_intb(x) & 0x7fffffff)
 
 /* The lanes whose bit is set in `bits`, as a vector mask. */
 inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }

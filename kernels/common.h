@@ -71,6 +71,7 @@ inline float bundle_max(float16 a) {
 #else
 #error "BUNDLE_RAYS must be 8 or 16"
 #endif
+#define abs_lanes(x) as_floatb(as_intb(x) & 0x7fffffff) /* fabs, lane by lane */
 #endif /* RAY_BUNDLES */
 
 inline float max_component(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
