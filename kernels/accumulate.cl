@@ -68,10 +68,22 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         Ray shadow_rays[BUNDLE_RAYS];
         float shadow_t[BUNDLE_RAYS];
         int pending = 0;
-        float4 drawn[BUNDLE_RAYS][2]; /* the first vertices' random numbers, in vector code */
+        /* the first vertices' random numbers, and their surfaces where they are triangles, in
+         * vector code */
+        float4 drawn[BUNDLE_RAYS][2];
         vertex_draws(pixel, s0, 0, seed, count, drawn);
+        Surface surfaces[BUNDLE_RAYS];
+        int computed = 0;
+#if defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY)
         for (int k = 0; k < count; ++k) {
-            path_step_drawn(&scene, &path[k], (found >> k) & 1, hits[k], drawn[k], &shadow[k]);
+            if (((found >> k) & 1) && hits[k].primitive >= scene.shape_count) computed |= 1 << k;
+        }
+        if (computed) triangle_surfaces(&scene, hits, computed, surfaces);
+#endif
+        for (int k = 0; k < count; ++k) {
+            const Surface* given = (computed >> k) & 1 ? &surfaces[k] : NULL;
+            path_step_given(&scene, &path[k], (found >> k) & 1, hits[k], given, drawn[k],
+                            &shadow[k]);
             if (shadow[k].pending) {
                 pending |= 1 << k;
                 shadow_rays[k] = shadow[k].ray;

@@ -35,6 +35,7 @@ typedef uint8 uintb;
 #define lane_maskb(m) lane_mask8(m)
 #define as_floatb as_float8
 #define as_intb as_int8
+#define as_uintb as_uint8
 inline float bundle_max(float8 a) {
     float4 h = fmax(a.lo, a.hi);
     float2 q = fmax(h.lo, h.hi);
@@ -62,6 +63,7 @@ typedef uint16 uintb;
 #define lane_maskb(m) (lane_mask8((m).lo) | (lane_mask8((m).hi) << 8))
 #define as_floatb as_float16
 #define as_intb as_int16
+#define as_uintb as_uint16
 inline float bundle_max(float16 a) {
     float8 e = fmax(a.lo, a.hi);
     float4 h = fmax(e.lo, e.hi);

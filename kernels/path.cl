@@ -54,11 +54,12 @@ inline PathState path_start(Ray ray, Rng rng) {
 
 /* One path vertex, given the closest hit of st->ray (found or not): emission, the next-event
  * estimate (returned as a shadow query, so that a caller can trace the shadow rays of many
- * paths together), and the BSDF sample that continues the path (or ends it). `drawn`: the
- * vertex's two draws from st->rng (light sample, then BSDF sample) where the caller made them
- * for many paths at once (kernels/accumulate.cl), else NULL. */
-inline void path_step_drawn(const SceneData* scene, PathState* st, bool found, Hit hit,
-                            const float4* drawn, ShadowQuery* shadow) {
+ * paths together), and the BSDF sample that continues the path (or ends it). Where a caller
+ * computed them for many paths at once (kernels/accumulate.cl), `surface` is surface_at's
+ * result for the hit and `drawn` the vertex's two draws from st->rng (light sample, then BSDF
+ * sample); else NULL. */
+inline void path_step_given(const SceneData* scene, PathState* st, bool found, Hit hit,
+                            const Surface* surface, const float4* drawn, ShadowQuery* shadow) {
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
@@ -70,7 +71,7 @@ inline void path_step_drawn(const SceneData* scene, PathState* st, bool found, H
         st->alive = false;
         return;
     }
-    Surface sf = surface_at(scene, ray, hit);
+    Surface sf = surface ? *surface : surface_at(scene, ray, hit);
     __global const Material* mat = &scene->materials[sf.material];
     float3 wo_world = -ray.dir;
 
@@ -182,7 +183,7 @@ inline void path_step_drawn(const SceneData* scene, PathState* st, bool found, H
 
 inline void path_step(const SceneData* scene, PathState* st, bool found, Hit hit,
                       ShadowQuery* shadow) {
-    path_step_drawn(scene, st, found, hit, NULL, shadow);
+    path_step_given(scene, st, found, hit, NULL, NULL, shadow);
 }
 
 /* A path vertex given the closest hit of its ray, with its shadow ray traced on its own. */

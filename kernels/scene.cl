@@ -64,6 +64,15 @@ inline uint triangle_normal(const SceneData* s, int t, int k) {
     return as_uint(*corner_row(s, t, 10 + k));
 }
 
+/* The material, or for an emissive triangle its light and the light's material, from a
+ * triangle's info word. */
+inline void triangle_material(const SceneData* scene, int info, Surface* sf) {
+    int index = info & TRI_INDEX_MASK;
+    bool emissive = (info & TRI_EMISSIVE) != 0;
+    sf->light = emissive ? index : -1;
+    sf->material = emissive ? scene->lights[index].material : index;
+}
+
 /* Fill in the surface description of a hit found by the traversal. */
 inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     Surface sf;
@@ -92,10 +101,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     } else {
         int t = hit.primitive - scene->shape_count;
         int info = triangle_info(scene, t);
-        int index = info & TRI_INDEX_MASK;
-        bool emissive = (info & TRI_EMISSIVE) != 0;
-        sf.light = emissive ? index : -1;
-        sf.material = emissive ? scene->lights[index].material : index;
+        triangle_material(scene, info, &sf);
         float3 p0 = triangle_corner(scene, t, 0);
         float3 p1 = triangle_corner(scene, t, 1);
         float3 p2 = triangle_corner(scene, t, 2);
@@ -126,6 +132,89 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     }
     return sf;
 }
+
+#if defined(RAY_BUNDLES) && defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY)
+/* surface_at's triangle arithmetic lane by lane, bit for bit: its float3 expressions per
+ * component (fused multiply-adds where the compiler fuses them there), and its built-ins as
+ * PoCL computes them (measured: cross and dot round each product apart, normalize(v) is
+ * v * (1 / sqrt(dot(v, v))), length(v) is sqrt(dot(v, v))). */
+inline floatb dot_lanes(floatb ax, floatb ay, floatb az, floatb bx, floatb by, floatb bz) {
+    floatb x = ax * bx, y = ay * by, z = az * bz;
+    return (x + y) + z;
+}
+inline void normalize_lanes(floatb* x, floatb* y, floatb* z) {
+    floatb inv = 1.0f / sqrt_lanes(dot_lanes(*x, *y, *z, *x, *y, *z));
+    *x *= inv;
+    *y *= inv;
+    *z *= inv;
+}
+/* octahedral_decode (kernels/common.h) */
+inline void decode_lanes(uintb word, floatb* x, floatb* y, floatb* z) {
+    floatb u = convert_floatb(as_intb(word << 16u) >> 16) * (1.0f / 32767.0f);
+    floatb v = convert_floatb(as_intb(word) >> 16) * (1.0f / 32767.0f);
+    floatb w = 1.0f - abs_lanes(u) - abs_lanes(v);
+    intb fold = w < 0.0f;
+    floatb folded_u = (1.0f - abs_lanes(v)) * (u >= 0.0f ? (floatb)(1.0f) : (floatb)(-1.0f));
+    floatb folded_v = (1.0f - abs_lanes(u)) * (v >= 0.0f ? (floatb)(1.0f) : (floatb)(-1.0f));
+    *x = fold ? folded_u : u;
+    *y = fold ? folded_v : v;
+    *z = w;
+    normalize_lanes(x, y, z);
+}
+
+/* surface_at for the hits of the lanes `lanes` (bits), all of triangles, in vector code: the
+ * first hits of a bundle (kernels/accumulate.cl). Against surface_at lane by lane: 1.01-1.025x
+ * on the 1M-triangle render (16 lanes, one process, same image). */
+inline void triangle_surfaces(const SceneData* scene, const Hit* hits, int lanes, Surface* sf) {
+    float c_l[9][BUNDLE_RAYS], u_l[BUNDLE_RAYS], v_l[BUNDLE_RAYS];
+    int words_l[3][BUNDLE_RAYS];
+    int first = 31 - clz(lanes & -lanes);
+    for (int k = 0; k < BUNDLE_RAYS; ++k) {
+        int lane = (lanes >> k) & 1 ? k : first; /* other lanes repeat one, and are left out */
+        __global const float* rows = corner_row(scene, hits[lane].primitive - scene->shape_count, 0);
+        for (int r = 0; r < 9; ++r) c_l[r][k] = rows[r * CORNER_BLOCK];
+        for (int j = 0; j < 3; ++j) words_l[j][k] = as_int(rows[(10 + j) * CORNER_BLOCK]);
+        u_l[k] = hits[lane].u;
+        v_l[k] = hits[lane].v;
+    }
+    floatb c[9];
+    for (int r = 0; r < 9; ++r) c[r] = vloadb(0, c_l[r]);
+    floatb b1 = vloadb(0, u_l), b2 = vloadb(0, v_l), b0 = 1.0f - b1 - b2;
+    floatb p[3], d[3][3], n[3];
+    for (int a = 0; a < 3; ++a) p[a] = b0 * c[a] + b1 * c[3 + a] + b2 * c[6 + a];
+    /* the geometric normal: normalize(cross(p1 - p0, p2 - p0)) */
+    floatb e1x = c[3] - c[0], e1y = c[4] - c[1], e1z = c[5] - c[2];
+    floatb e2x = c[6] - c[0], e2y = c[7] - c[1], e2z = c[8] - c[2];
+    floatb yz = e1y * e2z, zy = e1z * e2y, zx = e1z * e2x, xz = e1x * e2z;
+    floatb xy = e1x * e2y, yx = e1y * e2x;
+    floatb gx = yz - zy, gy = zx - xz, gz = xy - yx;
+    normalize_lanes(&gx, &gy, &gz);
+    /* the shading normal */
+    for (int j = 0; j < 3; ++j) {
+        decode_lanes(as_uintb(vloadb_int(0, words_l[j])), &d[j][0], &d[j][1], &d[j][2]);
+    }
+    for (int a = 0; a < 3; ++a) n[a] = b0 * d[0][a] + b1 * d[1][a] + b2 * d[2][a];
+    floatb len = sqrt_lanes(dot_lanes(n[0], n[1], n[2], n[0], n[1], n[2]));
+    for (int a = 0; a < 3; ++a) n[a] /= len;
+    intb front = dot_lanes(n[0], n[1], n[2], gx, gy, gz) >= 0.0f;
+    intb unit = len > 0.0f;
+    floatb g[3] = {gx, gy, gz};
+    float out[9][BUNDLE_RAYS];
+    for (int a = 0; a < 3; ++a) {
+        vstoreb(p[a], 0, out[a]);
+        vstoreb(g[a], 0, out[3 + a]);
+        vstoreb(unit ? (front ? n[a] : -n[a]) : g[a], 0, out[6 + a]);
+    }
+    for (int rest = lanes; rest != 0; rest &= rest - 1) {
+        int k = 31 - clz(rest & -rest);
+        int info = triangle_info(scene, hits[k].primitive - scene->shape_count);
+        triangle_material(scene, info, &sf[k]);
+        sf[k].p = (float3)(out[0][k], out[1][k], out[2][k]);
+        sf[k].ng = (float3)(out[3][k], out[4][k], out[5][k]);
+        sf[k].ns = (info & TRI_HAS_NORMALS) ? (float3)(out[6][k], out[7][k], out[8][k]) : sf[k].ng;
+    }
+}
+#endif
 
 /* Kernel arguments that carry the scene, in the order pyrt/device.py passes them. */
 #define SCENE_ARGS                                                                              \

@@ -252,9 +252,28 @@ def statue_through_a_lens() -> pyrt.Scene:
     return scene
 
 
+def flat_statue_under_a_mesh_light() -> pyrt.Scene:
+    """The statue without vertex normals, and an emissive mesh in view: bundles' first hits on
+    triangles with and without shading normals, and on a light (kernels/scene.cl
+    triangle_surfaces)."""
+    scene = statue_scene()
+    statue = scene.meshes.pop()
+    scene.meshes.append(Mesh(statue.positions, statue.indices, 0))
+    lamp = next(i for i, m in enumerate(scene.materials) if m.is_emissive)
+    corners = np.array([[-1.4, 0.2, 0.9], [-0.6, 0.2, 0.9], [-1.0, 0.2, 1.5]])
+    scene.meshes.append(Mesh(corners, np.array([[0, 1, 2]]), lamp))
+    return scene
+
+
 @pytest.mark.parametrize(
     "make_scene, lanes",
-    [(statue_scene, None), (statue_scene, 8), (spheres_scene, None), (statue_through_a_lens, None)],
+    [
+        (statue_scene, None),
+        (statue_scene, 8),
+        (spheres_scene, None),
+        (statue_through_a_lens, None),
+        (flat_statue_under_a_mesh_light, None),
+    ],
 )
 def test_render_with_bundles_equals_render_without_in_any_split(make_scene, lanes):
     """The statue, a scene of spheres and the statue through a lens, rendered with bundles (of
