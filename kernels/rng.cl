@@ -6,18 +6,31 @@ typedef struct Rng {
     uint pixel, sample, dimension, seed;
 } Rng;
 
+/* pcg4d's rounds on its four words x, y, z, w: uints, or vectors of one word per lane. */
+#define PCG4D(x, y, z, w)          \
+    do {                           \
+        x = x * 1664525u + 1013904223u; \
+        y = y * 1664525u + 1013904223u; \
+        z = z * 1664525u + 1013904223u; \
+        w = w * 1664525u + 1013904223u; \
+        x += y * w;                \
+        y += z * x;                \
+        z += x * y;                \
+        w += y * z;                \
+        x ^= x >> 16u;             \
+        y ^= y >> 16u;             \
+        z ^= z >> 16u;             \
+        w ^= w >> 16u;             \
+        x += y * w;                \
+        y += z * x;                \
+        z += x * y;                \
+        w += y * z;                \
+    } while (0)
+
 inline uint4 pcg4d(uint4 v) {
-    v = v * 1664525u + 1013904223u;
-    v.x += v.y * v.w;
-    v.y += v.z * v.x;
-    v.z += v.x * v.y;
-    v.w += v.y * v.z;
-    v ^= v >> 16u;
-    v.x += v.y * v.w;
-    v.y += v.z * v.x;
-    v.z += v.x * v.y;
-    v.w += v.y * v.z;
-    return v;
+    uint x = v.x, y = v.y, z = v.z, w = v.w;
+    PCG4D(x, y, z, w);
+    return (uint4)(x, y, z, w);
 }
 
 inline Rng rng_make(uint pixel, uint sample, uint seed) {
@@ -38,22 +51,7 @@ inline float4 rng_next4(Rng* r) {
 inline void lane_uniforms(uint pixel, uint sample, uint dimension, uint seed, floatb* u) {
     uintb x = (uintb)(pixel), y = (uintb)(sample) + LANE_INDEX, z = (uintb)(dimension);
     uintb w = (uintb)(seed);
-    x = x * 1664525u + 1013904223u;
-    y = y * 1664525u + 1013904223u;
-    z = z * 1664525u + 1013904223u;
-    w = w * 1664525u + 1013904223u;
-    x += y * w;
-    y += z * x;
-    z += x * y;
-    w += y * z;
-    x ^= x >> 16u;
-    y ^= y >> 16u;
-    z ^= z >> 16u;
-    w ^= w >> 16u;
-    x += y * w;
-    y += z * x;
-    z += x * y;
-    w += y * z;
+    PCG4D(x, y, z, w);
     u[0] = convert_floatb(x >> 8u) * (1.0f / 16777216.0f);
     u[1] = convert_floatb(y >> 8u) * (1.0f / 16777216.0f);
     u[2] = convert_floatb(z >> 8u) * (1.0f / 16777216.0f);
@@ -61,9 +59,9 @@ inline void lane_uniforms(uint pixel, uint sample, uint dimension, uint seed, fl
 }
 
 /* The two draws of every lane's path vertex at `depth` (rng_next4 of dimensions 2 depth + 1
- * and 2 depth + 2: the camera takes 0, every vertex before takes two), for path_step_drawn
+ * and 2 depth + 2: the camera takes 0, every vertex before takes two), for path_step_given
  * (kernels/path.cl). For the first vertices of a bundle, against each path drawing its own:
- * 1.05x on the 1M-triangle render (16 lanes, one process, same image); for the second
+ * 1.025-1.035x on the 1M-triangle render (16 lanes, one process, same image); for the second
  * vertices, fewer of which are left, 1.00x more. */
 inline void vertex_draws(uint pixel, uint sample, int depth, uint seed, int count,
                          float4 (*drawn)[2]) {
