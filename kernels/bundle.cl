@@ -303,7 +303,7 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
         __global const BVHNode* n = &scene->nodes[node];
         /* Each lane in the node tests all children's boxes at once, as the one-ray traversal
          * does (box_inside's arithmetic: the same decisions), and the results are gathered per
-         * child. Against every child's box tested against all 8 lanes in one vector, without
+         * child. Against every child's box tested against all lanes in one vector (8 then), without
          * branches: camera rays 1.54x against 1.46x the one-ray traversal, their shadow rays
          * 1.30x against 1.21x, the 1M-triangle render 1.03-1.06x (one process). The lanes
          * share their near planes, so the node's planes are loaded once for all: then 1.69x

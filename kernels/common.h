@@ -21,6 +21,11 @@ typedef struct Ray {
 #ifndef BUNDLE_RAYS
 #define BUNDLE_RAYS 8
 #endif
+inline float max_of_8(float8 a) {
+    float4 h = fmax(a.lo, a.hi);
+    float2 q = fmax(h.lo, h.hi);
+    return fmax(q.x, q.y);
+}
 #if BUNDLE_RAYS == 8
 typedef float8 floatb;
 typedef int8 intb;
@@ -36,11 +41,7 @@ typedef uint8 uintb;
 #define as_floatb as_float8
 #define as_intb as_int8
 #define as_uintb as_uint8
-inline float bundle_max(float8 a) {
-    float4 h = fmax(a.lo, a.hi);
-    float2 q = fmax(h.lo, h.hi);
-    return fmax(q.x, q.y);
-}
+#define bundle_max max_of_8
 #elif BUNDLE_RAYS == 16
 typedef float16 floatb;
 typedef int16 intb;
@@ -64,12 +65,7 @@ typedef uint16 uintb;
 #define as_floatb as_float16
 #define as_intb as_int16
 #define as_uintb as_uint16
-inline float bundle_max(float16 a) {
-    float8 e = fmax(a.lo, a.hi);
-    float4 h = fmax(e.lo, e.hi);
-    float2 q = fmax(h.lo, h.hi);
-    return fmax(q.x, q.y);
-}
+inline float bundle_max(float16 a) { return max_of_8(fmax(a.lo, a.hi)); }
 #else
 #error "BUNDLE_RAYS must be 8 or 16"
 #endif
