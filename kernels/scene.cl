@@ -22,6 +22,7 @@ typedef struct SceneData {
     __global const Light* lights;
     __global const float* alias_probability;
     __global const int* alias_index;
+    __global const Medium* media;    /* pyrt/media.py medium_records */
     int shape_count;
     int light_count;
     float3 background;
@@ -222,7 +223,7 @@ inline void triangle_surfaces(const SceneData* scene, const Hit* hits, int lanes
         __global const BVHNode *nodes, __global const int *primitive_index,                     \
         __global const Material *materials, __global const Light *lights,                       \
         __global const float *alias_probability, __global const int *alias_index,               \
-        int shape_count, int light_count, float4 background_radius
+        __global const Medium *media, int shape_count, int light_count, float4 background_radius
 
 #define SCENE_INIT                                                                              \
     SceneData scene;                                                                            \
@@ -235,6 +236,7 @@ inline void triangle_surfaces(const SceneData* scene, const Hit* hits, int lanes
     scene.lights = lights;                                                                      \
     scene.alias_probability = alias_probability;                                                \
     scene.alias_index = alias_index;                                                            \
+    scene.media = media;                                                                        \
     scene.shape_count = shape_count;                                                            \
     scene.light_count = light_count;                                                            \
     scene.background = background_radius.xyz;                                                  \

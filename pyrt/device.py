@@ -103,6 +103,7 @@ class DeviceScene:
             buf(flat.lights),
             buf(flat.alias_probability),
             buf(flat.alias_index),
+            buf(flat.media),
             np.int32(flat.shape_count),
             np.int32(flat.light_count),
             background,

@@ -15,6 +15,7 @@ from .geometry import Shape, shape_records
 from .lights import alias_table, area_light_record, light_record
 from .materials import FLAGS as MATERIAL_FLAGS
 from .materials import Material, material_records
+from .media import medium_records
 from .scene import Scene
 
 LIGHT_FLAGS = {
@@ -74,6 +75,8 @@ class FlatScene:
     # float32, 6 per triangle where any has uvs (its corners' u, v), else one unused entry:
     # per triangle like `triangles`, so that a hit reads no vertex indices
     triangle_uvs: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.float32))
+    # layout.MEDIUM records of the scene's media (one unused entry without any)
+    media: np.ndarray = field(default_factory=lambda: medium_records([]))
 
     @property
     def triangle_count(self) -> int:
@@ -373,8 +376,17 @@ def flatten(scene: Scene) -> FlatScene:
     flags |= light_flags(lights[:count])
     integ = scene.integrator
     flags.add(
-        {"mats": "INTEGRATOR_MATS", "nee": "INTEGRATOR_NEE", "mis": "INTEGRATOR_MIS"}[integ.kind]
+        {
+            "mats": "INTEGRATOR_MATS",
+            "nee": "INTEGRATOR_NEE",
+            "mis": "INTEGRATOR_MIS",
+            "volpath": "INTEGRATOR_VOLPATH",
+        }[integ.kind]
     )
+    if scene.uses_media:
+        flags.add("HAS_MEDIA")
+        if any(m.is_chromatic for m in scene.media):
+            flags.add("HAS_CHROMATIC_MEDIA")
     if integ.russian_roulette:
         flags.add("RUSSIAN_ROULETTE")
     if integ.mis_heuristic == "balance":
@@ -386,7 +398,11 @@ def flatten(scene: Scene) -> FlatScene:
         "CORNER_BLOCK": CORNER_BLOCK,
         "BLOCK_ROWS": BLOCK_ROWS,
     }
-    if not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
+    if integ.kind == "volpath":
+        # media and null boundaries are carried by one implementation (kernels/media.cl,
+        # kernels/volpath.cl) on the one-ray traversal; packets and bundles do not carry them
+        pass
+    elif not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
         flags.add("PACKET_PATHS")
         defines["PACKET_LANES"] = PACKET_LANES
     elif n_tri or shapes:
@@ -426,4 +442,5 @@ def flatten(scene: Scene) -> FlatScene:
             if any_uvs and n_tri
             else np.zeros(6, dtype=np.float32)
         ),
+        media=medium_records(scene.media),
     )

@@ -112,6 +112,19 @@ LIGHT = np.dtype(
     ]
 )
 
+# A homogeneous medium (pyrt/media.py, kernels/media.cl): absorption, scattering and the
+# majorant sigma_maj = sigma_a + sigma_s + sigma_n (sigma_n: null scattering), per scene unit.
+MEDIUM = np.dtype(
+    [
+        ("sigma_s", F, 3),
+        ("g", F),  # Henyey-Greenstein asymmetry (0: isotropic)
+        ("sigma_a", F, 3),
+        ("scatters", I),  # any sigma_s > 0; else the medium only attenuates
+        ("sigma_maj", F, 3),
+        ("has_null", I),  # any null scattering: free flights sample null collisions
+    ]
+)
+
 # Per-pixel running statistics (Welford): sample count, mean and M2 of the RGB estimate.
 PIXEL_STATS = np.dtype(
     [
@@ -138,14 +151,15 @@ CAMERA = np.dtype(
         ("aperture_blades", I),  # < 3: a round aperture
         ("aperture_rotation", F),  # radians
         ("aperture_ratio", F),  # Blender's anamorphic ratio: lens x is divided by it
-        ("pad", F, 3),
+        ("medium", I),  # the medium around the camera (the world medium); -1: vacuum
+        ("pad", F, 2),
     ]
 )
 
 # Enumerations shared with the kernels (emitted as #defines).
 SHAPE_SPHERE, SHAPE_QUAD, SHAPE_DISK = 0, 1, 2
 MAT_DIFFUSE, MAT_METAL, MAT_DIELECTRIC, MAT_PHONG, MAT_BLINN_PHONG, MAT_EMISSION = range(6)
-MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR = 6, 7
+MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR, MAT_TRANSPARENT = 6, 7, 8
 LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
 TRI_INDEX_BITS = 27
 TRI_INDEX_MASK = (1 << TRI_INDEX_BITS) - 1
@@ -168,6 +182,7 @@ STRUCTS: dict[str, np.dtype] = {
     **{f"BVHNode{w}": bvh_node(w) for w in BVH_WIDTHS},
     "Material": MATERIAL,
     "Light": LIGHT,
+    "Medium": MEDIUM,
     "PixelStats": PIXEL_STATS,
     "Camera": CAMERA,
 }

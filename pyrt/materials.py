@@ -7,6 +7,11 @@ Parameters, by ``"type"``:
 - ``dielectric``: ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1).
 - ``phong`` and ``blinn-phong``: ``color`` (default 1), ``exponent`` (default 20).
 - ``emission``: ``color``, the emitted radiance of the front side (default 1).
+- ``transparent``: a null boundary (index matched: no bending, no reflection) that only
+  separates media; ``color`` tints what passes through (Blender's Transparent BSDF, default 1).
+  It is no scattering event: the volumetric integrator (kernels/volpath.cl) passes through it.
+- Any material may name an ``interior medium`` (pyrt/media.py): the medium inside the closed
+  surfaces that use it; the name, or a medium object inline as the exporter writes volumes.
 - ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
   tint, default 1); the complex index of refraction as ``eta`` and ``k`` (colors, both or
   neither) or ``material``, a named metal (pyrt/metals.py: Cu, Au, Ag, Al, Cr, stainless, none);
@@ -41,6 +46,7 @@ TYPES = {
     "diffuse light": layout.MAT_EMISSION,
     "conductor": layout.MAT_CONDUCTOR,
     "rough conductor": layout.MAT_ROUGH_CONDUCTOR,
+    "transparent": layout.MAT_TRANSPARENT,
 }
 
 # Feature flag compiled in when a material type occurs in the scene.
@@ -53,6 +59,7 @@ FLAGS = {
     layout.MAT_EMISSION: "HAS_MAT_EMISSION",
     layout.MAT_CONDUCTOR: "HAS_MAT_CONDUCTOR",
     layout.MAT_ROUGH_CONDUCTOR: "HAS_MAT_ROUGH_CONDUCTOR",
+    layout.MAT_TRANSPARENT: "HAS_MAT_TRANSPARENT",
 }
 
 
@@ -69,6 +76,8 @@ class Material:
     k: np.ndarray = field(default_factory=lambda: np.zeros(3))
     alpha_u: float = 0.0
     alpha_v: float = 0.0
+    interior_medium: int = -1  # index into Scene.media (resolved by pyrt/scene.py)
+    interior_node: Node | None = None  # the 'interior medium' value, while it is resolved
 
     @property
     def is_emissive(self) -> bool:
@@ -93,8 +102,13 @@ def parse_material(node: Node) -> Material:
         node.child("type").fail(
             f"unknown material type '{type_name}' (supported: {', '.join(sorted(TYPES))})"
         )
-    kind = TYPES[type_name]
-    common = {"type", "name"}
+    material = _parse_material(node, TYPES[type_name])
+    material.interior_node = node.get("interior medium")
+    return material
+
+
+def _parse_material(node: Node, kind: int) -> Material:
+    common = {"type", "name", "interior medium"}
     name = node.string("name", "")
     if kind == layout.MAT_DIFFUSE:
         node.check_keys(common | {"color"})
@@ -127,12 +141,15 @@ def parse_material(node: Node) -> Material:
         return Material(kind, name, color=_nonnegative_color(node, "color", 1.0), exponent=exponent)
     if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
         return _parse_conductor(node, kind, name)
+    if kind == layout.MAT_TRANSPARENT:
+        node.check_keys(common | {"color"})
+        return Material(kind, name, color=_nonnegative_color(node, "color", 1.0))
     node.check_keys(common | {"color", "emit"})
     key = "emit" if node.has("emit") else "color"
     return Material(kind, name, color=_nonnegative_color(node, key, 1.0))
 
 
-CONDUCTOR_KEYS = {"type", "name", "color", "eta", "k", "material"}
+CONDUCTOR_KEYS = {"type", "name", "color", "eta", "k", "material", "interior medium"}
 ROUGHNESS_KEYS = {"distribution", "roughness", "alpha", "alpha u", "alpha v", "anisotropy"}
 DEFAULT_ALPHA = 0.1
 
@@ -220,7 +237,7 @@ def material_records(materials: list[Material]) -> np.ndarray:
     for i, m in enumerate(materials):
         r = out[i]
         r["type"] = m.type
-        r["medium_inside"] = -1
+        r["medium_inside"] = m.interior_medium
         r["color"] = m.color
         r["color2"] = m.color2
         r["exponent"] = m.exponent

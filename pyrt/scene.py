@@ -1,15 +1,18 @@
 """Loading darts JSON scenes into plain Python objects (every error names its JSON path).
 
 Top level: ``camera``, ``sampler``, ``background``, ``accelerator``, ``integrator``,
-``materials``, ``surfaces`` (and ``media``, not supported yet: an error).
+``media`` (pyrt/media.py), ``materials``, ``surfaces``.
 
-- ``camera``: ``transform``, ``vertical fov`` (degrees, default 90), ``resolution`` (default
+- ``camera``: ``medium`` (the medium around the camera and outside every closed surface),
+  ``transform``, ``vertical fov`` (degrees, default 90), ``resolution`` (default
   [512, 512]), ``focus distance`` (default 1), ``aperture diameter`` (default 0 = pinhole),
   Blender's ``aperture blades``, ``aperture rotation`` (degrees), ``aperture ratio``.
 - ``sampler``: ``{"type": "independent", "samples": N}`` (default 1 sample).
 - ``integrator``: ``type`` ``path tracer mats|nee|mis`` (default mis), ``max bounces``
   (default 64), ``russian roulette`` (default true), pyrt's ``mis heuristic``
-  (``power`` or ``balance``).
+  (``power`` or ``balance``); ``volpath`` (alias ``volume path tracer mis``, the exporter's
+  name), the volumetric path tracer with NEE and MIS, which scenes with media or transparent
+  surfaces always use (kernels/volpath.cl).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_tri
 from .jsonpath import Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
 from .materials import Material, parse_material
+from .media import Medium, parse_medium
 from .transform import parse_transform
 
 TOP_LEVEL_KEYS = {
@@ -38,7 +42,14 @@ TOP_LEVEL_KEYS = {
     "materials",
     "surfaces",
 }
-INTEGRATORS = {"path tracer mats": "mats", "path tracer nee": "nee", "path tracer mis": "mis"}
+INTEGRATORS = {
+    "path tracer mats": "mats",
+    "path tracer nee": "nee",
+    "path tracer mis": "mis",
+    "volpath": "volpath",
+    "volume path tracer mis": "volpath",
+    "volume path tracer": "volpath",
+}
 
 
 @dataclass
@@ -52,6 +63,8 @@ class Camera:
     aperture_blades: int = 0
     aperture_rotation: float = 0.0
     aperture_ratio: float = 1.0
+    medium: int = -1  # index into Scene.media; -1: vacuum
+    medium_node: Node | None = None  # the 'medium' value, while it is resolved
 
     def record(self) -> np.ndarray:
         m = self.to_world
@@ -67,12 +80,13 @@ class Camera:
         r["aperture_blades"] = self.aperture_blades
         r["aperture_rotation"] = math.radians(self.aperture_rotation)
         r["aperture_ratio"] = self.aperture_ratio
+        r["medium"] = self.medium
         return r
 
 
 @dataclass
 class Integrator:
-    kind: str = "mis"  # "mats", "nee" or "mis"
+    kind: str = "mis"  # "mats", "nee", "mis" or "volpath"
     max_bounces: int = 64
     russian_roulette: bool = True
     mis_heuristic: str = "power"
@@ -89,6 +103,18 @@ class Scene:
     shapes: list[Shape] = field(default_factory=list)
     meshes: list[Mesh] = field(default_factory=list)
     lights: list[PunctualLight] = field(default_factory=list)
+    media: list[Medium] = field(default_factory=list)
+    media_named: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def uses_media(self) -> bool:
+        """Some material or the camera refers to a medium."""
+        return self.camera.medium >= 0 or any(m.interior_medium >= 0 for m in self.materials)
+
+    @property
+    def needs_volpath(self) -> bool:
+        """Media or null (transparent) boundaries: only kernels/volpath.cl renders them."""
+        return self.uses_media or any(m.type == layout.MAT_TRANSPARENT for m in self.materials)
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -112,10 +138,24 @@ def parse_scene(root: Node, scene_dir: Path) -> Scene:
 def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     check_tree(root)
     root.check_keys(TOP_LEVEL_KEYS)
-    if root.has("media"):
-        root.child("media").fail("participating media are not supported yet")
     camera = parse_camera(root.child("camera"))
     scene = Scene(root.file, camera)
+    media_named: dict[str, int] = {}
+    if root.has("media"):
+        media = root.child("media")
+        if not media.is_list():
+            media.fail("'media' must be a list of media")
+        for item in media.items():
+            medium = parse_medium(item)
+            if not medium.name:
+                item.fail("a medium in the 'media' list needs a 'name'")
+            if medium.name in media_named:
+                item.child("name").fail(f"duplicate medium name '{medium.name}'")
+            media_named[medium.name] = len(scene.media)
+            scene.media.append(medium)
+    scene.media_named = media_named
+    if camera.medium_node is not None:
+        camera.medium = _medium_index(camera.medium_node, scene)
     if root.has("sampler"):
         sampler = root.child("sampler")
         sampler.check_keys({"type", "samples"})
@@ -141,6 +181,7 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("materials"):
         for item in root.child("materials").items():
             material = parse_material(item)
+            _resolve_interior(material, scene)
             if not material.name:
                 item.fail("a material in the 'materials' list needs a 'name'")
             if material.name in named:
@@ -150,7 +191,29 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
 
     for item in root.child("surfaces").items() if root.has("surfaces") else []:
         parse_surface(item, scene, named, scene_dir)
+    if scene.needs_volpath and scene.integrator.kind != "volpath":
+        scene.integrator.kind = "volpath"  # the surface path tracers cannot render media
     return scene
+
+
+def _medium_index(node: Node, scene: Scene) -> int:
+    """A medium named by ``node``, or given inline (as the exporter writes volumes)."""
+    if node.is_dict():
+        scene.media.append(parse_medium(node, name=f"<inline medium {node.path}>"))
+        return len(scene.media) - 1
+    name = node.as_str()
+    named = scene.media_named
+    # the exporter refers to "<material> volume" and names the entry "<material>_volume"
+    for candidate in (name, name.replace(" ", "_")):
+        if candidate in named:
+            return named[candidate]
+    known = ", ".join(f"'{n}'" for n in named) or "none: the scene has no 'media'"
+    node.fail(f"unknown medium '{name}' (known media: {known})")
+
+
+def _resolve_interior(material: Material, scene: Scene) -> None:
+    if material.interior_node is not None:
+        material.interior_medium = _medium_index(material.interior_node, scene)
 
 
 def parse_camera(node: Node) -> Camera:
@@ -169,12 +232,11 @@ def parse_camera(node: Node) -> Camera:
             "type",
         }
     )
-    if node.has("medium"):
-        node.child("medium").fail("participating media are not supported yet")
     camera_type = node.string("type", "perspective")
     if camera_type != "perspective":
         node.child("type").fail(f"unknown camera type '{camera_type}' (supported: perspective)")
     cam = Camera(parse_transform(node.get("transform")))
+    cam.medium_node = node.get("medium")
     _check_extent(node.get("transform") or node, cam.to_world[:3, 3], "the camera's position")
     cam.vertical_fov = node.number("vertical fov", 90.0)
     if not 0.0 < cam.vertical_fov < 180.0:
@@ -236,6 +298,7 @@ def _material_index(node: Node, scene: Scene, named: dict[str, int]) -> int:
             m.fail(f"unknown material '{name}'")
         return named[name]
     material = parse_material(m)
+    _resolve_interior(material, scene)
     scene.materials.append(material)
     return len(scene.materials) - 1
 
@@ -256,6 +319,45 @@ def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Pa
     node.check_keys({"type", "name", "transform", "material"} | SURFACE_KEYS[type_name])
     material = _material_index(node, scene, named)
     _add_geometry(node, type_name, m, material, scene, scene_dir)
+    if scene.materials[material].interior_medium >= 0:
+        _check_closed(node, type_name, scene, material)
+
+
+def _check_closed(node: Node, type_name: str, scene: Scene, material: int) -> None:
+    """A material with an interior medium must bound a closed surface: a sphere, or a mesh
+    whose every edge two (or an even number of) faces share. A closed mesh wound inwards
+    (negative signed volume) is turned outwards, so that its normals tell inside from outside
+    (kernels/volpath.cl enters a medium where a ray crosses against the normal)."""
+    name = scene.materials[material].name or "an inline material"
+    where = node.child("material")
+    if type_name == "sphere":
+        return
+    if type_name != "mesh":
+        where.fail(
+            f"material '{name}' has an interior medium, which needs a closed surface; "
+            f"a {type_name} is open"
+        )
+    mesh = scene.meshes[-1]
+    open_edges = mesh_open_edges(mesh.positions, mesh.indices)
+    if open_edges:
+        node.child("filename").fail(
+            f"material '{name}' has an interior medium, which needs a closed surface; "
+            f"this mesh has {open_edges} open edges (used by one face only)"
+        )
+    p = mesh.positions[mesh.indices]
+    volume = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0
+    if volume < 0.0:
+        mesh.indices = np.ascontiguousarray(mesh.indices[:, ::-1])
+
+
+def mesh_open_edges(positions: np.ndarray, indices: np.ndarray) -> int:
+    """How many edges of a triangle mesh are used by an odd number of faces (vertices at the
+    same position are one vertex: OBJ files split them by normal and uv)."""
+    _, vertex = np.unique(positions, axis=0, return_inverse=True)
+    faces = vertex.reshape(-1)[indices]
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    return int(np.count_nonzero(counts % 2))
 
 
 def _add_geometry(
