@@ -128,7 +128,11 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         float4 u = rng_next4(&rng);
         Ray ray = camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw);
         PathAovs aovs;
+#ifdef INTEGRATOR_VOLPATH
+        float3 L = trace_volpath(&scene, ray, &rng, camera->medium, &aovs);
+#else
         float3 L = trace_path(&scene, ray, &rng, &aovs);
+#endif
         add_sample(&st, L);
 #ifdef AOV_ALBEDO
         albedo_sum += aovs.albedo;

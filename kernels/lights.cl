@@ -240,6 +240,16 @@ inline bool sample_light(const SceneData* scene, float3 ref, float4 u, LightSamp
     return ok && ls->pdf > 0.0f;
 }
 
+#ifdef HAS_LIGHT_SUN
+/* The solid-angle pdf, selection included, with which light sampling gives the direction dir
+ * towards the sun l: 0 outside its disk, and for a delta sun (which no ray can hit). */
+inline float sun_direction_pdf(__global const Light* l, float3 dir) {
+    float omc = l->one_minus_cos_angle;
+    if (omc <= 0.0f || one_minus_cos_between(dir, -V3(l->direction)) > omc) return 0.0f;
+    return l->pmf * uniform_cone_pdf(omc);
+}
+#endif
+
 /* Radiance of the extended suns seen along a ray that left the scene, each weighted against
  * light sampling as the integrator requires (per light, so overlapping suns stay unbiased). */
 inline float3 sun_radiance(const SceneData* scene, float3 dir, bool specular_bounce, float bsdf_pdf) {
@@ -248,9 +258,8 @@ inline float3 sun_radiance(const SceneData* scene, float3 dir, bool specular_bou
     for (int i = 0; i < scene->light_count; ++i) {
         __global const Light* l = &scene->lights[i];
         if (l->type != LIGHT_SUN) break; /* the suns come first */
-        float omc = l->one_minus_cos_angle;
-        if (omc <= 0.0f || one_minus_cos_between(dir, -V3(l->direction)) > omc) continue;
-        total += V3(l->radiance) * emission_weight(specular_bounce, bsdf_pdf, l->pmf * uniform_cone_pdf(omc));
+        float pdf = sun_direction_pdf(l, dir);
+        if (pdf > 0.0f) total += V3(l->radiance) * emission_weight(specular_bounce, bsdf_pdf, pdf);
     }
 #endif
     return total;

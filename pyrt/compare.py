@@ -7,8 +7,9 @@ that is active when it is built; ``scalar_rgb`` is set if no variant is.
 
 Use ``mitsuba_scene_dict(scene)`` for ``mi.load_dict``, ``render_mitsuba(scene, spp, seed)``
 for one image, ``render_mitsuba_seeds(scene, spp, seeds)`` for K independent images of a scene
-loaded once, and ``compare_images(pyrt_result, mitsuba_images)`` for the region-mean test
-(bounds from both estimators' variances) that tests/test_mitsuba_crosscheck.py uses.
+loaded once (``render_scene_dict_seeds`` for an edited dict), and
+``compare_images(pyrt_result, mitsuba_images)`` for the region-mean test (bounds from both
+estimators' variances) that tests/test_mitsuba_crosscheck.py and test_media_crosscheck.py use.
 
 The mapping (anything without an exact Mitsuba equivalent raises a ValueError naming it):
 
@@ -17,6 +18,11 @@ The mapping (anything without an exact Mitsuba equivalent raises a ValueError na
   with x to the left, so ``to_world = pyrt_to_world @ diag(-1, 1, -1, 1)``.
 - integrator: ``path`` with ``max_depth = max bounces + 1`` (Mitsuba counts path segments,
   pyrt scattering events) and ``rr_depth`` equal to pyrt's Russian roulette start depth.
+  pyrt's ``volpath`` (every scene with media or transparent surfaces): Mitsuba's ``volpath``, or
+  ``volpathmis`` with ``volpath="volpathmis"`` (spectral MIS: volpath follows one colour channel
+  per path, unbiased but noisy in chromatic media), with the same ``max_depth`` (both count
+  medium and non-null surface scattering, not null crossings); both start Russian roulette once
+  ``depth > rr_depth`` (``path``: ``>=``), so ``rr_depth`` is one less for the same vertex.
 - quad: ``rectangle`` (spans [-1, 1]^2, normal +z), or a two-triangle mesh for a sheared quad;
   disk: ``disk`` (an ellipse is brought to principal axes); sphere: ``sphere``; triangles and
   meshes: an in-memory ``mi.Mesh`` with vertex normals when pyrt has them.
@@ -28,11 +34,33 @@ The mapping (anything without an exact Mitsuba equivalent raises a ValueError na
   radius, a ``sphere`` with an ``area`` emitter of radiance power / (4 pi^2 r^2); spot light with
   blur 0 and radius 0: ``spot`` (cutoff_angle = beam_width = the cutoff); sun light with angle
   0: ``directional`` (irradiance E, same direction of travel).
+- media: ``homogeneous`` with sigma_t = sigma_a + sigma_s (as an rgb at most 1 times ``scale``
+  = its largest channel: Mitsuba reads rgb values as reflectances), albedo = sigma_s / sigma_t
+  (0 where sigma_t is 0), phase ``hg`` with pyrt's g, ``isotropic`` for g = 0. pyrt's null part
+  sigma_n (``real fraction`` < 1) changes how the kernels sample, not the image: dropped.
+- transparent (a null, index-matched boundary): ``null``; with a tint (``color`` != 1, each
+  channel at most 1) ``thindielectric`` with int_ior = ext_ior = 1, whose Fresnel reflectance is
+  then 0 and whose transmission is a null event weighted by specular_transmittance = the tint,
+  as is its next-event transmission. Only a lobe sample of exactly 0 (one in 2^23) picks its
+  reflection, which specular_reflectance 0 makes black.
+- medium boundaries: pyrt enters a material's interior medium across a closed surface against
+  its outward normal and otherwise keeps the ray's medium, as Mitsuba does where a shape has no
+  medium interface; so only the spheres and meshes whose material has an interior medium get
+  ``interior`` (that medium) and ``exterior``: the interior medium of the innermost (smallest)
+  other such surface that contains one point of the shape (a sphere's centre, a mesh's first
+  vertex; meshes by their winding number), else the camera's medium. This assumes that such
+  surfaces are nested or apart: two spheres that cross, or a camera inside one, raise a
+  ValueError (meshes are not checked for crossing). The camera's medium is the sensor's
+  ``medium``. With a camera medium the far clip is moved out (a camera ray's free flight ends
+  there in Mitsuba), and a background or a sun light is refused: Mitsuba's next-event rays to
+  them cross a finite stretch (the scene's bounding sphere) of the world medium, while a path
+  in an infinite medium never leaves it.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from statistics import NormalDist
 
@@ -42,6 +70,7 @@ from . import layout
 from .geometry import Mesh, Shape
 from .lights import PunctualLight
 from .materials import Material
+from .media import Medium
 from .render import RenderResult
 from .scene import Scene
 
@@ -50,6 +79,10 @@ from .scene import Scene
 # after each scattering event, reaches rr_depth: the same vertex.
 PYRT_RR_START_DEPTH = 3
 NO_RUSSIAN_ROULETTE_DEPTH = 2**31 - 1
+VOLPATH_INTEGRATORS = ("volpath", "volpathmis")
+# With a camera medium the far clip (where Mitsuba ends camera rays) is this many scene extents
+# away, so that a free flight is not cut short unless exp(-sigma_t x this x extent) matters.
+MEDIUM_FAR_CLIP = 1e6
 
 MATERIAL_NAMES = {
     layout.MAT_DIFFUSE: "diffuse",
@@ -60,6 +93,7 @@ MATERIAL_NAMES = {
     layout.MAT_EMISSION: "emission",
     layout.MAT_CONDUCTOR: "conductor",
     layout.MAT_ROUGH_CONDUCTOR: "rough conductor",
+    layout.MAT_TRANSPARENT: "transparent",
 }
 
 
@@ -113,6 +147,26 @@ def _conductor_bsdf(material: Material) -> dict:
     return {"type": "twosided", "bsdf": rough}
 
 
+def _transparent_bsdf(material: Material, index: int) -> dict:
+    """A null boundary: Mitsuba's ``null``, or with a tint an index-matched ``thindielectric``
+    (Fresnel 0 at eta 1: every sample is its null transmission, weighted by the tint)."""
+    tint = np.broadcast_to(np.asarray(material.color, dtype=np.float64), 3)
+    if np.all(tint == 1.0):
+        return {"type": "null"}
+    if np.any(tint > 1.0):
+        raise ValueError(
+            f"{_material_label(material, index)}: a tint above 1 (color "
+            f"{', '.join(f'{c:g}' for c in tint)}) has no Mitsuba equivalent"
+        )
+    return {
+        "type": "thindielectric",
+        "int_ior": 1.0,
+        "ext_ior": 1.0,
+        "specular_reflectance": _rgb(0.0),
+        "specular_transmittance": _rgb(tint),
+    }
+
+
 def _bsdf(material: Material, index: int) -> dict:
     kind = material.type
     if kind == layout.MAT_DIFFUSE:
@@ -146,6 +200,8 @@ def _bsdf(material: Material, index: int) -> dict:
         return {"type": "diffuse", "reflectance": _rgb(0.0)}
     if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
         return _conductor_bsdf(material)
+    if kind == layout.MAT_TRANSPARENT:
+        return _transparent_bsdf(material, index)
     raise ValueError(f"{_material_label(material, index)} has no Mitsuba equivalent")
 
 
@@ -153,6 +209,122 @@ def _area_emitter(material: Material) -> dict | None:
     if material.type == layout.MAT_EMISSION and material.is_emissive:
         return {"type": "area", "radiance": _rgb(material.color)}
     return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Media
+
+
+def _medium_dict(medium: Medium) -> dict:
+    """Mitsuba's ``homogeneous`` medium with pyrt's real extinction and albedo (sigma_n, the null
+    part, is dropped). Mitsuba reads an rgb as a reflectance (at most 1), so sigma_t is given as
+    sigma_t / max(sigma_t) times ``scale`` = max(sigma_t)."""
+    sigma_s = np.broadcast_to(np.asarray(medium.sigma_s, dtype=np.float64), 3)
+    sigma_t = np.broadcast_to(np.asarray(medium.sigma_a, dtype=np.float64), 3) + sigma_s
+    scale = float(sigma_t.max())
+    albedo = np.divide(sigma_s, sigma_t, out=np.zeros(3), where=sigma_t > 0.0)
+    g = float(medium.g)
+    return {
+        "type": "homogeneous",
+        "sigma_t": _rgb(sigma_t / scale if scale > 0.0 else 0.0),
+        "scale": scale if scale > 0.0 else 1.0,
+        "albedo": _rgb(np.clip(albedo, 0.0, 1.0)),
+        "phase": {"type": "isotropic"} if g == 0.0 else {"type": "hg", "g": g},
+    }
+
+
+@dataclass
+class _Bounded:
+    """A closed surface (sphere or mesh) whose material has an interior medium."""
+
+    key: str  # its entry in the scene dict: "shape_<i>" or "mesh_<i>"
+    label: str
+    medium: int
+    volume: float
+    point: np.ndarray  # a point of the surface: a sphere's centre, a mesh's first vertex
+    contains: Callable[[np.ndarray], bool]
+
+
+def _row_dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", u, v)
+
+
+def _winding_number(positions: np.ndarray, indices: np.ndarray, p: np.ndarray) -> float:
+    """The winding number of a closed triangle mesh around p: the triangles' signed solid
+    angles (Van Oosterom and Strackee's formula) over 4 pi; +-1 inside, 0 outside."""
+    a, b, c = (positions[indices[:, k]] - p for k in range(3))
+    la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
+    det = _row_dot(a, np.cross(b, c))
+    denom = la * lb * lc + _row_dot(a, b) * lc + _row_dot(b, c) * la + _row_dot(c, a) * lb
+    return float(2.0 * np.arctan2(det, denom).sum() / (4.0 * math.pi))
+
+
+def _bounded_surfaces(scene: Scene) -> list[_Bounded]:
+    out = []
+    for i, shape in enumerate(scene.shapes):
+        medium = scene.materials[shape.material].interior_medium
+        if medium < 0:
+            continue
+        if shape.type != layout.SHAPE_SPHERE:  # pyrt's loader refuses open surfaces
+            raise ValueError(f"shape {i}: an interior medium needs a closed surface")
+        c, r = shape.center, float(shape.radius)
+        out.append(
+            _Bounded(
+                f"shape_{i}",
+                f"sphere {i}",
+                medium,
+                4.0 / 3.0 * math.pi * r**3,
+                c,
+                lambda p, c=c, r=r: bool(np.linalg.norm(p - c) < r),
+            )
+        )
+    for i, mesh in enumerate(scene.meshes):
+        medium = scene.materials[mesh.material].interior_medium
+        if medium < 0:
+            continue
+        pos, idx = np.asarray(mesh.positions, np.float64), np.asarray(mesh.indices)
+        corners = pos[idx]
+        volume = _row_dot(corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
+        out.append(
+            _Bounded(
+                f"mesh_{i}",
+                f"mesh {i}",
+                medium,
+                abs(float(volume.sum())) / 6.0,
+                pos[idx[0, 0]],
+                lambda p, pos=pos, idx=idx: abs(_winding_number(pos, idx, p)) > 0.5,
+            )
+        )
+    return out
+
+
+def _exterior_media(scene: Scene) -> dict[str, int]:
+    """For each closed surface with an interior medium (by scene dict key), the medium outside
+    it: the interior medium of the smallest other such surface that contains a point of it,
+    else the camera's (world) medium; -1 is vacuum. Nested or apart surfaces only."""
+    bounded = _bounded_surfaces(scene)
+    spheres = [(b, scene.shapes[int(b.key[6:])]) for b in bounded if b.key.startswith("shape_")]
+    for n, (b1, s1) in enumerate(spheres):
+        for b2, s2 in spheres[n + 1 :]:
+            d = float(np.linalg.norm(s1.center - s2.center))
+            if abs(s1.radius - s2.radius) < d < s1.radius + s2.radius:
+                raise ValueError(
+                    f"{b1.label} and {b2.label} bound media and cross each other: the medium "
+                    "between them is not defined by nesting, which the export needs"
+                )
+    eye = scene.camera.to_world[:3, 3]
+    for b in bounded:
+        if b.contains(eye):
+            raise ValueError(
+                f"the camera is inside {b.label}, which bounds a medium: pyrt's camera medium is "
+                "the world medium (outside every closed surface)"
+            )
+    out = {}
+    for b in bounded:
+        around = [o for o in bounded if o is not b and o.contains(b.point)]
+        inner = min(around, key=lambda o: o.volume, default=None)
+        out[b.key] = inner.medium if inner is not None else scene.camera.medium
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -213,12 +385,23 @@ def _shape_dict(mi, shape: Shape) -> dict:
     return {"type": "disk", "to_world": _transform(mi, frame)}
 
 
-def _mitsuba_mesh(mi, mesh: Mesh, name: str, bsdf: dict | None = None, emitter: dict | None = None):
+def _mitsuba_mesh(
+    mi,
+    mesh: Mesh,
+    name: str,
+    bsdf: dict | None = None,
+    emitter: dict | None = None,
+    media: dict | None = None,
+):
+    """An in-memory Mitsuba mesh; ``media`` holds its ``interior`` / ``exterior`` Mitsuba media
+    (objects: a mesh takes them at construction)."""
     props = mi.Properties()
     if bsdf is not None:
         props["bsdf"] = mi.load_dict(bsdf)
     if emitter is not None:
         props["emitter"] = mi.load_dict(emitter)
+    for key, medium in (media or {}).items():
+        props[key] = medium
     has_normals = mesh.normals is not None
     out = mi.Mesh(
         name, len(mesh.positions), len(mesh.indices), props, has_vertex_normals=has_normals
@@ -320,7 +503,8 @@ def _scene_extent(scene: Scene, eye: np.ndarray) -> float:
     return max(float(np.linalg.norm(box - eye, axis=1).max()), 1e-6)
 
 
-def _sensor_dict(mi, scene: Scene, spp: int, seed: int) -> dict:
+def _sensor_dict(mi, scene: Scene, spp: int, seed: int, medium=None) -> dict:
+    """The sensor; ``medium`` is the Mitsuba medium around the camera (None: vacuum)."""
     cam = scene.camera
     # pyrt normalizes the frame's axes (Camera.record); do the same before flipping x and z
     axes = [cam.to_world[:3, i] / np.linalg.norm(cam.to_world[:3, i]) for i in range(3)]
@@ -334,7 +518,7 @@ def _sensor_dict(mi, scene: Scene, spp: int, seed: int) -> dict:
         "fov": float(cam.vertical_fov),
         "to_world": _transform(mi, to_world),
         "near_clip": 1e-5 * extent,
-        "far_clip": 10.0 * extent,
+        "far_clip": (10.0 if medium is None else MEDIUM_FAR_CLIP) * extent,
         "film": {
             "type": "hdrfilm",
             "width": int(cam.width),
@@ -355,27 +539,92 @@ def _sensor_dict(mi, scene: Scene, spp: int, seed: int) -> dict:
         sensor["type"] = "thinlens"
         sensor["aperture_radius"] = float(cam.aperture_radius)
         sensor["focus_distance"] = float(cam.focus_distance)
+    if medium is not None:
+        sensor["medium"] = medium
     return sensor
 
 
-def mitsuba_scene_dict(scene: Scene, spp: int | None = None, seed: int = 0) -> dict:
+def _integrator_dict(scene: Scene, volpath: str) -> dict:
+    integ = scene.integrator
+    if integ.kind != "volpath":
+        rr_depth = PYRT_RR_START_DEPTH
+        kind = "path"
+    else:
+        if volpath not in VOLPATH_INTEGRATORS:
+            raise ValueError(
+                f"volpath must be one of {', '.join(VOLPATH_INTEGRATORS)} (got '{volpath}')"
+            )
+        rr_depth = PYRT_RR_START_DEPTH - 1  # Mitsuba's volpath tests depth > rr_depth
+        kind = volpath
+    return {
+        "type": kind,
+        "max_depth": int(integ.max_bounces) + 1,
+        "rr_depth": rr_depth if integ.russian_roulette else NO_RUSSIAN_ROULETTE_DEPTH,
+    }
+
+
+def _check_world_medium(scene: Scene) -> None:
+    """Emitters at infinity seen through a world medium have no exact Mitsuba equivalent."""
+    if scene.camera.medium < 0:
+        return
+    name = scene.media[scene.camera.medium].name
+    if np.any(np.asarray(scene.background) > 0.0):
+        raise ValueError(
+            f"a background with a camera (world) medium '{name}': Mitsuba's volpath attenuates "
+            "its next-event rays over the scene's bounding sphere only, while paths in an "
+            "infinite medium never leave it; no exact Mitsuba equivalent"
+        )
+    for i, light in enumerate(scene.lights):
+        if light.type == layout.LIGHT_SUN:
+            raise ValueError(
+                f"light {i}: a sun light with a camera (world) medium '{name}': Mitsuba's "
+                "volpath attenuates its next-event rays over the scene's bounding sphere only; "
+                "no exact Mitsuba equivalent"
+            )
+
+
+def mitsuba_scene_dict(
+    scene: Scene, spp: int | None = None, seed: int = 0, volpath: str = "volpath"
+) -> dict:
     """A Mitsuba 3 scene dict (for ``mi.load_dict``) equivalent to a loaded pyrt scene.
 
-    ``spp`` defaults to the scene's sampler count. Raises ValueError for anything without an
-    exact Mitsuba equivalent (phong, blinn-phong, fuzzy metal, spot blur, sun angle, ...).
+    ``spp`` defaults to the scene's sampler count. ``volpath`` is the Mitsuba integrator for
+    pyrt's volumetric path tracer: ``volpath`` or ``volpathmis``. Raises ValueError for
+    anything without an exact Mitsuba equivalent (phong, blinn-phong, fuzzy metal, spot blur,
+    sun angle, crossing medium boundaries, ...).
     """
     mi = _mitsuba()
-    integ = scene.integrator
+    _check_world_medium(scene)
+    exteriors = _exterior_media(scene)
+    media = [None] * len(scene.media)
+
+    def medium_of(index: int):
+        """One Mitsuba medium object per pyrt medium, shared by every reference to it."""
+        if index < 0:
+            return None
+        if media[index] is None:
+            media[index] = mi.load_dict(_medium_dict(scene.media[index]))
+        return media[index]
+
+    def interface(key: str, material: Material) -> dict:
+        if key not in exteriors:  # no interior medium: the shape keeps the ray's medium
+            return {}
+        out = {"interior": medium_of(material.interior_medium)}
+        exterior = medium_of(exteriors[key])
+        if exterior is not None:
+            out["exterior"] = exterior
+        return out
+
     out: dict = {
         "type": "scene",
-        "integrator": {
-            "type": "path",
-            "max_depth": int(integ.max_bounces) + 1,
-            "rr_depth": PYRT_RR_START_DEPTH
-            if integ.russian_roulette
-            else NO_RUSSIAN_ROULETTE_DEPTH,
-        },
-        "sensor": _sensor_dict(mi, scene, scene.samples if spp is None else spp, seed),
+        "integrator": _integrator_dict(scene, volpath),
+        "sensor": _sensor_dict(
+            mi,
+            scene,
+            scene.samples if spp is None else spp,
+            seed,
+            medium_of(scene.camera.medium),
+        ),
     }
     if np.any(np.asarray(scene.background) > 0.0):
         out["background"] = {"type": "constant", "radiance": _rgb(scene.background)}
@@ -403,11 +652,17 @@ def mitsuba_scene_dict(scene: Scene, spp: int | None = None, seed: int = 0) -> d
             emitter = _area_emitter(material)
             if emitter is not None:
                 entry["emitter"] = emitter
+            entry.update(interface(f"shape_{i}", material))
         out[f"shape_{i}"] = entry
     for i, mesh in enumerate(scene.meshes):
         material = scene.materials[mesh.material]
         out[f"mesh_{i}"] = _mitsuba_mesh(
-            mi, mesh, f"mesh_{i}", bsdf_of(mesh.material), _area_emitter(material)
+            mi,
+            mesh,
+            f"mesh_{i}",
+            bsdf_of(mesh.material),
+            _area_emitter(material),
+            interface(f"mesh_{i}", material),
         )
     for i, light in enumerate(scene.lights):
         out[f"light_{i}"] = _light_dicts(mi, light, i)
@@ -419,13 +674,26 @@ def mitsuba_scene_dict(scene: Scene, spp: int | None = None, seed: int = 0) -> d
 
 
 def render_mitsuba_seeds(
-    scene: Scene, spp: int, seeds: list[int] | range, variant: str = "scalar_rgb"
+    scene: Scene,
+    spp: int,
+    seeds: list[int] | range,
+    variant: str = "scalar_rgb",
+    volpath: str = "volpath",
 ) -> np.ndarray:
-    """Independent Mitsuba renders, one per seed, of the scene loaded once: (K, H, W, 3) float32."""
+    """Independent Mitsuba renders, one per seed, of the scene loaded once: (K, H, W, 3) float32.
+    ``volpath`` as for mitsuba_scene_dict."""
     import mitsuba as mi
 
     mi.set_variant(variant)
-    loaded = mi.load_dict(mitsuba_scene_dict(scene, spp, 0))
+    return render_scene_dict_seeds(mitsuba_scene_dict(scene, spp, 0, volpath), spp, seeds)
+
+
+def render_scene_dict_seeds(scene_dict: dict, spp: int, seeds: list[int] | range) -> np.ndarray:
+    """Independent renders of a Mitsuba scene dict (built in the active variant, for example
+    an edited mitsuba_scene_dict), one per seed: (K, H, W, 3) float32."""
+    import mitsuba as mi
+
+    loaded = mi.load_dict(scene_dict)
     images = [
         np.asarray(mi.render(loaded, spp=int(spp), seed=int(s)), dtype=np.float32)[..., :3]
         for s in seeds
@@ -434,10 +702,14 @@ def render_mitsuba_seeds(
 
 
 def render_mitsuba(
-    scene: Scene, spp: int, seed: int = 0, variant: str = "scalar_rgb"
+    scene: Scene,
+    spp: int,
+    seed: int = 0,
+    variant: str = "scalar_rgb",
+    volpath: str = "volpath",
 ) -> np.ndarray:
     """Render the scene with Mitsuba 3: the (H, W, 3) float32 mean radiance."""
-    return render_mitsuba_seeds(scene, spp, [seed], variant)[0]
+    return render_mitsuba_seeds(scene, spp, [seed], variant, volpath)[0]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from .jsonpath import Node
 
 MEDIUM_TYPES = ("homogeneous", "nanovdb")
 PHASE_TYPES = ("isotropic", "hg", "henyey-greenstein")
+MAX_COEFFICIENT = 1e30  # per scene unit, as the JSON numbers themselves (pyrt/jsonpath.py)
 
 
 @dataclass
@@ -71,16 +72,16 @@ def parse_phase(node: Node | None) -> float:
         return 0.0
     type_name = node.string("type")
     if type_name not in PHASE_TYPES:
-        node.child("type").fail(
-            f"unknown phase function '{type_name}' (supported: isotropic, hg)"
-        )
+        node.child("type").fail(f"unknown phase function '{type_name}' (supported: isotropic, hg)")
     if type_name == "isotropic":
         node.check_keys({"type"})
         return 0.0
     node.check_keys({"type", "g"})
     g = node.number("g", 0.0)
-    if not -1.0 < g < 1.0:
-        node.child("g").fail(f"g must be in (-1, 1) (got {g:g})")
+    # the device stores g in float32, where 1 - 3e-8 is already 1 (a singular lobe)
+    if not -1.0 < float(np.float32(g)) < 1.0:
+        rounded = " (+-1 in float32)" if -1.0 < g < 1.0 else ""
+        node.child("g").fail(f"g must be in (-1, 1) (got {g:.9g}{rounded})")
     return g
 
 
@@ -103,8 +104,17 @@ def parse_medium(node: Node, name: str | None = None) -> Medium:
         sigma_real = total * real
         return Medium(name, sigma_real * (1.0 - albedo), sigma_real * albedo, total - sigma_real, g)
     node.check_keys(
-        {"type", "name", "density", "sigma_s", "sigma_a", "phase function", "gridname",
-         "filename", "transform"}
+        {
+            "type",
+            "name",
+            "density",
+            "sigma_s",
+            "sigma_a",
+            "phase function",
+            "gridname",
+            "filename",
+            "transform",
+        }
     )
     if node.has("filename"):
         node.child("filename").fail(
@@ -116,6 +126,11 @@ def parse_medium(node: Node, name: str | None = None) -> Medium:
         node.child("density").fail(f"density must be >= 0 (got {density:g})")
     sigma_s = _color(node, "sigma_s", 1.0) * density
     sigma_a = _color(node, "sigma_a", 0.0) * density
+    if np.any(sigma_s + sigma_a > MAX_COEFFICIENT):  # beyond float32 (inf) on the device
+        (node.get("density") or node).fail(
+            f"density x (sigma_s + sigma_a) is {_fmt(sigma_s + sigma_a)} per unit, beyond the "
+            f"supported {MAX_COEFFICIENT:g}"
+        )
     return Medium(name, sigma_a, sigma_s, np.zeros(3), g)
 
 

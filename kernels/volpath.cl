@@ -1,0 +1,191 @@
+/* The volumetric path tracer (INTEGRATOR_VOLPATH): next-event estimation at every
+ * non-specular vertex, in media and on surfaces, combined with phase-function or BSDF sampling
+ * and with spectral MIS over the RGB channels by the balance heuristic (kernels/media.cl
+ * explains beta, r_u and r_l). MAX_BOUNCES counts real scattering events, in media and at
+ * surfaces other than transparent ones (as Mitsuba's max_depth - 1): null boundaries and
+ * null collisions are not bounces. Scenes with media or transparent surfaces always use it. */
+
+#ifdef INTEGRATOR_VOLPATH
+
+/* Emission found by a sampled ray: the unidirectional strategy's share. light_pdf is the
+ * solid-angle pdf (selection included) with which light sampling from the previous vertex
+ * gives the same direction; a specular bounce had no light-sampling alternative. */
+inline float3 emission_found(float3 beta, float3 r_u, float3 r_l, bool specular, float light_pdf,
+                             float3 le) {
+    float3 denom = specular ? r_u : r_u + r_l * light_pdf;
+    return beta * le / mean3(denom);
+}
+
+/* The next-event estimate from a vertex at p, added to *radiance: a surface vertex where
+ * frame is given (mat seen from wo, offset along ng), else a medium vertex (the phase function
+ * `g` about dir). */
+inline void next_event(const SceneData* scene, float3 p, const Frame* frame, float g, float3 dir,
+                       __global const Material* mat, float3 wo, float3 ng,
+                       const MediumStack* media, int hero, float3 beta, float3 r_u, float4 u,
+                       Rng* rng, float3* radiance) {
+    LightSample ls;
+    bool on_surface = frame != NULL;
+    float3 origin = on_surface ? offset_origin(p, ng, ng) : p;
+    if (!sample_light(scene, origin, u, &ls)) return;
+    float3 f;
+    float scatter_pdf;
+    if (on_surface) {
+        float3 wi = to_local(*frame, ls.wi);
+        if (!(dot(ls.wi, ng) * wi.z > 0.0f)) return; /* same side of both normals */
+        f = bsdf_eval(mat, wo, wi);
+        scatter_pdf = bsdf_pdf(mat, wo, wi);
+        if (dot(ls.wi, ng) < 0.0f) origin = offset_origin(p, ng, ls.wi);
+    } else {
+        scatter_pdf = hg_pdf(g, dir, ls.wi);
+        f = (float3)(scatter_pdf);
+    }
+    if (is_black(f)) return;
+    Ray shadow = {origin, ls.wi};
+    float max_t = isinf(ls.dist) ? INF_F : ls.dist * (1.0f - 1e-4f);
+    float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
+    float3 tr = shadow_transmittance(scene, shadow, max_t, *media, hero, rng, &seg_u, &seg_l);
+    if (is_black(tr)) return;
+    float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
+    float3 contribution = beta * f * tr * ls.li / mean3(denom);
+    if (all_finite(contribution)) *radiance += contribution;
+}
+
+/* One path from the camera ray `ray`, starting in the world medium. */
+inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world_medium,
+                            PathAovs* aovs) {
+    float3 radiance = (float3)(0.0f), beta = (float3)(1.0f);
+    float3 r_u = (float3)(1.0f), r_l = (float3)(1.0f);
+    float3 prev_p = ray.origin;
+    bool specular = true;
+    int depth = 0, crossings = 0;
+    MediumStack media = medium_stack(world_medium);
+    aovs->albedo = (float3)(0.0f);
+    aovs->normal = (float3)(0.0f);
+    bool aov_set = false;
+#ifdef HAS_CHROMATIC_MEDIA
+    int hero = min((int)(rng_next4(rng).x * 3.0f), 2);
+#else
+    int hero = 0; /* every channel samples alike: r_u and r_l stay grey */
+#endif
+    for (;;) {
+        Hit hit;
+        bool found = intersect_scene(scene, ray, INF_F, false, &hit);
+#ifdef HAS_MEDIA
+        int medium = medium_now(&media);
+        if (medium >= 0) {
+            __global const Medium* m = &scene->media[medium];
+            float t;
+            int event = sample_medium(m, found ? hit.t : INF_F, hero, rng, &beta, &r_u, &r_l, &t);
+            if (event == MEDIUM_ABSORB) break;
+            if (event == MEDIUM_SCATTER) {
+                if (depth >= MAX_BOUNCES) break;
+                float3 p = ray.origin + t * ray.dir;
+                float4 u_light = rng_next4(rng), u_phase = rng_next4(rng);
+                next_event(scene, p, NULL, m->g, ray.dir, NULL, ray.dir, ray.dir, &media, hero,
+                           beta, r_u, u_light, rng, &radiance);
+                float pdf;
+                float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
+                if (!(pdf > 0.0f)) break;
+                r_l = r_u / pdf; /* beta *= phase / pdf = 1 */
+                specular = false;
+                prev_p = p;
+                ray.origin = p;
+                ray.dir = wi;
+                depth += 1;
+#ifdef RUSSIAN_ROULETTE
+                if (depth >= RR_START_DEPTH) {
+                    float q = fmin(max_component(beta / mean3(r_u)), 0.95f);
+                    if (u_phase.z >= q) break;
+                    beta /= q;
+                }
+#endif
+                continue;
+            }
+            if (is_black(beta)) break;
+        }
+#endif
+        if (!found) {
+            radiance += beta * scene->background / mean3(r_u);
+#ifdef HAS_LIGHT_SUN
+            for (int i = 0; i < scene->light_count; ++i) {
+                __global const Light* l = &scene->lights[i];
+                if (l->type != LIGHT_SUN) break; /* the suns come first */
+                float pdf = sun_direction_pdf(l, ray.dir);
+                if (pdf > 0.0f) {
+                    radiance += emission_found(beta, r_u, r_l, specular, pdf, V3(l->radiance));
+                }
+            }
+#endif
+            break;
+        }
+        Surface sf = surface_at(scene, ray, hit);
+        __global const Material* mat = &scene->materials[sf.material];
+        float3 wo_world = -ray.dir;
+
+        /* A null boundary: through it, into or out of its medium; not a bounce. */
+        if (mat->type == MAT_TRANSPARENT) {
+            if (++crossings > MAX_NULL_CROSSINGS * (MAX_BOUNCES + 1)) break;
+            beta *= V3(mat->color);
+            cross_boundary(scene, &media, sf.material, sf.ng, ray.dir);
+            ray.origin = offset_origin(sf.p, sf.ng, ray.dir);
+            continue;
+        }
+        if (!aov_set) {
+            aovs->albedo = V3(mat->color);
+            aovs->normal = dot(sf.ns, wo_world) >= 0.0f ? sf.ns : -sf.ns;
+            aov_set = true;
+        }
+        if (sf.light >= 0 && dot(sf.ng, wo_world) > 0.0f) {
+            __global const Light* l = &scene->lights[sf.light];
+            float3 center = sf.p;
+            if (hit.primitive < scene->shape_count) center = V3(scene->shapes[hit.primitive].center);
+            float3 le = V3(l->radiance) * emission_scale(l, center, prev_p);
+            float light_pdf =
+                specular ? 0.0f : l->pmf * primitive_light_pdf(scene, l, prev_p, sf.p, sf.ng);
+            radiance += emission_found(beta, r_u, r_l, specular, light_pdf, le);
+        }
+        if (mat->type == MAT_EMISSION || depth >= MAX_BOUNCES) break;
+
+        /* A surface vertex: as kernels/path.cl, with the media carried along. */
+        float3 ns = sf.ns, ng = sf.ng;
+        if (material_is_two_sided(mat) && dot(ng, wo_world) < 0.0f) {
+            ns = -ns;
+            ng = -ng;
+        }
+#ifdef HAS_ANISOTROPY
+        Frame frame = mat->alpha_u != mat->alpha_v ? frame_from_normal_tangent(ns, sf.dpdu)
+                                                   : frame_from_normal(ns);
+#else
+        Frame frame = frame_from_normal(ns);
+#endif
+        float3 wo = to_local(frame, wo_world);
+        float4 u_light = rng_next4(rng), u_bsdf = rng_next4(rng);
+        if (!material_is_delta(mat)) {
+            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, wo, ng, &media, hero, beta, r_u,
+                       u_light, rng, &radiance);
+        }
+        BsdfSample bs;
+        if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;
+        float3 wi_world = to_world(frame, bs.wi);
+        bool transmitted = dot(wi_world, sf.ng) * dot(wo_world, sf.ng) < 0.0f;
+        if (dot(wi_world, ng) * bs.wi.z <= 0.0f && mat->type != MAT_DIELECTRIC) break;
+        beta *= bs.weight;
+        specular = bs.delta != 0;
+        if (!specular) r_l = r_u / bs.pdf;
+        prev_p = sf.p;
+        if (transmitted) cross_boundary(scene, &media, sf.material, sf.ng, wi_world);
+        depth += 1;
+#ifdef RUSSIAN_ROULETTE
+        if (depth >= RR_START_DEPTH) {
+            float q = fmin(max_component(beta / mean3(r_u)), 0.95f);
+            if (u_bsdf.w >= q) break;
+            beta /= q;
+        }
+#endif
+        if (is_black(beta)) break;
+        ray.origin = offset_origin(sf.p, sf.ng, wi_world);
+        ray.dir = wi_world;
+    }
+    return radiance;
+}
+#endif /* INTEGRATOR_VOLPATH */
