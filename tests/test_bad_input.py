@@ -147,7 +147,12 @@ CASES = [
         "surfaces[0].material.colour",
         "unknown key 'colour'",
     ),
-    Case("media not supported", edit(set_in(("media",), [])), "media", "not supported"),
+    Case(
+        "material names an unknown medium",
+        edit(set_in(("materials", 0, "interior medium"), "smoke")),
+        "materials[0].interior medium",
+        "unknown medium 'smoke'",
+    ),
     Case(
         "key with a newline",
         edit(set_in(("bad\nkey",), 1)),
