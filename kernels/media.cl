@@ -270,6 +270,9 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
         float seg = dist;
 #endif
 #ifdef HAS_MEDIA
+#ifdef HAS_MAT_TRANSPARENT
+        if (!found && isinf(dist)) stack.depth = 0; /* leaving the scene: as in volpath.cl */
+#endif
         int medium = medium_now(&stack);
         if (medium >= 0) {
             segment_transmittance(&scene->media[medium], seg, hero, rng, &tr, r_u, r_l);

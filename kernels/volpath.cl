@@ -71,6 +71,9 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         Hit hit;
         bool found = intersect_scene(scene, ray, INF_F, false, &hit);
 #ifdef HAS_MEDIA
+        /* a ray that leaves the scene is outside every closed surface, also where a grazing
+         * exit was missed, so it cannot carry an interior medium to infinity */
+        if (!found) media.depth = 0;
         int medium = medium_now(&media);
         if (medium >= 0) {
             __global const Medium* m = &scene->media[medium];
