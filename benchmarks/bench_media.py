@@ -11,9 +11,10 @@ without media.
         the smoke box and the glass sphere full of a scattering medium, pyrt against
         Mitsuba 3 llvm_ad_rgb volpath (2 threads each) at equal samples, interleaved
     python benchmarks/bench_media.py equal-time [--seconds 4]
-        the chromatic smoke scene: relMSE against a converged pyrt reference of pyrt
-        (spectral MIS) and Mitsuba volpath (one channel per path), each rendering for the
-        same wall time
+        the chromatic smoke scene: relMSE against a converged pyrt reference (--reference-spp)
+        of pyrt (spectral MIS), Mitsuba volpath (one channel per path, no MIS) and Mitsuba
+        volpathmis (spectral MIS), each rendering for about the same wall time (Mitsuba's spp
+        from a timed probe render; build and JIT left out)
 """
 
 from __future__ import annotations
@@ -120,16 +121,116 @@ def bench_cost(before: str, repeats: int) -> None:
         )
 
 
+MITSUBA_SCENES = {
+    "smoke box (media_principled_density_1)": "media_principled_density_1.json",
+    "glass sphere with a scattering medium (media_glass_scattering)": "media_glass_scattering.json",
+}
+
+
+def mitsuba_renderer(scene, spp: int, integrator: str = "volpath"):
+    """A loaded Mitsuba llvm_ad_rgb scene (2 threads) and a function rendering it at a seed."""
+    import drjit as dr
+    import mitsuba as mi
+
+    mi.set_variant("llvm_ad_rgb")
+    dr.set_thread_count(2)
+    from pyrt import compare
+
+    loaded = mi.load_dict(compare.mitsuba_scene_dict(scene, spp, 0, integrator))
+
+    def render(seed: int) -> np.ndarray:
+        image = mi.render(loaded, spp=spp, seed=seed)
+        dr.eval(image)
+        return np.array(image, dtype=np.float32)[..., :3]
+
+    return render
+
+
+def bench_mitsuba(spp: int, repeats: int) -> None:
+    print(f"== volpath against Mitsuba 3 llvm_ad_rgb volpath, {spp} spp, median of {repeats} ==")
+    for label, name in MITSUBA_SCENES.items():
+        scene = pyrt.load_scene(ROOT / "scenes" / name)
+        renderer = pyrt.Renderer(scene)
+        renderer.render(spp=1, seed=99)  # warm-up
+        mitsuba = mitsuba_renderer(scene, spp)
+        mitsuba(99)  # JIT compilation
+        times: dict[str, list[float]] = {"pyrt": [], "mitsuba": []}
+        means = {}
+        for k in range(repeats):
+            seconds, image = timed(renderer, spp)
+            times["pyrt"].append(seconds)
+            means["pyrt"] = image.mean(axis=(0, 1))
+            time.sleep(0.05)
+            start = time.perf_counter()
+            image = mitsuba(k)
+            times["mitsuba"].append(time.perf_counter() - start)
+            means["mitsuba"] = image.mean(axis=(0, 1))
+        samples = renderer.pixel_count * spp
+        rate = {k: samples / statistics.median(v) / 1e6 for k, v in times.items()}
+        print(
+            f"{label}: pyrt {rate['pyrt']:.3f} Msamples/s, Mitsuba {rate['mitsuba']:.3f}; "
+            f"pyrt / Mitsuba {rate['pyrt'] / rate['mitsuba']:.2f}; image means "
+            f"{np.round(means['pyrt'], 4).tolist()} vs {np.round(means['mitsuba'], 4).tolist()}",
+            flush=True,
+        )
+
+
+def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
+    """Mean over pixels and channels of (image - reference)^2 / (reference^2 + 1e-2)."""
+    return float(np.mean((image - reference) ** 2 / (reference**2 + 1e-2)))
+
+
+def bench_equal_time(seconds: float, reference_spp: int) -> None:
+    scene = pyrt.load_scene(ROOT / "scenes" / "media_chromatic_smoke.json")
+    renderer = pyrt.Renderer(scene)
+    print(
+        f"== equal time ({seconds:g} s), media_chromatic_smoke: relMSE against a pyrt render of "
+        f"{reference_spp} spp =="
+    )
+    reference = renderer.render(spp=reference_spp, seed=1000).image
+    results = {}
+    pyrt_result = renderer.render(seed=1, time_budget=seconds)
+    results["pyrt (spectral MIS)"] = (
+        pyrt_result.stats.samples_per_pixel,
+        pyrt_result.stats.seconds,
+        pyrt_result.image,
+    )
+    for integrator in ("volpath", "volpathmis"):
+        probe = mitsuba_renderer(scene, 4, integrator)
+        probe(99)
+        start = time.perf_counter()
+        probe(98)
+        per_sample = (time.perf_counter() - start) / 4
+        spp = max(1, int(seconds / per_sample))
+        render = mitsuba_renderer(scene, spp, integrator)
+        render(2)  # JIT compilation, left out as for pyrt's kernel build
+        start = time.perf_counter()
+        image = render(1)
+        results[f"Mitsuba {integrator}"] = (spp, time.perf_counter() - start, image)
+    for label, (spp, took, image) in results.items():
+        print(
+            f"{label}: {spp} spp in {took:.2f} s, relMSE "
+            f"{rel_mse(image, reference):.5f}, image mean {np.round(image.mean(axis=(0, 1)), 4)}",
+            flush=True,
+        )
+    print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["cost"])
+    parser.add_argument("which", choices=["cost", "mitsuba", "equal-time"])
     parser.add_argument("--before", default="689306d")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seconds", type=float, default=4.0)
+    parser.add_argument("--reference-spp", type=int, default=4096)
     args = parser.parse_args()
     if args.which == "cost":
         bench_cost(args.before, args.repeats)
+    elif args.which == "mitsuba":
+        bench_mitsuba(args.spp, args.repeats)
+    else:
+        bench_equal_time(args.seconds, args.reference_spp)
 
 
 if __name__ == "__main__":
