@@ -47,10 +47,12 @@ The mapping (anything without an exact Mitsuba equivalent raises a ValueError na
   its outward normal and otherwise keeps the ray's medium, as Mitsuba does where a shape has no
   medium interface; so only the spheres and meshes whose material has an interior medium get
   ``interior`` (that medium) and ``exterior``: the interior medium of the innermost (smallest)
-  other such surface that contains one point of the shape (a sphere's centre, a mesh's first
-  vertex; meshes by their winding number), else the camera's medium. This assumes that such
-  surfaces are nested or apart: two spheres that cross, or a camera inside one, raise a
-  ValueError (meshes are not checked for crossing). The camera's medium is the sensor's
+  larger such surface that contains a point on the shape (a sphere's point along +x, a mesh's
+  first vertex; a point is inside a mesh where its winding number is not 0), else the camera's
+  medium. (Not the sphere's centre: an outer sphere's centre may lie in an inner one.) This
+  assumes that such surfaces are nested or apart: two spheres that cross, or a camera inside
+  one, raise a ValueError (meshes are not checked for crossing). The camera's medium is the
+  sensor's
   ``medium``. With a camera medium the far clip is moved out (a camera ray's free flight ends
   there in Mitsuba), and a background or a sun light is refused: Mitsuba's next-event rays to
   them cross a finite stretch (the scene's bounding sphere) of the world medium, while a path
@@ -241,7 +243,7 @@ class _Bounded:
     label: str
     medium: int
     volume: float
-    point: np.ndarray  # a point of the surface: a sphere's centre, a mesh's first vertex
+    point: np.ndarray  # a point on the surface (not a sphere's centre: it may lie in a smaller one)
     contains: Callable[[np.ndarray], bool]
 
 
@@ -274,7 +276,7 @@ def _bounded_surfaces(scene: Scene) -> list[_Bounded]:
                 f"sphere {i}",
                 medium,
                 4.0 / 3.0 * math.pi * r**3,
-                c,
+                c + np.array([r, 0.0, 0.0]),
                 lambda p, c=c, r=r: bool(np.linalg.norm(p - c) < r),
             )
         )
@@ -300,7 +302,7 @@ def _bounded_surfaces(scene: Scene) -> list[_Bounded]:
 
 def _exterior_media(scene: Scene) -> dict[str, int]:
     """For each closed surface with an interior medium (by scene dict key), the medium outside
-    it: the interior medium of the smallest other such surface that contains a point of it,
+    it: the interior medium of the smallest larger such surface that contains a point on it,
     else the camera's (world) medium; -1 is vacuum. Nested or apart surfaces only."""
     bounded = _bounded_surfaces(scene)
     spheres = [(b, scene.shapes[int(b.key[6:])]) for b in bounded if b.key.startswith("shape_")]
@@ -321,7 +323,7 @@ def _exterior_media(scene: Scene) -> dict[str, int]:
             )
     out = {}
     for b in bounded:
-        around = [o for o in bounded if o is not b and o.contains(b.point)]
+        around = [o for o in bounded if o.volume > b.volume and o.contains(b.point)]
         inner = min(around, key=lambda o: o.volume, default=None)
         out[b.key] = inner.medium if inner is not None else scene.camera.medium
     return out
