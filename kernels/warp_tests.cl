@@ -66,3 +66,93 @@ __kernel void warp_one_minus_cos(int count, __global const float* sin2, __global
 }
 
 #endif
+
+/* ---- Participating media (tests/test_media.py) ---- */
+
+#ifdef TEST_KERNELS
+/* hg_sample about dir (3 floats) on a batch of unit-square points: directions (3 floats
+ * each) and the pdfs hg_sample returns. */
+__kernel void hg_sample_batch(float g, __global const float* dir, int count,
+                              __global const float2* u, __global float* out,
+                              __global float* pdf_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    float pdf = NAN;
+    float3 w = hg_sample(g, vload3(0, dir), u[i], &pdf);
+    vstore3(w, i, out);
+    pdf_out[i] = pdf;
+}
+
+/* hg_pdf(g, dir, wi) on a batch of directions wi (3 floats each). */
+__kernel void hg_pdf_batch(float g, __global const float* dir, int count,
+                           __global const float* wi, __global float* out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    out[i] = hg_pdf(g, vload3(0, dir), vload3(i, wi));
+}
+#endif
+
+#if defined(TEST_KERNELS) && defined(HAS_MEDIA)
+/* One free flight per work item (sample_medium) through media[index] up to t_max, with its
+ * own random numbers (pixel i, sample 0, seed) and beta = r_u = r_l = 1 at the start: the
+ * event, its distance (NAN unless it scattered), and beta, r_u, r_l after it (3 floats each). */
+__kernel void medium_flights(__global const Medium* media, int index, float t_max, int hero,
+                             uint seed, int count, __global int* event, __global float* t_out,
+                             __global float* beta_out, __global float* r_u_out,
+                             __global float* r_l_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    Rng rng = rng_make((uint)i, 0u, seed);
+    float3 beta = (float3)(1.0f), r_u = (float3)(1.0f), r_l = (float3)(1.0f);
+    float t = NAN;
+    event[i] = sample_medium(&media[index], t_max, hero, &rng, &beta, &r_u, &r_l, &t);
+    t_out[i] = t;
+    vstore3(beta, i, beta_out);
+    vstore3(r_u, i, r_u_out);
+    vstore3(r_l, i, r_l_out);
+}
+
+/* segment_transmittance of media[index] over d[i], one estimate per work item (pixel i,
+ * sample 0, seed), starting from tr = r_u = r_l = 1 (3 floats each out). */
+__kernel void medium_segments(__global const Medium* media, int index, int hero, uint seed,
+                              int count, __global const float* d, __global float* tr_out,
+                              __global float* r_u_out, __global float* r_l_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    Rng rng = rng_make((uint)i, 0u, seed);
+    float3 tr = (float3)(1.0f), r_u = (float3)(1.0f), r_l = (float3)(1.0f);
+    segment_transmittance(&media[index], d[i], hero, &rng, &tr, &r_u, &r_l);
+    vstore3(tr, i, tr_out);
+    vstore3(r_u, i, r_u_out);
+    vstore3(r_l, i, r_l_out);
+}
+
+/* shadow_transmittance through the scene for a batch of rays (origins, unit dirs, 3 floats
+ * each) over dist[i], starting in the world medium `world` and inside the closed surfaces of
+ * materials inside[2 i] and then inside[2 i + 1] (-1: none; materials with interior media,
+ * entered as a ray entering them would), with random numbers (pixel i, sample 0, seed). */
+__kernel void shadow_rays(SCENE_ARGS, int world, int hero, uint seed, int count,
+                          __global const float* origins, __global const float* dirs,
+                          __global const float* dist, __global const int* inside,
+                          __global float* tr_out, __global float* r_u_out,
+                          __global float* r_l_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    SCENE_INIT;
+    Rng rng = rng_make((uint)i, 0u, seed);
+    MediumStack stack = medium_stack(world);
+    for (int k = 0; k < 2; ++k) {
+        int material = inside[2 * i + k];
+        if (material >= 0) {
+            cross_boundary(&scene, &stack, material, (float3)(0.0f, 0.0f, 1.0f),
+                           (float3)(0.0f, 0.0f, -1.0f));
+        }
+    }
+    Ray ray = {vload3(i, origins), vload3(i, dirs)};
+    float3 r_u = (float3)(1.0f), r_l = (float3)(1.0f);
+    float3 tr = shadow_transmittance(&scene, ray, dist[i], stack, hero, &rng, &r_u, &r_l);
+    vstore3(tr, i, tr_out);
+    vstore3(r_u, i, r_u_out);
+    vstore3(r_l, i, r_l_out);
+}
+#endif
