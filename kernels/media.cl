@@ -249,16 +249,27 @@ inline void segment_transmittance(__global const Medium* m, float d, int hero, R
 
 #endif /* HAS_MEDIA */
 
+/* The stretch of a medium that a ray spawned at o, offset from the surface point p (normal
+ * ng) to keep it off the surface, skips between the surface and o: |o - p| / |cos|, the
+ * length of a slab's chord of that thickness (capped for grazing directions). Free flights
+ * and shadow segments add it to their first segment, so that a medium 1e-4 thick at |p| ~ 1
+ * keeps all of its optical depth (it lost 1% to the offset). */
+inline float spawn_gap(float3 p, float3 o, float3 ng, float3 dir) {
+    return length(o - p) / fmax(fabs(dot(dir, ng)), 1e-3f);
+}
+
 /* ---- Shadow rays ----
- * The transmittance from ray.origin along ray.dir over dist, starting in the media of
+ * The transmittance from ray.origin along ray.dir over dist (plus `gap`, spawn_gap of the
+ * origin, in the first medium), starting in the media of
  * `stack`: through any number of transparent boundaries (each tinting it by its colour and
  * changing the medium as a path would), 0 at any other surface. *r_u and *r_l take the
  * segments' pdf factors (segment_transmittance). */
 #ifndef MAX_NULL_CROSSINGS
 #define MAX_NULL_CROSSINGS 64
 #endif
-inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, MediumStack stack,
-                                   int hero, Rng* rng, float3* r_u, float3* r_l) {
+inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, float gap,
+                                   MediumStack stack, int hero, Rng* rng, float3* r_u,
+                                   float3* r_l) {
     float3 tr = (float3)(1.0f);
     for (int crossing = 0; crossing <= MAX_NULL_CROSSINGS; ++crossing) {
 #ifdef HAS_MAT_TRANSPARENT
@@ -275,7 +286,7 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
 #endif
         int medium = medium_now(&stack);
         if (medium >= 0) {
-            segment_transmittance(&scene->media[medium], seg, hero, rng, &tr, r_u, r_l);
+            segment_transmittance(&scene->media[medium], seg + gap, hero, rng, &tr, r_u, r_l);
             if (is_black(tr)) return tr;
         }
 #endif
@@ -287,6 +298,7 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
         tr *= V3(mat->color);
         cross_boundary(scene, &stack, sf.material, sf.ng, ray.dir);
         float3 o = offset_origin(sf.p, sf.ng, ray.dir);
+        gap = spawn_gap(sf.p, o, sf.ng, ray.dir);
         dist -= dot(o - ray.origin, ray.dir);
         ray.origin = o;
         if (!(dist > 0.0f)) return tr;

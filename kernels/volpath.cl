@@ -42,8 +42,10 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
     if (is_black(f)) return;
     Ray shadow = {origin, ls.wi};
     float max_t = isinf(ls.dist) ? INF_F : ls.dist * (1.0f - 1e-4f);
+    float gap = on_surface ? spawn_gap(p, origin, ng, ls.wi) : 0.0f;
     float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
-    float3 tr = shadow_transmittance(scene, shadow, max_t, *media, hero, rng, &seg_u, &seg_l);
+    float3 tr =
+        shadow_transmittance(scene, shadow, max_t, gap, *media, hero, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
     float3 contribution = beta * f * tr * ls.li / mean3(denom);
@@ -59,6 +61,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
     bool specular = true;
     int depth = 0, crossings = 0;
     MediumStack media = medium_stack(world_medium);
+    float gap = 0.0f; /* spawn_gap of the ray's origin (kernels/media.cl) */
     aovs->albedo = (float3)(0.0f);
     aovs->normal = (float3)(0.0f);
     bool aov_set = false;
@@ -78,11 +81,12 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (medium >= 0) {
             __global const Medium* m = &scene->media[medium];
             float t;
-            int event = sample_medium(m, found ? hit.t : INF_F, hero, rng, &beta, &r_u, &r_l, &t);
+            int event =
+                sample_medium(m, found ? hit.t + gap : INF_F, hero, rng, &beta, &r_u, &r_l, &t);
             if (event == MEDIUM_ABSORB) break;
             if (event == MEDIUM_SCATTER) {
                 if (depth >= MAX_BOUNCES) break;
-                float3 p = ray.origin + t * ray.dir;
+                float3 p = ray.origin + (t - gap) * ray.dir;
                 float4 u_light = rng_next4(rng), u_phase = rng_next4(rng);
                 next_event(scene, p, NULL, m->g, ray.dir, NULL, ray.dir, ray.dir, &media, hero,
                            beta, r_u, u_light, rng, &radiance);
@@ -94,6 +98,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 prev_p = p;
                 ray.origin = p;
                 ray.dir = wi;
+                gap = 0.0f;
                 depth += 1;
 #ifdef RUSSIAN_ROULETTE
                 if (depth >= RR_START_DEPTH) {
@@ -131,6 +136,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             beta *= V3(mat->color);
             cross_boundary(scene, &media, sf.material, sf.ng, ray.dir);
             ray.origin = offset_origin(sf.p, sf.ng, ray.dir);
+            gap = spawn_gap(sf.p, ray.origin, sf.ng, ray.dir);
             continue;
         }
         if (!aov_set) {
@@ -188,6 +194,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (is_black(beta)) break;
         ray.origin = offset_origin(sf.p, sf.ng, wi_world);
         ray.dir = wi_world;
+        gap = spawn_gap(sf.p, ray.origin, sf.ng, wi_world);
     }
     return radiance;
 }
