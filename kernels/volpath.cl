@@ -52,6 +52,19 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
     if (all_finite(contribution)) *radiance += contribution;
 }
 
+/* Russian roulette after the scattering event that made `depth` (as kernels/path.cl), on the
+ * path's MIS-weighted throughput beta / mean(r_u): false if the path ends. */
+inline bool russian_roulette(int depth, float3 r_u, float u, float3* beta) {
+#ifdef RUSSIAN_ROULETTE
+    if (depth >= RR_START_DEPTH) {
+        float q = fmin(max_component(*beta / mean3(r_u)), 0.95f);
+        if (u >= q) return false;
+        *beta /= q;
+    }
+#endif
+    return true;
+}
+
 /* One path from the camera ray `ray`, starting in the world medium. */
 inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world_medium,
                             PathAovs* aovs) {
@@ -100,13 +113,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 ray.dir = wi;
                 gap = 0.0f;
                 depth += 1;
-#ifdef RUSSIAN_ROULETTE
-                if (depth >= RR_START_DEPTH) {
-                    float q = fmin(max_component(beta / mean3(r_u)), 0.95f);
-                    if (u_phase.z >= q) break;
-                    beta /= q;
-                }
-#endif
+                if (!russian_roulette(depth, r_u, u_phase.z, &beta)) break;
                 continue;
             }
             if (is_black(beta)) break;
@@ -184,13 +191,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         prev_p = sf.p;
         if (transmitted) cross_boundary(scene, &media, sf.material, sf.ng, wi_world);
         depth += 1;
-#ifdef RUSSIAN_ROULETTE
-        if (depth >= RR_START_DEPTH) {
-            float q = fmin(max_component(beta / mean3(r_u)), 0.95f);
-            if (u_bsdf.w >= q) break;
-            beta /= q;
-        }
-#endif
+        if (!russian_roulette(depth, r_u, u_bsdf.w, &beta)) break;
         if (is_black(beta)) break;
         ray.origin = offset_origin(sf.p, sf.ng, wi_world);
         ray.dir = wi_world;
