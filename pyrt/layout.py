@@ -77,7 +77,7 @@ MATERIAL = np.dtype(
         ("type", I),
         ("flags", I),
         ("medium_inside", I),
-        ("pad0", I),
+        ("distribution", I),  # microfacet materials: MICROFACET_GGX or MICROFACET_BECKMANN
         ("color", F, 3),  # albedo, tint or emitted radiance
         ("exponent", F),  # phong and blinn-phong
         ("color2", F, 3),  # dielectric transmittance tint
@@ -88,6 +88,11 @@ MATERIAL = np.dtype(
         ("alpha_u", F),  # GGX alpha along the tangent
         ("pad1", F, 3),
         ("alpha_v", F),  # GGX alpha along the bitangent
+        # Composite materials (mix, add: pyrt/materials.py), resolved to one of their two
+        # children at each vertex (kernels/bsdf.cl resolve_material)
+        ("child", I, 2),  # material indices of a and b
+        ("factor", F),  # mix: the weight of b
+        ("factor_ior", F),  # mix: > 0 makes the weight of b the Fresnel reflectance for this IOR
     ]
 )
 
@@ -165,6 +170,8 @@ CAMERA = np.dtype(
 SHAPE_SPHERE, SHAPE_QUAD, SHAPE_DISK = 0, 1, 2
 MAT_DIFFUSE, MAT_METAL, MAT_DIELECTRIC, MAT_PHONG, MAT_BLINN_PHONG, MAT_EMISSION = range(6)
 MAT_CONDUCTOR, MAT_ROUGH_CONDUCTOR, MAT_TRANSPARENT = 6, 7, 8
+MAT_ROUGH_DIELECTRIC, MAT_THIN_DIELECTRIC, MAT_MIX, MAT_ADD = 9, 10, 11, 12
+MICROFACET_GGX, MICROFACET_BECKMANN = 0, 1
 LIGHT_SHAPE, LIGHT_TRIANGLE, LIGHT_POINT, LIGHT_SPOT, LIGHT_SUN = range(5)
 TRI_INDEX_BITS = 27
 TRI_INDEX_MASK = (1 << TRI_INDEX_BITS) - 1
@@ -178,7 +185,7 @@ ENUMS: dict[str, int] = {
     name: value
     for name, value in globals().items()
     if name.isupper()
-    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF")
+    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF", "MICROFACET")
     and isinstance(value, int)
 }
 
