@@ -293,9 +293,10 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
 #ifdef HAS_MAT_TRANSPARENT
         if (!found) return tr;
         Surface sf = surface_at(scene, ray, hit);
-        __global const Material* mat = &scene->materials[sf.material];
-        if (mat->type != MAT_TRANSPARENT) return (float3)(0.0f);
-        tr *= V3(mat->color);
+        float3 passed = material_transparency(scene->materials, sf.material,
+                                              dot(sf.ns, -ray.dir), dot(sf.ng, ray.dir) < 0.0f);
+        if (is_black(passed)) return passed;
+        tr *= passed;
         cross_boundary(scene, &stack, sf.material, sf.ng, ray.dir);
         float3 o = offset_origin(sf.p, sf.ng, ray.dir);
         gap = spawn_gap(sf.p, o, sf.ng, ray.dir);

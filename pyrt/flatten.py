@@ -14,7 +14,7 @@ from .errors import SceneError
 from .geometry import Shape, shape_records
 from .lights import alias_table, area_light_record, light_record
 from .materials import FLAGS as MATERIAL_FLAGS
-from .materials import Material, material_records
+from .materials import MAX_NESTING, Material, material_records
 from .media import medium_records
 from .scene import Scene
 
@@ -393,6 +393,7 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add("MIS_BALANCE")
     defines = {
         "MAX_BOUNCES": integ.max_bounces,
+        "MAX_MATERIAL_NESTING": MAX_NESTING,
         "BVH_WIDTH": bvh.width,
         "BVH_STACK_SIZE": stack_size_define(bvh),
         "CORNER_BLOCK": CORNER_BLOCK,

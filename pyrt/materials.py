@@ -2,7 +2,10 @@
 
 Parameters, by ``"type"``:
 
-- ``diffuse``: ``color`` (albedo, default 0.8).
+- ``diffuse``: ``color`` (albedo, default 0.8), ``roughness`` in [0, 1] (Blender's Diffuse BSDF
+  roughness, which the exporter writes for every diffuse material; default 0): 0 is Lambert,
+  above 0 Fujii's improved Oren-Nayar model with sigma = roughness, the model of Cycles'
+  Oren-Nayar closure (kernels/diffuse.cl).
 - ``metal``: ``color`` (default 1), ``roughness`` in [0, 1] (darts' fuzz radius, default 0).
 - ``dielectric``: ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1).
 - ``phong`` and ``blinn-phong``: ``color`` (default 1), ``exponent`` (default 20).
@@ -10,6 +13,19 @@ Parameters, by ``"type"``:
 - ``transparent``: a null boundary (index matched: no bending, no reflection) that only
   separates media; ``color`` tints what passes through (Blender's Transparent BSDF, default 1).
   It is no scattering event: the volumetric integrator (kernels/volpath.cl) passes through it.
+- ``mix``: ``a`` and ``b`` (materials: a name in the ``materials`` list or an object inline,
+  nested to any depth up to MAX_NESTING), ``factor`` the weight of ``b`` (default 0.5): a number
+  in [0, 1], or darts' ``{"type": "fresnel", "ior": n}``, the Fresnel reflectance of a dielectric
+  of index n for the direction of view (Blender's Fresnel node: past the interface from the back
+  side the ratio inverts). f = (1 - factor) f_a + factor f_b.
+- ``add``: ``a`` and ``b``; f = f_a + f_b (Blender's Add Shader; energy is the user's to keep).
+  A mix or add is resolved at each path vertex to one of its leaf materials, picked with the
+  probability of its weight (an add picks each half the time and doubles it), which is unbiased
+  for the mixture and needs nothing of the BSDFs but their own sampling (kernels/bsdf.cl
+  resolve_material). Emission cannot be mixed yet: an emission leaf is an error.
+- ``two sided``: ``both sides``, the material to use on both sides (a name or an object); the
+  Blender exporter wraps every opaque material in one. pyrt's opaque materials are two-sided
+  already, so the wrapper is its material, and a named wrapper names its material.
 - Any material may name an ``interior medium`` (pyrt/media.py): the medium inside the closed
   surfaces that use it; the name, or a medium object inline as the exporter writes volumes.
 - ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
@@ -28,7 +44,8 @@ Parameters, by ``"type"``:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,7 +64,14 @@ TYPES = {
     "conductor": layout.MAT_CONDUCTOR,
     "rough conductor": layout.MAT_ROUGH_CONDUCTOR,
     "transparent": layout.MAT_TRANSPARENT,
+    "mix": layout.MAT_MIX,
+    "add": layout.MAT_ADD,
 }
+# Wrappers that become the material they wrap.
+WRAPPERS = {"two sided"}
+COMPOSITES = (layout.MAT_MIX, layout.MAT_ADD)
+# How deep mixes and adds may nest (kernels/bsdf.cl walks them with a stack of this size).
+MAX_NESTING = 8
 
 # Feature flag compiled in when a material type occurs in the scene.
 FLAGS = {
@@ -60,6 +84,8 @@ FLAGS = {
     layout.MAT_CONDUCTOR: "HAS_MAT_CONDUCTOR",
     layout.MAT_ROUGH_CONDUCTOR: "HAS_MAT_ROUGH_CONDUCTOR",
     layout.MAT_TRANSPARENT: "HAS_MAT_TRANSPARENT",
+    layout.MAT_MIX: "HAS_MAT_COMPOSITE",
+    layout.MAT_ADD: "HAS_MAT_COMPOSITE",
 }
 
 
@@ -78,6 +104,9 @@ class Material:
     alpha_v: float = 0.0
     interior_medium: int = -1  # index into Scene.media (resolved by pyrt/scene.py)
     interior_node: Node | None = None  # the 'interior medium' value, while it is resolved
+    children: tuple[int, int] = (-1, -1)  # mix and add: the indices of a and b
+    factor: float = 0.5  # mix: the weight of b
+    factor_ior: float = 0.0  # mix: > 0, the weight of b is the Fresnel reflectance of this IOR
 
     @property
     def is_emissive(self) -> bool:
@@ -107,12 +136,134 @@ def parse_material(node: Node) -> Material:
     return material
 
 
+class MaterialTable:
+    """The scene's materials in one list: the named ones of the ``materials`` list and the
+    inline ones of surfaces and of mixes. A mix or add refers to its children by index, so they
+    come before it; names may be used before the entry that defines them, and a cycle of names
+    is an error. ``resolve_interior`` turns a material's ``interior medium`` into an index."""
+
+    def __init__(self, resolve_interior: Callable[[Material], None]) -> None:
+        self.materials: list[Material] = []
+        self.named: dict[str, int] = {}
+        self._resolve_interior = resolve_interior
+        self._declared: dict[str, Node] = {}
+        self._resolving: list[str] = []
+
+    def declare(self, items: Node) -> None:
+        """Read the ``materials`` list: every entry named once; then resolve them in order."""
+        if not items.is_list():
+            items.fail("'materials' must be a list of materials")
+        for item in items.items():
+            name = item.string("name", "") if item.is_dict() else ""
+            if not name:
+                item.fail("a material in the 'materials' list needs a 'name'")
+            if name in self._declared:
+                item.child("name").fail(f"duplicate material name '{name}'")
+            self._declared[name] = item
+        for name, item in self._declared.items():
+            self.by_name(name, item.child("name"))
+
+    def by_name(self, name: str, where: Node) -> int:
+        if name in self.named:
+            return self.named[name]
+        if name in self._resolving:
+            loop = " -> ".join([*self._resolving[self._resolving.index(name) :], name])
+            where.fail(f"materials refer to each other in a cycle: {loop}")
+        if name not in self._declared:
+            known = ", ".join(f"'{n}'" for n in self._declared) or "none"
+            where.fail(f"unknown material '{name}' (known materials: {known})")
+        self._resolving.append(name)
+        index = self.add(self._declared[name])
+        self._resolving.pop()
+        self.named[name] = index
+        return index
+
+    def reference(self, node: Node, depth: int = 0) -> int:
+        """A material given by name or inline; its index."""
+        if node.is_str():
+            return self.by_name(node.as_str(), node)
+        if not node.is_dict():
+            node.fail("expected a material: its name or an object")
+        return self.add(node, depth)
+
+    def add(self, node: Node, depth: int = 0) -> int:
+        if depth > MAX_NESTING:
+            node.fail(f"materials nest deeper than {MAX_NESTING} levels")
+        type_name = node.string("type")
+        if type_name in WRAPPERS:
+            node.check_keys({"type", "name", "both sides", "interior medium"})
+            index = self.reference(node.child("both sides"), depth + 1)
+            if not node.has("interior medium"):
+                return index
+            # a medium on the wrapper: the wrapped material with it, as a material of its own
+            inner = replace(self.materials[index], interior_node=node.get("interior medium"))
+            return self._append(inner)
+        material = parse_material(node)
+        if material.type in COMPOSITES:
+            children = []
+            for key in ("a", "b"):
+                child = self.reference(node.child(key), depth + 1)
+                if self.materials[child].type == layout.MAT_EMISSION:
+                    node.child(key).fail(
+                        f"an emission material inside a '{type_name}' is not supported yet"
+                    )
+                children.append(child)
+            material.children = (children[0], children[1])
+        return self._append(material)
+
+    def _append(self, material: Material) -> int:
+        self._resolve_interior(material)
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+
+def _parse_composite(node: Node, kind: int, name: str) -> Material:
+    common = {"type", "name", "interior medium", "a", "b"}
+    if kind == layout.MAT_ADD:
+        node.check_keys(common)
+        return Material(kind, name)
+    node.check_keys(common | {"factor"})
+    factor = node.get("factor")
+    if factor is None:
+        return Material(kind, name, factor=0.5)
+    if not factor.is_dict():
+        value = factor.as_float()
+        if not 0.0 <= value <= 1.0:
+            factor.fail(f"a mix factor must be in [0, 1], got {value:g}")
+        return Material(kind, name, factor=value)
+    texture = factor.string("type")
+    if texture == "constant":
+        factor.check_keys({"type", "color", "value"})
+        key = "value" if factor.has("value") else "color"
+        value = float(np.mean(factor.color(key)))
+        if not 0.0 <= value <= 1.0:
+            factor.child(key).fail(f"a mix factor must be in [0, 1], got {value:g}")
+        return Material(kind, name, factor=value)
+    if texture != "fresnel":
+        factor.child("type").fail(
+            f"a '{texture}' texture as a mix factor is not supported yet (supported: a number, "
+            "constant, fresnel)"
+        )
+    factor.check_keys({"type", "ior"})
+    ior = factor.number("ior", 1.5)
+    if not ior > 0.0:
+        factor.child("ior").fail("ior must be > 0")
+    return Material(kind, name, factor=0.0, factor_ior=ior)
+
+
 def _parse_material(node: Node, kind: int) -> Material:
     common = {"type", "name", "interior medium"}
     name = node.string("name", "")
+    if kind in COMPOSITES:
+        return _parse_composite(node, kind, name)
     if kind == layout.MAT_DIFFUSE:
-        node.check_keys(common | {"color"})
-        return Material(kind, name, color=_nonnegative_color(node, "color", 0.8))
+        node.check_keys(common | {"color", "roughness"})
+        roughness = node.number("roughness", 0.0)
+        if not 0.0 <= roughness <= 1.0:
+            node.child("roughness").fail("roughness must be in [0, 1]")
+        return Material(
+            kind, name, color=_nonnegative_color(node, "color", 0.8), roughness=roughness
+        )
     if kind == layout.MAT_METAL:
         node.check_keys(common | {"color", "roughness"})
         roughness = node.number("roughness", 0.0)
@@ -247,4 +398,7 @@ def material_records(materials: list[Material]) -> np.ndarray:
         r["k"] = m.k
         r["alpha_u"] = m.alpha_u
         r["alpha_v"] = m.alpha_v
+        r["child"] = m.children
+        r["factor"] = m.factor
+        r["factor_ior"] = m.factor_ior
     return out

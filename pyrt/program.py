@@ -44,6 +44,7 @@ KERNEL_FILES = [
     "phong.cl",
     "conductor.cl",
     "bsdf.cl",
+    "mix.cl",
     "lights.cl",
     "media.cl",
     "path.cl",

@@ -29,7 +29,7 @@ from .errors import SceneError
 from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_triangle
 from .jsonpath import Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
-from .materials import Material, parse_material
+from .materials import Material, MaterialTable
 from .media import Medium, parse_medium
 from .transform import parse_transform
 
@@ -107,6 +107,7 @@ class Scene:
     media: list[Medium] = field(default_factory=list)
     media_named: dict[str, int] = field(default_factory=dict)
     adaptive: AdaptiveSettings | None = None  # the scene's adaptive sampler, if it has one
+    material_table: MaterialTable | None = None  # while the scene is parsed
 
     @property
     def uses_media(self) -> bool:
@@ -171,20 +172,16 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("integrator"):
         scene.integrator = parse_integrator(root.child("integrator"))
 
-    named: dict[str, int] = {}
+    table = MaterialTable(lambda material: _resolve_interior(material, scene))
+    table.materials = scene.materials
+    scene.material_table = table
     if root.has("materials"):
-        for item in root.child("materials").items():
-            material = parse_material(item)
-            _resolve_interior(material, scene)
-            if not material.name:
-                item.fail("a material in the 'materials' list needs a 'name'")
-            if material.name in named:
-                item.child("name").fail(f"duplicate material name '{material.name}'")
-            named[material.name] = len(scene.materials)
-            scene.materials.append(material)
+        table.declare(root.child("materials"))
+    named = table.named
 
     for item in root.child("surfaces").items() if root.has("surfaces") else []:
         parse_surface(item, scene, named, scene_dir)
+    scene.material_table = None
     if scene.needs_volpath and scene.integrator.kind != "volpath":
         scene.integrator.kind = "volpath"  # the surface path tracers cannot render media
     return scene
@@ -323,16 +320,10 @@ SURFACE_KEYS = {
 
 
 def _material_index(node: Node, scene: Scene, named: dict[str, int]) -> int:
-    m = node.child("material")
-    if m.is_str():
-        name = m.as_str()
-        if name not in named:
-            m.fail(f"unknown material '{name}'")
-        return named[name]
-    material = parse_material(m)
-    _resolve_interior(material, scene)
-    scene.materials.append(material)
-    return len(scene.materials) - 1
+    table = scene.material_table
+    if table is None or table.named is not named:
+        raise RuntimeError("surfaces are parsed while the scene's materials are")
+    return table.reference(node.child("material"))
 
 
 def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Path) -> None:

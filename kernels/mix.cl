@@ -1,0 +1,93 @@
+/* Composite materials (pyrt/materials.py): mix (f = (1 - t) f_a + t f_b) and add (f = f_a +
+ * f_b), nested up to MAX_MATERIAL_NESTING levels. A path vertex resolves a composite to one
+ * leaf material, picked with the probability of its weight (one-sample estimation of the sum:
+ * E[w_leaf f_leaf / p_leaf] = sum of w f over the leaves), so every integrator and every BSDF
+ * works on leaves only, and light sampling, BSDF sampling and MIS at the vertex all use the
+ * leaf picked. A shadow ray needs no pick: it passes a composite by the expected transparency
+ * of its leaves. */
+
+#ifdef HAS_MAT_COMPOSITE
+inline bool material_is_composite(__global const Material* m) {
+    return m->type == MAT_MIX || m->type == MAT_ADD;
+}
+
+/* The weight of child b of a mix, seen along wo: its factor, or the Fresnel reflectance of a
+ * dielectric of index factor_ior (Blender's Fresnel node: from the back side the ratio of the
+ * indices inverts). cos_o = dot(shading normal, wo), front: wo is on the geometric normal's
+ * side. */
+inline float mix_weight_b(__global const Material* m, float cos_o, bool front) {
+    if (!(m->factor_ior > 0.0f)) return m->factor;
+    float cos_t;
+    return fresnel_dielectric(fabs(cos_o), front ? 1.0f / m->factor_ior : m->factor_ior, &cos_t);
+}
+
+/* The probability of child b of composite m, and the factor by which the child's BSDF is
+ * weighted over its probability (1 for a mix, 2 for each half of an add). */
+inline float composite_pick_b(__global const Material* m, float cos_o, bool front,
+                              float* weight) {
+    if (m->type == MAT_ADD) {
+        *weight = 2.0f;
+        return 0.5f;
+    }
+    *weight = 1.0f;
+    return mix_weight_b(m, cos_o, front);
+}
+
+/* The leaf material of composite `index` for this vertex, picked with the uniform *u, which
+ * is rescaled to a fresh uniform (so the draw that picked can still drive what follows, e.g.
+ * Russian roulette); *weight is multiplied by the leaf's weight over its probability. */
+inline int resolve_material(__global const Material* materials, int index, float cos_o,
+                            bool front, float* u, float* weight) {
+    for (int level = 0; level <= MAX_MATERIAL_NESTING; ++level) {
+        __global const Material* m = &materials[index];
+        if (!material_is_composite(m)) return index;
+        float w;
+        float p_b = composite_pick_b(m, cos_o, front, &w);
+        *weight *= w;
+        if (*u < p_b) {
+            index = m->child[1];
+            *u = *u / p_b;
+        } else {
+            index = m->child[0];
+            *u = (*u - p_b) / (1.0f - p_b);
+        }
+        *u = fmin(*u, 0x1.fffffep-1f);
+    }
+    return index;
+}
+#endif
+
+#ifdef HAS_MAT_TRANSPARENT
+/* The fraction of light that passes straight through material `index` (a transparent leaf
+ * passes its colour, every other leaf nothing; a composite the weighted sum over its leaves),
+ * walked depth first with an explicit stack. */
+inline float3 material_transparency(__global const Material* materials, int index, float cos_o,
+                                    bool front) {
+#ifdef HAS_MAT_COMPOSITE
+    int stack[MAX_MATERIAL_NESTING + 2];
+    float stack_weight[MAX_MATERIAL_NESTING + 2];
+    int top = 0;
+    stack[0] = index;
+    stack_weight[0] = 1.0f;
+    float3 passed = (float3)(0.0f);
+    while (top >= 0) {
+        __global const Material* m = &materials[stack[top]];
+        float weight = stack_weight[top--];
+        if (material_is_composite(m)) {
+            float w;
+            float p_b = composite_pick_b(m, cos_o, front, &w);
+            stack[++top] = m->child[0];
+            stack_weight[top] = weight * w * (1.0f - p_b);
+            stack[++top] = m->child[1];
+            stack_weight[top] = weight * w * p_b;
+        } else if (m->type == MAT_TRANSPARENT) {
+            passed += weight * V3(m->color);
+        }
+    }
+    return passed;
+#else
+    __global const Material* m = &materials[index];
+    return m->type == MAT_TRANSPARENT ? V3(m->color) : (float3)(0.0f);
+#endif
+}
+#endif
