@@ -219,6 +219,9 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         PathAovs aovs;
 #ifdef INTEGRATOR_VOLPATH
         float3 L = trace_volpath(&scene, ray, &rng, camera->medium, &aovs);
+#elif defined(INTEGRATOR_AO) || defined(INTEGRATOR_NORMALS)
+        aovs = aovs_start();
+        float3 L = trace_utility(&scene, ray, &rng);
 #else
         float3 L = trace_path(&scene, ray, &rng, &aovs);
 #endif

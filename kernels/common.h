@@ -156,10 +156,14 @@ inline float3 offset_origin(float3 p, float3 geometric_normal, float3 dir) {
     return p + (dot(dir, geometric_normal) >= 0.0f ? eps : -eps) * geometric_normal;
 }
 
-/* Multiple importance sampling weights for strategy a against strategy b. */
+/* Multiple importance sampling weights for strategy a against strategy b: the power
+ * heuristic, of exponent 2 unless MIS_BALANCE (exponent 1) or MIS_POWER (any other). */
 inline float mis_weight(float pdf_a, float pdf_b) {
 #ifdef MIS_BALANCE
     return pdf_a / fmax(pdf_a + pdf_b, 1e-30f);
+#elif defined(MIS_POWER)
+    if (!(pdf_a > 0.0f)) return 0.0f;
+    return 1.0f / (1.0f + pow(pdf_b / pdf_a, MIS_POWER)); /* a^p / (a^p + b^p), no overflow */
 #else
     float a2 = pdf_a * pdf_a, b2 = pdf_b * pdf_b;
     if (isinf(a2)) return 1.0f;

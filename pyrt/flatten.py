@@ -381,15 +381,22 @@ def flatten(scene: Scene) -> FlatScene:
             "nee": "INTEGRATOR_NEE",
             "mis": "INTEGRATOR_MIS",
             "volpath": "INTEGRATOR_VOLPATH",
+            "mixture": "INTEGRATOR_MIXTURE",
+            "ao": "INTEGRATOR_AO",
+            "normals": "INTEGRATOR_NORMALS",
         }[integ.kind]
     )
+    if integ.kind == "mixture":
+        # the MIS path tracer whose vertices each use one of its two strategies, picked
+        # evenly: one-sample MIS, balance heuristic (kernels/path.cl)
+        flags |= {"INTEGRATOR_MIS", "MIS_BALANCE"}
     if scene.uses_media:
         flags.add("HAS_MEDIA")
         if any(m.is_chromatic for m in scene.media):
             flags.add("HAS_CHROMATIC_MEDIA")
     if integ.russian_roulette:
         flags.add("RUSSIAN_ROULETTE")
-    if integ.mis_heuristic == "balance":
+    if integ.mis_power == 1.0:
         flags.add("MIS_BALANCE")
     defines = {
         "MAX_BOUNCES": integ.max_bounces,
@@ -399,9 +406,12 @@ def flatten(scene: Scene) -> FlatScene:
         "CORNER_BLOCK": CORNER_BLOCK,
         "BLOCK_ROWS": BLOCK_ROWS,
     }
-    if integ.kind == "volpath":
+    if integ.mis_power not in (1.0, 2.0):
+        defines["MIS_POWER"] = f"{integ.mis_power!r}f"  # the power heuristic's exponent
+    if integ.kind in ("volpath", "ao", "normals"):
         # media and null boundaries are carried by one implementation (kernels/media.cl,
-        # kernels/volpath.cl) on the one-ray traversal; packets and bundles do not carry them
+        # kernels/volpath.cl) on the one-ray traversal, and so are darts' ao and normals
+        # integrators (kernels/utility_integrators.cl); packets and bundles carry neither
         pass
     elif not n_tri and 0 < len(shapes) <= PACKET_MAX_SHAPES:
         flags.add("PACKET_PATHS")

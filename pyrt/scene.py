@@ -50,6 +50,9 @@ INTEGRATORS = {
     "volpath": "volpath",
     "volume path tracer mis": "volpath",
     "volume path tracer": "volpath",
+    "path tracer mixture": "mixture",
+    "ao": "ao",
+    "normals": "normals",
 }
 
 
@@ -87,10 +90,10 @@ class Camera:
 
 @dataclass
 class Integrator:
-    kind: str = "mis"  # "mats", "nee", "mis" or "volpath"
+    kind: str = "mis"  # "mats", "nee", "mis", "mixture", "volpath", "ao" or "normals"
     max_bounces: int = 64
     russian_roulette: bool = True
-    mis_heuristic: str = "power"
+    mis_power: float = 2.0  # the power heuristic's exponent; 1 is the balance heuristic
 
 
 @dataclass
@@ -140,6 +143,11 @@ def parse_scene(root: Node, scene_dir: Path) -> Scene:
 
 def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     check_tree(root)
+    if root.is_dict() and root.has("tests") and root.has("type") and not root.has("camera"):
+        root.fail(
+            "this is an input of darts' unit-test harness (top-level 'type' and 'tests'), "
+            "not a scene"
+        )
     root.check_keys(TOP_LEVEL_KEYS)
     camera = parse_camera(root.child("camera"))
     scene = Scene(root.file, camera)
@@ -162,9 +170,7 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("sampler"):
         parse_sampler(root.child("sampler"), scene)
     if root.has("background"):
-        scene.background = root.child("background").as_vector(3)
-        if np.any(scene.background < 0):
-            root.child("background").fail("background must be >= 0")
+        scene.background = parse_background(root.child("background"))
     if root.has("accelerator"):
         accelerator = root.child("accelerator")
         accelerator.check_keys({"type", "max prims in node", "split method"})
@@ -223,6 +229,22 @@ def parse_sampler(sampler: Node, scene: Scene) -> None:
         )
     scene.samples = maximum
     scene.adaptive = AdaptiveSettings(minimum, maximum, threshold, estimator)
+
+
+def parse_background(node: Node) -> np.ndarray:
+    """A color, or the Blender exporter's world, ``{"type": "background", "color": c}``."""
+    if node.is_dict():
+        kind = node.string("type")
+        if kind != "background":
+            node.child("type").fail(f"'{kind}' backgrounds are not supported yet")
+        node.check_keys({"type", "color"})
+        color = node.color("color")
+        where = node.child("color")
+    else:
+        color, where = node.as_vector(3), node
+    if np.any(color < 0):
+        where.fail("background must be >= 0")
+    return color
 
 
 def _medium_index(node: Node, scene: Scene) -> int:
@@ -292,7 +314,14 @@ def parse_camera(node: Node) -> Camera:
 
 
 def parse_integrator(node: Node) -> Integrator:
-    node.check_keys({"type", "max bounces", "russian roulette", "mis heuristic"})
+    """darts' integrators and their keys: ``max bounces``, ``russian roulette``, ``power`` (the
+    exponent of the power heuristic where MIS applies: 1 is the balance heuristic, darts'
+    course scenes write 1), ``recursive`` (darts' choice of a recursive or iterative
+    implementation: the same image, accepted), and pyrt's ``mis heuristic`` (``power`` = power
+    2, ``balance`` = power 1)."""
+    node.check_keys(
+        {"type", "max bounces", "russian roulette", "mis heuristic", "power", "recursive"}
+    )
     integrator = Integrator()
     type_name = node.string("type", "path tracer mis")
     if type_name not in INTEGRATORS:
@@ -304,9 +333,20 @@ def parse_integrator(node: Node) -> Integrator:
     if not 0 <= integrator.max_bounces <= 100000:
         node.child("max bounces").fail("max bounces must be in [0, 100000]")
     integrator.russian_roulette = node.boolean("russian roulette", True)
-    integrator.mis_heuristic = node.string("mis heuristic", "power")
-    if integrator.mis_heuristic not in ("power", "balance"):
+    node.boolean("recursive", False)
+    heuristic = node.string("mis heuristic", "power")
+    if heuristic not in ("power", "balance"):
         node.child("mis heuristic").fail("mis heuristic must be 'power' or 'balance'")
+    integrator.mis_power = 2.0 if heuristic == "power" else 1.0
+    if node.has("power"):
+        power = node.number("power")
+        if not 0.0 < power <= 16.0:
+            node.child("power").fail(f"power must be in (0, 16], got {power:g}")
+        if node.has("mis heuristic") and power != integrator.mis_power:
+            node.child("power").fail(
+                f"power {power:g} contradicts 'mis heuristic': '{heuristic}'; give one of them"
+            )
+        integrator.mis_power = power
     return integrator
 
 
@@ -326,12 +366,37 @@ def _material_index(node: Node, scene: Scene, named: dict[str, int]) -> int:
     return table.reference(node.child("material"))
 
 
-def parse_surface(node: Node, scene: Scene, named: dict[str, int], scene_dir: Path) -> None:
+MAX_GROUP_DEPTH = 64
+
+
+def parse_surface(
+    node: Node,
+    scene: Scene,
+    named: dict[str, int],
+    scene_dir: Path,
+    parent: np.ndarray | None = None,
+    depth: int = 0,
+) -> None:
+    """One entry of ``surfaces``; a ``group`` (darts: ``children``, a list of surfaces, and a
+    ``transform`` applied after each child's own) adds its children. ``parent`` is the
+    transform of the groups around the entry."""
     type_name = node.string("type")
-    if type_name not in SURFACE_KEYS and type_name not in LIGHT_TYPES:
-        supported = ", ".join([*SURFACE_KEYS, *LIGHT_TYPES])
+    if type_name not in SURFACE_KEYS and type_name not in LIGHT_TYPES and type_name != "group":
+        supported = ", ".join([*SURFACE_KEYS, "group", *LIGHT_TYPES])
         node.child("type").fail(f"unknown surface type '{type_name}' (supported: {supported})")
     m = parse_transform(node.get("transform"))
+    if parent is not None:
+        m = parent @ m
+    if type_name == "group":
+        node.check_keys({"type", "name", "transform", "children"})
+        if depth >= MAX_GROUP_DEPTH:
+            node.fail(f"groups nest deeper than {MAX_GROUP_DEPTH} levels")
+        children = node.child("children")
+        if not children.is_list():
+            children.fail("a group's 'children' must be a list of surfaces")
+        for child in children.items():
+            parse_surface(child, scene, named, scene_dir, m, depth + 1)
+        return
     if type_name in LIGHT_TYPES:
         light = parse_light(node, type_name, m)
         _check_extent(node.get("transform") or node, light.position, "the light's position")

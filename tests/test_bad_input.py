@@ -50,6 +50,10 @@ def with_surface(surface: dict) -> dict:
     return edit(lambda s: s["surfaces"].append(surface))
 
 
+def with_material(material: dict) -> dict:
+    return edit(lambda s: s["materials"].append(material))
+
+
 def mesh(filename: str) -> dict:
     return with_surface({"type": "mesh", "filename": filename, "material": "white"})
 
@@ -108,6 +112,65 @@ CASES = [
         edit(set_in(("materials", 0, "type"), "velvet")),
         "materials[0].type",
         "unknown material type 'velvet'",
+    ),
+    # --- darts' composite materials and its other files ------------------------------------
+    Case(
+        "mix of an unknown material",
+        with_material({"name": "m", "type": "mix", "a": "nope", "b": "white"}),
+        "materials[1].a",
+        "unknown material 'nope'",
+    ),
+    Case(
+        "cycle of mixes",
+        edit(
+            lambda s: s["materials"].extend(
+                [
+                    {"name": "m1", "type": "mix", "a": "m2", "b": "white"},
+                    {"name": "m2", "type": "add", "a": "white", "b": "m1"},
+                ]
+            )
+        ),
+        "materials[2].b",
+        "cycle: m1 -> m2 -> m1",
+    ),
+    Case(
+        "mix factor out of range",
+        with_material({"name": "m", "type": "mix", "factor": 2, "a": "white", "b": "white"}),
+        "materials[1].factor",
+        "in [0, 1]",
+        cli=False,
+    ),
+    Case(
+        "emission inside a mix",
+        with_material(
+            {"name": "m", "type": "mix", "a": "white", "b": {"type": "emission", "color": 1}}
+        ),
+        "materials[1].b",
+        "emission material inside a 'mix'",
+        cli=False,
+    ),
+    Case(
+        "an image texture before textures exist",
+        edit(set_in(("materials", 0, "color"), {"type": "image", "filename": "x.png"})),
+        "materials[0].color.type",
+        "'image' textures are not supported yet",
+    ),
+    Case(
+        "a darts unit-test harness file",
+        {"type": "tests", "tests": [{"type": "intersection"}]},
+        "(top level)",
+        "darts' unit-test harness",
+    ),
+    Case(
+        "darts power and mis heuristic disagree",
+        edit(
+            set_in(
+                ("integrator",), {"type": "path tracer mis", "power": 1, "mis heuristic": "power"}
+            )
+        ),
+        "integrator.power",
+        "contradicts",
+        cli=False,
     ),
     Case(
         "missing surface type",

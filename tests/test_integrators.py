@@ -1,6 +1,7 @@
 """Integrator-level correctness on PoCL, with bounds from the renderer's own variance estimates:
 
-- the three path tracers (mats, nee, mis; power and balance heuristics) converge to the same
+- the path tracers (mats, nee, mis with the power heuristic of exponent 2, 1 (balance) and 3,
+  and darts' one-sample mixture) converge to the same
   image (diffuse, phong, blinn-phong and glass lit by quad, sphere, disk and triangle
   emitters): region means agree within a Sidak-corrected normal bound (about 5 sigma);
 - white furnace: albedo-1 surfaces (diffuse, and phong/blinn-phong where their lobes stay
@@ -92,6 +93,10 @@ VARIANTS = {
     "nee": {"type": "path tracer nee"},
     "mis": {"type": "path tracer mis"},
     "mis balance": {"type": "path tracer mis", "mis heuristic": "balance"},
+    # darts' keys: power 1 is the balance heuristic; recursive changes nothing
+    "darts power 1": {"type": "path tracer mis", "power": 1, "recursive": False},
+    "power 3": {"type": "path tracer mis", "power": 3},
+    "mixture": {"type": "path tracer mixture"},
 }
 
 
@@ -108,6 +113,7 @@ def test_integrators_agree():
         for i, (name, integ) in enumerate(VARIANTS.items())
     }
     pairs = [("mats", "mis"), ("nee", "mis"), ("mats", "nee"), ("mis balance", "mis")]
+    pairs += [("darts power 1", "mis"), ("power 3", "mis"), ("mixture", "mis")]
     reference_mean, reference_var = results["mis"]
     z = sidak_z(len(pairs) * reference_mean.size)
     for a, b in pairs:

@@ -1,0 +1,342 @@
+"""darts' materials and integrators beyond the path tracers, on PoCL, against closed forms:
+
+- ``mix`` with factor 0 and 1 renders bit for bit as its ``a`` and ``b``; a mix and an add of
+  two diffuse materials equal the diffuse material of the mixed and summed albedos (block means
+  within a Sidak-corrected normal bound); a Fresnel-weighted mix of a mirror and a black
+  surface under a uniform sky gives the Fresnel reflectance of the view angle;
+- ``two sided`` renders bit for bit as the material it wraps; a ``transparent`` wall is
+  invisible, and a mix of transparent and black passes (1 - factor) of a sun's light exactly;
+- the diffuse ``roughness`` (Oren-Nayar): the kernel's f cos against the model's formula, its
+  sampling weight against f cos / pdf, and its albedo below 1; roughness 0 is Lambert exactly;
+- ``ao`` against 1 - (r/d)^2 cos(theta) beside a sphere and 1 on a lone convex sphere;
+  ``normals`` against the sphere's and the plane's normals.
+The path tracers (``path tracer mixture``, ``power``) are compared with ``path tracer mis`` in
+tests/test_integrators.py.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import harness
+import numpy as np
+import pytest
+from harness import scene_from_dict
+from test_conductor import evaluate, random_hemisphere, sample, uniforms
+from test_integrators import block_stats, sidak_z
+
+import pyrt
+
+WORLD = {
+    "camera": {
+        "transform": {"from": [0, 1.2, 3.5], "at": [0, 0.5, 0], "up": [0, 1, 0]},
+        "vertical fov": 40,
+        "resolution": [24, 18],
+    },
+    "background": 0.1,
+    "integrator": {"type": "path tracer mis", "max bounces": 4},
+    "materials": [
+        {"name": "red", "type": "diffuse", "color": [0.7, 0.2, 0.1]},
+        {"name": "blue", "type": "diffuse", "color": [0.1, 0.3, 0.8]},
+        {"name": "gold", "type": "rough conductor", "material": "Au", "roughness": 0.3},
+    ],
+    "surfaces": [
+        {"type": "quad", "size": 8, "transform": {"rotate": [-90, 1, 0, 0]}, "material": "M"},
+        {"type": "sphere", "radius": 0.5, "transform": {"translate": [0, 0.5, 0]},
+         "material": "M"},
+        {"type": "quad", "size": 1.5,
+         "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 2.5, 0]}],
+         "material": {"type": "emission", "color": 6}},
+    ],
+}  # fmt: skip
+
+
+def world_with(material: dict) -> pyrt.Scene:
+    scene = copy.deepcopy(WORLD)
+    scene["materials"].append({**material, "name": "M"})
+    return scene_from_dict(scene)
+
+
+def render(scene: pyrt.Scene, spp: int, seed: int = 5) -> pyrt.RenderResult:
+    result = pyrt.render(scene, spp=spp, seed=seed)
+    assert result.stats.dropped_samples == 0
+    return result
+
+
+def assert_agree(a: pyrt.RenderResult, b: pyrt.RenderResult, block: int = 3) -> None:
+    (mean_a, var_a), (mean_b, var_b) = block_stats(a, block), block_stats(b, block)
+    excess = np.abs(mean_a - mean_b) / np.maximum(np.sqrt(var_a + var_b), 1e-12)
+    z = sidak_z(mean_a.size)
+    assert excess.max() <= z, f"{excess.max():.2f} sigma > {z:.2f}"
+    assert mean_a.min() > 0.005  # every block is lit: the comparison has power
+
+
+# --- mix, add, two sided ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("factor, same_as", [(0, "red"), (1, "gold")])
+def test_mix_with_factor_0_or_1_is_its_material_bit_for_bit(factor, same_as):
+    mixed = render(world_with({"type": "mix", "factor": factor, "a": "red", "b": "gold"}), 8)
+    alone = next(m for m in WORLD["materials"] if m["name"] == same_as)
+    single = render(world_with({k: v for k, v in alone.items() if k != "name"}), 8)
+    assert np.array_equal(mixed.image, single.image)
+
+
+def test_mix_and_add_of_diffuse_equal_the_mixed_and_summed_albedo():
+    red, blue = np.array([0.7, 0.2, 0.1]), np.array([0.1, 0.3, 0.8])
+    spp = 192
+    mix = render(world_with({"type": "mix", "factor": 0.3, "a": "red", "b": "blue"}), spp, 1)
+    mixed_color = render(world_with({"type": "diffuse", "color": list(0.7 * red + 0.3 * blue)}),
+                         spp, 2)  # fmt: skip
+    assert_agree(mix, mixed_color)
+    add = render(world_with({"type": "add", "a": "red", "b": "blue"}), spp, 3)
+    summed = render(world_with({"type": "diffuse", "color": list(red + blue)}), spp, 4)
+    assert_agree(add, summed)
+
+
+def test_nested_inline_mix_equals_its_flattened_weights():
+    # mix(red, mix(blue, red, 0.5), 0.5) = 0.75 red + 0.25 blue
+    nested = {
+        "type": "mix",
+        "factor": 0.5,
+        "a": "red",
+        "b": {"type": "mix", "factor": 0.5, "a": "blue", "b": {"type": "diffuse",
+                                                                 "color": [0.7, 0.2, 0.1]}},
+    }  # fmt: skip
+    red, blue = np.array([0.7, 0.2, 0.1]), np.array([0.1, 0.3, 0.8])
+    a = render(world_with(nested), 192, 6)
+    b = render(world_with({"type": "diffuse", "color": list(0.75 * red + 0.25 * blue)}), 192, 7)
+    assert_agree(a, b)
+
+
+def test_two_sided_is_the_material_it_wraps_bit_for_bit():
+    wrapped = {"type": "two sided", "both sides": {"type": "diffuse", "color": 0.6}}
+    by_name = {"type": "two sided", "both sides": "red"}
+    a = render(world_with(wrapped), 8)
+    b = render(world_with({"type": "diffuse", "color": 0.6}), 8)
+    assert np.array_equal(a.image, b.image)
+    c = render(world_with(by_name), 8)
+    d = render(world_with({"type": "diffuse", "color": [0.7, 0.2, 0.1]}), 8)
+    assert np.array_equal(c.image, d.image)
+
+
+def aimed_camera(target, offset, resolution=4) -> dict:
+    """A camera of a tiny field of view at target + offset looking at target: every sample's
+    ray meets the scene within 1e-4 of target, so the image mean is the value there."""
+    eye = np.asarray(target, float) + np.asarray(offset, float)
+    up = [0, 0, 1] if abs(offset[0]) + abs(offset[2]) < 1e-9 else [0, 1, 0]
+    return {
+        "transform": {"from": eye.tolist(), "at": list(target), "up": up},
+        "vertical fov": 0.001,
+        "resolution": [resolution, resolution],
+    }
+
+
+def fresnel_dielectric(cos_i: float, ior: float) -> float:
+    sin_t = math.sqrt(max(0.0, 1 - cos_i**2)) / ior
+    cos_t = math.sqrt(1 - sin_t**2)
+    rs = (cos_i - ior * cos_t) / (cos_i + ior * cos_t)
+    rp = (ior * cos_i - cos_t) / (ior * cos_i + cos_t)
+    return 0.5 * (rs**2 + rp**2)
+
+
+@pytest.mark.parametrize("theta", [0.0, 45.0, 70.0, 85.0])
+def test_fresnel_mix_of_mirror_and_black_is_the_fresnel_reflectance(theta):
+    t = math.radians(theta)
+    ior, spp = 1.5, 2048
+    scene = {
+        "camera": aimed_camera([0, 0, 0], [3 * math.sin(t), 3 * math.cos(t), 0]),
+        "background": 1,
+        "integrator": {"type": "path tracer mis", "max bounces": 2},
+        "surfaces": [
+            {"type": "quad", "size": 100, "transform": {"rotate": [-90, 1, 0, 0]},
+             "material": {"type": "mix", "factor": {"type": "fresnel", "ior": ior},
+                          "a": {"type": "diffuse", "color": 0}, "b": {"type": "conductor"}}},
+        ],
+    }  # fmt: skip
+    result = render(scene_from_dict(scene), spp)
+    expected = fresnel_dielectric(math.cos(t), ior)
+    n = result.image[..., 0].size * spp
+    sigma = math.sqrt(expected * (1 - expected) / n)  # each sample is 1 (mirror) or 0 (black)
+    measured = float(result.image[..., 0].mean())
+    assert abs(measured - expected) <= 5 * sigma + 1e-6, (measured, expected, sigma)
+
+
+# --- transparent ---------------------------------------------------------------------------------
+
+
+def test_a_transparent_wall_is_invisible():
+    scene = copy.deepcopy(WORLD)
+    scene["materials"].append({"type": "diffuse", "color": 0.5, "name": "M"})
+    scene["integrator"] = {"type": "volpath", "max bounces": 4}
+    without = render(scene_from_dict(scene), 128, 8)
+    wall = {"type": "quad", "size": 3, "transform": {"translate": [0, 0.5, 1.5]},
+            "material": {"type": "transparent", "color": 1}}  # fmt: skip
+    scene["surfaces"].append(wall)
+    with_wall = render(scene_from_dict(scene), 128, 9)
+    assert_agree(with_wall, without)
+
+
+def test_mix_of_transparent_and_black_passes_one_minus_factor_of_a_sun():
+    factor, albedo, irradiance = 0.25, 0.6, 2.0
+    scene = {
+        "camera": aimed_camera([0, 0, 0], [0, 1, 0], resolution=8),
+        "surfaces": [
+            {"type": "quad", "size": 1000, "transform": {"rotate": [-90, 1, 0, 0]},
+             "material": {"type": "diffuse", "color": albedo}},
+            {"type": "quad", "size": 1000,
+             "transform": [{"rotate": [-90, 1, 0, 0]}, {"translate": [0, 2, 0]}],
+             "material": {"type": "mix", "factor": factor,
+                          "a": {"type": "transparent"}, "b": {"type": "diffuse", "color": 0}}},
+            {"type": "sun light", "irradiance": irradiance,
+             "transform": {"from": [0, 10, 0], "at": [0, 0, 0], "up": [0, 0, 1]}},
+        ],
+    }  # fmt: skip
+    result = render(scene_from_dict(scene), 16)
+    expected = (1 - factor) * albedo * irradiance / math.pi
+    # the shadow ray passes the sheet by its expected transparency: no noise at all
+    np.testing.assert_allclose(result.image, expected, rtol=2e-5)
+
+
+# --- diffuse roughness (Oren-Nayar) ---------------------------------------------------------------
+
+ROUGHNESS = [0.0, 0.3, 1.0]
+
+
+@pytest.fixture(scope="module")
+def diffuse_program() -> harness.Harness:
+    materials = [
+        {"name": f"r{i}", "type": "diffuse", "color": 1, "roughness": r}
+        for i, r in enumerate(ROUGHNESS)
+    ]
+    scene = scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": materials,
+            "surfaces": [{"type": "sphere", "material": "r0"}],
+        }
+    )
+    return harness.harness(harness.flatten(scene))
+
+
+def oren_nayar_f(sigma: float, wo: np.ndarray, wi: np.ndarray) -> np.ndarray:
+    """Fujii's improved Oren-Nayar, f for albedo 1."""
+    a = 1.0 / (math.pi + (math.pi / 2 - 2 / 3) * sigma)
+    s = wi @ wo - wi[:, 2] * wo[2]
+    t = np.where(s > 0, np.maximum(wi[:, 2], wo[2]), 1.0)
+    return a * (1 + sigma * s / t)
+
+
+@pytest.mark.parametrize("index", range(len(ROUGHNESS)))
+@pytest.mark.parametrize("theta", [0.0, 40.0, 75.0, 88.0])
+def test_oren_nayar_eval_sample_and_albedo(diffuse_program, index, theta):
+    sigma = ROUGHNESS[index]
+    t = math.radians(theta)
+    wo = np.array([math.sin(t) * 0.6, math.sin(t) * 0.8, math.cos(t)])
+    wi = random_hemisphere(4096, seed=int(theta) + index)
+    pdf, f_cos = evaluate(diffuse_program, index, wo, wi)
+    expected = oren_nayar_f(sigma, wo, wi) * wi[:, 2]
+    if sigma == 0.0:
+        expected = wi[:, 2] / math.pi
+    np.testing.assert_allclose(f_cos[:, 0], expected, rtol=2e-5, atol=1e-7)
+    np.testing.assert_allclose(pdf, wi[:, 2] / math.pi, rtol=2e-5, atol=1e-7)
+    s = sample(diffuse_program, index, wo, uniforms(1 << 16, seed=index))
+    ok = s["pdf"] > 0
+    np.testing.assert_allclose(s["weight"][ok, 0], s["eval"][ok, 0] / s["pdf"][ok], rtol=1e-4)
+    # the directional albedo: at most 1 (exactly 1 for Lambert), and the model's own (a
+    # quadrature over a 400 x 400 grid of the cosine-weighted hemisphere); the bound is from
+    # the weights' own spread
+    albedo = s["weight"][:, 0].mean()
+    bound = 5 * s["weight"][:, 0].std() / math.sqrt(len(ok)) + 1e-6
+    if sigma == 0.0:
+        assert abs(albedo - 1.0) <= 1e-6
+        return
+    grid = (np.arange(400) + 0.5) / 400
+    u1, u2 = np.meshgrid(grid, grid)
+    r, phi = np.sqrt(u1.ravel()), 2 * math.pi * u2.ravel()
+    cosine_dirs = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u1.ravel())], axis=1)
+    model = math.pi * oren_nayar_f(sigma, wo, cosine_dirs).mean()  # f cos / pdf, averaged
+    assert model < 1.0
+    assert abs(albedo - model) <= bound + 1e-4, (albedo, model, bound)
+
+
+# --- ao and normals ------------------------------------------------------------------------------
+
+SPHERE_RADIUS, SPHERE_HEIGHT = 0.9, 1.0  # its lowest point is 0.1 above the plane
+
+
+@pytest.mark.parametrize("x", [0.0, 0.6, 1.5])
+def test_ao_beside_a_sphere_is_the_closed_form(x):
+    # the sphere is wholly above the plane, so its cosine-weighted solid angle from a point p
+    # of the plane is (r / d)^2 cos(theta), theta the angle of the sphere's centre from the
+    # normal; the camera looks at p grazing under the sphere, from the side away from it
+    spp = 1024
+    scene = {
+        "camera": aimed_camera([x, 0, 0], [3.0, 0.06, 0.0]),
+        "integrator": {"type": "ao"},
+        "background": 5,
+        "surfaces": [
+            {"type": "quad", "size": 100, "transform": {"rotate": [-90, 1, 0, 0]},
+             "material": {"type": "diffuse"}},
+            {"type": "sphere", "radius": SPHERE_RADIUS,
+             "transform": {"translate": [0, SPHERE_HEIGHT, 0]}, "material": {"type": "diffuse"}},
+        ],
+    }  # fmt: skip
+    result = render(scene_from_dict(scene), spp)
+    d = math.hypot(x, SPHERE_HEIGHT)
+    expected = 1 - (SPHERE_RADIUS / d) ** 2 * (SPHERE_HEIGHT / d)
+    n = result.image[..., 0].size * spp
+    sigma = math.sqrt(expected * (1 - expected) / n)
+    measured = float(result.image[..., 0].mean())
+    assert abs(measured - expected) <= 5 * sigma, (measured, expected, sigma)
+    assert np.all(result.image[..., 0] == result.image[..., 2])  # grey
+
+
+def test_ao_of_a_lone_sphere_is_one_where_it_is_seen():
+    scene = {
+        "camera": {"transform": {"from": [0, 0, 4], "at": [0, 0, 0]}, "vertical fov": 40,
+                   "resolution": [16, 16]},
+        "integrator": {"type": "ao"},
+        "surfaces": [{"type": "sphere", "radius": 1, "material": {"type": "diffuse"}}],
+    }  # fmt: skip
+    ao = render(scene_from_dict(scene), 16).image
+    # the same camera samples (same seed) on an emitter of radiance 1: 1 where a camera
+    # sample hits, 0 where it escapes, so both images are each pixel's coverage
+    scene["integrator"] = {"type": "path tracer mats", "max bounces": 0}
+    scene["surfaces"][0]["material"] = {"type": "emission", "color": 1}
+    coverage = render(scene_from_dict(scene), 16).image
+    assert 0.3 < (coverage[..., 0] > 0).mean() < 0.7
+    assert np.array_equal(ao, coverage)
+
+
+@pytest.mark.parametrize("normal", [[0, 0, 1], [0.6, 0, 0.8], [-0.48, 0.6, 0.64], [0, -1, 0]])
+def test_normals_of_a_sphere_are_its_normals(normal):
+    n = np.asarray(normal, float)
+    center = np.array([0.2, -0.1, 0.3])
+    scene = {
+        "camera": aimed_camera((center + n).tolist(), (2 * n).tolist()),
+        "integrator": {"type": "normals"},
+        "surfaces": [
+            {"type": "sphere", "radius": 1, "transform": {"translate": center.tolist()},
+             "material": {"type": "diffuse"}},
+        ],
+    }  # fmt: skip
+    result = render(scene_from_dict(scene), 4)
+    np.testing.assert_allclose(result.image.reshape(-1, 3), np.abs(n)[None].repeat(16, 0),
+                               atol=1e-4)  # fmt: skip
+
+
+def test_normals_of_a_plane_and_of_the_sky():
+    scene = {
+        "camera": {"transform": {"from": [0, 1, 3], "at": [0, 0.8, 0]}, "vertical fov": 50,
+                   "resolution": [8, 8]},
+        "integrator": {"type": "normals"},
+        "background": 1,
+        "surfaces": [{"type": "quad", "size": 100, "transform": {"rotate": [-90, 1, 0, 0]},
+                      "material": {"type": "diffuse"}}],
+    }  # fmt: skip
+    image = render(scene_from_dict(scene), 4).image
+    floor = image[-1]  # the bottom row sees the plane, the top row the sky
+    np.testing.assert_allclose(floor, [[0, 1, 0]] * 8, atol=1e-6)
+    assert np.all(image[0] == 0.0)
