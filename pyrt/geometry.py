@@ -7,19 +7,36 @@ Device half: kernels/geometry.cl. Every darts transform is baked into world spac
 - ``disk``: ``radius`` (default 1) in the local xy plane; normal local +z.
 - ``sphere``: ``radius`` (default 1) at the local origin. Its transform must scale uniformly.
 - ``triangle``: ``positions`` (three points), optional ``normals`` and ``uvs`` (three each).
-- ``mesh``: ``filename`` (OBJ, PLY, STL, glTF/GLB through trimesh), relative to the scene file.
+- ``mesh``: ``filename``, relative to the scene file: OBJ (pyrt/obj.py), or PLY, STL, glTF/GLB
+  through trimesh. ``vertex colorspace`` (darts: how ``v x y z r g b`` colors are stored; the
+  exporter writes it) must be a string and is otherwise unused: pyrt has no vertex colors yet.
+
+OBJ faces keep their own normal and uv per corner: vertices are split by (v, vt, vn) index, so
+a flat-shaded cube (8 positions, 24 normals) stays flat and uv seams stay. ``usemtl NAME``
+gives the faces after it the scene material named ``material prefix`` + NAME (darts' key,
+default empty), or failing that the material whose name with spaces as underscores is that
+(Blender's OBJ exporter writes spaces as underscores, and so does darts' exporter in material
+names). Faces before any usemtl, or after an empty one (Blender's "no material"), take the
+mesh entry's ``material``; so do the exporter's ``"material": "default"`` faces. A usemtl name
+that matches no material is an error naming the line, unless none of the file's names is a
+scene material (an OBJ with its own .mtl): then, as in darts, all faces take the entry's
+material, with a warning. A mesh file becomes one Mesh per material it uses.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import layout
+from .errors import SceneWarning
 from .jsonpath import Node
+from .obj import ObjError, ObjMesh, read_obj
 from .transform import transform_normal, transform_point, transform_vector
 
 
@@ -143,40 +160,164 @@ def _three(node: Node, key: str) -> list[Node]:
     return items
 
 
-def _first_bad_vertex_line(path: Path) -> str:
-    """The line of the first non-finite vertex of an OBJ file, for the error message."""
-    if path.suffix.lower() != ".obj":
-        return ""
-    try:
-        with path.open("r", errors="replace") as f:
-            for number, line in enumerate(f, 1):
-                if line.startswith("v "):
-                    values = line.split()[1:4]
-                    try:
-                        ok = all(math.isfinite(float(v)) for v in values)
-                    except ValueError:
-                        ok = False
-                    if not ok:
-                        return f" (line {number}: {line.strip()})"
-    except OSError:
-        return ""
-    return ""
-
-
-def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh:
-    import trimesh  # imported here: loading trimesh costs ~0.3 s and most scenes have no mesh
-
+def load_mesh(
+    node: Node,
+    m: np.ndarray,
+    material: int,
+    scene_dir: Path,
+    named: Mapping[str, int] | None = None,
+) -> list[Mesh]:
+    """The triangles of a mesh file, one Mesh per material its faces use (OBJ usemtl groups,
+    resolved against ``named``: pyrt/obj.py, _usemtl_materials); ``material`` for the rest."""
     filename_node = node.child("filename")
     filename = filename_node.as_str()
+    if node.has("vertex colorspace"):
+        node.string("vertex colorspace")  # no vertex colors yet: only checked
     path = (scene_dir / filename).resolve()
     if not path.is_file():
         problem = "is not a file" if path.exists() else "not found"
         filename_node.fail(f"mesh file '{filename}' {problem} (looked in {path})")
+    if path.suffix.lower() == ".obj":
+        positions, faces, normals, uvs, face_material = _read_obj(node, path, material, named)
+    else:
+        positions, faces, normals, uvs = _read_with_trimesh(filename_node, path)
+        face_material = np.full(len(faces), material)
+    world = transform_point(m, positions)
+    if not np.all(np.isfinite(world)):
+        filename_node.fail(f"mesh '{filename}' has a vertex that is not finite after its transform")
+    corners = world[faces]
+    doubled_area = np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    if not np.any(doubled_area > 0.0):
+        filename_node.fail(
+            f"mesh '{filename}' has zero area (all {len(faces)} triangles are degenerate)"
+        )
+    shading_normals = None
+    if normals is not None:
+        # A zero or non-finite normal becomes 0: the kernel then shades with the geometric one.
+        shading_normals = transform_normal(m, normals)
+        shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
+    if uvs is not None:
+        uvs = np.where(np.isfinite(uvs), uvs, 0.0)
+    return _split_by_material(world, faces, shading_normals, uvs, face_material)
+
+
+def _read_obj(
+    node: Node, path: Path, material: int, named: Mapping[str, int] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
+    filename_node = node.child("filename")
+    filename = filename_node.as_str()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        filename_node.fail(f"cannot read mesh '{filename}': {exc.strerror or exc}")
+    try:
+        obj = read_obj(data)
+    except ObjError as exc:
+        filename_node.fail(f"mesh '{filename}': {exc}")
+    if not len(obj.triangles):
+        filename_node.fail(f"mesh '{filename}' contains no triangles")
+    face_material = _usemtl_materials(node, obj, material, named or {})
+    return obj.positions, obj.triangles, obj.normals, obj.uvs, face_material
+
+
+def _usemtl_materials(
+    node: Node, obj: ObjMesh, material: int, named: Mapping[str, int]
+) -> np.ndarray:
+    """Every triangle's material from its usemtl name (darts' ``material prefix`` put before
+    it): the scene's material of that name, or of that name with spaces as underscores (what
+    Blender's OBJ exporter and darts' exporter both write for a name with spaces). Faces with
+    no usemtl (or an empty one) take the mesh entry's ``material``. A name that no material
+    has is an error, unless no name of the file is a scene material at all (an OBJ with its
+    own .mtl materials): then, as in darts, the entry's material is used and pyrt warns."""
+    filename_node = node.child("filename")
+    prefix = node.string("material prefix", "")
+    if not obj.material_names:
+        return np.full(len(obj.triangles), material)
+    underscored: dict[str, list[str]] = {}
+    for name in named:
+        underscored.setdefault(name.replace(" ", "_"), []).append(name)
+    resolved: list[int | None] = []
+    for usemtl, line in zip(obj.material_names, obj.material_lines, strict=True):
+        name = prefix + usemtl
+        candidates = [name] if name in named else underscored.get(name, [])
+        if len(candidates) > 1:
+            filename_node.fail(
+                f"usemtl '{usemtl}' at line {line} of {filename_node.as_str()} could name "
+                f"either of the materials {', '.join(repr(c) for c in candidates)}"
+            )
+        resolved.append(named[candidates[0]] if candidates else None)
+    missing = [i for i, index in enumerate(resolved) if index is None]
+    if missing and len(missing) == len(resolved):
+        names = ", ".join(f"'{n}'" for n in obj.material_names[:5])
+        more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        warnings.warn(
+            SceneWarning(
+                node.file,
+                filename_node.path,
+                f"the usemtl names of {filename_node.as_str()} ({names}{more}) name no "
+                "material of the scene; its faces use the mesh's own material",
+            ),
+            stacklevel=2,
+        )
+        return np.full(len(obj.triangles), material)
+    if missing:
+        first = missing[0]
+        known = ", ".join(f"'{n}'" for n in list(named)[:10]) or "none"
+        if len(named) > 10:
+            known += f" and {len(named) - 10} more"
+        filename_node.fail(
+            f"usemtl '{obj.material_names[first]}' at line {obj.material_lines[first]} of "
+            f"{filename_node.as_str()} names no material; known: {known}"
+        )
+    lookup = np.array([*resolved, material], dtype=np.int64)  # index -1: the entry's
+    return lookup[obj.triangle_material]
+
+
+def _split_by_material(
+    world: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray | None,
+    uvs: np.ndarray | None,
+    face_material: np.ndarray,
+) -> list[Mesh]:
+    """One Mesh per material, in the order of their first face, each with the vertices its
+    faces use (a Mesh has one material, which flatten, the lights and compare.py read)."""
+    kinds, first = np.unique(face_material, return_index=True)
+    if len(kinds) == 1:
+        return [Mesh(world, faces, int(kinds[0]), normals, uvs)]
+    order = np.argsort(face_material, kind="stable")
+    bounds = np.searchsorted(face_material[order], kinds)
+    meshes = []
+    for k in np.argsort(first):
+        group = faces[order[bounds[k] : bounds[k + 1] if k + 1 < len(kinds) else None]]
+        used, local = np.unique(group, return_inverse=True)
+        meshes.append(
+            Mesh(
+                world[used],
+                local.reshape(-1, 3),
+                int(kinds[k]),
+                None if normals is None else normals[used],
+                None if uvs is None else uvs[used],
+            )
+        )
+    return meshes
+
+
+def _read_with_trimesh(
+    filename_node: Node, path: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """PLY, STL, glTF: positions, faces, normals and uvs of every object in the file, each
+    placed by its node's transform."""
+    import trimesh  # imported here: loading trimesh costs ~0.3 s and most scenes have no mesh
+
+    filename = filename_node.as_str()
     try:
         loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises many exception types for bad files
         reason = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        filename_node.fail(f"cannot read mesh '{filename}': {reason}{_first_bad_vertex_line(path)}")
+        filename_node.fail(f"cannot read mesh '{filename}': {reason}")
     meshes = _collect_meshes(loaded)
     if not meshes:
         filename_node.fail(f"mesh '{filename}' contains no triangles")
@@ -189,41 +330,24 @@ def load_mesh(node: Node, m: np.ndarray, material: int, scene_dir: Path) -> Mesh
         f = np.asarray(mm.faces, dtype=np.int64)
         if not np.all(np.isfinite(v)):
             bad = int(np.argwhere(~np.isfinite(v).all(axis=1))[0, 0])
-            filename_node.fail(
-                f"mesh '{filename}' has a non-finite vertex {bad}{_first_bad_vertex_line(path)}"
-            )
+            filename_node.fail(f"mesh '{filename}' has a non-finite vertex {bad}")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             filename_node.fail(f"mesh '{filename}' has a face index out of range")
-        to_world = m @ node_transform  # the object's placement in the file, then the scene's
-        positions.append(transform_point(to_world, v))
+        positions.append(transform_point(node_transform, v))  # the object's place in the file
         indices.append(f + offset)
         if has_normals:
-            normals.append(transform_normal(to_world, np.asarray(mm.vertex_normals, np.float64)))
+            normals.append(
+                transform_normal(node_transform, np.asarray(mm.vertex_normals, np.float64))
+            )
         if has_uvs:
             uvs.append(_uvs_of(mm))
         offset += len(v)
-    world = np.concatenate(positions)
-    if not np.all(np.isfinite(world)):
-        filename_node.fail(f"mesh '{filename}' has a vertex that is not finite after its transform")
-    faces = np.concatenate(indices)
-    corners = world[faces]
-    doubled_area = np.linalg.norm(
-        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    return (
+        np.concatenate(positions),
+        np.concatenate(indices),
+        np.concatenate(normals) if has_normals else None,
+        np.concatenate(uvs) if has_uvs else None,
     )
-    if not np.any(doubled_area > 0.0):
-        filename_node.fail(
-            f"mesh '{filename}' has zero area (all {len(faces)} triangles are degenerate)"
-        )
-    shading_normals = None
-    if has_normals:
-        # A zero or non-finite normal becomes 0: the kernel then shades with the geometric one.
-        shading_normals = np.concatenate(normals)
-        shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
-    texcoords = None
-    if has_uvs:
-        texcoords = np.concatenate(uvs)
-        texcoords[~np.isfinite(texcoords)] = 0.0
-    return Mesh(world, faces, material, shading_normals, texcoords)
 
 
 def _collect_meshes(loaded) -> list:

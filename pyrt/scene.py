@@ -355,7 +355,7 @@ SURFACE_KEYS = {
     "quad": {"size"},
     "disk": {"radius"},
     "triangle": {"positions", "normals", "uvs"},
-    "mesh": {"filename"},
+    "mesh": {"filename", "vertex colorspace", "material prefix"},
 }
 
 
@@ -406,36 +406,42 @@ def parse_surface(
         return
     node.check_keys({"type", "name", "transform", "material"} | SURFACE_KEYS[type_name])
     material = _material_index(node, scene, named)
-    _add_geometry(node, type_name, m, material, scene, scene_dir)
-    if scene.materials[material].interior_medium >= 0:
-        _check_closed(node, type_name, scene, material)
+    meshes_before = len(scene.meshes)
+    _add_geometry(node, type_name, m, material, scene, scene_dir, named)
+    _check_closed(node, type_name, scene, material, scene.meshes[meshes_before:])
 
 
-def _check_closed(node: Node, type_name: str, scene: Scene, material: int) -> None:
-    """A material with an interior medium must bound a closed surface: a sphere, or a mesh
-    whose every edge two (or an even number of) faces share. A closed mesh wound inwards
-    (negative signed volume) is turned outwards, so that its normals tell inside from outside
-    (kernels/volpath.cl enters a medium where a ray crosses against the normal)."""
-    name = scene.materials[material].name or "an inline material"
-    where = node.child("material")
-    if type_name == "sphere":
-        return
+def _check_closed(
+    node: Node, type_name: str, scene: Scene, material: int, meshes: list[Mesh]
+) -> None:
+    """A material with an interior medium must bound a closed surface: a sphere, or the faces
+    of a mesh that use it (a mesh file's usemtl group, or the whole file), whose every edge two
+    (or an even number of) faces share. Such faces wound inwards (negative signed volume) are
+    turned outwards, so that their normals tell inside from outside (kernels/volpath.cl enters
+    a medium where a ray crosses against the normal)."""
     if type_name != "mesh":
-        where.fail(
-            f"material '{name}' has an interior medium, which needs a closed surface; "
-            f"a {type_name} is open"
-        )
-    mesh = scene.meshes[-1]
-    open_edges = mesh_open_edges(mesh.positions, mesh.indices)
-    if open_edges:
-        node.child("filename").fail(
-            f"material '{name}' has an interior medium, which needs a closed surface; "
-            f"this mesh has {open_edges} open edges (used by one face only)"
-        )
-    p = mesh.positions[mesh.indices]
-    volume = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0
-    if volume < 0.0:
-        mesh.indices = np.ascontiguousarray(mesh.indices[:, ::-1])
+        if type_name != "sphere" and scene.materials[material].interior_medium >= 0:
+            name = scene.materials[material].name or "an inline material"
+            node.child("material").fail(
+                f"material '{name}' has an interior medium, which needs a closed surface; "
+                f"a {type_name} is open"
+            )
+        return
+    for mesh in meshes:
+        if scene.materials[mesh.material].interior_medium < 0:
+            continue
+        name = scene.materials[mesh.material].name or "an inline material"
+        open_edges = mesh_open_edges(mesh.positions, mesh.indices)
+        if open_edges:
+            faces = "this mesh has" if mesh.material == material else "its usemtl group has"
+            node.child("filename").fail(
+                f"material '{name}' has an interior medium, which needs a closed surface; "
+                f"{faces} {open_edges} open edges (used by one face only)"
+            )
+        p = mesh.positions[mesh.indices]
+        volume = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0
+        if volume < 0.0:
+            mesh.indices = np.ascontiguousarray(mesh.indices[:, ::-1])
 
 
 def mesh_open_edges(positions: np.ndarray, indices: np.ndarray) -> int:
@@ -449,7 +455,13 @@ def mesh_open_edges(positions: np.ndarray, indices: np.ndarray) -> int:
 
 
 def _add_geometry(
-    node: Node, type_name: str, m: np.ndarray, material: int, scene: Scene, scene_dir: Path
+    node: Node,
+    type_name: str,
+    m: np.ndarray,
+    material: int,
+    scene: Scene,
+    scene_dir: Path,
+    named: dict[str, int],
 ) -> None:
     if type_name in ("sphere", "quad", "disk"):
         if type_name == "sphere":
@@ -470,16 +482,18 @@ def _add_geometry(
         mesh = make_triangle(node, m, material)
         if mesh.normals is not None and np.any(np.linalg.norm(mesh.normals, axis=1) == 0.0):
             node.child("normals").fail("a normal has zero length")
+        meshes = [mesh]
     else:
-        mesh = load_mesh(node, m, material, scene_dir)
+        meshes = load_mesh(node, m, material, scene_dir, named)
     where = node.get("positions") or node.get("filename") or node
-    far = np.flatnonzero(np.abs(mesh.positions).max(axis=1) > MAX_COORDINATE)
-    if len(far):
-        where.fail(
-            f"vertex {far[0]} is at {mesh.positions[far[0]].tolist()} (after the transform), "
-            f"beyond the supported range +-{MAX_COORDINATE:g}"
-        )
-    scene.meshes.append(mesh)
+    for mesh in meshes:
+        far = np.flatnonzero(np.abs(mesh.positions).max(axis=1) > MAX_COORDINATE)
+        if len(far):
+            where.fail(
+                f"a vertex is at {mesh.positions[far[0]].tolist()} (after the transform), "
+                f"beyond the supported range +-{MAX_COORDINATE:g}"
+            )
+    scene.meshes.extend(meshes)
 
 
 # Geometry is stored and intersected in float32; squared distances must not overflow, and

@@ -21,7 +21,7 @@ from harness import harness, scene_from_dict, trace
 
 import pyrt
 from pyrt import layout, meshgen
-from pyrt.errors import SceneError
+from pyrt.errors import SceneError, SceneWarning
 from pyrt.geometry import Mesh
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -372,7 +372,11 @@ def load_file_scene(path: Path, **mesh_keys):
 def test_mesh_formats_load_with_normals_and_uvs(tmp_path, name, ascii, normals, uvs):
     g = meshgen.displaced_sphere(500, seed=1)
     path = g.write(tmp_path / name, ascii=ascii)
-    scene = load_file_scene(path)
+    if name.endswith(".obj"):  # trimesh writes "usemtl material_0", which the scene lacks
+        with pytest.warns(SceneWarning, match="name no material of the scene"):
+            scene = load_file_scene(path)
+    else:
+        scene = load_file_scene(path)
     (mesh,) = scene.meshes
     assert len(mesh.indices) == g.triangle_count
     corners = mesh.positions[mesh.indices]
@@ -538,7 +542,7 @@ import numpy as np
 sys.path.insert(0, sys.argv[1])
 from harness import scene_from_dict
 import pyrt
-from pyrt.errors import SceneError
+from pyrt.errors import SceneError, SceneWarning
 
 for line in sys.stdin:
     path, do_render = json.loads(line)
