@@ -2,7 +2,8 @@
  * picks a light in proportion to its power in O(1). Physics as in shared/scene-format.md:
  * point lights have intensity power / (4 pi); spot lights add Blender's smoothstep falloff;
  * the sun gives irradiance E, spread as radiance E / (pi sin^2 a) over a cone of half-angle a.
- * Point and spot lights with a radius are emissive spheres, so BSDF rays can hit them.
+ * Point and spot lights with a radius are emissive spheres, so BSDF rays can hit them; a spot
+ * sphere's falloff is evaluated per point of the sphere (emission_scale), as in Cycles 4/5.
  *
  * Feature flags (pyrt/flatten.py): HAS_LIGHT_POINT, HAS_LIGHT_SPOT, HAS_LIGHT_SUN (any light of
  * that kind), HAS_LIGHT_AREA (emissive surfaces), HAS_LIGHT_SPHERE (a point or spot light with
@@ -66,10 +67,17 @@ inline float spot_falloff(__global const Light* l, float3 emit_dir) {
 }
 #endif
 
-/* Radiance scale of an emitting primitive towards a reference point (1 except for spots). */
-inline float emission_scale(__global const Light* l, float3 center, float3 ref) {
+/* Radiance scale of light l emitted along the unit direction emit_dir, from the point of the
+ * light that sends it (1 except for spots): the one place the spot falloff is applied, by
+ * light sampling, by emission that a ray finds (kernels/path.cl, kernels/volpath.cl) and by
+ * the delta spot. A spot of radius r is a sphere whose every point y weights the radiance it
+ * sends to x by the falloff of the direction (x - y) / |x - y| (as Cycles 4/5 do), not of the
+ * direction from the sphere's centre: a ray from x that meets the sphere at y along the unit
+ * direction w has (x - y) / |x - y| = -w exactly, so callers pass -w (the negated sampled
+ * direction, or -ray.dir = wo at a hit) and no point of the sphere needs to be computed. */
+inline float emission_scale(__global const Light* l, float3 emit_dir) {
 #ifdef HAS_LIGHT_SPOT
-    if (l->type == LIGHT_SPOT) return spot_falloff(l, normalize(ref - center));
+    if (l->type == LIGHT_SPOT) return spot_falloff(l, emit_dir);
 #endif
     return 1.0f;
 }
@@ -117,7 +125,6 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
                                    float2 u, LightSample* ls) {
     float3 p, n;
     float area;
-    float3 center;
 #ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
         float3 p0 = triangle_corner(scene, l->primitive, 0);
@@ -128,12 +135,11 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
         float3 c = cross(p1 - p0, p2 - p0);
         area = 0.5f * length(c);
         n = normalize(c);
-        center = p;
     } else
 #endif
     {
         __global const Shape* s = &scene->shapes[l->primitive];
-        center = V3(s->center);
+        float3 center = V3(s->center);
 #ifdef HAS_SPHERE
         if (s->type == SHAPE_SPHERE) {
             float3 rc = center - ref;
@@ -149,12 +155,15 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
             float sin2_t = cone_dir.x * cone_dir.x + cone_dir.y * cone_dir.y;
             float dist = (dc - r) * (dc + r) / (dc * cone_dir.z + safe_sqrt(r2 - dc2 * sin2_t));
             float margin = LIGHT_SHADOW_END_EPS * (max_abs_component(center) + r);
+            /* the sampled point y = ref + dist wi sends its light to ref along -wi */
+            float scale = emission_scale(l, -wi);
             ls->wi = wi;
             ls->dist = fmax(dist - margin, 0.0f);
             ls->pdf = uniform_cone_pdf(omc);
-            ls->li = V3(l->radiance) * emission_scale(l, center, ref);
+            ls->li = V3(l->radiance) * scale;
             ls->delta = 0;
-            return ls->pdf > 0.0f && isfinite(ls->pdf) && dist >= 0.0f;
+            /* a point outside a spot's cone sends nothing: no shadow ray for it */
+            return scale > 0.0f && ls->pdf > 0.0f && isfinite(ls->pdf) && dist >= 0.0f;
         }
 #endif
         if (s->type == SHAPE_QUAD) {
@@ -176,7 +185,7 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
     ls->wi = wi;
     ls->dist = fmax(dist - LIGHT_SHADOW_END_EPS * max_abs_component(p), 0.0f);
     ls->pdf = d2 / (area * cos_l);
-    ls->li = V3(l->radiance) * emission_scale(l, center, ref);
+    ls->li = V3(l->radiance) * emission_scale(l, -wi);
     ls->delta = 0;
     return isfinite(ls->pdf) && ls->pdf > 0.0f;
 }
@@ -191,10 +200,7 @@ inline bool sample_point_light(__global const Light* l, float3 ref, LightSample*
     float dist = sqrt(d2);
     ls->wi = to / dist;
     ls->dist = dist;
-    float scale = 1.0f;
-#ifdef HAS_LIGHT_SPOT
-    if (l->type == LIGHT_SPOT) scale = spot_falloff(l, -ls->wi);
-#endif
+    float scale = emission_scale(l, -ls->wi);
     ls->li = V3(l->radiance) * (scale / d2);
     ls->pdf = 1.0f;
     ls->delta = 1;

@@ -188,9 +188,8 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     /* Emission from the front side of an area light. */
     if (sf.light >= 0 && dot(sf.ng, wo_world) > 0.0f) {
         __global const Light* l = &scene->lights[sf.light];
-        float3 center = sf.p;
-        if (hit.primitive < scene->shape_count) center = V3(scene->shapes[hit.primitive].center);
-        float3 le = V3(l->radiance) * emission_scale(l, center, st->prev_p);
+        /* the point hit sends its light back along the ray: -ray.dir = wo_world */
+        float3 le = V3(l->radiance) * emission_scale(l, wo_world);
 #if defined(INTEGRATOR_MATS)
         float w = 1.0f;
 #elif defined(INTEGRATOR_NEE)

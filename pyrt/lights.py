@@ -7,12 +7,18 @@ them, with the physics fixed in shared/scene-format.md:
 - ``point light``: ``power`` (W, color), ``radius`` (0 = a point), ``transform``. Intensity is
   power / (4 pi); with a radius it is a sphere of radiance power / (4 pi^2 r^2).
 - ``spot light``: ``power``, ``radius``, ``cutoff angle`` (half-angle, degrees, default 45),
-  ``cutoff blur`` (Blender's spot blend in [0, 1]), ``transform`` (the axis is local -z).
+  ``cutoff blur`` (Blender's spot blend in [0, 1]), ``transform`` (the axis is local -z). With
+  a radius it is the point light's sphere, its falloff evaluated per point of the sphere, as
+  Cycles 4/5 do: a point y of it sends its radiance times the falloff of the direction from y
+  to the shaded point (kernels/lights.cl, emission_scale), for light samples and for BSDF rays
+  that hit the sphere alike.
 - ``sun light`` (alias ``directional light``): ``irradiance`` (W/m^2), ``angle`` (half-angle of
   the disk, degrees), ``transform`` (light travels along local -z).
 
 A light is picked in proportion to its power with an alias table (Vose's method): O(1) per
-sample, whatever the light count.
+sample, whatever the light count. A spot's power for that is its power times the fraction of
+directions its cone lights, (1 - cos(cutoff)) / 2, with or without a radius (the sphere's blur
+of the edge is left out: the selection only changes the noise, not the expectation).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """Light sampling on PoCL through light_sample_batch / light_pdf_batch (kernels/lights.cl):
 chi-square tests (tests/chi2.py) of every extended light's sampling routine against its
 solid-angle pdf, the pdf MIS uses for BSDF-sampled hits against the one sampling returns, the
-delta lights' values against their formulas, the alias table (numpy and the kernel's pick),
-and the kernel feature flags of each light kind.
+delta lights' values against their formulas, a spot sphere's samples against the falloff of
+their own direction, the alias table (numpy and the kernel's pick), and the kernel feature
+flags of each light kind.
 
 Uniform inputs come from numpy with fixed seeds, so every run sees the same samples."""
 
@@ -21,6 +22,8 @@ from chi2 import (
     pearson_pooled,
     sidak_alpha,
 )
+from numpy.typing import ArrayLike
+from scipy import stats
 
 from pyrt import layout
 from pyrt.lights import alias_table, alias_table_pmf
@@ -424,6 +427,103 @@ def test_point_and_spot_light_values(cutoff, blur):
         assert np.any((falloff > 0.05) & (falloff < 0.95)), "no reference point on the blurred edge"
 
 
+# ---- spot lights with a radius: the falloff of each sample's own direction ----------------
+
+
+def spot_lit_fraction(
+    position: ArrayLike,
+    axis: ArrayLike,
+    radius: float,
+    cos_cutoff: float,
+    refs: np.ndarray,
+    nodes: int = 512,
+) -> np.ndarray:
+    """The fraction of the cone of directions from each ref to the sphere along which the spot
+    sends light (falloff > 0). With c towards the centre and t along the part of -axis across
+    c, w = cos(th) c + sin(th) (cos(ph) t + sin(ph) b) makes the cosine of -w to the axis
+    A cos(th) + B sin(th) cos(ph) (A = -axis.c, B = |-axis across c|): above cos(cutoff) for
+    |ph| < arccos((cos(cutoff) - A cos(th)) / (B sin(th))). Light sampling is uniform in
+    1 - cos(th) on [0, 1 - cos(alpha)] and in ph; Gauss-Legendre over the first."""
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    to = np.asarray(position, np.float64) - refs
+    d = np.linalg.norm(to, axis=1)
+    c = to / d[:, None]
+    sin2 = (radius / d) ** 2
+    omc_alpha = sin2 / (1 + np.sqrt(1 - sin2))
+    axis_c = c @ axis
+    big_b = np.linalg.norm(axis_c[:, None] * c - axis, axis=1)
+    g, w = np.polynomial.legendre.leggauss(nodes)
+    omc = omc_alpha[:, None] * 0.5 * (g + 1)
+    cos_t, sin_t = 1 - omc, np.sqrt(omc * (2 - omc))
+    a0, b0 = -axis_c[:, None] * cos_t, big_b[:, None] * sin_t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(b0 > 0, (cos_cutoff - a0) / b0, np.where(a0 > cos_cutoff, -np.inf, np.inf))
+    return (np.arccos(np.clip(k, -1, 1)) / np.pi * 0.5 * w).sum(axis=1)
+
+
+@pytest.mark.parametrize("cutoff, blur", [(30.0, 0.0), (30.0, 0.5), (10.0, 1.0)])
+def test_spot_sphere_samples_carry_the_falloff_of_their_own_direction(cutoff: float, blur: float):
+    # a spot of radius r is a sphere whose point y sends L f((ref - y) / |ref - y|) to ref:
+    # a sample along wi carries L f(-wi), so from a ref near the cone's edge the samples of one
+    # ref differ, and those along which the sphere sends nothing are not returned (pdf 0)
+    position = np.array([0.2, 0.4, 2.0])
+    radius, power = 0.3, np.array([30.0, 20.0, 10.0])
+    h = build(
+        [
+            {
+                "type": "spot light",
+                "power": power.tolist(),
+                "radius": radius,
+                "cutoff angle": cutoff,
+                "cutoff blur": blur,
+                "transform": {"from": position.tolist(), "at": [0.2, 0.4, 0.0], "up": [0, 1, 0]},
+            }
+        ]
+    )
+    # reference points 2.5 from the centre, at angles to the axis across the edge (the
+    # sphere's half-angle is 6.9 degrees), on a spiral around the axis
+    refs_count, per_ref = 48, 4000
+    theta = np.radians(cutoff + np.linspace(-10.0, 10.0, refs_count))
+    phi = np.linspace(0, 4 * np.pi, refs_count)
+    emit = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), -np.cos(theta)], 1)
+    refs = (position + 2.5 * emit).astype(np.float32).astype(np.float64)
+    wi, _, li, pdf = sample(h, np.repeat(refs, per_ref, axis=0), uniforms(refs_count * per_ref, 21))
+    radiance = power / (4 * math.pi**2 * radius**2)
+    one_minus_cos_c = 1.0 - math.cos(math.radians(cutoff))
+    t = one_minus_cos_c - 0.5 * ((-wi - [0.0, 0.0, -1.0]) ** 2).sum(axis=1)
+    s = one_minus_cos_c * blur
+    falloff = np.where(t <= 0, 0.0, np.where(t >= s, 1.0, smoothstep(t / max(s, 1e-300))))
+    lit = pdf > 0
+    # float error of t (as test_point_and_spot_light_values): a hard edge may flip within it
+    t_error = 4 * 2.4e-7 * math.sqrt(2 * one_minus_cos_c)
+    slope_error = 1.5 * t_error / s if s > 0 else 0.0
+    exact = lit & ((np.abs(t) > t_error) | (s > 0))
+    np.testing.assert_allclose(
+        li[exact], radiance * falloff[exact, None], rtol=1e-5, atol=radiance.max() * slope_error
+    )
+    assert np.all(falloff[exact] > 0), "a sample returned along which the sphere sends nothing"
+    # the returned ones are the cone's samples with f > 0: per ref, their count is binomial
+    # with the lit fraction of the cone (exact test, Sidak-corrected over the refs)
+    fraction = spot_lit_fraction(position, [0, 0, -1], radius, 1.0 - one_minus_cos_c, refs)
+    counts = lit.reshape(refs_count, per_ref).sum(axis=1)
+    level = sidak_alpha(1e-3, refs_count)
+    for count, p in zip(counts, fraction, strict=True):
+        p = min(max(p, 0.0), 1.0)
+        if p in (0.0, 1.0):
+            assert count == p * per_ref
+        else:
+            assert stats.binomtest(int(count), per_ref, p).pvalue > level, (count, p * per_ref)
+    partial = (fraction > 0.05) & (fraction < 0.95)
+    assert partial.sum() >= 10 and (fraction == 0).any() and (fraction >= 1 - 1e-12).any()
+    # the negative control: the falloff of the direction from the sphere's centre (pyrt
+    # before) gives each ref one value and lights all of its samples or none
+    centre_dir = refs - position
+    centre_dir /= np.linalg.norm(centre_dir, axis=1)[:, None]
+    t_centre = one_minus_cos_c - 0.5 * ((centre_dir - [0.0, 0.0, -1.0]) ** 2).sum(axis=1)
+    old_lit = np.repeat(t_centre > 0, per_ref)
+    assert np.mean(old_lit != lit) > 0.05
+
+
 # ---- the alias table ----------------------------------------------------------------------
 
 
@@ -496,6 +596,12 @@ LIGHTS = {
         "transform": {"translate": [0, 1, 0]},
     },
     "spot": {"type": "spot light", "power": 1, "transform": {"translate": [0, 1, 0]}},
+    "spot sphere": {
+        "type": "spot light",
+        "power": 1,
+        "radius": 0.1,
+        "transform": {"translate": [0, 1, 0]},
+    },
     "sun": {
         "type": "directional light",
         "irradiance": 1,
@@ -520,6 +626,7 @@ LIGHT_FLAG_NAMES = {
         (("point",), {"HAS_LIGHT_POINT", "HAS_LIGHT_DELTA_POINT"}),
         (("sphere",), {"HAS_LIGHT_POINT", "HAS_LIGHT_SPHERE"}),
         (("spot",), {"HAS_LIGHT_SPOT", "HAS_LIGHT_DELTA_POINT"}),
+        (("spot sphere",), {"HAS_LIGHT_SPOT", "HAS_LIGHT_SPHERE"}),
         (("sun",), {"HAS_LIGHT_SUN"}),
         (("area",), {"HAS_LIGHT_AREA"}),
         (
@@ -538,7 +645,7 @@ def test_each_light_kind_sets_only_its_flags(kinds, flags):
     data = scene([floor, *(LIGHTS[k] for k in kinds)])
     flat = harness.flatten(harness.scene_from_dict(data))
     assert flat.flags & LIGHT_FLAG_NAMES == flags
-    if kinds in (("point",), ("sphere",), ("sun",)):
+    if kinds in (("point",), ("sphere",), ("spot sphere",), ("sun",)):
         # the program builds with only these flags (the code behind the others left out); the
         # other kinds build in the sampling tests above
         h = harness.harness(flat)

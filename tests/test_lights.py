@@ -7,16 +7,21 @@ pixel's footprint on the plane (the box filter jitters uniformly over it); that 
 computed by Gauss-Legendre quadrature of the closed form. Pixels are compared one by one with
 Student's t bound (the pixel's own sample variance, spp - 1 degrees of freedom) at a
 Sidak-corrected level over all pixels of a test, so a test fails by chance with probability
-about ALPHA; the same bound rules out fireflies. Fixed seeds make every run repeat."""
+about ALPHA; the same bound rules out fireflies. Fixed seeds make every run repeat. A spot of
+radius r, whose falloff applies at each point of its sphere, has no closed form: its reference
+is a numerical integral over the sphere (spot_sphere_irradiance), checked against a plain sum
+over the sphere's surface."""
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 from harness import scene_from_dict
+from numpy.typing import ArrayLike
 from scipy import stats
 
 import pyrt
@@ -189,21 +194,11 @@ def test_point_light_follows_inverse_square_and_cosine_law(position):
 
 
 @pytest.mark.parametrize(
-    "cutoff, blur, radius",
-    [
-        (25.0, 0.0, 0.0),
-        (25.0, 0.5, 0.0),
-        (25.0, 1.0, 0.0),
-        (89.9, 0.0, 0.0),
-        (89.9, 1.0, 0.0),
-        (25.0, 0.5, 0.1),
-        (25.0, 0.0, 0.1),
-    ],
+    "cutoff, blur", [(25.0, 0.0), (25.0, 0.5), (25.0, 1.0), (89.9, 0.0), (89.9, 1.0)]
 )
-def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur, radius):
-    # with a radius the spot is a sphere whose radiance towards p carries the falloff of the
-    # direction from its centre to p, so E is the same closed form (the sphere is above p's
-    # horizon; it sits above the camera, which does not see it)
+def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur):
+    # the delta spot (radius 0): E = I f cos / d^2 with f the falloff of the direction from
+    # the spot to p
     position = np.array([0.1, 0.2, 1.2])
     target = np.array([0.4, 0.0, 0.0])  # a tilted axis: the lit region is an ellipse
     power = np.array([50.0, 40.0, 30.0])
@@ -212,10 +207,9 @@ def test_spot_light_inside_on_the_blurred_edge_and_outside_its_cone(cutoff, blur
         "power": power.tolist(),
         "cutoff angle": cutoff,
         "cutoff blur": blur,
-        "radius": radius,
         "transform": {"from": position.tolist(), "at": target.tolist(), "up": [0, 1, 0]},
     }
-    data = plane_scene([light], height=2.0 if radius == 0 else 1.0)
+    data = plane_scene([light], height=2.0)
     spp = 32
     result = render(data, spp)
     falloff = spot_falloff(target - position, cutoff, blur)
@@ -476,6 +470,330 @@ def test_sun_converges_to_the_delta_sun_as_angle_goes_to_0():
         for angle in (1e-4, 0.01, 5.0)
     ]
     assert_converges(delta, results, spp, "angle")
+
+
+# ---- spot lights with a radius: the falloff at each point of the sphere -------------------
+
+
+def cos_power_integrals(phi: np.ndarray, degree: int) -> list[np.ndarray]:
+    """J_j(phi) = integral from 0 to phi of cos^j, for j = 0..degree, by the reduction
+    J_j = cos^(j-1) sin / j + (j - 1) / j J_(j-2)."""
+    c, s = np.cos(phi), np.sin(phi)
+    out = [phi, s]
+    for j in range(2, degree + 1):
+        out.append(c ** (j - 1) * s / j + (j - 1) / j * out[j - 2])
+    return out
+
+
+def spot_sphere_irradiance(
+    position: ArrayLike,
+    axis: ArrayLike,
+    radius: float,
+    radiance: ArrayLike,
+    cutoff_degrees: float,
+    blur: float,
+    nodes: int = 256,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Irradiance on the plane z = 0 (normal n = +z) from a spot light of radius r: a sphere
+    of radiance L whose every point y sends L f(e) to x, f the spot falloff of the direction
+    e = (x - y) / |x - y|. Over the visible cap E = integral of L f(e) cos_x cos_y / |x - y|^2
+    dA; the ray from x along w meets the cap at y with dA cos_y / |x - y|^2 = dw and e = -w, so
+    E = L times the integral of f(-w) n.w over the cone of half-angle alpha (sin alpha = r / d)
+    that the sphere subtends. In the frame (t, b, c), c towards the centre and t along the part
+    of -axis across c, w = cos(th) c + sin(th) (cos(ph) t + sin(ph) b): the cosine of -w to the
+    axis is A cos(th) + B sin(th) cos(ph) (A = -axis.c, B = |-axis across c|) and n.w =
+    cos(th) n.c + sin(th) cos(ph) n.t + a sin(ph) term that is odd in ph and integrates to 0.
+    Over ph in [0, pi] that cosine decreases, so f is 1, then the smoothstep of a cubic in
+    cos(ph), then 0, on intervals whose ends are arccos of where the cosine crosses cos(cutoff)
+    + s and cos(cutoff): the ring integral over ph is closed form (integrals of cos^j) and
+    Gauss-Legendre in 1 - cos(th) does the rest. The sphere must lie above the plane (then n.w
+    > 0 over the whole cone)."""
+    centre = np.asarray(position, np.float64)
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    n = np.array([0.0, 0.0, 1.0])
+    assert centre[2] > radius, "the reference needs the sphere above the plane"
+    cos_c = math.cos(math.radians(cutoff_degrees))
+    s = (1.0 - cos_c) * blur
+    g, w = np.polynomial.legendre.leggauss(nodes)
+    tau, w = 0.5 * (g + 1.0), 0.5 * w
+
+    def e(p: np.ndarray) -> np.ndarray:
+        to = centre - p
+        d = np.linalg.norm(to, axis=-1)
+        c = to / d[..., None]
+        sin2_alpha = (radius / d) ** 2
+        one_minus_cos_alpha = sin2_alpha / (1.0 + np.sqrt(1.0 - sin2_alpha))
+        axis_c = c @ axis
+        across = axis_c[..., None] * c - axis
+        big_b = np.linalg.norm(across, axis=-1)
+        t = across / np.maximum(big_b, 1e-300)[..., None]
+        omc = one_minus_cos_alpha[..., None] * tau  # 1 - cos(th) at the nodes
+        cos_t, sin_t = 1.0 - omc, np.sqrt(omc * (2.0 - omc))
+        p0 = cos_t * (c @ n)[..., None]  # n.w = p0 + q0 cos(ph) (+ the odd term)
+        q0 = sin_t * (t @ n)[..., None]
+        a0 = -axis_c[..., None] * cos_t  # cos of -w to the axis = a0 + b0 cos(ph)
+        b0 = big_b[..., None] * sin_t
+
+        def phi_where(level: float) -> np.ndarray:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                k = np.where(b0 > 0, (level - a0) / b0, np.where(a0 > level, -np.inf, np.inf))
+            return np.arccos(np.clip(k, -1.0, 1.0))
+
+        phi1, phi0 = phi_where(cos_c + s), phi_where(cos_c)  # f = 1 before phi1, 0 after phi0
+        ring = p0 * phi1 + q0 * np.sin(phi1)
+        if s > 0:
+            # smoothstep 3 x^2 - 2 x^3 with x = x0 + k cos(ph), times p0 + q0 cos(ph)
+            x0, k = (a0 - cos_c) / s, b0 / s
+            f = [
+                3 * x0**2 - 2 * x0**3,
+                6 * x0 * k - 6 * x0**2 * k,
+                3 * k**2 - 6 * x0 * k**2,
+                -2 * k**3,
+            ]
+            j1, j0 = cos_power_integrals(phi1, 4), cos_power_integrals(phi0, 4)
+            for j in range(4):
+                ring = ring + f[j] * (p0 * (j0[j] - j1[j]) + q0 * (j0[j + 1] - j1[j + 1]))
+        integral = 2.0 * (ring * w).sum(axis=-1) * one_minus_cos_alpha
+        return np.asarray(radiance, np.float64) * integral[..., None]
+
+    return e
+
+
+def spot_sphere_area_integral(
+    position: ArrayLike,
+    axis: ArrayLike,
+    radius: float,
+    cutoff_degrees: float,
+    blur: float,
+    points: np.ndarray,
+    m: int,
+) -> np.ndarray:
+    """The same E for L = 1 straight from its definition, summed over the sphere's surface:
+    f((x - y) / |x - y|) cos_x cos_y / |x - y|^2 dA over the points y that x sees (cos_y > 0),
+    Gauss-Legendre in the polar cosine (m nodes) and the midpoint rule in azimuth (2 m)."""
+    centre = np.asarray(position, np.float64)
+    falloff = spot_falloff(axis, cutoff_degrees, blur)
+    g, wg = np.polynomial.legendre.leggauss(m)
+    phi = (np.arange(2 * m) + 0.5) * np.pi / m
+    z, ph = np.meshgrid(g, phi, indexing="ij")
+    normal = np.stack([np.sqrt(1 - z**2) * np.cos(ph), np.sqrt(1 - z**2) * np.sin(ph), z], -1)
+    y = centre + radius * normal
+    area = radius**2 * wg[:, None] * (np.pi / m)
+    out = []
+    for x in points:
+        v = x - y
+        dist = np.linalg.norm(v, axis=-1)
+        emit = v / dist[..., None]
+        cos_y = (emit * normal).sum(axis=-1)
+        cos_x = -emit[..., 2]
+        out.append((falloff(emit) * cos_x * np.maximum(cos_y, 0.0) / dist**2 * area).sum())
+    return np.array(out)
+
+
+# a tilted spot of radius 0.15 whose blurred edge crosses the line y = 0 of the plane between
+# x = 1.03 (inside it the whole sphere sees the cone's full light) and x = 1.46 (outside it
+# none of the sphere lights the plane)
+SPOT_SPHERE = {"position": (0.1, 0.2, 1.2), "target": (0.5, 0.0, 0.0), "cutoff": 25.0}
+
+
+def profile_points(count: int) -> np.ndarray:
+    """Points on the line y = 0 of the plane from the spot's axis (x = 0.5) to well outside
+    its cone (x = 1.8)."""
+    x = np.linspace(0.5, 1.8, count)
+    return np.stack([x, np.zeros(count), np.zeros(count)], axis=1)
+
+
+@pytest.mark.parametrize("blur", [0.0, 0.3])
+def test_spot_sphere_reference_agrees_with_the_area_integral_and_its_limits(blur: float):
+    position, target, cutoff = (SPOT_SPHERE[k] for k in ("position", "target", "cutoff"))
+    axis = np.subtract(target, position)
+    radius = 0.15
+    pts = profile_points(40)
+    e = spot_sphere_irradiance(position, axis, radius, 1.0, cutoff, blur)(pts)[:, 0]
+    finer = spot_sphere_irradiance(position, axis, radius, 1.0, cutoff, blur, nodes=1024)(pts)
+    area = spot_sphere_area_integral(position, axis, radius, cutoff, blur, pts, m=400)
+    # the profile goes from full light to none, through a blur the sphere makes
+    assert e[0] > 0 and e[-1] == 0 and np.sum((e > 0.05 * e[0]) & (e < 0.95 * e[0])) >= 5
+    # Gauss-Legendre over 1 - cos(th): where a ph-interval end leaves [0, pi] the ring
+    # integral has a square-root kink (blur 0; the smoothstep's zero slope at its ends hides
+    # it for blur > 0), so the 256-node rule converges as n^-1.5, to 2e-5 of E's scale
+    # (measured against 4096 nodes), far below what a render resolves
+    np.testing.assert_allclose(e, finer[:, 0], rtol=0, atol=1e-4 * e.max())
+    # the area sum's cells straddle the falloff's jump (blur 0): an error first-order in the
+    # cell size, 5e-5 of E's scale at m = 400 (measured against 4096 nodes of the cone rule)
+    np.testing.assert_allclose(e, area, rtol=0, atol=2e-4 * e.max())
+    # no falloff (a 180 degree cone): pi L sin^2(alpha) cos(beta), the sphere's closed form
+    whole = spot_sphere_irradiance(position, axis, radius, 1.0, 180.0, 0.0)(pts)[:, 0]
+    to = np.asarray(position) - pts
+    d2 = (to**2).sum(axis=1)
+    np.testing.assert_allclose(whole, math.pi * radius**2 / d2 * to[:, 2] / np.sqrt(d2), 1e-12)
+    # radius -> 0 at fixed power: the delta spot's I f cos / d^2, I = L pi r^2. The sphere
+    # averages f over directions alpha ~ r / d around the centre's: a change of second order,
+    # f'' alpha^2 ~ (1.5e3 per rad^2) (8e-5 rad)^2 ~ 1e-5 of f's scale for blur 0.3; a hard
+    # edge (blur 0) is blurred by the sphere, so points are compared only where the sphere
+    # lies wholly on one side of it
+    tiny = 1e-4
+    delta = point_irradiance(position, math.pi * tiny**2, spot_falloff(axis, cutoff, blur))(pts)
+    small = spot_sphere_irradiance(position, axis, tiny, 1.0, cutoff, blur)(pts)[:, 0]
+    emit = -to / np.sqrt(d2)[:, None]
+    angle = np.degrees(np.arccos(emit @ (axis / np.linalg.norm(axis))))
+    far = np.abs(angle - cutoff) > 2 * np.degrees(tiny / np.sqrt(d2))
+    np.testing.assert_allclose(small[far], delta[far, 0], rtol=1e-6, atol=1e-5 * small.max())
+
+
+def spot_sphere_classes(
+    data: dict, position: ArrayLike, axis: ArrayLike, radius: float, cutoff: float, blur: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pixels whose footprint (a 12 x 12 grid) sees the whole sphere inside the cone's fully
+    lit core, wholly outside the cone, or neither (the edge the sphere blurs); and the largest
+    solid angle the sphere subtends over each footprint."""
+    pts, _ = footprint_points(data, 12)
+    to = pts - np.asarray(position)
+    d = np.linalg.norm(to, axis=-1)
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    angle = np.arccos(np.clip((to @ axis) / d, -1, 1))
+    alpha = np.arcsin(radius / d)
+    cos_c = math.cos(math.radians(cutoff))
+    core = math.acos(cos_c + (1 - cos_c) * blur)
+    inside = (angle + alpha < core).all(axis=-1)
+    outside = (angle - alpha > math.radians(cutoff)).all(axis=-1)
+    solid_angle = (2 * math.pi * (radius / d) ** 2 / (1 + np.sqrt(1 - (radius / d) ** 2))).max(-1)
+    return inside, outside, ~inside & ~outside, solid_angle
+
+
+def assert_bounded_region_means(
+    result: pyrt.RenderResult,
+    expected: np.ndarray,
+    quad_error: np.ndarray,
+    spp: int,
+    sample_bound: np.ndarray,
+    mask: np.ndarray,
+    block: int,
+    what: str,
+    min_lit: float = 50.0,
+) -> int:
+    """Every block x block region mean of the masked pixels within its bound, for renders
+    whose samples lie in [0, V] (sample_bound, per pixel and channel). A region of N samples
+    with expectation mu has at least N mu / V samples > 0 on average. Where that is >= min_lit,
+    the mean is normal with the render's own variance (normal bound). Where it is less (the
+    outer fringe of a blurred edge, lit by a sliver of the light), most samples are 0 and
+    their variance says nothing yet; there Bernstein's inequality holds whatever the
+    distribution, with variance <= V mu: |mean - mu| <= sqrt(2 V mu ln(2 / d) / N)
+    + 2 V ln(2 / d) / (3 N) with probability >= 1 - d. Both at a Sidak-corrected level over all
+    regions and channels, on the deviation less the expectation's quadrature error. Returns the
+    number of regions that the normal bound tested."""
+    m = mask[..., None].astype(np.float64)
+    count = block_sums(m, block)
+    used = count[..., 0] > 0
+    count = np.maximum(count, 1.0)
+    mean = block_sums(m * result.image, block) / count
+    want = block_sums(m * expected, block) / count
+    var = block_sums(m * result.variance_of_mean, block) / count**2
+    err = block_sums(m * quad_error, block) / count
+    h, w = mask.shape
+    bound = (m * sample_bound).reshape(h // block, block, w // block, block, 3).max(axis=(1, 3))
+    n = count * spp
+    tests = int(used.sum()) * 3
+    d = 1.0 - (1.0 - ALPHA) ** (1.0 / tests)
+    normal = (n * want / np.maximum(bound, 1e-300) >= min_lit) & used[..., None]
+    sigma = np.sqrt(var + (FLOAT_REL * np.abs(want)) ** 2 + 1e-30)
+    z_bound = float(stats.norm.ppf(1.0 - d / 2.0))
+    log = math.log(2.0 / d)
+    mu = want + err
+    bernstein = np.sqrt(2 * bound * mu * log / n) + 2 * bound * log / (3 * n)
+    excess = np.abs(mean - want) - err
+    ratio = np.where(normal, excess / (z_bound * sigma), excess / np.maximum(bernstein, 1e-300))
+    ratio = np.where(used[..., None], ratio, 0.0)
+    worst = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    assert np.all(ratio <= 1.0), (
+        f"{what}: region {worst[:2]} channel {worst[2]}: {mean[worst]:.6g} vs expected "
+        f"{want[worst]:.6g} ({'normal' if normal[worst] else 'Bernstein'} bound exceeded "
+        f"{ratio[worst]:.2f} times)"
+    )
+    return int(normal[..., 0].sum())
+
+
+@pytest.mark.parametrize(
+    "radius, blur, integrator, spp",
+    [
+        (0.15, 0.0, "path tracer mis", 64),
+        (0.15, 0.3, "path tracer mis", 64),
+        (0.15, 0.0, "path tracer nee", 64),  # light sampling alone
+        (0.15, 0.0, "volpath", 64),
+        (0.25, 0.0, "path tracer mats", 2048),  # emission found by BSDF rays alone
+    ],
+)
+def test_spot_light_with_a_radius_applies_its_falloff_at_each_point_of_the_sphere(
+    radius: float, blur: float, integrator: str, spp: int
+):
+    # the plane from inside the cone across its edge to outside it, each 4 x 4 region against
+    # RHO / pi times spot_sphere_irradiance averaged over its footprint. The camera, below the
+    # sphere, does not see it
+    position, target, cutoff = (SPOT_SPHERE[k] for k in ("position", "target", "cutoff"))
+    position = np.array(position) + [0.0, 0.0, 2 * (radius - 0.15)]  # above the camera
+    axis = np.subtract(target, position)
+    power = np.array([50.0, 40.0, 30.0])
+    light = {
+        "type": "spot light",
+        "power": power.tolist(),
+        "radius": radius,
+        "cutoff angle": cutoff,
+        "cutoff blur": blur,
+        "transform": {"from": position.tolist(), "at": list(target), "up": [0, 1, 0]},
+    }
+    data = plane_scene([light], height=1.0, res=32, integrator=integrator, camera_xy=(1.2, 0.0))
+    result = render(data, spp)
+    radiance = power / (4 * math.pi**2 * radius**2)
+    coarse = spot_sphere_irradiance(position, axis, radius, radiance, cutoff, blur, 128)
+    finer = spot_sphere_irradiance(position, axis, radius, radiance, cutoff, blur, 256)
+    expected, quad = expected_image(data, finer, nodes=2)
+    quad = quad + np.abs(expected - expected_image(data, coarse, nodes=2)[0])
+    inside, outside, edge, solid_angle = spot_sphere_classes(
+        data, position, axis, radius, cutoff, blur
+    )
+    assert inside.sum() >= 64 and outside.sum() >= 64 and edge.sum() >= 256
+    assert np.all(result.image[outside] == 0.0), "light from outside the cone blurred by the sphere"
+    # a sample's value: light sampling gives (RHO / pi) L f cos w / pdf <= (RHO / pi) L Omega
+    # (pdf = 1 / Omega over the cone, w <= 1), as does a BSDF-sampled hit under MIS
+    # (RHO L f pdf_b / (pdf_b + pdf_l) <= RHO L Omega cos / pi); MIS adds both; BSDF sampling
+    # alone finds RHO L f
+    if integrator == "path tracer mats":
+        bound = np.broadcast_to(RHO * radiance, expected.shape)
+    else:
+        strategies = 1.0 if integrator == "path tracer nee" else 2.0
+        bound = strategies * RHO / math.pi * radiance * solid_angle[..., None]
+    what = f"spot of radius {radius} blur {blur} ({integrator})"
+    all_pixels = np.ones(edge.shape, bool)
+    assert_bounded_region_means(result, expected, quad, spp, bound, all_pixels, 4, what)
+    # the negative control: the falloff of the direction from the sphere's centre (pyrt
+    # before; E = I f cos / d^2 exactly for a sphere above the plane) agrees inside the cone,
+    # and the same comparison rejects it at the edge
+    centre_falloff = spot_falloff(axis, cutoff, blur)
+    old, old_quad = expected_image(
+        data, point_irradiance(position, power / (4 * math.pi), centre_falloff), nodes=2
+    )
+    np.testing.assert_allclose(old[inside], expected[inside], rtol=1e-6)
+    with pytest.raises(AssertionError, match="bound exceeded"):
+        assert_bounded_region_means(result, old, old_quad, spp, bound, edge, 4, "centre")
+
+
+def test_spot_light_with_a_radius_converges_to_the_delta_spot_as_radius_goes_to_0():
+    # the cone's blurred edge crosses the view; the sphere sits above the camera
+    spot = {
+        "type": "spot light",
+        "power": 100,
+        "cutoff angle": 10,
+        "cutoff blur": 0.2,
+        "transform": {"from": [0.1, 0.0, 2.5], "at": [0.2, 0.0, 0.0], "up": [0, 1, 0]},
+    }
+    spp = 32
+    delta = render(plane_scene([spot], height=1.0, res=24), spp, seed=1)
+    assert delta.image.min() == 0.0 and delta.image.max() > 0.0  # the cone's edge is in view
+    results = [
+        (radius, render(plane_scene([dict(spot, radius=radius)], height=1.0, res=24), spp, seed=2))
+        for radius in (1e-6, 1e-3, 0.4)
+    ]
+    assert_converges(delta, results, spp, "spot radius")
 
 
 # ---- extreme cases ------------------------------------------------------------------------
