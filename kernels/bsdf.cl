@@ -1,11 +1,20 @@
 /* BSDF dispatch over the material types the scene uses (HAS_MAT_* flags). */
 
 inline bool material_is_delta(__global const Material* m) {
-    return m->type == MAT_METAL || m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR;
+    return m->type == MAT_METAL || m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR ||
+           m->type == MAT_THIN_DIELECTRIC;
+}
+
+/* Materials that transmit light through the surface: the smooth, rough and thin dielectrics.
+ * Their sampled directions may lie on the other side of the surface, so the integrators skip
+ * the same-side test of reflected directions for them, and they are not two-sided. */
+inline bool material_transmits(__global const Material* m) {
+    return m->type == MAT_DIELECTRIC || m->type == MAT_ROUGH_DIELECTRIC ||
+           m->type == MAT_THIN_DIELECTRIC;
 }
 
 /* Opaque materials are two-sided: the integrator flips the frame to the side of wo. */
-inline bool material_is_two_sided(__global const Material* m) { return m->type != MAT_DIELECTRIC; }
+inline bool material_is_two_sided(__global const Material* m) { return !material_transmits(m); }
 
 inline bool bsdf_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
     switch (m->type) {
@@ -17,6 +26,12 @@ inline bool bsdf_sample(__global const Material* m, float3 wo, float4 u, BsdfSam
 #endif
 #ifdef HAS_MAT_DIELECTRIC
     case MAT_DIELECTRIC: return dielectric_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_ROUGH_DIELECTRIC
+    case MAT_ROUGH_DIELECTRIC: return rough_dielectric_sample(m, wo, u, s);
+#endif
+#ifdef HAS_MAT_THIN_DIELECTRIC
+    case MAT_THIN_DIELECTRIC: return thin_dielectric_sample(m, wo, u, s);
 #endif
 #ifdef HAS_MAT_PHONG
     case MAT_PHONG: return phong_sample(m, wo, u, s);
@@ -49,6 +64,9 @@ inline float3 bsdf_eval(__global const Material* m, float3 wo, float3 wi) {
 #ifdef HAS_MAT_ROUGH_CONDUCTOR
     case MAT_ROUGH_CONDUCTOR: return rough_conductor_eval(m, wo, wi);
 #endif
+#ifdef HAS_MAT_ROUGH_DIELECTRIC
+    case MAT_ROUGH_DIELECTRIC: return rough_dielectric_eval(m, wo, wi);
+#endif
     default: return (float3)(0.0f);
     }
 }
@@ -66,6 +84,9 @@ inline float bsdf_pdf(__global const Material* m, float3 wo, float3 wi) {
 #endif
 #ifdef HAS_MAT_ROUGH_CONDUCTOR
     case MAT_ROUGH_CONDUCTOR: return rough_conductor_pdf(m, wo, wi);
+#endif
+#ifdef HAS_MAT_ROUGH_DIELECTRIC
+    case MAT_ROUGH_DIELECTRIC: return rough_dielectric_pdf(m, wo, wi);
 #endif
     default: return 0.0f;
     }

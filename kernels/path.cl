@@ -54,20 +54,23 @@ inline PathAovs aovs_start(void) {
  * too, which is glossy). */
 inline bool aov_is_delta(__global const Material* m) {
     return m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR ||
-           (m->type == MAT_METAL && m->roughness == 0.0f);
+           m->type == MAT_THIN_DIELECTRIC || (m->type == MAT_METAL && m->roughness == 0.0f);
 }
 
 /* A material's albedo for the AOV: diffuse, phong and blinn-phong their colour; the rough
  * conductor its tint times its Fresnel reflectance at normal incidence (OIDN: "the
  * reflectivity at normal incidence"); emission its radiance clamped to [0, 1] on the front
- * side, 0 behind; the delta materials, where a path ends on one, 1 for the dielectric and the
- * reflectance at normal incidence for the mirrors. */
+ * side, 0 behind; the rough dielectric 1, as the dielectric; the delta materials, where a path
+ * ends on one, 1 for the smooth and thin dielectrics and the reflectance at normal incidence for
+ * the mirrors. */
 inline float3 aov_albedo_of(__global const Material* m, bool front) {
     switch (m->type) {
     case MAT_ROUGH_CONDUCTOR:
     case MAT_CONDUCTOR: return conductor_reflectance(m, 1.0f);
     case MAT_EMISSION: return front ? V3(m->color) : (float3)(0.0f);
-    case MAT_DIELECTRIC: return (float3)(1.0f);
+    case MAT_DIELECTRIC:
+    case MAT_ROUGH_DIELECTRIC:
+    case MAT_THIN_DIELECTRIC: return (float3)(1.0f);
     default: return V3(m->color);
     }
 }
@@ -85,7 +88,7 @@ inline void aov_surface(PathAovs* a, __global const Material* m, Surface sf, flo
 /* A delta bounce the path takes (bs sampled from m at wo): its colour joins the tint. */
 inline void aov_bounce(PathAovs* a, __global const Material* m, float3 wo, const BsdfSample* bs) {
     if (a->done) return;
-    if (m->type == MAT_DIELECTRIC) {
+    if (m->type == MAT_DIELECTRIC || m->type == MAT_THIN_DIELECTRIC) {
         a->tint *= bs->wi.z * wo.z > 0.0f ? V3(m->color) : V3(m->color2);
     } else {
         a->tint *= bs->weight;
@@ -255,7 +258,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     if (drawn) st->rng.dimension += 2u;
     if (!bsdf_sample(mat, wo, u_bsdf, &bs)) return;
     float3 wi_world = to_world(frame, bs.wi);
-    if (dot(wi_world, ng) * bs.wi.z <= 0.0f && !(mat->type == MAT_DIELECTRIC)) return;
+    if (dot(wi_world, ng) * bs.wi.z <= 0.0f && !material_transmits(mat)) return;
 #ifdef PATH_AOVS
     aov_bounce(&st->aovs, mat, wo, &bs);
 #endif

@@ -201,7 +201,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;
         float3 wi_world = to_world(frame, bs.wi);
         bool transmitted = dot(wi_world, sf.ng) * dot(wo_world, sf.ng) < 0.0f;
-        if (dot(wi_world, ng) * bs.wi.z <= 0.0f && mat->type != MAT_DIELECTRIC) break;
+        if (dot(wi_world, ng) * bs.wi.z <= 0.0f && !material_transmits(mat)) break;
 #ifdef PATH_AOVS
         aov_bounce(aovs, mat, wo, &bs);
 #endif

@@ -8,6 +8,20 @@ Parameters, by ``"type"``:
   Oren-Nayar closure (kernels/diffuse.cl).
 - ``metal``: ``color`` (default 1), ``roughness`` in [0, 1] (darts' fuzz radius, default 0).
 - ``dielectric``: ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1).
+- ``rough dielectric``: rough glass, microfacet reflection and refraction (Walter et al. 2007;
+  kernels/rough_dielectric.cl) from either side (inside, the index ratio inverts): ``ior``
+  (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1; the exporter writes both
+  as the Glass color), ``distribution`` and the roughness as for the rough conductor (below:
+  ``roughness`` r with alpha = r^2, ``alpha``, or ``alpha u`` and ``alpha v``, ``anisotropy``;
+  default alpha 0.1). Alphas both 0 make it the smooth ``dielectric``; ``ior`` 1 makes it the
+  ``thin dielectric`` of index 1, which passes all light straight through (an index-matched
+  interface neither reflects nor bends light, however rough).
+- ``thin dielectric``: a thin slab of glass (the exporter's Glass with IOR exactly 1, darts'
+  thin dielectric): ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints. It reflects
+  R' = R + T^2 R / (1 - R^2) = 2 R / (1 + R) of the light (R the Fresnel reflectance of one
+  interface, T = 1 - R) into the mirror direction and lets the rest pass undeflected, both delta
+  lobes (kernels/thin_dielectric.cl); it changes no medium, unless it names an ``interior
+  medium``: then, like any surface, it is the boundary of that medium.
 - ``phong`` and ``blinn-phong``: ``color`` (default 1), ``exponent`` (default 20).
 - ``emission``: ``color``, the emitted radiance of the front side (default 1).
 - ``transparent``: a null boundary (index matched: no bending, no reflection) that only
@@ -31,15 +45,23 @@ Parameters, by ``"type"``:
 - ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
   tint, default 1); the complex index of refraction as ``eta`` and ``k`` (colors, both or
   neither) or ``material``, a named metal (pyrt/metals.py: Cu, Au, Ag, Al, Cr, stainless, none);
-  with neither, a perfect mirror (F = 1). Both take ``distribution`` (only ``"ggx"``) and the
-  roughness (a ``conductor`` without one is the smooth mirror), one of: ``roughness`` r (GGX
-  alpha = r^2, Blender), ``alpha`` (GGX alpha directly, Mitsuba and pbrt), or ``alpha u`` and
+  with neither, a perfect mirror (F = 1). Both take ``distribution`` and the roughness (a
+  ``conductor`` without one is the smooth mirror), one of: ``roughness`` r (alpha = r^2,
+  Blender), ``alpha`` (directly, Mitsuba and pbrt), or ``alpha u`` and
   ``alpha v`` (anisotropic, along the tangent dP/du and the bitangent). ``anisotropy`` a in [-1,
   1] with ``roughness`` (or ``alpha``) maps as Cycles' Glossy BSDF does: a clamped to [-0.99,
   0.99], then alpha_u = alpha (1 - a), alpha_v = alpha / (1 - a) for a >= 0 and alpha_u = alpha
   / (1 + a), alpha_v = alpha (1 + a) for a < 0. Default alpha 0.1 (Mitsuba's). A rough conductor
   whose alphas are both 0 is the smooth conductor; other alphas below 1e-4 act as 1e-4 in the
-  kernels (kernels/conductor.cl).
+  kernels (kernels/microfacet.h).
+- ``distribution`` of the rough conductor and the rough dielectric (kernels/microfacet.h):
+  ``"ggx"`` (default), ``"beckmann"``, or ``"blinn"``, which the exporter writes for Blender's
+  Ashikhmin-Shirley and which pyrt renders as Beckmann with the same alpha: Cycles turns that
+  alpha into the Blinn-Phong exponent n = 2 / alpha^2 - 2, the correspondence with which Walter
+  et al. 2007 make the Blinn-Phong normal distribution nearly coincide with Beckmann's (its
+  shape differs by under a few percent where the lobe has its mass, for alpha up to about 0.5),
+  so of the two distributions pyrt has, Beckmann is its closest; the Ashikhmin-Shirley BRDF's
+  own normalization and Fresnel term are not reproduced.
 """
 
 from __future__ import annotations
@@ -57,6 +79,8 @@ TYPES = {
     "lambertian": layout.MAT_DIFFUSE,
     "metal": layout.MAT_METAL,
     "dielectric": layout.MAT_DIELECTRIC,
+    "rough dielectric": layout.MAT_ROUGH_DIELECTRIC,
+    "thin dielectric": layout.MAT_THIN_DIELECTRIC,
     "phong": layout.MAT_PHONG,
     "blinn-phong": layout.MAT_BLINN_PHONG,
     "emission": layout.MAT_EMISSION,
@@ -78,6 +102,8 @@ FLAGS = {
     layout.MAT_DIFFUSE: "HAS_MAT_DIFFUSE",
     layout.MAT_METAL: "HAS_MAT_METAL",
     layout.MAT_DIELECTRIC: "HAS_MAT_DIELECTRIC",
+    layout.MAT_ROUGH_DIELECTRIC: "HAS_MAT_ROUGH_DIELECTRIC",
+    layout.MAT_THIN_DIELECTRIC: "HAS_MAT_THIN_DIELECTRIC",
     layout.MAT_PHONG: "HAS_MAT_PHONG",
     layout.MAT_BLINN_PHONG: "HAS_MAT_BLINN_PHONG",
     layout.MAT_EMISSION: "HAS_MAT_EMISSION",
@@ -102,6 +128,7 @@ class Material:
     k: np.ndarray = field(default_factory=lambda: np.zeros(3))
     alpha_u: float = 0.0
     alpha_v: float = 0.0
+    distribution: int = layout.MICROFACET_GGX  # rough conductor and rough dielectric
     interior_medium: int = -1  # index into Scene.media (resolved by pyrt/scene.py)
     interior_node: Node | None = None  # the 'interior medium' value, while it is resolved
     children: tuple[int, int] = (-1, -1)  # mix and add: the indices of a and b
@@ -115,7 +142,8 @@ class Material:
     @property
     def is_anisotropic(self) -> bool:
         """Needs a tangent frame (compiled in with HAS_ANISOTROPY)."""
-        return self.type == layout.MAT_ROUGH_CONDUCTOR and self.alpha_u != self.alpha_v
+        microfacet = (layout.MAT_ROUGH_CONDUCTOR, layout.MAT_ROUGH_DIELECTRIC)
+        return self.type in microfacet and self.alpha_u != self.alpha_v
 
 
 def _nonnegative_color(node: Node, key: str, default: float) -> np.ndarray:
@@ -284,6 +312,8 @@ def _parse_material(node: Node, kind: int) -> Material:
             color2=_nonnegative_color(node, "transmittance", 1.0),
             ior=ior,
         )
+    if kind in (layout.MAT_ROUGH_DIELECTRIC, layout.MAT_THIN_DIELECTRIC):
+        return _parse_rough_or_thin_dielectric(node, kind, name)
     if kind in (layout.MAT_PHONG, layout.MAT_BLINN_PHONG):
         node.check_keys(common | {"color", "exponent"})
         exponent = node.number("exponent", 20.0)
@@ -314,15 +344,65 @@ def _parse_conductor(node: Node, kind: int, name: str) -> Material:
     if kind == layout.MAT_CONDUCTOR and not any(node.has(key) for key in ROUGHNESS_KEYS):
         return Material(kind, name, color=tint, eta=eta, k=k)
     kind = layout.MAT_ROUGH_CONDUCTOR
-    distribution = node.string("distribution", "ggx")
-    if distribution.lower() != "ggx":
-        node.child("distribution").fail(
-            f"unsupported distribution '{distribution}' (supported: ggx)"
-        )
-    alpha_u, alpha_v = _ggx_alphas(node)
+    distribution = _distribution(node)
+    alpha_u, alpha_v = _microfacet_alphas(node)
     if alpha_u == 0.0 and alpha_v == 0.0:
         kind = layout.MAT_CONDUCTOR  # no roughness at all: the smooth mirror
-    return Material(kind, name, color=tint, eta=eta, k=k, alpha_u=alpha_u, alpha_v=alpha_v)
+    return Material(
+        kind,
+        name,
+        color=tint,
+        eta=eta,
+        k=k,
+        alpha_u=alpha_u,
+        alpha_v=alpha_v,
+        distribution=distribution,
+    )
+
+
+DIELECTRIC_KEYS = {"type", "name", "interior medium", "ior", "reflectance", "transmittance"}
+
+
+def _parse_rough_or_thin_dielectric(node: Node, kind: int, name: str) -> Material:
+    rough = kind == layout.MAT_ROUGH_DIELECTRIC
+    node.check_keys(DIELECTRIC_KEYS | (ROUGHNESS_KEYS if rough else set()))
+    ior = node.number("ior", 1.5)
+    if not ior > 0.0:
+        node.child("ior").fail("ior must be > 0")
+    optics = {
+        "color": _nonnegative_color(node, "reflectance", 1.0),
+        "color2": _nonnegative_color(node, "transmittance", 1.0),
+        "ior": ior,
+    }
+    if kind == layout.MAT_THIN_DIELECTRIC:
+        return Material(kind, name, **optics)
+    distribution = _distribution(node)
+    alpha_u, alpha_v = _microfacet_alphas(node)
+    if ior == 1.0:  # an index-matched interface: no reflection, no bending, however rough
+        return Material(layout.MAT_THIN_DIELECTRIC, name, **optics)
+    if alpha_u == 0.0 and alpha_v == 0.0:
+        return Material(layout.MAT_DIELECTRIC, name, **optics)  # no roughness: smooth glass
+    return Material(
+        kind, name, alpha_u=alpha_u, alpha_v=alpha_v, distribution=distribution, **optics
+    )
+
+
+# Microfacet distributions by name; "blinn" (the exporter's name for Blender's Ashikhmin-Shirley)
+# is rendered as Beckmann with the same alpha (see the module docstring for why).
+DISTRIBUTIONS = {
+    "ggx": layout.MICROFACET_GGX,
+    "beckmann": layout.MICROFACET_BECKMANN,
+    "blinn": layout.MICROFACET_BECKMANN,
+}
+
+
+def _distribution(node: Node) -> int:
+    name = node.string("distribution", "ggx")
+    if name.lower() not in DISTRIBUTIONS:
+        node.child("distribution").fail(
+            f"unsupported distribution '{name}' (supported: {', '.join(sorted(DISTRIBUTIONS))})"
+        )
+    return DISTRIBUTIONS[name.lower()]
 
 
 def _conductor_ior(node: Node) -> tuple[np.ndarray, np.ndarray]:
@@ -351,7 +431,7 @@ def _nonnegative(node: Node, key: str) -> float:
     return value
 
 
-def _ggx_alphas(node: Node) -> tuple[float, float]:
+def _microfacet_alphas(node: Node) -> tuple[float, float]:
     """(alpha_u, alpha_v) from one of: alpha u + alpha v, roughness, alpha (+ anisotropy)."""
     uv_keys = [key for key in ("alpha u", "alpha v") if node.has(key)]
     if uv_keys:
@@ -398,6 +478,7 @@ def material_records(materials: list[Material]) -> np.ndarray:
         r["k"] = m.k
         r["alpha_u"] = m.alpha_u
         r["alpha_v"] = m.alpha_v
+        r["distribution"] = m.distribution
         r["child"] = m.children
         r["factor"] = m.factor
         r["factor_ior"] = m.factor_ior

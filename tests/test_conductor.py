@@ -12,7 +12,14 @@ import math
 import harness
 import numpy as np
 import pytest
-from chi2 import Chi2Result, assert_directions_follow_pdf, points_chi2, sidak_alpha
+from bsdf_helpers import conductor_reference, evaluate, sample, smith_lambda, uniforms, unit
+from chi2 import (
+    Chi2Result,
+    assert_directions_follow_pdf,
+    directions_chi2,
+    points_chi2,
+    sidak_alpha,
+)
 from scipy.ndimage import binary_dilation
 
 import pyrt
@@ -68,6 +75,25 @@ ROUGH_EXTREME = {
     for ek in EXTREME_IOR
 }
 
+# The Beckmann distribution, F = 1 (eta 0, k 1); "blinn" is Beckmann too (pyrt/materials.py).
+BECKMANN_PAIRS = [(a, a) for a in (0.01, 0.1, 0.5, 1.0)] + [(0.2, 0.4), (0.05, 0.3)]
+ROUGH_BECKMANN = {
+    ab: _material(
+        {
+            "type": "rough conductor",
+            "distribution": "beckmann",
+            "eta": 0.0,
+            "k": 1.0,
+            "alpha u": ab[0],
+            "alpha v": ab[1],
+        }
+    )
+    for ab in BECKMANN_PAIRS + [(1e-4, 1e-4), (1e-4, 1.0)]
+}
+ROUGH_GOLD_BECKMANN = _material(
+    {"type": "rough conductor", "distribution": "beckmann", "material": "Au", "alpha": 0.3}
+)
+
 THETAS = [0.0, 30.0, 60.0, 80.0, 89.9]  # incident angles, degrees
 PHI_O = 0.7  # azimuth of wo, away from the tangent axes so anisotropy shows
 
@@ -89,58 +115,6 @@ def h() -> harness.Harness:
 def direction(theta_deg: float, phi: float = PHI_O) -> np.ndarray:
     t = math.radians(theta_deg)
     return np.array([math.sin(t) * math.cos(phi), math.sin(t) * math.sin(phi), math.cos(t)])
-
-
-def sample(h: harness.Harness, material: int, wo: np.ndarray, u: np.ndarray) -> dict:
-    """bsdf_sample_batch: wi, weight, pdf (from sampling), eval_pdf and eval (at wi)."""
-    n = len(u)
-    wo = np.broadcast_to(np.asarray(wo, dtype=np.float32), (n, 3))
-    outs = {
-        "wi": h.output((n, 3)),
-        "weight": h.output((n, 3)),
-        "pdf": h.output(n),
-        "eval_pdf": h.output(n),
-        "eval": h.output((n, 3)),
-    }
-    h.run(
-        "bsdf_sample_batch",
-        n,
-        h.buffer(h.flat.materials),
-        np.int32(material),
-        np.int32(n),
-        h.buffer(wo),
-        h.buffer(u.astype(np.float32)),
-        *[buf for _, buf in outs.values()],
-    )
-    return {name: h.read(host, buf).astype(np.float64) for name, (host, buf) in outs.items()}
-
-
-def evaluate(h: harness.Harness, material: int, wo: np.ndarray, wi: np.ndarray):
-    """bsdf_eval_batch: (pdf, f cos theta_i) for pairs of directions."""
-    wo = np.ascontiguousarray(np.broadcast_to(wo, wi.shape), dtype=np.float32)
-    n = len(wi)
-    pdf, pb = h.output(n)
-    f, fb = h.output((n, 3))
-    h.run(
-        "bsdf_eval_batch",
-        n,
-        h.buffer(h.flat.materials),
-        np.int32(material),
-        np.int32(n),
-        h.buffer(wo),
-        h.buffer(wi.astype(np.float32)),
-        pb,
-        fb,
-    )
-    return h.read(pdf, pb).astype(np.float64), h.read(f, fb).astype(np.float64)
-
-
-def uniforms(n: int, seed: int) -> np.ndarray:
-    return np.random.default_rng(seed).random((n, 4), dtype=np.float32)
-
-
-def unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 # ---- numpy references (float64, textbook forms, independent of the kernel's algebra) ----
@@ -505,6 +479,166 @@ def test_sampling_follows_pdf_chi2(h, ab, theta, phi):
         sub=8,
         what=f"GGX samples, alpha {ab}, theta {theta}",
     )
+
+
+# ---- Beckmann ----
+
+
+@pytest.mark.parametrize("ab", BECKMANN_PAIRS)
+def test_beckmann_eval_and_pdf_match_reference(h, ab):
+    """The Beckmann rough conductor (F = 1) against D, Lambda (exact, with erf) and G1 in
+    their tan-theta forms (tests/bsdf_helpers.py), to the float32 kernels' precision."""
+    wo = random_hemisphere(4000, 3)
+    wi = random_hemisphere(4000, 4)
+    # half of the pairs with wi drawn by the sampler, so that narrow lobes are evaluated too
+    drawn = sample(h, ROUGH_BECKMANN[ab], wo[2000:], uniforms(2000, 4))
+    ok = drawn["pdf"] > 0
+    wi[2000:][ok] = drawn["wi"][ok]
+    wi = wi.astype(np.float32).astype(np.float64)
+    pdf, f_cos = evaluate(h, ROUGH_BECKMANN[ab], wo, wi)
+    ref_f, ref_pdf = conductor_reference(wo, wi, *ab, "beckmann")
+    assert np.count_nonzero(ref_f > 1e-3) > 1000
+    np.testing.assert_allclose(f_cos[:, 0], ref_f, rtol=2e-3, atol=1e-30)
+    np.testing.assert_allclose(pdf, ref_pdf, rtol=2e-3, atol=1e-30)
+
+
+def test_microfacet_reference_ggx_is_the_tan_theta_reference():
+    """The shared helper's GGX terms are those of ggx_reference (the Beckmann tests use the
+    helper's other branch)."""
+    wo, wi = random_hemisphere(2000, 5), random_hemisphere(2000, 6)
+    for ab in [(0.1, 0.1), (0.05, 0.4)]:
+        np.testing.assert_allclose(
+            conductor_reference(wo, wi, *ab, "ggx"), ggx_reference(wo, wi, *ab), rtol=1e-12
+        )
+
+
+@pytest.mark.parametrize("ab", BECKMANN_PAIRS + [(1e-4, 1e-4), (1e-4, 1.0)])
+@pytest.mark.parametrize("theta", THETAS)
+def test_beckmann_sample_weight_pdf_and_eval_agree(h, ab, theta):
+    out = sample(h, ROUGH_BECKMANN[ab], direction(theta), uniforms(20000, 5))
+    ok = out["pdf"] > 0
+    assert ok.mean() > 0.2
+    np.testing.assert_allclose(out["eval_pdf"][ok], out["pdf"][ok], rtol=1e-6)
+    np.testing.assert_allclose(out["weight"][ok], out["eval"][ok] / out["pdf"][ok, None], rtol=2e-3)
+    assert out["weight"].max() <= 1.0 + 1e-6  # G2 / G1 with F = 1
+    assert np.all(np.isfinite(out["weight"])) and np.all(out["pdf"] >= 0)
+
+
+BECKMANN_CHI2_CASES = [((a, a), t, PHI_O) for a in (0.01, 0.1, 0.5, 1.0) for t in THETAS] + [
+    ((0.2, 0.4), t, PHI_O) for t in THETAS
+]
+
+
+def beckmann_chi2(h, ab, theta, phi, dist: str, seed: int) -> Chi2Result:
+    """Beckmann samples against the reference pdf of distribution dist, on LobeWarp's grid."""
+    wo = direction(theta, phi)
+    out = sample(h, ROUGH_BECKMANN[ab], wo, uniforms(N_CHI2, seed))
+    ok = out["pdf"] > 0
+    warp = lobe_warp(ab, theta, phi)
+    warped = warp.forward(unit(out["wi"][ok]))
+
+    def pdf_warped(dp: np.ndarray) -> np.ndarray:
+        d, jacobian = warp.inverse(dp)
+        _, pdf = conductor_reference(np.broadcast_to(wo, d.shape), d, *ab, dist)
+        return np.where(jacobian > 0, pdf / np.maximum(jacobian, 1e-300), 0.0)
+
+    # 12 nodes per cell and axis (GGX's test takes 8): at 89.9 degrees Beckmann's lobe falls
+    # off faster than LobeWarp's Cauchy maps, and 8 miss the 0.1-sigma bound of chi2.py
+    return directions_chi2(
+        warped, pdf_warped, hemisphere=True, n_samples=N_CHI2, cos_bins=20, phi_bins=40, sub=12
+    )
+
+
+@pytest.mark.parametrize(("ab", "theta", "phi"), BECKMANN_CHI2_CASES)
+def test_beckmann_sampling_follows_pdf_chi2(h, ab, theta, phi):
+    """Beckmann visible-normal sampling (kernels/microfacet.h: the slope's CDF inverted by
+    a bracketed Newton iteration) against the reference pdf, as test_sampling_follows_pdf_chi2
+    does for GGX (Sidak over these cases)."""
+    seed = 200 + BECKMANN_CHI2_CASES.index((ab, theta, phi))
+    result = beckmann_chi2(h, ab, theta, phi, "beckmann", seed)
+    level = sidak_alpha(0.01, len(BECKMANN_CHI2_CASES))
+    assert result.total_probability <= 1.0 + 1e-3, result.describe()
+    assert result.impossible == 0, result.describe()
+    assert result.p_value >= level, f"p < {level:.3g}: {result.describe()}"
+
+
+@pytest.mark.parametrize(("ab", "theta"), [((0.5, 0.5), 30.0), ((0.1, 0.1), 60.0)])
+def test_beckmann_chi2_rejects_the_ggx_pdf(h, ab, theta):
+    """The same Beckmann samples against GGX's pdf of the same alpha fail the test above."""
+    result = beckmann_chi2(h, ab, theta, PHI_O, "ggx", 200)
+    assert result.p_value < sidak_alpha(0.01, len(BECKMANN_CHI2_CASES)), result.describe()
+
+
+def test_blinn_and_beckmann_parse_to_beckmann():
+    for name in ("beckmann", "Beckmann", "blinn"):
+        m = conductor_of({"type": "rough conductor", "distribution": name, "roughness": 0.5})
+        assert m.distribution == layout.MICROFACET_BECKMANN and m.alpha_u == 0.25
+    m = conductor_of({"type": "rough conductor", "roughness": 0.5})
+    assert m.distribution == layout.MICROFACET_GGX
+
+
+def test_beckmann_matches_mitsuba_roughconductor_eval():
+    """Mitsuba 3's roughconductor (Beckmann, gold) on direction pairs: pyrt's f cos over the
+    reference's height-correlated G2 against Mitsuba's f cos over its own G (Mitsuba uses the
+    separable G1 G1 with Walter's rational fit of Beckmann's G1, pyrt the exact
+    height-correlated term; the rest, D and the complex Fresnel term, must agree), to the
+    float32 renderers' precision (rtol 2e-3). Negative control: Mitsuba with alpha 0.33 for
+    pyrt's 0.3 differs by more than that."""
+    import mitsuba as mi
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    eta, k = metals.lookup("Au")
+    wo, wi = random_hemisphere(1500, 21, min_cos=0.05), random_hemisphere(1500, 22, min_cos=0.05)
+    wo, wi = wo.astype(np.float32).astype(np.float64), wi.astype(np.float32).astype(np.float64)
+    scene = harness.scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [
+                {
+                    "name": "gold",
+                    "type": "rough conductor",
+                    "distribution": "beckmann",
+                    "material": "Au",
+                    "alpha": 0.3,
+                }
+            ],
+            "surfaces": [{"type": "sphere", "material": "gold"}],
+        }
+    )
+    hh = harness.harness(scene)
+    _, f_cos = evaluate(hh, 0, wo, wi)
+    h_vec = unit(wo + wi)
+    lam = [smith_lambda(w, 0.3, 0.3, "beckmann") for w in (wo, wi)]
+    pyrt_free = f_cos[:, 1] * (1.0 + lam[0] + lam[1])  # f cos / G2
+
+    def mitsuba_free(alpha: float) -> np.ndarray:
+        bsdf = mi.load_dict(
+            {
+                "type": "roughconductor",
+                "distribution": "beckmann",
+                "alpha": alpha,
+                "eta": {"type": "rgb", "value": [float(c) for c in eta]},
+                "k": {"type": "rgb", "value": [float(c) for c in k]},
+            }
+        )
+        dist = mi.MicrofacetDistribution(mi.MicrofacetType.Beckmann, alpha, alpha, True)
+        ctx, si = mi.BSDFContext(), mi.SurfaceInteraction3f()
+        out = np.zeros(len(wo))
+        for i in range(len(wo)):
+            si.wi = mi.Vector3f(*wo[i])
+            value = bsdf.eval(ctx, si, mi.Vector3f(*wi[i]))[1]
+            g = dist.G(si.wi, mi.Vector3f(*wi[i]), mi.Vector3f(*h_vec[i]))
+            out[i] = value / g if g > 0 else 0.0
+        return out
+
+    ref = mitsuba_free(0.3)
+    big = ref > 1e-6 * ref.max()
+    assert big.sum() > 500
+    rel = np.abs(pyrt_free[big] - ref[big]) / ref[big]
+    assert rel.max() < 2e-3, rel.max()
+    wrong = mitsuba_free(0.33)
+    assert np.median(np.abs(pyrt_free[big] - wrong[big]) / wrong[big]) > 2e-3
 
 
 # ---- reciprocity, energy, extremes ----
@@ -909,7 +1043,7 @@ def test_parse_roughness_conventions():
         ({"roughness": 0.2, "alpha": 0.1}, "not both"),
         ({"alpha u": 0.1}, "go together"),
         ({"alpha u": 0.1, "alpha v": 0.2, "roughness": 0.3}, "not both"),
-        ({"distribution": "beckmann"}, "unsupported distribution"),
+        ({"distribution": "phong"}, "unsupported distribution"),
         ({"material": "unobtainium"}, "unknown metal"),
         ({"material": "Cu", "eta": 1.0, "k": 2.0}, "not both"),
         ({"eta": 1.0}, "needs 'k'"),
