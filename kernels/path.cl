@@ -115,7 +115,20 @@ typedef struct PathState {
     bool alive;
     Rng rng;
     PathAovs aovs;
+#ifdef INTEGRATOR_MIXTURE
+    float strategy_weight; /* emission the last bounce found: 2 if its vertex picked BSDF
+                              sampling, 0 if light sampling, 1 after a delta bounce */
+#endif
 } PathState;
+
+/* The weight of emission that the path's last bounce found, for its vertex's strategy. */
+inline float strategy_weight(const PathState* st) {
+#ifdef INTEGRATOR_MIXTURE
+    return st->strategy_weight;
+#else
+    return 1.0f;
+#endif
+}
 
 /* The next-event estimate of a step: added to the radiance if the shadow ray is unoccluded. */
 typedef struct ShadowQuery {
@@ -137,6 +150,9 @@ inline PathState path_start(Ray ray, Rng rng) {
     st.alive = true;
     st.rng = rng;
     st.aovs = aovs_start();
+#ifdef INTEGRATOR_MIXTURE
+    st.strategy_weight = 1.0f;
+#endif
     return st;
 }
 
@@ -174,7 +190,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
 #endif
         st->radiance += st->throughput * scene->background;
 #ifdef HAS_LIGHT_SUN
-        st->radiance += st->throughput *
+        st->radiance += st->throughput * strategy_weight(st) *
                         sun_radiance(scene, ray.dir, st->specular_bounce, st->bsdf_pdf_prev);
 #endif
         st->alive = false;
@@ -183,8 +199,25 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     Surface sf = surface ? *surface : surface_at(scene, ray, hit);
     __global const Material* mat = &scene->materials[sf.material];
     float3 wo_world = -ray.dir;
+    /* The vertex's two draws (light sample, then BSDF sample); drawn before anything needs
+     * them, which changes no value: each draw is a function of its dimension alone. */
+    float4 u_light = drawn ? drawn[0] : rng_next4(&st->rng);
+    float4 u_bsdf = drawn ? drawn[1] : rng_next4(&st->rng);
+    if (drawn) st->rng.dimension += 2u;
+    float leaf_weight = 1.0f; /* a composite's leaf: its weight over its probability */
+#ifdef HAS_MAT_COMPOSITE
+    if (material_is_composite(mat)) { /* picked with u_bsdf.w, rescaled for the roulette */
+        float u_pick = u_bsdf.w;
+        mat = &scene->materials[resolve_material(scene->materials, sf.material,
+                                                 dot(sf.ns, wo_world),
+                                                 dot(sf.ng, wo_world) > 0.0f, &u_pick,
+                                                 &leaf_weight)];
+        u_bsdf.w = u_pick;
+    }
+#endif
 
 #ifdef PATH_AOVS
+    st->aovs.tint *= leaf_weight;
     aov_surface(&st->aovs, mat, sf, wo_world);
 #endif
 
@@ -204,21 +237,32 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
             w = mis_weight(st->bsdf_pdf_prev, light_pdf);
         }
 #endif
-        st->radiance += st->throughput * le * w;
+        st->radiance += st->throughput * le * (w * strategy_weight(st));
     }
     if (mat->type == MAT_EMISSION || st->depth >= MAX_BOUNCES) {
         st->alive = false;
         return;
     }
+    st->throughput *= leaf_weight; /* after the emission, which is the surface's, not the leaf's */
 
     float3 ns, ng;
     Frame frame = shading_frame(mat, &sf, wo_world, &ns, &ng);
     float3 wo = to_local(frame, wo_world);
     bool delta_material = material_is_delta(mat);
 
+#ifdef INTEGRATOR_MIXTURE
+    /* One-sample MIS (darts' path tracer mixture): this vertex uses light sampling or BSDF
+     * sampling, each with probability 1/2 (picked with u_bsdf.w, rescaled for the roulette),
+     * and what the strategy finds is weighted by 2 x the balance heuristic: f L / the mean of
+     * the two pdfs. The BSDF sample continues the path either way. */
+    bool light_picked = u_bsdf.w < 0.5f;
+    u_bsdf.w = fmin(light_picked ? 2.0f * u_bsdf.w : 2.0f * u_bsdf.w - 1.0f, 0x1.fffffep-1f);
+#else
+    const bool light_picked = true;
+#endif
+
     /* Next-event estimation. */
-    float4 u_light = drawn ? drawn[0] : rng_next4(&st->rng);
-    if (!delta_material) {
+    if (!delta_material && light_picked) {
         LightSample ls;
         /* Sample from the shadow ray's origin: sampled from sf.p but tested from the offset
          * point, rays near a sphere light's silhouette hit the sphere early (0.1-0.5% dark). */
@@ -244,6 +288,9 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
                     shadow->ray.origin = o;
                     shadow->ray.dir = ls.wi;
                     shadow->max_t = isinf(ls.dist) ? INF_F : ls.dist * (1.0f - 1e-4f);
+#ifdef INTEGRATOR_MIXTURE
+                    w *= 2.0f;
+#endif
                     shadow->contribution = st->throughput * f * ls.li * (w / ls.pdf);
                     shadow->pending = true;
                 }
@@ -254,8 +301,6 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     /* Continue the path by sampling the BSDF. */
     st->alive = false;
     BsdfSample bs;
-    float4 u_bsdf = drawn ? drawn[1] : rng_next4(&st->rng);
-    if (drawn) st->rng.dimension += 2u;
     if (!bsdf_sample(mat, wo, u_bsdf, &bs)) return;
     float3 wi_world = to_world(frame, bs.wi);
     if (dot(wi_world, ng) * bs.wi.z <= 0.0f && !material_transmits(mat)) return;
@@ -266,6 +311,9 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     st->specular_bounce = bs.delta != 0;
     st->bsdf_pdf_prev = bs.pdf;
     st->prev_p = sf.p;
+#ifdef INTEGRATOR_MIXTURE
+    st->strategy_weight = st->specular_bounce ? 1.0f : (light_picked ? 0.0f : 2.0f);
+#endif
 
 #ifdef RUSSIAN_ROULETTE
     if (st->depth + 1 >= RR_START_DEPTH) {

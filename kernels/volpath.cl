@@ -157,15 +157,25 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         Surface sf = surface_at(scene, ray, hit);
         __global const Material* mat = &scene->materials[sf.material];
         float3 wo_world = -ray.dir;
+        float leaf_weight = 1.0f; /* a composite's leaf (kernels/mix.cl): weight / probability */
+#ifdef HAS_MAT_COMPOSITE
+        if (material_is_composite(mat)) { /* an extra draw, in composite scenes only */
+            float u_pick = rng_next4(rng).x;
+            mat = &scene->materials[resolve_material(scene->materials, sf.material,
+                                                     dot(sf.ns, wo_world),
+                                                     dot(sf.ng, wo_world) > 0.0f, &u_pick,
+                                                     &leaf_weight)];
+        }
+#endif
 
         /* A null boundary: through it, into or out of its medium; not a bounce. */
         if (mat->type == MAT_TRANSPARENT) {
             if (++crossings > MAX_NULL_CROSSINGS * (MAX_BOUNCES + 1)) break;
-            beta *= V3(mat->color);
+            beta *= leaf_weight * V3(mat->color);
 #ifdef PATH_AOVS
             if (!aovs->done) { /* seen through: its colour tints, its normal stands if the path
                                   ends here */
-                aovs->tint *= V3(mat->color);
+                aovs->tint *= leaf_weight * V3(mat->color);
                 aovs->albedo = clamp(aovs->tint, 0.0f, 1.0f);
                 aovs->normal = dot(sf.ns, wo_world) >= 0.0f ? sf.ns : -sf.ns;
             }
@@ -176,6 +186,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             continue;
         }
 #ifdef PATH_AOVS
+        aovs->tint *= leaf_weight;
         aov_surface(aovs, mat, sf, wo_world);
 #endif
         if (sf.light >= 0 && dot(sf.ng, wo_world) > 0.0f) {
@@ -187,6 +198,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             radiance += emission_found(beta, r_u, r_l, specular, light_pdf, le);
         }
         if (mat->type == MAT_EMISSION || depth >= MAX_BOUNCES) break;
+        beta *= leaf_weight; /* after the emission: the surface's, not the leaf's */
 
         /* A surface vertex: as kernels/path.cl, with the media carried along. */
         float3 ns, ng;

@@ -36,10 +36,15 @@ Parameters, by ``"type"``:
   A mix or add is resolved at each path vertex to one of its leaf materials, picked with the
   probability of its weight (an add picks each half the time and doubles it), which is unbiased
   for the mixture and needs nothing of the BSDFs but their own sampling (kernels/bsdf.cl
-  resolve_material). Emission cannot be mixed yet: an emission leaf is an error.
+  resolve_material). An emission leaf emits its radiance times its weight (from the front
+  side, as emission does) and scatters nothing: Blender's glowing Mix and Add; under a
+  ``fresnel`` factor it is an error.
 - ``two sided``: ``both sides``, the material to use on both sides (a name or an object); the
   Blender exporter wraps every opaque material in one. pyrt's opaque materials are two-sided
   already, so the wrapper is its material, and a named wrapper names its material.
+- An entry of the ``materials`` list needs a ``name``, except the one the Blender exporter
+  writes for a material with a volume and no surface, ``{"type": "transparent", "interior
+  medium": "<name> volume"}``: it is named ``<name>``, as the mesh faces that use it say.
 - Any material may name an ``interior medium`` (pyrt/media.py): the medium inside the closed
   surfaces that use it; the name, or a medium object inline as the exporter writes volumes.
 - ``conductor`` (a smooth metal mirror) and ``rough conductor`` (GGX microfacets): ``color`` (a
@@ -137,7 +142,8 @@ class Material:
 
     @property
     def is_emissive(self) -> bool:
-        return self.type == layout.MAT_EMISSION and bool(np.any(self.color > 0))
+        emits = self.type == layout.MAT_EMISSION or self.type in COMPOSITES
+        return emits and bool(np.any(self.color > 0))
 
     @property
     def is_anisotropic(self) -> bool:
@@ -184,12 +190,14 @@ class MaterialTable:
         for item in items.items():
             name = item.string("name", "") if item.is_dict() else ""
             if not name:
+                name = _exporter_volume_name(item)
+            if not name:
                 item.fail("a material in the 'materials' list needs a 'name'")
             if name in self._declared:
                 item.child("name").fail(f"duplicate material name '{name}'")
             self._declared[name] = item
         for name, item in self._declared.items():
-            self.by_name(name, item.child("name"))
+            self.by_name(name, item.get("name") or item)
 
     def by_name(self, name: str, where: Node) -> int:
         if name in self.named:
@@ -202,6 +210,8 @@ class MaterialTable:
             where.fail(f"unknown material '{name}' (known materials: {known})")
         self._resolving.append(name)
         index = self.add(self._declared[name])
+        if not self.materials[index].name:
+            self.materials[index].name = name  # a wrapper's, or one the exporter left out
         self._resolving.pop()
         self.named[name] = index
         return index
@@ -228,21 +238,48 @@ class MaterialTable:
             return self._append(inner)
         material = parse_material(node)
         if material.type in COMPOSITES:
-            children = []
-            for key in ("a", "b"):
-                child = self.reference(node.child(key), depth + 1)
-                if self.materials[child].type == layout.MAT_EMISSION:
-                    node.child(key).fail(
-                        f"an emission material inside a '{type_name}' is not supported yet"
-                    )
-                children.append(child)
-            material.children = (children[0], children[1])
+            a, b = (self.reference(node.child(key), depth + 1) for key in ("a", "b"))
+            material.children = (a, b)
+            material.color = self._emitted(material, node)
         return self._append(material)
+
+    def _emitted(self, composite: Material, node: Node) -> np.ndarray:
+        """The radiance a composite emits: its emission leaves' radiance times their weights
+        (a path vertex that picks an emission leaf scatters nothing, so the rest is right)."""
+        weights = (
+            (1.0, 1.0)
+            if composite.type == layout.MAT_ADD
+            else (1 - composite.factor, composite.factor)
+        )
+        emitted = np.zeros(3)
+        for key, index, weight in zip(("a", "b"), composite.children, weights, strict=True):
+            child = self.materials[index]
+            if child.type == layout.MAT_EMISSION or (
+                child.type in COMPOSITES and child.is_emissive
+            ):
+                if composite.factor_ior > 0.0:
+                    node.child(key).fail(
+                        "emission under a fresnel mix factor is not supported (its weight "
+                        "would depend on the view)"
+                    )
+                emitted = emitted + weight * child.color
+        return emitted
 
     def _append(self, material: Material) -> int:
         self._resolve_interior(material)
         self.materials.append(material)
         return len(self.materials) - 1
+
+
+def _exporter_volume_name(item: Node) -> str:
+    """The Blender exporter writes a material that has a volume and no surface shader as
+    ``{"type": "transparent", "interior medium": "<name> volume"}`` without its name, while
+    the mesh's faces name it ``<name>``: the name the medium reference implies, or ""."""
+    medium = item.get("interior medium") if item.is_dict() else None
+    if medium is None or not medium.is_str():
+        return ""
+    reference = medium.as_str()
+    return reference[: -len(" volume")] if reference.endswith(" volume") else ""
 
 
 def _parse_composite(node: Node, kind: int, name: str) -> Material:

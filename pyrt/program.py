@@ -52,6 +52,7 @@ KERNEL_FILES = [
     "media.cl",
     "path.cl",
     "volpath.cl",
+    "utility_integrators.cl",
     "packet.cl",
     "accumulate.cl",
     "adaptive.cl",

@@ -173,7 +173,7 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
         scene.background = parse_background(root.child("background"))
     if root.has("accelerator"):
         accelerator = root.child("accelerator")
-        accelerator.check_keys({"type", "max prims in node", "split method"})
+        accelerator.check_keys({"type", "max prims in node", "max leaf size", "split method"})
         accelerator.string("type", "")  # any name: pyrt builds its own BVH
     if root.has("integrator"):
         scene.integrator = parse_integrator(root.child("integrator"))

@@ -141,12 +141,18 @@ CASES = [
         cli=False,
     ),
     Case(
-        "emission inside a mix",
+        "emission under a fresnel mix",
         with_material(
-            {"name": "m", "type": "mix", "a": "white", "b": {"type": "emission", "color": 1}}
+            {
+                "name": "m",
+                "type": "mix",
+                "factor": {"type": "fresnel", "ior": 1.5},
+                "a": "white",
+                "b": {"type": "emission", "color": 1},
+            }
         ),
         "materials[1].b",
-        "emission material inside a 'mix'",
+        "emission under a fresnel mix factor",
         cli=False,
     ),
     Case(

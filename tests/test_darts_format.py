@@ -121,6 +121,26 @@ def test_two_sided_is_the_material_it_wraps_bit_for_bit():
     assert np.array_equal(c.image, d.image)
 
 
+def glowing_world(material: dict) -> dict:
+    scene = copy.deepcopy(WORLD)
+    scene["materials"].append({"type": "diffuse", "color": 0.5, "name": "M"})
+    scene["surfaces"][2]["material"] = material
+    return scene
+
+
+def test_emission_in_a_mix_emits_its_weight_and_lights_the_scene():
+    # mix(emission 6, black diffuse, 0.4): the lamp emits 0.6 x 6 and reflects nothing; add
+    # of emission and black: 6. Each equals an emission of that radiance, seen and as a light.
+    black = {"type": "diffuse", "color": 0}
+    lamp = {"type": "emission", "color": 6}
+    mixed = glowing_world({"type": "mix", "factor": 0.4, "a": lamp, "b": black})
+    plain = glowing_world({"type": "emission", "color": 3.6})
+    assert_agree(render(scene_from_dict(mixed), 128, 10), render(scene_from_dict(plain), 128, 11))
+    added = glowing_world({"type": "add", "a": black, "b": lamp})
+    alone = glowing_world(lamp)
+    assert_agree(render(scene_from_dict(added), 128, 12), render(scene_from_dict(alone), 128, 13))
+
+
 def aimed_camera(target, offset, resolution=4) -> dict:
     """A camera of a tiny field of view at target + offset looking at target: every sample's
     ray meets the scene within 1e-4 of target, so the image mean is the value there."""
@@ -340,3 +360,192 @@ def test_normals_of_a_plane_and_of_the_sky():
     floor = image[-1]  # the bottom row sees the plane, the top row the sky
     np.testing.assert_allclose(floor, [[0, 1, 0]] * 8, atol=1e-6)
     assert np.all(image[0] == 0.0)
+
+
+# --- whole scenes in darts' own format ------------------------------------------------------------
+
+CUBE_OBJ = """# a unit cube, flat faces
+v -0.5 -0.5 -0.5
+v 0.5 -0.5 -0.5
+v 0.5 0.5 -0.5
+v -0.5 0.5 -0.5
+v -0.5 -0.5 0.5
+v 0.5 -0.5 0.5
+v 0.5 0.5 0.5
+v -0.5 0.5 0.5
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 4 8 7
+f 4 7 3
+f 1 5 8
+f 1 8 4
+f 2 3 7
+f 2 7 6
+"""
+
+
+def test_a_scene_with_every_darts_key_loads_and_renders(tmp_path):
+    (tmp_path / "assets").mkdir()
+    (tmp_path / "assets" / "cube.obj").write_text(CUBE_OBJ)
+    scene = {
+        "camera": {
+            "transform": {"from": [0, 0.51, 2.89], "at": [0, 0.4, -0.19], "up": [0, 1, 0]},
+            "vertical fov": 30.0,
+            "resolution": [32, 24],
+            "focus distance": 3.0,
+            "aperture diameter": 0.0,
+        },
+        "sampler": {"type": "independent", "samples": 4},
+        "background": [0, 0, 0],
+        "accelerator": {"type": "bbh", "split method": "sah", "max leaf size": 2},
+        "integrator": {
+            "type": "path tracer mis",
+            "max bounces": 64,
+            "recursive": False,
+            "russian roulette": True,
+            "power": 1,
+        },
+        "materials": [
+            {"type": "mix", "name": "varnished", "factor": {"type": "fresnel", "ior": 1.5},
+             "a": "base", "b": "varnish"},  # names defined further down
+            {"type": "diffuse", "name": "base", "color": {"type": "constant", "color": 0.5}},
+            {"type": "metal", "name": "varnish", "color": 0.9, "roughness": 0},
+            {"type": "phong", "name": "white", "color": 0.8, "exponent": 2},
+            {"type": "blinn-phong", "name": "shiny", "color": [0.8, 0.7, 0.6], "exponent": 50},
+            {"type": "dielectric", "name": "glass", "ior": 1.5},
+            {"type": "emission", "name": "light", "color": 7.5},
+            {"type": "mix", "name": "dull", "factor": 0.18, "a": "white", "b": "shiny"},
+        ],
+        "surfaces": [
+            {"type": "quad", "name": "back wall", "transform": [{"translate": [0, 0.42, 0]}],
+             "size": [1, 0.84], "material": "white"},
+            {"type": "quad", "name": "floor",
+             "transform": [{"rotate": [-90, 1, 0, 0]}, {"translate": [0, 0, 0.825]}],
+             "size": [1, 1.65], "material": "varnished"},
+            {"type": "quad", "transform": [{"rotate": [90, 1, 0, 0]},
+                                           {"translate": [0, 0.838, 0.77]}],
+             "size": 0.34, "material": "light"},
+            {"type": "sphere", "transform": {"translate": [0.232, 0.168, 0.77]},
+             "radius": 0.168, "material": "glass"},
+            {"type": "group", "transform": {"o": [-0.235, 0.1, 0.45], "x": [0.2, 0, 0],
+                                            "y": [0, 0.2, 0], "z": [0, 0, 0.2]},
+             "children": [
+                 {"type": "mesh", "filename": "assets/cube.obj", "material": "dull"},
+                 {"type": "triangle", "positions": [[-1, 1, 0], [1, 1, 0], [0, 2, 0]],
+                  "normals": [[0, 0, 1], [0, 0, 1], [0, 0, 1]],
+                  "uvs": [[0, 0], [1, 0], [0.5, 1]], "material": "shiny"},
+             ]},
+            {"type": "sphere", "transform": {"matrix": [0.1, 0, 0, 0.3, 0, 0.1, 0, 0.6, 0, 0,
+                                                        0.1, 0.3, 0, 0, 0, 1]},
+             "material": {"type": "lambertian", "color": [0.2, 0.8, 0.2]}},
+        ],
+    }  # fmt: skip
+    loaded = scene_from_dict(scene, tmp_path)
+    assert loaded.integrator.mis_power == 1.0
+    result = pyrt.render(loaded, seed=1)
+    assert result.stats.dropped_samples == 0
+    assert np.isfinite(result.image).all()
+    assert 0.01 < float(result.image.mean()) < 10.0
+
+
+# --- a scene exactly as darts' Blender exporter writes it -----------------------------------------
+
+
+def box_obj_lines(center, size, first_vertex: int, first_normal: int) -> list[str]:
+    """An axis-aligned flat-shaded box as Blender's OBJ writer writes it: 8 positions, one
+    normal per face (v//vn), triangulated, outward."""
+    c, h = np.asarray(center, float), 0.5 * np.asarray(size, float)
+    corners = [c + h * np.array([x, y, z]) for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)]
+    lines = [f"v {p[0]:.6f} {p[1]:.6f} {p[2]:.6f}" for p in corners]
+    faces = {  # outward normal: the corner indices (0-based, x fastest) counter-clockwise
+        (-1, 0, 0): (0, 4, 6, 2), (1, 0, 0): (1, 3, 7, 5), (0, -1, 0): (0, 1, 5, 4),
+        (0, 1, 0): (2, 6, 7, 3), (0, 0, -1): (0, 2, 3, 1), (0, 0, 1): (4, 5, 7, 6),
+    }  # fmt: skip
+    lines += [f"vn {n[0]} {n[1]} {n[2]}" for n in faces]
+    for k, quad in enumerate(faces.values()):
+        a, b, c2, d = (first_vertex + i for i in quad)
+        n = first_normal + k
+        lines += [f"f {a}//{n} {b}//{n} {c2}//{n}", f"f {a}//{n} {c2}//{n} {d}//{n}"]
+    return lines
+
+
+def exporter_obj() -> str:
+    lines = ["# Blender 4.2 OBJ File", "mtllib scene.mtl", "o Floor"]
+    groups = [
+        ("Floor", (0, -0.05, 0), (6, 0.1, 6), "Wall"),
+        ("Block", (-1.0, 0.5, 0), (0.8, 1.0, 0.8), "Brushed Metal"),
+        ("Smoke", (0.0, 0.6, -0.5), (0.8, 1.2, 0.8), "Smoke"),
+        ("Glass", (1.0, 0.4, 0.3), (0.6, 0.8, 0.6), "Frosted Glass"),
+        ("Mixed", (0.2, 0.25, 1.0), (0.5, 0.5, 0.5), "Mixed_Paint"),
+    ]
+    for k, (obj, center, size, material) in enumerate(groups):
+        lines += [f"o {obj}", f"usemtl {material.replace(' ', '_')}"]
+        lines += box_obj_lines(center, size, 1 + 8 * k, 1 + 6 * k)
+    return "\n".join(lines) + "\n"
+
+
+EXPORTER_SCENE = {
+    "camera": {
+        "transform": {"matrix": [1, 0, 0, 0, 0, 0.9701, 0.2425, 2.5, 0, -0.2425, 0.9701, 6.0,
+                                 0, 0, 0, 1]},
+        "vertical fov": 39.6,
+        "resolution": [40, 30],
+    },
+    "sampler": {"type": "independent", "samples": 8},
+    "background": {"type": "background", "color": [0.05, 0.06, 0.08]},
+    "integrator": {"type": "volume path tracer mis", "max bounces": 8},
+    "media": [
+        {"name": "Smoke_volume", "type": "homogeneous", "albedo": [0.8, 0.8, 0.8],
+         "total": [1.5, 1.5, 1.5], "real fraction": 1.0,
+         "phase function": {"type": "hg", "g": 0.3}},
+    ],
+    "materials": [
+        {"type": "diffuse", "name": "default", "color": 0.2},
+        {"name": "Wall", "type": "two sided",
+         "both sides": {"type": "diffuse", "color": [0.6, 0.6, 0.55], "roughness": 0.5}},
+        {"name": "Brushed_Metal", "type": "two sided",
+         "both sides": {"type": "rough conductor", "distribution": "ggx", "roughness": 0.3,
+                        "anisotropy": 0.5, "color": [0.9, 0.8, 0.7]}},
+        {"type": "transparent", "interior medium": "Smoke volume"},
+        {"name": "Frosted_Glass", "type": "rough dielectric", "roughness": 0.2,
+         "distribution": "ggx", "ior": 1.45, "reflectance": [0.95, 0.95, 1.0],
+         "transmittance": [0.95, 0.95, 1.0]},
+        {"name": "Mixed_Paint", "type": "mix", "factor": 0.3,
+         "a": {"type": "two sided", "both sides": {"type": "diffuse", "color": [0.8, 0.1, 0.1],
+                                                     "roughness": 0}},
+         "b": {"type": "add",
+               "a": {"type": "two sided", "both sides": {"type": "conductor",
+                                                          "color": [1, 1, 1]}},
+               "b": {"type": "emission", "color": [2.0, 1.5, 1.0]}}},
+        {"name": "Lamp", "type": "emission", "color": [20, 20, 18]},
+    ],
+    "surfaces": [
+        {"type": "mesh", "name": "scene", "filename": "meshes/scene.obj", "material": "default",
+         "vertex colorspace": "srgb"},
+        {"type": "quad", "size": [1, 1], "material": "Lamp",
+         "transform": {"matrix": [1, 0, 0, 0, 0, -1, 0, 3.0, 0, 0, -1, 0, 0, 0, 0, 1]}},
+        {"type": "point light", "power": [30, 30, 30], "radius": 0.1,
+         "transform": {"translate": [2, 2.5, 2]}},
+    ],
+}  # fmt: skip
+
+
+def test_a_scene_as_the_blender_exporter_writes_it_loads_and_renders(tmp_path):
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "scene.obj").write_text(exporter_obj())
+    scene = scene_from_dict(copy.deepcopy(EXPORTER_SCENE), tmp_path)
+    by_name = {m.name: m for m in scene.materials}
+    # the nameless volume material takes the name its medium implies, and its faces find it
+    assert "Smoke" in by_name and by_name["Smoke"].interior_medium == 0
+    assert scene.integrator.kind == "volpath"
+    # every usemtl group took its own material: five meshes, none in the default grey
+    default = scene.materials.index(by_name["default"])
+    assert len(scene.meshes) == 5 and all(m.material != default for m in scene.meshes)
+    result = pyrt.render(scene, seed=2)
+    assert result.stats.dropped_samples == 0
+    assert np.isfinite(result.image).all()
+    assert 0.01 < float(result.image.mean()) < 10.0
