@@ -167,8 +167,15 @@ inline Frame shading_frame(__global const Material* mat, const Surface* sf, floa
         *ng = -*ng;
     }
 #ifdef HAS_ANISOTROPY
-    return mat->alpha_u != mat->alpha_v ? frame_from_normal_tangent(*ns, sf->dpdu)
-                                        : frame_from_normal(*ns);
+    if (mat->alpha_u == mat->alpha_v) return frame_from_normal(*ns);
+    Frame frame = frame_from_normal_tangent(*ns, sf->dpdu);
+    if (mat->tangent_rotation != 0.0f) { /* Blender's Rotation: the tangent turns about n */
+        float c = cos(mat->tangent_rotation), s = sin(mat->tangent_rotation);
+        float3 t = c * frame.t + s * frame.b;
+        frame.b = cross(frame.n, t);
+        frame.t = t;
+    }
+    return frame;
 #else
     return frame_from_normal(*ns);
 #endif

@@ -86,7 +86,8 @@ MATERIAL = np.dtype(
         ("roughness", F),  # darts metal: fuzz radius
         ("k", F, 3),
         ("alpha_u", F),  # GGX alpha along the tangent
-        ("pad1", F, 3),
+        ("tangent_rotation", F),  # anisotropic microfacets: radians about the normal
+        ("pad1", F, 2),
         ("alpha_v", F),  # GGX alpha along the bitangent
         # Composite materials (mix, add: pyrt/materials.py), resolved to one of their two
         # children at each vertex (kernels/bsdf.cl resolve_material)

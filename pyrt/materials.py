@@ -71,6 +71,7 @@ Parameters, by ``"type"``:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -139,6 +140,7 @@ class Material:
     children: tuple[int, int] = (-1, -1)  # mix and add: the indices of a and b
     factor: float = 0.5  # mix: the weight of b
     factor_ior: float = 0.0  # mix: > 0, the weight of b is the Fresnel reflectance of this IOR
+    tangent_rotation: float = 0.0  # anisotropic microfacets: the tangent's turn, radians
 
     @property
     def is_emissive(self) -> bool:
@@ -368,7 +370,15 @@ def _parse_material(node: Node, kind: int) -> Material:
 
 
 CONDUCTOR_KEYS = {"type", "name", "color", "eta", "k", "material", "interior medium"}
-ROUGHNESS_KEYS = {"distribution", "roughness", "alpha", "alpha u", "alpha v", "anisotropy"}
+ROUGHNESS_KEYS = {
+    "distribution",
+    "roughness",
+    "alpha",
+    "alpha u",
+    "alpha v",
+    "anisotropy",
+    "rotation",
+}
 DEFAULT_ALPHA = 0.1
 
 
@@ -378,7 +388,9 @@ def _parse_conductor(node: Node, kind: int, name: str) -> Material:
     node.check_keys(CONDUCTOR_KEYS | ROUGHNESS_KEYS)
     tint = _nonnegative_color(node, "color", 1.0)
     eta, k = _conductor_ior(node)
-    if kind == layout.MAT_CONDUCTOR and not any(node.has(key) for key in ROUGHNESS_KEYS):
+    if kind == layout.MAT_CONDUCTOR and not any(
+        node.has(key) for key in ROUGHNESS_KEYS - {"rotation"}
+    ):
         return Material(kind, name, color=tint, eta=eta, k=k)
     kind = layout.MAT_ROUGH_CONDUCTOR
     distribution = _distribution(node)
@@ -394,7 +406,14 @@ def _parse_conductor(node: Node, kind: int, name: str) -> Material:
         alpha_u=alpha_u,
         alpha_v=alpha_v,
         distribution=distribution,
+        tangent_rotation=_tangent_rotation(node),
     )
+
+
+def _tangent_rotation(node: Node) -> float:
+    """Blender's Rotation of the anisotropy tangent, a fraction of a turn (0.25 = 90 degrees)
+    counter-clockwise about the normal: radians."""
+    return 2.0 * math.pi * (node.number("rotation", 0.0) % 1.0)
 
 
 DIELECTRIC_KEYS = {"type", "name", "interior medium", "ior", "reflectance", "transmittance"}
@@ -420,7 +439,13 @@ def _parse_rough_or_thin_dielectric(node: Node, kind: int, name: str) -> Materia
     if alpha_u == 0.0 and alpha_v == 0.0:
         return Material(layout.MAT_DIELECTRIC, name, **optics)  # no roughness: smooth glass
     return Material(
-        kind, name, alpha_u=alpha_u, alpha_v=alpha_v, distribution=distribution, **optics
+        kind,
+        name,
+        alpha_u=alpha_u,
+        alpha_v=alpha_v,
+        distribution=distribution,
+        tangent_rotation=_tangent_rotation(node),
+        **optics,
     )
 
 
@@ -515,6 +540,7 @@ def material_records(materials: list[Material]) -> np.ndarray:
         r["k"] = m.k
         r["alpha_u"] = m.alpha_u
         r["alpha_v"] = m.alpha_v
+        r["tangent_rotation"] = m.tangent_rotation
         r["distribution"] = m.distribution
         r["child"] = m.children
         r["factor"] = m.factor

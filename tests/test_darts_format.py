@@ -141,6 +141,17 @@ def test_emission_in_a_mix_emits_its_weight_and_lights_the_scene():
     assert_agree(render(scene_from_dict(added), 128, 12), render(scene_from_dict(alone), 128, 13))
 
 
+def test_blender_rotation_turns_the_anisotropy_tangent():
+    # a quarter turn of the tangent swaps the roles of alpha u and alpha v
+    turned = {"type": "rough conductor", "alpha u": 0.05, "alpha v": 0.4, "rotation": 0.25}
+    swapped = {"type": "rough conductor", "alpha u": 0.4, "alpha v": 0.05}
+    assert_agree(render(world_with(turned), 192, 14), render(world_with(swapped), 192, 15))
+    # and the exporter's rotation 0 changes nothing
+    unturned = {"type": "rough conductor", "roughness": 0.3, "anisotropy": 0.5, "rotation": 0}
+    plain = {"type": "rough conductor", "roughness": 0.3, "anisotropy": 0.5}
+    assert np.array_equal(render(world_with(unturned), 4).image, render(world_with(plain), 4).image)
+
+
 def aimed_camera(target, offset, resolution=4) -> dict:
     """A camera of a tiny field of view at target + offset looking at target: every sample's
     ray meets the scene within 1e-4 of target, so the image mean is the value there."""
