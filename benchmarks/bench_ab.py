@@ -16,11 +16,20 @@ of --repeats), so a ratio compares like with like.
     python benchmarks/bench_ab.py define NAME [--scenes cornell_diffuse] [--spp 8] [--repeats 5]
         a kernel change behind a temporary preprocessor define: the scenes rendered by
         programs built with and without -DNAME, with the largest pixel difference
+    python benchmarks/bench_ab.py revision REV [--scenes cornell_box] [--spp 16] [--repeats 5]
+        this tree against git revision REV (checked out in a temporary worktree): each run a
+        fresh process per side, interleaved, timing the render alone (kernels cached), with
+        the largest pixel difference of the two images
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -205,10 +214,77 @@ def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
         )
 
 
+# Run in a fresh interpreter inside one side's tree: render a shipped scene, print the render's
+# Msamples/s (after a warm-up render that builds or loads the kernels) and the image's path.
+_REVISION_RUN = """
+import sys, time, numpy as np, pyrt
+scene = pyrt.load_scene(sys.argv[1]); spp = int(sys.argv[2])
+renderer = pyrt.Renderer(scene)
+renderer.render(spp=1, seed=1)
+start = time.perf_counter(); result = renderer.render(spp=spp, seed=1)
+seconds = time.perf_counter() - start
+np.save(sys.argv[3], result.image)
+print(scene.camera.width * scene.camera.height * spp / seconds / 1e6)
+"""
+
+
+def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -> None:
+    here = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        subprocess.run(
+            ["git", "-C", str(here), "worktree", "add", "--detach", str(base), revision],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            for name in scene_names:
+                scene = SCENES / f"{name}.json"
+                rates: dict[str, list[float]] = {"this tree": [], revision: []}
+                images = {}
+                for _ in range(repeats):
+                    for side, root in (("this tree", here), (revision, base)):
+                        out = Path(tmp) / f"{len(images)}.npy"
+                        run = subprocess.run(
+                            [sys.executable, "-c", _REVISION_RUN, str(scene), str(spp), str(out)],
+                            cwd=root,
+                            env={**os.environ, "PYTHONPATH": str(root)},
+                            check=True,
+                            capture_output=True,
+                            text=True,
+                        )
+                        rates[side].append(float(run.stdout.split()[-1]))
+                        images[side] = np.load(out)
+                diff = float(np.abs(images["this tree"] - images[revision]).max())
+                best = {side: max(r) for side, r in rates.items()}
+                print(
+                    json.dumps(
+                        {
+                            "scene": name,
+                            "spp": spp,
+                            "msamples_per_s": rates,
+                            "best": best,
+                            "ratio_best": best["this tree"] / best[revision],
+                            "max_pixel_difference": diff,
+                        }
+                    )
+                )
+        finally:
+            subprocess.run(
+                ["git", "-C", str(here), "worktree", "remove", "--force", str(base)],
+                check=False,
+                capture_output=True,
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["packets", "packet-limit", "bvh-width", "define"])
-    parser.add_argument("name", nargs="?", help="define: the preprocessor name to A/B")
+    parser.add_argument(
+        "which", choices=["packets", "packet-limit", "bvh-width", "define", "revision"]
+    )
+    parser.add_argument(
+        "name", nargs="?", help="define: the preprocessor name; revision: the git revision"
+    )
     parser.add_argument("--scenes", default="cornell_diffuse")
     parser.add_argument("--shapes", default="16,32,64,128")
     parser.add_argument("--spp", type=int, default=8)
@@ -220,6 +296,10 @@ def main() -> None:
     elif args.which == "packet-limit":
         counts = [int(n) for n in args.shapes.split(",")]
         ab_packets(args.spp, args.repeats or 3, {f"{n} shapes": spheres_scene(n) for n in counts})
+    elif args.which == "revision":
+        if not args.name:
+            parser.error("revision needs the git REV to compare with")
+        ab_revision(args.name, args.scenes.split(","), args.spp, args.repeats or 5)
     elif args.which == "define":
         if not args.name:
             parser.error("define needs the preprocessor NAME")
