@@ -129,3 +129,21 @@ def conductor_reference(wo: np.ndarray, wi: np.ndarray, au: float, av: float, di
     pdf = d / (1.0 + lo) / (4.0 * wo[:, 2])
     ok = (wo[:, 2] > 0) & (wi[:, 2] > 0)
     return np.where(ok, f_cos, 0.0), np.where(ok, pdf, 0.0)
+
+
+# ---- renders ----
+
+
+def max_z_between(a, b, blocks: int = 4) -> float:
+    """Largest |difference| / standard error of block means of two independent renders."""
+    h, w = a.image.shape[:2]
+    ys, xs = np.linspace(0, h, blocks + 1).astype(int), np.linspace(0, w, blocks + 1).astype(int)
+    worst = 0.0
+    for i in range(blocks):
+        for j in range(blocks):
+            sl = (slice(ys[i], ys[i + 1]), slice(xs[j], xs[j + 1]))
+            n = a.image[sl].shape[0] * a.image[sl].shape[1]
+            diff = a.image[sl].mean(axis=(0, 1)) - b.image[sl].mean(axis=(0, 1))
+            var = a.variance_of_mean[sl].sum(axis=(0, 1)) + b.variance_of_mean[sl].sum(axis=(0, 1))
+            worst = max(worst, float(np.max(np.abs(diff) / np.sqrt(var / n**2 + 1e-30))))
+    return worst

@@ -12,7 +12,15 @@ import math
 import harness
 import numpy as np
 import pytest
-from bsdf_helpers import conductor_reference, evaluate, sample, smith_lambda, uniforms, unit
+from bsdf_helpers import (
+    conductor_reference,
+    evaluate,
+    max_z_between,
+    sample,
+    smith_lambda,
+    uniforms,
+    unit,
+)
 from chi2 import (
     Chi2Result,
     assert_directions_follow_pdf,
@@ -952,21 +960,6 @@ def triangle_plate(uv_of) -> list[dict]:
             entry["uvs"] = [list(uv_of(*corners[i])) for i in tri]
         out.append(entry)
     return out
-
-
-def max_z_between(a, b, blocks: int = 4) -> float:
-    """Largest |difference| / standard error of block means of two independent renders."""
-    h, w = a.image.shape[:2]
-    ys, xs = np.linspace(0, h, blocks + 1).astype(int), np.linspace(0, w, blocks + 1).astype(int)
-    worst = 0.0
-    for i in range(blocks):
-        for j in range(blocks):
-            sl = (slice(ys[i], ys[i + 1]), slice(xs[j], xs[j + 1]))
-            n = a.image[sl].shape[0] * a.image[sl].shape[1]
-            diff = a.image[sl].mean(axis=(0, 1)) - b.image[sl].mean(axis=(0, 1))
-            var = a.variance_of_mean[sl].sum(axis=(0, 1)) + b.variance_of_mean[sl].sum(axis=(0, 1))
-            worst = max(worst, float(np.max(np.abs(diff) / np.sqrt(var / n**2 + 1e-30))))
-    return worst
 
 
 def test_tangent_follows_uvs_and_falls_back_to_world_x():

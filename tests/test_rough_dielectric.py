@@ -24,6 +24,7 @@ from bsdf_helpers import (
     direction,
     evaluate,
     fresnel_dielectric,
+    max_z_between,
     ndf,
     sample,
     smith_lambda,
@@ -31,7 +32,11 @@ from bsdf_helpers import (
     unit,
 )
 from chi2 import Chi2Result, directions_chi2, sidak_alpha
+from scipy import stats
 from scipy.interpolate import PchipInterpolator
+
+import pyrt
+from pyrt import SceneError, layout
 
 IOR = 1.5
 DISTRIBUTIONS = ["ggx", "beckmann"]
@@ -182,11 +187,14 @@ def fresnel_condition(wo: np.ndarray, wi: np.ndarray, ior: float = IOR) -> np.nd
     return np.where(wo[:, 2] * wi[:, 2] < 0, kappa, 0.0)
 
 
-def assert_close(actual: np.ndarray, ref: np.ndarray, wo: np.ndarray, wi: np.ndarray) -> None:
-    """|actual - ref| <= (2e-3 + 4 * 2^-24 * kappa) |ref|: the float32 kernels' precision (as
-    the conductor's tests take it) plus the rounding of cos_o propagated through 1 - F near
-    total internal reflection (fresnel_condition); exact zeros where the reference is 0."""
-    tol = (2e-3 + 4 * 2.0**-24 * fresnel_condition(wo, wi)) * np.abs(ref)
+def assert_close(
+    actual: np.ndarray, ref: np.ndarray, wo: np.ndarray, wi: np.ndarray, renderers: int = 1
+) -> None:
+    """|actual - ref| <= (2e-3 + 4 renderers 2^-24 kappa) |ref|: the float32 kernels'
+    precision (as the conductor's tests take it) plus the rounding of the cosines propagated
+    through 1 - F near total internal reflection (fresnel_condition), once per float32
+    renderer compared; exact zeros where the reference is 0."""
+    tol = (2e-3 + 4 * renderers * 2.0**-24 * fresnel_condition(wo, wi)) * np.abs(ref)
     bad = ~(np.abs(actual - ref) <= tol + 1e-30)
     assert not bad.any(), (
         f"{bad.sum()} of {len(ref)} values differ, e.g. at {np.flatnonzero(bad)[:4]}: "
@@ -706,3 +714,340 @@ def test_thin_dielectric_matches_closed_form(h, ior, side):
             continue
         sigma = math.sqrt(r * (1 - r) / n)
         assert abs(reflected.mean() - r) <= 5 * sigma, (theta, reflected.mean(), r, sigma)
+
+
+# ---- Mitsuba 3's roughdielectric ----
+
+
+def _mitsuba():
+    import mitsuba as mi
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    return mi
+
+
+def mitsuba_bsdf(mi, dist: str, alpha: float, ior: float):
+    return mi.load_dict(
+        {
+            "type": "roughdielectric",
+            "distribution": dist,
+            "alpha": alpha,
+            "int_ior": ior,
+            "ext_ior": 1.0,  # Mitsuba's default is air (1.000277)
+            "sample_visible": True,
+        }
+    )
+
+
+def mitsuba_f_over_g(dist: str, alpha: float, ior: float, wo: np.ndarray, wi: np.ndarray):
+    """Mitsuba's f cos (its wi is pyrt's wo, its wo pyrt's wi; both return f |cos| of the
+    light's direction, for radiance) over its own masking term G (the separable G1 G1, for
+    Beckmann with Walter's rational fit of G1) at its half vector."""
+    mi = _mitsuba()
+    bsdf = mitsuba_bsdf(mi, dist, alpha, ior)
+    kind = mi.MicrofacetType.GGX if dist == "ggx" else mi.MicrofacetType.Beckmann
+    distr = mi.MicrofacetDistribution(kind, alpha, alpha, True)
+    ctx, si = mi.BSDFContext(), mi.SurfaceInteraction3f()
+    out = np.zeros(len(wo))
+    for i in range(len(wo)):
+        si.wi = mi.Vector3f(*wo[i])
+        light = mi.Vector3f(*wi[i])
+        reflect = wo[i, 2] * wi[i, 2] > 0
+        eta = ior if wo[i, 2] > 0 else 1.0 / ior
+        m = unit(wo[i] + wi[i] * (1.0 if reflect else eta))
+        m = m * math.copysign(1.0, m[2])
+        g = distr.G(si.wi, light, mi.Vector3f(*m))
+        out[i] = bsdf.eval(ctx, si, light)[0] / g if g > 0 else 0.0
+    return out
+
+
+@pytest.mark.parametrize("dist", DISTRIBUTIONS)
+def test_matches_mitsuba_roughdielectric_eval(h, dist):
+    """Mitsuba 3's roughdielectric (alpha 0.3, ior 1.5) on direction pairs from both sides,
+    reflection and transmission (half of them drawn by pyrt's sampler). Mitsuba's masking term
+    is the separable G1(wo) G1(wi) (and for Beckmann a rational fit of G1), pyrt's the
+    height-correlated 1 / (1 + Lambda(wo) + Lambda(wi)), so each side's f cos is divided by
+    its own term (pyrt's from the float64 reference, tested above): what remains, D, Fresnel,
+    the refraction Jacobian and the (n_i / n_t)^2 scale, must agree to the precision of two
+    float32 renderers (assert_close with twice the conditioning term). Negative controls:
+    Mitsuba with alpha 0.33 or ior 1.45 misses the same bound on most pairs."""
+    wo, wi = direction_pairs(h, ROUGH[(dist, 0.3)], 1200, 31, min_cos=0.05)
+    _, f_cos = evaluate(h, ROUGH[(dist, 0.3)], wo, wi)
+    g2 = 1.0 / (1.0 + smith_lambda(wo, 0.3, 0.3, dist) + smith_lambda(wi, 0.3, 0.3, dist))
+    ours = f_cos[:, 0] / g2
+    theirs = mitsuba_f_over_g(dist, 0.3, IOR, wo, wi)
+    big = np.maximum(ours, theirs) > 1e-4 * theirs.max()
+    transmitted = wo[:, 2] * wi[:, 2] < 0
+    assert (big & transmitted).sum() > 300 and (big & ~transmitted).sum() > 300
+    assert_close(ours[big], theirs[big], wo[big], wi[big], renderers=2)
+    for alpha, ior in [(0.33, IOR), (0.3, 1.45)]:
+        wrong = mitsuba_f_over_g(dist, alpha, ior, wo[big], wi[big])
+        tol = (2e-3 + 8 * 2.0**-24 * fresnel_condition(wo[big], wi[big])) * wrong
+        assert np.mean(np.abs(ours[big] - wrong) > tol) > 0.5, (alpha, ior)
+
+
+def lobe_statistics(wi: np.ndarray, accepted: np.ndarray, wo_z: float) -> np.ndarray:
+    """Per sample: [reflected, transmitted, and of each lobe wi_x, wi_y, |wi_z| and
+    wi_x^2 + wi_y^2] (0 where rejected or in the other lobe), whose means are the lobes'
+    probabilities, mean directions and spreads."""
+    reflected = accepted & (wi[:, 2] * wo_z > 0)
+    transmitted = accepted & (wi[:, 2] * wo_z < 0)
+    cols = [reflected, transmitted]
+    for lobe in (reflected, transmitted):
+        x, y = lobe * wi[:, 0], lobe * wi[:, 1]
+        cols += [x, y, lobe * np.abs(wi[:, 2]), x * x + y * y]
+    return np.stack(cols, axis=1).astype(np.float64)
+
+
+MITSUBA_SAMPLE_CASES = [
+    (dist, side, theta)
+    for dist in DISTRIBUTIONS
+    for side, theta in [("outside", 0.0), ("outside", 60.0), ("inside", 30.0), ("inside", 60.0)]
+]
+
+
+@pytest.mark.parametrize(("dist", "side", "theta"), MITSUBA_SAMPLE_CASES)
+def test_sampled_directions_match_mitsuba(h, dist, side, theta):
+    """pyrt's and Mitsuba's sampling of alpha 0.3, ior 1.5, each 100000 samples with its
+    own fixed seed: the probabilities of reflection and transmission and the mean direction of
+    each lobe agree within z standard errors of the difference (both sample variances), z the
+    two-sided normal quantile of 1e-3 Sidak-corrected over 10 statistics and these cases. The
+    weights are not compared (Mitsuba's carry its separable G). Negative controls: pyrt with
+    alpha 0.33 or ior 1.45 against the same Mitsuba samples exceeds the bound."""
+    n = 100_000
+    wo = wo_of(theta, side)
+    mi = _mitsuba()
+    bsdf = mitsuba_bsdf(mi, dist, 0.3, IOR)
+    ctx, si = mi.BSDFContext(), mi.SurfaceInteraction3f()
+    si.wi = mi.Vector3f(*wo)
+    u = np.random.default_rng(41 + MITSUBA_SAMPLE_CASES.index((dist, side, theta))).random((n, 3))
+    theirs_wi, theirs_ok = np.zeros((n, 3)), np.zeros(n, dtype=bool)
+    for i in range(n):
+        bs, weight = bsdf.sample(
+            ctx, si, float(u[i, 0]), mi.Point2f(float(u[i, 1]), float(u[i, 2]))
+        )
+        theirs_wi[i] = [bs.wo[0], bs.wo[1], bs.wo[2]]
+        theirs_ok[i] = bs.pdf > 0 and weight[0] > 0
+    theirs = lobe_statistics(theirs_wi, theirs_ok, wo[2])
+    k = len(MITSUBA_SAMPLE_CASES) * theirs.shape[1]
+    z_crit = float(stats.norm.isf(sidak_alpha(1e-3, k) / 2.0))
+
+    def worst_z(material: int) -> float:
+        out = sample(h, material, wo, uniforms(n, 43))
+        ours = lobe_statistics(out["wi"], out["pdf"] > 0, wo[2])
+        diff = ours.mean(axis=0) - theirs.mean(axis=0)
+        sigma = np.sqrt(ours.var(axis=0, ddof=1) / n + theirs.var(axis=0, ddof=1) / n)
+        return float(np.max(np.abs(diff) / np.maximum(sigma, 1e-12)))
+
+    assert worst_z(ROUGH[(dist, 0.3)]) < z_crit
+    assert worst_z(WRONG_ALPHA[dist]) > z_crit
+    assert worst_z(WRONG_IOR[dist]) > z_crit
+
+
+# ---- renders ----
+
+
+def furnace_scene(material: dict, size: int = 32) -> dict:
+    """A sphere of the material under a uniform sky of radiance 1, seen by the path tracer
+    with BSDF sampling only (no Russian roulette, 64 bounces)."""
+    return {
+        "camera": {
+            "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 30,
+            "resolution": [size, size],
+        },
+        "background": 1.0,
+        "integrator": {"type": "path tracer mats", "max bounces": 64, "russian roulette": False},
+        "materials": [{"name": "glass", **material}],
+        "surfaces": [{"type": "sphere", "radius": 1.0, "material": "glass"}],
+    }
+
+
+@pytest.mark.parametrize(
+    "material",
+    [
+        {"type": "rough dielectric", "alpha": 1e-3},
+        {"type": "rough dielectric", "alpha": 0.05, "distribution": "beckmann"},
+        {"type": "rough dielectric", "alpha": 0.3},
+        {"type": "rough dielectric", "alpha": 0.8, "distribution": "beckmann"},
+        {"type": "thin dielectric", "ior": 1.5},
+    ],
+    ids=["ggx-0.001", "beckmann-0.05", "ggx-0.3", "beckmann-0.8", "thin"],
+)
+def test_furnace_never_gains_energy(material):
+    """A path that leaves the sphere crossed its surface an even number of times, so the
+    radiance scales 1 / eta^2 in and eta^2 out cancel and its weight is a product of
+    descaled weights, each at most 1: no pixel exceeds 1 (+ 1e-5, float32), the sky is 1.
+    The thin dielectric (tints 1) loses nothing, R' + T' = 1: every pixel is 1; alpha 1e-3
+    loses only what masking takes (Lambda < 1e-5 below 80 degrees), so the sphere's centre
+    (incidence below 30 degrees) is 1 to 1e-4."""
+    size = 32
+    result = pyrt.render(harness.scene_from_dict(furnace_scene(material, size)), spp=64, seed=3)
+    assert result.stats.dropped_samples == 0
+    image = result.image.astype(np.float64)
+    assert image.max() <= 1.0 + 1e-5
+    corners = image[[0, 0, -1, -1], [0, -1, 0, -1]]  # they see the sky only
+    np.testing.assert_allclose(corners, 1.0, rtol=1e-6)
+    centre = image[12:20, 12:20]
+    if material["type"] == "thin dielectric":
+        np.testing.assert_allclose(image, 1.0, rtol=1e-6)
+    elif material["alpha"] == 1e-3:
+        assert centre.min() >= 1.0 - 1e-4
+
+
+def glass_scene(integrator: str, glass: list[dict]) -> dict:
+    """A rough glass pane (one interface, so next-event estimation reaches the lamp through
+    it) and a rough glass sphere in front of a quad lamp, in the dark: every path that
+    carries light has passed rough glass."""
+    return {
+        "camera": {
+            "transform": {"from": [0, 0.6, 3.6], "at": [0, 0.5, 0], "up": [0, 1, 0]},
+            "vertical fov": 30,
+            "resolution": [40, 24],
+        },
+        "integrator": {"type": integrator, "max bounces": 6},
+        "materials": [
+            {"name": "lamp", "type": "emission", "color": 2.0},
+            {"name": "pane", **glass[0]},
+            {"name": "ball", **glass[1]},
+        ],
+        "surfaces": [
+            {
+                "type": "quad",
+                "size": [4.0, 3.0],
+                "material": "lamp",
+                "transform": {"translate": [0.0, 0.6, -1.5]},  # facing the camera (+z)
+            },
+            {
+                "type": "quad",
+                "size": [3.0, 2.0],
+                "material": "pane",
+                "transform": {"translate": [0.0, 0.5, -0.3]},
+            },
+            {
+                "type": "sphere",
+                "radius": 0.35,
+                "material": "ball",
+                "transform": {"translate": [-0.5, 0.45, 0.2]},
+            },
+        ],
+    }
+
+
+@pytest.mark.parametrize(
+    "glass",
+    [
+        [
+            {"type": "rough dielectric", "alpha": 0.5},
+            {"type": "rough dielectric", "alpha": 0.1, "distribution": "beckmann"},
+        ],
+        [
+            {"type": "rough dielectric", "alpha u": 0.2, "alpha v": 0.6, "ior": 1.33},
+            {"type": "thin dielectric", "ior": 1.5},
+        ],
+    ],
+    ids=["isotropic", "anisotropic-and-thin"],
+)
+def test_integrators_agree_through_rough_glass(glass):
+    """BSDF sampling alone, light sampling, MIS, the volumetric path tracer and one-sample
+    MIS weight the same paths differently: they agree only if the rough dielectric's pdf is
+    the density its sampling draws and its transmission is evaluated for light behind the
+    surface, and if every integrator lets its refracted directions through (material_
+    transmits). The means of 2 x 2 blocks within 5 sigma (Sidak over 4 blocks x 3 channels x
+    3 pairs would allow 3.9). Power, measured: with the rough dielectric's refraction eval
+    10% too large, light sampling's image is 8% brighter, 7 sigma."""
+    renders = {}
+    for integrator in ("path tracer mats", "path tracer nee", "path tracer mis", "volpath"):
+        scene = harness.scene_from_dict(glass_scene(integrator, glass))
+        renders[integrator] = pyrt.render(scene, spp=1024, seed=7)
+        assert renders[integrator].stats.dropped_samples == 0
+    mis = renders["path tracer mis"]
+    assert float(mis.image.mean()) > 0.2
+    for integrator in ("path tracer mats", "path tracer nee", "volpath"):
+        assert max_z_between(renders[integrator], mis, blocks=2) < 5.0, integrator
+
+
+# ---- parsing ----
+
+
+def material_of(material: dict) -> pyrt.materials.Material:
+    scene = harness.scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [{"name": "m", **material}],
+            "surfaces": [{"type": "sphere", "material": "m"}],
+        }
+    )
+    return scene.materials[0]
+
+
+def test_parse_rough_and_thin_dielectrics():
+    m = material_of({"type": "rough dielectric", "roughness": 0.5})
+    assert m.type == layout.MAT_ROUGH_DIELECTRIC and (m.alpha_u, m.alpha_v) == (0.25, 0.25)
+    assert m.distribution == layout.MICROFACET_GGX and m.ior == 1.5  # the defaults
+    np.testing.assert_allclose([m.color, m.color2], 1.0)
+    m = material_of(
+        {
+            "type": "rough dielectric",
+            "alpha": 0.3,
+            "distribution": "beckmann",
+            "ior": 1.33,
+            "reflectance": [0.9, 0.8, 0.7],
+            "transmittance": 0.5,
+        }
+    )
+    assert (m.alpha_u, m.distribution, m.ior) == (0.3, layout.MICROFACET_BECKMANN, 1.33)
+    np.testing.assert_allclose(m.color, [0.9, 0.8, 0.7])
+    np.testing.assert_allclose(m.color2, 0.5)
+    m = material_of({"type": "rough dielectric", "alpha u": 0.1, "alpha v": 0.3})
+    assert m.is_anisotropic and (m.alpha_u, m.alpha_v) == (0.1, 0.3)
+    assert material_of({"type": "rough dielectric", "distribution": "blinn"}).distribution == 1
+    assert material_of({"type": "rough dielectric"}).alpha_u == 0.1  # Mitsuba's default
+    # no roughness: the smooth dielectric; index matched: the thin dielectric of index 1
+    assert material_of({"type": "rough dielectric", "roughness": 0}).type == layout.MAT_DIELECTRIC
+    m = material_of({"type": "rough dielectric", "roughness": 0.2, "ior": 1.0})
+    assert m.type == layout.MAT_THIN_DIELECTRIC and m.ior == 1.0
+    m = material_of({"type": "thin dielectric", "ior": 1.0, "transmittance": [0.2, 0.4, 0.6]})
+    assert m.type == layout.MAT_THIN_DIELECTRIC
+    np.testing.assert_allclose(m.color2, [0.2, 0.4, 0.6])
+    records = pyrt.materials.material_records(
+        [material_of({"type": "rough dielectric", "distribution": "beckmann", "alpha": 0.2})]
+    )
+    assert records[0]["distribution"] == layout.MICROFACET_BECKMANN
+
+
+@pytest.mark.parametrize(
+    ("material", "words"),
+    [
+        ({"type": "rough dielectric", "ior": 0.0}, "ior must be > 0"),
+        ({"type": "rough dielectric", "distribution": "phong"}, "unsupported distribution"),
+        ({"type": "rough dielectric", "roughness": 1.5}, r"\[0, 1\]"),
+        ({"type": "rough dielectric", "roughness": 0.2, "alpha": 0.1}, "not both"),
+        ({"type": "rough dielectric", "eta": 1.5}, "unknown key"),
+        ({"type": "thin dielectric", "roughness": 0.2}, "unknown key"),
+        ({"type": "thin dielectric", "ior": -1.0}, "ior must be > 0"),
+    ],
+)
+def test_parse_errors_name_the_json_path(material, words):
+    with pytest.raises(SceneError, match=words) as info:
+        material_of(material)
+    assert "materials[0]" in str(info.value)
+
+
+def test_feature_flags():
+    scene = harness.scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [
+                {"name": "a", "type": "rough dielectric", "alpha u": 0.1, "alpha v": 0.2},
+                {"name": "b", "type": "thin dielectric"},
+            ],
+            "surfaces": [
+                {"type": "sphere", "material": "a"},
+                {"type": "sphere", "material": "b", "transform": {"translate": [3, 0, 0]}},
+            ],
+        }
+    )
+    flags = harness.flatten(scene).flags
+    assert {"HAS_MAT_ROUGH_DIELECTRIC", "HAS_MAT_THIN_DIELECTRIC", "HAS_ANISOTROPY"} <= flags
