@@ -28,6 +28,9 @@
  * ray by ray. */
 #define BUNDLE_SPARSE_LEAVES 3
 
+/* The larger of a and b, lane by lane (fmax, which 16-lane vectors cannot call). */
+#define MAX_LANES(a, b) ((a) > (b) ? (a) : (b))
+
 /* The lanes whose bit is set in `bits`, as a vector mask. */
 inline intb lanes_of_bits(int bits) { return ((intb)(bits) & LANE_BITS) != 0; }
 
@@ -151,7 +154,23 @@ inline floatb triangle_bundle(__global const float* c, const Bundle* b, floatb l
     intb ok = ~outside & (det != 0.0f) & (t > 0.0f) & (t < limit);
     *b1 = e1 * inv_det;
     *b2 = e2 * inv_det;
-    return ok ? t : (floatb)(INF_F);
+    floatb hit_t = ok ? t : (floatb)(INF_F);
+    if (lane_maskb(ok)) {
+        /* hits that may lie behind their ray's origin: settled exactly, as the one-ray test
+         * settles them (triangle_ahead) */
+        TRIANGLE_T_ERROR(floatb, abs_lanes, MAX_LANES);
+        int unsure = lane_maskb(ok & (t <= 2.0f * t_error));
+        if (unsure) {
+            float lanes_t[BUNDLE_RAYS];
+            vstoreb(hit_t, 0, lanes_t);
+            for (; unsure != 0; unsure &= unsure - 1) {
+                int k = 31 - clz(unsure & -unsure);
+                if (!triangle_ahead(c, CORNER_BLOCK, lane_ray_tri(b, k))) lanes_t[k] = INF_F;
+            }
+            hit_t = vloadb(0, lanes_t);
+        }
+    }
+    return hit_t;
 }
 
 /* hit_limit, lane by lane. */

@@ -154,14 +154,26 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
         __global const float* rows = corner_row(scene, base, 0);
         float limit = hit_limit(*tmax, hit);
         float8 b1, b2;
+        int8 unsure;
         float8 t = triangle_ray_space8(
             vload8(0, rows + 8 * rt.kx) - rt.ox, vload8(0, rows + 8 * rt.ky) - rt.oy,
             vload8(0, rows + 8 * rt.kz) - rt.oz, vload8(0, rows + 8 * (3 + rt.kx)) - rt.ox,
             vload8(0, rows + 8 * (3 + rt.ky)) - rt.oy, vload8(0, rows + 8 * (3 + rt.kz)) - rt.oz,
             vload8(0, rows + 8 * (6 + rt.kx)) - rt.ox, vload8(0, rows + 8 * (6 + rt.ky)) - rt.oy,
-            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, limit, &b1, &b2);
+            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, limit, &b1, &b2, &unsure);
         int8 index = base + lane;
-        t = select((float8)(INF_F), t, (index >= first) & (index < end));
+        int8 in_leaf = (index >= first) & (index < end);
+        t = select((float8)(INF_F), t, in_leaf);
+        int unsure_bits = lane_mask8(unsure & in_leaf);
+        if (unsure_bits) { /* hits that may lie behind the origin: settled exactly */
+            float lanes_t[8];
+            vstore8(t, 0, lanes_t);
+            for (; unsure_bits != 0; unsure_bits &= unsure_bits - 1) {
+                int k = 31 - clz(unsure_bits & -unsure_bits);
+                if (!triangle_ahead(rows + k, CORNER_BLOCK, rt)) lanes_t[k] = INF_F;
+            }
+            t = vload8(0, lanes_t);
+        }
         float4 half_min = fmin(t.lo, t.hi);
         float2 quarter_min = fmin(half_min.lo, half_min.hi);
         float best = fmin(quarter_min.x, quarter_min.y);

@@ -118,14 +118,75 @@ inline bool intersect_shape(__global const Shape* s, Ray ray, float tmin, float 
     T e1 = cx * ay - cy * ax;      \
     T e2 = ax * by - ay * bx
 
+/* How far the t of the arithmetic above can be from the exact parameter of the triangle's
+ * plane along the ray, for T float, float8 or floatb (ABS and MAX given, as 16-lane vectors
+ * take no built-ins). t is a weighted sum of the corners' distances from the origin along the
+ * ray, e0 az + e1 bz + e2 cz, divided by det: its absolute error is a few float ulps of those
+ * distances, not of t. A ray leaving a large triangle near its plane (a bounce origin is
+ * offset by 2e-6 of the hit point's coordinates, kernels/common.h offset_origin) can then find
+ * that plane at a small t of the wrong sign: the floor of a 20 x 10 box, left from 3.8e-7 above
+ * it at (0.19, 0, -0.1), gave t = +5.3e-7 for a plane 6.7e-7 behind the origin. First-order
+ * bound in units of u = 2^-24 (a rounding of each product, difference and sum, and of the
+ * translation of the corners and the shear's sx, sy): sheared x and y are off by
+ * 5u (|x| + |z|) and 5u (|y| + |z|), the edge functions by err_e, and the weighted sum by
+ * 3 |z| (4u |e| + err_e), over the maxima of the three corners and edge functions. Callers
+ * double it: it only decides where the exact side test below runs, so erring large costs
+ * time, not results, and the factor covers the terms of second order, 1 / (1 - n u), the
+ * bound's own roundings, and a det whose sign the edge functions' errors could flip (t is
+ * then within the bound anyway). */
+#define TRIANGLE_T_ERROR(T, ABS, MAX)                                                      \
+    T max_x = MAX(ABS(ax), MAX(ABS(bx), ABS(cx)));                                         \
+    T max_y = MAX(ABS(ay), MAX(ABS(by), ABS(cy)));                                         \
+    T max_z = MAX(ABS(az), MAX(ABS(bz), ABS(cz)));                                         \
+    T max_e = MAX(ABS(e0), MAX(ABS(e1), ABS(e2)));                                         \
+    T err_x = (5.0f * 0x1p-24f) * (max_x + max_z);                                         \
+    T err_y = (5.0f * 0x1p-24f) * (max_y + max_z);                                         \
+    T err_e = 2.0f * ((2.0f * 0x1p-24f) * max_x * max_y + err_y * max_x + err_x * max_y);  \
+    T t_error = 3.0f * max_z * ((4.0f * 0x1p-24f) * max_e + err_e) * ABS(rt.sz * inv_det)
+
+#if defined(cl_khr_fp64) || defined(__opencl_c_fp64)
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#define TRIANGLE_EXACT_SIDE
+#endif
+
+/* Is the plane of the triangle whose 9 corner coordinates are at c (coordinate `axis` of corner
+ * k at c[(3 k + axis) * stride]) crossed ahead of the origin of rt's ray, t > 0? The side of
+ * the origin, n . (corner - origin), and that of the direction, n . d, in double precision:
+ * the differences of float coordinates are exact there (unless their magnitudes are 2^29
+ * apart) and each later operation rounds to 2^-53, so the signs are right unless the origin
+ * is within ~1e-15 of the corners' distances from the plane (a t of ~0 either way), where
+ * the float t was off by ~1e-7 of them. It decides the hits the float test cannot place on
+ * either side of the origin (t <= 2 t_error), which are rare; the rest keep the float result,
+ * bit for bit. A hit ahead keeps the float t too. Without doubles on the device such hits are
+ * refused, as a conservative test does (a ray from a concave corner may then pass the other
+ * wall). */
+inline bool triangle_ahead(__global const float* c, int stride, RayTri rt) {
+#ifdef TRIANGLE_EXACT_SIDE
+#pragma OPENCL FP_CONTRACT OFF
+    int x = rt.kx * stride, y = rt.ky * stride, z = rt.kz * stride, next = 3 * stride;
+    double ax = c[x], ay = c[y], az = c[z];
+    double e1x = c[next + x] - ax, e1y = c[next + y] - ay, e1z = c[next + z] - az;
+    double e2x = c[2 * next + x] - ax, e2y = c[2 * next + y] - ay, e2z = c[2 * next + z] - az;
+    double nx = e1y * e2z - e1z * e2y, ny = e1z * e2x - e1x * e2z, nz = e1x * e2y - e1y * e2x;
+    double side = nx * (ax - rt.ox) + ny * (ay - rt.oy) + nz * (az - rt.oz);
+    /* the ray as the float test traces it, (sx, sy, 1) in the permuted axes, along +d */
+    double facing = nx * rt.sx + ny * rt.sy + nz;
+    if (rt.sz < 0.0f) facing = -facing;
+    return side > 0.0 ? facing > 0.0 : (side < 0.0 && facing < 0.0);
+#else
+    return false;
+#endif
+}
+
 /* Watertight ray-triangle test on vertices already relative to the ray origin, in the
  * permuted axes of rt. The edge functions of an edge shared by two triangles are computed from
  * the same two sheared vertices in both, and without contraction into fused multiply-adds
  * they are exact negatives of each other: a ray through the edge hits one triangle or both,
- * never neither, so closed meshes do not leak. Returns barycentrics of the 2nd and 3rd vertex. */
+ * never neither, so closed meshes do not leak. Returns barycentrics of the 2nd and 3rd vertex,
+ * and in `unsure` whether t is within its rounding error of 0 (then triangle_ahead decides). */
 inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by, float bz, float cx,
                                float cy, float cz, RayTri rt, float tmin, float tmax, float* t_out,
-                               float* b1_out, float* b2_out) {
+                               float* b1_out, float* b2_out, bool* unsure) {
 #pragma OPENCL FP_CONTRACT OFF
     TRIANGLE_EDGE_FUNCTIONS(float);
     if ((e0 < 0.0f || e1 < 0.0f || e2 < 0.0f) && (e0 > 0.0f || e1 > 0.0f || e2 > 0.0f)) return false;
@@ -138,6 +199,8 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
     *t_out = t;
     *b1_out = e1 * inv_det;
     *b2_out = e2 * inv_det;
+    TRIANGLE_T_ERROR(float, fabs, fmax);
+    *unsure = t <= 2.0f * t_error;
     return true;
 }
 
@@ -147,16 +210,22 @@ inline bool triangle_ray_space(float ax, float ay, float az, float bx, float by,
 inline bool intersect_triangle_corners(__global const float* c, int stride, RayTri rt, float tmin,
                                        float tmax, float* t_out, float* b1_out, float* b2_out) {
     int x = rt.kx * stride, y = rt.ky * stride, z = rt.kz * stride, next = 3 * stride;
-    return triangle_ray_space(c[x] - rt.ox, c[y] - rt.oy, c[z] - rt.oz, c[next + x] - rt.ox,
-                              c[next + y] - rt.oy, c[next + z] - rt.oz, c[2 * next + x] - rt.ox,
-                              c[2 * next + y] - rt.oy, c[2 * next + z] - rt.oz, rt, tmin, tmax,
-                              t_out, b1_out, b2_out);
+    bool unsure;
+    if (!triangle_ray_space(c[x] - rt.ox, c[y] - rt.oy, c[z] - rt.oz, c[next + x] - rt.ox,
+                            c[next + y] - rt.oy, c[next + z] - rt.oz, c[2 * next + x] - rt.ox,
+                            c[2 * next + y] - rt.oy, c[2 * next + z] - rt.oz, rt, tmin, tmax,
+                            t_out, b1_out, b2_out, &unsure)) {
+        return false;
+    }
+    return !unsure || triangle_ahead(c, stride, rt);
 }
 
-/* triangle_ray_space for 8 triangles at once, lane by lane (the same results bit for bit). */
+/* triangle_ray_space for 8 triangles at once, lane by lane (the same results bit for bit; the
+ * caller runs triangle_ahead on the lanes set in `unsure`). */
 inline float8 triangle_ray_space8(float8 ax, float8 ay, float8 az, float8 bx, float8 by,
                                   float8 bz, float8 cx, float8 cy, float8 cz, RayTri rt,
-                                  float tmin, float tmax, float8* b1_out, float8* b2_out) {
+                                  float tmin, float tmax, float8* b1_out, float8* b2_out,
+                                  int8* unsure) {
 #pragma OPENCL FP_CONTRACT OFF
     TRIANGLE_EDGE_FUNCTIONS(float8);
     int8 outside = ((e0 < 0.0f) | (e1 < 0.0f) | (e2 < 0.0f)) & ((e0 > 0.0f) | (e1 > 0.0f) | (e2 > 0.0f));
@@ -166,6 +235,11 @@ inline float8 triangle_ray_space8(float8 ax, float8 ay, float8 az, float8 bx, fl
     int8 ok = ~outside & (det != 0.0f) & (t > tmin) & (t < tmax);
     *b1_out = e1 * inv_det;
     *b2_out = e2 * inv_det;
+    *unsure = (int8)(0);
+    if (any(ok)) { /* mostly not: most blocks a ray tests it misses */
+        TRIANGLE_T_ERROR(float8, fabs, fmax);
+        *unsure = ok & (t <= 2.0f * t_error);
+    }
     return select((float8)(INF_F), t, ok);
 }
 

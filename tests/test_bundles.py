@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from harness import harness, scene_from_dict, trace
+from test_bvh import BOX_HI, BOX_LO, box_mesh, floor_bounce_rays, floor_leaves, floor_primitives
 from test_meshes import grid_mesh
 
 import pyrt
@@ -297,3 +298,78 @@ def test_render_with_bundles_equals_render_without_in_any_split(make_scene, lane
         if pass_samples == 13:  # AOV sums are added up pass by pass: compare like with like
             for name in ("albedo", "normal"):
                 np.testing.assert_array_equal(result.aovs[name], reference.aovs[name])
+
+
+def closed_box_with_a_mesh_outside() -> pyrt.Scene:
+    """The camera inside a closed, diffuse 12-triangle box (tests/test_bvh.py box_mesh) lit by
+    nothing but the background outside it, and a mesh of 1000 triangles above the box: enough
+    primitives for an 8-wide tree, in which the floor's leaf holds walls too. Every pixel must
+    be exactly black."""
+    scene = scene_from_dict(
+        {
+            "camera": {
+                "transform": {"from": [-2, 0.5, -0.1], "at": [0, 0.5, 0]},
+                "resolution": [96, 96],
+            },
+            "integrator": {"type": "path tracer mats", "max bounces": 2, "russian roulette": False},
+            "background": 2.0,
+            "materials": [
+                {"type": "diffuse", "name": "white", "color": 0.73},
+                {"type": "diffuse", "name": "green", "color": [0.12, 0.45, 0.15]},
+            ],
+        }
+    )
+    scene.meshes.append(Mesh(*box_mesh(BOX_LO, BOX_HI), 0))
+    outside = meshgen.displaced_sphere(1000, seed=1)
+    scene.meshes.append(Mesh(0.4 * outside.positions + [-2.0, 20.0, 0.0], outside.indices, 1))
+    return scene
+
+
+def test_closed_box_renders_black_with_an_8_wide_tree():
+    """Bounce rays leaving the floor near the world origin found the floor again ~1e-7 ahead
+    (kernels/geometry.cl TRIANGLE_T_ERROR) where its leaf's box is not flat, bounced off its
+    underside and escaped: 34 of 96 x 96 pixels were lit at 64 samples, by 0.73^2 x the
+    background. With and without bundles the image is exactly black now."""
+    scene = closed_box_with_a_mesh_outside()
+    flat = pyrt.flatten.flatten(scene)
+    assert flat.defines["BVH_WIDTH"] == 8
+    # else the slab test culls the floor for rays leaving it, and the test tests nothing
+    assert any(hi > lo for _, lo, hi in floor_leaves(flat)), "the floor has a flat leaf"
+    assert "RAY_BUNDLES" in flat.flags
+    plain = pyrt.flatten.flatten(scene)
+    plain.flags = plain.flags - {"RAY_BUNDLES"}
+    for f in (flat, plain):
+        image = pyrt.Renderer(scene, flat=f).render(spp=64, seed=0).image
+        lit = (image > 0).any(axis=-1)
+        assert not lit.any(), f"{int(lit.sum())} pixels lit, e.g. {np.argwhere(lit)[:4].tolist()}"
+
+
+@pytest.mark.parametrize("lanes", [8, 16])
+def test_bounce_rays_leaving_a_large_floor_in_bundles(lanes: int):
+    """The floor's bounce rays of tests/test_bvh.py in the 8-wide tree, in bundles of nearly
+    parallel rays (intersect_rays: triangle_bundle) and as loose bundles of random directions
+    (intersect_loose, which traces a pixel's bounce rays), hit what the one-ray traversal hits,
+    bit for bit, and none hits the floor it leaves."""
+    flat = pyrt.flatten.flatten(closed_box_with_a_mesh_outside())
+    flat.defines["BUNDLE_RAYS"] = lanes
+    h = harness(flat)
+    floor = floor_primitives(flat)
+    rng = np.random.default_rng(8)
+    origins, dirs = floor_bounce_rays(rng, 300 * lanes)
+    # the lost ray and its neighbours first: parallel directions agree on signs and axes
+    parallel = np.repeat(dirs[::lanes], lanes, axis=0)
+    parallel = normalized(parallel + 1e-4 * rng.normal(size=parallel.shape)).astype(np.float32)
+    parallel[0] = dirs[0]
+    t1, p1, uv1 = trace(h, origins, parallel)
+    assert not np.isin(p1, floor).any()
+    assert np.all(t1 > 1.0)
+    t2, p2, uv2 = bundled(h, origins, parallel)
+    np.testing.assert_array_equal(p2, p1)
+    np.testing.assert_array_equal(t2, t1)
+    np.testing.assert_array_equal(uv2, uv1)
+    t1, p1, uv1 = trace(h, origins, dirs)
+    assert not np.isin(p1, floor).any()
+    t2, p2, uv2 = trace(h, origins, dirs, 2, kernel="trace_rays_bundle", rays_per_item=lanes)
+    np.testing.assert_array_equal(p2, p1)
+    np.testing.assert_array_equal(t2, t1)
+    np.testing.assert_array_equal(uv2, uv1)

@@ -15,7 +15,9 @@ import pytest
 from test_intersections import f32, normalized, ref_planar, ref_sphere, ref_triangle
 
 from pyrt import bvh, layout
-from pyrt.flatten import flatten
+from pyrt.flatten import FlatScene, flatten
+from pyrt.geometry import Mesh
+from pyrt.scene import Scene
 
 MATERIALS = [{"type": "diffuse", "name": "grey", "color": 0.5}]
 
@@ -285,3 +287,135 @@ def test_a_stack_of_exactly_the_trees_bound_suffices(tree_width):
     h = harness.harness(flat)
     origins, dirs = random_rays(rng, 3000, 10.0, targets=primitive_centres(h))
     check_traversal(h, origins, dirs)
+
+
+# ---- bounce rays leaving a large triangle near the world origin ----
+
+# A closed box, x -10..10, y 0..8, z -5..5 (the stand-in for sponza of darts' test scenes), whose
+# floor's two triangles span 20 x 10 around the world origin.
+BOX_LO, BOX_HI = np.array([-10.0, 0.0, -5.0]), np.array([10.0, 8.0, 5.0])
+
+# A bounce ray a render lost (kernels/accumulate.cl's loose bundle, and trace_path alike): it
+# leaves the floor at (0.19, 0, -0.1), from 3.8e-7 above it (offset_origin's 2e-6 of the hit
+# point's largest coordinate), upwards; the float triangle test put the floor 5.3e-7 ahead
+# instead of 6.7e-7 behind, the path bounced off the floor's underside and escaped.
+LOST_BOUNCE_RAY = (
+    ["0x1.89bab8p-3", "0x1.9cdaecp-22", "-0x1.ad0508p-4"],
+    ["0x1.2f718ep-1", "0x1.256948p-1", "-0x1.21c92ep-1"],
+)
+
+
+def box_mesh(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 8 corners and 12 triangles of a closed box, wound outwards; triangles 0 and 1 are
+    its floor (y = lo.y), split along the diagonal from (lo.x, lo.z) to (hi.x, hi.z)."""
+    # corner i: x, y, z from hi where bit 0, 1, 2 of i is set
+    corners = np.array([[(hi if (i >> a) & 1 else lo)[a] for a in range(3)] for i in range(8)])
+    faces = [[0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5], [0, 2, 3, 1], [4, 5, 7, 6]]
+    triangles = [t for a, b, c, d in faces for t in ([a, b, c], [a, c, d])]
+    return corners, np.array(triangles, dtype=np.int64)
+
+
+def box_scene(marbles: bool = False) -> Scene:
+    """The box, a diffuse mesh; with `marbles`, two spheres of radius 0.01 on the floor at its
+    triangles' centroids, which put the floor in a leaf with shapes (tested a primitive at a
+    time, kernels/bvh.cl intersect_leaf, rather than as a run of triangles)."""
+    centroids = [[10 / 3, 0.01, -5 / 3], [-10 / 3, 0.01, 5 / 3]] if marbles else []
+    surfaces = [
+        {"type": "sphere", "radius": 0.01, "material": "grey", "transform": {"translate": c}}
+        for c in centroids
+    ]
+    scene = harness.scene_from_dict(
+        {"camera": {"resolution": [4, 4]}, "materials": MATERIALS, "surfaces": surfaces}
+    )
+    scene.meshes.append(Mesh(*box_mesh(BOX_LO, BOX_HI), 0))
+    return scene
+
+
+def lost_bounce_ray() -> tuple[np.ndarray, np.ndarray]:
+    origin, direction = (np.array([float.fromhex(x) for x in v]) for v in LOST_BOUNCE_RAY)
+    return origin.astype(np.float32), direction.astype(np.float32)
+
+
+def floor_bounce_rays(
+    rng: np.random.Generator, n: int, reach: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
+    """n diffuse bounce rays off the box's floor within `reach` of the world origin, started
+    as kernels/path.cl starts them: the point offset along the normal by offset_origin's 2e-6
+    of its largest coordinate (kernels/common.h), cosine-distributed directions upwards. The
+    first is LOST_BOUNCE_RAY. float32 arrays."""
+    p = np.zeros((n, 3), dtype=np.float32)
+    p[:, [0, 2]] = rng.uniform(-reach, reach, (n, 2))
+    origins = p.copy()
+    origins[:, 1] = np.float32(2e-6) * np.maximum(np.abs(p).max(axis=1), np.float32(1e-4))
+    u1, u2 = rng.uniform(size=(2, n))
+    r, phi = np.sqrt(u1), 2.0 * np.pi * u2
+    dirs = np.stack([r * np.cos(phi), np.sqrt(1.0 - u1), r * np.sin(phi)], axis=1)
+    origins[0], dirs[0] = lost_bounce_ray()
+    return origins, normalized(dirs).astype(np.float32)
+
+
+def floor_leaves(flat: FlatScene) -> list[tuple[bool, float, float]]:
+    """For every leaf slot that holds a triangle of the box's floor: whether it is a run of
+    triangles (layout.LEAF_TRIANGLE_RUN), and the y range of its box."""
+    leaves = []
+    for node in flat.bvh.nodes:
+        for slot in np.flatnonzero(node["count"] > 0):
+            count, first = int(node["count"][slot]), int(node["child"][slot])
+            run = bool(count & layout.LEAF_TRIANGLE_RUN)
+            if run:  # `first` is its first triangle
+                triangles = np.arange(first, first + (count & ~layout.LEAF_TRIANGLE_RUN))
+            else:  # `first` is its first entry of the primitive index
+                prims = flat.bvh.primitive_index[first : first + count]
+                triangles = prims[prims >= flat.shape_count] - flat.shape_count
+            if np.isin(flat.triangle_source[triangles], [0, 1]).any():
+                leaves.append((run, float(node["lo"][1][slot]), float(node["hi"][1][slot])))
+    return leaves
+
+
+def floor_primitives(flat: FlatScene) -> np.ndarray:
+    """The primitive ids of the box's floor (its triangles 0 and 1, the box being the first
+    mesh) in the flattened scene's numbering."""
+    return flat.shape_count + np.flatnonzero(np.isin(flat.triangle_source, [0, 1]))
+
+
+@pytest.mark.parametrize("marbles", [False, True], ids=["runs", "with_shapes"])
+def test_bounce_rays_leaving_a_large_floor_near_the_origin_do_not_hit_it(marbles: bool):
+    """A ray leaving a 20 x 10 triangle near the world origin starts 2e-6 * |p| above it, ~4e-7
+    here, less than the float triangle test's error in t there (a few ulps of the corners'
+    distances, ~10). Some such rays found the floor they leave at t ~ 1e-7..1e-6 wherever
+    the floor's leaf box is not flat (in 8-wide trees it holds walls; a flat one's slab test
+    culls the floor), and the paths went out through it (a closed box rendered light). The
+    test settles such hits exactly now (kernels/geometry.cl triangle_ahead): every ray hits a
+    wall, in leaves of triangles only and in leaves with shapes."""
+    h = harness.harness(box_scene(marbles))
+    if marbles:  # else intersect_leaf's test of one triangle at a time is not the one tested
+        assert any(not run and hi > lo for run, lo, hi in floor_leaves(h.flat))
+    rng = np.random.default_rng(3)
+    origins, dirs = floor_bounce_rays(rng, 4000)
+    t, prim, _ = harness.trace(h, origins, dirs)
+    again = np.isin(prim, floor_primitives(h.flat))
+    assert not again.any(), (
+        f"{int(again.sum())} of {len(t)} bounce rays hit the floor they leave, e.g. origin "
+        f"{origins[again][0].tolist()} dir {dirs[again][0].tolist()} at t {t[again][0]}"
+    )
+    assert np.all(t > 1.0), "every ray crosses the box to a wall"
+    check_traversal(h, origins, dirs, min_hits=0.9)
+
+
+def test_rays_from_a_concave_corner_hit_the_nearby_wall():
+    """Hits within the float test's error of the origin are settled by the side of the origin,
+    not refused: rays leaving the floor 1 to 16 ulps from the x = 10 wall, towards it, hit it
+    (refusing unsure hits, as a merely conservative test would, lets them through the wall)."""
+    if "cl_khr_fp64" not in harness.context()[0].extensions:
+        pytest.skip("without doubles unsure hits are refused (kernels/geometry.cl)")
+    h = harness.harness(box_scene())
+    ulp = np.spacing(np.float32(10.0))
+    n = 16
+    x = np.float32(10.0) - ulp * np.arange(1, n + 1, dtype=np.float32)
+    origins = np.stack([x, np.full(n, 2e-5), np.linspace(-4, 4, n)], axis=1).astype(np.float32)
+    dirs = np.tile(normalized(np.array([0.6, 0.8, 0.1])), (n, 1)).astype(np.float32)
+    t, prim, _ = harness.trace(h, origins, dirs)
+    expected = (10.0 - x.astype(np.float64)) / dirs[:, 0]
+    wall = h.flat.shape_count + np.flatnonzero(np.isin(h.flat.triangle_source, [6, 7]))
+    assert np.all(np.isin(prim, wall)), f"rays missed the wall: primitives {prim}"
+    np.testing.assert_allclose(t, expected, rtol=0.05)
