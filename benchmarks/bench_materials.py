@@ -1,0 +1,197 @@
+"""Materials benchmark: pyrt against Mitsuba 3 ``llvm_ad_rgb`` on rough glass spheres.
+
+    python benchmarks/bench_materials.py [--spp 64] [--repeats 3] [--resolution 640x320]
+
+Renders SCENE below (three rough dielectric spheres, ior 1.5: GGX alpha 0.1, Beckmann alpha
+0.3, GGX alpha 0.6, on a diffuse floor lit by a quad area light; MIS path tracing, 8 bounces =
+Mitsuba max_depth 9, the same Russian roulette) with both renderers in the same run, both on 2
+threads, and prints the samples per second of each and their ratio (pyrt / Mitsuba). Mitsuba
+gets the scene through pyrt.compare, the glass as ``roughdielectric`` (the same distribution,
+alpha and ior, ext_ior 1, visible-normal sampling) put in place of the stand-in BSDF that
+pyrt.compare exports for it. Each measurement runs in its own process; PoCL's threads are
+limited with POCL_MAX_PTHREAD_COUNT, Dr.Jit's with ``dr.set_thread_count``. Build and JIT time
+are left out: pyrt renders one warm-up sample first, Mitsuba renders the scene once before the
+timed render. The image means are printed as a sanity check; they differ a little because
+Mitsuba's roughdielectric uses the separable Smith term G1 G1 and pyrt the height-correlated
+one (kernels/microfacet.h), which loses less energy at grazing angles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+
+GLASS = [
+    {"name": "glass ggx 0.1", "type": "rough dielectric", "distribution": "ggx", "alpha": 0.1},
+    {"name": "glass beckmann 0.3", "type": "rough dielectric", "distribution": "beckmann",
+     "alpha": 0.3},
+    {"name": "glass ggx 0.6", "type": "rough dielectric", "distribution": "ggx", "alpha": 0.6},
+]  # fmt: skip
+SCENE = {
+    "camera": {
+        "transform": {"from": [0, 1.2, 4.2], "at": [0, 0.45, 0], "up": [0, 1, 0]},
+        "vertical fov": 32,
+        "resolution": [320, 160],
+    },
+    "background": 0.05,
+    "integrator": {"type": "path tracer mis", "max bounces": 8},
+    "materials": [
+        {"name": "floor", "type": "diffuse", "color": 0.5},
+        *[{**g, "ior": 1.5} for g in GLASS],
+        {"name": "lamp", "type": "emission", "color": 12},
+    ],
+    "surfaces": [
+        {"type": "quad", "size": 8, "material": "floor", "transform": {"rotate": [-90, 1, 0, 0]}},
+        *[
+            {
+                "type": "sphere",
+                "radius": 0.45,
+                "material": g["name"],
+                "transform": {"translate": [1.05 * (i - 1), 0.45, 0]},
+            }
+            for i, g in enumerate(GLASS)
+        ],
+        {
+            "type": "quad",
+            "size": [2.5, 1.0],
+            "material": "lamp",
+            "transform": [{"rotate": [120, 1, 0, 0]}, {"translate": [0, 2.6, 1.8]}],
+        },
+    ],
+}
+
+
+def load(resolution: tuple[int, int]):
+    from pyrt.jsonpath import Node
+    from pyrt.scene import parse_scene
+
+    scene = parse_scene(Node(json.loads(json.dumps(SCENE)), "<bench_materials>"), ROOT)
+    scene.camera.width, scene.camera.height = resolution
+    return scene
+
+
+def work_pyrt(spp: int, seed: int, resolution: tuple[int, int]) -> dict:
+    import pyrt
+
+    renderer = pyrt.Renderer(load(resolution))
+    renderer.render(spp=1, seed=seed + 1)  # warm-up: first launch and buffer touch
+    result = renderer.render(spp=spp, seed=seed)
+    return {
+        "samples_per_second": result.stats.samples / result.stats.seconds,
+        "seconds": result.stats.seconds,
+        "image_mean": [float(c) for c in result.image.mean(axis=(0, 1))],
+        "dropped": result.stats.dropped_samples,
+        "device": result.stats.device,
+    }
+
+
+def mitsuba_dict(mi, scene, spp: int, seed: int) -> dict:
+    """pyrt.compare's dict of the scene, the rough dielectrics exported as a diffuse stand-in
+    (pyrt.compare has no roughdielectric yet) and then given Mitsuba's roughdielectric."""
+    from dataclasses import replace
+
+    from pyrt import layout
+    from pyrt.compare import mitsuba_scene_dict
+
+    glass = {i for i, m in enumerate(scene.materials) if m.type == layout.MAT_ROUGH_DIELECTRIC}
+    stand_in = replace(scene, materials=list(scene.materials))
+    for i in glass:
+        stand_in.materials[i] = replace(scene.materials[i], type=layout.MAT_DIFFUSE)
+    out = mitsuba_scene_dict(stand_in, spp, seed)
+    for i, shape in enumerate(scene.shapes):
+        if shape.material in glass:
+            m = scene.materials[shape.material]
+            out[f"shape_{i}"]["bsdf"] = {
+                "type": "roughdielectric",
+                "distribution": "beckmann"
+                if m.distribution == layout.MICROFACET_BECKMANN
+                else "ggx",
+                "alpha_u": float(m.alpha_u),
+                "alpha_v": float(m.alpha_v),
+                "int_ior": float(m.ior),
+                "ext_ior": 1.0,
+                "sample_visible": True,
+            }
+    return out
+
+
+def work_mitsuba(spp: int, seed: int, resolution: tuple[int, int], threads: int) -> dict:
+    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
+    import drjit as dr
+    import mitsuba as mi
+    import numpy as np
+
+    mi.set_variant("llvm_ad_rgb")
+    dr.set_thread_count(threads)
+    mi_scene = mi.load_dict(mitsuba_dict(mi, load(resolution), spp, seed))
+    np.array(mi.render(mi_scene, spp=spp, seed=seed + 1))  # JIT compile (or Dr.Jit's cache)
+    start = time.perf_counter()
+    image = np.array(mi.render(mi_scene, spp=spp, seed=seed))
+    wall = time.perf_counter() - start
+    w, h = resolution
+    return {
+        "samples_per_second": w * h * spp / wall,
+        "seconds": wall,
+        "image_mean": [float(c) for c in image[..., :3].mean(axis=(0, 1))],
+        "mitsuba": mi.__version__,
+    }
+
+
+def run_worker(args: list[str], env: dict[str, str]) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
+    proc = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"worker {' '.join(args)} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--spp", type=int, default=64)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--resolution", default="640x320")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    opts = parser.parse_args()
+    w, h = (int(v) for v in opts.resolution.lower().split("x"))
+
+    if opts.worker:
+        kind, spp, seed = opts.worker[0], int(opts.worker[1]), int(opts.worker[2])
+        if kind == "pyrt":
+            print(json.dumps(work_pyrt(spp, seed, (w, h))))
+        else:
+            print(json.dumps(work_mitsuba(spp, seed, (w, h), 2)))
+        return
+
+    common = [str(opts.spp), str(opts.seed), "--resolution", f"{w}x{h}"]
+    pyrt_runs, mitsuba_runs = [], []
+    for _ in range(opts.repeats):  # interleaved, so load changes on the machine hit both
+        pyrt_runs.append(run_worker(["pyrt", *common], {"POCL_MAX_PTHREAD_COUNT": "2"}))
+        mitsuba_runs.append(run_worker(["mitsuba", *common], {"DRJIT_LIBLLVM_PATH": LIBLLVM}))
+    pyrt_rate = statistics.median(r["samples_per_second"] for r in pyrt_runs)
+    mitsuba_rate = statistics.median(r["samples_per_second"] for r in mitsuba_runs)
+    print(f"scene: rough glass spheres at {w}x{h}, {opts.spp} spp, {opts.repeats} repeats")
+    print(f"device: {pyrt_runs[0]['device']}; Mitsuba {mitsuba_runs[0]['mitsuba']} llvm_ad_rgb")
+    for name, runs, rate in (
+        ("pyrt", pyrt_runs, pyrt_rate),
+        ("mitsuba", mitsuba_runs, mitsuba_rate),
+    ):
+        spread = ", ".join(f"{r['samples_per_second'] / 1e6:.2f}" for r in runs)
+        mean = [round(c, 4) for c in runs[0]["image_mean"]]
+        print(
+            f"{name:8s} 2 threads: {rate / 1e6:.2f} Msamples/s (runs: {spread}); image mean {mean}"
+        )
+    print(f"ratio pyrt / Mitsuba: {pyrt_rate / mitsuba_rate:.2f}")
+
+
+if __name__ == "__main__":
+    main()
