@@ -169,7 +169,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         vertex_draws(pixel, s0, 0, seed, count, drawn);
         Surface surfaces[BUNDLE_RAYS];
         int computed = 0;
-#if defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY)
+#if defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY) && !defined(HAS_TEXTURES)
         for (int k = 0; k < count; ++k) {
             if (((found >> k) & 1) && hits[k].primitive >= scene.shape_count) computed |= 1 << k;
         }

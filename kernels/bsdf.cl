@@ -1,6 +1,6 @@
 /* BSDF dispatch over the material types the scene uses (HAS_MAT_* flags). */
 
-inline bool material_is_delta(__global const Material* m) {
+inline bool material_is_delta(MaterialRef m) {
     return m->type == MAT_METAL || m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR ||
            m->type == MAT_THIN_DIELECTRIC;
 }
@@ -8,15 +8,15 @@ inline bool material_is_delta(__global const Material* m) {
 /* Materials that transmit light through the surface: the smooth, rough and thin dielectrics.
  * Their sampled directions may lie on the other side of the surface, so the integrators skip
  * the same-side test of reflected directions for them, and they are not two-sided. */
-inline bool material_transmits(__global const Material* m) {
+inline bool material_transmits(MaterialRef m) {
     return m->type == MAT_DIELECTRIC || m->type == MAT_ROUGH_DIELECTRIC ||
            m->type == MAT_THIN_DIELECTRIC;
 }
 
 /* Opaque materials are two-sided: the integrator flips the frame to the side of wo. */
-inline bool material_is_two_sided(__global const Material* m) { return !material_transmits(m); }
+inline bool material_is_two_sided(MaterialRef m) { return !material_transmits(m); }
 
-inline bool bsdf_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool bsdf_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     switch (m->type) {
 #ifdef HAS_MAT_DIFFUSE
     case MAT_DIFFUSE: return diffuse_sample(m, wo, u, s);
@@ -50,7 +50,7 @@ inline bool bsdf_sample(__global const Material* m, float3 wo, float4 u, BsdfSam
 }
 
 /* f(wo, wi) |cos theta_i|; zero for delta lobes. */
-inline float3 bsdf_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 bsdf_eval(MaterialRef m, float3 wo, float3 wi) {
     switch (m->type) {
 #ifdef HAS_MAT_DIFFUSE
     case MAT_DIFFUSE: return diffuse_eval(m, wo, wi);
@@ -71,7 +71,7 @@ inline float3 bsdf_eval(__global const Material* m, float3 wo, float3 wi) {
     }
 }
 
-inline float bsdf_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float bsdf_pdf(MaterialRef m, float3 wo, float3 wi) {
     switch (m->type) {
 #ifdef HAS_MAT_DIFFUSE
     case MAT_DIFFUSE: return diffuse_pdf(m, wo, wi);
@@ -101,7 +101,12 @@ __kernel void bsdf_sample_batch(__global const Material* materials, int material
                                 __global float* eval_out) {
     int i = get_global_id(0);
     if (i >= count) return;
-    __global const Material* m = &materials[material];
+#ifdef HAS_TEXTURES
+    Material copy = materials[material]; /* the BSDFs read private copies in textured builds */
+    MaterialRef m = &copy;
+#else
+    MaterialRef m = &materials[material];
+#endif
     float3 wo = vload3(i, wo_in);
     BsdfSample s;
     bool ok = bsdf_sample(m, wo, u_in[i], &s);
@@ -118,7 +123,12 @@ __kernel void bsdf_eval_batch(__global const Material* materials, int material, 
                               __global float* pdf_out, __global float* eval_out) {
     int i = get_global_id(0);
     if (i >= count) return;
-    __global const Material* m = &materials[material];
+#ifdef HAS_TEXTURES
+    Material copy = materials[material]; /* the BSDFs read private copies in textured builds */
+    MaterialRef m = &copy;
+#else
+    MaterialRef m = &materials[material];
+#endif
     float3 wo = vload3(i, wo_in), wi = vload3(i, wi_in);
     pdf_out[i] = bsdf_pdf(m, wo, wi);
     vstore3(bsdf_eval(m, wo, wi), i, eval_out);

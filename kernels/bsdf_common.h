@@ -1,3 +1,12 @@
+/* The material a BSDF reads: the scene's record in global memory, or in scenes with textures a
+ * private copy whose textured fields hold their values at the hit (kernels/textures.cl
+ * textured_material), so that no BSDF needs to know about textures. */
+#ifdef HAS_TEXTURES
+typedef const Material* MaterialRef;
+#else
+typedef __global const Material* MaterialRef;
+#endif
+
 /* What every BSDF returns from sampling. Directions are in the local shading frame (z is the
  * shading normal); wo points towards the viewer, wi towards the light. */
 typedef struct BsdfSample {

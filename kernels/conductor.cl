@@ -40,11 +40,11 @@ inline float3 fresnel_conductor(float cos_i, float3 eta, float3 k) {
     return clamp(0.5f * (rs + rp), 0.0f, 1.0f);
 }
 
-inline float3 conductor_reflectance(__global const Material* m, float cos_i) {
+inline float3 conductor_reflectance(MaterialRef m, float cos_i) {
     return V3(m->color) * fresnel_conductor(cos_i, V3(m->eta), V3(m->k));
 }
 
-inline bool conductor_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     s->wi = (float3)(-wo.x, -wo.y, wo.z);
     s->weight = conductor_reflectance(m, wo.z);
@@ -55,7 +55,7 @@ inline bool conductor_sample(__global const Material* m, float3 wo, float4 u, Bs
 
 /* ---- rough ---- */
 
-inline bool rough_conductor_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool rough_conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;
@@ -76,7 +76,7 @@ inline bool rough_conductor_sample(__global const Material* m, float3 wo, float4
     return s->pdf > 0.0f;
 }
 
-inline float3 rough_conductor_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 rough_conductor_eval(MaterialRef m, float3 wo, float3 wi) {
     if (wo.z <= 0.0f || wi.z <= 0.0f) return (float3)(0.0f);
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;
@@ -87,7 +87,7 @@ inline float3 rough_conductor_eval(__global const Material* m, float3 wo, float3
     return conductor_reflectance(m, dot(wo, h)) * (microfacet_d(h, alpha, dist) * g2_term);
 }
 
-inline float rough_conductor_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float rough_conductor_pdf(MaterialRef m, float3 wo, float3 wi) {
     if (wo.z <= 0.0f || wi.z <= 0.0f) return 0.0f;
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;

@@ -2,7 +2,7 @@
  * Radiance is scaled by (n_i / n_t)^2 on refraction (non-symmetric transport, as in pbrt and
  * Mitsuba). Tints: color = reflectance, color2 = transmittance. */
 
-inline bool dielectric_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool dielectric_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     bool entering = wo.z > 0.0f;
     float eta = entering ? 1.0f / m->ior : m->ior; /* n_incident / n_transmitted */
     float cos_i = fabs(wo.z);

@@ -13,7 +13,7 @@ inline float oren_nayar(float sigma, float3 wo, float3 wi) {
     return a * (1.0f + sigma * s / t);
 }
 
-inline bool diffuse_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool diffuse_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     s->wi = sample_cosine_hemisphere(u.xy);
     s->pdf = cosine_hemisphere_pdf(s->wi.z);
@@ -25,12 +25,12 @@ inline bool diffuse_sample(__global const Material* m, float3 wo, float4 u, Bsdf
     return s->pdf > 0.0f;
 }
 
-inline float3 diffuse_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 diffuse_eval(MaterialRef m, float3 wo, float3 wi) {
     if (wo.z <= 0.0f || wi.z <= 0.0f) return (float3)(0.0f);
     float f = m->roughness > 0.0f ? oren_nayar(m->roughness, wo, wi) : INV_PI;
     return V3(m->color) * (wi.z * f);
 }
 
-inline float diffuse_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float diffuse_pdf(MaterialRef m, float3 wo, float3 wi) {
     return wo.z > 0.0f ? cosine_hemisphere_pdf(wi.z) : 0.0f;
 }

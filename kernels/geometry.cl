@@ -253,6 +253,10 @@ typedef struct Surface {
 #ifdef HAS_ANISOTROPY
     float3 dpdu; /* tangent for anisotropic BSDFs: dP/du, or a fallback (kernels/scene.cl) */
 #endif
+#ifdef HAS_TEXTURES
+    float2 uv;   /* the triangle's interpolated uvs ((0, 0) without); shapes: kernels/textures.cl */
+    int space;   /* the primitive's object space (pyrt/textures.py texture_spaces); -1: none */
+#endif
 } Surface;
 
 #ifdef HAS_ANISOTROPY

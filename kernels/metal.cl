@@ -2,7 +2,7 @@
  * directions that end up below the surface are absorbed. It has no closed-form pdf, so it is
  * treated as a specular lobe (sampled, never evaluated). */
 
-inline bool metal_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool metal_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 mirror = (float3)(-wo.x, -wo.y, wo.z);
     float3 ball = sample_uniform_sphere(u.xy) * cbrt(u.z);

@@ -26,7 +26,7 @@
 #define INV_SQRT_PI 0.56418958354775628695f
 #define SQRT_PI 1.77245385090551602730f
 
-inline float2 microfacet_alphas(__global const Material* m) {
+inline float2 microfacet_alphas(MaterialRef m) {
     return (float2)(fmax(m->alpha_u, MICROFACET_MIN_ALPHA), fmax(m->alpha_v, MICROFACET_MIN_ALPHA));
 }
 

@@ -13,9 +13,18 @@ inline bool material_is_composite(__global const Material* m) {
 
 /* The weight of child b of a mix, seen along wo: its factor, or the Fresnel reflectance of a
  * dielectric of index factor_ior (Blender's Fresnel node: from the back side the ratio of the
- * indices inverts). cos_o = dot(shading normal, wo), front: wo is on the geometric normal's
- * side. */
-inline float mix_weight_b(__global const Material* m, float cos_o, bool front) {
+ * indices inverts), or its factor texture's value at the surface point sf, clamped to [0, 1]
+ * (sf is NULL only where no factor is textured: pyrt/materials.py rejects textured factors
+ * over transparent leaves, whose shadow rays resolve mixes without a surface). cos_o =
+ * dot(shading normal, wo), front: wo is on the geometric normal's side. */
+inline float mix_weight_b(__global const Material* m, float cos_o, bool front,
+                          const SceneData* scene, const Surface* sf) {
+#ifdef HAS_TEXTURES
+    if (m->texture[TEXTURED_FACTOR] >= 0 && sf) {
+        return clamp(texture_gray(texture_eval(scene, m->texture[TEXTURED_FACTOR], sf)), 0.0f,
+                     1.0f);
+    }
+#endif
     if (!(m->factor_ior > 0.0f)) return m->factor;
     float cos_t;
     return fresnel_dielectric(fabs(cos_o), front ? 1.0f / m->factor_ior : m->factor_ior, &cos_t);
@@ -24,25 +33,27 @@ inline float mix_weight_b(__global const Material* m, float cos_o, bool front) {
 /* The probability of child b of composite m, and the factor by which the child's BSDF is
  * weighted over its probability (1 for a mix, 2 for each half of an add). */
 inline float composite_pick_b(__global const Material* m, float cos_o, bool front,
-                              float* weight) {
+                              const SceneData* scene, const Surface* sf, float* weight) {
     if (m->type == MAT_ADD) {
         *weight = 2.0f;
         return 0.5f;
     }
     *weight = 1.0f;
-    return mix_weight_b(m, cos_o, front);
+    return mix_weight_b(m, cos_o, front, scene, sf);
 }
 
-/* The leaf material of composite `index` for this vertex, picked with the uniform *u, which
- * is rescaled to a fresh uniform (so the draw that picked can still drive what follows, e.g.
- * Russian roulette); *weight is multiplied by the leaf's weight over its probability. */
-inline int resolve_material(__global const Material* materials, int index, float cos_o,
-                            bool front, float* u, float* weight) {
+/* The leaf material of the composite at surface point sf for this vertex, picked with the
+ * uniform *u, which is rescaled to a fresh uniform (so the draw that picked can still drive
+ * what follows, e.g. Russian roulette); *weight is multiplied by the leaf's weight over its
+ * probability. */
+inline int resolve_material(const SceneData* scene, const Surface* sf, float cos_o, bool front,
+                            float* u, float* weight) {
+    int index = sf->material;
     for (int level = 0; level <= MAX_MATERIAL_NESTING; ++level) {
-        __global const Material* m = &materials[index];
+        __global const Material* m = &scene->materials[index];
         if (!material_is_composite(m)) return index;
         float w;
-        float p_b = composite_pick_b(m, cos_o, front, &w);
+        float p_b = composite_pick_b(m, cos_o, front, scene, sf, &w);
         *weight *= w;
         if (*u < p_b) {
             index = m->child[1];
@@ -75,7 +86,7 @@ inline float3 material_transparency(__global const Material* materials, int inde
         float weight = stack_weight[top--];
         if (material_is_composite(m)) {
             float w;
-            float p_b = composite_pick_b(m, cos_o, front, &w);
+            float p_b = composite_pick_b(m, cos_o, front, NULL, NULL, &w);
             stack[++top] = m->child[0];
             stack_weight[top] = weight * w * (1.0f - p_b);
             stack[++top] = m->child[1];

@@ -52,7 +52,7 @@ inline PathAovs aovs_start(void) {
 #ifdef PATH_AOVS
 /* Materials the AOVs look through: the delta BSDFs (material_is_delta counts darts' rough metal
  * too, which is glossy). */
-inline bool aov_is_delta(__global const Material* m) {
+inline bool aov_is_delta(MaterialRef m) {
     return m->type == MAT_DIELECTRIC || m->type == MAT_CONDUCTOR ||
            m->type == MAT_THIN_DIELECTRIC || (m->type == MAT_METAL && m->roughness == 0.0f);
 }
@@ -63,7 +63,7 @@ inline bool aov_is_delta(__global const Material* m) {
  * side, 0 behind; the rough dielectric 1, as the dielectric; the delta materials, where a path
  * ends on one, 1 for the smooth and thin dielectrics and the reflectance at normal incidence for
  * the mirrors. */
-inline float3 aov_albedo_of(__global const Material* m, bool front) {
+inline float3 aov_albedo_of(MaterialRef m, bool front) {
     switch (m->type) {
     case MAT_ROUGH_CONDUCTOR:
     case MAT_CONDUCTOR: return conductor_reflectance(m, 1.0f);
@@ -77,7 +77,7 @@ inline float3 aov_albedo_of(__global const Material* m, bool front) {
 
 /* A surface vertex of a path whose AOVs are not recorded yet: record its values (final unless
  * the material is a delta, whose values stand only if the path ends there). */
-inline void aov_surface(PathAovs* a, __global const Material* m, Surface sf, float3 wo_world) {
+inline void aov_surface(PathAovs* a, MaterialRef m, Surface sf, float3 wo_world) {
     if (a->done) return;
     bool front = dot(sf.ng, wo_world) > 0.0f;
     a->albedo = clamp(a->tint * aov_albedo_of(m, front), 0.0f, 1.0f);
@@ -86,7 +86,7 @@ inline void aov_surface(PathAovs* a, __global const Material* m, Surface sf, flo
 }
 
 /* A delta bounce the path takes (bs sampled from m at wo): its colour joins the tint. */
-inline void aov_bounce(PathAovs* a, __global const Material* m, float3 wo, const BsdfSample* bs) {
+inline void aov_bounce(PathAovs* a, MaterialRef m, float3 wo, const BsdfSample* bs) {
     if (a->done) return;
     if (m->type == MAT_DIELECTRIC || m->type == MAT_THIN_DIELECTRIC) {
         a->tint *= bs->wi.z * wo.z > 0.0f ? V3(m->color) : V3(m->color2);
@@ -158,7 +158,7 @@ inline PathState path_start(Ray ray, Rng rng) {
 
 /* The shading frame at a surface vertex. Opaque materials are two-sided, so for them the frame
  * and the normals ns, ng face the viewer (wo_world). */
-inline Frame shading_frame(__global const Material* mat, const Surface* sf, float3 wo_world,
+inline Frame shading_frame(MaterialRef mat, const Surface* sf, float3 wo_world,
                            float3* ns, float3* ng) {
     *ns = sf->ns;
     *ng = sf->ng;
@@ -192,10 +192,11 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
+        float3 background = background_radiance(scene, ray.dir);
 #ifdef PATH_AOVS
-        aov_escape(&st->aovs, scene->background);
+        aov_escape(&st->aovs, background);
 #endif
-        st->radiance += st->throughput * scene->background;
+        st->radiance += st->throughput * background;
 #ifdef HAS_LIGHT_SUN
         st->radiance += st->throughput * strategy_weight(st) *
                         sun_radiance(scene, ray.dir, st->specular_bounce, st->bsdf_pdf_prev);
@@ -204,7 +205,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
         return;
     }
     Surface sf = surface ? *surface : surface_at(scene, ray, hit);
-    __global const Material* mat = &scene->materials[sf.material];
+    int leaf = sf.material;
     float3 wo_world = -ray.dir;
     /* The vertex's two draws (light sample, then BSDF sample); drawn before anything needs
      * them, which changes no value: each draw is a function of its dimension alone. */
@@ -213,14 +214,20 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     if (drawn) st->rng.dimension += 2u;
     float leaf_weight = 1.0f; /* a composite's leaf: its weight over its probability */
 #ifdef HAS_MAT_COMPOSITE
-    if (material_is_composite(mat)) { /* picked with u_bsdf.w, rescaled for the roulette */
+    if (material_is_composite(&scene->materials[leaf])) { /* picked with u_bsdf.w, rescaled
+                                                             for the roulette */
         float u_pick = u_bsdf.w;
-        mat = &scene->materials[resolve_material(scene->materials, sf.material,
-                                                 dot(sf.ns, wo_world),
-                                                 dot(sf.ng, wo_world) > 0.0f, &u_pick,
-                                                 &leaf_weight)];
+        leaf = resolve_material(scene, &sf, dot(sf.ns, wo_world), dot(sf.ng, wo_world) > 0.0f,
+                                &u_pick, &leaf_weight);
         u_bsdf.w = u_pick;
     }
+#endif
+#ifdef HAS_TEXTURES
+    /* the leaf with its textured fields' values at this point, for everything below */
+    const Material shaded = textured_material(scene, leaf, &sf);
+    MaterialRef mat = &shaded;
+#else
+    MaterialRef mat = &scene->materials[leaf];
 #endif
 
 #ifdef PATH_AOVS

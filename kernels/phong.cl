@@ -4,7 +4,7 @@
  * f cos = color * pdf(wi), pdf(wi) = pdf(h) / (4 dot(wo, h)). Samples below the surface are
  * rejected. */
 
-inline bool phong_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool phong_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 r = (float3)(-wo.x, -wo.y, wo.z);
     Frame f = frame_from_normal(r);
@@ -16,17 +16,17 @@ inline bool phong_sample(__global const Material* m, float3 wo, float4 u, BsdfSa
     return s->pdf > 0.0f;
 }
 
-inline float phong_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float phong_pdf(MaterialRef m, float3 wo, float3 wi) {
     if (wo.z <= 0.0f || wi.z <= 0.0f) return 0.0f;
     float3 r = (float3)(-wo.x, -wo.y, wo.z);
     return cosine_power_pdf(dot(wi, r), m->exponent);
 }
 
-inline float3 phong_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 phong_eval(MaterialRef m, float3 wo, float3 wi) {
     return V3(m->color) * phong_pdf(m, wo, wi);
 }
 
-inline bool blinn_phong_sample(__global const Material* m, float3 wo, float4 u, BsdfSample* s) {
+inline bool blinn_phong_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 h = sample_cosine_power(u.xy, m->exponent);
     float wo_h = dot(wo, h);
@@ -39,7 +39,7 @@ inline bool blinn_phong_sample(__global const Material* m, float3 wo, float4 u, 
     return s->pdf > 0.0f;
 }
 
-inline float blinn_phong_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float blinn_phong_pdf(MaterialRef m, float3 wo, float3 wi) {
     if (wo.z <= 0.0f || wi.z <= 0.0f) return 0.0f;
     float3 h = normalize(wo + wi);
     float wo_h = dot(wo, h);
@@ -47,6 +47,6 @@ inline float blinn_phong_pdf(__global const Material* m, float3 wo, float3 wi) {
     return cosine_power_pdf(h.z, m->exponent) / (4.0f * wo_h);
 }
 
-inline float3 blinn_phong_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 blinn_phong_eval(MaterialRef m, float3 wo, float3 wi) {
     return V3(m->color) * blinn_phong_pdf(m, wo, wi);
 }

@@ -32,13 +32,13 @@
  * refracted one above it is absorbed (the single-scattering microfacet model's energy loss). */
 
 /* The mirrored frame's relative index eta = n_t / n_o and the flip of z (+1 or -1). */
-inline float rough_dielectric_eta(__global const Material* m, float wo_z, float* flip) {
+inline float rough_dielectric_eta(MaterialRef m, float wo_z, float* flip) {
     *flip = wo_z >= 0.0f ? 1.0f : -1.0f;
     return wo_z >= 0.0f ? m->ior : 1.0f / m->ior;
 }
 
 /* f cos (pdf != NULL: and the pdf) of the pair (wo, wi) in the mirrored frame (wo.z > 0). */
-inline float3 rough_dielectric_eval_pdf(__global const Material* m, float eta, float3 wo,
+inline float3 rough_dielectric_eval_pdf(MaterialRef m, float eta, float3 wo,
                                         float3 wi, float* pdf) {
     *pdf = 0.0f;
     if (!(wo.z > 0.0f) || wi.z == 0.0f) return (float3)(0.0f);
@@ -69,7 +69,7 @@ inline float3 rough_dielectric_eval_pdf(__global const Material* m, float eta, f
     return V3(m->color2) * (common * a_wi_z / fmax(lo * a_wi_z + li * wo.z, 1e-30f));
 }
 
-inline bool rough_dielectric_sample(__global const Material* m, float3 wo_in, float4 u,
+inline bool rough_dielectric_sample(MaterialRef m, float3 wo_in, float4 u,
                                     BsdfSample* s) {
     float flip;
     float eta = rough_dielectric_eta(m, wo_in.z, &flip);
@@ -108,14 +108,14 @@ inline bool rough_dielectric_sample(__global const Material* m, float3 wo_in, fl
     return pdf > 0.0f;
 }
 
-inline float3 rough_dielectric_eval(__global const Material* m, float3 wo, float3 wi) {
+inline float3 rough_dielectric_eval(MaterialRef m, float3 wo, float3 wi) {
     float flip, pdf;
     float eta = rough_dielectric_eta(m, wo.z, &flip);
     return rough_dielectric_eval_pdf(m, eta, (float3)(wo.x, wo.y, flip * wo.z),
                                      (float3)(wi.x, wi.y, flip * wi.z), &pdf);
 }
 
-inline float rough_dielectric_pdf(__global const Material* m, float3 wo, float3 wi) {
+inline float rough_dielectric_pdf(MaterialRef m, float3 wo, float3 wi) {
     float flip, pdf;
     float eta = rough_dielectric_eta(m, wo.z, &flip);
     rough_dielectric_eval_pdf(m, eta, (float3)(wo.x, wo.y, flip * wo.z),

@@ -27,6 +27,13 @@ typedef struct SceneData {
     int light_count;
     float3 background;
     float scene_radius;
+    /* textures (pyrt/textures.py; unused entries without HAS_TEXTURES) */
+    __global const TextureNode* texture_nodes;
+    __global const TextureImage* texture_images;
+    __global const float4* texels;
+    __global const TextureSpace* texture_spaces;
+    __global const int* primitive_space; /* shapes, then triangles */
+    int background_texture;              /* its root node, -1: the plain background color */
 } SceneData;
 
 #ifndef CORNER_BLOCK
@@ -99,6 +106,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #endif
         }
         sf.ns = sf.ng;
+#ifdef HAS_TEXTURES
+        sf.uv = (float2)(0.0f); /* made from the object space: kernels/textures.cl */
+#endif
     } else {
         int t = hit.primitive - scene->shape_count;
         int info = triangle_info(scene, t);
@@ -121,6 +131,13 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
                 sf.ns = dot(n, sf.ng) >= 0.0f ? n : -n;
             }
         }
+#ifdef HAS_TEXTURES
+        sf.uv = (float2)(0.0f);
+        if (info & TRI_HAS_UVS) {
+            sf.uv = b0 * vload2(3 * t, scene->uvs) + b1 * vload2(3 * t + 1, scene->uvs) +
+                    b2 * vload2(3 * t + 2, scene->uvs);
+        }
+#endif
 #ifdef HAS_ANISOTROPY
         /* without uvs: world x, projected onto the tangent plane when the frame is built */
         sf.dpdu = (float3)(1.0f, 0.0f, 0.0f);
@@ -131,10 +148,14 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         }
 #endif
     }
+#ifdef HAS_TEXTURES
+    sf.space = scene->primitive_space[hit.primitive];
+#endif
     return sf;
 }
 
-#if defined(RAY_BUNDLES) && defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY)
+#if defined(RAY_BUNDLES) && defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY) &&               \
+    !defined(HAS_TEXTURES)
 /* surface_at's triangle arithmetic lane by lane, bit for bit: its float3 expressions per
  * component (fused multiply-adds where the compiler fuses them there), and its built-ins as
  * PoCL computes them (measured: cross and dot round each product apart, normalize(v) is
@@ -223,7 +244,11 @@ inline void triangle_surfaces(const SceneData* scene, const Hit* hits, int lanes
         __global const BVHNode *nodes, __global const int *primitive_index,                     \
         __global const Material *materials, __global const Light *lights,                       \
         __global const float *alias_probability, __global const int *alias_index,               \
-        __global const Medium *media, int shape_count, int light_count, float4 background_radius
+        __global const Medium *media, int shape_count, int light_count,                         \
+        float4 background_radius, __global const TextureNode *texture_nodes,                    \
+        __global const TextureImage *texture_images, __global const float4 *texels,             \
+        __global const TextureSpace *texture_spaces, __global const int *primitive_space,       \
+        int background_texture
 
 #define SCENE_INIT                                                                              \
     SceneData scene;                                                                            \
@@ -240,4 +265,10 @@ inline void triangle_surfaces(const SceneData* scene, const Hit* hits, int lanes
     scene.shape_count = shape_count;                                                            \
     scene.light_count = light_count;                                                            \
     scene.background = background_radius.xyz;                                                  \
-    scene.scene_radius = background_radius.w
+    scene.scene_radius = background_radius.w;                                                   \
+    scene.texture_nodes = texture_nodes;                                                        \
+    scene.texture_images = texture_images;                                                      \
+    scene.texels = texels;                                                                      \
+    scene.texture_spaces = texture_spaces;                                                      \
+    scene.primitive_space = primitive_space;                                                    \
+    scene.background_texture = background_texture

@@ -16,7 +16,7 @@ inline float thin_dielectric_reflectance(float cos_o, float ior) {
     return 2.0f * r / (1.0f + r);
 }
 
-inline bool thin_dielectric_sample(__global const Material* m, float3 wo, float4 u,
+inline bool thin_dielectric_sample(MaterialRef m, float3 wo, float4 u,
                                    BsdfSample* s) {
     float r = thin_dielectric_reflectance(wo.z, m->ior);
     s->delta = 1;

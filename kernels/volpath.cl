@@ -20,7 +20,7 @@ inline float3 emission_found(float3 beta, float3 r_u, float3 r_l, bool specular,
  * frame is given (mat seen from wo, offset along ng), else a medium vertex (the phase function
  * `g` about dir). */
 inline void next_event(const SceneData* scene, float3 p, const Frame* frame, float g, float3 dir,
-                       __global const Material* mat, float3 wo, float3 ng,
+                       MaterialRef mat, float3 wo, float3 ng,
                        const MediumStack* media, int hero, float3 beta, float3 r_u, float4 u,
                        Rng* rng, float3* radiance) {
     LightSample ls;
@@ -138,10 +138,11 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         }
 #endif
         if (!found) {
+            float3 background = background_radiance(scene, ray.dir);
 #ifdef PATH_AOVS
-            aov_escape(aovs, scene->background);
+            aov_escape(aovs, background);
 #endif
-            radiance += beta * scene->background / mean3(r_u);
+            radiance += beta * background / mean3(r_u);
 #ifdef HAS_LIGHT_SUN
             for (int i = 0; i < scene->light_count; ++i) {
                 __global const Light* l = &scene->lights[i];
@@ -155,17 +156,22 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             break;
         }
         Surface sf = surface_at(scene, ray, hit);
-        __global const Material* mat = &scene->materials[sf.material];
+        int leaf = sf.material;
         float3 wo_world = -ray.dir;
         float leaf_weight = 1.0f; /* a composite's leaf (kernels/mix.cl): weight / probability */
 #ifdef HAS_MAT_COMPOSITE
-        if (material_is_composite(mat)) { /* an extra draw, in composite scenes only */
+        if (material_is_composite(&scene->materials[leaf])) { /* an extra draw, in composite
+                                                                 scenes only */
             float u_pick = rng_next4(rng).x;
-            mat = &scene->materials[resolve_material(scene->materials, sf.material,
-                                                     dot(sf.ns, wo_world),
-                                                     dot(sf.ng, wo_world) > 0.0f, &u_pick,
-                                                     &leaf_weight)];
+            leaf = resolve_material(scene, &sf, dot(sf.ns, wo_world),
+                                    dot(sf.ng, wo_world) > 0.0f, &u_pick, &leaf_weight);
         }
+#endif
+#ifdef HAS_TEXTURES
+        const Material shaded = textured_material(scene, leaf, &sf); /* kernels/textures.cl */
+        MaterialRef mat = &shaded;
+#else
+        MaterialRef mat = &scene->materials[leaf];
 #endif
 
         /* A null boundary: through it, into or out of its medium; not a bounce. */

@@ -107,5 +107,11 @@ class DeviceScene:
             np.int32(flat.shape_count),
             np.int32(flat.light_count),
             background,
+            buf(flat.texture_nodes),
+            buf(flat.texture_images),
+            buf(flat.texels),
+            buf(flat.texture_spaces),
+            buf(flat.primitive_space),
+            np.int32(flat.background_texture),
         ]
         return cls(args)

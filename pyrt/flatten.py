@@ -17,6 +17,7 @@ from .materials import FLAGS as MATERIAL_FLAGS
 from .materials import MAX_NESTING, Material, material_records
 from .media import medium_records
 from .scene import Scene
+from .textures import texture_spaces
 
 LIGHT_FLAGS = {
     layout.LIGHT_POINT: "HAS_LIGHT_POINT",
@@ -77,6 +78,16 @@ class FlatScene:
     triangle_uvs: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.float32))
     # layout.MEDIUM records of the scene's media (one unused entry without any)
     media: np.ndarray = field(default_factory=lambda: medium_records([]))
+    # Textures (pyrt/textures.py; one unused entry each without HAS_TEXTURES): the nodes of
+    # every texture graph, the image table and all texels (float32 RGBA), the object spaces
+    # and every primitive's space (shapes, then triangles in device order), and the root node
+    # of the background's texture (-1: the plain background color)
+    texture_nodes: np.ndarray = field(default_factory=lambda: np.zeros(1, layout.TEXTURE_NODE))
+    texture_images: np.ndarray = field(default_factory=lambda: np.zeros(1, layout.TEXTURE_IMAGE))
+    texels: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.float32))
+    texture_spaces: np.ndarray = field(default_factory=lambda: np.zeros(1, layout.TEXTURE_SPACE))
+    primitive_space: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.int32))
+    background_texture: int = -1
 
     @property
     def triangle_count(self) -> int:
@@ -373,6 +384,9 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add(MATERIAL_FLAGS[m.type])
         if m.is_anisotropic:
             flags.add("HAS_ANISOTROPY")
+    textured = scene.background_texture >= 0 or any(m.is_textured for m in materials)
+    if textured:
+        flags.add("HAS_TEXTURES")
     flags |= light_flags(lights[:count])
     integ = scene.integrator
     flags.add(
@@ -406,6 +420,8 @@ def flatten(scene: Scene) -> FlatScene:
         "CORNER_BLOCK": CORNER_BLOCK,
         "BLOCK_ROWS": BLOCK_ROWS,
     }
+    if textured:
+        defines["TEXTURE_STACK_SIZE"] = max(scene.textures.stack_depth, 1)
     if integ.mis_power not in (1.0, 2.0):
         defines["MIS_POWER"] = f"{integ.mis_power!r}f"  # the power heuristic's exponent
     if integ.kind in ("volpath", "ao", "normals"):
@@ -427,6 +443,18 @@ def flatten(scene: Scene) -> FlatScene:
     records = _packed_triangles(
         triangles, normal_array if any_normals and n_tri else None, scene.file
     )
+    texture_data = {}
+    if textured:
+        images, texels = scene.textures.image_records()
+        spaces, primitive_space = texture_spaces(shapes, scene.meshes, triangle_source)
+        texture_data = {
+            "texture_nodes": scene.textures.node_records(),
+            "texture_images": images,
+            "texels": texels,
+            "texture_spaces": spaces,
+            "primitive_space": primitive_space,
+            "background_texture": scene.background_texture,
+        }
     return FlatScene(
         shapes=shape_records(shapes),
         triangles=records,
@@ -454,4 +482,5 @@ def flatten(scene: Scene) -> FlatScene:
             else np.zeros(6, dtype=np.float32)
         ),
         media=medium_records(scene.media),
+        **texture_data,
     )

@@ -52,6 +52,10 @@ class Shape:
     axis_v: np.ndarray | None = None
     normal: np.ndarray | None = None
     light: int = -1
+    # its object space, for texture coordinates (pyrt/textures.py): the darts transform
+    # (object to world) and the half extents of its bounding box there
+    transform: np.ndarray | None = None
+    object_extent: np.ndarray | None = None
 
     @property
     def area(self) -> float:
@@ -100,7 +104,9 @@ def make_sphere(node: Node, m: np.ndarray, material: int) -> Shape:
     if radius <= 0.0:
         node.child("radius").fail("radius must be > 0")
     scale = _uniform_scale(m, node.get("transform") or node)
-    return Shape(layout.SHAPE_SPHERE, material, transform_point(m, np.zeros(3)), radius * scale)
+    sphere = Shape(layout.SHAPE_SPHERE, material, transform_point(m, np.zeros(3)), radius * scale)
+    sphere.transform, sphere.object_extent = m, np.full(3, radius)
+    return sphere
 
 
 def make_planar(kind: int, node: Node, m: np.ndarray, material: int) -> Shape:
@@ -120,7 +126,10 @@ def make_planar(kind: int, node: Node, m: np.ndarray, material: int) -> Shape:
     normal = transform_normal(m, [0.0, 0.0, 1.0])
     if np.linalg.norm(np.cross(axis_u, axis_v)) <= 0.0:
         node.fail("the shape has zero area after its transform")
-    return Shape(kind, material, transform_point(m, np.zeros(3)), 0.0, axis_u, axis_v, normal)
+    shape = Shape(kind, material, transform_point(m, np.zeros(3)), 0.0, axis_u, axis_v, normal)
+    half = 0.5 if kind == layout.SHAPE_QUAD else 1.0
+    shape.transform, shape.object_extent = m, np.array([half * extent_u, half * extent_v, 0.0])
+    return shape
 
 
 def shape_records(shapes: list[Shape]) -> np.ndarray:

@@ -222,13 +222,16 @@ class Node:
         return self.child(key).as_vector(count)
 
     def color(self, key: str, default: Any = _MISSING) -> np.ndarray:
-        """A color: a number, ``[r, g, b]``, or darts' ``{"type": "constant", "color": c}``;
-        other textures are not supported yet, and say so with their type."""
+        """A color: a number, ``[r, g, b]``, or darts' ``{"type": "constant", "color": c}``.
+        Where textures may stand (pyrt/textures.py) the parsers ask TextureTable instead; here
+        other textures are an error that names their type."""
         node = self.get(key)
         if node is not None and node.is_dict():
             texture = node.string("type")
             if texture != "constant":
-                node.child("type").fail(f"'{texture}' textures are not supported yet")
+                node.child("type").fail(
+                    f"'{texture}' textures are not supported here yet (only constant)"
+                )
             node.check_keys({"type", "color"})
             return node.color("color")
         return self.vector(key, default)

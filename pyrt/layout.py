@@ -89,11 +89,49 @@ MATERIAL = np.dtype(
         ("tangent_rotation", F),  # anisotropic microfacets: radians about the normal
         ("pad1", F, 2),
         ("alpha_v", F),  # GGX alpha along the bitangent
+        # Textured parameters (pyrt/textures.py, kernels/textures.cl): the root node of the
+        # texture that replaces the field at a hit, -1 where the field is a constant; indexed
+        # by TEXTURED_COLOR, TEXTURED_COLOR2, TEXTURED_ROUGHNESS, TEXTURED_FACTOR
+        ("texture", I, 4),
         # Composite materials (mix, add: pyrt/materials.py), resolved to one of their two
         # children at each vertex (kernels/bsdf.cl resolve_material)
         ("child", I, 2),  # material indices of a and b
         ("factor", F),  # mix: the weight of b
         ("factor_ior", F),  # mix: > 0 makes the weight of b the Fresnel reflectance for this IOR
+    ]
+)
+
+# One node of a texture graph (pyrt/textures.py). A graph is stored in post order, so the
+# nodes of any node's subgraph are the `size` nodes that end at it; kernels/textures.cl
+# evaluates them in that order with a stack of values: each node pops its inputs (pushed by
+# the nodes before it) and pushes its result. `mode` and `image` mean what the type says
+# (pyrt/textures.py); params: constant: its color; mapping: a 3x4 matrix, row major;
+# checker and marble: params[0] is the scale.
+TEXTURE_NODE = np.dtype(
+    [
+        ("type", I),  # TEX_*
+        ("mode", I),
+        ("image", I),  # image textures: index into the image table
+        ("size", I),  # nodes in this node's subgraph, itself included
+        ("params", F, 12),
+    ]
+)
+
+# An image of a scene's textures: its texels are RGBA float32 in one buffer, row by row from
+# the bottom row up (Blender's y = 0 is the image's bottom), starting at `offset` texels.
+TEXTURE_IMAGE = np.dtype([("offset", I), ("width", I), ("height", I), ("pad", I)])
+
+# The object space of a primitive, for texture coordinates (one per shape and per mesh):
+# object = to_object (3x4, row major) applied to the world position; generated = (object -
+# generated_center) * generated_scale + 0.5, the object's bounding box mapped onto [0, 1]^3
+# (an axis along which the object is flat has scale 0: generated 0.5).
+TEXTURE_SPACE = np.dtype(
+    [
+        ("to_object", F, 12),
+        ("generated_center", F, 3),
+        ("kind", I),  # SPACE_SPHERE, SPACE_QUAD, SPACE_DISK, SPACE_MESH: how uvs are made
+        ("generated_scale", F, 3),
+        ("pad", F),
     ]
 )
 
@@ -181,12 +219,20 @@ TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = (1 << (TRI_INDEX_BITS + k) for k in
 # of them in the triangle array (they are consecutive there: pyrt/flatten.py _in_leaf_order),
 # so the kernel skips the primitive index for it.
 LEAF_TRIANGLE_RUN = 1 << 24
+# Texture nodes (pyrt/textures.py) and what their `mode` selects.
+TEX_CONSTANT, TEX_COORD, TEX_MAPPING, TEX_CHECKER, TEX_MARBLE, TEX_IMAGE = range(6)
+COORD_UV, COORD_GENERATED, COORD_OBJECT, COORD_WORLD, COORD_NORMAL = range(5)
+TEX_IMAGE_LINEAR, TEX_IMAGE_CLAMP, TEX_IMAGE_BLACK, TEX_IMAGE_ALPHA = 1, 2, 4, 8
+TEX_MAPPING_NORMALIZE = 1  # a normal mapping: the result is normalized
+TEXTURED_COLOR, TEXTURED_COLOR2, TEXTURED_ROUGHNESS, TEXTURED_FACTOR = range(4)
+SPACE_SPHERE, SPACE_QUAD, SPACE_DISK, SPACE_MESH = range(4)
 
 ENUMS: dict[str, int] = {
     name: value
     for name, value in globals().items()
     if name.isupper()
-    and name.split("_")[0] in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF", "MICROFACET")
+    and name.split("_")[0]
+    in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF", "MICROFACET", "TEX", "COORD", "TEXTURED", "SPACE")
     and isinstance(value, int)
 }
 
@@ -195,6 +241,9 @@ STRUCTS: dict[str, np.dtype] = {
     **{f"BVHNode{w}": bvh_node(w) for w in BVH_WIDTHS},
     "Material": MATERIAL,
     "Light": LIGHT,
+    "TextureNode": TEXTURE_NODE,
+    "TextureImage": TEXTURE_IMAGE,
+    "TextureSpace": TEXTURE_SPACE,
     "Medium": MEDIUM,
     "PixelStats": PIXEL_STATS,
     "Camera": CAMERA,

@@ -79,6 +79,7 @@ import numpy as np
 
 from . import layout, metals
 from .jsonpath import Node
+from .textures import TextureTable
 
 TYPES = {
     "diffuse": layout.MAT_DIFFUSE,
@@ -141,6 +142,12 @@ class Material:
     factor: float = 0.5  # mix: the weight of b
     factor_ior: float = 0.0  # mix: > 0, the weight of b is the Fresnel reflectance of this IOR
     tangent_rotation: float = 0.0  # anisotropic microfacets: the tangent's turn, radians
+    # root texture nodes of the textured fields (pyrt/textures.py), by layout.TEXTURED_*
+    textures: list[int] = field(default_factory=lambda: [-1, -1, -1, -1])
+
+    @property
+    def is_textured(self) -> bool:
+        return any(t >= 0 for t in self.textures)
 
     @property
     def is_emissive(self) -> bool:
@@ -161,13 +168,44 @@ def _nonnegative_color(node: Node, key: str, default: float) -> np.ndarray:
     return c
 
 
-def parse_material(node: Node) -> Material:
+def _textured_color(
+    node: Node, key: str, default: float, textures: TextureTable, slots: list[int], slot: int
+) -> np.ndarray:
+    """A color that may be a texture: its root node goes to slots[slot]."""
+    value = node.get(key)
+    if value is None or not value.is_dict():
+        return _nonnegative_color(node, key, default)
+    color, slots[slot] = textures.color(node, key, default)
+    return color
+
+
+def _textured_roughness(
+    node: Node, textures: TextureTable, slots: list[int], default: float = 0.0
+) -> float | None:
+    """``roughness`` as a number in [0, 1], or None where a texture gives it (slots)."""
+    value = node.get("roughness")
+    if value is not None and value.is_dict():
+        roughness, slots[layout.TEXTURED_ROUGHNESS] = textures.number(node, "roughness", 0.0)
+        if slots[layout.TEXTURED_ROUGHNESS] >= 0:
+            return None
+    else:
+        roughness = node.number("roughness", default)
+    if not 0.0 <= roughness <= 1.0:
+        node.child("roughness").fail("roughness must be in [0, 1]")
+    return roughness
+
+
+def parse_material(node: Node, textures: TextureTable | None = None) -> Material:
     type_name = node.string("type")
     if type_name not in TYPES:
         node.child("type").fail(
             f"unknown material type '{type_name}' (supported: {', '.join(sorted(TYPES))})"
         )
-    material = _parse_material(node, TYPES[type_name])
+    slots = [-1, -1, -1, -1]
+    material = _parse_material(
+        node, TYPES[type_name], textures if textures is not None else TextureTable(), slots
+    )
+    material.textures = slots
     material.interior_node = node.get("interior medium")
     return material
 
@@ -178,8 +216,11 @@ class MaterialTable:
     come before it; names may be used before the entry that defines them, and a cycle of names
     is an error. ``resolve_interior`` turns a material's ``interior medium`` into an index."""
 
-    def __init__(self, resolve_interior: Callable[[Material], None]) -> None:
+    def __init__(
+        self, resolve_interior: Callable[[Material], None], textures: TextureTable | None = None
+    ) -> None:
         self.materials: list[Material] = []
+        self.textures = textures if textures is not None else TextureTable()
         self.named: dict[str, int] = {}
         self._resolve_interior = resolve_interior
         self._declared: dict[str, Node] = {}
@@ -238,11 +279,15 @@ class MaterialTable:
             # a medium on the wrapper: the wrapped material with it, as a material of its own
             inner = replace(self.materials[index], interior_node=node.get("interior medium"))
             return self._append(inner)
-        material = parse_material(node)
+        material = parse_material(node, self.textures)
         if material.type in COMPOSITES:
             a, b = (self.reference(node.child(key), depth + 1) for key in ("a", "b"))
             material.children = (a, b)
             material.color = self._emitted(material, node)
+            if material.textures[layout.TEXTURED_FACTOR] >= 0 and self._has_transparent(b):
+                node.child("factor").fail(
+                    "a textured mix factor over a transparent material is not supported yet"
+                )
         return self._append(material)
 
     def _emitted(self, composite: Material, node: Node) -> np.ndarray:
@@ -264,8 +309,20 @@ class MaterialTable:
                         "emission under a fresnel mix factor is not supported (its weight "
                         "would depend on the view)"
                     )
+                if composite.textures[layout.TEXTURED_FACTOR] >= 0:
+                    node.child(key).fail(
+                        "emission under a textured mix factor is not supported yet (its weight "
+                        "would depend on the point)"
+                    )
                 emitted = emitted + weight * child.color
         return emitted
+
+    def _has_transparent(self, index: int) -> bool:
+        """Material ``index`` or a leaf of it is transparent (its children come first)."""
+        m = self.materials[index]
+        if m.type in COMPOSITES:
+            return any(self._has_transparent(c) for c in m.children)
+        return m.type == layout.MAT_TRANSPARENT
 
     def _append(self, material: Material) -> int:
         self._resolve_interior(material)
@@ -284,7 +341,9 @@ def _exporter_volume_name(item: Node) -> str:
     return reference[: -len(" volume")] if reference.endswith(" volume") else ""
 
 
-def _parse_composite(node: Node, kind: int, name: str) -> Material:
+def _parse_composite(
+    node: Node, kind: int, name: str, textures: TextureTable, slots: list[int]
+) -> Material:
     common = {"type", "name", "interior medium", "a", "b"}
     if kind == layout.MAT_ADD:
         node.check_keys(common)
@@ -299,6 +358,9 @@ def _parse_composite(node: Node, kind: int, name: str) -> Material:
             factor.fail(f"a mix factor must be in [0, 1], got {value:g}")
         return Material(kind, name, factor=value)
     texture = factor.string("type")
+    if texture in ("checker", "marble", "image"):
+        value, slots[layout.TEXTURED_FACTOR] = textures.number(node, "factor", 0.5)
+        return Material(kind, name, factor=value)
     if texture == "constant":
         factor.check_keys({"type", "color", "value"})
         key = "value" if factor.has("value") else "color"
@@ -309,7 +371,7 @@ def _parse_composite(node: Node, kind: int, name: str) -> Material:
     if texture != "fresnel":
         factor.child("type").fail(
             f"a '{texture}' texture as a mix factor is not supported yet (supported: a number, "
-            "constant, fresnel)"
+            "constant, fresnel, checker, marble, image)"
         )
     factor.check_keys({"type", "ior"})
     ior = factor.number("ior", 1.5)
@@ -318,49 +380,44 @@ def _parse_composite(node: Node, kind: int, name: str) -> Material:
     return Material(kind, name, factor=0.0, factor_ior=ior)
 
 
-def _parse_material(node: Node, kind: int) -> Material:
+def _parse_material(node: Node, kind: int, textures: TextureTable, slots: list[int]) -> Material:
     common = {"type", "name", "interior medium"}
     name = node.string("name", "")
     if kind in COMPOSITES:
-        return _parse_composite(node, kind, name)
-    if kind == layout.MAT_DIFFUSE:
+        return _parse_composite(node, kind, name, textures, slots)
+    if kind in (layout.MAT_DIFFUSE, layout.MAT_METAL):
         node.check_keys(common | {"color", "roughness"})
-        roughness = node.number("roughness", 0.0)
-        if not 0.0 <= roughness <= 1.0:
-            node.child("roughness").fail("roughness must be in [0, 1]")
-        return Material(
-            kind, name, color=_nonnegative_color(node, "color", 0.8), roughness=roughness
-        )
-    if kind == layout.MAT_METAL:
-        node.check_keys(common | {"color", "roughness"})
-        roughness = node.number("roughness", 0.0)
-        if not 0.0 <= roughness <= 1.0:
-            node.child("roughness").fail("roughness must be in [0, 1]")
-        return Material(
-            kind, name, color=_nonnegative_color(node, "color", 1.0), roughness=roughness
-        )
+        roughness = _textured_roughness(node, textures, slots)
+        default = 0.8 if kind == layout.MAT_DIFFUSE else 1.0
+        color = _textured_color(node, "color", default, textures, slots, layout.TEXTURED_COLOR)
+        # a textured roughness: the placeholder 0.5 keeps Oren-Nayar and the fuzz compiled
+        return Material(kind, name, color=color, roughness=0.5 if roughness is None else roughness)
+    if kind in (layout.MAT_DIELECTRIC, layout.MAT_ROUGH_DIELECTRIC, layout.MAT_THIN_DIELECTRIC):
+        tints = {
+            "color": _textured_color(
+                node, "reflectance", 1.0, textures, slots, layout.TEXTURED_COLOR
+            ),
+            "color2": _textured_color(
+                node, "transmittance", 1.0, textures, slots, layout.TEXTURED_COLOR2
+            ),
+        }
     if kind == layout.MAT_DIELECTRIC:
         node.check_keys(common | {"ior", "reflectance", "transmittance"})
         ior = node.number("ior", 1.5)
         if ior <= 0.0:
             node.child("ior").fail("ior must be > 0")
-        return Material(
-            kind,
-            name,
-            color=_nonnegative_color(node, "reflectance", 1.0),
-            color2=_nonnegative_color(node, "transmittance", 1.0),
-            ior=ior,
-        )
+        return Material(kind, name, ior=ior, **tints)
     if kind in (layout.MAT_ROUGH_DIELECTRIC, layout.MAT_THIN_DIELECTRIC):
-        return _parse_rough_or_thin_dielectric(node, kind, name)
+        return _parse_rough_or_thin_dielectric(node, kind, name, tints, textures, slots)
     if kind in (layout.MAT_PHONG, layout.MAT_BLINN_PHONG):
         node.check_keys(common | {"color", "exponent"})
         exponent = node.number("exponent", 20.0)
         if exponent < 0.0:
             node.child("exponent").fail("exponent must be >= 0")
-        return Material(kind, name, color=_nonnegative_color(node, "color", 1.0), exponent=exponent)
+        color = _textured_color(node, "color", 1.0, textures, slots, layout.TEXTURED_COLOR)
+        return Material(kind, name, color=color, exponent=exponent)
     if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
-        return _parse_conductor(node, kind, name)
+        return _parse_conductor(node, kind, name, textures, slots)
     if kind == layout.MAT_TRANSPARENT:
         node.check_keys(common | {"color"})
         return Material(kind, name, color=_nonnegative_color(node, "color", 1.0))
@@ -382,11 +439,13 @@ ROUGHNESS_KEYS = {
 DEFAULT_ALPHA = 0.1
 
 
-def _parse_conductor(node: Node, kind: int, name: str) -> Material:
+def _parse_conductor(
+    node: Node, kind: int, name: str, textures: TextureTable, slots: list[int]
+) -> Material:
     # Both names take the roughness keys (the exporter writes them with either); a
     # ``conductor`` without any is the smooth mirror.
     node.check_keys(CONDUCTOR_KEYS | ROUGHNESS_KEYS)
-    tint = _nonnegative_color(node, "color", 1.0)
+    tint = _textured_color(node, "color", 1.0, textures, slots, layout.TEXTURED_COLOR)
     eta, k = _conductor_ior(node)
     if kind == layout.MAT_CONDUCTOR and not any(
         node.has(key) for key in ROUGHNESS_KEYS - {"rotation"}
@@ -394,7 +453,7 @@ def _parse_conductor(node: Node, kind: int, name: str) -> Material:
         return Material(kind, name, color=tint, eta=eta, k=k)
     kind = layout.MAT_ROUGH_CONDUCTOR
     distribution = _distribution(node)
-    alpha_u, alpha_v = _microfacet_alphas(node)
+    alpha_u, alpha_v = _microfacet_alphas(node, textures, slots)
     if alpha_u == 0.0 and alpha_v == 0.0:
         kind = layout.MAT_CONDUCTOR  # no roughness at all: the smooth mirror
     return Material(
@@ -419,21 +478,26 @@ def _tangent_rotation(node: Node) -> float:
 DIELECTRIC_KEYS = {"type", "name", "interior medium", "ior", "reflectance", "transmittance"}
 
 
-def _parse_rough_or_thin_dielectric(node: Node, kind: int, name: str) -> Material:
+def _parse_rough_or_thin_dielectric(
+    node: Node,
+    kind: int,
+    name: str,
+    tints: dict[str, np.ndarray],
+    textures: TextureTable,
+    slots: list[int],
+) -> Material:
     rough = kind == layout.MAT_ROUGH_DIELECTRIC
     node.check_keys(DIELECTRIC_KEYS | (ROUGHNESS_KEYS if rough else set()))
     ior = node.number("ior", 1.5)
     if not ior > 0.0:
         node.child("ior").fail("ior must be > 0")
-    optics = {
-        "color": _nonnegative_color(node, "reflectance", 1.0),
-        "color2": _nonnegative_color(node, "transmittance", 1.0),
-        "ior": ior,
-    }
+    optics = {**tints, "ior": ior}
     if kind == layout.MAT_THIN_DIELECTRIC:
         return Material(kind, name, **optics)
     distribution = _distribution(node)
-    alpha_u, alpha_v = _microfacet_alphas(node)
+    alpha_u, alpha_v = _microfacet_alphas(node, textures, slots)
+    if slots[layout.TEXTURED_ROUGHNESS] >= 0 and ior == 1.0:
+        slots[layout.TEXTURED_ROUGHNESS] = -1  # index matched: no roughness matters
     if ior == 1.0:  # an index-matched interface: no reflection, no bending, however rough
         return Material(layout.MAT_THIN_DIELECTRIC, name, **optics)
     if alpha_u == 0.0 and alpha_v == 0.0:
@@ -493,8 +557,24 @@ def _nonnegative(node: Node, key: str) -> float:
     return value
 
 
-def _microfacet_alphas(node: Node) -> tuple[float, float]:
-    """(alpha_u, alpha_v) from one of: alpha u + alpha v, roughness, alpha (+ anisotropy)."""
+def _microfacet_alphas(
+    node: Node, textures: TextureTable | None = None, slots: list[int] | None = None
+) -> tuple[float, float]:
+    """(alpha_u, alpha_v) from one of: alpha u + alpha v, roughness, alpha (+ anisotropy).
+    A textured ``roughness`` r (slots) gives alpha = r^2 on both axes at each hit; here a
+    placeholder alpha 0.25, which keeps the material rough."""
+    given = node.get("roughness")
+    folded: float | None = None  # a constant texture's roughness
+    if given is not None and given.is_dict():
+        for key in ("alpha", "alpha u", "alpha v", "anisotropy"):
+            if node.has(key):
+                node.child(key).fail(f"'{key}' with a textured 'roughness' is not supported yet")
+        folded = _textured_roughness(
+            node, textures if textures is not None else TextureTable(), slots or [-1] * 4
+        )
+        if folded is None:
+            return 0.25, 0.25
+        return folded * folded, folded * folded
     uv_keys = [key for key in ("alpha u", "alpha v") if node.has(key)]
     if uv_keys:
         for key in ("roughness", "alpha", "anisotropy"):
@@ -545,4 +625,5 @@ def material_records(materials: list[Material]) -> np.ndarray:
         r["child"] = m.children
         r["factor"] = m.factor
         r["factor_ior"] = m.factor_ior
+        r["texture"] = m.textures
     return out

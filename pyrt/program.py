@@ -34,6 +34,7 @@ KERNEL_FILES = [
     "rng.cl",
     "geometry.cl",
     "scene.cl",
+    "textures.cl",
     "bvh.cl",
     "bundle.cl",
     "camera.cl",

@@ -31,6 +31,7 @@ from .jsonpath import Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
 from .materials import Material, MaterialTable
 from .media import Medium, parse_medium
+from .textures import TEXTURE_TYPES, TextureTable
 from .transform import parse_transform
 
 TOP_LEVEL_KEYS = {
@@ -111,6 +112,8 @@ class Scene:
     media_named: dict[str, int] = field(default_factory=dict)
     adaptive: AdaptiveSettings | None = None  # the scene's adaptive sampler, if it has one
     material_table: MaterialTable | None = None  # while the scene is parsed
+    textures: TextureTable = field(default_factory=TextureTable)  # pyrt/textures.py
+    background_texture: int = -1  # the root node of a textured background, else -1
 
     @property
     def uses_media(self) -> bool:
@@ -150,7 +153,7 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
         )
     root.check_keys(TOP_LEVEL_KEYS)
     camera = parse_camera(root.child("camera"))
-    scene = Scene(root.file, camera)
+    scene = Scene(root.file, camera, textures=TextureTable(scene_dir))
     media_named: dict[str, int] = {}
     if root.has("media"):
         media = root.child("media")
@@ -170,7 +173,9 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("sampler"):
         parse_sampler(root.child("sampler"), scene)
     if root.has("background"):
-        scene.background = parse_background(root.child("background"))
+        scene.background, scene.background_texture = parse_background(
+            root.child("background"), scene.textures
+        )
     if root.has("accelerator"):
         accelerator = root.child("accelerator")
         accelerator.check_keys({"type", "max prims in node", "max leaf size", "split method"})
@@ -178,7 +183,7 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("integrator"):
         scene.integrator = parse_integrator(root.child("integrator"))
 
-    table = MaterialTable(lambda material: _resolve_interior(material, scene))
+    table = MaterialTable(lambda material: _resolve_interior(material, scene), scene.textures)
     table.materials = scene.materials
     scene.material_table = table
     if root.has("materials"):
@@ -231,20 +236,30 @@ def parse_sampler(sampler: Node, scene: Scene) -> None:
     scene.adaptive = AdaptiveSettings(minimum, maximum, threshold, estimator)
 
 
-def parse_background(node: Node) -> np.ndarray:
-    """A color, or the Blender exporter's world, ``{"type": "background", "color": c}``."""
+def parse_background(node: Node, textures: TextureTable) -> tuple[np.ndarray, int]:
+    """A color, a texture (pyrt/textures.py), or the Blender exporter's world, ``{"type":
+    "background", "color": c}`` whose color may be a texture: (the color, -1) or (a
+    placeholder, the texture's root node)."""
     if node.is_dict():
         kind = node.string("type")
+        if kind in TEXTURE_TYPES:
+            color, texture = textures.color_of(node)
+            if np.any(color < 0):
+                node.fail("background must be >= 0")
+            return color, texture
         if kind != "background":
-            node.child("type").fail(f"'{kind}' backgrounds are not supported yet")
+            node.child("type").fail(
+                f"'{kind}' backgrounds are not supported yet (supported: background, "
+                f"{', '.join(TEXTURE_TYPES)})"
+            )
         node.check_keys({"type", "color"})
-        color = node.color("color")
+        color, texture = textures.color(node, "color", 0.0)
         where = node.child("color")
     else:
-        color, where = node.as_vector(3), node
+        color, texture, where = node.as_vector(3), -1, node
     if np.any(color < 0):
         where.fail("background must be >= 0")
-    return color
+    return color, texture
 
 
 def _medium_index(node: Node, scene: Scene) -> int:

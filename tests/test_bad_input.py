@@ -156,10 +156,23 @@ CASES = [
         cli=False,
     ),
     Case(
-        "an image texture before textures exist",
+        "a missing texture image",
         edit(set_in(("materials", 0, "color"), {"type": "image", "filename": "x.png"})),
+        "materials[0].color.filename",
+        "no such file",
+    ),
+    Case(
+        "a texture file that is not an image",
+        edit(set_in(("materials", 0, "color"), {"type": "image", "filename": "notes.png"})),
+        "materials[0].color.filename",
+        "cannot read the image",
+        {"notes.png": b"these are notes, not a PNG\n"},
+    ),
+    Case(
+        "a texture type pyrt lacks",
+        edit(set_in(("materials", 0, "color"), {"type": "voronoi", "scale": 5})),
         "materials[0].color.type",
-        "'image' textures are not supported yet",
+        "unknown texture type 'voronoi' (supported: checker, constant, image, marble)",
     ),
     Case(
         "a darts unit-test harness file",

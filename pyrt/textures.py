@@ -1,0 +1,515 @@
+"""Textures: where a material's color or number may be a texture (device half: kernels/textures.cl).
+
+A texture is a graph of nodes that is stored as data, not compiled to code: every graph of the
+scene becomes a run of ``layout.TEXTURE_NODE`` records in post order (each node after its
+inputs), and one kernel function evaluates any of them with a small stack of values. Data
+rather than per-scene generated code, because a scene's graphs then share one compiled
+function (a new image or another checker scale changes no source, so PoCL's cache keeps the
+build), and because kernel build time is the known pain of OpenCL renderers (design notes):
+generated code grows with the scene. Images live in one float32 RGBA buffer with a table of
+offsets and sizes (``layout.TEXTURE_IMAGE``). A scene without textures compiles no texture code
+(``HAS_TEXTURES`` is not defined); a ``constant`` texture is folded into the plain value, so
+it costs nothing either.
+
+Where: ``color`` of every material that has one (``diffuse``, ``metal``, ``phong``,
+``blinn-phong``, ``conductor``, ``rough conductor``), the dielectrics' ``reflectance`` and
+``transmittance`` tints, ``roughness`` (``diffuse``: Oren-Nayar sigma; ``metal``: darts' fuzz;
+the rough conductor and rough dielectric: alpha = roughness^2 along both axes), a ``mix``'s
+``factor``, and the ``background`` (evaluated with the ray's direction as its position and
+normal, generated and object coordinates; uv (0, 0)). ``emission`` and ``transparent`` colors
+take only constants for now (their values feed light sampling and shadow rays).
+
+Texture types (``"type"``):
+
+- ``constant``: ``color`` (or ``value``).
+- ``checker``: ``color1``, ``color2`` (colors or textures), ``scale`` (default 5, Blender's),
+  ``vector`` (default: generated coordinates). As Cycles' Checker Texture: with p = vector *
+  scale, each component nudged to (p + 1e-6) * 0.999999 (Cycles does this against rounding
+  at whole numbers) and i, j, k = |floor| of the components, color1 where (i mod 2 == j mod 2)
+  == (k mod 2), else color2.
+- ``marble``: darts' marble: ``scale`` (default 1), ``veins`` (default 0) and ``base`` (default
+  1), colors or textures, ``vector`` (default: world position, as darts uses the hit point).
+  t = (1 + sin(scale * p.z + 10 turbulence(p))) / 2 and the color (1 - t) veins + t base,
+  where turbulence(p) = |sum over i < 7 of noise(2^i p) / 2^i| (the turbulence of Shirley's
+  "Ray Tracing: The Next Week", which darts' Perlin class follows) and noise is Perlin's
+  improved gradient noise (2002): the quintic fade 6t^5 - 15t^4 + 10t^3 and, at each lattice
+  corner, the dot product of the offset with one of the 12 cube-edge gradients (+-1, +-1, 0)
+  and permutations, picked by a hash of the corner (pyrt's own: kernels/textures.cl
+  lattice_hash, in place of Perlin's random permutation table, so darts' exact pattern is
+  not reproduced, only its construction).
+- ``image``: ``filename`` (relative to the scene file: PNG, JPEG, BMP, TGA through Pillow, EXR
+  through OpenEXR, HDR through OpenCV), ``raw`` (default false: 8-bit images are sRGB-decoded
+  with the exact sRGB transfer function (IEC 61966-2-1, through colour-science); float images
+  are linear either way), ``interpolation`` ``closest`` or ``linear`` (default; ``cubic`` and
+  ``smart`` are rendered as ``linear``), the extension mode, one of ``repeat`` (default),
+  ``CLAMP`` (Blender's EXTEND: the border texels continue) or ``black`` (Blender's CLIP:
+  outside the image, texels are 0), given as ``extension`` or the exporter's ``wrap mode x``
+  and ``wrap mode y`` (which must agree), ``output`` ``color`` (default) or ``alpha``, and
+  ``vector`` (default uv). As Cycles: the texel centres are at ((i + 1/2) / width, (j + 1/2)
+  / height), the row j = 0 is the image's bottom, ``closest`` takes the texel that contains
+  the point, ``linear`` blends the four nearest. ``projection`` must be ``flat``.
+
+Vector inputs (``vector``):
+
+- ``coord``: ``coordinate`` ``uv`` (triangles: their uvs, (0, 0) without; spheres: darts'
+  spherical uv of the object-space direction; quads and disks: their generated x, y),
+  ``generated`` (object space mapped onto [0, 1]^3 by the bounding box of the shape or mesh),
+  ``object`` (the shape's object space; a mesh's is world space, as pyrt keeps meshes in
+  world space), ``world``, ``normal`` (the shading normal, world space).
+- ``mapping``: ``transform`` (a 4x4 matrix as 16 numbers or 4 rows, or a darts transform),
+  ``vector type`` as Blender's Mapping node: ``point`` (default: M p), ``texture`` (the
+  inverse: M^-1 p), ``vector`` (the 3x3 part alone), ``normal`` (the inverse transpose of the
+  3x3 part, normalized), ``vector`` (its input; default: the default of the texture it feeds).
+- darts' ``"mapping": {"type": "transform" | "mapping", "transform": ...}`` on a texture: the
+  same mapping applied to the texture's vector.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import layout
+from .jsonpath import Node
+from .transform import parse_transform
+
+TEXTURE_TYPES = ("checker", "constant", "image", "marble")
+VECTOR_TYPES = ("coord", "mapping")
+COORDINATES = {
+    "uv": layout.COORD_UV,
+    "generated": layout.COORD_GENERATED,
+    "object": layout.COORD_OBJECT,
+    "world": layout.COORD_WORLD,
+    "normal": layout.COORD_NORMAL,
+}
+EXTENSIONS = {
+    "repeat": 0,
+    "clamp": layout.TEX_IMAGE_CLAMP,
+    "extend": layout.TEX_IMAGE_CLAMP,
+    "black": layout.TEX_IMAGE_BLACK,
+    "clip": layout.TEX_IMAGE_BLACK,
+}
+INTERPOLATIONS = {"closest": 0, "linear": 1, "cubic": 1, "smart": 1}
+MAPPING_TYPES = ("point", "texture", "vector", "normal")
+IMAGE_KEYS = {
+    "type",
+    "filename",
+    "raw",
+    "interpolation",
+    "extension",
+    "wrap mode x",
+    "wrap mode y",
+    "output",
+    "projection",
+    "projection blend",
+    "vector",
+    "mapping",
+}
+
+
+@dataclass
+class TextureTable:
+    """The scene's texture graphs (node records in post order) and images."""
+
+    scene_dir: Path = field(default_factory=Path)
+    nodes: list[np.void] = field(default_factory=list)
+    images: list[np.ndarray] = field(default_factory=list)  # (H, W, 4) float32, bottom row first
+    image_index: dict[tuple[str, bool], int] = field(default_factory=dict)
+    stack_depth: int = 0  # the most values any graph keeps on the stack at once
+
+    # --- parsing -------------------------------------------------------------------------
+    def color(self, node: Node, key: str, default: float) -> tuple[np.ndarray, int]:
+        """A color value that may be a texture: (its constant value, -1) or (a placeholder,
+        the texture's root node)."""
+        value = node.get(key)
+        if value is None or not value.is_dict():
+            return node.vector(key, default), -1
+        return self.color_of(value)
+
+    def color_of(self, texture: Node) -> tuple[np.ndarray, int]:
+        """The same for a texture object."""
+        constant = _constant(texture)
+        if constant is not None:
+            return constant, -1
+        return np.full(3, 0.5), self.texture(texture)
+
+    def number(self, node: Node, key: str, default: float) -> tuple[float, int]:
+        value = node.get(key)
+        if value is None or not value.is_dict():
+            return node.number(key, default), -1
+        constant = _constant(value)
+        if constant is not None:
+            return float(np.mean(constant)), -1
+        return 0.5, self.texture(value)
+
+    def texture(self, node: Node) -> int:
+        """Append the graph of texture ``node``; its root node's index."""
+        first = len(self.nodes)
+        depth = self._texture(node)
+        self.stack_depth = max(self.stack_depth, depth)
+        self._sizes(first)
+        return len(self.nodes) - 1
+
+    def _sizes(self, first: int) -> None:
+        """Each node's subgraph size, from the post order and every node's input count."""
+        stack: list[int] = []
+        for i in range(first, len(self.nodes)):
+            arity = _ARITY[int(self.nodes[i]["type"])]
+            size = 1 + sum(stack[-arity:]) if arity else 1
+            if arity:
+                del stack[-arity:]
+            self.nodes[i]["size"] = size
+            stack.append(size)
+
+    def _append(self, kind: int, mode: int = 0, image: int = -1, params=()) -> None:
+        record = np.zeros((), dtype=layout.TEXTURE_NODE)
+        record["type"], record["mode"], record["image"] = kind, mode, image
+        values = np.asarray(params, dtype=np.float64).ravel()
+        record["params"][: len(values)] = values
+        self.nodes.append(record)
+
+    def _texture(self, node: Node) -> int:
+        """Append the nodes of a color texture in post order; the stack depth it needs."""
+        if not node.is_dict():
+            self._append(layout.TEX_CONSTANT, params=node.as_vector(3))
+            return 1
+        kind = node.string("type")
+        if kind == "constant":
+            node.check_keys({"type", "color", "value"})
+            key = "value" if node.has("value") else "color"
+            self._append(layout.TEX_CONSTANT, params=node.vector(key))
+            return 1
+        if kind == "checker":
+            node.check_keys({"type", "color1", "color2", "scale", "vector", "mapping"})
+            depth = self._vector_input(node, "generated")
+            depth = max(depth, 1 + self._color_input(node, "color1", 0.8))
+            depth = max(depth, 2 + self._color_input(node, "color2", 0.2))
+            self._append(layout.TEX_CHECKER, params=[_scale(node, 5.0)])
+            return depth
+        if kind == "marble":
+            node.check_keys({"type", "veins", "base", "scale", "vector", "mapping"})
+            depth = self._vector_input(node, "world")
+            depth = max(depth, 1 + self._color_input(node, "veins", 0.0))
+            depth = max(depth, 2 + self._color_input(node, "base", 1.0))
+            self._append(layout.TEX_MARBLE, params=[_scale(node, 1.0)])
+            return depth
+        if kind == "image":
+            return self._image(node)
+        if kind in VECTOR_TYPES:
+            node.child("type").fail(f"a '{kind}' node gives a vector, not a color")
+        node.child("type").fail(
+            f"unknown texture type '{kind}' (supported: {', '.join(TEXTURE_TYPES)})"
+        )
+
+    def _color_input(self, node: Node, key: str, default: float) -> int:
+        value = node.get(key)
+        if value is None:
+            self._append(layout.TEX_CONSTANT, params=np.full(3, default))
+            return 1
+        if not value.is_dict():
+            color = value.as_vector(3)
+            if np.any(color < 0):
+                value.fail("color components must be >= 0")
+            self._append(layout.TEX_CONSTANT, params=color)
+            return 1
+        return self._texture(value)
+
+    def _vector_input(self, node: Node, default: str) -> int:
+        """The texture's ``vector`` (else the default coordinates), through darts' ``mapping``
+        when the texture has one."""
+        vector = node.get("vector")
+        depth = self._vector(vector, default) if vector is not None else self._coord(default)
+        mapping = node.get("mapping")
+        if mapping is not None:
+            mapping.check_keys({"type", "transform", "vector type"})
+            kind = mapping.string("type", "transform")
+            if kind not in ("transform", "mapping"):
+                mapping.child("type").fail(
+                    f"unknown mapping type '{kind}' (supported: transform, mapping)"
+                )
+            self._mapping(mapping)
+        return depth
+
+    def _coord(self, coordinate: str) -> int:
+        self._append(layout.TEX_COORD, mode=COORDINATES[coordinate])
+        return 1
+
+    def _vector(self, node: Node, default: str) -> int:
+        if not node.is_dict():
+            node.fail("expected a vector node: {'type': 'coord'} or {'type': 'mapping'}")
+        kind = node.string("type")
+        if kind == "coord":
+            node.check_keys({"type", "coordinate"})
+            coordinate = node.string("coordinate", "generated").lower()
+            if coordinate not in COORDINATES:
+                node.child("coordinate").fail(
+                    f"texture coordinates '{coordinate}' are not supported (supported: "
+                    f"{', '.join(COORDINATES)})"
+                )
+            return self._coord(coordinate)
+        if kind == "mapping":
+            node.check_keys({"type", "transform", "vector type", "vector"})
+            inner = node.get("vector")
+            depth = self._vector(inner, default) if inner is not None else self._coord(default)
+            self._mapping(node)
+            return depth
+        node.child("type").fail(
+            f"unknown vector node type '{kind}' (supported: {', '.join(VECTOR_TYPES)})"
+        )
+
+    def _mapping(self, node: Node) -> None:
+        """A mapping node's matrix as kernels/textures.cl applies it: out = A v + b."""
+        m = _matrix(node.child("transform"))
+        vector_type = node.string("vector type", "point").lower()
+        if vector_type not in MAPPING_TYPES:
+            node.child("vector type").fail(
+                f"unknown vector type '{vector_type}' (supported: {', '.join(MAPPING_TYPES)})"
+            )
+        mode = 0
+        if vector_type == "texture":
+            m = np.linalg.inv(m)
+        elif vector_type == "vector":
+            m = np.block([[m[:3, :3], np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
+        elif vector_type == "normal":
+            inverse_transpose = np.linalg.inv(m[:3, :3]).T
+            m = np.eye(4)
+            m[:3, :3] = inverse_transpose
+            mode = layout.TEX_MAPPING_NORMALIZE
+        self._append(layout.TEX_MAPPING, mode=mode, params=m[:3, :4])
+
+    def _image(self, node: Node) -> int:
+        node.check_keys(IMAGE_KEYS)
+        depth = self._vector_input(node, "uv")
+        projection = node.string("projection", "flat").lower()
+        if projection != "flat":
+            node.child("projection").fail(
+                f"'{projection}' image projection is not supported (supported: flat)"
+            )
+        interpolation = node.string("interpolation", "linear").lower()
+        if interpolation not in INTERPOLATIONS:
+            node.child("interpolation").fail(
+                f"unknown interpolation '{interpolation}' (supported: {', '.join(INTERPOLATIONS)})"
+            )
+        mode = layout.TEX_IMAGE_LINEAR * INTERPOLATIONS[interpolation]
+        mode |= _extension(node)
+        output = node.string("output", "color").lower()
+        if output not in ("color", "alpha"):
+            node.child("output").fail(f"unknown output '{output}' (supported: color, alpha)")
+        if output == "alpha":
+            mode |= layout.TEX_IMAGE_ALPHA
+        raw = node.boolean("raw", False)
+        self._append(layout.TEX_IMAGE, mode=mode, image=self._load(node.child("filename"), raw))
+        return depth
+
+    def _load(self, filename: Node, raw: bool) -> int:
+        path = (self.scene_dir / filename.as_str()).resolve()
+        key = (str(path), raw)
+        if key not in self.image_index:
+            self.image_index[key] = len(self.images)
+            self.images.append(load_image(path, raw, filename))
+        return self.image_index[key]
+
+    # --- device data ---------------------------------------------------------------------
+    def node_records(self) -> np.ndarray:
+        out = np.zeros(max(len(self.nodes), 1), dtype=layout.TEXTURE_NODE)
+        for i, record in enumerate(self.nodes):
+            out[i] = record
+        return out
+
+    def image_records(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the image table, all texels as one float32 array of RGBA)."""
+        table = np.zeros(max(len(self.images), 1), dtype=layout.TEXTURE_IMAGE)
+        offset = 0
+        for i, image in enumerate(self.images):
+            table[i]["offset"], table[i]["width"], table[i]["height"] = (
+                offset,
+                image.shape[1],
+                image.shape[0],
+            )
+            offset += image.shape[0] * image.shape[1]
+        if not self.images:
+            return table, np.zeros(4, dtype=np.float32)
+        texels = np.concatenate([image.reshape(-1) for image in self.images])
+        return table, texels.astype(np.float32)
+
+    @property
+    def texel_bytes(self) -> int:
+        return sum(image.nbytes for image in self.images)
+
+
+# Inputs each node type pops off the stack.
+_ARITY = {
+    layout.TEX_CONSTANT: 0,
+    layout.TEX_COORD: 0,
+    layout.TEX_MAPPING: 1,
+    layout.TEX_CHECKER: 3,
+    layout.TEX_MARBLE: 3,
+    layout.TEX_IMAGE: 1,
+}
+
+
+def _constant(node: Node) -> np.ndarray | None:
+    """The color of a ``constant`` texture (folded into the plain value), else None."""
+    if node.string("type") != "constant":
+        return None
+    node.check_keys({"type", "color", "value"})
+    key = "value" if node.has("value") else "color"
+    return node.vector(key)
+
+
+def _scale(node: Node, default: float) -> float:
+    """A scale given as a number, a color of equal components (the exporter writes an
+    unlinked float socket through its color converter) or a constant texture."""
+    value = node.get("scale")
+    if value is None:
+        return default
+    if value.is_dict():
+        constant = _constant(value)
+        if constant is None:
+            value.fail("a textured scale is not supported (give a number)")
+        return float(constant[0])
+    return float(value.as_vector(3)[0])
+
+
+def _extension(node: Node) -> int:
+    given = [key for key in ("extension", "wrap mode x", "wrap mode y") if node.has(key)]
+    modes = []
+    for key in given:
+        name = node.string(key)
+        if name.lower() not in EXTENSIONS:
+            node.child(key).fail(
+                f"unknown extension mode '{name}' (supported: repeat, CLAMP, black)"
+            )
+        modes.append(EXTENSIONS[name.lower()])
+    if len(set(modes)) > 1:
+        node.child(given[-1]).fail("the extension modes of x and y must be the same")
+    return modes[0] if modes else 0
+
+
+def _matrix(node: Node) -> np.ndarray:
+    """A 4x4 matrix: 16 numbers, 4 rows of 4, or a darts transform."""
+    value = node.value
+    if isinstance(value, list) and len(value) == 16 and not any(isinstance(v, list) for v in value):
+        m = np.array(node.floats(16)).reshape(4, 4)
+    elif isinstance(value, list) and len(value) == 4 and all(isinstance(v, list) for v in value):
+        m = np.array([row.floats(4) for row in node.items()])
+    else:
+        return parse_transform(node)
+    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+        node.fail("the last row must be [0, 0, 0, 1] (projective transforms are not supported)")
+    if abs(np.linalg.det(m[:3, :3])) < 1e-12:
+        node.fail("the matrix is singular")
+    return m
+
+
+def srgb_decode(encoded: np.ndarray) -> np.ndarray:
+    """The exact sRGB transfer function (IEC 61966-2-1), inverted: encoded values to linear."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # colour warns about optional plotting dependencies
+        import colour
+    return np.asarray(colour.cctf_decoding(encoded, function="sRGB"))
+
+
+def load_image(path: Path, raw: bool, where: Node) -> np.ndarray:
+    """An image file as (H, W, 4) float32 RGBA, its bottom row first; 8- and 16-bit color
+    channels sRGB-decoded unless ``raw``. Any failure is a SceneError at ``where``."""
+    if not path.is_file():
+        where.fail(f"cannot read the image '{path}': no such file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".exr":
+            rgba, encoded = _read_exr(path), False
+        elif suffix == ".hdr":
+            rgba, encoded = _read_hdr(path), False
+        else:
+            rgba, encoded = _read_ldr(path), True
+    except Exception as exc:  # noqa: BLE001 - any reader's failure is the file's problem
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        where.fail(f"cannot read the image '{path}': {message}")
+    if not np.all(np.isfinite(rgba)):
+        where.fail(f"the image '{path}' has non-finite texels")
+    if encoded and not raw:
+        rgba[..., :3] = srgb_decode(rgba[..., :3])
+    return np.ascontiguousarray(rgba[::-1], dtype=np.float32)
+
+
+def _read_ldr(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    with Image.open(path) as image:
+        image.load()
+        if image.mode in ("I;16", "I;16B", "I;16L", "I"):
+            gray = np.asarray(image, dtype=np.float64) / 65535.0
+            return np.dstack([gray, gray, gray, np.ones_like(gray)])
+        return np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
+
+
+def _read_exr(path: Path) -> np.ndarray:
+    import OpenEXR
+
+    with OpenEXR.File(str(path)) as f:
+        channels = {
+            name: np.asarray(ch.pixels, dtype=np.float64) for name, ch in f.channels().items()
+        }
+    if "RGBA" in channels:
+        return channels["RGBA"]
+    if "RGB" in channels:
+        rgb = channels["RGB"]
+        return np.dstack([rgb, np.ones(rgb.shape[:2])])
+    for name in ("Y", "R"):
+        if name in channels:
+            gray = channels[name]
+            return np.dstack([gray, gray, gray, np.ones_like(gray)])
+    raise ValueError(f"no RGB, RGBA or Y channels (found {', '.join(channels)})")
+
+
+def _read_hdr(path: Path) -> np.ndarray:
+    import cv2
+
+    bgr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if bgr is None:
+        raise ValueError("not a Radiance HDR image OpenCV can read")
+    rgb = bgr[..., ::-1].astype(np.float64)
+    return np.dstack([rgb, np.ones(rgb.shape[:2])])
+
+
+def texture_spaces(
+    shapes: list, meshes: list, triangle_source: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The object spaces (layout.TEXTURE_SPACE) of the shapes, then of the meshes, and the
+    space of every primitive as the kernels number them (shapes, then triangles in their
+    device order; ``triangle_source`` maps that order to the meshes' triangles)."""
+    spaces = np.zeros(max(len(shapes) + len(meshes), 1), dtype=layout.TEXTURE_SPACE)
+    kinds = {
+        layout.SHAPE_SPHERE: layout.SPACE_SPHERE,
+        layout.SHAPE_QUAD: layout.SPACE_QUAD,
+        layout.SHAPE_DISK: layout.SPACE_DISK,
+    }
+    for i, shape in enumerate(shapes):
+        if shape.transform is not None:
+            to_object, extent = np.linalg.inv(shape.transform), shape.object_extent
+        else:  # a light's sphere: centred, unrotated
+            to_object = np.eye(4)
+            to_object[:3, 3] = -shape.center
+            extent = np.full(3, shape.radius)
+        _space(spaces[i], to_object, np.zeros(3), extent, kinds[shape.type])
+    for j, mesh in enumerate(meshes):
+        lo, hi = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+        _space(spaces[len(shapes) + j], np.eye(4), (lo + hi) / 2, (hi - lo) / 2, layout.SPACE_MESH)
+    counts = np.array([len(mesh.indices) for mesh in meshes], dtype=np.int64)
+    mesh_of = np.searchsorted(np.cumsum(counts), triangle_source, side="right")
+    primitive = np.concatenate([np.arange(len(shapes)), len(shapes) + mesh_of]).astype(np.int32)
+    return spaces, primitive if len(primitive) else np.zeros(1, dtype=np.int32)
+
+
+def _space(
+    record: np.void, to_object: np.ndarray, center: np.ndarray, half: np.ndarray, kind: int
+) -> None:
+    record["to_object"] = to_object[:3, :4].ravel()
+    record["generated_center"] = center
+    extent = 2.0 * np.asarray(half, dtype=np.float64)
+    record["generated_scale"] = np.divide(1.0, extent, out=np.zeros(3), where=extent > 0)
+    record["kind"] = kind
