@@ -256,6 +256,7 @@ typedef struct Surface {
 #ifdef HAS_TEXTURES
     float2 uv;   /* the triangle's interpolated uvs ((0, 0) without); shapes: kernels/textures.cl */
     int space;   /* the primitive's object space (pyrt/textures.py texture_spaces); -1: none */
+    float3 wo;   /* toward the viewer (-ray.dir), for the fresnel and facing textures */
 #endif
 } Surface;
 

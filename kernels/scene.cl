@@ -150,6 +150,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     }
 #ifdef HAS_TEXTURES
     sf.space = scene->primitive_space[hit.primitive];
+    sf.wo = -ray.dir;
 #endif
     return sf;
 }

@@ -174,6 +174,261 @@ inline float3 marble(float3 p, float scale, float3 veins, float3 base) {
     return mix(veins, base, t);
 }
 
+/* ---- view-dependent inputs, operations, procedural patterns (phase 2) -------------------- */
+
+/* A number input from a stack value: equal components (every number pyrt pushes, a gray)
+ * exactly as they are, else the color's luminance (Blender's color-to-float conversion). */
+inline float texture_value(float3 c) {
+    return (c.x == c.y && c.y == c.z) ? c.x : texture_gray(c);
+}
+
+/* The dielectric Fresnel reflectance of unpolarized light without the refracted direction
+ * (the closed form Cycles' fresnel_dielectric_cos uses): c = |cos| of the angle of incidence,
+ * eta = n_transmitted / n_incident; g^2 = eta^2 - 1 + c^2 (<= 0: total internal reflection,
+ * 1), A = (g - c) / (g + c), B = (c (g + c) - 1) / (c (g - c) + 1), F = A^2 (1 + B^2) / 2. */
+inline float texture_fresnel_cos(float c, float eta) {
+    float g2 = eta * eta - 1.0f + c * c;
+    if (!(g2 > 0.0f)) return 1.0f;
+    float g = sqrt(g2);
+    float a = (g - c) / (g + c);
+    float b = (c * (g + c) - 1.0f) / (c * (g - c) + 1.0f);
+    return 0.5f * a * a * (1.0f + b * b);
+}
+
+/* |cos| between the shading normal and the direction to the viewer. */
+inline float texture_view_cos(const Surface* sf) {
+    float len = length(sf->wo);
+    return len > 0.0f ? fmin(fabs(dot(sf->ns, sf->wo)) / len, 1.0f) : 1.0f;
+}
+
+/* Blender's Fresnel node: eta = max(ior, 1e-5), inverted where the viewer is behind the
+ * geometric normal (leaving the dielectric), F(|n_s . wo|, eta). */
+inline float texture_fresnel(const Surface* sf, float ior) {
+    float eta = fmax(ior, 1e-5f);
+    if (dot(sf->ng, sf->wo) < 0.0f) eta = 1.0f / eta;
+    return texture_fresnel_cos(texture_view_cos(sf), eta);
+}
+
+/* Blender's Layer Weight "Facing": 1 - |n_s . wo|^e, e = 1 at blend 1/2; otherwise blend b
+ * clamped to [0, 1 - 1e-5] and e = 2 b below 1/2, 1 / (2 (1 - b)) above. */
+inline float texture_facing(const Surface* sf, float blend) {
+    float f = texture_view_cos(sf);
+    if (blend != 0.5f) {
+        blend = clamp(blend, 0.0f, 1.0f - 1e-5f);
+        f = pow(f, blend < 0.5f ? 2.0f * blend : 0.5f / (1.0f - blend));
+    }
+    return 1.0f - f;
+}
+
+/* One channel of the blend types whose formula branches per channel (Blender's MixRGB):
+ * s = 1 - t throughout. */
+inline float texture_blend1(int blend, float t, float a, float b) {
+    float s = 1.0f - t;
+    switch (blend) {
+    case TEX_BLEND_DIVIDE: return b != 0.0f ? s * a + t * a / b : a; /* a where b is 0 */
+    case TEX_BLEND_OVERLAY: /* multiply below 1/2, screen above, each with 2 t */
+        return a < 0.5f ? a * (s + 2.0f * t * b) : 1.0f - (s + 2.0f * t * (1.0f - b)) * (1.0f - a);
+    case TEX_BLEND_DODGE: { /* a / (1 - t b), capped at 1; 0 stays 0 */
+        if (a == 0.0f) return a;
+        float d = 1.0f - t * b;
+        return d <= 0.0f ? 1.0f : fmin(a / d, 1.0f);
+    }
+    case TEX_BLEND_BURN: { /* 1 - (1 - a) / (s + t b), in [0, 1] */
+        float d = s + t * b;
+        return d <= 0.0f ? 0.0f : clamp(1.0f - (1.0f - a) / d, 0.0f, 1.0f);
+    }
+    default: return a;
+    }
+}
+
+/* Blender's color Mix (MixRGB) of a and b by t, blend type `blend`. With s = 1 - t and
+ * lerp(x) = s a + t x: mix lerp(b); add a + t b; multiply a (s + t b); subtract a - t b;
+ * screen 1 - (s + t (1 - b)) (1 - a); difference lerp(|a - b|); exclusion max(lerp(a + b - 2 a
+ * b), 0); darken lerp(min(a, b)); lighten lerp(max(a, b)); soft light s a + t ((1 - a) b a + a
+ * (1 - (1 - b) (1 - a))); linear light a + t (2 b - 1); divide, overlay, dodge and burn by
+ * channel (texture_blend1). */
+inline float3 texture_mix(int blend, float t, float3 a, float3 b) {
+    float s = 1.0f - t;
+    switch (blend) {
+    case TEX_BLEND_ADD: return a + t * b;
+    case TEX_BLEND_MULTIPLY: return a * (s + t * b);
+    case TEX_BLEND_SUBTRACT: return a - t * b;
+    case TEX_BLEND_SCREEN: return 1.0f - (s + t * (1.0f - b)) * (1.0f - a);
+    case TEX_BLEND_DIFFERENCE: return s * a + t * fabs(a - b);
+    case TEX_BLEND_EXCLUSION: return fmax(s * a + t * (a + b - 2.0f * a * b), 0.0f);
+    case TEX_BLEND_DARKEN: return s * a + t * fmin(a, b);
+    case TEX_BLEND_LIGHTEN: return s * a + t * fmax(a, b);
+    case TEX_BLEND_SOFT_LIGHT:
+        return s * a + t * ((1.0f - a) * b * a + a * (1.0f - (1.0f - b) * (1.0f - a)));
+    case TEX_BLEND_LINEAR_LIGHT: return a + t * (2.0f * b - 1.0f);
+    case TEX_BLEND_DIVIDE:
+    case TEX_BLEND_OVERLAY:
+    case TEX_BLEND_DODGE:
+    case TEX_BLEND_BURN:
+        return (float3)(texture_blend1(blend, t, a.x, b.x), texture_blend1(blend, t, a.y, b.y),
+                        texture_blend1(blend, t, a.z, b.z));
+    default: return s * a + t * b;
+    }
+}
+
+/* Bob Jenkins' lookup3 hash of 2 or 3 words (hashword with initval 13, as Cycles hashes its
+ * noise lattice): a = b = c = 0xdeadbeef + 4 n + 13, the words added to a, b (and c), then
+ * lookup3's final avalanche of (a, b, c); the hash is c. */
+inline uint jenkins_final(uint a, uint b, uint c) {
+    c ^= b; c -= rotate(b, 14u);
+    a ^= c; a -= rotate(c, 11u);
+    b ^= a; b -= rotate(a, 25u);
+    c ^= b; c -= rotate(b, 16u);
+    a ^= c; a -= rotate(c, 4u);
+    b ^= a; b -= rotate(a, 14u);
+    c ^= b; c -= rotate(b, 24u);
+    return c;
+}
+inline uint jenkins_hash3(uint x, uint y, uint z) {
+    uint a = 0xdeadbeefu + (3u << 2) + 13u;
+    return jenkins_final(a + x, a + y, a + z);
+}
+inline uint jenkins_hash2(uint x, uint y) {
+    uint a = 0xdeadbeefu + (2u << 2) + 13u;
+    return jenkins_final(a + x, a + y, a);
+}
+
+/* Cycles' gradient at a lattice corner: h = hash & 15 picks u = (h < 8 ? x : y) and v = (h < 4
+ * ? y : h == 12 or 14 ? x : z), signs from bits 0 and 1: +-u +-v (Perlin's 12 cube-edge
+ * directions, 4 of them twice). */
+inline float noise_gradient(uint hash, float x, float y, float z) {
+    uint h = hash & 15u;
+    float u = h < 8u ? x : y;
+    float v = h < 4u ? y : ((h == 12u || h == 14u) ? x : z);
+    return ((h & 1u) ? -u : u) + ((h & 2u) ? -v : v);
+}
+
+/* Cycles' signed Perlin noise: the 8 corner gradients of p's lattice cell (hashed by their
+ * integer coordinates) blended trilinearly with the quintic fade 6 t^5 - 15 t^4 + 10 t^3 of
+ * p's offsets, times 0.982 (Cycles' 3D scale to about [-1, 1]); non-finite results are 0. */
+inline float cycles_snoise(float3 p) {
+    float3 cell = floor(p);
+    float3 f = p - cell;
+    float3 w = f * f * f * (f * (f * 6.0f - 15.0f) + 10.0f);
+    int x = (int)cell.x, y = (int)cell.y, z = (int)cell.z;
+    float c[8];
+    for (int k = 0; k < 8; ++k) {
+        int dx = k & 1, dy = (k >> 1) & 1, dz = k >> 2;
+        c[k] = noise_gradient(jenkins_hash3((uint)(x + dx), (uint)(y + dy), (uint)(z + dz)),
+                              f.x - (float)dx, f.y - (float)dy, f.z - (float)dz);
+    }
+    float x00 = (1.0f - w.x) * c[0] + w.x * c[1], x10 = (1.0f - w.x) * c[2] + w.x * c[3];
+    float x01 = (1.0f - w.x) * c[4] + w.x * c[5], x11 = (1.0f - w.x) * c[6] + w.x * c[7];
+    float y0 = (1.0f - w.y) * x00 + w.y * x10, y1 = (1.0f - w.y) * x01 + w.y * x11;
+    float r = 0.982f * ((1.0f - w.z) * y0 + w.z * y1);
+    return isfinite(r) ? r : 0.0f;
+}
+
+/* Cycles' fractal Brownian motion: octaves i = 0..floor(d) of snoise(l^i p) with amplitudes
+ * r^i (d = detail, r = roughness, l = lacunarity), and for a fractional detail one more octave
+ * blended in by frac(d). Normalized: each partial sum s maps to s / (sum of amplitudes) / 2 +
+ * 1/2 before the blend (Blender 4's normalize, the only form of Blender 3). */
+inline float noise_fbm(float3 p, float detail, float roughness, float lacunarity,
+                       bool normalize) {
+    float scale = 1.0f, amp = 1.0f, max_amp = 0.0f, sum = 0.0f;
+    int octaves = (int)detail;
+    for (int i = 0; i <= octaves; ++i) {
+        sum += amp * cycles_snoise(scale * p);
+        max_amp += amp;
+        amp *= roughness;
+        scale *= lacunarity;
+    }
+    float rest = detail - floor(detail);
+    if (rest != 0.0f) {
+        float sum2 = sum + amp * cycles_snoise(scale * p);
+        return normalize ? mix(0.5f * sum / max_amp + 0.5f, 0.5f * sum2 / (max_amp + amp) + 0.5f,
+                               rest)
+                         : mix(sum, sum2, rest);
+    }
+    return normalize ? 0.5f * sum / max_amp + 0.5f : sum;
+}
+
+/* Cycles' per-seed offset of the noise domain: 100 + 100 u per component, u =
+ * jenkins_hash2(bits of seed, bits of the component index as a float) / (2^32 - 1). */
+inline float3 noise_offset(float seed) {
+    float3 o;
+    o.x = (float)jenkins_hash2(as_uint(seed), as_uint(0.0f)) / 4294967295.0f;
+    o.y = (float)jenkins_hash2(as_uint(seed), as_uint(1.0f)) / 4294967295.0f;
+    o.z = (float)jenkins_hash2(as_uint(seed), as_uint(2.0f)) / 4294967295.0f;
+    return 100.0f + 100.0f * o;
+}
+
+/* Cycles' 3D Noise Texture at p (the vector times scale): the detail clamped to [0, 15], the
+ * roughness and lacunarity to >= 0; a distortion k moves p by k (snoise(p + offset(0)),
+ * snoise(p + offset(1)), snoise(p + offset(2))); the value is fbm(p), the color (fbm(p),
+ * fbm(p + offset(3)), fbm(p + offset(4))). */
+inline float3 noise_texture(float3 p, float detail, float roughness, float distortion,
+                            float lacunarity, int mode) {
+    detail = clamp(detail, 0.0f, 15.0f);
+    roughness = fmax(roughness, 0.0f);
+    lacunarity = fmax(lacunarity, 0.0f);
+    bool normalize = (mode & TEX_NOISE_NORMALIZE) != 0;
+    if (distortion != 0.0f) {
+        p += distortion * (float3)(cycles_snoise(p + noise_offset(0.0f)),
+                                   cycles_snoise(p + noise_offset(1.0f)),
+                                   cycles_snoise(p + noise_offset(2.0f)));
+    }
+    float value = noise_fbm(p, detail, roughness, lacunarity, normalize);
+    if (!(mode & TEX_NOISE_COLOR)) return (float3)(value);
+    return (float3)(value, noise_fbm(p + noise_offset(3.0f), detail, roughness, lacunarity, normalize),
+                    noise_fbm(p + noise_offset(4.0f), detail, roughness, lacunarity, normalize));
+}
+
+/* Cycles' Gradient Texture of p = (x, y, z), clamped to [0, 1]: linear x; quadratic max(x,
+ * 0)^2; easing 3 r^2 - 2 r^3 with r = x in [0, 1]; diagonal (x + y) / 2; radial atan2(y, x) /
+ * (2 pi) + 1/2; spherical max(0.999999 - |p|, 0) and quadratic sphere its square. */
+inline float gradient_texture(int kind, float3 p) {
+    float f;
+    switch (kind) {
+    case TEX_GRADIENT_QUADRATIC: f = fmax(p.x, 0.0f); f *= f; break;
+    case TEX_GRADIENT_EASING: {
+        float r = clamp(p.x, 0.0f, 1.0f);
+        f = (3.0f - 2.0f * r) * r * r;
+        break;
+    }
+    case TEX_GRADIENT_DIAGONAL: f = 0.5f * (p.x + p.y); break;
+    case TEX_GRADIENT_RADIAL: f = atan2(p.y, p.x) * (0.5f * M_1_PI_F) + 0.5f; break;
+    case TEX_GRADIENT_SPHERICAL: f = fmax(0.999999f - length(p), 0.0f); break;
+    case TEX_GRADIENT_QUADRATIC_SPHERE: f = fmax(0.999999f - length(p), 0.0f); f *= f; break;
+    default: f = p.x; break;
+    }
+    return clamp(f, 0.0f, 1.0f);
+}
+
+/* Element k of a color ramp whose data records start at d: (position, r, g, b, alpha). */
+inline float ramp_position(__global const TextureNode* d, int k) {
+    return d[k >> 1].params[5 * (k & 1)];
+}
+inline float4 ramp_color(__global const TextureNode* d, int k) {
+    __global const float* e = d[k >> 1].params + 5 * (k & 1);
+    return (float4)(e[1], e[2], e[3], e[4]);
+}
+
+/* Blender's color ramp (its colorband evaluation) of n elements sorted by position at t,
+ * clamped to [0, 1]: before the first element its color, after the last the last's; else,
+ * with left the last element at or before t and right the next: constant gives left, linear
+ * lerp(left, right, f) with f = (t - pos_left) / (pos_right - pos_left), ease the same with
+ * 3 f^2 - 2 f^3 (b-spline and cardinal are parsed as linear). Equal positions make a step: t at
+ * the shared position takes the later one. */
+inline float4 color_ramp(__global const TextureNode* d, int n, int interpolation, float t) {
+    t = fmin(fmax(t, 0.0f), 1.0f);
+    if (n == 1 || t <= ramp_position(d, 0)) return ramp_color(d, 0);
+    int right = 1;
+    while (right < n && ramp_position(d, right) <= t) ++right;
+    if (right == n) return ramp_color(d, n - 1);
+    float4 left = ramp_color(d, right - 1);
+    if (interpolation == TEX_RAMP_CONSTANT) return left;
+    float p0 = ramp_position(d, right - 1);
+    float f = (t - p0) / (ramp_position(d, right) - p0);
+    if (interpolation == TEX_RAMP_EASE) f = (3.0f - 2.0f * f) * f * f;
+    return mix(left, ramp_color(d, right), f);
+}
+
 /* ---- graphs ----------------------------------------------------------------------------- */
 
 /* The value of the texture graph whose root node is `root`, at surface point sf. */
@@ -215,6 +470,47 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             stack[top - 1] = (n->mode & TEX_IMAGE_ALPHA) ? (float3)(texel.w) : texel.xyz;
             break;
         }
+        case TEX_FRESNEL: stack[top++] = (float3)(texture_fresnel(sf, q[0])); break;
+        case TEX_FACING: /* input: blend */
+            stack[top - 1] = (float3)(texture_facing(sf, texture_value(stack[top - 1])));
+            break;
+        case TEX_MIX: { /* inputs: factor, a, b */
+            top -= 2;
+            float t = texture_value(stack[top - 1]);
+            if (n->mode & TEX_MIX_CLAMP_FACTOR) t = clamp(t, 0.0f, 1.0f);
+            float3 c = texture_mix(n->mode & TEX_MIX_BLEND_MASK, t, stack[top], stack[top + 1]);
+            stack[top - 1] = (n->mode & TEX_MIX_CLAMP_RESULT) ? clamp(c, 0.0f, 1.0f) : c;
+            break;
+        }
+        case TEX_CLAMP: { /* inputs: value, min, max; range: min and max swap if min > max */
+            top -= 2;
+            float lo = texture_value(stack[top]), hi = texture_value(stack[top + 1]);
+            if ((n->mode & TEX_CLAMP_RANGE) && lo > hi) {
+                float swap = lo;
+                lo = hi;
+                hi = swap;
+            }
+            stack[top - 1] = (float3)(fmin(fmax(texture_value(stack[top - 1]), lo), hi));
+            break;
+        }
+        case TEX_NOISE: { /* inputs: vector, scale, detail, roughness, distortion */
+            top -= 4;
+            float3 p = stack[top - 1] * texture_value(stack[top]);
+            stack[top - 1] = noise_texture(p, texture_value(stack[top + 1]),
+                                           texture_value(stack[top + 2]),
+                                           texture_value(stack[top + 3]), q[0], n->mode);
+            break;
+        }
+        case TEX_GRADIENT: /* input: vector */
+            stack[top - 1] = (float3)(gradient_texture(n->mode, stack[top - 1]));
+            break;
+        case TEX_RAMP: { /* input: factor; its elements in the n->image / 2 records before */
+            int records = (n->image + 1) / 2;
+            float4 c = color_ramp(n - records, n->image, n->mode & 3, texture_value(stack[top - 1]));
+            stack[top - 1] = (n->mode & TEX_RAMP_ALPHA) ? (float3)(c.w) : c.xyz;
+            break;
+        }
+        case TEX_RAMP_DATA: break; /* read by the ramp that follows */
         default: stack[top++] = (float3)(0.0f); break;
         }
     }
@@ -262,14 +558,16 @@ inline float3 background_radiance(const SceneData* scene, float3 dir) {
     sf.light = -1;
     sf.uv = (float2)(0.0f);
     sf.space = -1;
+    sf.wo = dir; /* as Cycles' world shader: the viewer on the normal (facing 0) */
     return fmax(texture_eval(scene, scene->background_texture, &sf), 0.0f);
 }
 
 #ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
-/* For tests: texture graph `root` at `count` surface points (p, ns, uv, space). */
+/* For tests: texture graph `root` at `count` surface points (p, ns, uv, space, wo). */
 __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const float* p_in,
                                  __global const float* n_in, __global const float* uv_in,
-                                 __global const int* space_in, __global float* out) {
+                                 __global const int* space_in, __global const float* wo_in,
+                                 __global float* out) {
     int i = get_global_id(0);
     if (i >= count) return;
     SCENE_INIT;
@@ -278,6 +576,7 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
     sf.ns = sf.ng = vload3(i, n_in);
     sf.uv = vload2(i, uv_in);
     sf.space = space_in[i];
+    sf.wo = vload3(i, wo_in);
     sf.material = -1;
     sf.light = -1;
     vstore3(texture_eval(&scene, root, &sf), i, out);

@@ -106,7 +106,8 @@ MATERIAL = np.dtype(
 # evaluates them in that order with a stack of values: each node pops its inputs (pushed by
 # the nodes before it) and pushes its result. `mode` and `image` mean what the type says
 # (pyrt/textures.py); params: constant: its color; mapping: a 3x4 matrix, row major;
-# checker and marble: params[0] is the scale.
+# checker and marble: params[0] is the scale; fresnel: params[0] the ior; color ramp: `image`
+# is its element count; a TEX_RAMP_DATA record: two elements as (position, r, g, b, alpha).
 TEXTURE_NODE = np.dtype(
     [
         ("type", I),  # TEX_*
@@ -221,6 +222,51 @@ TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = (1 << (TRI_INDEX_BITS + k) for k in
 LEAF_TRIANGLE_RUN = 1 << 24
 # Texture nodes (pyrt/textures.py) and what their `mode` selects.
 TEX_CONSTANT, TEX_COORD, TEX_MAPPING, TEX_CHECKER, TEX_MARBLE, TEX_IMAGE = range(6)
+# phase 2: view-dependent inputs, color and number operations, procedural patterns; a color
+# ramp's elements follow its factor as TEX_RAMP_DATA records (two elements each), which the
+# kernel skips
+(
+    TEX_FRESNEL,
+    TEX_FACING,
+    TEX_MIX,
+    TEX_CLAMP,
+    TEX_NOISE,
+    TEX_GRADIENT,
+    TEX_RAMP,
+    TEX_RAMP_DATA,
+) = range(6, 14)
+# mix blend types (mode & TEX_MIX_BLEND_MASK) and flags
+(
+    TEX_BLEND_MIX,
+    TEX_BLEND_ADD,
+    TEX_BLEND_MULTIPLY,
+    TEX_BLEND_SUBTRACT,
+    TEX_BLEND_SCREEN,
+    TEX_BLEND_DIVIDE,
+    TEX_BLEND_DIFFERENCE,
+    TEX_BLEND_EXCLUSION,
+    TEX_BLEND_DARKEN,
+    TEX_BLEND_LIGHTEN,
+    TEX_BLEND_OVERLAY,
+    TEX_BLEND_DODGE,
+    TEX_BLEND_BURN,
+    TEX_BLEND_SOFT_LIGHT,
+    TEX_BLEND_LINEAR_LIGHT,
+) = range(15)
+TEX_MIX_BLEND_MASK, TEX_MIX_CLAMP_FACTOR, TEX_MIX_CLAMP_RESULT = 0xFF, 0x100, 0x200
+TEX_CLAMP_RANGE = 1  # clamp type range: min and max swap where min > max
+TEX_NOISE_COLOR, TEX_NOISE_NORMALIZE = 1, 2
+(
+    TEX_GRADIENT_LINEAR,
+    TEX_GRADIENT_QUADRATIC,
+    TEX_GRADIENT_EASING,
+    TEX_GRADIENT_DIAGONAL,
+    TEX_GRADIENT_SPHERICAL,
+    TEX_GRADIENT_QUADRATIC_SPHERE,
+    TEX_GRADIENT_RADIAL,
+) = range(7)
+TEX_RAMP_CONSTANT, TEX_RAMP_LINEAR, TEX_RAMP_EASE = range(3)  # mode & 3
+TEX_RAMP_ALPHA = 4  # output the alpha (the exporter's "float"), not the color
 COORD_UV, COORD_GENERATED, COORD_OBJECT, COORD_WORLD, COORD_NORMAL = range(5)
 TEX_IMAGE_LINEAR, TEX_IMAGE_CLAMP, TEX_IMAGE_BLACK, TEX_IMAGE_ALPHA = 1, 2, 4, 8
 TEX_MAPPING_NORMALIZE = 1  # a normal mapping: the result is normalized

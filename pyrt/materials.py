@@ -29,7 +29,8 @@ Parameters, by ``"type"``:
   It is no scattering event: the volumetric integrator (kernels/volpath.cl) passes through it.
 - ``mix``: ``a`` and ``b`` (materials: a name in the ``materials`` list or an object inline,
   nested to any depth up to MAX_NESTING), ``factor`` the weight of ``b`` (default 0.5): a number
-  in [0, 1], or darts' ``{"type": "fresnel", "ior": n}``, the Fresnel reflectance of a dielectric
+  in [0, 1], a texture (pyrt/textures.py), or darts' ``{"type": "fresnel", "ior": n}`` (kept
+  on an untextured fast path, factor_ior), the Fresnel reflectance of a dielectric
   of index n for the direction of view (Blender's Fresnel node: past the interface from the back
   side the ratio inverts). f = (1 - factor) f_a + factor f_b.
 - ``add``: ``a`` and ``b``; f = f_a + f_b (Blender's Add Shader; energy is the user's to keep).
@@ -358,7 +359,7 @@ def _parse_composite(
             factor.fail(f"a mix factor must be in [0, 1], got {value:g}")
         return Material(kind, name, factor=value)
     texture = factor.string("type")
-    if texture in ("checker", "marble", "image"):
+    if texture not in ("constant", "fresnel"):  # any other texture: evaluated at the hit
         value, slots[layout.TEXTURED_FACTOR] = textures.number(node, "factor", 0.5)
         return Material(kind, name, factor=value)
     if texture == "constant":
@@ -368,11 +369,8 @@ def _parse_composite(
         if not 0.0 <= value <= 1.0:
             factor.child(key).fail(f"a mix factor must be in [0, 1], got {value:g}")
         return Material(kind, name, factor=value)
-    if texture != "fresnel":
-        factor.child("type").fail(
-            f"a '{texture}' texture as a mix factor is not supported yet (supported: a number, "
-            "constant, fresnel, checker, marble, image)"
-        )
+    # fresnel: the fast path (factor_ior, kernels/mix.cl mix_weight_b), which needs no texture
+    # code; the same reflectance as the fresnel texture node elsewhere
     factor.check_keys({"type", "ior"})
     ior = factor.number("ior", 1.5)
     if not ior > 0.0:

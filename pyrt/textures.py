@@ -49,7 +49,27 @@ Texture types (``"type"``):
   / height), the row j = 0 is the image's bottom, ``closest`` takes the texel that contains
   the point, ``linear`` blends the four nearest. ``projection`` must be ``flat``.
 
-Vector inputs (``vector``):
+Phase 2 (view-dependent inputs, operations, procedural patterns; formulas in README
+"Textures" and at each function in kernels/textures.cl). Numbers are pushed as grays; a color
+read as a number is its luminance, a gray exactly its value (texture_value):
+
+- ``fresnel``: ``ior`` (default 1.5): F(|n . wo|, eta), eta = max(ior, 1e-5), inverted where
+  dot(ng, wo) < 0 (Cycles' closed form without the refracted direction). As a mix ``factor``
+  itself it stays on the fast path (materials.py factor_ior), not a texture.
+- ``facing``: ``blend`` (default 0.5): 1 - |n . wo|^e, e = 1 at 1/2, else (b clamped to
+  [0, 1 - 1e-5]) 2 b below 1/2, 1 / (2 (1 - b)) above.
+- ``mix``: ``blend type`` (BLEND_TYPES), ``factor``, ``a``, ``b``, ``clamp factor`` (default
+  true, as MixRGB always clamps), ``clamp result`` (default false).
+- ``clamp``: ``value``, ``min``, ``max``, ``clamp type`` ``minmax`` or ``range``.
+- ``noise``: Cycles' 3D fBm Noise Texture (Blender 4.x): ``scale``, ``detail``, ``roughness``,
+  ``distortion``, ``lacunarity``, ``normalize``, ``output`` color/float, ``dimensions`` 3.
+- ``gradient``: ``gradient type`` (GRADIENT_TYPES), ``vector``.
+- ``color ramp``: ``factor``, ``elements`` ({position, color, alpha}; sorted stably here),
+  ``interpolation`` constant/linear/ease (b-spline, cardinal as linear), ``color mode`` rgb,
+  ``output`` color or float (alpha). Its elements follow the factor as TEX_RAMP_DATA records.
+- NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
+
+Vector inputs (``vector``; a plain list, the exporter's unlinked socket, is the default):
 
 - ``coord``: ``coordinate`` ``uv`` (triangles: their uvs, (0, 0) without; spheres: darts'
   spherical uv of the object-space direction; quads and disks: their generated x, y),
@@ -76,7 +96,71 @@ from . import layout
 from .jsonpath import Node
 from .transform import parse_transform
 
-TEXTURE_TYPES = ("checker", "constant", "image", "marble")
+TEXTURE_TYPES = (
+    "checker",
+    "clamp",
+    "color ramp",
+    "constant",
+    "facing",
+    "fresnel",
+    "gradient",
+    "image",
+    "marble",
+    "mix",
+    "noise",
+)
+# Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
+# not evaluate yet: a distinct error from an unknown type.
+NOT_YET_TYPES = (
+    "blackbody",
+    "brick",
+    "envmap",
+    "light path",
+    "math",
+    "musgrave",
+    "separate",
+    "vertex colors",
+    "voronoi",
+    "wave",
+    "wavelength",
+    "white noise",
+    "wireframe",
+)
+BLEND_TYPES = {
+    "mix": layout.TEX_BLEND_MIX,
+    "add": layout.TEX_BLEND_ADD,
+    "multiply": layout.TEX_BLEND_MULTIPLY,
+    "subtract": layout.TEX_BLEND_SUBTRACT,
+    "screen": layout.TEX_BLEND_SCREEN,
+    "divide": layout.TEX_BLEND_DIVIDE,
+    "difference": layout.TEX_BLEND_DIFFERENCE,
+    "exclusion": layout.TEX_BLEND_EXCLUSION,
+    "darken": layout.TEX_BLEND_DARKEN,
+    "lighten": layout.TEX_BLEND_LIGHTEN,
+    "overlay": layout.TEX_BLEND_OVERLAY,
+    "dodge": layout.TEX_BLEND_DODGE,
+    "burn": layout.TEX_BLEND_BURN,
+    "soft light": layout.TEX_BLEND_SOFT_LIGHT,
+    "linear light": layout.TEX_BLEND_LINEAR_LIGHT,
+}
+NOT_YET_BLEND_TYPES = ("hue", "saturation", "value", "color")  # Blender's HSV blends
+GRADIENT_TYPES = {
+    "linear": layout.TEX_GRADIENT_LINEAR,
+    "quadratic": layout.TEX_GRADIENT_QUADRATIC,
+    "easing": layout.TEX_GRADIENT_EASING,
+    "diagonal": layout.TEX_GRADIENT_DIAGONAL,
+    "spherical": layout.TEX_GRADIENT_SPHERICAL,
+    "quadratic sphere": layout.TEX_GRADIENT_QUADRATIC_SPHERE,
+    "radial": layout.TEX_GRADIENT_RADIAL,
+}
+RAMP_INTERPOLATIONS = {
+    "constant": layout.TEX_RAMP_CONSTANT,
+    "linear": layout.TEX_RAMP_LINEAR,
+    "ease": layout.TEX_RAMP_EASE,
+    "b-spline": layout.TEX_RAMP_LINEAR,  # rendered as linear
+    "cardinal": layout.TEX_RAMP_LINEAR,  # rendered as linear
+}
+MAX_RAMP_ELEMENTS = 32  # Blender's MAXCOLORBAND
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
     "uv": layout.COORD_UV,
@@ -154,10 +238,14 @@ class TextureTable:
         return len(self.nodes) - 1
 
     def _sizes(self, first: int) -> None:
-        """Each node's subgraph size, from the post order and every node's input count."""
+        """Each node's subgraph size, from the post order and every node's input count (a
+        color ramp's data records count as inputs of size 1)."""
         stack: list[int] = []
         for i in range(first, len(self.nodes)):
-            arity = _ARITY[int(self.nodes[i]["type"])]
+            kind = int(self.nodes[i]["type"])
+            arity = _ARITY[kind]
+            if kind == layout.TEX_RAMP:
+                arity += (int(self.nodes[i]["image"]) + 1) // 2
             size = 1 + sum(stack[-arity:]) if arity else 1
             if arity:
                 del stack[-arity:]
@@ -198,8 +286,12 @@ class TextureTable:
             return depth
         if kind == "image":
             return self._image(node)
+        if kind in _PHASE2:
+            return _PHASE2[kind](self, node)
         if kind in VECTOR_TYPES:
             node.child("type").fail(f"a '{kind}' node gives a vector, not a color")
+        if kind in NOT_YET_TYPES:
+            node.child("type").fail(f"the '{kind}' texture node is not supported yet")
         node.child("type").fail(
             f"unknown texture type '{kind}' (supported: {', '.join(TEXTURE_TYPES)})"
         )
@@ -217,10 +309,160 @@ class TextureTable:
             return 1
         return self._texture(value)
 
+    def _any_input(self, node: Node, key: str, default: float) -> int:
+        """A color or number input of any sign (a texture, a number or a color); numbers are
+        pushed as grays, which the kernel reads back exactly (texture_value)."""
+        value = node.get(key)
+        if value is None:
+            self._append(layout.TEX_CONSTANT, params=np.full(3, default))
+            return 1
+        if not value.is_dict():
+            self._append(layout.TEX_CONSTANT, params=_vector3(value))
+            return 1
+        return self._texture(value)
+
+    def _inputs(self, *pushes) -> int:
+        """Push inputs in order (each a function that appends one and returns its depth); the
+        stack depth they need together."""
+        return max(k + push() for k, push in enumerate(pushes))
+
+    def _fresnel(self, node: Node) -> int:
+        node.check_keys({"type", "ior"})
+        ior = float(_vector3(node.child("ior"))[0]) if node.has("ior") else 1.5
+        if not ior > 0.0:
+            node.child("ior").fail("ior must be > 0")
+        self._append(layout.TEX_FRESNEL, params=[ior])
+        return 1
+
+    def _facing(self, node: Node) -> int:
+        node.check_keys({"type", "blend"})
+        depth = self._any_input(node, "blend", 0.5)
+        self._append(layout.TEX_FACING)
+        return depth
+
+    def _mix(self, node: Node) -> int:
+        node.check_keys({"type", "blend type", "clamp result", "clamp factor", "factor", "a", "b"})
+        blend = node.string("blend type", "mix").lower()
+        if blend in NOT_YET_BLEND_TYPES:
+            node.child("blend type").fail(f"the '{blend}' mix blend type is not supported yet")
+        if blend not in BLEND_TYPES:
+            node.child("blend type").fail(
+                f"unknown blend type '{blend}' (supported: {', '.join(BLEND_TYPES)})"
+            )
+        mode = BLEND_TYPES[blend]
+        if node.boolean("clamp factor", True):
+            mode |= layout.TEX_MIX_CLAMP_FACTOR
+        if node.boolean("clamp result", False):
+            mode |= layout.TEX_MIX_CLAMP_RESULT
+        depth = self._inputs(
+            lambda: self._any_input(node, "factor", 0.5),
+            lambda: self._any_input(node, "a", 0.5),
+            lambda: self._any_input(node, "b", 0.5),
+        )
+        self._append(layout.TEX_MIX, mode=mode)
+        return depth
+
+    def _clamp(self, node: Node) -> int:
+        node.check_keys({"type", "clamp type", "value", "min", "max"})
+        clamp_type = node.string("clamp type", "minmax").lower()
+        if clamp_type not in ("minmax", "range"):
+            node.child("clamp type").fail(
+                f"unknown clamp type '{clamp_type}' (supported: minmax, range)"
+            )
+        depth = self._inputs(
+            lambda: self._any_input(node, "value", 1.0),
+            lambda: self._any_input(node, "min", 0.0),
+            lambda: self._any_input(node, "max", 1.0),
+        )
+        self._append(layout.TEX_CLAMP, mode=layout.TEX_CLAMP_RANGE * (clamp_type == "range"))
+        return depth
+
+    def _noise(self, node: Node) -> int:
+        node.check_keys(
+            {
+                "type",
+                "scale",
+                "detail",
+                "roughness",
+                "distortion",
+                "lacunarity",
+                "dimensions",
+                "normalize",
+                "output",
+                "w",
+                "vector",
+                "mapping",
+            }
+        )
+        dimensions = node.integer("dimensions", 3)
+        if dimensions != 3:
+            node.child("dimensions").fail(
+                f"{dimensions}D noise is not supported yet (supported: 3)"
+            )
+        mode = layout.TEX_NOISE_NORMALIZE * node.boolean("normalize", True)
+        mode |= layout.TEX_NOISE_COLOR * (_output(node, ("float", "color"), "color") == "color")
+        lacunarity = float(_vector3(node.child("lacunarity"))[0]) if node.has("lacunarity") else 2.0
+        depth = self._inputs(
+            lambda: self._vector_input(node, "generated"),
+            lambda: self._any_input(node, "scale", 5.0),
+            lambda: self._any_input(node, "detail", 2.0),
+            lambda: self._any_input(node, "roughness", 0.5),
+            lambda: self._any_input(node, "distortion", 0.0),
+        )
+        self._append(layout.TEX_NOISE, mode=mode, params=[lacunarity])
+        return depth
+
+    def _gradient(self, node: Node) -> int:
+        node.check_keys({"type", "gradient type", "vector", "mapping"})
+        kind = node.string("gradient type", "linear").lower()
+        if kind not in GRADIENT_TYPES:
+            node.child("gradient type").fail(
+                f"unknown gradient type '{kind}' (supported: {', '.join(GRADIENT_TYPES)})"
+            )
+        depth = self._vector_input(node, "generated")
+        self._append(layout.TEX_GRADIENT, mode=GRADIENT_TYPES[kind])
+        return depth
+
+    def _color_ramp(self, node: Node) -> int:
+        node.check_keys(
+            {
+                "type",
+                "factor",
+                "color mode",
+                "interpolation",
+                "hue interpolation",
+                "elements",
+                "output",
+            }
+        )
+        color_mode = node.string("color mode", "rgb").lower()
+        if color_mode != "rgb":
+            node.child("color mode").fail(
+                f"the '{color_mode}' color ramp mode is not supported yet (supported: rgb)"
+            )
+        interpolation = node.string("interpolation", "linear").lower()
+        if interpolation not in RAMP_INTERPOLATIONS:
+            node.child("interpolation").fail(
+                f"unknown interpolation '{interpolation}' (supported: "
+                f"{', '.join(RAMP_INTERPOLATIONS)})"
+            )
+        mode = RAMP_INTERPOLATIONS[interpolation]
+        if _output(node, ("color", "float", "alpha"), "color") != "color":
+            mode |= layout.TEX_RAMP_ALPHA
+        elements = _ramp_elements(node.child("elements"))
+        depth = self._any_input(node, "factor", 0.5)
+        for k in range(0, len(elements), 2):
+            self._append(layout.TEX_RAMP_DATA, params=np.concatenate(elements[k : k + 2]))
+        self._append(layout.TEX_RAMP, mode=mode, image=len(elements))
+        return depth
+
     def _vector_input(self, node: Node, default: str) -> int:
         """The texture's ``vector`` (else the default coordinates), through darts' ``mapping``
-        when the texture has one."""
+        when the texture has one. A plain list is the exporter's unlinked socket (its hidden
+        default value, which Blender ignores): the default coordinates too."""
         vector = node.get("vector")
+        if vector is not None and not vector.is_dict():
+            vector = None
         depth = self._vector(vector, default) if vector is not None else self._coord(default)
         mapping = node.get("mapping")
         if mapping is not None:
@@ -348,7 +590,56 @@ _ARITY = {
     layout.TEX_CHECKER: 3,
     layout.TEX_MARBLE: 3,
     layout.TEX_IMAGE: 1,
+    layout.TEX_FRESNEL: 0,
+    layout.TEX_FACING: 1,
+    layout.TEX_MIX: 3,
+    layout.TEX_CLAMP: 3,
+    layout.TEX_NOISE: 5,
+    layout.TEX_GRADIENT: 1,
+    layout.TEX_RAMP: 1,  # and its data records
+    layout.TEX_RAMP_DATA: 0,
 }
+
+_PHASE2 = {
+    "fresnel": TextureTable._fresnel,
+    "facing": TextureTable._facing,
+    "mix": TextureTable._mix,
+    "clamp": TextureTable._clamp,
+    "noise": TextureTable._noise,
+    "gradient": TextureTable._gradient,
+    "color ramp": TextureTable._color_ramp,
+}
+
+
+def _vector3(node: Node) -> np.ndarray:
+    """A number (as a gray) or a color of 3 components (of 4, the exporter's RGBA: alpha
+    dropped)."""
+    if node.is_list() and len(node.value) == 4:
+        return np.array(node.floats(4)[:3])
+    return node.as_vector(3)
+
+
+def _output(node: Node, allowed: tuple[str, ...], default: str) -> str:
+    output = node.string("output", default).lower()
+    if output not in allowed:
+        node.child("output").fail(f"unknown output '{output}' (supported: {', '.join(allowed)})")
+    return output
+
+
+def _ramp_elements(node: Node) -> list[np.ndarray]:
+    """A color ramp's elements as (position, r, g, b, alpha), sorted by position (stably:
+    Blender keeps them sorted; equal positions keep their order)."""
+    if not node.is_list() or not 1 <= len(node.value) <= MAX_RAMP_ELEMENTS:
+        node.fail(f"expected a list of 1 to {MAX_RAMP_ELEMENTS} color ramp elements")
+    elements = []
+    for item in node.items():
+        item.check_keys({"position", "color", "alpha"})
+        position = item.number("position")
+        if not 0.0 <= position <= 1.0:
+            item.child("position").fail(f"a position must be in [0, 1], got {position:g}")
+        color = _vector3(item.child("color")) if item.has("color") else np.zeros(3)
+        elements.append(np.array([position, *color, item.number("alpha", 1.0)]))
+    return sorted(elements, key=lambda e: e[0])
 
 
 def _constant(node: Node) -> np.ndarray | None:

@@ -170,9 +170,42 @@ CASES = [
     ),
     Case(
         "a texture type pyrt lacks",
+        edit(set_in(("materials", 0, "color"), {"type": "plasma", "scale": 5})),
+        "materials[0].color.type",
+        "unknown texture type 'plasma' (supported: checker, clamp, color ramp, constant,",
+    ),
+    Case(
+        "an exporter texture node pyrt does not evaluate yet",
         edit(set_in(("materials", 0, "color"), {"type": "voronoi", "scale": 5})),
         "materials[0].color.type",
-        "unknown texture type 'voronoi' (supported: checker, constant, image, marble)",
+        "the 'voronoi' texture node is not supported yet",
+    ),
+    Case(
+        "an exporter texture node not evaluated yet, nested in a mix factor",
+        with_material(
+            {
+                "type": "mix",
+                "name": "m",
+                "a": "white",
+                "b": "white",
+                "factor": {"type": "color ramp", "factor": {"type": "brick"}, "elements": []},
+            }
+        ),
+        "materials[1].factor.elements",
+        "expected a list of 1 to 32 color ramp elements",
+        cli=False,
+    ),
+    Case(
+        "an exporter texture node not evaluated yet, deep in a graph",
+        edit(
+            set_in(
+                ("materials", 0, "color"),
+                {"type": "mix", "factor": {"type": "math", "operation": "add"}, "a": 0, "b": 1},
+            )
+        ),
+        "materials[0].color.factor.type",
+        "the 'math' texture node is not supported yet",
+        cli=False,
     ),
     Case(
         "a darts unit-test harness file",

@@ -34,8 +34,9 @@ def textured_scene(texture: dict, **material) -> dict:
     }
 
 
-def evaluate(scene: dict, directory: Path, p, n=None, uv=None, space=None) -> np.ndarray:
-    """The texture of material 0's color at points p (normals n, uvs uv, object spaces)."""
+def evaluate(scene: dict, directory: Path, p, n=None, uv=None, space=None, wo=None) -> np.ndarray:
+    """The texture of material 0's color at points p (normals n, uvs uv, object spaces,
+    directions to the viewer wo: by default n)."""
     parsed = scene_from_dict(scene, directory)
     flat = flatten(parsed)
     assert "HAS_TEXTURES" in flat.flags
@@ -44,6 +45,7 @@ def evaluate(scene: dict, directory: Path, p, n=None, uv=None, space=None) -> np
     n = np.tile([0.0, 0.0, 1.0], (count, 1)) if n is None else n
     uv = np.zeros((count, 2)) if uv is None else uv
     space = np.full(count, -1) if space is None else space
+    wo = n if wo is None else wo
     root = int(parsed.materials[0].textures[layout.TEXTURED_COLOR])
     out, ob = h.output((count, 3))
     h.run(
@@ -56,6 +58,7 @@ def evaluate(scene: dict, directory: Path, p, n=None, uv=None, space=None) -> np
         h.buffer(np.asarray(n, np.float32)),
         h.buffer(np.asarray(uv, np.float32)),
         h.buffer(np.asarray(space, np.int32)),
+        h.buffer(np.asarray(wo, np.float32)),
         ob,
     )
     return h.read(out, ob)
@@ -478,6 +481,471 @@ def test_bad_textures(tmp_path: Path) -> None:
     fake = textured_scene({"type": "image", "filename": "fake.png"})
     message = parse_error(fake, tmp_path)
     assert "materials[0].color.filename" in message and "cannot read" in message
-    unknown = textured_scene({"type": "wave"})
+    unknown = textured_scene({"type": "plasma"})
     message = parse_error(unknown, tmp_path)
-    assert "materials[0].color.type" in message and "checker, constant, image, marble" in message
+    assert "materials[0].color.type" in message and "unknown texture type 'plasma'" in message
+    for kind in ("wave", "light path", "white noise", "vertex colors"):
+        message = parse_error(textured_scene({"type": kind}), tmp_path)
+        expected = f"materials[0].color.type: the '{kind}' texture node is not supported yet"
+        assert message.endswith(expected)
+
+
+# --- phase 2: fresnel, facing, mix, clamp, noise, gradient, color ramp ----------------------
+def fresnel_reference(c, eta) -> np.ndarray:
+    """Dielectric Fresnel reflectance (Cycles' closed form), c = |cos|, eta = n_t / n_i."""
+    c = np.abs(np.asarray(c, np.float64))
+    g2 = eta * eta - 1 + c * c
+    g = np.sqrt(np.maximum(g2, 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (g - c) / (g + c)
+        b = (c * (g + c) - 1) / (c * (g - c) + 1)
+        f = 0.5 * a * a * (1 + b * b)
+    return np.where(g2 > 0, f, 1.0)
+
+
+def view_directions(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directions to the viewer against the normal +z: uniform on the sphere (both sides),
+    plus grazing ones (cos 0 and 1e-4 on either side) and head-on from both sides."""
+    rng = np.random.default_rng(seed)
+    wo = rng.normal(size=(count, 3))
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    special = [[1, 0, 0], [1, 0, 1e-4], [1, 0, -1e-4], [0, 0, 1], [0, 0, -1], [0.6, 0, -0.8]]
+    wo = np.vstack([wo, special])
+    return wo, np.tile([0.0, 0.0, 1.0], (len(wo), 1))
+
+
+@pytest.mark.parametrize("ior", [1.5, 1.33, 0.7])
+def test_fresnel_node(tmp_path: Path, ior: float) -> None:
+    """Blender's Fresnel: F(|n . wo|, ior) in front, F(|n . wo|, 1 / ior) from behind (leaving
+    the dielectric: total internal reflection past the critical angle), at grazing 1."""
+    wo, n = view_directions(200, 1)
+    got = evaluate(textured_scene({"type": "fresnel", "ior": ior}), tmp_path, wo, n, wo=wo)
+    cos = wo[:, 2]
+    expected = fresnel_reference(cos, np.where(cos < 0, 1 / ior, ior))
+    assert np.allclose(got, expected[:, None], atol=2e-6)
+    assert np.allclose(got[-6:-3, 0], 1.0, atol=1e-3)  # grazing: 1 on both sides
+    if ior > 1:
+        tir = (wo[:, 2] < 0) & (np.abs(wo[:, 2]) < np.sqrt(1 - 1 / ior**2))
+        assert tir.sum() > 10 and np.all(got[tir, 0] == 1.0)  # TIR from behind
+
+
+@pytest.mark.parametrize("blend", [0.5, 0.0, 0.2, 0.8, 1.0])
+def test_facing_node(tmp_path: Path, blend: float) -> None:
+    """Layer Weight's Facing: 1 - |n . wo|^e, e = 2 b below 1/2 and 1 / (2 (1 - b)) above (b
+    clamped to 1 - 1e-5), on both sides."""
+    wo, n = view_directions(200, 2)
+    got = evaluate(textured_scene({"type": "facing", "blend": blend}), tmp_path, wo, n, wo=wo)
+    b = min(blend, 1 - 1e-5)
+    e = 1.0 if blend == 0.5 else (2 * b if b < 0.5 else 0.5 / (1 - b))
+    expected = 1 - np.abs(wo[:, 2]) ** e
+    assert np.allclose(got, expected[:, None], atol=3e-6)
+
+
+def test_fresnel_mix_factor_fast_path_matches_the_node(tmp_path: Path) -> None:
+    """A fresnel mix factor stays on the fast path (no texture code); routed through a color mix
+    (factor 1, b the fresnel node) it becomes the general node: the same picture."""
+
+    def scene(factor):
+        return {
+            "camera": CAMERA,
+            "background": 1.0,
+            "integrator": {"type": "path tracer mis", "max bounces": 1},
+            "materials": [
+                {
+                    "type": "mix",
+                    "name": "m",
+                    "a": {"type": "diffuse", "color": 0.0},
+                    "b": {"type": "diffuse", "color": 1.0},
+                    "factor": factor,
+                }
+            ],
+            "surfaces": [{"type": "sphere", "radius": 0.5, "material": "m"}],
+        }
+
+    fast = scene({"type": "fresnel", "ior": 1.5})
+    assert "HAS_TEXTURES" not in flatten(scene_from_dict(fast, tmp_path)).flags
+    node = scene({"type": "mix", "factor": 1, "a": 0, "b": {"type": "fresnel", "ior": 1.5}})
+    assert "HAS_TEXTURES" in flatten(scene_from_dict(node, tmp_path)).flags
+    a, b = render_image(fast, tmp_path, 16), render_image(node, tmp_path, 16)
+    assert np.abs(a - b).max() <= 1e-6  # the same picks: a factor within rounding
+
+
+def blend_reference(kind: str, t, a, b) -> np.ndarray:
+    s = 1 - t
+    lerp = lambda x: s * a + t * x  # noqa: E731
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table = {
+            "mix": lerp(b),
+            "add": a + t * b,
+            "multiply": a * (s + t * b),
+            "subtract": a - t * b,
+            "screen": 1 - (s + t * (1 - b)) * (1 - a),
+            "divide": np.where(b != 0, s * a + t * a / b, a),
+            "difference": lerp(np.abs(a - b)),
+            "exclusion": np.maximum(lerp(a + b - 2 * a * b), 0),
+            "darken": lerp(np.minimum(a, b)),
+            "lighten": lerp(np.maximum(a, b)),
+            "overlay": np.where(a < 0.5, a * (s + 2 * t * b), 1 - (s + 2 * t * (1 - b)) * (1 - a)),
+            "dodge": np.where(
+                a == 0,
+                a,
+                np.where(1 - t * b <= 0, 1.0, np.minimum(a / (1 - t * b), 1.0)),
+            ),
+            "burn": np.where(s + t * b <= 0, 0.0, np.clip(1 - (1 - a) / (s + t * b), 0.0, 1.0)),
+            "soft light": s * a + t * ((1 - a) * b * a + a * (1 - (1 - b) * (1 - a))),
+            "linear light": a + t * (2 * b - 1),
+        }
+    return table[kind]
+
+
+BLENDS = [
+    "mix", "add", "multiply", "subtract", "screen", "divide", "difference", "exclusion",
+    "darken", "lighten", "overlay", "dodge", "burn", "soft light", "linear light",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("kind", BLENDS)
+def test_mix_blend_types(tmp_path: Path, kind: str) -> None:
+    """The color mix against numpy: the factor a linear gradient of world x (so 0 to 1 over
+    the points), a and b colors that reach every branch (0, below and above 1/2)."""
+    a, b = np.array([0.2, 0.7, 0.0]), np.array([0.9, 0.0, 0.4])
+    p = np.column_stack([np.linspace(-0.2, 1.2, 15), np.zeros(15), np.zeros(15)])
+    texture = {
+        "type": "mix",
+        "blend type": kind,
+        "factor": {"type": "gradient", "vector": {"type": "coord", "coordinate": "world"}},
+        "a": a.tolist(),
+        "b": b.tolist(),
+    }
+    got = evaluate(textured_scene(texture), tmp_path, p)
+    t = np.clip(p[:, :1], 0, 1)
+    assert np.allclose(got, blend_reference(kind, t, a, b), atol=2e-6)
+
+
+@pytest.mark.parametrize("clamp_factor", [True, False])
+def test_mix_factor_outside_unit_interval_and_clamp_result(tmp_path: Path, clamp_factor) -> None:
+    """A factor outside [0, 1] is clamped unless ``clamp factor`` is false (Blender's Mix node);
+    ``clamp result`` clamps the color to [0, 1]."""
+    a, b = np.array([0.2, 0.7, 0.1]), np.array([0.9, 0.0, 0.4])
+    p = np.zeros((1, 3))
+    for t in (-0.5, 1.5):
+        for clamp_result in (False, True):
+            texture = {
+                "type": "mix",
+                "blend type": "linear light",
+                "clamp factor": clamp_factor,
+                "clamp result": clamp_result,
+                "factor": t,
+                "a": a.tolist(),
+                "b": b.tolist(),
+            }
+            got = evaluate(textured_scene(texture), tmp_path, p)[0]
+            tt = np.clip(t, 0, 1) if clamp_factor else t
+            expected = blend_reference("linear light", tt, a, b)
+            expected = np.clip(expected, 0, 1) if clamp_result else expected
+            # textured_material clamps colors to >= 0 only at shading; the node itself does not
+            assert np.allclose(got, expected, atol=2e-6)
+
+
+@pytest.mark.parametrize("clamp_type", ["minmax", "range"])
+def test_clamp_node(tmp_path: Path, clamp_type: str) -> None:
+    """Clamp of a gradient between min and max; min > max: minmax gives max, range swaps."""
+    p = np.column_stack([np.linspace(-0.2, 1.2, 15), np.zeros(15), np.zeros(15)])
+    g = np.clip(p[:, 0], 0, 1)
+    for lo, hi in ((0.2, 0.7), (0.7, 0.2)):
+        texture = {
+            "type": "clamp",
+            "clamp type": clamp_type,
+            "value": {"type": "gradient", "vector": {"type": "coord", "coordinate": "world"}},
+            "min": lo,
+            "max": hi,
+        }
+        got = evaluate(textured_scene(texture), tmp_path, p)
+        if clamp_type == "range" and lo > hi:
+            lo, hi = hi, lo
+        assert np.allclose(got, np.minimum(np.maximum(g, lo), hi)[:, None], atol=1e-7)
+
+
+def gradient_reference(kind: str, p: np.ndarray) -> np.ndarray:
+    x, y = p[:, 0], p[:, 1]
+    length = np.linalg.norm(p, axis=1)
+    f = {
+        "linear": x,
+        "quadratic": np.maximum(x, 0) ** 2,
+        "easing": (3 - 2 * np.clip(x, 0, 1)) * np.clip(x, 0, 1) ** 2,
+        "diagonal": (x + y) / 2,
+        "radial": np.arctan2(y, x) / (2 * np.pi) + 0.5,
+        "spherical": np.maximum(0.999999 - length, 0),
+        "quadratic sphere": np.maximum(0.999999 - length, 0) ** 2,
+    }[kind]
+    return np.clip(f, 0, 1)
+
+
+@pytest.mark.parametrize(
+    "kind",
+    ["linear", "quadratic", "easing", "diagonal", "spherical", "quadratic sphere", "radial"],
+)
+def test_gradient_types(tmp_path: Path, kind: str) -> None:
+    """Each gradient type on object coordinates (a unit quad's), at random points and at the
+    origin (radial: atan2(0, 0) = 0, so 1/2; spherical: 0.999999)."""
+    rng = np.random.default_rng(7)
+    p = np.vstack([rng.uniform(-1.3, 1.3, (64, 3)), np.zeros((1, 3)), [[0.3, -0.0, 0.0]]])
+    texture = {
+        "type": "gradient",
+        "gradient type": kind,
+        "vector": {"type": "coord", "coordinate": "world"},
+    }
+    got = evaluate(textured_scene(texture), tmp_path, p)
+    assert np.allclose(got, gradient_reference(kind, p)[:, None], atol=3e-6)
+
+
+def test_gradient_defaults_to_generated_coordinates(tmp_path: Path) -> None:
+    """The exporter writes the unlinked vector socket's hidden value ([0, 0, 0]); Blender ignores
+    it for generated coordinates, and so does pyrt: on the 2x2 quad, generated x = (x + 1) / 2."""
+    scene = textured_scene({"type": "gradient", "gradient type": "linear", "vector": [0, 0, 0]})
+    p = np.column_stack([np.linspace(-1, 1, 9), np.zeros(9), np.zeros(9)])
+    got = evaluate(scene, tmp_path, p, space=np.zeros(9, int))
+    assert np.allclose(got[:, 0], (p[:, 0] + 1) / 2, atol=1e-6)
+
+
+# Cycles' noise (Blender 4.x): the Jenkins lookup3 hash, Perlin gradients, fBm, offsets
+def _rot(x, k):
+    return ((x << np.uint32(k)) | (x >> np.uint32(32 - k))).astype(np.uint32)
+
+
+def _final(a, b, c):
+    with np.errstate(over="ignore"):
+        c = (c ^ b) - _rot(b, 14)
+        a = (a ^ c) - _rot(c, 11)
+        b = (b ^ a) - _rot(a, 25)
+        c = (c ^ b) - _rot(b, 16)
+        a = (a ^ c) - _rot(c, 4)
+        b = (b ^ a) - _rot(a, 14)
+        c = (c ^ b) - _rot(b, 24)
+    return c
+
+
+def jenkins3(x, y, z):
+    init = np.uint32(0xDEADBEEF + (3 << 2) + 13)
+    with np.errstate(over="ignore"):
+        return _final(
+            x.astype(np.uint32) + init, y.astype(np.uint32) + init, z.astype(np.uint32) + init
+        )
+
+
+def jenkins2(x: int, y: int) -> int:
+    init = np.uint32(0xDEADBEEF + (2 << 2) + 13)
+    with np.errstate(over="ignore"):
+        return int(_final(np.uint32(x) + init, np.uint32(y) + init, init))
+
+
+def _bits(f: float) -> int:
+    return int(np.float32(f).view(np.uint32))
+
+
+def noise_offset_reference(seed: float) -> np.ndarray:
+    u = [np.float32(jenkins2(_bits(seed), _bits(k))) / np.float32(4294967295.0) for k in range(3)]
+    return 100 + 100 * np.array(u, np.float64)
+
+
+def snoise_reference(p: np.ndarray) -> np.ndarray:
+    cell = np.floor(p)
+    f = p - cell
+    w = f * f * f * (f * (f * 6 - 15) + 10)
+    ic = cell.astype(np.int64)
+    corners = []
+    for k in range(8):
+        d = np.array([k & 1, (k >> 1) & 1, k >> 2])
+        h = jenkins3(*(ic + d).T) & np.uint32(15)
+        x, y, z = (f - d).T
+        u = np.where(h < 8, x, y)
+        v = np.where(h < 4, y, np.where((h == 12) | (h == 14), x, z))
+        corners.append(np.where(h & 1, -u, u) + np.where(h & 2, -v, v))
+    c = corners
+    lx = lambda a, b: (1 - w[:, 0]) * a + w[:, 0] * b  # noqa: E731
+    ly = lambda a, b: (1 - w[:, 1]) * a + w[:, 1] * b  # noqa: E731
+    y0, y1 = ly(lx(c[0], c[1]), lx(c[2], c[3])), ly(lx(c[4], c[5]), lx(c[6], c[7]))
+    return 0.982 * ((1 - w[:, 2]) * y0 + w[:, 2] * y1)
+
+
+def fbm_reference(p, detail, roughness, lacunarity, normalize) -> np.ndarray:
+    scale, amp, max_amp, total = 1.0, 1.0, 0.0, np.zeros(len(p))
+    for _ in range(int(detail) + 1):
+        total = total + amp * snoise_reference(scale * p)
+        max_amp += amp
+        amp *= roughness
+        scale *= lacunarity
+    rest = detail - np.floor(detail)
+    if rest != 0:
+        total2 = total + amp * snoise_reference(scale * p)
+        if normalize:
+            return (1 - rest) * (0.5 * total / max_amp + 0.5) + rest * (
+                0.5 * total2 / (max_amp + amp) + 0.5
+            )
+        return (1 - rest) * total + rest * total2
+    return 0.5 * total / max_amp + 0.5 if normalize else total
+
+
+def cycles_noise_reference(p, scale, detail, roughness, distortion, normalize=True, lacunarity=2.0):
+    p = np.asarray(p, np.float64) * scale
+    detail = min(max(detail, 0.0), 15.0)
+    if distortion != 0:
+        p = p + distortion * np.column_stack(
+            [snoise_reference(p + noise_offset_reference(float(k))) for k in range(3)]
+        )
+    args = (detail, max(roughness, 0.0), lacunarity, normalize)
+    return np.column_stack(
+        [
+            fbm_reference(p, *args),
+            fbm_reference(p + noise_offset_reference(3.0), *args),
+            fbm_reference(p + noise_offset_reference(4.0), *args),
+        ]
+    )
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"scale": 5.0, "detail": 2.0, "roughness": 0.5, "distortion": 0.0},
+        {"scale": 2.5, "detail": 3.4, "roughness": 0.7, "distortion": 0.8},
+        {"scale": 1.0, "detail": 0.0, "roughness": 0.5, "distortion": 0.0, "normalize": False},
+        # detail clamped to [0, 15] (roughness 1/2: the float32 rounding of 2^15 p is damped)
+        {"scale": 1.0, "detail": 20.0, "roughness": 0.5, "distortion": -0.4},
+        {"scale": 2.0, "detail": -1.0, "roughness": 0.5, "distortion": 0.0},
+        {"scale": 1.5, "detail": 3.0, "roughness": 1.3, "distortion": 0.0},
+    ],
+)
+def test_noise_matches_cycles_definition(tmp_path: Path, params: dict) -> None:
+    """Noise (color output: fbm at p, p + offset(3), p + offset(4)) and the float output (the
+    first of them) against the numpy transcription of the same definition."""
+    rng = np.random.default_rng(11)
+    p = rng.uniform(-3, 3, (96, 3))
+    vector = {"type": "coord", "coordinate": "world"}
+    expected = cycles_noise_reference(p, **params)
+    for output in ("color", "float"):
+        texture = {"type": "noise", "output": output, "vector": vector, **params}
+        got = evaluate(textured_scene(texture), tmp_path, p)
+        want = expected if output == "color" else expected[:, :1]
+        assert np.allclose(got, want, atol=2e-4), np.abs(got - want).max()
+    if params.get("normalize", True):
+        assert 0.0 <= expected.min() and expected.max() <= 1.0
+
+
+def ramp_reference(elements, interpolation: str, t) -> np.ndarray:
+    """Blender's colorband evaluation (RGB mode), elements (position, r, g, b, a) sorted."""
+    e = sorted(elements, key=lambda x: x[0])
+    out = []
+    for x in np.clip(np.asarray(t, np.float64), 0, 1):
+        if len(e) == 1 or x <= e[0][0]:
+            out.append(e[0][1:])
+            continue
+        right = next((k for k in range(len(e)) if e[k][0] > x), len(e))
+        if right == len(e):
+            out.append(e[-1][1:])
+            continue
+        left = right - 1
+        if interpolation == "constant":
+            out.append(e[left][1:])
+            continue
+        f = (x - e[left][0]) / (e[right][0] - e[left][0])
+        if interpolation == "ease":
+            f = (3 - 2 * f) * f * f
+        out.append((1 - f) * np.asarray(e[left][1:]) + f * np.asarray(e[right][1:]))
+    return np.array(out, np.float64)
+
+
+RAMPS = {
+    "sorted": [(0.1, 1, 0, 0, 1), (0.5, 0, 1, 0, 0.5), (0.9, 0, 0, 1, 0.25)],
+    "unsorted": [(0.9, 0, 0, 1, 0.25), (0.1, 1, 0, 0, 1), (0.5, 0, 1, 0, 0.5)],
+    "equal positions": [(0.2, 1, 0, 0, 1), (0.5, 0, 1, 0, 1), (0.5, 0, 0, 1, 0), (0.8, 1, 1, 1, 1)],
+    "one element": [(0.4, 0.3, 0.6, 0.9, 0.7)],
+    "five elements": [(k / 4, k / 4, 1 - k / 4, (k % 2), k / 8) for k in range(5)],
+}
+
+
+@pytest.mark.parametrize("interpolation", ["constant", "linear", "ease", "b-spline"])
+@pytest.mark.parametrize("ramp", list(RAMPS))
+def test_color_ramp(tmp_path: Path, ramp: str, interpolation: str) -> None:
+    """The ramp of a factor g + c (g a gradient of world x in [0, 1], c = -0.25 and +0.5, so the
+    factor leaves [0, 1] on both sides), its color and alpha outputs; b-spline is linear."""
+    elements = RAMPS[ramp]
+    p = np.column_stack([np.linspace(-0.1, 1.1, 49), np.zeros(49), np.zeros(49)])
+    p = np.vstack([p, [[0.5, 0, 0], [0.75, 0, 0], [0.2, 0, 0]]])  # at the positions
+    g = np.clip(p[:, 0], 0, 1)
+    for c in (-0.25, 0.5):
+        factor = {
+            "type": "mix",
+            "blend type": "add",
+            "factor": 1,
+            "a": {"type": "gradient", "vector": {"type": "coord", "coordinate": "world"}},
+            "b": c,
+        }
+        expected = ramp_reference(
+            elements, "linear" if interpolation == "b-spline" else interpolation, g + c
+        )
+        for output in ("color", "float"):
+            texture = {
+                "type": "color ramp",
+                "factor": factor,
+                "color mode": "rgb",
+                "interpolation": interpolation,
+                "hue interpolation": "near",
+                "elements": [
+                    {"position": e[0], "color": [*e[1:4], 1.0], "alpha": e[4]} for e in elements
+                ],
+                "output": output,
+            }
+            got = evaluate(textured_scene(texture), tmp_path, p)
+            want = expected[:, :3] if output == "color" else expected[:, 3:]
+            assert np.allclose(got, want, atol=2e-6), (c, output, np.abs(got - want).max())
+
+
+def test_facing_mix_on_a_sphere_matches_the_closed_form(tmp_path: Path) -> None:
+    """A mix of black and white diffuse by ``facing`` (blend 1/2) on a unit sphere under a
+    uniform background of 1, one bounce: a pixel's expected value is the footprint average of
+    1 - |n . wo| (the white leaf reflects exactly 1, the black 0): 0 at the centre, towards 1
+    along the silhouette. Compared with the closed form supersampled over each pixel."""
+    res, spp = 24, 256
+    fov = 40.0
+    scene = {
+        "camera": {
+            "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": fov,
+            "resolution": [res, res],
+        },
+        "background": 1.0,
+        "integrator": {"type": "path tracer mis", "max bounces": 1},
+        "materials": [
+            {
+                "type": "mix",
+                "name": "m",
+                "a": {"type": "diffuse", "color": 0.0},
+                "b": {"type": "diffuse", "color": 1.0},
+                "factor": {"type": "facing", "blend": 0.5},
+            }
+        ],
+        "surfaces": [{"type": "sphere", "radius": 1, "material": "m"}],
+    }
+    image = render_image(scene, tmp_path, spp)[..., 0]
+    # the closed form: rays through an 8x8 grid in each pixel; background (1) where they miss
+    sub = 8
+    k = (np.arange(res * sub) + 0.5) / (res * sub)
+    tan = np.tan(np.radians(fov / 2))
+    sx, sy = np.meshgrid((2 * k - 1) * tan, (1 - 2 * k) * tan)
+    d = np.stack([sx, sy, -np.ones_like(sx)], axis=-1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o = np.array([0.0, 0.0, 4.0])
+    b = d @ o
+    disc = b * b - (o @ o - 1)
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    n = o + t[..., None] * d
+    value = np.where(disc > 0, 1 - np.abs(np.sum(n * -d, axis=-1)), 1.0)
+    expected = value.reshape(res, sub, res, sub).mean(axis=(1, 3))
+    sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / spp)
+    assert np.abs(image - expected).mean() < 0.015
+    assert np.all(np.abs(image - expected) < 5 * sigma + 0.02)
+    centre = image[res // 2 - 1 : res // 2 + 1, res // 2 - 1 : res // 2 + 1]
+    assert centre.mean() < 0.03  # head on: facing 0
+    on_sphere = expected < 1.0
+    ring = on_sphere & (expected > 0.6)  # the silhouette's pixels
+    assert ring.sum() > 8 and np.abs(image[ring] - expected[ring]).mean() < 0.03
