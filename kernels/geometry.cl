@@ -250,8 +250,12 @@ typedef struct Surface {
     float3 ns; /* shading normal, on the same side as ng */
     int material;
     int light;
-#ifdef HAS_ANISOTROPY
+#if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
     float3 dpdu; /* tangent for anisotropic BSDFs: dP/du, or a fallback (kernels/scene.cl) */
+#endif
+#ifdef HAS_NORMAL_MAPS
+    float3 dpdv;     /* with dpdu, the tangents of normal and bump maps (kernels/scene.cl) */
+    int uv_tangents; /* dpdu, dpdv are the derivatives of sf.uv (a mesh with uvs) */
 #endif
 #ifdef HAS_TEXTURES
     float2 uv;   /* the triangle's interpolated uvs ((0, 0) without); shapes: kernels/textures.cl */
@@ -260,7 +264,7 @@ typedef struct Surface {
 #endif
 } Surface;
 
-#ifdef HAS_ANISOTROPY
+#if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
 /* dP/du of a triangle from its edges e1, e2 and their uv differences d1, d2; where the uvs
  * span no area, the fallback. Only the direction matters (the frame normalizes it). */
 inline float3 triangle_dpdu(float3 e1, float3 e2, float2 d1, float2 d2, float3 fallback) {

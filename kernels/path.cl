@@ -156,11 +156,141 @@ inline PathState path_start(Ray ray, Rng rng) {
     return st;
 }
 
+#ifdef HAS_NORMAL_MAPS
+/* Normal and bump maps (pyrt/materials.py): the material's perturbed shading normal, which
+ * replaces sf->ns in the BSDF frame only (sf->ng still decides sides and ray offsets). */
+
+/* Input `slot` (PERTURB_SLOT_*) of the map at sf: its texture's gray, else the constant. */
+inline float perturb_input(const SceneData* scene, MaterialRef mat, int slot, float fallback,
+                           const Surface* sf) {
+    int root = mat->perturb_texture[slot];
+    return root >= 0 ? texture_gray(texture_eval(scene, root, sf)) : fallback;
+}
+
+/* A normal n (on the viewer's side of ng, both unit, wo toward the viewer) whose mirror
+ * reflection of wo is not below the surface, by the idea of Cycles' ensure_valid_reflection:
+ * the mirror direction r = 2 (n.wo) n - wo must rise at least c = min(0.9 ng.wo, 0.01) above
+ * the geometric surface. Where it does not, r is replaced by the direction r' closest to it
+ * that does, r' = c ng + sqrt(1 - c^2) t (t the unit direction of r's part along the
+ * surface), and n by the half vector of wo and r', normalize(wo + r'): the normal that
+ * mirrors wo into r'. A normal that already passes is returned as it is. */
+inline float3 valid_reflection_normal(float3 n, float3 ng, float3 wo) {
+    float c = fmin(0.9f * dot(ng, wo), 0.01f);
+    float3 r = 2.0f * dot(n, wo) * n - wo;
+    float up = dot(r, ng);
+    if (up >= c) return n;
+    float3 along = r - up * ng;
+    float len = length(along);
+    if (!(len > 0.0f)) return ng; /* r straight down (n along the surface, wo = ng) */
+    float3 r_valid = c * ng + sqrt(fmax(1.0f - c * c, 0.0f)) * (along / len);
+    float3 h = wo + r_valid;
+    float h_len = length(h);
+    return h_len > 0.0f ? h / h_len : ng;
+}
+
+/* Blender's Normal Map node in tangent space: the color c gives m = 2 c - 1 in the frame of the
+ * shading normal n (the front side's), the tangent t (dP/du made orthogonal to n, where the uvs
+ * give one; kernels/scene.cl has the fallbacks) and the bitangent b = sign n x t, sign the side
+ * of dP/dv (MikkTSpace's bitangent sign): n_map = normalize(m.x t + m.y b + m.z n); with the
+ * strength s = max(strength, 0), n' = normalize(n + s (n_map - n)) (Cycles' svm_node_normal_map;
+ * s = 1 is n_map itself). A zero vector leaves n as it is. */
+inline float3 normal_map_normal(const SceneData* scene, MaterialRef mat, const Surface* sf,
+                                float3 n) {
+    int root = mat->perturb_texture[PERTURB_SLOT_MAP];
+    float3 c = root >= 0 ? texture_eval(scene, root, sf)
+                         : (float3)(mat->perturb_params[0], mat->perturb_params[1],
+                                    mat->perturb_params[2]);
+    float3 m = 2.0f * c - 1.0f;
+    Frame f = frame_from_normal_tangent(n, sf->dpdu);
+    float3 b = dot(f.b, sf->dpdv) < 0.0f ? -f.b : f.b;
+    float3 mapped = m.x * f.t + m.y * b + m.z * n;
+    float len = length(mapped);
+    if (!(len > 0.0f)) return n;
+    mapped /= len;
+    float s =
+        fmax(perturb_input(scene, mat, PERTURB_SLOT_STRENGTH, mat->perturb_params[3], sf), 0.0f);
+    if (s == 1.0f) return mapped;
+    float3 blend = n + s * (mapped - n);
+    float blend_len = length(blend);
+    return blend_len > 0.0f ? blend / blend_len : n;
+}
+
+/* The bump step: central differences over +-BUMP_STEP in the uvs (along +-BUMP_STEP dP/du and
+ * dP/dv on the surface). 2^-10: small against a texture's features in uv units, large against
+ * the float rounding of uvs near 1 (an error of ~6e-8 / 2^-10 ~ 6e-5 of the height's scale). */
+#define BUMP_STEP 0x1p-10f
+
+/* The height at sf moved by BUMP_STEP along tangent a (the uvs by duv where they follow). */
+inline float bump_height(const SceneData* scene, int root, const Surface* sf, float3 a,
+                         float2 duv) {
+    Surface moved = *sf;
+    moved.p = sf->p + BUMP_STEP * a;
+    if (sf->uv_tangents) moved.uv = sf->uv + BUMP_STEP * duv;
+    return texture_gray(texture_eval(scene, root, &moved));
+}
+
+/* Blender's Bump node (Cycles' svm_node_set_bump) with the surface's tangents for its screen
+ * space differentials: with a1 = dP/du, a2 = dP/dv, the heights' differences along them
+ * d1, d2 (central: H(+) - H(-) over 2 BUMP_STEP), Rx = a2 x n, Ry = n x a1 and det = a1.Rx,
+ * g = (d1 Rx + d2 Ry) / (2 BUMP_STEP det) is the height's gradient along the surface
+ * (g.a1 = dH/du, g.a2 = dH/dv, g.n = 0), and with d the distance (negated by invert) and
+ * s = max(strength, 0): n_bump = normalize(n - d g), n' = normalize(s n_bump + (1 - s) n).
+ * n is the normal on the viewer's side, as Cycles' N: a height rises toward the side that
+ * sees it. The difference quotient is exact for a height linear along the surface and else
+ * off by H''' BUMP_STEP^2 / 6 (derivatives per uv unit); a height image with linear
+ * interpolation gives the slope of the 2 BUMP_STEP secant. */
+inline float3 bump_map_normal(const SceneData* scene, MaterialRef mat, const Surface* sf,
+                              float3 n) {
+    int root = mat->perturb_texture[PERTURB_SLOT_MAP];
+    float3 a1 = sf->dpdu, a2 = sf->dpdv;
+    float d1 = bump_height(scene, root, sf, a1, (float2)(1.0f, 0.0f)) -
+               bump_height(scene, root, sf, -a1, (float2)(-1.0f, 0.0f));
+    float d2 = bump_height(scene, root, sf, a2, (float2)(0.0f, 1.0f)) -
+               bump_height(scene, root, sf, -a2, (float2)(0.0f, -1.0f));
+    float3 rx = cross(a2, n), ry = cross(n, a1);
+    float det = dot(a1, rx);
+    if (!(fabs(det) > 0.0f)) return n;
+    float3 g = (d1 * rx + d2 * ry) * (0.5f / (BUMP_STEP * det));
+    float d = mat->perturb_params[5] *
+              perturb_input(scene, mat, PERTURB_SLOT_DISTANCE, mat->perturb_params[4], sf);
+    float s =
+        fmax(perturb_input(scene, mat, PERTURB_SLOT_STRENGTH, mat->perturb_params[3], sf), 0.0f);
+    float3 bumped = n - d * g;
+    float len = length(bumped);
+    if (!(len > 0.0f)) return n;
+    float3 blend = s * (bumped / len) + (1.0f - s) * n;
+    float blend_len = length(blend);
+    return blend_len > 0.0f ? blend / blend_len : n;
+}
+
+/* The shading normal of material mat at sf seen from wo_world, on sf->ns's side (the front).
+ * The normal map works in the front side's frame (Cycles maps in the frame of the unflipped
+ * normal, then flips), the bump map on the viewer's side; either result then goes through
+ * valid_reflection_normal on the viewer's side. */
+inline float3 perturbed_normal(const SceneData* scene, MaterialRef mat, const Surface* sf,
+                               float3 wo_world) {
+    if (mat->perturb == PERTURB_NONE) return sf->ns;
+    float side = dot(sf->ng, wo_world) < 0.0f ? -1.0f : 1.0f;
+    float3 n_view; /* the perturbed normal on the viewer's side */
+    if (mat->perturb == PERTURB_NORMAL_MAP) {
+        n_view = side * normal_map_normal(scene, mat, sf, sf->ns);
+    } else {
+        n_view = bump_map_normal(scene, mat, sf, side * sf->ns);
+    }
+    return side * valid_reflection_normal(n_view, side * sf->ng, wo_world);
+}
+#endif
+
 /* The shading frame at a surface vertex. Opaque materials are two-sided, so for them the frame
- * and the normals ns, ng face the viewer (wo_world). */
-inline Frame shading_frame(MaterialRef mat, const Surface* sf, float3 wo_world,
-                           float3* ns, float3* ng) {
+ * and the normals ns, ng face the viewer (wo_world). With normal and bump maps, the material's
+ * perturbed normal (perturbed_normal) is the shading normal. */
+inline Frame shading_frame(const SceneData* scene, MaterialRef mat, const Surface* sf,
+                           float3 wo_world, float3* ns, float3* ng) {
+#ifdef HAS_NORMAL_MAPS
+    *ns = perturbed_normal(scene, mat, sf, wo_world);
+#else
     *ns = sf->ns;
+#endif
     *ng = sf->ng;
     if (material_is_two_sided(mat) && dot(*ng, wo_world) < 0.0f) {
         *ns = -*ns;
@@ -260,7 +390,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     st->throughput *= leaf_weight; /* after the emission, which is the surface's, not the leaf's */
 
     float3 ns, ng;
-    Frame frame = shading_frame(mat, &sf, wo_world, &ns, &ng);
+    Frame frame = shading_frame(scene, mat, &sf, wo_world, &ns, &ng);
     float3 wo = to_local(frame, wo_world);
     bool delta_material = material_is_delta(mat);
 

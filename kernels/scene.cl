@@ -81,6 +81,34 @@ inline void triangle_material(const SceneData* scene, int info, Surface* sf) {
     sf->material = emissive ? scene->lights[index].material : index;
 }
 
+#ifdef HAS_NORMAL_MAPS
+/* The tangents of triangle t (edges e1 = p1 - p0, e2 = p2 - p0) for normal and bump maps. With
+ * uvs whose differences d1, d2 span an area, the exact derivatives: [e1 e2] = [dpdu dpdv] [d1
+ * d2], so dpdu = (d2.y e1 - d1.y e2) / det and dpdv = (d1.x e2 - d2.x e1) / det, det = d1.x
+ * d2.y - d1.y d2.x. Without (the anisotropy code's fallback): world x made orthogonal to the
+ * normal (frame_from_normal's tangent where x is the normal) and n x it, both the length of
+ * e1; the uvs are (0, 0) there, so only positions vary along them. */
+inline void triangle_tangents(const SceneData* scene, int t, int info, float3 e1, float3 e2,
+                              Surface* sf) {
+    if (info & TRI_HAS_UVS) {
+        float2 uv0 = vload2(3 * t, scene->uvs);
+        float2 d1 = vload2(3 * t + 1, scene->uvs) - uv0, d2 = vload2(3 * t + 2, scene->uvs) - uv0;
+        float det = d1.x * d2.y - d1.y * d2.x;
+        if (det != 0.0f) {
+            sf->dpdu = (d2.y * e1 - d1.y * e2) / det;
+            sf->dpdv = (d1.x * e2 - d2.x * e1) / det;
+            sf->uv_tangents = 1;
+            return;
+        }
+    }
+    Frame f = frame_from_normal_tangent(sf->ng, (float3)(1.0f, 0.0f, 0.0f));
+    float len = length(e1);
+    sf->dpdu = len * f.t;
+    sf->dpdv = len * f.b;
+    sf->uv_tangents = 0;
+}
+#endif
+
 /* Fill in the surface description of a hit found by the traversal. */
 inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     Surface sf;
@@ -94,15 +122,31 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
             sf.ng = normalize(sf.p - c);
             /* re-project onto the sphere: removes the error of the quadratic's root */
             sf.p = c + s->radius * sf.ng;
-#ifdef HAS_ANISOTROPY
+#if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
             sf.dpdu = (float3)(-sf.ng.y, sf.ng.x, 0.0f); /* along u = phi / (2 pi): around world z */
+#endif
+#ifdef HAS_NORMAL_MAPS
+            { /* u = phi / (2 pi) around world z, v = 1 - theta / pi: the unit tangent along u
+                 (world x at the poles) times 2 pi r, and along v (towards +z on the meridian,
+                 n x the u tangent) times pi r. The uvs of textures come from the point there
+                 (kernels/textures.cl), so only the directions and the scale matter. */
+                float sin_theta = length(sf.dpdu);
+                float3 along = sin_theta > 1e-6f ? sf.dpdu / sin_theta : (float3)(1.0f, 0.0f, 0.0f);
+                sf.dpdu = (2.0f * M_PI_F * s->radius) * along;
+                sf.dpdv = (M_PI_F * s->radius) * cross(sf.ng, along);
+                sf.uv_tangents = 0;
+            }
 #endif
         } else {
             sf.ng = V3(s->normal);
             float3 c = V3(s->center);
             sf.p -= dot(sf.p - c, sf.ng) * sf.ng; /* re-project onto the plane */
-#ifdef HAS_ANISOTROPY
+#if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
             sf.dpdu = V3(s->axis_u);
+#endif
+#ifdef HAS_NORMAL_MAPS
+            sf.dpdv = V3(s->axis_v); /* the quad's (disk's) edges: its uvs come from the point */
+            sf.uv_tangents = 0;
 #endif
         }
         sf.ns = sf.ng;
@@ -138,7 +182,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
                     b2 * vload2(3 * t + 2, scene->uvs);
         }
 #endif
-#ifdef HAS_ANISOTROPY
+#if defined(HAS_ANISOTROPY) && !defined(HAS_NORMAL_MAPS)
         /* without uvs: world x, projected onto the tangent plane when the frame is built */
         sf.dpdu = (float3)(1.0f, 0.0f, 0.0f);
         if (info & TRI_HAS_UVS) {
@@ -146,6 +190,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
             sf.dpdu = triangle_dpdu(p1 - p0, p2 - p0, vload2(3 * t + 1, scene->uvs) - uv0,
                                     vload2(3 * t + 2, scene->uvs) - uv0, sf.dpdu);
         }
+#endif
+#ifdef HAS_NORMAL_MAPS
+        triangle_tangents(scene, t, info, p1 - p0, p2 - p0, &sf);
 #endif
     }
 #ifdef HAS_TEXTURES

@@ -208,7 +208,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
 
         /* A surface vertex: as kernels/path.cl, with the media carried along. */
         float3 ns, ng;
-        Frame frame = shading_frame(mat, &sf, wo_world, &ns, &ng);
+        Frame frame = shading_frame(scene, mat, &sf, wo_world, &ns, &ng);
         float3 wo = to_local(frame, wo_world);
         float4 u_light = rng_next4(rng), u_bsdf = rng_next4(rng);
         if (!material_is_delta(mat)) {

@@ -384,7 +384,11 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add(MATERIAL_FLAGS[m.type])
         if m.is_anisotropic:
             flags.add("HAS_ANISOTROPY")
-    textured = scene.background_texture >= 0 or any(m.is_textured for m in materials)
+    # normal and bump maps (kernels/path.cl perturbed_normal) evaluate their maps as textures
+    perturbed = any(m.perturb != layout.PERTURB_NONE for m in materials)
+    if perturbed:
+        flags.add("HAS_NORMAL_MAPS")
+    textured = scene.background_texture >= 0 or perturbed or any(m.is_textured for m in materials)
     if textured:
         flags.add("HAS_TEXTURES")
     flags |= light_flags(lights[:count])

@@ -98,6 +98,13 @@ MATERIAL = np.dtype(
         ("child", I, 2),  # material indices of a and b
         ("factor", F),  # mix: the weight of b
         ("factor_ior", F),  # mix: > 0 makes the weight of b the Fresnel reflectance for this IOR
+        # Normal and bump maps (pyrt/materials.py, kernels/path.cl perturbed_normal): PERTURB_*;
+        # the root texture nodes by PERTURB_SLOT_* (-1: the constant in perturb_params), and
+        # perturb_params: the constant normal map color (0-2), strength (3), bump distance (4),
+        # its sign (5: -1 for invert)
+        ("perturb", I),
+        ("perturb_texture", I, 3),
+        ("perturb_params", F, 8),
     ]
 )
 
@@ -271,6 +278,8 @@ COORD_UV, COORD_GENERATED, COORD_OBJECT, COORD_WORLD, COORD_NORMAL = range(5)
 TEX_IMAGE_LINEAR, TEX_IMAGE_CLAMP, TEX_IMAGE_BLACK, TEX_IMAGE_ALPHA = 1, 2, 4, 8
 TEX_MAPPING_NORMALIZE = 1  # a normal mapping: the result is normalized
 TEXTURED_COLOR, TEXTURED_COLOR2, TEXTURED_ROUGHNESS, TEXTURED_FACTOR = range(4)
+PERTURB_NONE, PERTURB_NORMAL_MAP, PERTURB_BUMP_MAP = range(3)
+PERTURB_SLOT_MAP, PERTURB_SLOT_STRENGTH, PERTURB_SLOT_DISTANCE = range(3)
 SPACE_SPHERE, SPACE_QUAD, SPACE_DISK, SPACE_MESH = range(4)
 
 ENUMS: dict[str, int] = {
@@ -278,7 +287,19 @@ ENUMS: dict[str, int] = {
     for name, value in globals().items()
     if name.isupper()
     and name.split("_")[0]
-    in ("SHAPE", "MAT", "LIGHT", "TRI", "LEAF", "MICROFACET", "TEX", "COORD", "TEXTURED", "SPACE")
+    in (
+        "SHAPE",
+        "MAT",
+        "LIGHT",
+        "TRI",
+        "LEAF",
+        "MICROFACET",
+        "TEX",
+        "COORD",
+        "TEXTURED",
+        "SPACE",
+        "PERTURB",
+    )
     and isinstance(value, int)
 }
 

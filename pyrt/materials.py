@@ -43,6 +43,24 @@ Parameters, by ``"type"``:
 - ``two sided``: ``both sides``, the material to use on both sides (a name or an object); the
   Blender exporter wraps every opaque material in one. pyrt's opaque materials are two-sided
   already, so the wrapper is its material, and a named wrapper names its material.
+- ``normal map`` and ``bump map``: wrap ``nested`` (a name or an object) and take over its
+  ``name``; the shading normal of the BSDF frame becomes the map's (kernels/path.cl
+  perturbed_normal; the geometric normal keeps deciding sides and offsets). Around a mix or add
+  each leaf is copied with the map. ``normal map``: ``normals`` (a color or texture c, usually
+  a raw image), ``strength`` s (default 1, >= 0): Blender's tangent-space Normal Map node, m =
+  2 c - 1, n_map = normalize(m.x t + m.y b + m.z n) in the frame of the shading normal n, the
+  tangent t (dP/du made orthogonal to n) and b = sign n x t (sign: the side of dP/dv), then
+  n' = normalize(n + s (n_map - n)). ``bump map``: ``height`` (a texture; its luminance),
+  ``strength`` s and ``distance`` d (numbers or textures, default 1), ``invert`` (negates d):
+  Blender's Bump node, n' = normalize(s normalize(n - d g) + (1 - s) n), s clamped to >= 0,
+  with g the height's surface gradient from central differences at +-2^-10 in the uvs along
+  dP/du and dP/dv (pyrt has no ray differentials for Blender's screen-space ones):
+  g = (h_u (dP/dv x n) + h_v (n x dP/du)) / (dP/du . (dP/dv x n)), exact for heights linear
+  along the surface. Without uvs, the anisotropy code's fallback tangent (world x made
+  orthogonal to n). A normal that would mirror the view below the geometric surface is bent
+  as Cycles' ensure_valid_reflection does. A map that cannot change the normal (constant
+  strength 0, constant color (0.5, 0.5, 1), constant height, distance 0) is the nested
+  material itself. Other keys are errors.
 - An entry of the ``materials`` list needs a ``name``, except the one the Blender exporter
   writes for a material with a volume and no surface, ``{"type": "transparent", "interior
   medium": "<name> volume"}``: it is named ``<name>``, as the mesh faces that use it say.
@@ -101,6 +119,21 @@ TYPES = {
 }
 # Wrappers that become the material they wrap.
 WRAPPERS = {"two sided"}
+# Wrappers that perturb the shading normal of the material they wrap (kernels/path.cl).
+PERTURBERS = {"normal map": layout.PERTURB_NORMAL_MAP, "bump map": layout.PERTURB_BUMP_MAP}
+PERTURBER_KEYS = {
+    layout.PERTURB_NORMAL_MAP: {"type", "name", "interior medium", "nested", "normals", "strength"},
+    layout.PERTURB_BUMP_MAP: {
+        "type",
+        "name",
+        "interior medium",
+        "nested",
+        "height",
+        "strength",
+        "distance",
+        "invert",
+    },
+}
 COMPOSITES = (layout.MAT_MIX, layout.MAT_ADD)
 # How deep mixes and adds may nest (kernels/bsdf.cl walks them with a stack of this size).
 MAX_NESTING = 8
@@ -145,6 +178,11 @@ class Material:
     tangent_rotation: float = 0.0  # anisotropic microfacets: the tangent's turn, radians
     # root texture nodes of the textured fields (pyrt/textures.py), by layout.TEXTURED_*
     textures: list[int] = field(default_factory=lambda: [-1, -1, -1, -1])
+    # a normal or bump map around the material (layout.PERTURB_*): its texture roots by
+    # layout.PERTURB_SLOT_* and its constants (layout.MATERIAL perturb_params)
+    perturb: int = layout.PERTURB_NONE
+    perturb_textures: tuple[int, int, int] = (-1, -1, -1)
+    perturb_params: np.ndarray = field(default_factory=lambda: np.zeros(8))
 
     @property
     def is_textured(self) -> bool:
@@ -280,6 +318,8 @@ class MaterialTable:
             # a medium on the wrapper: the wrapped material with it, as a material of its own
             inner = replace(self.materials[index], interior_node=node.get("interior medium"))
             return self._append(inner)
+        if type_name in PERTURBERS:
+            return self._perturbed(node, PERTURBERS[type_name], depth)
         material = parse_material(node, self.textures)
         if material.type in COMPOSITES:
             a, b = (self.reference(node.child(key), depth + 1) for key in ("a", "b"))
@@ -290,6 +330,45 @@ class MaterialTable:
                     "a textured mix factor over a transparent material is not supported yet"
                 )
         return self._append(material)
+
+    def _perturbed(self, node: Node, kind: int, depth: int) -> int:
+        """A ``normal map`` or ``bump map`` around its ``nested`` material: a copy of it (of each
+        leaf, for a mix or add) that carries the map; the wrapper's name and interior medium
+        are the copy's. A map that can change no normal (see parse_perturbation) is the nested
+        material itself."""
+        node.check_keys(PERTURBER_KEYS[kind])
+        nested = node.child("nested")
+        perturbation = parse_perturbation(node, kind, self.textures)
+        index = self.reference(nested, depth + 1)
+        if perturbation is None and not node.has("interior medium"):
+            return index
+        copy = (
+            self._perturb(index, perturbation, nested)
+            if perturbation is not None
+            else replace(self.materials[index])
+        )
+        if node.has("interior medium"):
+            copy = replace(copy, interior_node=node.get("interior medium"))
+        copy.name = node.string("name", "")
+        return self._append(copy)
+
+    def _perturb(self, index: int, perturbation: Material, where: Node) -> Material:
+        """Material ``index`` with the map of ``perturbation``, as a new record (its leaves'
+        copies appended first, for a composite)."""
+        m = self.materials[index]
+        if m.type in COMPOSITES:
+            a, b = (self._append(self._perturb(c, perturbation, where)) for c in m.children)
+            return replace(m, children=(a, b))
+        if m.perturb != layout.PERTURB_NONE:
+            where.fail(
+                "a normal or bump map around a material that has one already is not supported"
+            )
+        return replace(
+            m,
+            perturb=perturbation.perturb,
+            perturb_textures=perturbation.perturb_textures,
+            perturb_params=perturbation.perturb_params.copy(),
+        )
 
     def _emitted(self, composite: Material, node: Node) -> np.ndarray:
         """The radiance a composite emits: its emission leaves' radiance times their weights
@@ -329,6 +408,45 @@ class MaterialTable:
         self._resolve_interior(material)
         self.materials.append(material)
         return len(self.materials) - 1
+
+
+def parse_perturbation(node: Node, kind: int, textures: TextureTable) -> Material | None:
+    """The map of a ``normal map`` or ``bump map`` wrapper (its record fields on a Material),
+    or None where it cannot change the normal: strength 0, the flat normal color (0.5, 0.5, 1),
+    a constant height or distance 0 (all constants)."""
+    params = np.zeros(8)
+    slots = [-1, -1, -1]
+    strength, slots[layout.PERTURB_SLOT_STRENGTH] = textures.number(node, "strength", 1.0)
+    if slots[layout.PERTURB_SLOT_STRENGTH] < 0 and strength < 0.0:
+        node.child("strength").fail("strength must be >= 0")
+    params[3] = strength
+    strength_zero = slots[layout.PERTURB_SLOT_STRENGTH] < 0 and strength == 0.0
+    if kind == layout.PERTURB_NORMAL_MAP:
+        normals = node.child("normals")
+        if normals.is_dict():
+            color, slots[layout.PERTURB_SLOT_MAP] = textures.color_of(normals)
+        else:
+            color = node.vector("normals")
+        params[0:3] = color
+        flat = slots[layout.PERTURB_SLOT_MAP] < 0 and bool(np.all(color == [0.5, 0.5, 1.0]))
+        if strength_zero or flat:
+            return None
+    else:
+        height = node.child("height")
+        if height.is_dict():
+            _, slots[layout.PERTURB_SLOT_MAP] = textures.number(node, "height", 0.0)
+        else:
+            height.as_float()
+        distance, slots[layout.PERTURB_SLOT_DISTANCE] = textures.number(node, "distance", 1.0)
+        params[4] = distance
+        params[5] = -1.0 if node.boolean("invert", False) else 1.0
+        constant_height = slots[layout.PERTURB_SLOT_MAP] < 0
+        no_distance = slots[layout.PERTURB_SLOT_DISTANCE] < 0 and distance == 0.0
+        if strength_zero or constant_height or no_distance:
+            return None
+    return Material(
+        layout.MAT_DIFFUSE, perturb=kind, perturb_textures=tuple(slots), perturb_params=params
+    )
 
 
 def _exporter_volume_name(item: Node) -> str:
@@ -624,4 +742,7 @@ def material_records(materials: list[Material]) -> np.ndarray:
         r["factor"] = m.factor
         r["factor_ior"] = m.factor_ior
         r["texture"] = m.textures
+        r["perturb"] = m.perturb
+        r["perturb_texture"] = m.perturb_textures
+        r["perturb_params"] = m.perturb_params
     return out
