@@ -44,6 +44,9 @@ TOP_LEVEL_KEYS = {
     "materials",
     "surfaces",
 }
+# darts' default background radiance (its Scene's m_background), for scenes that give none.
+DEFAULT_BACKGROUND = 0.2
+
 INTEGRATORS = {
     "path tracer mats": "mats",
     "path tracer nee": "nee",
@@ -103,7 +106,7 @@ class Scene:
     camera: Camera
     integrator: Integrator = field(default_factory=Integrator)
     samples: int = 1
-    background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    background: np.ndarray = field(default_factory=lambda: np.full(3, DEFAULT_BACKGROUND))
     materials: list[Material] = field(default_factory=list)
     shapes: list[Shape] = field(default_factory=list)
     meshes: list[Mesh] = field(default_factory=list)

@@ -21,6 +21,7 @@ from pyrt import cli, image_io
 from pyrt.image_io import read_exr, srgb_encode
 
 SCENE = {
+    "background": 0,
     "camera": {
         "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
         "vertical fov": 40,

@@ -213,6 +213,7 @@ def test_mix_of_transparent_and_black_passes_one_minus_factor_of_a_sun():
     factor, albedo, irradiance = 0.25, 0.6, 2.0
     scene = {
         "camera": aimed_camera([0, 0, 0], [0, 1, 0], resolution=8),
+        "background": 0,
         "surfaces": [
             {"type": "quad", "size": 1000, "transform": {"rotate": [-90, 1, 0, 0]},
              "material": {"type": "diffuse", "color": albedo}},
@@ -329,6 +330,7 @@ def test_ao_of_a_lone_sphere_is_one_where_it_is_seen():
         "camera": {"transform": {"from": [0, 0, 4], "at": [0, 0, 0]}, "vertical fov": 40,
                    "resolution": [16, 16]},
         "integrator": {"type": "ao"},
+        "background": 0,
         "surfaces": [{"type": "sphere", "radius": 1, "material": {"type": "diffuse"}}],
     }  # fmt: skip
     ao = render(scene_from_dict(scene), 16).image

@@ -276,6 +276,7 @@ def expected_plane_image(sub: int = 8) -> np.ndarray:
 
 def disk_scene(kind: str) -> dict:
     return {
+        "background": 0,
         "camera": {
             "transform": {"from": CAMERA_FROM.tolist(), "at": CAMERA_AT.tolist(), "up": [0, 1, 0]},
             "vertical fov": FOV,

@@ -48,6 +48,7 @@ def plane_scene(
     cx, cy = camera_xy
     floor = plane or {"type": "quad", "size": 40, "material": "plane"}
     return {
+        "background": 0,
         "camera": {
             "transform": {"from": [cx, cy, height], "at": [cx, cy, 0], "up": [0, 1, 0]},
             "vertical fov": fov,
@@ -813,6 +814,7 @@ def test_light_inside_a_closed_sphere(light_radius):
     }
     shell = {"type": "sphere", "radius": big, "material": "plane"}
     inside = {
+        "background": 0,
         "camera": {
             "transform": {"from": [0, 0, 0.5], "at": [0.2, 0.1, 1.0], "up": [0, 1, 0]},
             "vertical fov": 60,
@@ -901,6 +903,7 @@ def test_all_light_kinds_together_match_mitsuba():
         },
     ]
     data = {
+        "background": 0,
         "camera": {
             "transform": {"from": [0, 2.2, 3.2], "at": [0, 0.3, 0], "up": [0, 1, 0]},
             "vertical fov": 45,

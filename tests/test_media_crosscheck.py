@@ -51,6 +51,7 @@ def media_scene(surfaces: list[dict], media: list[dict], materials: list[dict], 
     """A diffuse floor seen from above and in front, with the given surfaces, media and
     materials (the floor's white and an orange diffuse are always there)."""
     scene = {
+        "background": 0,
         "camera": {
             "transform": {"from": [0, 1.3, 2.6], "at": [0, 0.45, 0], "up": [0, 1, 0]},
             "vertical fov": 40,

@@ -416,6 +416,7 @@ def test_small_sphere_off_centre_lands_on_the_same_pixels():
         "transform": {"translate": [-0.9, 0.75, -0.4]},
     }
     data = {
+        "background": 0,
         "camera": {
             "transform": {"from": [0.2, 0.4, 3.0], "at": [0, 0, 0], "up": [0, 1, 0]},
             "vertical fov": 40,

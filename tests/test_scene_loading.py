@@ -80,7 +80,7 @@ def test_lists_apply_in_order():
 
 
 def scene_with_camera(camera: dict, surfaces: list | None = None) -> pyrt.Scene:
-    return scene_from_dict({"camera": camera, "surfaces": surfaces or []})
+    return scene_from_dict({"camera": camera, "background": 0, "surfaces": surfaces or []})
 
 
 def test_camera_keys():
@@ -150,6 +150,7 @@ def edge_scene(camera: dict) -> dict:
     """Black background; an emitting plane at depth 3 fills the left half of the view, its
     edge on the optical axis (the boundary between pixel columns 31 and 32)."""
     return {
+        "background": 0,
         "camera": {"vertical fov": FOV, "resolution": [WIDTH, HEIGHT], **camera},
         "integrator": {"type": "path tracer mis", "max bounces": 0},
         "surfaces": [
