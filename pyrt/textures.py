@@ -758,7 +758,13 @@ def _read_exr(path: Path) -> np.ndarray:
 
 
 def _read_hdr(path: Path) -> np.ndarray:
-    import cv2
+    try:
+        import cv2
+    except ImportError:
+        raise ValueError(
+            "Radiance .hdr images need OpenCV: pip install opencv-python-headless "
+            '(or pip install ".[hdr]")'
+        ) from None
 
     bgr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if bgr is None:

@@ -313,6 +313,18 @@ def test_exr_images_are_linear(tmp_path: Path) -> None:
     assert np.allclose(got, rgb[0], atol=1e-6)
 
 
+def test_hdr_images_are_linear(tmp_path: Path) -> None:
+    import cv2
+
+    rgb = np.array([[[2.5, 0.25, 0.125], [0.5, 1.0, 4.0]]], dtype=np.float32)  # 1 x 2
+    assert cv2.imwrite(str(tmp_path / "t.hdr"), rgb[..., ::-1])  # OpenCV writes BGR
+    texture = {"type": "image", "filename": "t.hdr", "interpolation": "closest"}
+    uv = np.array([[0.25, 0.5], [0.75, 0.5]])
+    got = evaluate(textured_scene(texture), tmp_path, np.zeros((2, 3)), uv=uv)
+    # RGBE keeps 8 bits of mantissa per channel against the largest: values to 1/256 of it
+    assert np.allclose(got, rgb[0], rtol=0, atol=np.max(rgb[0], axis=-1, keepdims=True) / 128)
+
+
 def test_sphere_uv_and_object_coordinates(tmp_path: Path) -> None:
     """A sphere's uv (darts' spherical uv of the object-space direction) and object
     coordinates follow its transform (a rotation here)."""
