@@ -406,8 +406,9 @@ def test_rays_from_a_concave_corner_hit_the_nearby_wall():
     """Hits within the float test's error of the origin are settled by the side of the origin,
     not refused: rays leaving the floor 1 to 16 ulps from the x = 10 wall, towards it, hit it
     (refusing unsure hits, as a merely conservative test would, lets them through the wall)."""
-    if "cl_khr_fp64" not in harness.context()[0].extensions:
-        pytest.skip("without doubles unsure hits are refused (kernels/geometry.cl)")
+    # without doubles (kernels/geometry.cl) unsure hits are refused instead: then the rays
+    # closest to the wall must miss it, which is the weakness this test documents
+    exact = "cl_khr_fp64" in harness.context()[0].extensions
     h = harness.harness(box_scene())
     ulp = np.spacing(np.float32(10.0))
     n = 16
@@ -417,5 +418,8 @@ def test_rays_from_a_concave_corner_hit_the_nearby_wall():
     t, prim, _ = harness.trace(h, origins, dirs)
     expected = (10.0 - x.astype(np.float64)) / dirs[:, 0]
     wall = h.flat.shape_count + np.flatnonzero(np.isin(h.flat.triangle_source, [6, 7]))
+    if not exact:
+        assert not np.isin(prim[0], wall), "a device without doubles refuses the closest hit"
+        return
     assert np.all(np.isin(prim, wall)), f"rays missed the wall: primitives {prim}"
     np.testing.assert_allclose(t, expected, rtol=0.05)
