@@ -30,6 +30,18 @@ The mapping (anything without an exact Mitsuba equivalent raises a ValueError na
   reflectance/transmittance tints); darts metal with roughness 0: a two-sided perfect mirror
   (``conductor``, material "none") tinted by its color; emission: a black BSDF with a one-sided
   ``area`` emitter on the front side (the side of the normal, in both renderers).
+- mix: ``blendbsdf`` (weight = pyrt's factor, the weight of b = bsdf_1); a fresnel factor, an
+  ``add`` and emission in a mix are refused.
+- textures (quads and spheres only; the Textures section below has the uv algebra): ``image``
+  -> ``bitmap`` (the same file, ``raw: True`` where pyrt's is raw, filter ``nearest`` for
+  closest and ``bilinear`` for linear, wrap ``repeat`` or ``clamp``; ``to_uv`` the affine map
+  from Mitsuba's uv to pyrt's image coordinates, v flipped: Mitsuba's row 0 is the top);
+  ``checker`` -> ``checkerboard`` where Cycles' 3D checker equals it (its third coordinate
+  constant over the surface; to_uv halves the period, its parity picks color0); a textured mix
+  factor -> the blendbsdf weight (gray textures only: the two renderers' luminance weights
+  differ). Refused: other texture nodes, black (CLIP) extension, alpha, textures on disks,
+  meshes or sheared quads, coordinates that are not affine in Mitsuba's uv there, textured
+  roughness, normal and bump maps, a textured background.
 - background: ``constant``; point light: ``point`` (intensity power / (4 pi)) or, with a
   radius, a ``sphere`` with an ``area`` emitter of radiance power / (4 pi^2 r^2); spot light with
   blur 0 and radius 0: ``spot`` (cutoff_angle = beam_width = the cutoff); sun light with angle
@@ -96,6 +108,10 @@ MATERIAL_NAMES = {
     layout.MAT_CONDUCTOR: "conductor",
     layout.MAT_ROUGH_CONDUCTOR: "rough conductor",
     layout.MAT_TRANSPARENT: "transparent",
+    layout.MAT_ROUGH_DIELECTRIC: "rough dielectric",
+    layout.MAT_THIN_DIELECTRIC: "thin dielectric",
+    layout.MAT_MIX: "mix",
+    layout.MAT_ADD: "add",
 }
 
 
@@ -169,48 +185,305 @@ def _transparent_bsdf(material: Material, index: int) -> dict:
     }
 
 
-def _bsdf(material: Material, index: int) -> dict:
+def _bsdf(
+    material: Material,
+    index: int,
+    textures: _TextureExport | None = None,
+    child: Callable[[int], dict] | None = None,
+) -> dict:
+    """The Mitsuba BSDF of a material. ``textures`` exports its textures on the surface it is
+    on (None: a textured material is an error); ``child`` gives a mix's a and b."""
     kind = material.type
+    label = _material_label(material, index)
+    if material.perturb != layout.PERTURB_NONE:
+        raise ValueError(f"{label}: a normal or bump map has no Mitsuba equivalent")
+    if material.textures[layout.TEXTURED_ROUGHNESS] >= 0:
+        raise ValueError(f"{label}: a textured roughness has no Mitsuba equivalent")
+    if material.is_textured and textures is None:
+        raise ValueError(f"{label}: textures are exported on quads and spheres only")
+
+    def color(slot: int, value: np.ndarray) -> dict:
+        root = material.textures[slot]
+        return _rgb(value) if root < 0 else textures.color(root)
+
     if kind == layout.MAT_DIFFUSE:
         return {
             "type": "twosided",
-            "bsdf": {"type": "diffuse", "reflectance": _rgb(material.color)},
+            "bsdf": {
+                "type": "diffuse",
+                "reflectance": color(layout.TEXTURED_COLOR, material.color),
+            },
         }
     if kind == layout.MAT_DIELECTRIC:
         return {
             "type": "dielectric",
             "int_ior": float(material.ior),
             "ext_ior": 1.0,
-            "specular_reflectance": _rgb(material.color),
-            "specular_transmittance": _rgb(material.color2),
+            "specular_reflectance": color(layout.TEXTURED_COLOR, material.color),
+            "specular_transmittance": color(layout.TEXTURED_COLOR2, material.color2),
         }
     if kind == layout.MAT_METAL:
         if material.roughness != 0.0:
             raise ValueError(
-                f"{_material_label(material, index)}: darts' fuzzy metal (roughness "
-                f"{material.roughness:g} > 0) has no Mitsuba equivalent"
+                f"{label}: darts' fuzzy metal (roughness {material.roughness:g} > 0) has no "
+                "Mitsuba equivalent"
             )
         # roughness 0 is a perfect mirror whose sample weight is the color
         mirror = {
             "type": "conductor",
             "material": "none",
-            "specular_reflectance": _rgb(material.color),
+            "specular_reflectance": color(layout.TEXTURED_COLOR, material.color),
         }
         return {"type": "twosided", "bsdf": mirror}
     if kind == layout.MAT_EMISSION:
         # pyrt's emitters absorb everything that hits them, on both sides
         return {"type": "diffuse", "reflectance": _rgb(0.0)}
     if kind in (layout.MAT_CONDUCTOR, layout.MAT_ROUGH_CONDUCTOR):
-        return _conductor_bsdf(material)
+        out = _conductor_bsdf(material)
+        out["bsdf"]["specular_reflectance"] = color(layout.TEXTURED_COLOR, material.color)
+        return out
     if kind == layout.MAT_TRANSPARENT:
         return _transparent_bsdf(material, index)
-    raise ValueError(f"{_material_label(material, index)} has no Mitsuba equivalent")
+    if kind == layout.MAT_MIX and child is not None:
+        if material.factor_ior > 0.0:
+            raise ValueError(f"{label}: a fresnel mix factor has no Mitsuba equivalent")
+        root = material.textures[layout.TEXTURED_FACTOR]
+        # pyrt's factor weighs b; blendbsdf's weight weighs bsdf_1
+        weight = float(material.factor) if root < 0 else textures.color(root, gray=True)
+        a, b = material.children
+        return {"type": "blendbsdf", "weight": weight, "bsdf_0": child(a), "bsdf_1": child(b)}
+    raise ValueError(f"{label} has no Mitsuba equivalent")
+
+
+def _uses_textures(scene: Scene, index: int) -> bool:
+    """Whether a material or a material it mixes is textured."""
+    material = scene.materials[index]
+    if material.is_textured:
+        return True
+    if material.type in (layout.MAT_MIX, layout.MAT_ADD):
+        return any(_uses_textures(scene, k) for k in material.children)
+    return False
 
 
 def _area_emitter(material: Material) -> dict | None:
     if material.type == layout.MAT_EMISSION and material.is_emissive:
         return {"type": "area", "radiance": _rgb(material.color)}
     return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Textures
+#
+# Image and checker textures, and a textured mix factor, on quads (Mitsuba ``rectangle``) and
+# spheres. Every texture coordinate pyrt evaluates on these shapes is an affine function of
+# Mitsuba's uv there, which Mitsuba's ``to_uv`` (a 2D affine map) then reproduces exactly:
+#
+# - rectangle: uv = (local + 1) / 2 over its [-1, 1]^2, so the world point, pyrt's object and
+#   generated coordinates, and pyrt's quad uv (its generated x, y) are affine in uv; the map is
+#   fitted from three points.
+# - sphere: exported (textured only) with to_world = pyrt's object transform, a rotation by pi
+#   about local z; then Mitsuba's uv (phi / 2 pi, theta / pi of the local direction) is
+#   (u, 1 - v) of darts' spherical uv that pyrt uses, (phi / 2 pi - 1/2 wrapped, 1 - theta / pi).
+#   Other coordinates on a sphere are not affine in uv: refused.
+# - Mitsuba's bitmap row 0 is the image's top at v = 0, pyrt's the bottom: v -> 1 - v.
+# - Cycles' checker is 3D: the first color where a ^ b ^ c = 1, a, b, c the parities of
+#   floor((s p + 1e-6) 0.999999); Mitsuba's ``checkerboard`` is color0 where the parities of
+#   floor(2 uv') agree. So uv' = (s p + 1e-6) 0.999999 / 2 on x, y, and where the third
+#   component is constant over the surface (a planar coordinate on a quad; uv anywhere) its
+#   parity c picks which color is color0. Otherwise refused.
+
+TEXTURE_NAMES = {
+    layout.TEX_CONSTANT: "constant",
+    layout.TEX_COORD: "coord",
+    layout.TEX_MAPPING: "mapping",
+    layout.TEX_CHECKER: "checker",
+    layout.TEX_MARBLE: "marble",
+    layout.TEX_IMAGE: "image",
+    layout.TEX_FRESNEL: "fresnel",
+    layout.TEX_FACING: "facing",
+    layout.TEX_MIX: "mix",
+    layout.TEX_CLAMP: "clamp",
+    layout.TEX_NOISE: "noise",
+    layout.TEX_GRADIENT: "gradient",
+    layout.TEX_RAMP: "color ramp",
+}
+COORDINATE_NAMES = {
+    layout.COORD_UV: "uv",
+    layout.COORD_GENERATED: "generated",
+    layout.COORD_OBJECT: "object",
+    layout.COORD_WORLD: "world",
+    layout.COORD_NORMAL: "normal",
+}
+# rotation by pi about z: Mitsuba's sphere uv u then equals darts' (pyrt's) spherical u
+_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+@dataclass
+class _UvSurface:
+    """A shape as Mitsuba parameterizes it: ``coords(kind)`` is the 3x3 matrix A with pyrt's
+    coordinate vector = A (u, v, 1) in Mitsuba's uv, or None where it is not affine in uv."""
+
+    label: str
+    coords: Callable[[int], np.ndarray | None]
+
+
+def _rectangle_surface(shape: Shape, frame: np.ndarray, label: str) -> _UvSurface:
+    """pyrt's coordinates on a quad exported as a rectangle with to_world ``frame``."""
+    to_object = np.linalg.inv(shape.transform)
+    extent = 2.0 * np.asarray(shape.object_extent, dtype=np.float64)
+    scale = np.divide(1.0, extent, out=np.zeros(3), where=extent > 0.0)
+
+    def coordinate(kind: int, uv: tuple[float, float]) -> np.ndarray:
+        world = frame @ np.array([2.0 * uv[0] - 1.0, 2.0 * uv[1] - 1.0, 0.0, 1.0])
+        obj = to_object @ world
+        generated = obj[:3] * scale + 0.5
+        if kind == layout.COORD_UV:
+            return np.array([generated[0], generated[1], 0.0])
+        if kind == layout.COORD_GENERATED:
+            return generated
+        if kind == layout.COORD_OBJECT:
+            return obj[:3]
+        return world[:3]  # COORD_WORLD
+
+    def coords(kind: int) -> np.ndarray | None:
+        if kind == layout.COORD_NORMAL:
+            return None
+        p0, pu, pv = (coordinate(kind, uv) for uv in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))
+        return np.column_stack([pu - p0, pv - p0, p0])
+
+    return _UvSurface(label, coords)
+
+
+def _sphere_surface(label: str) -> _UvSurface:
+    """pyrt's uv on a sphere exported with _sphere_to_world: (u_m, 1 - v_m, 0)."""
+    uv = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 0.0]])
+    return _UvSurface(label, lambda kind: uv if kind == layout.COORD_UV else None)
+
+
+def _sphere_to_world(shape: Shape) -> np.ndarray:
+    """A textured sphere's Mitsuba to_world: pyrt's object transform (a similarity placing the
+    sphere of radius object_extent), scaled to the unit sphere, turned by pi about z."""
+    if shape.transform is None:  # a light's sphere: centred, unrotated
+        m = np.eye(4)
+        m[:3, 3] = shape.center
+        return m @ np.diag([shape.radius] * 3 + [1.0]) @ _TURN_Z
+    radius = float(shape.object_extent[0])
+    return shape.transform @ np.diag([radius] * 3 + [1.0]) @ _TURN_Z
+
+
+def _inputs(nodes: list, index: int, arity: int) -> list[int]:
+    """The root nodes of a node's inputs, first input first (post order: each input's
+    subgraph ends right before the next one starts)."""
+    out, j = [], index - 1
+    for _ in range(arity):
+        out.append(j)
+        j -= int(nodes[j]["size"])
+    return out[::-1]
+
+
+class _TextureExport:
+    """Mitsuba texture dicts for pyrt's texture graphs on one surface."""
+
+    def __init__(self, scene: Scene, surface: _UvSurface):
+        self.scene, self.surface = scene, surface
+        self.nodes = scene.textures.nodes
+        self.files = {i: key for key, i in scene.textures.image_index.items()}
+
+    def fail(self, what: str) -> None:
+        raise ValueError(f"{self.surface.label}: {what} has no Mitsuba equivalent")
+
+    def vector(self, index: int) -> np.ndarray:
+        """The vector input at node ``index`` as A with vector = A (u, v, 1)."""
+        record = self.nodes[index]
+        kind = int(record["type"])
+        if kind == layout.TEX_COORD:
+            a = self.surface.coords(int(record["mode"]))
+            if a is None:
+                self.fail(
+                    f"a texture in '{COORDINATE_NAMES[int(record['mode'])]}' coordinates (not "
+                    "an affine function of Mitsuba's uv there)"
+                )
+            return a
+        if kind == layout.TEX_MAPPING:
+            if int(record["mode"]) & layout.TEX_MAPPING_NORMALIZE:
+                self.fail("a 'normal' mapping (normalized)")
+            m = np.asarray(record["params"], dtype=np.float64).reshape(3, 4)
+            out = m[:, :3] @ self.vector(_inputs(self.nodes, index, 1)[0])
+            out[:, 2] += m[:, 3]
+            return out
+        self.fail(f"a '{TEXTURE_NAMES.get(kind, kind)}' node as a texture vector")
+
+    def color(self, index: int, gray: bool = False) -> dict:
+        """The Mitsuba texture (or rgb) of the graph ending at node ``index``. ``gray``: it is
+        read as a number (a mix factor), which pyrt takes as the luminance of a color and
+        Mitsuba with other coefficients: only grays (equal channels) are exported."""
+        record = self.nodes[index]
+        kind = int(record["type"])
+        if kind == layout.TEX_CONSTANT:
+            value = np.asarray(record["params"][:3], dtype=np.float64)
+            if gray and not np.all(value == value[0]):
+                self.fail(
+                    "a color read as a number (pyrt's luminance: 0.2126, 0.7152, 0.0722; "
+                    "Mitsuba's 0.212671, 0.715160, 0.072169)"
+                )
+            return _rgb(value)
+        if kind == layout.TEX_IMAGE:
+            return self.image(index, record, gray)
+        if kind == layout.TEX_CHECKER:
+            vector, color1, color2 = _inputs(self.nodes, index, 3)
+            return self.checker(vector, float(record["params"][0]), color1, color2, gray)
+        self.fail(f"the '{TEXTURE_NAMES.get(kind, kind)}' texture node")
+
+    def image(self, index: int, record: np.void, gray: bool) -> dict:
+        mode = int(record["mode"])
+        path, raw = self.files[int(record["image"])]
+        texels = self.scene.textures.images[int(record["image"])]
+        if mode & layout.TEX_IMAGE_ALPHA:
+            self.fail(f"the alpha output of the image '{path}'")
+        if mode & layout.TEX_IMAGE_BLACK:
+            self.fail(f"the image '{path}' with extension 'black' (Blender's CLIP)")
+        if np.any(texels[..., 3] != 1.0):
+            self.fail(f"the image '{path}' with an alpha channel below 1 (its color)")
+        if gray and not (
+            np.array_equal(texels[..., 0], texels[..., 1])
+            and np.array_equal(texels[..., 0], texels[..., 2])
+        ):
+            self.fail(
+                f"the color image '{path}' read as a number (pyrt's luminance: 0.2126, "
+                "0.7152, 0.0722; Mitsuba's 0.212671, 0.715160, 0.072169)"
+            )
+        a = self.vector(_inputs(self.nodes, index, 1)[0])
+        # pyrt looks up (x, y) with y from the bottom row, Mitsuba (s, t) with t from the top
+        to_uv = np.array([a[0], [-a[1, 0], -a[1, 1], 1.0 - a[1, 2]], [0.0, 0.0, 1.0]])
+        out = {
+            "type": "bitmap",
+            "filename": path,
+            "filter_type": "bilinear" if mode & layout.TEX_IMAGE_LINEAR else "nearest",
+            "wrap_mode": "clamp" if mode & layout.TEX_IMAGE_CLAMP else "repeat",
+            "to_uv": _mitsuba().ScalarTransform3f(to_uv),
+        }
+        if raw:
+            out["raw"] = True
+        return out
+
+    def checker(self, vector: int, scale: float, color1: int, color2: int, gray: bool) -> dict:
+        a = self.vector(vector)
+        if a[2, 0] != 0.0 or a[2, 1] != 0.0:
+            self.fail(
+                "a checker whose third coordinate varies over the surface (Cycles' checker "
+                "is 3D, Mitsuba's checkerboard 2D in uv)"
+            )
+        nudge = 0.999999  # Cycles' (p + 1e-6) 0.999999, halved: Mitsuba's period is 1/2
+        q = (scale * a) * (0.5 * nudge)
+        q[:, 2] += 1e-6 * 0.5 * nudge
+        k = abs(math.floor((scale * a[2, 2] + 1e-6) * nudge)) & 1
+        first, second = self.color(color1, gray), self.color(color2, gray)
+        return {
+            "type": "checkerboard",
+            "color0": first if k else second,
+            "color1": second if k else first,
+            "to_uv": _mitsuba().ScalarTransform3f(np.array([q[0], q[1], [0.0, 0.0, 1.0]])),
+        }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -631,15 +904,49 @@ def mitsuba_scene_dict(
     if np.any(np.asarray(scene.background) > 0.0):
         out["background"] = {"type": "constant", "radiance": _rgb(scene.background)}
 
+    if scene.background_texture >= 0:
+        raise ValueError("a textured background has no Mitsuba equivalent")
     bsdfs = [None] * len(scene.materials)
 
-    def bsdf_of(index: int) -> dict:
-        if bsdfs[index] is None:
-            bsdfs[index] = _bsdf(scene.materials[index], index)
-        return bsdfs[index]
+    def bsdf_of(index: int, textures: _TextureExport | None = None) -> dict:
+        """A material's BSDF; a textured one (``_uses_textures``) per surface, ``textures``."""
+        if textures is None and bsdfs[index] is not None:
+            return bsdfs[index]
+
+        def child(k: int) -> dict:
+            if scene.materials[k].is_emissive and scene.materials[k].type in (
+                layout.MAT_EMISSION,
+                layout.MAT_MIX,
+            ):
+                raise ValueError(
+                    f"{_material_label(scene.materials[k], k)}: emission in a mix has no "
+                    "Mitsuba equivalent"
+                )
+            return bsdf_of(k, textures if _uses_textures(scene, k) else None)
+
+        out = _bsdf(scene.materials[index], index, textures, child)
+        if textures is None:
+            bsdfs[index] = out
+        return out
 
     for i, shape in enumerate(scene.shapes):
         material = scene.materials[shape.material]
+        if _uses_textures(scene, shape.material) and not _is_sheared_quad(shape):
+            # Mitsuba's uv on the shape decides the textures' to_uv: a BSDF per shape
+            label = f"shape {i} ({_material_label(material, shape.material)})"
+            if shape.type == layout.SHAPE_SPHERE:
+                entry = {"type": "sphere", "to_world": _transform(mi, _sphere_to_world(shape))}
+                surface = _sphere_surface(label)
+            elif shape.type == layout.SHAPE_QUAD:
+                entry = _shape_dict(mi, shape)
+                frame = np.asarray(entry["to_world"].matrix, dtype=np.float64)
+                surface = _rectangle_surface(shape, frame, label)
+            else:
+                raise ValueError(f"{label}: textures on a disk have no Mitsuba equivalent")
+            entry["bsdf"] = bsdf_of(shape.material, _TextureExport(scene, surface))
+            entry.update(interface(f"shape_{i}", material))
+            out[f"shape_{i}"] = entry
+            continue
         if _is_sheared_quad(shape):  # an in-memory mesh takes its BSDF and emitter up front
             entry = _mitsuba_mesh(
                 mi,

@@ -17,6 +17,7 @@ from pyrt.compare import (
     mitsuba_scene_dict,
     render_mitsuba,
     render_mitsuba_seeds,
+    render_scene_dict_seeds,
 )
 
 MITSUBA_RENDERS = 8  # K independent Mitsuba seeds per scene
@@ -478,3 +479,136 @@ def test_polygonal_aperture_is_refused():
     data["camera"].update({"aperture diameter": 0.1, "aperture blades": 6})
     with pytest.raises(ValueError, match="aperture blades"):
         mitsuba_scene_dict(scene_from_dict(data))
+
+
+def textured_quad_scene(filename: str, interpolation: str = "closest") -> dict:
+    """A head-on diffuse quad with an image texture, under a white background (one bounce)."""
+    texture = {"type": "image", "filename": filename, "interpolation": interpolation}
+    return {
+        "camera": {
+            "transform": {"from": [0, 0, 2.2], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [32, 32],
+        },
+        "background": 1.0,
+        "integrator": {"type": "path tracer mis", "max bounces": 1},
+        "materials": [{"name": "textured", "type": "diffuse", "color": texture}],
+        "surfaces": [
+            # rotated and non-square: the uv frame is not the image's axes
+            {
+                "type": "quad",
+                "size": [1.6, 1.2],
+                "material": "textured",
+                "transform": {"rotate": [30, 0, 0, 1]},
+            }
+        ],
+    }
+
+
+def test_image_texture_on_a_quad_matches_mitsuba_pixel_by_pixel(tmp_path):
+    """An 8x6 random sRGB image with closest filtering: pyrt and Mitsuba's bitmap (through
+    pyrt.compare's to_uv) agree at every pixel within both estimators' noise; the same scene
+    with the image flipped vertically for Mitsuba only must fail (negative control)."""
+    from PIL import Image
+
+    rng = np.random.default_rng(7)
+    texels = rng.integers(0, 256, size=(6, 8, 3), dtype=np.uint8)
+    Image.fromarray(texels).save(tmp_path / "t.png")
+    Image.fromarray(np.ascontiguousarray(texels[::-1])).save(tmp_path / "flipped.png")
+    scene = scene_from_dict(textured_quad_scene("t.png"), tmp_path)
+    result = pyrt.render(scene, spp=256, seed=1)
+    assert result.stats.dropped_samples == 0
+    # 16 renders: a pixel's variance from K renders has K - 1 degrees of freedom, and pixels
+    # that a texel edge crosses have a two-valued (heavy-tailed) sample distribution
+    seeds = range(1, 17)
+    images = render_mitsuba_seeds(scene, 32, seeds)
+    comparison = compare_images(result, images, blocks=32, alpha=ALPHA)
+    print(comparison.report())
+    assert comparison.ok, comparison.report()
+    assert comparison.image_means[1].std() > 0.01, "the texture does not show"
+
+    flipped = scene_from_dict(textured_quad_scene("flipped.png"), tmp_path)
+    negative = compare_images(
+        result, render_mitsuba_seeds(flipped, 32, seeds), blocks=32, alpha=ALPHA
+    )
+    assert not negative.ok, "a vertically flipped texture passed: the test cannot see v"
+    assert negative.max_z > 3.0 * negative.threshold
+
+
+def test_checker_and_textured_mix_factor_match_mitsuba(tmp_path):
+    """A Cycles-style checker (generated coordinates, scale 5) on a quad exported as Mitsuba's
+    checkerboard, and a mix whose factor is a gray raw image on a sphere (blendbsdf weight)."""
+    import mitsuba as mi
+    from PIL import Image
+
+    rng = np.random.default_rng(3)
+    Image.fromarray(rng.integers(0, 256, size=(16, 32), dtype=np.uint8)).save(tmp_path / "f.png")
+    data = textured_quad_scene("unused.png")
+    data["integrator"]["max bounces"] = 2
+    checker = {"type": "checker", "color1": [0.8, 0.2, 0.1], "color2": [0.1, 0.3, 0.7]}
+    factor = {"type": "image", "filename": "f.png", "raw": True}
+    data["materials"] = [
+        {"name": "checker", "type": "diffuse", "color": checker},
+        {"name": "a", "type": "diffuse", "color": [0.9, 0.9, 0.2]},
+        {"name": "b", "type": "diffuse", "color": [0.1, 0.2, 0.9]},
+        {"name": "mixed", "type": "mix", "a": "a", "b": "b", "factor": factor},
+    ]
+    data["surfaces"] = [
+        {
+            "type": "quad",
+            "size": 2.0,
+            "material": "checker",
+            "transform": {"rotate": [30, 0, 0, 1]},
+        },
+        {
+            "type": "sphere",
+            "radius": 0.35,
+            "material": "mixed",
+            "transform": [{"rotate": [40, 1, 1, 0]}, {"translate": [0.1, 0.05, 0.4]}],
+        },
+    ]
+    scene = scene_from_dict(data, tmp_path)
+    result = pyrt.render(scene, spp=64, seed=1)
+    images = render_mitsuba_seeds(scene, 16, range(1, 1 + MITSUBA_RENDERS))
+    comparison = compare_images(result, images, blocks=16, alpha=ALPHA)
+    print(comparison.report())
+    assert comparison.ok, comparison.report()
+
+    # negative controls: the checker's colors swapped; the sphere without its turn about z
+    # (Mitsuba's u then differs from darts' by 1/2)
+    for edit in ("checker", "sphere"):
+        mi_dict = mitsuba_scene_dict(scene, 16)
+        if edit == "checker":
+            board = mi_dict["shape_0"]["bsdf"]["bsdf"]["reflectance"]
+            board["color0"], board["color1"] = board["color1"], board["color0"]
+        else:
+            turned = np.array(mi_dict["shape_1"]["to_world"].matrix, dtype=np.float64)
+            mi_dict["shape_1"]["to_world"] = mi.ScalarTransform4f(turned @ np.diag([-1, -1, 1, 1]))
+        negative = compare_images(
+            result, render_scene_dict_seeds(mi_dict, 16, range(1, 9)), blocks=16, alpha=ALPHA
+        )
+        assert not negative.ok, f"the {edit} control passed: {negative.report()}"
+
+
+@pytest.mark.parametrize(
+    "texture, words",
+    [
+        ({"type": "marble"}, "'marble' texture node"),
+        (
+            {"type": "image", "filename": "t.png", "extension": "black"},
+            "extension 'black'",
+        ),
+        (
+            {"type": "checker", "vector": {"type": "coord", "coordinate": "normal"}},
+            "'normal' coordinates",
+        ),
+    ],
+)
+def test_textures_without_a_mitsuba_equivalent_are_refused(tmp_path, texture, words):
+    from PIL import Image
+
+    Image.fromarray(np.zeros((2, 2, 3), np.uint8)).save(tmp_path / "t.png")
+    data = textured_quad_scene("t.png")
+    data["materials"][0]["color"] = texture
+    with pytest.raises(ValueError, match=words):
+        mitsuba_scene_dict(scene_from_dict(data, tmp_path))
