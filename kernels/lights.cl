@@ -227,6 +227,141 @@ inline bool sample_sun_light(__global const Light* l, float2 u, LightSample* ls)
 }
 #endif
 
+#ifdef HAS_ENVMAP
+/* ---- the environment map (pyrt/envmap.py) ----------------------------------------------
+ * An equirectangular image in Blender's convention, in scene coordinates (Z up), turned by the
+ * rotation R of the exporter's Mapping node (identity without one): the map's direction
+ * m = R d; a unit map direction m has u = 0.5 - atan2(d.y, d.x) / (2 pi) and v = 0.5 + atan2(d.z, hypot(d.x, d.y))
+ * / pi, i.e. v = 1 - theta / pi with theta the polar angle from +Z; v = 0 is the image's bottom
+ * row. The record (light ENVMAP_LIGHT, after the suns): `material` is the image, `pad0` the
+ * float offset of its data in the texel buffer, `radiance` the strength, `radius` 1 for
+ * bilinear lookups (0: closest). The data: R's 3 rows (12 floats with padding), then the
+ * distribution, piecewise constant over the pixels: a marginal CDF over the H rows (H + 1 floats), then each row's conditional CDF over its W
+ * columns (W + 1 floats each). */
+
+inline __global const float* envmap_data(const SceneData* scene, __global const Light* l) {
+    return (__global const float*)scene->texels + l->pad0;
+}
+
+inline __global const float* envmap_cdf(const SceneData* scene, __global const Light* l) {
+    return envmap_data(scene, l) + 12;
+}
+
+/* m = R d (to_map) and d = R^T m (from_map): R is orthonormal. */
+inline float3 envmap_to_map(const SceneData* scene, __global const Light* l, float3 d) {
+    __global const float* r = envmap_data(scene, l);
+    return (float3)(r[0] * d.x + r[1] * d.y + r[2] * d.z, r[3] * d.x + r[4] * d.y + r[5] * d.z,
+                    r[6] * d.x + r[7] * d.y + r[8] * d.z);
+}
+
+inline float3 envmap_from_map(const SceneData* scene, __global const Light* l, float3 m) {
+    __global const float* r = envmap_data(scene, l);
+    return (float3)(r[0] * m.x + r[3] * m.y + r[6] * m.z, r[1] * m.x + r[4] * m.y + r[7] * m.z,
+                    r[2] * m.x + r[5] * m.y + r[8] * m.z);
+}
+
+/* Texel (i, j) wrapped around in u (the map is periodic in phi), clamped in v (the poles). */
+inline float3 envmap_texel(const SceneData* scene, __global const TextureImage* img, int i, int j) {
+    int w = img->width;
+    i %= w;
+    i += i < 0 ? w : 0;
+    j = clamp(j, 0, img->height - 1);
+    return scene->texels[img->offset + j * w + i].xyz;
+}
+
+/* The radiance of the map at (u, v): the texel containing it (closest), or the bilinear blend
+ * of the four texels whose centres surround it, as kernels/textures.cl image_lookup. */
+inline float3 envmap_lookup(const SceneData* scene, __global const Light* l, float2 uv) {
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    float fx = uv.x * (float)img->width, fy = uv.y * (float)img->height;
+    float3 c;
+    if (l->radius == 0.0f) {
+        c = envmap_texel(scene, img, (int)floor(fx), (int)floor(fy));
+    } else {
+        fx -= 0.5f;
+        fy -= 0.5f;
+        float ix = floor(fx), iy = floor(fy);
+        float tx = fx - ix, ty = fy - iy;
+        int i = (int)ix, j = (int)iy;
+        float3 bottom = mix(envmap_texel(scene, img, i, j), envmap_texel(scene, img, i + 1, j), tx);
+        float3 top = mix(envmap_texel(scene, img, i, j + 1), envmap_texel(scene, img, i + 1, j + 1), tx);
+        c = mix(bottom, top, ty);
+    }
+    return fmax(c, 0.0f) * V3(l->radiance);
+}
+
+inline float2 envmap_uv(float3 d) {
+    float u = 0.5f - atan2(d.y, d.x) * (0.5f * INV_PI);
+    float v = 0.5f + atan2(d.z, hypot(d.x, d.y)) * INV_PI;
+    return (float2)(u - floor(u), clamp(v, 0.0f, 1.0f));
+}
+
+/* The first index k in [0, n) with cdf[k + 1] > x (cdf[0] = 0, cdf[n] = 1): binary search. */
+inline int cdf_find(__global const float* cdf, int n, float x) {
+    int lo = 0, hi = n - 1;
+    while (lo < hi) {
+        int mid = (lo + hi) >> 1;
+        if (cdf[mid + 1] > x) hi = mid; else lo = mid + 1;
+    }
+    return lo;
+}
+
+/* The solid-angle pdf (without the selection pmf) of map direction d, whose map position is uv
+ * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d):
+ * the pixel's probability P = (M[j+1] - M[j]) (C_j[i+1] - C_j[i]) spread uniformly over
+ * its (u, v) cell of area 1 / (W H), so p(u, v) = P W H; and dOmega = 2 pi^2 sin(theta) du dv,
+ * with sin(theta) = hypot(d.x, d.y). */
+inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, float3 d, float2 uv) {
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    int w = img->width, h = img->height;
+    int i = min((int)(uv.x * (float)w), w - 1), j = min((int)(uv.y * (float)h), h - 1);
+    __global const float* marginal = envmap_cdf(scene, l);
+    __global const float* row = marginal + (h + 1) + j * (w + 1);
+    float p = (marginal[j + 1] - marginal[j]) * (row[i + 1] - row[i]) * (float)w * (float)h;
+    float sin_theta = hypot(d.x, d.y);
+    return sin_theta > 0.0f ? p / (2.0f * M_PI_F * M_PI_F * sin_theta) : 0.0f;
+}
+
+/* The radiance of the map seen along the unit direction d, and (in *pdf) the solid-angle pdf,
+ * selection included, with which light sampling gives d: what escaping rays of both
+ * integrators (kernels/path.cl environment_radiance, kernels/volpath.cl) weigh against. */
+inline float3 envmap_radiance_pdf(const SceneData* scene, float3 d, float* pdf) {
+    __global const Light* l = &scene->lights[ENVMAP_LIGHT];
+    float3 m = envmap_to_map(scene, l, d);
+    float2 uv = envmap_uv(m);
+    *pdf = l->pmf * envmap_pdf_uv(scene, l, m, uv);
+    return envmap_lookup(scene, l, uv);
+}
+
+/* Sample a direction: a row j by the marginal CDF with u.x, a column i by row j's conditional
+ * CDF with u.y, each draw rescaled within its bin to place (u, v) uniformly in the pixel; then
+ * phi = pi (1 - 2 u), theta = pi (1 - v): the map direction m, the scene's R^T m. */
+inline bool sample_envmap(const SceneData* scene, __global const Light* l, float2 u,
+                          LightSample* ls) {
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    int w = img->width, h = img->height;
+    __global const float* marginal = envmap_cdf(scene, l);
+    int j = cdf_find(marginal, h, u.x);
+    float pj = marginal[j + 1] - marginal[j];
+    __global const float* row = marginal + (h + 1) + j * (w + 1);
+    int i = cdf_find(row, w, u.y);
+    float pi_ = row[i + 1] - row[i];
+    if (!(pj > 0.0f) || !(pi_ > 0.0f)) return false;
+    float du = clamp((u.y - row[i]) / pi_, 0.0f, 0x1.fffffep-1f);
+    float dv = clamp((u.x - marginal[j]) / pj, 0.0f, 0x1.fffffep-1f);
+    float2 uv = (float2)(((float)i + du) / (float)w, ((float)j + dv) / (float)h);
+    float phi = M_PI_F * (1.0f - 2.0f * uv.x), theta = M_PI_F * (1.0f - uv.y);
+    float sin_theta = sin(theta);
+    if (!(sin_theta > 0.0f)) return false;
+    ls->wi = envmap_from_map(scene, l, (float3)(sin_theta * cos(phi), sin_theta * sin(phi), cos(theta)));
+    ls->dist = INF_F;
+    ls->pdf = pj * pi_ * (float)w * (float)h / (2.0f * M_PI_F * M_PI_F * sin_theta);
+    ls->li = envmap_lookup(scene, l, uv);
+    ls->delta = 0;
+    return isfinite(ls->pdf);
+}
+#endif
+
 /* Pick a light in proportion to power and sample it from the shading point ref. */
 inline bool sample_light(const SceneData* scene, float3 ref, float4 u, LightSample* ls) {
     if (scene->light_count == 0) return false;
@@ -241,6 +376,9 @@ inline bool sample_light(const SceneData* scene, float3 ref, float4 u, LightSamp
 #endif
 #ifdef HAS_LIGHT_SUN
     if (l->type == LIGHT_SUN) ok = sample_sun_light(l, u.zw, ls);
+#endif
+#ifdef HAS_ENVMAP
+    if (l->type == LIGHT_ENVMAP) ok = sample_envmap(scene, l, u.zw, ls);
 #endif
     ls->pdf *= l->pmf;
     return ok && ls->pdf > 0.0f;
@@ -271,7 +409,33 @@ inline float3 sun_radiance(const SceneData* scene, float3 dir, bool specular_bou
     return total;
 }
 
+/* Radiance of the environment map seen along a ray that left the scene, weighted against
+ * light sampling as the integrator requires (0 without an envmap). */
+inline float3 environment_radiance(const SceneData* scene, float3 dir, bool specular_bounce,
+                                   float bsdf_pdf) {
+#ifdef HAS_ENVMAP
+    float pdf;
+    float3 le = envmap_radiance_pdf(scene, dir, &pdf);
+    return le * emission_weight(specular_bounce, bsdf_pdf, pdf);
+#else
+    return (float3)(0.0f);
+#endif
+}
+
 #ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
+#ifdef HAS_ENVMAP
+/* For tests: the envmap's radiance and pdf (selection included) along `count` directions. */
+__kernel void envmap_eval_batch(SCENE_ARGS, int count, __global const float* dir_in,
+                                __global float* radiance_out, __global float* pdf_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    SCENE_INIT;
+    float pdf;
+    vstore3(envmap_radiance_pdf(&scene, normalize(vload3(i, dir_in)), &pdf), i, radiance_out);
+    pdf_out[i] = pdf;
+}
+#endif
+
 /* For tests: light samples from a batch of reference points. */
 __kernel void light_sample_batch(SCENE_ARGS, int count, __global const float* ref_in,
                                  __global const float4* u_in, __global float* wi_out,

@@ -324,12 +324,23 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     if (!found) {
         float3 background = background_radiance(scene, ray.dir);
 #ifdef PATH_AOVS
+#ifdef HAS_ENVMAP
+        { /* the albedo AOV sees the map's radiance too */
+            float unused_pdf;
+            aov_escape(&st->aovs, background + envmap_radiance_pdf(scene, ray.dir, &unused_pdf));
+        }
+#else
         aov_escape(&st->aovs, background);
+#endif
 #endif
         st->radiance += st->throughput * background;
 #ifdef HAS_LIGHT_SUN
         st->radiance += st->throughput * strategy_weight(st) *
                         sun_radiance(scene, ray.dir, st->specular_bounce, st->bsdf_pdf_prev);
+#endif
+#ifdef HAS_ENVMAP
+        st->radiance += st->throughput * strategy_weight(st) *
+                        environment_radiance(scene, ray.dir, st->specular_bounce, st->bsdf_pdf_prev);
 #endif
         st->alive = false;
         return;

@@ -140,7 +140,14 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (!found) {
             float3 background = background_radiance(scene, ray.dir);
 #ifdef PATH_AOVS
+#ifdef HAS_ENVMAP
+            { /* the albedo AOV sees the map's radiance too */
+                float unused_pdf;
+                aov_escape(aovs, background + envmap_radiance_pdf(scene, ray.dir, &unused_pdf));
+            }
+#else
             aov_escape(aovs, background);
+#endif
 #endif
             radiance += beta * background / mean3(r_u);
 #ifdef HAS_LIGHT_SUN
@@ -151,6 +158,13 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (pdf > 0.0f) {
                     radiance += emission_found(beta, r_u, r_l, specular, pdf, V3(l->radiance));
                 }
+            }
+#endif
+#ifdef HAS_ENVMAP
+            { /* the environment map, weighted as in kernels/lights.cl environment_radiance */
+                float pdf;
+                float3 le = envmap_radiance_pdf(scene, ray.dir, &pdf);
+                radiance += emission_found(beta, r_u, r_l, specular, pdf, le);
             }
 #endif
             break;

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import layout
 from .bvh import BVH, build_bvh, empty_bvh
+from .envmap import device_data, envmap_record, sampling_weights
 from .errors import SceneError
 from .geometry import Shape, shape_records
 from .lights import alias_table, area_light_record, light_record
@@ -25,6 +26,7 @@ LIGHT_FLAGS = {
     layout.LIGHT_SUN: "HAS_LIGHT_SUN",
     layout.LIGHT_SHAPE: "HAS_LIGHT_AREA",
     layout.LIGHT_TRIANGLE: "HAS_LIGHT_AREA",
+    layout.LIGHT_ENVMAP: "HAS_ENVMAP",
 }
 SHAPE_FLAGS = {
     layout.SHAPE_SPHERE: "HAS_SPHERE",
@@ -340,6 +342,17 @@ def flatten(scene: Scene) -> FlatScene:
     others = [i for i, light in enumerate(scene.lights) if light.type != layout.LIGHT_SUN]
     for i in suns:
         add(*light_record(scene.lights[i], -1, scene_radius))
+    # The environment map right after the suns (kernels/lights.cl ENVMAP_LIGHT); its sampling
+    # distribution goes after the texels (pyrt/envmap.py device_data).
+    envmap_light, envmap_data = -1, np.zeros(0, dtype=np.float32)
+    if scene.envmap is not None:
+        image = scene.textures.images[scene.envmap.image]
+        envmap_data = device_data(
+            sampling_weights(image, scene.envmap.linear), scene.envmap.rotation
+        )
+        envmap_data = np.pad(envmap_data, (0, -len(envmap_data) % 4))  # whole float4s
+        texel_floats = sum(im.size for im in scene.textures.images)
+        envmap_light = add(*envmap_record(scene.envmap, image, texel_floats, scene_radius))
     sphere_shapes = set(sphere_of.values())
     for index, s in enumerate(shapes):
         if materials[s.material].is_emissive and index not in sphere_shapes:
@@ -388,7 +401,12 @@ def flatten(scene: Scene) -> FlatScene:
     perturbed = any(m.perturb != layout.PERTURB_NONE for m in materials)
     if perturbed:
         flags.add("HAS_NORMAL_MAPS")
-    textured = scene.background_texture >= 0 or perturbed or any(m.is_textured for m in materials)
+    textured = (
+        scene.background_texture >= 0
+        or scene.envmap is not None
+        or perturbed
+        or any(m.is_textured for m in materials)
+    )
     if textured:
         flags.add("HAS_TEXTURES")
     flags |= light_flags(lights[:count])
@@ -426,6 +444,8 @@ def flatten(scene: Scene) -> FlatScene:
     }
     if textured:
         defines["TEXTURE_STACK_SIZE"] = max(scene.textures.stack_depth, 1)
+    if envmap_light >= 0:
+        defines["ENVMAP_LIGHT"] = envmap_light
     if integ.mis_power not in (1.0, 2.0):
         defines["MIS_POWER"] = f"{integ.mis_power!r}f"  # the power heuristic's exponent
     if integ.kind in ("volpath", "ao", "normals"):
@@ -450,6 +470,8 @@ def flatten(scene: Scene) -> FlatScene:
     texture_data = {}
     if textured:
         images, texels = scene.textures.image_records()
+        if len(envmap_data):
+            texels = np.concatenate([texels, envmap_data])
         spaces, primitive_space = texture_spaces(shapes, scene.meshes, triangle_source)
         texture_data = {
             "texture_nodes": scene.textures.node_records(),

@@ -25,13 +25,14 @@ import numpy as np
 
 from . import layout
 from .adaptive import DEFAULT_MIN_SAMPLES, DEFAULT_THRESHOLD, ESTIMATORS, AdaptiveSettings
+from .envmap import Envmap
 from .errors import SceneError
 from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_triangle
 from .jsonpath import Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
 from .materials import Material, MaterialTable
 from .media import Medium, parse_medium
-from .textures import TEXTURE_TYPES, TextureTable
+from .textures import IMAGE_KEYS, MAPPING_TYPES, TEXTURE_TYPES, TextureTable, texture_matrix
 from .transform import parse_transform
 
 TOP_LEVEL_KEYS = {
@@ -117,6 +118,7 @@ class Scene:
     material_table: MaterialTable | None = None  # while the scene is parsed
     textures: TextureTable = field(default_factory=TextureTable)  # pyrt/textures.py
     background_texture: int = -1  # the root node of a textured background, else -1
+    envmap: Envmap | None = None  # an environment map background (pyrt/envmap.py), a light
 
     @property
     def uses_media(self) -> bool:
@@ -176,9 +178,14 @@ def _parse_scene(root: Node, scene_dir: Path) -> Scene:
     if root.has("sampler"):
         parse_sampler(root.child("sampler"), scene)
     if root.has("background"):
-        scene.background, scene.background_texture = parse_background(
-            root.child("background"), scene.textures
-        )
+        background = root.child("background")
+        scene.envmap = parse_envmap(background, scene.textures)
+        if scene.envmap is not None:
+            scene.background = np.zeros(3)  # the envmap light carries all of it
+        else:
+            scene.background, scene.background_texture = parse_background(
+                background, scene.textures
+            )
     if root.has("accelerator"):
         accelerator = root.child("accelerator")
         accelerator.check_keys({"type", "max prims in node", "max leaf size", "split method"})
@@ -237,6 +244,103 @@ def parse_sampler(sampler: Node, scene: Scene) -> None:
         )
     scene.samples = maximum
     scene.adaptive = AdaptiveSettings(minimum, maximum, threshold, estimator)
+
+
+ENVMAP_KEYS = {"type", "filename", "output", "interpolation", "raw", "strength", "vector"}
+
+
+def parse_envmap(node: Node, textures: TextureTable) -> Envmap | None:
+    """The background as an environment map (pyrt/envmap.py), else None: an ``envmap`` (the
+    exporter's Environment Texture), or an ``image`` without ``vector`` or ``mapping``, as
+    the background or as the ``color`` of ``{"type": "background"}``."""
+    if not node.is_dict():
+        return None
+    strength_node = None
+    if node.string("type") == "background" and node.has("color"):
+        node.check_keys({"type", "color", "strength"})
+        if node.has("strength"):
+            strength_node = node
+        node = node.child("color")
+        if not node.is_dict():
+            return None
+    kind = node.string("type")
+    if kind == "image":
+        if node.has("vector") or node.has("mapping"):
+            return None  # a texture evaluated with the direction as its position
+        node.check_keys(IMAGE_KEYS | {"strength"})
+    elif kind != "envmap":
+        return None
+    else:
+        node.check_keys(ENVMAP_KEYS)
+    vector = node.get("vector")
+    rotation = envmap_rotation(vector) if vector is not None and vector.is_dict() else np.eye(3)
+    output = node.string("output", "color").lower()
+    if output != "color":
+        node.child("output").fail(f"an envmap's output must be 'color' (got '{output}')")
+    interpolation = node.string("interpolation", "linear").lower()
+    if interpolation not in ("linear", "closest", "cubic", "smart"):
+        node.child("interpolation").fail(
+            f"unknown interpolation '{interpolation}' (supported: linear, closest, cubic, smart)"
+        )
+    strength = np.ones(3)
+    for where in (node, strength_node):
+        if where is not None and where.has("strength"):
+            value = where.color("strength", 1.0)
+            if np.any(value < 0):
+                where.child("strength").fail("strength must be >= 0")
+            strength = strength * value
+    image = textures.envmap_image(node.child("filename"), node.boolean("raw", False))
+    return Envmap(image, strength, linear=interpolation != "closest", rotation=rotation)
+
+
+def envmap_rotation(node: Node) -> np.ndarray:
+    """The rotation R that an envmap's ``vector`` applies to the direction before the lookup
+    (map direction = R d): Blender's Mapping node as the exporter writes it (``{"type":
+    "mapping", "transform": 4x4, "vector type": t, "vector": coord}``, any depth), or a bare
+    ``coord`` (generated, object or world: in the world shader all are the direction). Only
+    rotations (times a uniform scale, which the normalization removes, and reflections) keep
+    the sampling exact; a location (which would make the lookup depend on more than the
+    direction) or a shear is a one-line error."""
+    kind = node.string("type")
+    if kind == "coord":
+        node.check_keys({"type", "coordinate"})
+        coordinate = node.string("coordinate", "generated").lower()
+        if coordinate not in ("generated", "object", "world"):
+            node.child("coordinate").fail(
+                f"an envmap's coordinates must be generated, object or world (got '{coordinate}')"
+            )
+        return np.eye(3)
+    if kind != "mapping":
+        node.child("type").fail(
+            f"an envmap's vector must be a mapping or coord node (got '{kind}')"
+        )
+    node.check_keys({"type", "transform", "vector type", "vector"})
+    m = texture_matrix(node.child("transform"))
+    vector_type = node.string("vector type", "point").lower()
+    if vector_type not in MAPPING_TYPES:
+        node.child("vector type").fail(
+            f"unknown vector type '{vector_type}' (supported: {', '.join(MAPPING_TYPES)})"
+        )
+    if vector_type == "texture":
+        m = np.linalg.inv(m)
+    if vector_type in ("point", "texture") and np.any(np.abs(m[:3, 3]) > 1e-9):
+        node.child("transform").fail(
+            "a mapping with a location on an envmap is not supported (its lookup would depend "
+            "on more than the direction)"
+        )
+    a = m[:3, :3]
+    if vector_type == "normal":
+        a = np.linalg.inv(a).T
+    scale = abs(np.linalg.det(a)) ** (1.0 / 3.0)
+    a = a / scale
+    if not np.allclose(a.T @ a, np.eye(3), atol=1e-6):
+        node.child("transform").fail(
+            "an envmap's mapping must be a rotation (times a uniform scale); non-uniform scale "
+            "and shear are not supported"
+        )
+    inner = node.get("vector")
+    inner_rotation = envmap_rotation(inner) if inner is not None and inner.is_dict() else np.eye(3)
+    return a @ inner_rotation
 
 
 def parse_background(node: Node, textures: TextureTable) -> tuple[np.ndarray, int]:

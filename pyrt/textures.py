@@ -546,6 +546,10 @@ class TextureTable:
         self._append(layout.TEX_IMAGE, mode=mode, image=self._load(node.child("filename"), raw))
         return depth
 
+    def envmap_image(self, filename: Node, raw: bool) -> int:
+        """Load an environment map's image (pyrt/envmap.py reads it through the table)."""
+        return self._load(filename, raw)
+
     def _load(self, filename: Node, raw: bool) -> int:
         path = (self.scene_dir / filename.as_str()).resolve()
         key = (str(path), raw)
@@ -694,6 +698,11 @@ def _matrix(node: Node) -> np.ndarray:
     if abs(np.linalg.det(m[:3, :3])) < 1e-12:
         node.fail("the matrix is singular")
     return m
+
+
+def texture_matrix(node: Node) -> np.ndarray:
+    """A mapping's 4x4 ``transform`` as the texture nodes read it (for pyrt/scene.py's envmap)."""
+    return _matrix(node)
 
 
 def srgb_decode(encoded: np.ndarray) -> np.ndarray:

@@ -1,0 +1,175 @@
+"""Environment maps: an equirectangular image as the background, a light (device half:
+kernels/lights.cl, HAS_ENVMAP).
+
+Keys as the Blender exporter writes the world's Environment Texture (blender-darts-export
+textures.py): ``{"type": "envmap", "filename": f, "interpolation": i, "raw": b, "output":
+"color"}``, as the background itself or as the ``color`` of ``{"type": "background"}``; an
+``image`` texture without a ``vector`` on the background is read the same way. pyrt adds
+``strength`` (a number or color that scales the radiance; Blender's Background strength, which
+the exporter does not write: default 1).
+
+Direction convention: Blender's (Cycles' direction_to_equirectangular), in the scene's own
+coordinates. The exporter writes Blender's world coordinates unchanged (Z up: its camera is
+matrix_world, its OBJs are written with forward Y, up Z, i.e. no conversion) and pyrt applies no
+axis change either, so for a unit direction d = (x, y, z):
+
+    u = 0.5 - atan2(y, x) / (2 pi),   v = 0.5 + atan2(z, hypot(x, y)) / pi = 1 - theta / pi
+
+with theta = acos(z) the polar angle from +Z. u = 0.5 (the image's centre column) looks along
++X, u = 0.25 along +Y, the left and right edges along -X; v = 1 (the top row) is +Z (up). The
+image's rows are stored bottom row first (pyrt/textures.py), so v = 0 is the bottom row. The
+inverse: phi = pi (1 - 2 u), theta = pi (1 - v), d = (sin theta cos phi, sin theta sin phi,
+cos theta). Lookups wrap in u and clamp in v.
+
+The exporter writes a ``vector`` where the texture's Vector input is linked, typically a
+Mapping node (``{"type": "mapping", "transform": 4x4, "vector type": t, "vector": coord}``) that
+turns the world: pyrt takes its linear part R (pyrt/scene.py envmap_rotation; rotations only,
+which keep importance sampling exact) and looks the map up along R d.
+
+Sampling: a piecewise-constant 2D distribution over the pixels with weight f(i, j) =
+luminance x sin(theta_j) (theta_j at the centre of row j: the solid angle of a pixel is
+(2 pi / W) (pi / H) sin(theta)), where the luminance is the largest of the pixel and its 8
+neighbours under linear interpolation (the filtered radiance reaches half a pixel into each
+neighbour, and f must not be 0 where the radiance is not), the pixel alone under closest.
+Rows are picked by the marginal CDF, columns by the row's conditional CDF; within the pixel
+(u, v) is uniform. pdf over (u, v): p(i, j) W H with p(i, j) = f(i, j) / sum f; over
+directions: p(u, v) / (2 pi^2 sin theta).
+
+Power for light selection: pi x mean radiance luminance over the sphere x the area of the
+scene's bounding sphere (4 pi r^2): what a uniform environment of that luminance sends into the
+sphere, the same measure as an area light's pi L A.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import layout
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+
+
+@dataclass
+class Envmap:
+    """A background environment map as parsed: the image (in the scene's TextureTable) and its
+    radiance scale."""
+
+    image: int
+    strength: np.ndarray
+    linear: bool = True
+    # map direction = rotation @ scene direction (the exporter's Mapping node on the texture)
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+
+def direction_to_uv(d: np.ndarray) -> np.ndarray:
+    """Blender's equirectangular (u, v) of directions (..., 3) (need not be unit)."""
+    d = np.asarray(d, dtype=np.float64)
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    u = 0.5 - np.arctan2(y, x) / (2.0 * math.pi)
+    v = 0.5 + np.arctan2(z, np.hypot(x, y)) / math.pi
+    return np.stack([u, v], axis=-1)
+
+
+def uv_to_direction(uv: np.ndarray) -> np.ndarray:
+    """The unit direction of (u, v) (..., 2): the inverse of direction_to_uv."""
+    uv = np.asarray(uv, dtype=np.float64)
+    phi = math.pi * (1.0 - 2.0 * uv[..., 0])
+    theta = math.pi * (1.0 - uv[..., 1])
+    s = np.sin(theta)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), np.cos(theta)], axis=-1)
+
+
+def sampling_weights(rgb: np.ndarray, linear: bool) -> np.ndarray:
+    """f(i, j) of the distribution for an (H, W, 3+) image stored bottom row first."""
+    lum = np.maximum(np.asarray(rgb, dtype=np.float64)[..., :3] @ LUMINANCE, 0.0)
+    if linear:
+        # the largest of each pixel's 3x3 neighbourhood: wrapped in u, clamped in v
+        padded = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
+        padded = np.pad(padded, ((0, 0), (1, 1)), mode="wrap")
+        h, w = lum.shape
+        lum = np.max([padded[a : a + h, b : b + w] for a in range(3) for b in range(3)], axis=0)
+    h = lum.shape[0]
+    theta = math.pi * (1.0 - (np.arange(h) + 0.5) / h)  # row j's centre, j = 0 at the bottom
+    return lum * np.sin(theta)[:, None]
+
+
+def distribution(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(marginal CDF over rows (H + 1), conditional CDFs of each row (H, W + 1)), float64.
+
+    A row of zero weight gets a uniform conditional CDF (it is never picked)."""
+    f = np.asarray(weights, dtype=np.float64)
+    h, w = f.shape
+    row_sums = f.sum(axis=1)
+    conditional = np.zeros((h, w + 1))
+    conditional[:, 1:] = np.cumsum(f, axis=1)
+    empty = row_sums <= 0
+    conditional[empty, 1:] = np.arange(1, w + 1)
+    conditional /= conditional[:, -1:]
+    conditional[:, -1] = 1.0
+    marginal = np.zeros(h + 1)
+    marginal[1:] = np.cumsum(row_sums)
+    marginal = marginal / marginal[-1] if marginal[-1] > 0 else np.linspace(0.0, 1.0, h + 1)
+    marginal[-1] = 1.0
+    return marginal, conditional
+
+
+ROTATION_FLOATS = 12  # the rotation's 3 rows, padded to whole float4s
+
+
+def device_data(weights: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray:
+    """What kernels/lights.cl reads at the envmap's offset, float32: the rotation R (3 rows, in
+    ROTATION_FLOATS), the marginal CDF (H + 1), then the conditional CDFs row by row (W + 1
+    each)."""
+    marginal, conditional = distribution(weights)
+    head = np.zeros(ROTATION_FLOATS)
+    head[:9] = (np.eye(3) if rotation is None else np.asarray(rotation)).ravel()
+    return np.concatenate([head, marginal, conditional.ravel()]).astype(np.float32)
+
+
+def pdf_of_directions(weights: np.ndarray, d: np.ndarray, rotation=None) -> np.ndarray:
+    """The solid-angle pdf with which the distribution of `weights` samples directions d (the
+    numpy reference of kernels/lights.cl envmap_pdf, without the light's selection pmf)."""
+    f = np.asarray(weights, dtype=np.float64)
+    h, w = f.shape
+    total = f.sum()
+    d = np.asarray(d, dtype=np.float64)
+    if rotation is not None:
+        d = d @ np.asarray(rotation).T  # the map's direction
+    uv = direction_to_uv(d)
+    i = np.clip((uv[..., 0] % 1.0 * w).astype(int), 0, w - 1)
+    j = np.clip((uv[..., 1] * h).astype(int), 0, h - 1)
+    cos_theta = d[..., 2] / np.linalg.norm(d, axis=-1)
+    sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta**2))
+    p_uv = f[j, i] / total * w * h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sin_theta > 0, p_uv / (2.0 * math.pi**2 * sin_theta), 0.0)
+
+
+def mean_luminance(rgb: np.ndarray) -> float:
+    """The luminance of an (H, W, 3+) equirectangular image averaged over the sphere."""
+    lum = np.asarray(rgb, dtype=np.float64)[..., :3] @ LUMINANCE
+    h, w = lum.shape
+    # pixel (i, j) spans (2 pi / W) (cos theta_top - cos theta_bottom) steradians
+    edges = math.pi * (1.0 - np.arange(h + 1) / h)
+    solid = (np.cos(edges[1:]) - np.cos(edges[:-1])) * (2.0 * math.pi / w)
+    return float(np.sum(lum * solid[:, None]) / (4.0 * math.pi))
+
+
+def envmap_record(
+    env: Envmap, image: np.ndarray, offset: int, scene_radius: float
+) -> tuple[np.void, float]:
+    """The LIGHT record of the environment and its power for light selection. ``offset`` is
+    where its distribution starts in the texel buffer, in floats."""
+    r = np.zeros(1, dtype=layout.LIGHT)[0]
+    r["type"] = layout.LIGHT_ENVMAP
+    r["primitive"] = -1
+    r["material"] = env.image  # the image in the texture table
+    r["pad0"] = offset  # the distribution (kernels/lights.cl envmap_pdf)
+    r["radiance"] = env.strength
+    r["radius"] = 1.0 if env.linear else 0.0  # bilinear lookup
+    scaled = image[..., :3] * env.strength[None, None, :]
+    power = math.pi * mean_luminance(scaled) * 4.0 * math.pi * scene_radius**2
+    return r, power
