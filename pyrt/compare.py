@@ -42,6 +42,8 @@ The mapping (anything without an exact Mitsuba equivalent raises a ValueError na
   differ). Refused: other texture nodes, black (CLIP) extension, alpha, textures on disks,
   meshes or sheared quads, coordinates that are not affine in Mitsuba's uv there, textured
   roughness, normal and bump maps, a textured background.
+- envmap background: ``envmap`` from an in-memory bitmap resampled to Mitsuba's rows (exact for
+  bilinear lookups; closest is refused), to_world from pyrt's axes (_envmap_dict).
 - background: ``constant``; point light: ``point`` (intensity power / (4 pi)) or, with a
   radius, a ``sphere`` with an ``area`` emitter of radiance power / (4 pi^2 r^2); spot light with
   blur 0 and radius 0: ``spot`` (cutoff_angle = beam_width = the cutoff); sun light with angle
@@ -490,6 +492,38 @@ class _TextureExport:
 # Media
 
 
+# Mitsuba's envmap reads a local direction l at u = atan2(l.x, -l.z) / (2 pi) (mod 1) and
+# v_top = acos(l.y) / pi, its columns centred at (i + 0.5) / W as pyrt's, but its rows at
+# v_top = k / (H - 1) (pole to pole), where pyrt's (Blender's) are at (j + 0.5) / H. pyrt's map
+# direction m = (l.z, l.x, l.y) gives the same (u, v), and a bitmap of 2H + 1 rows at
+# v_top = k / (2H) holds every one of pyrt's knots (odd k) and the midpoints between them, so
+# Mitsuba's bilinear lookup equals pyrt's exactly (pyrt/envmap.py).
+_MITSUBA_ENVMAP_AXES = np.array(
+    [[0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def _envmap_dict(mi, scene: Scene) -> dict:
+    env = scene.envmap
+    if not env.linear:
+        raise ValueError("an envmap with closest interpolation has no exact Mitsuba equivalent")
+    rgb = np.asarray(scene.textures.images[env.image], dtype=np.float64)[::-1, :, :3]  # top first
+    h = rgb.shape[0]
+    y = np.arange(2 * h + 1) / 2.0 - 0.5  # row k of Mitsuba's bitmap at pyrt's row coordinate
+    below = np.floor(y).astype(int)
+    lo, hi = np.clip(below, 0, h - 1), np.clip(below + 1, 0, h - 1)  # clamped at the poles
+    t = (y - below)[:, None, None]
+    rows = (1.0 - t) * rgb[lo] + t * rgb[hi]
+    rows = rows * np.asarray(env.strength)[None, None, :]
+    to_world = np.eye(4)
+    to_world[:3, :3] = np.asarray(env.rotation).T  # scene d = R^T m
+    return {
+        "type": "envmap",
+        "bitmap": mi.Bitmap(np.ascontiguousarray(rows, dtype=np.float32)),
+        "to_world": _transform(mi, to_world @ _MITSUBA_ENVMAP_AXES),
+    }
+
+
 def _medium_dict(medium: Medium) -> dict:
     """Mitsuba's ``homogeneous`` medium with pyrt's real extinction and albedo (sigma_n, the null
     part, is dropped). Mitsuba reads an rgb as a reflectance (at most 1), so sigma_t is given as
@@ -843,7 +877,7 @@ def _check_world_medium(scene: Scene) -> None:
     if scene.camera.medium < 0:
         return
     name = scene.media[scene.camera.medium].name
-    if np.any(np.asarray(scene.background) > 0.0):
+    if np.any(np.asarray(scene.background) > 0.0) or scene.envmap is not None:
         raise ValueError(
             f"a background with a camera (world) medium '{name}': Mitsuba's volpath attenuates "
             "its next-event rays over the scene's bounding sphere only, while paths in an "
@@ -906,6 +940,8 @@ def mitsuba_scene_dict(
 
     if scene.background_texture >= 0:
         raise ValueError("a textured background has no Mitsuba equivalent")
+    if scene.envmap is not None:
+        out["background"] = _envmap_dict(mi, scene)
     bsdfs = [None] * len(scene.materials)
 
     def bsdf_of(index: int, textures: _TextureExport | None = None) -> dict:

@@ -229,13 +229,10 @@ def test_single_bright_pixel_lights_a_plane(tmp_path: Path, integrator: str) -> 
 
 
 # --- Mitsuba 3 ------------------------------------------------------------------------------
-def smooth_sky(h: int, w: int, mitsuba_rows: bool = False) -> np.ndarray:
+def smooth_sky(h: int, w: int) -> np.ndarray:
     """A smooth map (row 0 the top): a sky gradient and a broad bright blob towards +Y at 35
-    degrees of elevation (Blender's convention), sampled at pyrt's (Blender's) pixel centres,
-    v_top = (j + 0.5) / h, or at Mitsuba's rows: its envmap puts row j at v_top = j / (h - 1)
-    (measured: a 4-row ramp reads 0.375 at v_top = 0.125), columns at (i + 0.5) / w as pyrt."""
-    v_top = np.arange(h) / (h - 1) if mitsuba_rows else (np.arange(h) + 0.5) / h
-    uu, vv = np.meshgrid((np.arange(w) + 0.5) / w, 1.0 - v_top)
+    degrees of elevation (Blender's convention)."""
+    uu, vv = np.meshgrid((np.arange(w) + 0.5) / w, 1.0 - (np.arange(h) + 0.5) / h)
     d = uv_to_direction(np.stack([uu, vv], axis=-1))
     elevation = math.radians(35)
     blob_dir = np.array([0.0, math.cos(elevation), math.sin(elevation)])
@@ -244,42 +241,35 @@ def smooth_sky(h: int, w: int, mitsuba_rows: bool = False) -> np.ndarray:
     return np.stack([sky + blob, sky + 0.8 * blob, sky + 0.5 * blob], axis=-1)
 
 
-# pyrt (Blender): u = 0.5 - atan2(y, x) / (2 pi), v_top = acos(z) / pi. Mitsuba 3's envmap: a
-# local direction l has u = atan2(l.x, -l.z) / (2 pi) (mod 1), v_top = acos(l.y) / pi. They agree
-# for l = (y, z, x), a cyclic permutation (a rotation): to_world maps l to (l.z, l.x, l.y).
-MITSUBA_ENVMAP_TO_WORLD = np.array(
-    [[0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-)
-
-
 def test_mitsuba_envmap_crosscheck(tmp_path: Path) -> None:
+    """pyrt.compare exports the map to Mitsuba's envmap (its axes: to_world takes a local l to
+    (l.z, l.x, l.y); its rows resampled to v_top = k / (2H), exact for bilinear lookups); a map
+    turned a quarter about Z must fail the same comparison."""
     mi = pytest.importorskip("mitsuba")
     from pyrt.compare import compare_images, mitsuba_scene_dict, render_scene_dict_seeds
 
-    name = write_map(tmp_path / "sky.exr", smooth_sky(128, 256))
-    mitsuba_map = write_map(tmp_path / "sky_mitsuba.exr", smooth_sky(128, 256, mitsuba_rows=True))
-    scene = harness.scene_from_dict(env_scene(name), tmp_path)
+    name = write_map(tmp_path / "sky.exr", smooth_sky(32, 64))
+    scene = harness.scene_from_dict(env_scene(name, strength=[1.0, 0.9, 1.1]), tmp_path)
     result = pyrt.render(scene, spp=256, seed=1)
     mi.set_variant("scalar_rgb")
-
-    def mitsuba(extra_turn: float) -> np.ndarray:
-        d = mitsuba_scene_dict(scene, 128, 0)
-        turn = np.eye(4)
-        c, s = math.cos(extra_turn), math.sin(extra_turn)
-        turn[:2, :2] = [[c, -s], [s, c]]
-        d["background"] = {
-            "type": "envmap",
-            "filename": str(tmp_path / mitsuba_map),
-            "to_world": mi.ScalarTransform4f(turn @ MITSUBA_ENVMAP_TO_WORLD),
-        }
-        return render_scene_dict_seeds(d, 128, range(1, 9))
-
-    comparison = compare_images(result, mitsuba(0.0), blocks=4, alpha=1e-4)
+    exported = mitsuba_scene_dict(scene, 128, 0)
+    comparison = compare_images(
+        result, render_scene_dict_seeds(exported, 128, range(1, 9)), blocks=4, alpha=1e-4
+    )
     print(comparison.report())
     assert comparison.ok, comparison.report()
-    # negative control: the map turned a quarter about Z fails the same comparison
-    rotated = compare_images(result, mitsuba(math.pi / 2), blocks=4, alpha=1e-4)
+    turn = np.eye(4)
+    turn[:2, :2] = [[0.0, -1.0], [1.0, 0.0]]
+    to_world = np.array(exported["background"]["to_world"].matrix)
+    exported["background"]["to_world"] = mi.ScalarTransform4f(turn @ to_world)
+    rotated = compare_images(
+        result, render_scene_dict_seeds(exported, 128, range(1, 9)), blocks=4, alpha=1e-4
+    )
     assert not rotated.ok, rotated.report()
+    # closest lookups have no exact Mitsuba equivalent
+    closest = harness.scene_from_dict(env_scene(name, interpolation="closest"), tmp_path)
+    with pytest.raises(ValueError, match="closest"):
+        mitsuba_scene_dict(closest, 4, 0)
 
 
 # --- bad input ------------------------------------------------------------------------------
