@@ -211,6 +211,55 @@ def work_mitsuba(
     }
 
 
+BREAKDOWN = {
+    "plain": (),
+    "checker floor": ("floor",),
+    "wall images": ("back", "left", "right", "top"),
+    "mix factor": ("sphere",),
+    "all (textured)": ("floor", "back", "left", "right", "top", "sphere"),
+}
+
+
+def breakdown(spp: int, repeats: int, res: tuple[int, int]) -> None:
+    """pyrt alone, in this process: the plain scene with only some of its textures put back
+    (BREAKDOWN), each renderer built once, renders interleaved ``repeats`` times."""
+    import pyrt
+    from pyrt.jsonpath import Node
+    from pyrt.scene import parse_scene
+
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    with tempfile.TemporaryDirectory(prefix="bench_textures_") as tmp:
+        directory = Path(tmp)
+        write_images(directory)
+        plain = plain_scene(directory)
+        renderers = {}
+        for name, keep in BREAKDOWN.items():
+            data = copy.deepcopy(plain)
+            for textured, material in zip(SCENE["materials"], data["materials"], strict=True):
+                for key in ("color", "factor"):
+                    if isinstance(textured.get(key), dict) and textured["name"] in keep:
+                        material[key] = textured[key]
+            scene = parse_scene(Node(data, "<bench_textures>"), directory)
+            scene.camera.width, scene.camera.height = res
+            renderers[name] = pyrt.Renderer(scene)
+            renderers[name].render(spp=1, seed=repeats + 1)  # warm-up
+        rates: dict[str, list[float]] = {name: [] for name in BREAKDOWN}
+        for k in range(repeats):
+            for name, renderer in renderers.items():
+                stats = renderer.render(spp=spp, seed=k).stats
+                rates[name].append(stats.samples / stats.seconds / 1e6)
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"pyrt alone, one process, {res[0]}x{res[1]}, {spp} spp, {repeats} interleaved repeats")
+    base = statistics.median(rates["plain"])
+    for name, values in rates.items():
+        runs = ", ".join(f"{v:.3f}" for v in values)
+        median = statistics.median(values)
+        print(
+            f"  {name:15s} best {max(values):.3f}, median {median:.3f} Msamples/s ({runs}); "
+            f"{median / base:.2f}x plain"
+        )
+
+
 def run_worker(args: list[str], env: dict[str, str]) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
     proc = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True, cwd=ROOT)
@@ -233,9 +282,17 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--resolution", default="400x400")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="pyrt alone: the cost of each group of textures (set POCL_MAX_PTHREAD_COUNT=2)",
+    )
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     opts = parser.parse_args()
     w, h = (int(v) for v in opts.resolution.lower().split("x"))
+    if opts.breakdown:
+        breakdown(opts.spp, opts.repeats, (w, h))
+        return
 
     if opts.worker:
         kind, variant, directory = opts.worker[0], opts.worker[1], Path(opts.worker[2])
