@@ -290,9 +290,11 @@ inline float3 envmap_lookup(const SceneData* scene, __global const Light* l, flo
     return fmax(c, 0.0f) * V3(l->radiance);
 }
 
+/* (u, v) of a unit direction; v = 1 - theta / pi through acos: PoCL's hypot made the
+ * equivalent 0.5 + atan2(d.z, hypot(d.x, d.y)) / pi cost a quarter of an envmap render. */
 inline float2 envmap_uv(float3 d) {
     float u = 0.5f - atan2(d.y, d.x) * (0.5f * INV_PI);
-    float v = 0.5f + atan2(d.z, hypot(d.x, d.y)) * INV_PI;
+    float v = 1.0f - acos(clamp(d.z, -1.0f, 1.0f)) * INV_PI;
     return (float2)(u - floor(u), clamp(v, 0.0f, 1.0f));
 }
 
@@ -310,7 +312,7 @@ inline int cdf_find(__global const float* cdf, int n, float x) {
  * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d):
  * the pixel's probability P = (M[j+1] - M[j]) (C_j[i+1] - C_j[i]) spread uniformly over
  * its (u, v) cell of area 1 / (W H), so p(u, v) = P W H; and dOmega = 2 pi^2 sin(theta) du dv,
- * with sin(theta) = hypot(d.x, d.y). */
+ * with sin(theta) = |(d.x, d.y)|. */
 inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, float3 d, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
     int w = img->width, h = img->height;
@@ -318,7 +320,7 @@ inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, floa
     __global const float* marginal = envmap_cdf(scene, l);
     __global const float* row = marginal + (h + 1) + j * (w + 1);
     float p = (marginal[j + 1] - marginal[j]) * (row[i + 1] - row[i]) * (float)w * (float)h;
-    float sin_theta = hypot(d.x, d.y);
+    float sin_theta = sqrt(d.x * d.x + d.y * d.y); /* d is a unit vector: no overflow */
     return sin_theta > 0.0f ? p / (2.0f * M_PI_F * M_PI_F * sin_theta) : 0.0f;
 }
 
