@@ -17,16 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
-import sys
-import time
 from pathlib import Path
+
+import workers
+from workers import LIBLLVM, time_mitsuba, time_pyrt
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "metals_spheres.json"
-LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 
 
 def load(resolution: tuple[int, int]):
@@ -38,51 +36,20 @@ def load(resolution: tuple[int, int]):
 
 
 def work_pyrt(spp: int, seed: int, resolution: tuple[int, int]) -> dict:
-    import pyrt
-
-    renderer = pyrt.Renderer(load(resolution))
-    renderer.render(spp=1, seed=seed + 1)  # warm-up: first launch and buffer touch
-    result = renderer.render(spp=spp, seed=seed)
-    return {
-        "samples_per_second": result.stats.samples / result.stats.seconds,
-        "seconds": result.stats.seconds,
-        "image_mean": [float(c) for c in result.image.mean(axis=(0, 1))],
-        "dropped": result.stats.dropped_samples,
-        "device": result.stats.device,
-    }
+    return time_pyrt(load(resolution), spp, seed)
 
 
 def work_mitsuba(spp: int, seed: int, resolution: tuple[int, int], threads: int) -> dict:
-    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
-    import drjit as dr
-    import mitsuba as mi
-    import numpy as np
-
-    mi.set_variant("llvm_ad_rgb")
-    dr.set_thread_count(threads)
     from pyrt.compare import mitsuba_scene_dict
 
     scene = load(resolution)
-    mi_scene = mi.load_dict(mitsuba_scene_dict(scene, spp, seed))
-    np.array(mi.render(mi_scene, spp=spp, seed=seed + 1))  # JIT compile (or Dr.Jit's cache)
-    start = time.perf_counter()
-    image = np.array(mi.render(mi_scene, spp=spp, seed=seed))
-    wall = time.perf_counter() - start
-    w, h = resolution
-    return {
-        "samples_per_second": w * h * spp / wall,
-        "seconds": wall,
-        "image_mean": [float(c) for c in image[..., :3].mean(axis=(0, 1))],
-        "mitsuba": mi.__version__,
-    }
+    return time_mitsuba(
+        lambda mi: mitsuba_scene_dict(scene, spp, seed), spp, seed, resolution, threads
+    )
 
 
 def run_worker(args: list[str], env: dict[str, str]) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
-    proc = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True, cwd=ROOT)
-    if proc.returncode != 0:
-        raise RuntimeError(f"worker {' '.join(args)} failed:\n{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return workers.run_worker(__file__, args, env)
 
 
 def main() -> None:

@@ -29,16 +29,14 @@ import copy
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+import workers
+from workers import LIBLLVM, time_mitsuba, time_pyrt
 
 ROOT = Path(__file__).resolve().parent.parent
-LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 IMAGE_SIZE = 512
 WALL_IMAGES = {"back": "back.png", "left": "left.png", "right": "right.png", "top": "top.png"}
 FACTOR_IMAGE = "factor.png"
@@ -174,41 +172,16 @@ def load(variant: str, directory: Path, resolution: tuple[int, int]):
 
 
 def work_pyrt(variant: str, directory: Path, spp: int, seed: int, res: tuple[int, int]) -> dict:
-    import pyrt
-
-    renderer = pyrt.Renderer(load(variant, directory, res))
-    renderer.render(spp=1, seed=seed + 1)  # warm-up: first launch and buffer touch
-    result = renderer.render(spp=spp, seed=seed)
-    return {
-        "samples_per_second": result.stats.samples / result.stats.seconds,
-        "image_mean": [float(c) for c in result.image.mean(axis=(0, 1))],
-        "dropped": result.stats.dropped_samples,
-        "device": result.stats.device,
-    }
+    return time_pyrt(load(variant, directory, res), spp, seed)
 
 
 def work_mitsuba(
     variant: str, directory: Path, spp: int, seed: int, res: tuple[int, int], threads: int
 ) -> dict:
-    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
-    import drjit as dr
-    import mitsuba as mi
-
     from pyrt.compare import mitsuba_scene_dict
 
-    mi.set_variant("llvm_ad_rgb")
-    dr.set_thread_count(threads)
-    mi_scene = mi.load_dict(mitsuba_scene_dict(load(variant, directory, res), spp, seed))
-    np.array(mi.render(mi_scene, spp=spp, seed=seed + 1))  # JIT compile (or Dr.Jit's cache)
-    start = time.perf_counter()
-    image = np.array(mi.render(mi_scene, spp=spp, seed=seed))
-    wall_seconds = time.perf_counter() - start
-    w, h = res
-    return {
-        "samples_per_second": w * h * spp / wall_seconds,
-        "image_mean": [float(c) for c in image[..., :3].mean(axis=(0, 1))],
-        "mitsuba": mi.__version__,
-    }
+    scene = load(variant, directory, res)
+    return time_mitsuba(lambda mi: mitsuba_scene_dict(scene, spp, seed), spp, seed, res, threads)
 
 
 BREAKDOWN = {
@@ -261,11 +234,7 @@ def breakdown(spp: int, repeats: int, res: tuple[int, int]) -> None:
 
 
 def run_worker(args: list[str], env: dict[str, str]) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
-    proc = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True, cwd=ROOT)
-    if proc.returncode != 0:
-        raise RuntimeError(f"worker {' '.join(args)} failed:\n{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return workers.run_worker(__file__, args, env)
 
 
 def summary(name: str, runs: list[dict]) -> tuple[float, float]:
