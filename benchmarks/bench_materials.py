@@ -1,9 +1,10 @@
-"""Materials benchmark: pyrt against Mitsuba 3 ``llvm_ad_rgb`` on rough glass spheres.
+"""Materials benchmark: pyrt against Mitsuba 3 on rough glass spheres over a mixed floor.
 
     python benchmarks/bench_materials.py [--spp 64] [--repeats 3] [--resolution 640x320]
 
 Renders SCENE below (three rough dielectric spheres, ior 1.5: GGX alpha 0.1, Beckmann alpha
-0.3, GGX alpha 0.6, on a diffuse floor lit by a quad area light; MIS path tracing, 8 bounces =
+0.3, GGX alpha 0.6, on a floor of mix(diffuse 0.5, rough copper 0.4, factor 0.3), Mitsuba's
+``blendbsdf``, lit by a quad area light; MIS path tracing, 8 bounces =
 Mitsuba max_depth 9, the same Russian roulette) with both renderers in the same run, both on 2
 threads, and prints the samples per second of each and their ratio (pyrt / Mitsuba). Mitsuba
 gets the scene through pyrt.compare, the glass as ``roughdielectric`` (the same distribution,
@@ -43,7 +44,14 @@ SCENE = {
     "background": 0.05,
     "integrator": {"type": "path tracer mis", "max bounces": 8},
     "materials": [
-        {"name": "floor", "type": "diffuse", "color": 0.5},
+        # a mix (blendbsdf in Mitsuba): a varnished floor, 30% rough copper over grey
+        {
+            "name": "floor",
+            "type": "mix",
+            "factor": 0.3,
+            "a": {"type": "diffuse", "color": 0.5},
+            "b": {"type": "rough conductor", "material": "Cu", "roughness": 0.4},
+        },
         *[{**g, "ior": 1.5} for g in GLASS],
         {"name": "lamp", "type": "emission", "color": 12},
     ],
