@@ -15,13 +15,10 @@ The image means of both are printed as a sanity check (they estimate the same in
 
 from __future__ import annotations
 
-import argparse
-import json
-import statistics
 from pathlib import Path
 
 import workers
-from workers import LIBLLVM, time_mitsuba, time_pyrt
+from workers import time_mitsuba, time_pyrt
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "metals_spheres.json"
@@ -48,47 +45,10 @@ def work_mitsuba(spp: int, seed: int, resolution: tuple[int, int], threads: int)
     )
 
 
-def run_worker(args: list[str], env: dict[str, str]) -> dict:
-    return workers.run_worker(__file__, args, env)
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--spp", type=int, default=64)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--resolution", default="640x320")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
-    opts = parser.parse_args()
-    w, h = (int(v) for v in opts.resolution.lower().split("x"))
-
-    if opts.worker:
-        kind, spp, seed = opts.worker[0], int(opts.worker[1]), int(opts.worker[2])
-        if kind == "pyrt":
-            print(json.dumps(work_pyrt(spp, seed, (w, h))))
-        else:
-            print(json.dumps(work_mitsuba(spp, seed, (w, h), 2)))
-        return
-
-    common = [str(opts.spp), str(opts.seed), "--resolution", f"{w}x{h}"]
-    pyrt_runs, mitsuba_runs = [], []
-    for _ in range(opts.repeats):  # interleaved, so load changes on the machine hit both
-        pyrt_runs.append(run_worker(["pyrt", *common], {"POCL_MAX_PTHREAD_COUNT": "2"}))
-        mitsuba_runs.append(run_worker(["mitsuba", *common], {"DRJIT_LIBLLVM_PATH": LIBLLVM}))
-    pyrt_rate = statistics.median(r["samples_per_second"] for r in pyrt_runs)
-    mitsuba_rate = statistics.median(r["samples_per_second"] for r in mitsuba_runs)
-    print(f"scene: {SCENE.relative_to(ROOT)} at {w}x{h}, {opts.spp} spp, {opts.repeats} repeats")
-    print(f"device: {pyrt_runs[0]['device']}; Mitsuba {mitsuba_runs[0]['mitsuba']} llvm_ad_rgb")
-    for name, runs, rate in (
-        ("pyrt", pyrt_runs, pyrt_rate),
-        ("mitsuba", mitsuba_runs, mitsuba_rate),
-    ):
-        spread = ", ".join(f"{r['samples_per_second'] / 1e6:.2f}" for r in runs)
-        mean = [round(c, 4) for c in runs[0]["image_mean"]]
-        print(
-            f"{name:8s} 2 threads: {rate / 1e6:.2f} Msamples/s (runs: {spread}); image mean {mean}"
-        )
-    print(f"ratio pyrt / Mitsuba: {pyrt_rate / mitsuba_rate:.2f}")
+    workers.compare_main(
+        __file__, __doc__.split("\n")[0], str(SCENE.relative_to(ROOT)), work_pyrt, work_mitsuba
+    )
 
 
 if __name__ == "__main__":

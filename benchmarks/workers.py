@@ -72,3 +72,57 @@ def time_mitsuba(
         "image_mean": [float(c) for c in image[..., :3].mean(axis=(0, 1))],
         "mitsuba": mi.__version__,
     }
+
+
+def compare_main(
+    script: str | Path,
+    description: str,
+    scene_label: str,
+    work_pyrt: Callable[[int, int, tuple[int, int]], dict],
+    work_mitsuba: Callable[[int, int, tuple[int, int], int], dict],
+    resolution: str = "640x320",
+) -> None:
+    """The command line of a one-scene pyrt-against-Mitsuba benchmark: ``--spp``,
+    ``--repeats``, ``--resolution``, ``--seed``; interleaved worker processes on 2 threads
+    each, medians and their ratio printed. ``--worker`` is the child side."""
+    import argparse
+    import statistics
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--spp", type=int, default=64)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--resolution", default=resolution)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    opts = parser.parse_args()
+    w, h = (int(v) for v in opts.resolution.lower().split("x"))
+
+    if opts.worker:
+        kind, spp, seed = opts.worker[0], int(opts.worker[1]), int(opts.worker[2])
+        if kind == "pyrt":
+            print(json.dumps(work_pyrt(spp, seed, (w, h))))
+        else:
+            print(json.dumps(work_mitsuba(spp, seed, (w, h), 2)))
+        return
+
+    common = [str(opts.spp), str(opts.seed), "--resolution", f"{w}x{h}"]
+    pyrt_runs, mitsuba_runs = [], []
+    for _ in range(opts.repeats):  # interleaved, so load changes on the machine hit both
+        pyrt_runs.append(run_worker(script, ["pyrt", *common], {"POCL_MAX_PTHREAD_COUNT": "2"}))
+        mitsuba_runs.append(
+            run_worker(script, ["mitsuba", *common], {"DRJIT_LIBLLVM_PATH": LIBLLVM})
+        )
+    pyrt_rate = statistics.median(r["samples_per_second"] for r in pyrt_runs)
+    mitsuba_rate = statistics.median(r["samples_per_second"] for r in mitsuba_runs)
+    print(f"scene: {scene_label} at {w}x{h}, {opts.spp} spp, {opts.repeats} repeats")
+    print(f"device: {pyrt_runs[0]['device']}; Mitsuba {mitsuba_runs[0]['mitsuba']} llvm_ad_rgb")
+    for name, runs, rate in (
+        ("pyrt", pyrt_runs, pyrt_rate),
+        ("mitsuba", mitsuba_runs, mitsuba_rate),
+    ):
+        spread = ", ".join(f"{r['samples_per_second'] / 1e6:.2f}" for r in runs)
+        mean = [round(c, 4) for c in runs[0]["image_mean"]]
+        print(
+            f"{name:8s} 2 threads: {rate / 1e6:.2f} Msamples/s (runs: {spread}); image mean {mean}"
+        )
+    print(f"ratio pyrt / Mitsuba: {pyrt_rate / mitsuba_rate:.2f}")
