@@ -9,8 +9,10 @@ import numpy as np
 import pyopencl as cl
 
 from pyrt.device import DeviceScene, choose_device
+from pyrt.errors import SceneError
 from pyrt.flatten import FlatScene, flatten
 from pyrt.jsonpath import Node
+from pyrt.materials import Material
 from pyrt.program import build_program, bundle_rays
 from pyrt.scene import Scene, parse_scene
 
@@ -29,6 +31,29 @@ def context() -> tuple[cl.Device, cl.Context, cl.CommandQueue]:
 
 def scene_from_dict(data: dict, directory: Path | str = ".") -> Scene:
     return parse_scene(Node(data, "<test scene>"), Path(directory))
+
+
+def material_of(material: dict) -> Material:
+    """The parsed form of one material, on a sphere of a minimal scene."""
+    scene = scene_from_dict(
+        {
+            "camera": {"resolution": [4, 4]},
+            "materials": [{"name": "m", **material}],
+            "surfaces": [{"type": "sphere", "material": "m"}],
+        }
+    )
+    return scene.materials[0]
+
+
+def parse_error(scene: dict, directory: Path | str = ".") -> str:
+    """The one-line message of the SceneError that loading ``scene`` must raise."""
+    import pytest
+
+    with pytest.raises(SceneError) as info:
+        scene_from_dict(scene, directory)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
 
 
 @dataclass

@@ -579,9 +579,9 @@ def test_beckmann_chi2_rejects_the_ggx_pdf(h, ab, theta):
 
 def test_blinn_and_beckmann_parse_to_beckmann():
     for name in ("beckmann", "Beckmann", "blinn"):
-        m = conductor_of({"type": "rough conductor", "distribution": name, "roughness": 0.5})
+        m = harness.material_of({"type": "rough conductor", "distribution": name, "roughness": 0.5})
         assert m.distribution == layout.MICROFACET_BECKMANN and m.alpha_u == 0.25
-    m = conductor_of({"type": "rough conductor", "roughness": 0.5})
+    m = harness.material_of({"type": "rough conductor", "roughness": 0.5})
     assert m.distribution == layout.MICROFACET_GGX
 
 
@@ -990,41 +990,30 @@ def test_tangent_follows_uvs_and_falls_back_to_world_x():
 # ---- scene parsing ----
 
 
-def conductor_of(material: dict) -> pyrt.materials.Material:
-    scene = harness.scene_from_dict(
-        {
-            "camera": {"resolution": [4, 4]},
-            "materials": [{"name": "m", **material}],
-            "surfaces": [{"type": "sphere", "material": "m"}],
-        }
-    )
-    return scene.materials[0]
-
-
 def test_parse_roughness_conventions():
-    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "material": "Au"})
+    m = harness.material_of({"type": "rough conductor", "roughness": 0.5, "material": "Au"})
     assert m.type == layout.MAT_ROUGH_CONDUCTOR
     assert (m.alpha_u, m.alpha_v) == (0.25, 0.25)  # Blender: alpha = roughness^2
     np.testing.assert_allclose(m.eta, metals.METALS["Au"][0])
     np.testing.assert_allclose(m.k, metals.METALS["Au"][1])
-    m = conductor_of({"type": "rough conductor", "alpha": 0.3, "eta": [1, 2, 3], "k": 4})
+    m = harness.material_of({"type": "rough conductor", "alpha": 0.3, "eta": [1, 2, 3], "k": 4})
     assert (m.alpha_u, m.alpha_v) == (0.3, 0.3)
     np.testing.assert_allclose(m.eta, [1, 2, 3])
     np.testing.assert_allclose(m.k, [4, 4, 4])
-    m = conductor_of({"type": "rough conductor", "alpha u": 0.1, "alpha v": 0.2})
+    m = harness.material_of({"type": "rough conductor", "alpha u": 0.1, "alpha v": 0.2})
     assert (m.alpha_u, m.alpha_v) == (0.1, 0.2) and m.is_anisotropic
     np.testing.assert_allclose(m.eta, 0.0)  # no metal given: the perfect mirror
     np.testing.assert_allclose(m.k, 1.0)
     # Cycles' Glossy BSDF anisotropy mapping
-    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": 0.5})
+    m = harness.material_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": 0.5})
     np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.125, 0.5))
-    m = conductor_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": -0.5})
+    m = harness.material_of({"type": "rough conductor", "roughness": 0.5, "anisotropy": -0.5})
     np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.5, 0.125))
-    m = conductor_of({"type": "rough conductor", "alpha": 0.2, "anisotropy": 1.0})
+    m = harness.material_of({"type": "rough conductor", "alpha": 0.2, "anisotropy": 1.0})
     np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.002, 20.0))  # clamped to 0.99
-    m = conductor_of({"type": "rough conductor", "roughness": 0, "material": "Cu"})
+    m = harness.material_of({"type": "rough conductor", "roughness": 0, "material": "Cu"})
     assert m.type == layout.MAT_CONDUCTOR  # no roughness at all: the smooth mirror
-    m = conductor_of({"type": "conductor", "material": "gold", "color": [1, 0.5, 0.5]})
+    m = harness.material_of({"type": "conductor", "material": "gold", "color": [1, 0.5, 0.5]})
     assert m.type == layout.MAT_CONDUCTOR
     np.testing.assert_allclose(m.color, [1, 0.5, 0.5])
     np.testing.assert_allclose(m.eta, metals.METALS["Au"][0])
@@ -1049,18 +1038,18 @@ def test_parse_roughness_conventions():
 )
 def test_parse_errors_name_the_json_path(material, words):
     with pytest.raises(SceneError, match=words) as info:
-        conductor_of({"type": "rough conductor", **material})
+        harness.material_of({"type": "rough conductor", **material})
     assert "materials[0]" in str(info.value)
 
 
 def test_conductor_with_a_roughness_is_rough():
-    m = conductor_of({"type": "conductor", "roughness": 0.3, "distribution": "ggx"})
+    m = harness.material_of({"type": "conductor", "roughness": 0.3, "distribution": "ggx"})
     assert m.type == layout.MAT_ROUGH_CONDUCTOR
     np.testing.assert_allclose((m.alpha_u, m.alpha_v), (0.09, 0.09))
-    assert conductor_of({"type": "conductor", "roughness": 0.0}).type == layout.MAT_CONDUCTOR
-    assert conductor_of({"type": "conductor"}).type == layout.MAT_CONDUCTOR
+    assert harness.material_of({"type": "conductor", "roughness": 0.0}).type == layout.MAT_CONDUCTOR
+    assert harness.material_of({"type": "conductor"}).type == layout.MAT_CONDUCTOR
     with pytest.raises(SceneError, match="unknown key 'ior'"):
-        conductor_of({"type": "conductor", "ior": 1.5})
+        harness.material_of({"type": "conductor", "ior": 1.5})
 
 
 def test_bsdf_sampling_light_sampling_and_mis_agree():

@@ -14,9 +14,8 @@ import pytest
 from PIL import Image
 
 import pyrt
-from pyrt.errors import SceneError
 from pyrt.flatten import flatten
-from tests.harness import scene_from_dict
+from tests.harness import parse_error, scene_from_dict
 
 ALBEDO = 0.5
 IRRADIANCE = 2.0
@@ -241,12 +240,6 @@ def test_no_reflection_below_the_surface(tmp_path: Path) -> None:
 
 
 # --- bad input -------------------------------------------------------------------------------
-def parse_error(scene: dict, directory: Path) -> str:
-    with pytest.raises(SceneError) as info:
-        scene_from_dict(scene, directory)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 def test_bad_input(tmp_path: Path) -> None:

@@ -971,23 +971,12 @@ def test_integrators_agree_through_rough_glass(glass):
 # ---- parsing ----
 
 
-def material_of(material: dict) -> pyrt.materials.Material:
-    scene = harness.scene_from_dict(
-        {
-            "camera": {"resolution": [4, 4]},
-            "materials": [{"name": "m", **material}],
-            "surfaces": [{"type": "sphere", "material": "m"}],
-        }
-    )
-    return scene.materials[0]
-
-
 def test_parse_rough_and_thin_dielectrics():
-    m = material_of({"type": "rough dielectric", "roughness": 0.5})
+    m = harness.material_of({"type": "rough dielectric", "roughness": 0.5})
     assert m.type == layout.MAT_ROUGH_DIELECTRIC and (m.alpha_u, m.alpha_v) == (0.25, 0.25)
     assert m.distribution == layout.MICROFACET_GGX and m.ior == 1.5  # the defaults
     np.testing.assert_allclose([m.color, m.color2], 1.0)
-    m = material_of(
+    m = harness.material_of(
         {
             "type": "rough dielectric",
             "alpha": 0.3,
@@ -1000,19 +989,30 @@ def test_parse_rough_and_thin_dielectrics():
     assert (m.alpha_u, m.distribution, m.ior) == (0.3, layout.MICROFACET_BECKMANN, 1.33)
     np.testing.assert_allclose(m.color, [0.9, 0.8, 0.7])
     np.testing.assert_allclose(m.color2, 0.5)
-    m = material_of({"type": "rough dielectric", "alpha u": 0.1, "alpha v": 0.3})
+    m = harness.material_of({"type": "rough dielectric", "alpha u": 0.1, "alpha v": 0.3})
     assert m.is_anisotropic and (m.alpha_u, m.alpha_v) == (0.1, 0.3)
-    assert material_of({"type": "rough dielectric", "distribution": "blinn"}).distribution == 1
-    assert material_of({"type": "rough dielectric"}).alpha_u == 0.1  # Mitsuba's default
+    assert (
+        harness.material_of({"type": "rough dielectric", "distribution": "blinn"}).distribution == 1
+    )
+    assert harness.material_of({"type": "rough dielectric"}).alpha_u == 0.1  # Mitsuba's default
     # no roughness: the smooth dielectric; index matched: the thin dielectric of index 1
-    assert material_of({"type": "rough dielectric", "roughness": 0}).type == layout.MAT_DIELECTRIC
-    m = material_of({"type": "rough dielectric", "roughness": 0.2, "ior": 1.0})
+    assert (
+        harness.material_of({"type": "rough dielectric", "roughness": 0}).type
+        == layout.MAT_DIELECTRIC
+    )
+    m = harness.material_of({"type": "rough dielectric", "roughness": 0.2, "ior": 1.0})
     assert m.type == layout.MAT_THIN_DIELECTRIC and m.ior == 1.0
-    m = material_of({"type": "thin dielectric", "ior": 1.0, "transmittance": [0.2, 0.4, 0.6]})
+    m = harness.material_of(
+        {"type": "thin dielectric", "ior": 1.0, "transmittance": [0.2, 0.4, 0.6]}
+    )
     assert m.type == layout.MAT_THIN_DIELECTRIC
     np.testing.assert_allclose(m.color2, [0.2, 0.4, 0.6])
     records = pyrt.materials.material_records(
-        [material_of({"type": "rough dielectric", "distribution": "beckmann", "alpha": 0.2})]
+        [
+            harness.material_of(
+                {"type": "rough dielectric", "distribution": "beckmann", "alpha": 0.2}
+            )
+        ]
     )
     assert records[0]["distribution"] == layout.MICROFACET_BECKMANN
 
@@ -1031,7 +1031,7 @@ def test_parse_rough_and_thin_dielectrics():
 )
 def test_parse_errors_name_the_json_path(material, words):
     with pytest.raises(SceneError, match=words) as info:
-        material_of(material)
+        harness.material_of(material)
     assert "materials[0]" in str(info.value)
 
 

@@ -12,10 +12,9 @@ from PIL import Image
 
 import pyrt
 from pyrt import layout
-from pyrt.errors import SceneError
 from pyrt.flatten import flatten
 from pyrt.textures import srgb_decode
-from tests.harness import harness, scene_from_dict
+from tests.harness import harness, parse_error, scene_from_dict
 
 CAMERA = {
     "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
@@ -478,12 +477,6 @@ def test_background_texture(tmp_path: Path) -> None:
 
 
 # --- bad input -----------------------------------------------------------------------------
-def parse_error(scene: dict, directory: Path) -> str:
-    with pytest.raises(SceneError) as info:
-        scene_from_dict(scene, directory)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 def test_bad_textures(tmp_path: Path) -> None:
