@@ -12,8 +12,6 @@
  * sums and the list are the same for any device, thread count or pass split. */
 
 #define ADAPTIVE_BLOCK 256
-/* relMSE's epsilon: the error of a pixel is (x - y)^2 / (y^2 + RELATIVE_EPSILON) */
-#define RELATIVE_EPSILON 0.01f
 #define ESTIMATOR_PYRT 0
 #define ESTIMATOR_CYCLES 1
 

@@ -6,6 +6,9 @@
 #define INV_TWO_PI 0.15915494309189533577f
 #define INF_F INFINITY
 #define ONE_MINUS_EPSILON 0x1.fffffep-1f
+/* relMSE's epsilon: the error of a pixel is (x - y)^2 / (y^2 + RELATIVE_EPSILON) (pyrt/metrics.py);
+ * the adaptive sampler's estimator and the error records use the same one. */
+#define RELATIVE_EPSILON 0.01f
 
 #define V3(a) ((float3)((a)[0], (a)[1], (a)[2]))
 

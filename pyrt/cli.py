@@ -113,6 +113,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="denoise (writes OUT and the raw image as OUT.raw): NL-means, joint NL-means, "
         "variance-aware joint NL-means, Intel Open Image Denoise",
     )
+    e = r.add_argument_group("error against time (pyrt/error_tracking.py)")
+    e.add_argument(
+        "--reference",
+        help="reference image (EXR, the render's resolution): after every pass record relMSE, "
+        "MSE, SMAPE and FLIP against it, in OUT.error.csv and OUT.error.json",
+    )
+    e.add_argument(
+        "--record-error",
+        action="store_true",
+        help="write OUT.error.csv/json with the error estimated from the variance (no reference)",
+    )
+    e.add_argument("--no-flip", action="store_true", help="leave FLIP out of the error records")
     r.add_argument(
         "--print-kernel-flags", action="store_true", help="print the kernel feature flags and exit"
     )
@@ -122,6 +134,21 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-o", "--output", required=True, help="output .exr or .png")
     d.add_argument("--method", choices=DENOISERS, required=True)
     d.add_argument("--device", help="OpenCL device for the NL-means kernels")
+    from .convergence_cli import add_parsers
+
+    add_parsers(
+        sub,
+        {
+            "spp": _spp,
+            "seed": _seed,
+            "resolution": _resolution,
+            "positive_float": _positive_float,
+            "positive_int": _positive_int,
+        },
+    )
+    from .compare_cli import add_compare_parser
+
+    add_compare_parser(sub)
     sub.add_parser("devices", help="list OpenCL devices")
     return parser
 
@@ -140,6 +167,14 @@ def main(argv: list[str] | None = None) -> int:
             return devices_command()
         if args.command == "denoise":
             return denoise_command(args)
+        if args.command == "compare":
+            from .compare_cli import compare_command
+
+            return compare_command(args)
+        if args.command in ("reference", "convergence"):
+            from . import convergence_cli
+
+            return getattr(convergence_cli, f"{args.command}_command")(args)
         return render_command(args)
     except MemoryError:  # the host ran out while loading (rendering reports its own)
         return _error("out of host memory")
@@ -201,16 +236,9 @@ def _adaptive_settings(args: argparse.Namespace, scene):
 
 def _denoiser_layers(method: str | None) -> tuple[str, ...]:
     """The AOV layers a denoiser reads (checked before any time is spent rendering)."""
-    if method is None:
-        return ()
-    if method == "oidn":
-        from .oidn import require_oidn
+    from .denoise import render_layers
 
-        require_oidn()
-        return ("albedo", "normal")
-    from .denoise import required_buffers
-
-    return tuple(b for b in required_buffers(method) if b != "color")
+    return render_layers(method)
 
 
 def _sibling(path: Path, tag: str, suffix: str | None = None) -> Path:
@@ -253,6 +281,14 @@ def render_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return _error(f"{args.scene}: {exc}")
     layers_asked = tuple(dict.fromkeys(aovs + denoise_layers + (("samples",) if adaptive else ())))
+    reference = None
+    if args.reference is not None:
+        from .metrics import MetricsError, load_reference
+
+        try:
+            reference = load_reference(args.reference, scene.camera.width, scene.camera.height)
+        except MetricsError as exc:
+            return _error(str(exc))
 
     from .device import DeviceError
     from .render import Renderer
@@ -277,7 +313,7 @@ def render_command(args: argparse.Namespace) -> int:
     else:
         spp = args.spp if args.spp is not None else (None if args.time else scene.samples)
     try:
-        result = _render_with_progress(renderer, spp, adaptive, args)
+        result = _render_with_progress(renderer, spp, adaptive, args, reference)
     except DeviceError as exc:  # out of device memory, a launch the device refused
         return _error(str(exc))
     stats = result.stats
@@ -288,7 +324,9 @@ def render_command(args: argparse.Namespace) -> int:
     images = {"": result.image}
     if args.denoise:
         try:
-            images = {"": _denoise_result(args.denoise, result, args.device), "raw": result.image}
+            from .denoise import denoise_render
+
+            images = {"": denoise_render(args.denoise, result, args.device), "raw": result.image}
         except (ImportError, ValueError, RuntimeError, DeviceError) as exc:
             return _error(str(exc))
 
@@ -299,6 +337,7 @@ def render_command(args: argparse.Namespace) -> int:
     with _deferred_interrupt() as interrupted:
         import json
 
+        from .error_tracking import error_log_csv, error_log_json
         from .image_io import write_image, write_sample_heatmap, write_text
 
         jobs = []
@@ -308,6 +347,20 @@ def render_command(args: argparse.Namespace) -> int:
                 exr = out.suffix.lower() == ".exr"
                 jobs.append((path, lambda p=path, i=image, e=exr: write_image(
                     p, i, layers if e else None)))  # fmt: skip
+        errors = stats.errors
+        if errors is not None:
+            extra = {}
+            if args.denoise and reference is not None:
+                from .metrics import error_metrics
+
+                extra["denoised"] = {
+                    "method": args.denoise,
+                    **error_metrics(images[""], reference, flip=not args.no_flip),
+                }
+            table = _sibling(outputs[0], "error", ".csv")
+            document = _sibling(outputs[0], "error", ".json")
+            jobs.append((table, lambda: write_text(table, error_log_csv(errors))))
+            jobs.append((document, lambda: write_text(document, error_log_json(errors, extra))))
         if adaptive is not None:
             first = outputs[0]
             heat, report = _sibling(first, "samples", ".png"), _sibling(first, "stats", ".json")
@@ -340,19 +393,11 @@ def render_command(args: argparse.Namespace) -> int:
         f"{' (cached)' if stats.build_cached else ''}; wrote {', '.join(map(str, written))}{note}",
         file=sys.stderr,
     )
+    if stats.errors is not None:
+        from .error_tracking import summary
+
+        print(f"pyrt: {summary(stats.errors)}", file=sys.stderr)
     return EXIT_INTERRUPTED if stats.interrupted or interrupted else 0
-
-
-def _denoise_result(method: str, result, device: str | None):
-    """The denoised image of a render, from the AOV layers it returned."""
-    if method == "oidn":
-        from .oidn import denoise_oidn
-
-        return denoise_oidn(result.image, result.aovs["albedo"], result.aovs["normal"])
-    from .denoise import DenoiseBuffers, denoise
-
-    buffers = DenoiseBuffers(color=result.image, **result.aovs_for_denoising())
-    return denoise(method, buffers, device=device)
 
 
 def denoise_command(args: argparse.Namespace) -> int:
@@ -423,8 +468,19 @@ def _deferred_interrupt() -> Iterator[list[int]]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _render_with_progress(renderer, spp: int | None, adaptive, args: argparse.Namespace):
-    options = {"spp": spp, "seed": args.seed, "time_budget": args.time, "adaptive": adaptive}
+def _render_with_progress(
+    renderer, spp: int | None, adaptive, args: argparse.Namespace, reference=None
+):
+    options = {
+        "spp": spp,
+        "seed": args.seed,
+        "time_budget": args.time,
+        "adaptive": adaptive,
+        "reference": reference,
+        "reference_name": args.reference,
+        "record_error": args.record_error,
+        "flip": not args.no_flip,
+    }
     if args.no_progress or (not sys.stderr.isatty() and os.environ.get("CI")):
         return renderer.render(**options)
     from tqdm import tqdm
@@ -440,6 +496,11 @@ def _render_with_progress(renderer, spp: int | None, adaptive, args: argparse.Na
                 text = f"{rate:.2f} Msamples/s"
                 if adaptive is not None:
                     text += f", {100 * renderer.active_pixels / pixels:.1f}% of pixels active"
+                error = renderer.last_error
+                if error is not None and error.relmse is not None:
+                    text += f", relMSE {error.relmse:.3g}"
+                elif error is not None and error.estimated_relmse is not None:
+                    text += f", estimated relMSE {error.estimated_relmse:.3g}"
                 bar.set_postfix_str(text)
 
         return renderer.render(progress=progress, **options)

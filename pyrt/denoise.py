@@ -79,12 +79,16 @@ import inspect
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyopencl as cl
 import pyopencl.cltypes as cltypes
 
 from .device import choose_device
+
+if TYPE_CHECKING:
+    from .render import RenderResult
 from .program import BuildResult, build_cached, denoise_source, for_device
 
 METHODS = ("nlm", "jnlm", "vnlm")
@@ -569,3 +573,27 @@ def denoise(
                 f"{method}: unknown parameter '{name}' (expected {', '.join(allowed)})"
             )
     return call(denoiser(device), **given, **params)
+
+
+def render_layers(method: str | None) -> tuple[str, ...]:
+    """The AOV layers a render needs for ``method`` (checked before any time is spent
+    rendering: OIDN's absence raises pyrt.oidn.OidnUnavailableError here)."""
+    if method is None:
+        return ()
+    if method == "oidn":
+        from .oidn import require_oidn
+
+        require_oidn()
+        return ("albedo", "normal")
+    return tuple(b for b in required_buffers(method) if b != "color")
+
+
+def denoise_render(method: str, result: RenderResult, device: str | None = None) -> np.ndarray:
+    """The denoised image of a render (pyrt.render.RenderResult) from the AOV layers it
+    returned (render with ``aovs=render_layers(method)``)."""
+    if method == "oidn":
+        from .oidn import denoise_oidn
+
+        return denoise_oidn(result.image, result.aovs["albedo"], result.aovs["normal"])
+    buffers = DenoiseBuffers(color=result.image, **result.aovs_for_denoising())
+    return denoise(method, buffers, device=device)

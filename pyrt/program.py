@@ -57,6 +57,7 @@ KERNEL_FILES = [
     "packet.cl",
     "accumulate.cl",
     "adaptive.cl",
+    "error_metrics.cl",
     "warp_tests.cl",
 ]
 

@@ -21,6 +21,7 @@ import pyopencl as cl
 from . import layout
 from .adaptive import ActivePixels, AdaptiveSettings, next_checkpoint
 from .device import DeviceError, DeviceScene, choose_device, limit_threads
+from .error_tracking import ErrorLog, ErrorTracker
 from .flatten import FlatScene, flatten
 from .program import build_program
 from .scene import Scene
@@ -195,6 +196,8 @@ class RenderStats:
     min_samples: int = 0
     max_samples: int = 0
     converged_fraction: float = 0.0  # pixels stopped by the estimator (not by max samples)
+    # error against the reference (or estimated) after every pass (pyrt/error_tracking.py)
+    errors: ErrorLog | None = None
 
     @property
     def mean_samples(self) -> float:
@@ -431,6 +434,10 @@ class Renderer:
         pass_samples: int | None = None,
         adaptive: AdaptiveSettings | None = None,
         aovs: tuple[str, ...] | None = None,
+        reference: np.ndarray | None = None,
+        record_error: bool = False,
+        reference_name: str | None = None,
+        flip: bool = True,
     ) -> RenderResult:
         """Render samples [first_sample, first_sample + spp) of every pixel, or with
         ``adaptive`` (pyrt/adaptive.py) at least its min samples and at most its max samples
@@ -443,6 +450,11 @@ class Renderer:
         image does not depend on it. ``aovs`` (default: the Renderer's) are the layers
         returned in ``result.aovs``; asking for feature buffers the Renderer was not built
         with rebuilds its program once.
+
+        With a ``reference`` image ((H, W, 3), checked first) or ``record_error``, every pass
+        ends with an error record (pyrt/error_tracking.py) in ``result.stats.errors``; their
+        cost is left out of ``stats.seconds`` and of the time budget. ``flip=False`` leaves
+        FLIP out of them (it is also left out where flip-evaluator is not installed).
         """
         if adaptive is None and spp is None:
             adaptive = self.scene.adaptive  # the scene's sampler decides
@@ -478,6 +490,14 @@ class Renderer:
             pixels=n,
             adaptive=adaptive,
         )
+        tracker = None
+        if reference is not None or record_error:
+            tracker = ErrorTracker(
+                self.queue, self.program, self.width, self.height, reference, reference_name, flip
+            )
+            run.errors = tracker.log
+            run.build_seconds += tracker.setup_seconds
+        self.last_error = None
         active = None
         checkpoint = target
         if adaptive is not None:
@@ -508,7 +528,10 @@ class Renderer:
                 )
                 run.passes += 1
                 self.active_pixels = active.active_count if active is not None else n
-                elapsed = time.perf_counter() - start
+                overhead = tracker.log.overhead_seconds if tracker is not None else 0.0
+                elapsed = time.perf_counter() - start - overhead
+                if tracker is not None:
+                    self.last_error = tracker.record(bufs["stats"], elapsed, self.samples_taken / n)
                 if progress is not None:
                     progress(done, target, elapsed)
                 if time_budget is not None and elapsed >= time_budget:
@@ -526,7 +549,15 @@ class Renderer:
             self.queue.finish()
             run.interrupted = True
         run.seconds = time.perf_counter() - start
-        return self._result(bufs, run, aovs, active)
+        if tracker is not None:
+            run.seconds -= tracker.log.overhead_seconds
+        result = self._result(bufs, run, aovs, active)
+        if tracker is not None:
+            try:
+                tracker.finish(result.image)
+            except KeyboardInterrupt:  # the image is kept; its final FLIP is not
+                run.interrupted = True
+        return result
 
     def _half(self, bufs: dict[str, cl.Buffer]) -> cl.Buffer:
         return bufs.get("half", self._dummy)
