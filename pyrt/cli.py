@@ -149,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .compare_cli import add_compare_parser
 
     add_compare_parser(sub)
+    from .compare_cli import add_compare_parser
+
+    add_compare_parser(sub)
     sub.add_parser("devices", help="list OpenCL devices")
     return parser
 
@@ -167,6 +170,10 @@ def main(argv: list[str] | None = None) -> int:
             return devices_command()
         if args.command == "denoise":
             return denoise_command(args)
+        if args.command == "compare":
+            from .compare_cli import compare_command
+
+            return compare_command(args)
         if args.command == "compare":
             from .compare_cli import compare_command
 

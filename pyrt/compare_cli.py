@@ -43,13 +43,15 @@ def add_compare_parser(subparsers) -> argparse.ArgumentParser:
     c = subparsers.add_parser(
         "compare",
         help="error metrics, error maps and a crop grid against a reference image",
-        description="Compare images with a reference: THE FIRST IMAGE IS THE REFERENCE. "
-        "Prints relMSE = mean (x - y)^2 / (y^2 + 0.01), MSE, SMAPE = mean |x - y| / "
+        description="Compare images with a reference; the first image given, REF, is the "
+        "reference. Prints relMSE = mean (x - y)^2 / (y^2 + 0.01), MSE, SMAPE = mean |x - y| / "
         "(|x| + |y| + 0.01) and mean HDR-FLIP of each other image against it, writes each "
         "image's relative error map as IMAGE.error.png and a grid of the images with "
         "enlarged crops.",
     )
-    c.add_argument("reference", metavar="REF", help="the reference (.exr, .png or .hdr)")
+    c.add_argument(
+        "reference", metavar="REF", help="the reference: the first image given (.exr, .png or .hdr)"
+    )
     c.add_argument(
         "images", metavar="IMAGE", nargs="+", help="images compared with REF (same resolution)"
     )
