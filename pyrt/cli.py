@@ -149,9 +149,6 @@ def build_parser() -> argparse.ArgumentParser:
     from .compare_cli import add_compare_parser
 
     add_compare_parser(sub)
-    from .compare_cli import add_compare_parser
-
-    add_compare_parser(sub)
     sub.add_parser("devices", help="list OpenCL devices")
     return parser
 
@@ -170,10 +167,6 @@ def main(argv: list[str] | None = None) -> int:
             return devices_command()
         if args.command == "denoise":
             return denoise_command(args)
-        if args.command == "compare":
-            from .compare_cli import compare_command
-
-            return compare_command(args)
         if args.command == "compare":
             from .compare_cli import compare_command
 
