@@ -10,9 +10,10 @@ Configurations (``CONFIGS``):
   denoised; a point's time is the render's plus the denoiser's (after a first denoise that
   builds its kernels).
 - ``mitsuba``: Mitsuba 3 (``llvm_ad_rgb`` where it loads, else ``scalar_rgb``) through
-  pyrt.compare at 1, 2, 4, ... samples per pixel until a render takes the time budget; its
-  time is that of ``mi.render`` after a first 1-spp render that compiles its kernels (pyrt's
-  times likewise leave out the kernel build).
+  pyrt.compare at 1, 2, 4, ... samples per pixel until a render takes half the time budget
+  (the next would take all of it); a point's time is that of ``mi.render`` after a first
+  render at the same sample count, which compiles Dr.Jit's kernels for it (pyrt's times
+  likewise leave out the kernel build).
 
 Every point's error is measured against the same reference with pyrt.metrics' formulas. Unbiased
 Monte Carlo converges as relMSE ~ 1/time, the slope -1 line of ``plot_convergence``.
@@ -120,10 +121,12 @@ def _mitsuba_run(
 
     mi.set_variant(_mitsuba_variant())
     loaded = mi.load_dict(mitsuba_scene_dict(scene, 1, 0))
-    np.asarray(mi.render(loaded, spp=1, seed=seed))  # compiles Mitsuba's kernels
     records: list[ErrorRecord] = []
     spp = 1
     while True:
+        # Dr.Jit compiles kernels for each new sample count: a first render compiles, the
+        # second is timed
+        np.asarray(mi.render(loaded, spp=spp, seed=seed + 1))
         t0 = time.perf_counter()
         image = np.asarray(mi.render(loaded, spp=spp, seed=seed), dtype=np.float32)[..., :3]
         spent = time.perf_counter() - t0
