@@ -20,8 +20,8 @@ reference y of the same shape, accumulated in float64 (float32 inputs are conver
   all-black reference has no exposure range (FLIP would end the process), so where the
   reference's largest luminance is below ``FLIP_MIN_LUMINANCE`` the range is taken by the
   same rule from the image instead (both luminances raised to at least that floor).
-  Measured on this machine (2 cores, other work running, load 2.3-2.6): one 640x480 pair
-  takes 4.1-8.8 s wall, 6.6-8.0 s of CPU time (FLIP runs on both cores) for a Cornell box
+  Measured on this machine (2 cores, other work running, load 2.3-2.9): one 640x480 pair
+  takes 3.9-8.8 s wall, 5.2-8.0 s of CPU time (FLIP runs on both cores) for a Cornell box
   render at 4 spp against 64 spp (9 exposures), 1.9-3.0 s for uniform noise (2 exposures);
   the three numpy metrics together take 30-70 ms. FLIP costs seconds: leave it out of
   anything that runs every pass at full resolution.
