@@ -72,9 +72,9 @@ def tonemap(image: np.ndarray, exposure: float = 0.0) -> np.ndarray:
 
 def error_image_png(image: np.ndarray, reference: np.ndarray, title: str | None = None) -> bytes:
     """The false-colour relative error map (see the module docstring) as PNG bytes."""
+    Figure = _figure_class()  # first: the ImportError that names the extra
     from matplotlib.colors import LogNorm
 
-    Figure = _figure_class()
     error = relative_error_image(image, reference)
     finite = error[np.isfinite(error)]
     positive = finite[finite > 0]
@@ -184,9 +184,9 @@ def crop_grid_png(
     """The crop grid (see the module docstring) as PNG bytes. ``images``: name -> (H, W, 3)
     linear RGB, the first is the reference; ``metrics``: name -> the labels' values (default:
     ``error_metrics(..., flip=False)`` against the first image)."""
+    Figure = _figure_class()  # first: the ImportError that names the extra
     from matplotlib.patches import Rectangle
 
-    Figure = _figure_class()
     if not images:
         raise MetricsError("no images to show")
     names = list(images)
