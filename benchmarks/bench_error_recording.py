@@ -37,13 +37,15 @@ def main() -> None:
     scene = pyrt.load_scene(ROOT / "scenes" / "cornell_box.json")
     scene.camera.width, scene.camera.height = width, height
     renderer = Renderer(scene)
+    renderer.render(spp=1, seed=1)
     t0 = time.perf_counter()
-    renderer.render(spp=2, seed=1)
-    per_sample = (time.perf_counter() - t0) / 2
+    renderer.render(spp=4, seed=1, pass_samples=4)
+    per_sample = (time.perf_counter() - t0) / 4
     pass_spp = max(1, round(args.pass_seconds / per_sample))
     spp = pass_spp * args.passes
     reference = renderer.render(spp=4 * spp, seed=99).image
     print(f"{width}x{height}, {args.passes} passes of {pass_spp} spp (~{args.pass_seconds} s)")
+    print(f"{renderer.device.name}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
 
     configs = {
         "plain": {},
@@ -74,7 +76,8 @@ def main() -> None:
         wall = statistics.median(walls[name])
         text = f"{name:20s} {wall:7.3f} s  ratio {wall / plain:.4f}"
         if own[name]:
-            text += f"  recorder's own time {statistics.median(own[name]):.4f} s"
+            spent = statistics.median(own[name])
+            text += f"  recorder's own time {spent:.4f} s ({100 * spent / plain:.2f}%)"
         print(text)
     if final_flip:
         print(f"final image's FLIP (after the render): {statistics.median(final_flip):.3f} s")
