@@ -31,30 +31,25 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown
+from matplotlib.colors import LogNorm
 
 import pyrt
+from pyrt import figures, metrics
 
 SIZE = os.environ.get("PYRT_NOTEBOOK_SIZE", "small")
 if SIZE not in ("small", "full"):
     raise ValueError(f"PYRT_NOTEBOOK_SIZE must be 'small' or 'full', got {SIZE!r}")
 FIGURES = os.environ.get("PYRT_FIGURES_DIR")  # notebooks/make_figures.py sets it
 ROOT = next(p for p in (Path.cwd(), *Path.cwd().parents) if (p / "scenes").is_dir())
-EPSILON = 0.01  # relMSE = mean of (x - y)^2 / (y^2 + EPSILON) over pixels and channels
+# relMSE = mean of (x - y)^2 / (y^2 + 0.01) over pixels and channels (pyrt.metrics)
+ERROR_RANGE = (1e-4, 10.0)  # the error maps' colour scale: fixed, so that maps compare
 
 
-def relmse(image, reference):
-    """Relative MSE of an image against a reference, over pixels and channels."""
-    return float(np.mean((image - reference) ** 2 / (reference**2 + EPSILON)))
-
-
-def relative_error(image, reference):
-    """Per-pixel RMS relative error over the channels: the error maps below."""
-    return np.sqrt(np.mean((image - reference) ** 2 / (reference**2 + EPSILON), axis=-1))
-
-
-def srgb(image):
-    """Radiance for display: clipped to [0, 1], gamma 2.2."""
-    return np.clip(image, 0.0, 1.0) ** (1 / 2.2)
+def error_map(ax, image, reference):
+    """The per-pixel relMSE term averaged over channels (pyrt.metrics.relative_error_image)
+    on a log scale, as pyrt.figures draws it, over ERROR_RANGE."""
+    error = np.maximum(metrics.relative_error_image(image, reference), ERROR_RANGE[0])
+    return ax.imshow(error, cmap="inferno", norm=LogNorm(*ERROR_RANGE, clip=True))
 
 
 def load(name, width=None):
@@ -118,13 +113,13 @@ def against_mitsuba(label, scene, spp, mitsuba_scene=None, note="", volpath="vol
     mitsuba_seconds = time.perf_counter() - start
     mean = images.mean(axis=0)
     variance = result.variance_of_mean + images.var(axis=0, ddof=1) / len(images)
-    noise = float(np.mean(variance / (mean**2 + EPSILON)))
+    noise = float(np.mean(variance / (mean**2 + metrics.RELATIVE_EPSILON)))
     test = compare.compare_images(result, images)
     return Pair(
         label,
         result,
         mean,
-        relmse(result.image, mean),
+        metrics.relmse(result.image, mean),
         noise,
         test,
         (result.stats.seconds, mitsuba_seconds),
@@ -139,7 +134,7 @@ def verdict(pair):
     return "differ (expected)" if pair.note else "**differ**"
 
 
-def plot_pairs(pairs, name, title, per_row=1, vmax=0.5):
+def plot_pairs(pairs, name, title, per_row=1):
     """pyrt, Mitsuba, and the relative error between them, for ``per_row`` pairs a row."""
     h, w = pairs[0].mitsuba.shape[:2]
     size = 3.6 if SIZE == "full" else 2.6
@@ -154,14 +149,12 @@ def plot_pairs(pairs, name, title, per_row=1, vmax=0.5):
         ax.set_axis_off()
     for index, pair in enumerate(pairs):
         row = axes[index // per_row, 3 * (index % per_row) :]
-        row[0].imshow(srgb(pair.pyrt.image))
+        row[0].imshow(figures.tonemap(pair.pyrt.image))
         row[0].set_title(f"pyrt: {pair.label}", fontsize=9)
-        row[1].imshow(srgb(pair.mitsuba))
+        row[1].imshow(figures.tonemap(pair.mitsuba))
         note = f" ({pair.note})" if pair.note else ""
         row[1].set_title(f"Mitsuba {pair.integrator}{note}", fontsize=9)
-        error = row[2].imshow(
-            relative_error(pair.pyrt.image, pair.mitsuba), cmap="magma", vmin=0, vmax=vmax
-        )
+        error = error_map(row[2], pair.pyrt.image, pair.mitsuba)
         row[2].set_title(
             f"relMSE {pair.relmse:.3g} (noise {pair.noise:.3g}), max |z| {pair.test.max_z:.1f}",
             fontsize=9,
@@ -195,7 +188,9 @@ def summary(pairs):
 PAIRS_EXPLAINED = """
 How to read a comparison: both images are Monte Carlo estimates with the same number of samples
 per pixel (Mitsuba's as the mean of 4 independent renders), so the error map shows both
-renderers' noise plus any systematic difference. The numbers with each pair:
+renderers' noise plus any systematic difference. The error map is the per-pixel relMSE term,
+(x - y)² / (y² + 0.01) averaged over the channels (`pyrt.metrics.relative_error_image`), on a
+log colour scale from 1e-4 to 10 (the same in every map). The numbers with each pair:
 
 - **relMSE** of pyrt against Mitsuba's mean, mean of (x - y)² / (y² + 0.01);
 - **≈ noise alone**: the relMSE that the two images' noise alone would give, from pyrt's
@@ -237,7 +232,7 @@ LIGHTS = [
 
         - a point light of radius 0: Mitsuba's `point` (intensity = power / 4π);
         - a point light of radius r > 0: a `sphere` with an `area` emitter of radiance
-          power / (4π² r²), which is what pyrt's sphere light is. All three point lights match;
+          power / (4π² r²), which is what pyrt's sphere light is. All three should match;
         - a sun of angle 0: Mitsuba's `directional` (same irradiance and direction). Mitsuba has
           no sun with an angular size: for angles 1.5 and 6 degrees its column shows the nearest
           light it has, the directional light, so the error map shows the penumbra that the
@@ -506,8 +501,8 @@ def strips(pair, labels):
         rows.append(
             [
                 label,
-                f"{relmse(image[:, a:b], ref):.4g}",
-                f"{np.mean(variance[:, a:b] / (ref**2 + EPSILON)):.4g}",
+                f"{metrics.relmse(image[:, a:b], ref):.4g}",
+                f"{np.mean(variance[:, a:b] / (ref**2 + metrics.RELATIVE_EPSILON)):.4g}",
                 rgb(image[:, a:b].mean(axis=(0, 1))),
                 rgb(ref.mean(axis=(0, 1))),
             ]
@@ -651,8 +646,6 @@ ADAPTIVE = [
     code(SETUP),
     code(
         """
-from matplotlib.colors import LogNorm
-
 from pyrt.adaptive import AdaptiveSettings
 from pyrt.denoise import DenoiseBuffers, denoise
 from pyrt.oidn import denoise_oidn
@@ -669,7 +662,8 @@ renderer = pyrt.Renderer(scene, aovs=AOVS)  # built once, rendered several times
 start = time.perf_counter()
 high = renderer.render(spp=REFERENCE_SPP, seed=1000)
 reference = high.image
-reference_noise = float(np.mean(high.variance_of_mean / (reference**2 + EPSILON)))
+epsilon = metrics.RELATIVE_EPSILON
+reference_noise = float(np.mean(high.variance_of_mean / (reference**2 + epsilon)))
 print(
     f"reference: {REFERENCE_SPP} spp in {time.perf_counter() - start:.1f} s; "
     f"its noise alone is a relMSE of about {reference_noise:.2g}"
@@ -693,16 +687,19 @@ adaptive = renderer.render(adaptive=ADAPTIVE, seed=1)
 stats = adaptive.stats.as_dict()
 equal_spp = int(np.ceil(adaptive.stats.mean_samples))
 uniform = renderer.render(spp=equal_spp, seed=1)
+errors = {
+    "uniform": metrics.relmse(uniform.image, reference),
+    "adaptive": metrics.relmse(adaptive.image, reference),
+}
 fig, axes = plt.subplots(1, 5, figsize=(17, 3.6))
 panels = [
     (
-        srgb(uniform.image),
-        f"uniform, {equal_spp} spp\\nrelMSE {relmse(uniform.image, reference):.3g}",
+        figures.tonemap(uniform.image),
+        f"uniform, {equal_spp} spp\\nrelMSE {errors['uniform']:.3g}",
     ),
     (
-        srgb(adaptive.image),
-        f"adaptive, mean {adaptive.stats.mean_samples:.1f} spp\\n"
-        f"relMSE {relmse(adaptive.image, reference):.3g}",
+        figures.tonemap(adaptive.image),
+        f"adaptive, mean {adaptive.stats.mean_samples:.1f} spp\\nrelMSE {errors['adaptive']:.3g}",
     ),
 ]
 for ax, (image, title) in zip(axes, panels, strict=False):
@@ -712,8 +709,8 @@ heat = axes[2].imshow(adaptive.sample_count, cmap="viridis", norm=LogNorm())
 axes[2].set_title("samples per pixel (adaptive, log scale)", fontsize=9)
 fig.colorbar(heat, ax=axes[2], fraction=0.046, pad=0.02)
 for ax, result, label in ((axes[3], uniform, "uniform"), (axes[4], adaptive, "adaptive")):
-    error = ax.imshow(relative_error(result.image, reference), cmap="magma", vmin=0, vmax=1)
-    ax.set_title(f"relative error, {label}", fontsize=9)
+    error = error_map(ax, result.image, reference)
+    ax.set_title(f"relMSE per pixel, {label}", fontsize=9)
     fig.colorbar(error, ax=ax, fraction=0.046, pad=0.02)
 for ax in axes:
     ax.set_axis_off()
@@ -743,7 +740,7 @@ markdown_table(
         ],
         [
             "relMSE (adaptive / uniform, equal samples)",
-            f"{relmse(adaptive.image, reference):.4g} / {relmse(uniform.image, reference):.4g}",
+            f"{errors['adaptive']:.4g} / {errors['uniform']:.4g}",
         ],
     ],
 )
@@ -799,15 +796,16 @@ for method in ("nlm", "jnlm", "vnlm"):
 albedo, normal = noisy.aovs["albedo"], noisy.aovs["normal"]
 results["oidn"] = timed(denoise_oidn, noisy.image, albedo, normal)
 
+scores = {label: metrics.error_metrics(image, reference) for label, (image, _) in results.items()}
 fig, axes = plt.subplots(2, len(results) + 1, figsize=(3.1 * (len(results) + 1), 7.0))
 for column, (label, (image, seconds)) in enumerate(results.items()):
-    axes[0, column].imshow(srgb(image))
-    axes[0, column].set_title(f"{label}\\nrelMSE {relmse(image, reference):.3g}", fontsize=9)
-    error = axes[1, column].imshow(relative_error(image, reference), cmap="magma", vmin=0, vmax=0.5)
+    axes[0, column].imshow(figures.tonemap(image))
+    axes[0, column].set_title(f"{label}\\nrelMSE {scores[label]['relmse']:.3g}", fontsize=9)
+    error = error_map(axes[1, column], image, reference)
     axes[1, column].set_title(
-        "relative error" + (f" ({seconds:.2f} s)" if seconds else ""), fontsize=9
+        "relMSE per pixel" + (f" ({seconds:.2f} s)" if seconds else ""), fontsize=9
     )
-axes[0, -1].imshow(srgb(reference))
+axes[0, -1].imshow(figures.tonemap(reference))
 axes[0, -1].set_title(f"reference, {REFERENCE_SPP} spp", fontsize=9)
 fig.colorbar(error, ax=axes[1, -1], fraction=0.8, pad=0.0)
 for ax in axes.ravel():
@@ -815,18 +813,185 @@ for ax in axes.ravel():
 fig.tight_layout()
 save(fig, "denoisers")
 plt.show()
+noisy_relmse = scores[f"{SPP} spp, noisy"]["relmse"]
 markdown_table(
-    ["", "relMSE", "relMSE / the noisy image's", "seconds"],
+    ["", "relMSE", "relMSE / noisy", "MSE", "SMAPE", "FLIP", "seconds"],
     [
         [
             label,
-            f"{relmse(image, reference):.4g}",
-            f"{relmse(image, reference) / relmse(noisy.image, reference):.3f}",
-            f"{seconds:.3f}",
+            f"{score['relmse']:.4g}",
+            f"{score['relmse'] / noisy_relmse:.3f}",
+            f"{score['mse']:.4g}",
+            f"{score['smape']:.4g}",
+            f"{score['flip']:.4g}",
+            f"{results[label][1]:.3f}",
         ]
-        for label, (image, seconds) in results.items()
+        for label, score in scores.items()
     ],
 )
+"""
+    ),
+    md(
+        """
+        `pyrt.figures.crop_grid_png` (the picture `pyrt compare` writes): the reference on the
+        left, then each image, with enlarged crops where the images differ most from the
+        reference.
+        """
+    ),
+    code(
+        """
+from IPython.display import Image
+
+images = {f"reference, {REFERENCE_SPP} spp": reference}
+images.update({label: image for label, (image, _) in results.items()})
+grid = figures.crop_grid_png(images)
+if FIGURES:
+    (Path(FIGURES) / "denoisers_crops.png").write_bytes(grid)
+Image(grid)
+"""
+    ),
+]
+
+# ---------------------------------------------------------------------------------------------
+# error_vs_time.ipynb
+
+ERROR_VS_TIME = [
+    md(
+        """
+        # Error against time: pyrt's configurations and Mitsuba 3 on the same axes
+
+        `pyrt.convergence.convergence` runs each configuration of one scene for about the same
+        time and measures its error against a reference after every pass (or, for the
+        denoisers and Mitsuba, at renders of growing budgets); `plot_convergence` draws relMSE
+        against time on log-log axes with the slope -1 line that unbiased Monte Carlo follows
+        (error ∝ 1 / time). The configurations:
+
+        - `uniform`: every pixel the same samples, one point per pass;
+        - `adaptive`: pyrt's adaptive sampler with a threshold low enough that the time budget
+          ends it, one point per pass;
+        - `jnlm`, `vnlm`, `oidn`: uniform renders of budgets T/32 ... T, each denoised; a point's
+          time is the render's plus the filter's;
+        - `mitsuba`: Mitsuba 3 (`llvm_ad_rgb`) at 1, 2, 4, ... samples per pixel, each timed
+          after a first render at that count (Dr.Jit compiles per sample count), through
+          `pyrt.compare`'s export.
+
+        The scene is `cornell_diffuse.json` (diffuse walls and boxes under a quad light), which
+        Mitsuba renders too. The reference is pyrt's at many samples from
+        `pyrt.reference.reference_image` (cached by a hash of the scene and the settings); a
+        Mitsuba reference at the same samples shows how far apart the two references are. Times
+        leave out pyrt's kernel build and Mitsuba's compilation; both use the machine's cores.
+
+        Sizes: small (CI) is 64x48 with 0.5 s per configuration and a 2048-sample reference;
+        full (the README's figure) 320x240, 15 s per configuration, 4096 samples.
+        """
+    ),
+    code(SETUP),
+    code(
+        """
+from pyrt.convergence import convergence, convergence_csv, plot_convergence
+from pyrt.reference import reference_image
+
+SCENE = "cornell_diffuse.json"
+WIDTH, HEIGHT = {"small": (64, 48), "full": (320, 240)}[SIZE]
+SECONDS = {"small": 0.5, "full": 15.0}[SIZE]
+REFERENCE_SPP = {"small": 2048, "full": 4096}[SIZE]
+CONFIGS = ("uniform", "adaptive", "jnlm", "vnlm", "oidn", "mitsuba")
+
+scene = load(SCENE)
+scene.camera.width, scene.camera.height = WIDTH, HEIGHT
+references = {
+    engine: reference_image(
+        ROOT / "scenes" / SCENE, spp=REFERENCE_SPP, engine=engine, resolution=(WIDTH, HEIGHT)
+    )
+    for engine in ("pyrt", "mitsuba")
+}
+for engine, ref in references.items():
+    how = "from the cache" if ref.cached else f"rendered in {ref.seconds:.1f} s"
+    print(f"{engine} reference, {REFERENCE_SPP} spp: {how}")
+reference = references["pyrt"].image
+between = metrics.relmse(references["mitsuba"].image, reference)
+fig, axes = plt.subplots(1, 3, figsize=(11, 2.9))
+axes[0].imshow(figures.tonemap(reference))
+axes[0].set_title(f"pyrt reference, {REFERENCE_SPP} spp", fontsize=9)
+axes[1].imshow(figures.tonemap(references["mitsuba"].image))
+axes[1].set_title(f"Mitsuba reference, {REFERENCE_SPP} spp", fontsize=9)
+error = error_map(axes[2], references["mitsuba"].image, reference)
+axes[2].set_title(f"relMSE per pixel; relMSE {between:.3g}", fontsize=9)
+fig.colorbar(error, ax=axes[2], fraction=0.046, pad=0.02)
+for ax in axes:
+    ax.set_axis_off()
+plt.show()
+"""
+    ),
+    code(
+        """
+start = time.perf_counter()
+runs = convergence(scene, CONFIGS, SECONDS, reference, progress=lambda c: print("running", c))
+print(f"all configurations: {time.perf_counter() - start:.0f} s")
+"""
+    ),
+    md(
+        """
+        ## relMSE against time and against samples
+
+        Left: against wall time, the plot `pyrt convergence` writes. Right: the same points
+        against the mean samples per pixel, which leaves out how fast each renderer takes a
+        sample. The dotted line is an estimate of the reference's own noise (the uniform run's
+        last relMSE times its samples over the reference's): no configuration can measure
+        below about that, so curves flatten near it.
+        """
+    ),
+    code(
+        """
+last = next(r for r in runs if r.config == "uniform").records[-1]
+floor = last.relmse * last.spp / REFERENCE_SPP
+fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.8))
+plot_convergence(runs, ax=left, title=f"{SCENE}, {WIDTH}x{HEIGHT}: relMSE against time")
+left.axhline(floor, color="grey", linestyle=":", linewidth=1)
+for run in runs:
+    points = [(r.spp, r.relmse) for r in run.records if r.spp > 0 and r.relmse]
+    right.loglog(*zip(*points, strict=True), marker="o", markersize=3, label=run.config)
+right.axhline(floor, color="grey", linestyle=":", linewidth=1, label="reference's noise (est.)")
+right.set_xlabel("samples per pixel (mean)")
+right.set_ylabel("relMSE")
+right.set_title("relMSE against samples")
+right.grid(True, which="both", alpha=0.3)
+right.legend()
+fig.tight_layout()
+save(fig, "error_vs_time")
+if FIGURES:
+    (Path(FIGURES) / "error_vs_time.csv").write_text(convergence_csv(runs))
+plt.show()
+"""
+    ),
+    md(
+        """
+        ## The last point of each configuration
+
+        relMSE × time is constant along a slope -1 line, so at the last point it compares the
+        unbiased configurations' efficiency (lower is better). The denoisers are biased: their
+        error falls faster than 1 / time at first and then flattens at their bias, so for them
+        it only describes that point.
+        """
+    ),
+    code(
+        """
+rows = []
+for run in runs:
+    r = run.records[-1]
+    rows.append(
+        [
+            run.config,
+            len(run.records),
+            f"{r.seconds:.2f}",
+            f"{r.spp:.1f}",
+            f"{r.relmse:.4g}",
+            f"{r.relmse * r.seconds:.3g}",
+            f"{r.smape:.4g}",
+        ]
+    )
+header = ["config", "points", "seconds", "spp", "relMSE", "relMSE x s", "SMAPE"]
+markdown_table(header, rows)
 """
     ),
 ]
@@ -836,6 +1001,7 @@ NOTEBOOKS = {
     "conductors.ipynb": CONDUCTORS,
     "media.ipynb": MEDIA,
     "adaptive_denoising.ipynb": ADAPTIVE,
+    "error_vs_time.ipynb": ERROR_VS_TIME,
 }
 
 
