@@ -128,10 +128,15 @@ inline void accum_end(const PixelAccum* a, ACCUM_PARAMS, uint pixel) {
 #endif
 }
 
-/* render_pass's arguments: work item i renders pixel active[i] (or pixel i without a list) */
+/* render_pass's arguments: work item i renders the pixel of index active[i] (or i without a
+ * list) in the buffers, which hold the pixels from pixel_offset on in raster order: the whole
+ * image (offset 0), or a band of rows of it (a tile of a distributed render, pyrt/distributed.py;
+ * random numbers and camera rays take the image's pixel index, so a tile's pixels are those
+ * of the whole render bit for bit) */
 #define RENDER_PASS_ARGS                                                                        \
     SCENE_ARGS, __global const Camera *camera, uint sample_begin, uint sample_end, uint seed,    \
-        __global const uint *active, uint item_count, uint use_active, ACCUM_PARAMS
+        __global const uint *active, uint item_count, uint use_active, uint pixel_offset,       \
+        ACCUM_PARAMS
 
 inline uint pixel_of(__global const uint* active, uint use_active, uint item) {
     return use_active ? active[item] : item;
@@ -141,11 +146,12 @@ inline uint pixel_of(__global const uint* active, uint use_active, uint item) {
 __kernel void render_pass(RENDER_PASS_ARGS) {
     uint item = get_global_id(0);
     if (item >= item_count) return;
-    uint pixel = pixel_of(active, use_active, item);
+    uint index = pixel_of(active, use_active, item);
+    uint pixel = pixel_offset + index;
     uint width = (uint)camera->width;
     SCENE_INIT;
     uint x = pixel % width, y = pixel / width;
-    PixelAccum acc = accum_begin(ACCUM_NAMES, pixel);
+    PixelAccum acc = accum_begin(ACCUM_NAMES, index);
 #ifdef RAY_BUNDLES
     /* BUNDLE_RAYS samples at a time: their camera rays, then their first shadow rays, as
      * bundles, then their bounce rays as a loose bundle (kernels/bundle.cl); the rest of each
@@ -228,7 +234,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         accum_add(&acc, L, aovs, s);
     }
 #endif
-    accum_end(&acc, ACCUM_NAMES, pixel);
+    accum_end(&acc, ACCUM_NAMES, index);
 }
 #else /* PACKET_PATHS: work item i owns the items i * PACKET_LANES + lane */
 
@@ -238,11 +244,12 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
     if (first >= item_count) return;
     SCENE_INIT;
     int lanes = (int)min((uint)PACKET_LANES, item_count - first);
-    uint pixels[PACKET_LANES];
+    uint pixels[PACKET_LANES], indices[PACKET_LANES];
     PixelAccum acc[PACKET_LANES];
     for (int k = 0; k < lanes; ++k) {
-        pixels[k] = pixel_of(active, use_active, first + (uint)k);
-        acc[k] = accum_begin(ACCUM_NAMES, pixels[k]);
+        indices[k] = pixel_of(active, use_active, first + (uint)k);
+        pixels[k] = pixel_offset + indices[k];
+        acc[k] = accum_begin(ACCUM_NAMES, indices[k]);
     }
     for (uint s = sample_begin; s < sample_end; ++s) {
         PathState path[PACKET_LANES];
@@ -313,7 +320,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         }
         for (int k = 0; k < lanes; ++k) accum_add(&acc[k], path[k].radiance, path[k].aovs, s);
     }
-    for (int k = 0; k < lanes; ++k) accum_end(&acc[k], ACCUM_NAMES, pixels[k]);
+    for (int k = 0; k < lanes; ++k) accum_end(&acc[k], ACCUM_NAMES, indices[k]);
 }
 #endif /* PACKET_PATHS */
 

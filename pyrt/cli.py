@@ -72,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene to EXR and/or PNG")
     r.add_argument("scene", help="darts JSON scene file")
     r.add_argument(
+        "more_scenes",
+        nargs="*",
+        metavar="SCENE",
+        help="more scenes, rendered together on the cluster (--cluster or --workers)",
+    )
+    r.add_argument(
         "-o",
         "--output",
         action="append",
@@ -112,6 +118,17 @@ def build_parser() -> argparse.ArgumentParser:
         choices=DENOISERS,
         help="denoise (writes OUT and the raw image as OUT.raw): NL-means, joint NL-means, "
         "variance-aware joint NL-means, Intel Open Image Denoise",
+    )
+    c = r.add_argument_group("tiles and distributed rendering (pyrt/distributed.py)")
+    c.add_argument("--cluster", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786")
+    c.add_argument(
+        "--workers", type=_positive_int, help="start a local Dask cluster of N worker processes"
+    )
+    c.add_argument(
+        "--tile-rows",
+        type=_positive_int,
+        help="rows per tile (default 32 on a cluster); without a cluster, render tile by tile "
+        "as a cluster would (adaptive decisions per tile)",
     )
     e = r.add_argument_group("error against time (pyrt/error_tracking.py)")
     e.add_argument(
@@ -247,6 +264,10 @@ def _sibling(path: Path, tag: str, suffix: str | None = None) -> Path:
 
 
 def render_command(args: argparse.Namespace) -> int:
+    if args.cluster or args.workers or args.more_scenes:
+        from .cluster_cli import cluster_render_command
+
+        return cluster_render_command(args)
     from .errors import SceneError, SceneWarning
     from .render import AOVS
     from .scene import load_scene
@@ -313,7 +334,15 @@ def render_command(args: argparse.Namespace) -> int:
     else:
         spp = args.spp if args.spp is not None else (None if args.time else scene.samples)
     try:
-        result = _render_with_progress(renderer, spp, adaptive, args, reference)
+        if args.tile_rows:
+            problem = _tiles_unsupported(args)
+            if problem:
+                return _error(problem)
+            from .distributed import render_tiled
+
+            result = render_tiled(renderer, spp, args.seed, adaptive, args.tile_rows, layers_asked)
+        else:
+            result = _render_with_progress(renderer, spp, adaptive, args, reference)
     except DeviceError as exc:  # out of device memory, a launch the device refused
         return _error(str(exc))
     stats = result.stats
@@ -321,6 +350,27 @@ def render_command(args: argparse.Namespace) -> int:
         print(NOTHING_RENDERED, file=sys.stderr)
         return EXIT_INTERRUPTED
 
+    return _write_result(args, scene, result, outputs, adaptive, layers_asked, reference)
+
+
+def _tiles_unsupported(args: argparse.Namespace) -> str | None:
+    """Why these options cannot go with a tiled or distributed render, if they cannot."""
+    for flag, given in (
+        ("--time", args.time),
+        ("--reference", args.reference),
+        ("--record-error", args.record_error),
+    ):
+        if given:
+            return f"{flag} is not supported with tiles (--tile-rows, --cluster, --workers) yet"
+    return None
+
+
+def _write_result(args, scene, result, outputs: list[Path], adaptive, layers_asked, reference):
+    """Denoise where asked, write every output and the logs beside them, print the summary:
+    the exit code."""
+    from .device import DeviceError
+
+    stats = result.stats
     images = {"": result.image}
     if args.denoise:
         try:

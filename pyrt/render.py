@@ -327,6 +327,9 @@ class Renderer:
         self.lanes = self.flat.defines.get("PACKET_LANES", 1)
         self.local_size = max(1, LOCAL_SIZE // self.lanes) if LOCAL_SIZE else None
         self.build_seconds = 0.0
+        # the rows [view_begin, view_begin + view_height) that a render covers (all of them,
+        # unless render() is given a band of rows: a tile of a distributed render)
+        self.view_begin, self.view_height = 0, self.height
         self._build(self.aovs)
 
     def _build(self, aovs: tuple[str, ...]) -> None:
@@ -404,6 +407,7 @@ class Renderer:
             active.list if listed else self._dummy,
             np.uint32(pixels),
             np.uint32(listed),
+            np.uint32(self.view_begin * self.width),
             bufs["stats"],
         ]
         if "HALF_BUFFERS" in self.flags:
@@ -421,7 +425,8 @@ class Renderer:
 
     @property
     def pixel_count(self) -> int:
-        return self.width * self.height
+        """The pixels a render covers (the image's, or a band's of rows)."""
+        return self.width * self.view_height
 
     @_memory_errors
     def render(
@@ -438,6 +443,7 @@ class Renderer:
         record_error: bool = False,
         reference_name: str | None = None,
         flip: bool = True,
+        rows: tuple[int, int] | None = None,
     ) -> RenderResult:
         """Render samples [first_sample, first_sample + spp) of every pixel, or with
         ``adaptive`` (pyrt/adaptive.py) at least its min samples and at most its max samples
@@ -455,7 +461,13 @@ class Renderer:
         ends with an error record (pyrt/error_tracking.py) in ``result.stats.errors``; their
         cost is left out of ``stats.seconds`` and of the time budget. ``flip=False`` leaves
         FLIP out of them (it is also left out where flip-evaluator is not installed).
+
+        ``rows`` = (begin, end) renders only those rows of the image (a tile of a distributed
+        render, pyrt/distributed.py): the result is (end - begin, W), and its pixels are the
+        whole render's bit for bit, but for an adaptive render, whose decisions then look at
+        the band alone (its mean score; neighbourhoods end at its edges).
         """
+        self._set_view(rows)
         if adaptive is None and spp is None:
             adaptive = self.scene.adaptive  # the scene's sampler decides
         aovs = self.aovs if aovs is None else tuple(aovs)
@@ -493,15 +505,18 @@ class Renderer:
         tracker = None
         if reference is not None or record_error:
             tracker = ErrorTracker(
-                self.queue, self.program, self.width, self.height, reference, reference_name, flip
-            )
+                self.queue, self.program, self.width, self.view_height, reference,
+                reference_name, flip,
+            )  # fmt: skip
             run.errors = tracker.log
             run.build_seconds += tracker.setup_seconds
         self.last_error = None
         active = None
         checkpoint = target
         if adaptive is not None:
-            active = ActivePixels(self.queue, self.program, self.width, self.height, adaptive)
+            active = ActivePixels(
+                self.queue, self.program, self.width, self.view_height, adaptive
+            )
             checkpoint = next_checkpoint(0, adaptive)
         done = 0  # samples of each pixel still rendering
         self.samples_taken = 0  # over all pixels, for progress reports
@@ -559,6 +574,14 @@ class Renderer:
                 run.interrupted = True
         return result
 
+    def _set_view(self, rows: tuple[int, int] | None) -> None:
+        begin, end = (0, self.height) if rows is None else (int(rows[0]), int(rows[1]))
+        if not 0 <= begin < end <= self.height:
+            raise ValueError(f"rows {rows} are not a band of the image's {self.height} rows")
+        if rows is not None:
+            check_image_fits(self.device, self.width, end - begin, self.aovs)
+        self.view_begin, self.view_height = begin, end - begin
+
     def _half(self, bufs: dict[str, cl.Buffer]) -> cl.Buffer:
         return bufs.get("half", self._dummy)
 
@@ -572,7 +595,7 @@ class Renderer:
         """Read the per-pixel statistics back: every division by a pixel's own count (an
         adaptive render's, or one that Ctrl-C cut short, differ between pixels)."""
         n = self.pixel_count
-        h, w = self.height, self.width
+        h, w = self.view_height, self.width
         stats = np.zeros(n, dtype=layout.PIXEL_STATS)
         cl.enqueue_copy(self.queue, stats, bufs["stats"])
         count = stats["count"].astype(np.float64)
