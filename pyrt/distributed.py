@@ -258,7 +258,7 @@ def connect(address: str | None = None, workers: int | None = None, threads: int
         n_workers=count,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",  # any free port: never the one a user's own cluster has
         env={"POCL_MAX_PTHREAD_COUNT": str(pool)},
     )
     return Client(cluster)
