@@ -186,3 +186,25 @@ def test_tiled_options_that_do_not_go_together(scene_path, capsys):
     code = cli.main(["render", str(scene_path), str(scene_path), "--spp", "1"])
     err = capsys.readouterr().err
     assert code == cli.EXIT_BAD_INPUT and "--workers" in err
+
+
+def test_interrupt_keeps_the_finished_tiles(client, scene_path):
+    """Ctrl-C (a KeyboardInterrupt while waiting) cancels the rest; the tiles finished so far
+    are stitched, equal to the single-process render's rows, and the others have no samples."""
+    single = Renderer(load_scene(scene_path)).render(spp=32, seed=4)
+    pending = distributed.submit_render(client, scene_path, spp=32, seed=4, rows=2)
+
+    def interrupt(done: int, total: int, samples: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    (result,) = distributed.collect(client, [pending], interrupt)
+    assert result.stats.interrupted
+    finished = [tile.rows for tile in pending.stitched.tiles]
+    assert 2 <= len(finished) < 12
+    covered = np.zeros(24, bool)
+    for a, b in finished:
+        covered[a:b] = True
+        np.testing.assert_array_equal(result.image[a:b], single.image[a:b])
+    assert (result.sample_count[~covered] == 0).all()
+    assert (result.sample_count[covered] == 32).all()
