@@ -146,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--print-kernel-flags", action="store_true", help="print the kernel feature flags and exit"
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="load and build the scene again, and keep nothing in the scene cache",
+    )
     d = sub.add_parser("denoise", help="denoise an EXR written by pyrt render")
     d.add_argument("input", help="EXR with the layers the method needs (see --aov)")
     d.add_argument("-o", "--output", required=True, help="output .exr or .png")
@@ -270,7 +275,6 @@ def render_command(args: argparse.Namespace) -> int:
         return cluster_render_command(args)
     from .errors import SceneError, SceneWarning
     from .render import AOVS
-    from .scene import load_scene
 
     outputs = [Path(p) for p in (args.output or [Path(args.scene).with_suffix(".exr").name])]
     problem = _check_outputs(outputs)
@@ -287,16 +291,18 @@ def render_command(args: argparse.Namespace) -> int:
     except (ImportError, ValueError, RuntimeError) as exc:  # RuntimeError: no OIDN
         return _error(str(exc))
 
+    from .scene_cache import load_flat_scene
+
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SceneWarning)
-            scene = load_scene(args.scene)
+            loaded = load_flat_scene(args.scene, args.resolution, cache=not args.no_cache)
     except SceneError as exc:
         return _error(str(exc))
     for w in caught:
-        print(f"pyrt: warning: {w.message}", file=sys.stderr)
-    if args.resolution:
-        scene.camera.width, scene.camera.height = args.resolution
+        if issubclass(w.category, SceneWarning):
+            print(f"pyrt: warning: {w.message}", file=sys.stderr)
+    scene = loaded.scene
     try:
         adaptive = _adaptive_settings(args, scene)
     except ValueError as exc:
@@ -316,16 +322,19 @@ def render_command(args: argparse.Namespace) -> int:
 
     try:
         if args.print_kernel_flags:
-            from .flatten import flatten
             from .program import build_options
 
-            flat = flatten(scene)
+            flat = loaded.flat
             flags = set(flat.flags) | {
                 f"AOV_{a.upper()}" for a in layers_asked if a in ("albedo", "normal")
             }
             print(" ".join(build_options(flags, flat.defines)))
             return 0
-        renderer = Renderer(scene, device=args.device, threads=args.threads, aovs=layers_asked)
+        renderer = Renderer(
+            scene, device=args.device, threads=args.threads, aovs=layers_asked, flat=loaded.flat
+        )
+        renderer.flatten_seconds = loaded.seconds
+        renderer.scene_cached = loaded.cached
     except DeviceError as exc:
         return _error(str(exc))
 
@@ -439,7 +448,8 @@ def _write_result(args, scene, result, outputs: list[Path], adaptive, layers_ask
     print(
         f"pyrt: {scene.camera.width}x{scene.camera.height}, {samples} in "
         f"{stats.seconds:.2f} s: {stats.msamples_per_second:.2f} Msamples/s; "
-        f"{stats.dropped_samples} NaN/Inf samples dropped; kernel build {stats.build_seconds:.2f} s"
+        f"{stats.dropped_samples} NaN/Inf samples dropped; scene {stats.flatten_seconds:.2f} s"
+        f"{' (cached)' if stats.scene_cached else ''}; kernel build {stats.build_seconds:.2f} s"
         f"{' (cached)' if stats.build_cached else ''}; wrote {', '.join(map(str, written))}{note}",
         file=sys.stderr,
     )

@@ -182,7 +182,8 @@ class RenderStats:
     seconds: float = 0.0  # sample passes (and adaptive decisions) only
     build_seconds: float = 0.0
     build_cached: bool = False
-    flatten_seconds: float = 0.0
+    flatten_seconds: float = 0.0  # loading and flattening (or reading the scene cache)
+    scene_cached: bool = False  # the scene came from the scene cache (pyrt/scene_cache.py)
     dropped_samples: int = 0
     interrupted: bool = False
     device: str = ""
@@ -220,6 +221,7 @@ class RenderStats:
             "dropped_samples": self.dropped_samples,
             "build_seconds": self.build_seconds,
             "flatten_seconds": self.flatten_seconds,
+            "scene_cached": self.scene_cached,
             "interrupted": self.interrupted,
             "device": self.device,
             "passes": [
@@ -305,6 +307,7 @@ class Renderer:
         self.scene = scene
         self.flat = flat if flat is not None else flatten(scene)
         self.flatten_seconds = time.perf_counter() - t0
+        self.scene_cached = False
         self.width = int(self.flat.camera["width"][0])
         self.height = int(self.flat.camera["height"][0])
         for a in aovs:
@@ -498,6 +501,7 @@ class Renderer:
             build_seconds=self.build_seconds,
             build_cached=self.build.cached,
             flatten_seconds=self.flatten_seconds,
+            scene_cached=self.scene_cached,
             device=f"{self.device.platform.name}: {self.device.name} ({units} CUs)",
             pixels=n,
             adaptive=adaptive,

@@ -313,6 +313,11 @@ def test_ctrl_c_before_rendering_writes_nothing(tmp_path: Path, monkeypatch) -> 
         raise KeyboardInterrupt
 
     monkeypatch.setattr("pyrt.scene.load_scene", interrupted_load)
+    # --no-cache: load the scene file (a cached scene would be read instead, see below)
+    assert cli.main(["render", str(scene), "-o", str(out), "--no-progress", "--no-cache"]) == 130
+    out.write_bytes(EXISTING)
+    monkeypatch.setattr("pyrt.scene_cache._read", lambda path: (_ for _ in ()).throw(
+        KeyboardInterrupt))  # fmt: skip
     assert cli.main(["render", str(scene), "-o", str(out), "--no-progress"]) == 130
     assert out.read_bytes() == EXISTING
 

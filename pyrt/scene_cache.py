@@ -1,0 +1,213 @@
+"""The scene cache: a loaded, flattened scene and its BVH kept on disk, so that a second render
+of the same scene skips loading its meshes and images and building its BVH.
+
+An entry is keyed by a SHA-256 hash of the scene file's bytes, the bytes of every file it names
+(pyrt.reference.scene_assets: meshes, images), the resolution override, pyrt's version and the
+source of pyrt's own Python modules (the loaders, the flattening and the BVH build decide an
+entry's contents, and change between versions during development). It lives in
+``<cache>/scenes/<key>.pyrtscene`` (the cache folder of pyrt/program.py). Its layout:
+
+    MAGIC (8 bytes) | payload length (8, little endian) | SHA-256 of the payload (32) | payload
+
+where the payload pickles the scene (without its meshes' and images' arrays, which the flat
+scene holds), the FlatScene, and the loader's warnings, which are given again when the entry is
+used. An entry whose magic, length or checksum does not match (truncated, corrupt, another
+format) is rebuilt and replaced, never used. Entries are written to a temporary name and
+renamed, so readers see whole entries only. After each write, the least recently used entries
+go until the folder holds at most ``PYRT_SCENE_CACHE_MB`` megabytes (DEFAULT_LIMIT_MB).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import pickle
+import struct
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+from .flatten import FlatScene, flatten
+from .scene import Scene
+
+MAGIC = b"PYRTSC01"
+HEADER = struct.Struct("<8sQ32s")
+SUFFIX = ".pyrtscene"
+DEFAULT_LIMIT_MB = 4096
+
+
+@dataclass
+class CachedScene:
+    scene: Scene
+    flat: FlatScene
+    cached: bool  # read from the cache
+    seconds: float  # loading and flattening, or reading the entry
+    key: str
+
+
+def cache_folder() -> Path:
+    from .program import cache_dir
+
+    return cache_dir() / "scenes"
+
+
+def limit_bytes() -> int:
+    text = os.environ.get("PYRT_SCENE_CACHE_MB")
+    try:
+        megabytes = float(text) if text else DEFAULT_LIMIT_MB
+    except ValueError:
+        megabytes = DEFAULT_LIMIT_MB
+    return int(max(megabytes, 0.0) * 1024 * 1024)
+
+
+def _code_identity() -> bytes:
+    """pyrt's version and the bytes of its Python modules."""
+    from . import __version__
+
+    digest = hashlib.sha256(__version__.encode())
+    for module in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(module.name.encode() + module.read_bytes())
+    return digest.digest()
+
+
+def scene_key(scene_path: Path, resolution: tuple[int, int] | None) -> str:
+    from .reference import scene_assets
+
+    digest = hashlib.sha256(Path(scene_path).read_bytes())
+    for asset in scene_assets(scene_path):
+        digest.update(str(asset).encode() + b"\0" + hashlib.sha256(asset.read_bytes()).digest())
+    digest.update(repr(resolution).encode())
+    digest.update(_code_identity())
+    return digest.hexdigest()[:40]
+
+
+def _slim(scene: Scene) -> Scene:
+    """The scene without the arrays its FlatScene holds (a renderer reads only its settings)."""
+    from .textures import TextureTable
+
+    return dataclasses.replace(scene, meshes=[], textures=TextureTable(), material_table=None)
+
+
+def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
+    """An entry's contents, or None where it is missing, truncated or corrupt."""
+    try:
+        with open(path, "rb") as f:
+            header = f.read(HEADER.size)
+            if len(header) != HEADER.size:
+                return None
+            magic, length, checksum = HEADER.unpack(header)
+            if magic != MAGIC:
+                return None
+            payload = f.read(length + 1)
+    except OSError:
+        return None
+    if len(payload) != length or hashlib.sha256(payload).digest() != checksum:
+        return None
+    try:
+        scene, flat, messages = pickle.loads(payload)
+    except Exception:  # written by other code under the same key: rebuild it
+        return None
+    if not isinstance(scene, Scene) or not isinstance(flat, FlatScene):
+        return None
+    return scene, flat, messages
+
+
+def _write(path: Path, scene: Scene, flat: FlatScene, messages: list[str]) -> None:
+    payload = pickle.dumps((_slim(scene), flat, messages), protocol=5)
+    header = HEADER.pack(MAGIC, len(payload), hashlib.sha256(payload).digest())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".entry.", suffix=SUFFIX, dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(header)
+            f.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def evict(folder: Path, limit: int, keep: Path | None = None) -> list[Path]:
+    """Remove the least recently used entries until the folder holds at most ``limit`` bytes
+    (``keep`` stays, even alone over the limit); returns what was removed."""
+    entries = []
+    for path in folder.glob(f"*{SUFFIX}"):
+        try:
+            status = path.stat()
+        except OSError:
+            continue
+        entries.append((status.st_mtime, status.st_size, path))
+    total = sum(size for _, size, _ in entries)
+    removed = []
+    for _, size, path in sorted(entries):
+        if total <= limit:
+            break
+        if path == keep:
+            continue
+        path.unlink(missing_ok=True)
+        total -= size
+        removed.append(path)
+    return removed
+
+
+def _scene_warning(text: str) -> Warning:
+    """A SceneWarning of the text it had when first given (``file: path: message``)."""
+    from .errors import SceneWarning
+
+    warning = SceneWarning.__new__(SceneWarning)
+    UserWarning.__init__(warning, text)
+    return warning
+
+
+def load_flat_scene(
+    scene_path: str | Path,
+    resolution: tuple[int, int] | None = None,
+    cache: bool = True,
+    folder: Path | None = None,
+) -> CachedScene:
+    """The scene and its FlatScene: from the cache, or loaded, flattened and (with ``cache``)
+    stored. Warnings of the loader (pyrt.errors.SceneWarning) are given either way; a bad
+    scene raises SceneError, as load_scene does."""
+    from .scene import load_scene
+
+    start = time.perf_counter()
+    scene_path = Path(scene_path)
+    folder = Path(folder) if folder is not None else cache_folder()
+    key = ""
+    if cache:
+        try:
+            key = scene_key(scene_path, resolution)
+        except OSError:  # an unreadable scene: load_scene says so in one line
+            cache = False
+    entry = folder / f"{key}{SUFFIX}"
+    if cache:
+        found = _read(entry)
+        if found is not None:
+            scene, flat, messages = found
+            for message in messages:
+                warnings.warn(_scene_warning(message), stacklevel=2)
+            os.utime(entry)  # most recently used
+            return CachedScene(scene, flat, True, time.perf_counter() - start, key)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scene = load_scene(scene_path)
+        if resolution is not None:
+            scene.camera.width, scene.camera.height = resolution
+        flat = flatten(scene)
+    messages = []
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        from .errors import SceneWarning
+
+        if issubclass(w.category, SceneWarning):
+            messages.append(str(w.message))
+    if cache:
+        try:
+            _write(entry, scene, flat, messages)
+            evict(folder, limit_bytes(), keep=entry)
+        except OSError:  # a full or read-only cache folder costs the cache, not the render
+            pass
+    return CachedScene(scene, flat, False, time.perf_counter() - start, key)

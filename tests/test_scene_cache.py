@@ -1,0 +1,149 @@
+"""The scene cache (pyrt/scene_cache.py): a cached render equals an uncached one bit for bit;
+a changed asset, scene file or resolution, a truncated or corrupt entry and another pyrt
+version each force a rebuild; the least recently used entries go over the size limit."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyrt import cli, scene_cache
+from pyrt.errors import SceneWarning
+from pyrt.image_io import read_exr
+from pyrt.render import Renderer
+
+SCENE = {
+    "background": 0.1,
+    "camera": {
+        "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+        "vertical fov": 40,
+        "resolution": [24, 18],
+    },
+    "sampler": {"type": "independent", "samples": 8},
+    "integrator": {"type": "path tracer mis", "max bounces": 4},
+    "materials": [
+        {"name": "grey", "type": "diffuse", "color": 0.5},
+        {"name": "lamp", "type": "emission", "color": 3},
+    ],
+    "surfaces": [
+        {"type": "mesh", "filename": "tri.obj", "material": "grey"},
+        {
+            "type": "quad",
+            "size": 4,
+            "material": "lamp",
+            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
+        },
+    ],
+}
+TRIANGLES = "v -2 -1 -1\nv 2 -1 -1\nv 0 1.5 -2\nv 0 -1 -3\nf 1 2 3\nf 1 4 2\n"
+
+
+@pytest.fixture
+def scene_path(tmp_path: Path) -> Path:
+    (tmp_path / "tri.obj").write_text(TRIANGLES)
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(SCENE))
+    return path
+
+
+def load(path: Path, folder: Path, **kw) -> scene_cache.CachedScene:
+    return scene_cache.load_flat_scene(path, folder=folder, **kw)
+
+
+def test_cached_render_equals_the_uncached_render(scene_path, tmp_path):
+    folder = tmp_path / "cache"
+    first = load(scene_path, folder)
+    second = load(scene_path, folder)
+    assert not first.cached and second.cached and first.key == second.key
+    fresh = Renderer(first.scene, flat=first.flat).render(spp=8, seed=2)
+    cached = Renderer(second.scene, flat=second.flat).render(spp=8, seed=2)
+    np.testing.assert_array_equal(cached.image, fresh.image)
+    np.testing.assert_array_equal(cached.variance, fresh.variance)
+    assert second.scene.samples == 8 and second.scene.meshes == []  # its arrays are in flat
+
+
+def test_changes_force_a_rebuild(scene_path, tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    first = load(scene_path, folder)
+    assert not load(scene_path, folder, resolution=(12, 9)).cached  # another key
+    assert load(scene_path, folder, resolution=(12, 9)).flat.camera["width"][0] == 12
+    (scene_path.parent / "tri.obj").write_text(TRIANGLES.replace("0 1.5 -2", "0 1.4 -2"))
+    asset = load(scene_path, folder)
+    assert not asset.cached and asset.key != first.key
+    assert not np.array_equal(asset.flat.positions, first.flat.positions)
+    scene_path.write_text(json.dumps(dict(SCENE, background=0.3)))
+    changed = load(scene_path, folder)
+    assert not changed.cached and changed.key != asset.key
+    assert load(scene_path, folder).cached
+    monkeypatch.setattr("pyrt.__version__", "9.9.9")
+    assert not load(scene_path, folder).cached  # another pyrt version
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip a byte", "not an entry", "empty"])
+def test_damaged_entry_is_rebuilt_never_used(scene_path, tmp_path, damage):
+    folder = tmp_path / "cache"
+    first = load(scene_path, folder)
+    entry = folder / f"{first.key}{scene_cache.SUFFIX}"
+    data = bytearray(entry.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) - 100]
+    elif damage == "flip a byte":
+        data[len(data) // 2] ^= 0x40
+    elif damage == "not an entry":
+        data = bytearray(b"hello world" * 10)
+    else:
+        data = bytearray()
+    entry.write_bytes(bytes(data))
+    again = load(scene_path, folder)
+    assert not again.cached
+    np.testing.assert_array_equal(again.flat.positions, first.flat.positions)
+    assert load(scene_path, folder).cached  # the rebuilt entry is whole
+
+
+def test_least_recently_used_entries_go_over_the_limit(scene_path, tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    keys = [load(scene_path, folder, resolution=(8 + i, 6)).key for i in range(3)]
+    sizes = [(folder / f"{k}{scene_cache.SUFFIX}").stat().st_size for k in keys]
+    load(scene_path, folder, resolution=(8, 6))  # the first is now the most recently used
+    monkeypatch.setenv("PYRT_SCENE_CACHE_MB", str((sizes[0] + sizes[2] + 10) / 2**20))
+    fourth = load(scene_path, folder, resolution=(20, 6))
+    left = {p.name for p in folder.glob(f"*{scene_cache.SUFFIX}")}
+    assert f"{fourth.key}{scene_cache.SUFFIX}" in left
+    assert f"{keys[1]}{scene_cache.SUFFIX}" not in left  # the least recently used
+    total = sum(p.stat().st_size for p in folder.glob(f"*{scene_cache.SUFFIX}"))
+    assert total <= scene_cache.limit_bytes()
+
+
+def test_loader_warnings_are_given_again_from_the_cache(tmp_path):
+    (tmp_path / "tri.obj").write_text(TRIANGLES)
+    path = tmp_path / "scene.json"
+    text = json.dumps(SCENE)
+    path.write_text(text.replace('"background": 0.1', '"background": 0.2, "background": 0.1'))
+    folder = tmp_path / "cache"
+    messages = []
+    for _ in range(2):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            loaded = load(path, folder)
+        messages.append([str(w.message) for w in caught if w.category is SceneWarning])
+    assert loaded.cached
+    assert len(messages[0]) == 1 and "'background' appears more than once" in messages[0][0]
+    assert messages[1] == messages[0]
+
+
+def test_cli_uses_the_cache_and_no_cache_skips_it(scene_path, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(scene_cache, "cache_folder", lambda: tmp_path / "cache")
+    out = tmp_path / "out.exr"
+    base = ["render", str(scene_path), "-o", str(out), "--spp", "4", "--no-progress"]
+    assert cli.main(base + ["--no-cache"]) == 0
+    assert not (tmp_path / "cache").exists()
+    uncached = read_exr(out)["RGB"]
+    assert cli.main(base) == 0
+    assert cli.main(base) == 0
+    assert "scene" in capsys.readouterr().err.splitlines()[-1]
+    np.testing.assert_array_equal(read_exr(out)["RGB"], uncached)
+    assert len(list((tmp_path / "cache").glob(f"*{scene_cache.SUFFIX}"))) == 1
