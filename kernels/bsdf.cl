@@ -92,6 +92,18 @@ inline float bsdf_pdf(MaterialRef m, float3 wo, float3 wi) {
     }
 }
 
+#ifdef TEST_BROKEN_BSDF_WEIGHT
+/* The negative control of the stress matrix (tests/test_stress.py, pyrt/stress.py): every
+ * sampled BSDF weight 5% too large. pyrt/flatten.py never sets this flag; only the test
+ * passes it, and the code after this point calls the broken sampler instead. */
+inline bool broken_bsdf_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
+    bool ok = bsdf_sample(m, wo, u, s);
+    s->weight *= 1.05f;
+    return ok;
+}
+#define bsdf_sample broken_bsdf_sample
+#endif
+
 #ifdef TEST_KERNELS /* tests/harness.py builds these; renders leave them out */
 /* For tests: sample, evaluate and pdf of one material for a batch of (wo, u). */
 __kernel void bsdf_sample_batch(__global const Material* materials, int material, int count,

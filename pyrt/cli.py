@@ -171,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .compare_cli import add_compare_parser
 
     add_compare_parser(sub)
+    from .stress_cli import add_stress_parser
+
+    add_stress_parser(sub)
     sub.add_parser("devices", help="list OpenCL devices")
     return parser
 
@@ -193,6 +196,10 @@ def main(argv: list[str] | None = None) -> int:
             from .compare_cli import compare_command
 
             return compare_command(args)
+        if args.command == "stress":
+            from .stress_cli import stress_command
+
+            return stress_command(args)
         if args.command in ("reference", "convergence"):
             from . import convergence_cli
 
