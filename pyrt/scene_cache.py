@@ -7,14 +7,17 @@ source of pyrt's own Python modules (the loaders, the flattening and the BVH bui
 entry's contents, and change between versions during development). It lives in
 ``<cache>/scenes/<key>.pyrtscene`` (the cache folder of pyrt/program.py). Its layout:
 
-    MAGIC (8 bytes) | payload length (8, little endian) | SHA-256 of the payload (32) | payload
+    MAGIC (8 bytes) | payload length (8, little endian) | CRC-32 of the payload (4) | payload
 
 where the payload pickles the scene (without its meshes' and images' arrays, which the flat
 scene holds), the FlatScene, and the loader's warnings, which are given again when the entry is
 used. An entry whose magic, length or checksum does not match (truncated, corrupt, another
-format) is rebuilt and replaced, never used. Entries are written to a temporary name and
-renamed, so readers see whole entries only. After each write, the least recently used entries
-go until the folder holds at most ``PYRT_SCENE_CACHE_MB`` megabytes (DEFAULT_LIMIT_MB).
+format) is rebuilt and replaced, never used. (CRC-32, not a cryptographic hash: it finds
+truncation and damage, at 0.07 s for the 153 MB entry of a 1.3M-triangle scene where SHA-256
+took 0.22 s; the cache is the user's own folder, not an adversary's.) Entries are written to a
+temporary name and renamed, so readers see whole entries only. After each write, the least
+recently used entries go until the folder holds at most ``PYRT_SCENE_CACHE_MB`` megabytes
+(DEFAULT_LIMIT_MB).
 """
 
 from __future__ import annotations
@@ -27,14 +30,15 @@ import struct
 import tempfile
 import time
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 from .flatten import FlatScene, flatten
 from .scene import Scene
 
-MAGIC = b"PYRTSC01"
-HEADER = struct.Struct("<8sQ32s")
+MAGIC = b"PYRTSC02"
+HEADER = struct.Struct("<8sQI")
 SUFFIX = ".pyrtscene"
 DEFAULT_LIMIT_MB = 4096
 
@@ -104,7 +108,7 @@ def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
             payload = f.read(length + 1)
     except OSError:
         return None
-    if len(payload) != length or hashlib.sha256(payload).digest() != checksum:
+    if len(payload) != length or zlib.crc32(payload) != checksum:
         return None
     try:
         scene, flat, messages = pickle.loads(payload)
@@ -117,7 +121,7 @@ def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
 
 def _write(path: Path, scene: Scene, flat: FlatScene, messages: list[str]) -> None:
     payload = pickle.dumps((_slim(scene), flat, messages), protocol=5)
-    header = HEADER.pack(MAGIC, len(payload), hashlib.sha256(payload).digest())
+    header = HEADER.pack(MAGIC, len(payload), zlib.crc32(payload))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".entry.", suffix=SUFFIX, dir=path.parent)
     try:

@@ -1,0 +1,157 @@
+"""Whole-process time of ``pyrt render`` on a large mesh against Mitsuba 3, with and without the
+scene cache (issue 16).
+
+    python benchmarks/bench_whole_process.py [--triangles 1310000] [--resolution 320x240]
+            [--spp 32] [--bounces 8] [--repeats 3]
+
+The scene: a displaced sphere of --triangles triangles (pyrt.meshgen, written as binary PLY by
+trimesh) over a diffuse floor under a quad light, path tracer with MIS. Each run is a fresh
+process, timed from start to exit, both renderers on 2 threads, interleaved --repeats times:
+- pyrt --no-cache: loads the PLY and builds the BVH every time;
+- pyrt, warm scene cache: the entry written by a first (untimed) run is read;
+- Mitsuba 3 llvm_ad_rgb: a script that loads the same PLY (Mitsuba's own loader), renders and
+  writes an EXR.
+pyrt's parts (scene load + build or cache read, kernel build, render) come from its summary
+line. The kernel cache is warm for every pyrt run (its cold build is measured elsewhere).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+
+MITSUBA_SCRIPT = """
+import sys, mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+folder, width, height, spp, bounces = sys.argv[1], *map(int, sys.argv[2:6])
+scene = mi.load_dict({
+    "type": "scene",
+    "integrator": {"type": "path", "max_depth": bounces + 1},
+    "sensor": {"type": "perspective", "fov": 40, "fov_axis": "y",
+               "to_world": mi.ScalarTransform4f().look_at(origin=[0, -3.6, 1.2], target=[0, 0, 0],
+                                                          up=[0, 0, 1]),
+               "film": {"type": "hdrfilm", "width": width, "height": height},
+               "sampler": {"type": "independent", "sample_count": spp}},
+    "mesh": {"type": "ply", "filename": folder + "/sphere.ply",
+             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.6}}},
+    "floor": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, -1.2])
+              @ mi.ScalarTransform4f().scale(6),
+              "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.5}}},
+    "light": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate([0, 0, 3])
+              @ mi.ScalarTransform4f().rotate([1, 0, 0], 180) @ mi.ScalarTransform4f().scale(1),
+              "emitter": {"type": "area", "radiance": {"type": "rgb", "value": 8}}},
+})
+image = mi.render(scene)
+mi.util.write_bitmap(folder + "/mitsuba.exr", image)
+"""
+
+
+def write_scene(folder: Path, triangles: int, width: int, height: int, spp: int, bounces: int):
+    import trimesh
+
+    from pyrt import meshgen
+
+    mesh = meshgen.displaced_sphere(triangles)
+    shape = trimesh.Trimesh(
+        mesh.positions, mesh.indices, vertex_normals=mesh.normals, process=False
+    )
+    shape.export(folder / "sphere.ply", encoding="binary")
+    scene = {
+        "camera": {
+            "transform": {"from": [0, -3.6, 1.2], "at": [0, 0, 0], "up": [0, 0, 1]},
+            "vertical fov": 40,
+            "resolution": [width, height],
+        },
+        "sampler": {"type": "independent", "samples": spp},
+        "integrator": {"type": "path tracer mis", "max bounces": bounces},
+        "background": 0,
+        "materials": [
+            {"name": "grey", "type": "diffuse", "color": 0.6},
+            {"name": "floor", "type": "diffuse", "color": 0.5},
+            {"name": "lamp", "type": "emission", "color": 8},
+        ],
+        "surfaces": [
+            {"type": "mesh", "filename": "sphere.ply", "material": "grey"},
+            {"type": "quad", "size": 12, "material": "floor",
+             "transform": [{"translate": [0, 0, -1.2]}]},
+            {"type": "quad", "size": 2, "material": "lamp",
+             "transform": [{"rotate": [180, 1, 0, 0]}, {"translate": [0, 0, 3]}]},
+        ],
+    }  # fmt: skip
+    (folder / "scene.json").write_text(json.dumps(scene))
+    (folder / "mitsuba_run.py").write_text(MITSUBA_SCRIPT)
+
+
+def timed(command: list[str], env: dict) -> tuple[float, str]:
+    start = time.perf_counter()
+    done = subprocess.run(command, env=env, capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"{command[0]} failed: {done.stderr.strip()[-400:]}")
+    return seconds, done.stderr
+
+
+PARTS = re.compile(r"in ([\d.]+) s: .* scene ([\d.]+) s( \(cached\))?; kernel build ([\d.]+) s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--triangles", type=int, default=1_310_000)
+    parser.add_argument("--resolution", default="320x240")
+    parser.add_argument("--spp", type=int, default=32)
+    parser.add_argument("--bounces", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.resolution.split("x"))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        write_scene(folder, args.triangles, width, height, args.spp, args.bounces)
+        env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="2", DRJIT_NUM_THREADS="2", CI="1")
+        env.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
+        env["PYRT_CACHE_DIR"] = os.environ.get("PYRT_CACHE_DIR", str(Path.home() / ".cache/pyrt"))
+        scene = str(folder / "scene.json")
+        pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, "-o", str(folder / "p.exr")]
+        pyrt += ["--no-progress"]
+        mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
+        mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
+        timed(pyrt, env)  # fills the kernel and scene caches
+        timed(mitsuba, env)  # Dr.Jit's kernel cache
+        runs = {"pyrt --no-cache": [], "pyrt (warm scene cache)": [], "mitsuba": []}
+        parts = {name: [] for name in runs if name.startswith("pyrt")}
+        for _ in range(args.repeats):
+            for name, command in (
+                ("pyrt --no-cache", pyrt + ["--no-cache"]),
+                ("pyrt (warm scene cache)", pyrt),
+                ("mitsuba", mitsuba),
+            ):
+                seconds, err = timed(command, env)
+                runs[name].append(seconds)
+                match = PARTS.search(err)
+                if name in parts and match:
+                    render, scene_s, _, build = (match.group(i) for i in range(1, 5))
+                    parts[name].append((float(scene_s), float(build), float(render)))
+    print(f"{args.triangles} triangles, {width}x{height}, {args.spp} spp, {args.bounces} bounces")
+    mitsuba_time = statistics.median(runs["mitsuba"])
+    for name, values in runs.items():
+        median = statistics.median(values)
+        text = f"{name:24s} {median:6.2f} s  Mitsuba/this {mitsuba_time / median:.2f}"
+        if parts.get(name):
+            scene_s, build, render = (
+                statistics.median(p[i] for p in parts[name]) for i in range(3)
+            )
+            text += f"  (scene {scene_s:.2f} s, kernel build {build:.2f} s, render {render:.2f} s)"
+        print(text)
+
+
+if __name__ == "__main__":
+    main()
