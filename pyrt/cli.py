@@ -125,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=_positive_int, help="start a local Dask cluster of N worker processes"
     )
     c.add_argument(
+        "--seeds",
+        help="comma list of seeds: one render each, OUT.seedS.exr (on a cluster, interleaved)",
+    )
+    c.add_argument(
         "--tile-rows",
         type=_positive_int,
         help="rows per tile (default 32 on a cluster); without a cluster, render tile by tile "
@@ -276,7 +280,7 @@ def _sibling(path: Path, tag: str, suffix: str | None = None) -> Path:
 
 
 def render_command(args: argparse.Namespace) -> int:
-    if args.cluster or args.workers or args.more_scenes:
+    if args.cluster or args.workers or args.more_scenes or args.seeds:
         from .cluster_cli import cluster_render_command
 
         return cluster_render_command(args)

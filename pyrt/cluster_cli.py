@@ -17,6 +17,7 @@ from .cli import (
     _check_outputs,
     _denoiser_layers,
     _error,
+    _sibling,
     _tiles_unsupported,
     _write_result,
 )
@@ -36,8 +37,8 @@ def cluster_render_command(args: argparse.Namespace) -> int:
     from .scene import load_scene
 
     if not (args.cluster or args.workers):
-        return _error("several scenes are rendered together on a cluster: add --workers N or "
-                      "--cluster ADDRESS")  # fmt: skip
+        return _error("several scenes or --seeds are rendered together on a cluster: add "
+                      "--workers N or --cluster ADDRESS")  # fmt: skip
     if args.cluster and args.workers:
         return _error("give --cluster (an existing scheduler) or --workers (a local one), not both")
     problem = _tiles_unsupported(args)
@@ -65,6 +66,14 @@ def cluster_render_command(args: argparse.Namespace) -> int:
     except (ImportError, ValueError, RuntimeError) as exc:
         return _error(str(exc))
 
+    seeds = [args.seed]
+    if args.seeds:
+        try:
+            seeds = [int(v) for v in args.seeds.split(",") if v.strip()]
+        except ValueError:
+            return _error(f"--seeds: expected a comma list of whole numbers, got '{args.seeds}'")
+        if not seeds or any(not 0 <= v < 2**32 for v in seeds) or len(set(seeds)) != len(seeds):
+            return _error("--seeds: give distinct seeds in 0 .. 2^32-1")
     plans = []
     for path in scenes:
         try:
@@ -84,6 +93,12 @@ def cluster_render_command(args: argparse.Namespace) -> int:
         layers = tuple(dict.fromkeys(aovs + denoise_layers + (("samples",) if adaptive else ())))
         spp = None if adaptive is not None else (args.spp or scene.samples)
         plans.append((path, scene, adaptive, layers, spp))
+    # every (scene, seed): OUT, or OUT.seedS.exr for each of several seeds
+    jobs = [
+        (plan, seed, out if len(seeds) == 1 else _sibling(out, f"seed{seed}"))
+        for plan, out in zip(plans, outputs, strict=True)
+        for seed in seeds
+    ]
 
     try:
         client = connect(args.cluster, args.workers, args.threads)
@@ -95,14 +110,14 @@ def cluster_render_command(args: argparse.Namespace) -> int:
                 client,
                 path,
                 spp=spp,
-                seed=args.seed,
+                seed=seed,
                 adaptive=adaptive,
                 rows=args.tile_rows or TILE_ROWS,
                 resolution=args.resolution,
                 aovs=layers,
                 device=args.device,
             )
-            for path, _, adaptive, layers, spp in plans
+            for (path, _, adaptive, layers, spp), seed, _ in jobs
         ]
         results = collect(client, pending, _progress_bar(args, sum(p.tiles for p in pending)))
     except ClusterError as exc:
@@ -113,7 +128,7 @@ def cluster_render_command(args: argparse.Namespace) -> int:
         _close(client, own=args.workers is not None)
 
     code = 0
-    for (_, scene, adaptive, layers, _), result, out in zip(plans, results, outputs, strict=True):
+    for ((_, scene, adaptive, layers, _), _, out), result in zip(jobs, results, strict=True):
         if result.stats.samples == 0:
             print(NOTHING_RENDERED, file=sys.stderr)
             code = code or EXIT_INTERRUPTED

@@ -208,3 +208,14 @@ def test_interrupt_keeps_the_finished_tiles(client, scene_path):
         np.testing.assert_array_equal(result.image[a:b], single.image[a:b])
     assert (result.sample_count[~covered] == 0).all()
     assert (result.sample_count[covered] == 32).all()
+
+
+def test_cli_several_seeds(tmp_path, scene_path):
+    out = tmp_path / "out.exr"
+    args = ["render", str(scene_path), "--spp", "4", "--workers", "2", "--seeds", "1,7"]
+    assert cli.main(args + ["-o", str(out), "--no-progress"]) == 0
+    renderer = Renderer(load_scene(scene_path))
+    for seed in (1, 7):
+        image = read_exr(tmp_path / f"out.seed{seed}.exr")["RGB"]
+        np.testing.assert_array_equal(image, renderer.render(spp=4, seed=seed).image)
+    assert not out.exists()
