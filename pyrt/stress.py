@@ -944,6 +944,14 @@ def box_scene(scale: float = 1.0, offset=(0.0, 0.0, 0.0), res=32) -> dict:
     }  # fmt: skip
 
 
+def _obj(directory: Path, triangles: np.ndarray, name: str = "triangles.obj") -> str:
+    """The triangles (T, 3, 3) as an OBJ file (each with its own corners) in the folder."""
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in triangles.reshape(-1, 3)]
+    lines += [f"f {3 * i + 1} {3 * i + 2} {3 * i + 3}" for i in range(len(triangles))]
+    (directory / name).write_text("\n".join(lines) + "\n")
+    return name
+
+
 def _triangles_floor(triangles: np.ndarray) -> list[dict]:
     return [{"type": "triangle", "positions": t.tolist(), "material": "floor"} for t in triangles]
 
@@ -1015,21 +1023,35 @@ def geometry_cases() -> list[Case]:
         Case(
             "degenerate triangles",
             "geometry",
-            {"degenerate": 4},
+            {"mesh": "2 floor + 4 degenerate triangles"},
             "closed form",
-            "rho/pi E cos on a sun-lit floor of 2 triangles; zero-area ones hide nothing",
-            lambda _d: floor_scene(
+            "rho/pi E cos on a sun-lit floor mesh; its zero-area triangles (equal corners, "
+            "collinear, a point, 1e-12 high) hide nothing",
+            lambda d: floor_scene(
                 sun,
                 eye=(0, 0, 3),
                 fov=40,
                 floor=False,
-                extra_surfaces=_triangles_floor(_degenerate_floor()),
+                extra_surfaces=[
+                    {"type": "mesh", "filename": _obj(d, _degenerate_floor()), "material": "floor"}
+                ],
             ),
             spp=8,
             seed=5,
             sample_range=SUN_RANGE,
             ci=True,
             expected=floor_expectation(_sun_floor_value, sub=2, occluded=_outside_square(2.0)),
+        )
+    )
+    cases.append(
+        Case(
+            "zero-area triangle surface",
+            "geometry",
+            {"triangle": "collinear corners"},
+            "unsupported",
+            "a lone triangle surface of zero area: loading must fail with one line",
+            lambda _d: floor_scene(sun, extra_surfaces=_triangles_floor(_degenerate_floor()[3:4])),
+            ci=False,
         )
     )
     cases.append(
