@@ -91,6 +91,24 @@ inline float8 dn_load(__global const float* p, int i) { return *(__global const 
 inline float8 dn_load(__global const float* p, int i) { return vload8(0, p + i); }
 #endif
 
+/* nlm's and jnlm's colour distance of one channel, 8 pixels: (u - v)^2, or with `relative`
+ * (u - v)^2 / (RELATIVE_EPSILON + u^2 + v^2), the relMSE-like distance that makes the strength
+ * a relative difference (pyrt/denoise.py: a dark wall's noise then counts against its own
+ * brightness, not in radiance units that a bright region sets). */
+inline float8 dn_channel_dist2(float8 u, float8 v, bool relative) {
+    float8 e = u - v;
+    return relative ? e * e / (RELATIVE_EPSILON + fma(u, u, v * v)) : e * e;
+}
+
+/* The colour distance summed over the channels, 8 pixels: planes at c and at c + shift. */
+inline float8 dn_color_dist2(__global const float* img, int c, int shift, int plane,
+                             bool relative) {
+    float8 s = dn_channel_dist2(dn_load(img, c), dn_load(img, c + shift), relative);
+    s += dn_channel_dist2(dn_load(img, c + plane), dn_load(img, c + plane + shift), relative);
+    return s + dn_channel_dist2(dn_load(img, c + 2 * plane), dn_load(img, c + 2 * plane + shift),
+                                relative);
+}
+
 /* Squared RGB difference summed over the channels, 8 pixels: planes at c and at c + shift. */
 inline float8 dn_rgb_dist2(__global const float* img, int c, int shift, int plane) {
     float8 e = dn_load(img, c) - dn_load(img, c + shift);
@@ -263,6 +281,7 @@ typedef struct DnPairArgs {
     float albedo_weight; /* over 3: the mean over RGB */
     float inv_h2;
     float bias; /* nlm: 2 sigma^2 */
+    int relative; /* the colour distance is relative (dn_channel_dist2) */
 } DnPairArgs;
 
 /* Weights of one union row: w[v] holds the patch sums of vector v on entry, the weight of
@@ -312,7 +331,7 @@ inline void dn_pair_one(__global const float* img, __global const float* albedo,
             int c = dn_at(g, cx0 - DENOISE_HALO, ry0 - f + i);
             float* row = d + (i & 1) * DP_ROW;
             for (int j = 0; j < nd; ++j)
-                vstore8(dn_rgb_dist2(img, c + 8 * j, shift, g.plane), j, row);
+                vstore8(dn_color_dist2(img, c + 8 * j, shift, g.plane, a.relative), j, row);
         }
         if (i == 0) continue;
         dn_box_row(d + ((i - 1) & 1) * DP_ROW, ring + slot * DP_W, nv, f);
@@ -370,10 +389,8 @@ inline void dn_pair_two(__global const float* img, __global const float* albedo,
 #pragma unroll
                 for (int ch = 0; ch < 3; ++ch) {
                     float8 u = dn_load(img, c + ch * n);
-                    float8 e1 = u - dn_load(img, c + ch * n + shift1);
-                    float8 e2 = u - dn_load(img, c + ch * n + shift2);
-                    s1 = fma(e1, e1, s1);
-                    s2 = fma(e2, e2, s2);
+                    s1 += dn_channel_dist2(u, dn_load(img, c + ch * n + shift1), a.relative);
+                    s2 += dn_channel_dist2(u, dn_load(img, c + ch * n + shift2), a.relative);
                 }
                 vstore8(s1, j, row1);
                 vstore8(s2, j, row2);
@@ -472,8 +489,8 @@ inline void dn_pairs_run(__global const float* img, __global const float* albedo
 
 __kernel void dn_nlm(__global const float* img, __global float* acc, __global float* history,
                      int4 geometry, int2 accg, int4 tile, __global const int4* offsets, int first,
-                     int count, int f, float inv_norm, float inv_h2, float bias) {
-    DnPairArgs a = {inv_norm, 0.0f, 0.0f, inv_h2, bias};
+                     int count, int f, float inv_norm, float inv_h2, float bias, int relative) {
+    DnPairArgs a = {inv_norm, 0.0f, 0.0f, inv_h2, bias, relative};
     dn_pairs_run(img, img, img, acc, history, dn_tiled(geometry, accg, tile), offsets, first,
                  count, f, a, false);
 }
@@ -482,8 +499,9 @@ __kernel void dn_jnlm(__global const float* img, __global const float* albedo,
                       __global const float* normal4, __global float* acc,
                       __global float* history, int4 geometry, int2 accg, int4 tile,
                       __global const int4* offsets, int first, int count, int f, float inv_norm,
-                      float inv_h2, float4 weights) {
-    DnPairArgs a = {weights.x * inv_norm, weights.y, weights.z * (1.0f / 3.0f), inv_h2, 0.0f};
+                      float inv_h2, float4 weights, int relative) {
+    DnPairArgs a = {weights.x * inv_norm, weights.y, weights.z * (1.0f / 3.0f), inv_h2, 0.0f,
+                    relative};
     dn_pairs_run(img, albedo, normal4, acc, history, dn_tiled(geometry, accg, tile), offsets,
                  first, count, f, a, true);
 }

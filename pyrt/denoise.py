@@ -6,7 +6,13 @@ neighbour q = p + o:
 
 ``nlm``: NL-means (Buades, Coll and Morel 2005, "A non-local algorithm for image denoising").
     ``D(p, q)`` = mean over the ``(2 patch_radius + 1)^2`` patch pixels n and over RGB of
-    ``(u(p + n) - u(q + n))^2``; ``w = exp(-max(0, D - 2 sigma^2) / strength^2)``.
+    ``d(u(p + n), u(q + n))``; ``w = exp(-max(0, D - 2 sigma^2) / strength^2)``. The colour
+    distance ``d`` is relative by default, ``d(a, b) = (a - b)^2 / (0.01 + a^2 + b^2)`` (the
+    epsilon of relMSE), so the strength is a relative difference and a dark wall's noise is
+    measured against its own brightness; ``distance="absolute"`` gives ``(a - b)^2`` in
+    radiance units, the classic filter, whose strength a bright region sets: on the HDR
+    Cornell box it averaged bright neighbours into dark walls and raised relMSE (numbers in
+    benchmarks/README.md, "Denoisers: relative colour distance").
 
 ``jnlm``: joint NL-means with normal and albedo features (seed distance).
     ``distance = color_weight * D(p, q) + normal_weight * (1 - cos(n_p, n_q))
@@ -37,9 +43,11 @@ Parameters (all three take ``search_radius`` and ``patch_radius``):
 ============== ======= ========================================================================
 search_radius  10      window radius r: (2r + 1)^2 neighbours (21 x 21), 0 <= r <= 64
 patch_radius   3       patch radius f: (2f + 1)^2 pixels (7 x 7), 0 <= f <= 8
-strength       0.1     nlm: h of exp(-distance / h^2), in radiance units (scale it with the
-                       image's brightness), > 0
-strength       0.2     jnlm: the same h; the features keep edges that a larger h would blur
+strength       0.18    nlm: h of exp(-distance / h^2), a relative difference (0.1 in radiance
+                       units with distance="absolute"), > 0
+strength       0.2     jnlm: the same h (0.2 with distance="absolute"); the features keep edges
+                       that a larger h would blur
+distance       relative nlm, jnlm: the colour distance, "relative" or "absolute" (above)
 sigma          0       nlm: noise standard deviation subtracted from D as 2 sigma^2 (>= 0)
 color_weight   1       jnlm: weight of the colour patch distance (>= 0)
 normal_weight  1       jnlm: weight of 1 - cos between the normals (>= 0)
@@ -53,9 +61,10 @@ eps            1e-10   vnlm: keeps a zero-variance pixel's denominator positive,
 
 k = 0.45, k_f = 0.6 and tau = 1e-3 are the colour and feature settings of RKZ 2012 and RMZ 2013
 as we read those papers; eps = 1e-10 and alpha = 1 are those of the final filter pass in the
-authors' released NL-means code (its distance kernel, in pbrt). The strengths of nlm and jnlm
-were chosen on the Cornell box (benchmarks/README_denoise.md); they are in radiance units,
-unlike vnlm's parameters, whose distances are normalized by the variance.
+authors' released NL-means code (its distance kernel, in pbrt). The relative strengths of nlm
+(0.18) and jnlm (0.2) are the best of 0.1 .. 0.8 on the Cornell box at 160x120 and 320x240 and
+the three metals at 160x120, 8 and 32 spp (benchmarks/README.md); vnlm's distances are
+normalized by the variance instead.
 
 Borders are clamp-to-edge: the image is extended by its nearest edge pixel, for the search
 window and for the patches around it (p + n and q + n read u at the clamped position). The
@@ -189,6 +198,21 @@ def _radii(method: str, search_radius: object, patch_radius: object) -> tuple[in
     return r, _radius(method, "patch_radius", patch_radius, MAX_PATCH_RADIUS)
 
 
+DISTANCES = ("relative", "absolute")
+# default strengths of nlm and jnlm by colour distance (benchmarks/README.md, "Denoisers")
+NLM_STRENGTH = {"relative": 0.18, "absolute": 0.1}
+JNLM_STRENGTH = {"relative": 0.2, "absolute": 0.2}
+
+
+def _distance(method: str, distance: object) -> bool:
+    """Whether the colour distance is relative; a one-line ValueError for another name."""
+    if distance not in DISTANCES:
+        raise ValueError(
+            f"{method}: distance must be one of {', '.join(DISTANCES)}, got {distance!r}"
+        )
+    return distance == "relative"
+
+
 def _norm(f: int) -> np.float32:
     """1 / (the number of values a patch distance averages): (2f + 1)^2 pixels x 3 channels."""
     return np.float32(1.0 / (3 * (2 * f + 1) ** 2))
@@ -291,11 +315,15 @@ class Denoiser:
         color: np.ndarray,
         search_radius: int = 10,
         patch_radius: int = 3,
-        strength: float = 0.1,
+        strength: float | None = None,
         sigma: float = 0.0,
+        distance: str = "relative",
     ) -> np.ndarray:
         """NL-means of an (H, W, 3) image (the module docstring has the formula)."""
         r, f = _radii("nlm", search_radius, patch_radius)
+        relative = _distance("nlm", distance)
+        if strength is None:
+            strength = NLM_STRENGTH[distance]
         h = _number("nlm", "strength", strength, positive=True)
         s = _number("nlm", "sigma", sigma, positive=False)
         color = _image("nlm", "color", color)
@@ -303,6 +331,7 @@ class Denoiser:
         img = self._pad("img", color, grid)
         acc = self._start(img, grid, halves=1)
         tail = [np.int32(f), _norm(f), np.float32(1.0 / (h * h)), np.float32(2.0 * s * s)]
+        tail.append(np.int32(relative))
         history = self._history(grid, r)
         self._run("dn_nlm", [img, acc, history, *grid.args(self.tile, r)], tail, grid, r, True)
         return self._resolve(acc, grid, halves=1)
@@ -314,14 +343,18 @@ class Denoiser:
         normal: np.ndarray,
         search_radius: int = 10,
         patch_radius: int = 3,
-        strength: float = 0.2,
+        strength: float | None = None,
         color_weight: float = 1.0,
         normal_weight: float = 1.0,
         albedo_weight: float = 1.0,
+        distance: str = "relative",
     ) -> np.ndarray:
         """Joint NL-means with albedo and normal features (the module docstring has it)."""
         m = "jnlm"
         r, f = _radii(m, search_radius, patch_radius)
+        relative = _distance(m, distance)
+        if strength is None:
+            strength = JNLM_STRENGTH[distance]
         h = _number(m, "strength", strength, positive=True)
         weights = (
             _number(m, "color_weight", color_weight, positive=False),
@@ -337,6 +370,7 @@ class Denoiser:
         nrm = self._pad_normals(normal, grid)
         acc = self._start(img, grid, halves=1)
         tail = [np.int32(f), _norm(f), np.float32(1.0 / (h * h)), cltypes.make_float4(*weights, 0)]
+        tail.append(np.int32(relative))
         args = [img, alb, nrm, acc, self._history(grid, r), *grid.args(self.tile, r)]
         self._run("dn_jnlm", args, tail, grid, r, half=True)
         return self._resolve(acc, grid, halves=1)

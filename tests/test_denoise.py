@@ -43,14 +43,16 @@ def _patch_mean(per_pixel, f: int) -> np.ndarray:
     return total / (2 * f + 1) ** 2
 
 
-def _color_distance(up, n, shape, f, oy, ox) -> np.ndarray:
-    """mean over the patch and RGB of (u(p + n) - u(p + o + n))^2, u clamped to its edge (up:
-    u padded by n >= r + f)."""
+def _color_distance(up, n, shape, f, oy, ox, relative=False) -> np.ndarray:
+    """mean over the patch and RGB of d(u(p + n), u(p + o + n)), u clamped to its edge (up:
+    u padded by n >= r + f); d(a, b) = (a - b)^2, or (a - b)^2 / (0.01 + a^2 + b^2) when
+    relative."""
 
     def term(ny, nx):
         a = _shifted(up, n, shape, ny, nx)
         b = _shifted(up, n, shape, oy + ny, ox + nx)
-        return ((a - b) ** 2).mean(axis=2)
+        d = (a - b) ** 2
+        return (d / (0.01 + a * a + b * b) if relative else d).mean(axis=2)
 
     return _patch_mean(term, f)
 
@@ -67,11 +69,11 @@ def _filter(u, weights_of, r):
     return num / den[..., None]
 
 
-def ref_nlm(u, r, f, h, sigma=0.0):
+def ref_nlm(u, r, f, h, sigma=0.0, relative=False):
     up = _pad(u, r + f)
 
     def weights(oy, ox):
-        d = _color_distance(up, r + f, u.shape, f, oy, ox)
+        d = _color_distance(up, r + f, u.shape, f, oy, ox, relative)
         return np.exp(-np.maximum(0.0, d - 2 * sigma**2) / h**2)
 
     return _filter(u, weights, r)
@@ -84,14 +86,14 @@ def _unit_normals(n):
     return np.where(zero[..., None], 0.0, n / np.maximum(length, 1e-300)), zero
 
 
-def ref_jnlm(u, albedo, normal, r, f, h, cw=1.0, nw=1.0, aw=1.0):
+def ref_jnlm(u, albedo, normal, r, f, h, cw=1.0, nw=1.0, aw=1.0, relative=False):
     unit, zero = _unit_normals(normal)
     up, zp = _pad(unit, r), _pad(zero[..., None].astype(float), r)[..., 0]
     ap = _pad(albedo, r)
     cp = _pad(u, r + f)
 
     def weights(oy, ox):
-        d = cw * _color_distance(cp, r + f, u.shape, f, oy, ox)
+        d = cw * _color_distance(cp, r + f, u.shape, f, oy, ox, relative)
         uq = _shifted(up, r, u.shape, oy, ox)
         zq = _shifted(zp[..., None], r, u.shape, oy, ox)[..., 0] > 0.5
         cos = np.where(zero & zq, 1.0, np.where(zero | zq, 0.0, (unit * uq).sum(axis=2)))
@@ -227,22 +229,28 @@ def _close(out, ref, r=3, scale=1.0):
 # against the references
 
 
+@pytest.mark.parametrize("distance", ["absolute", "relative"])
 @pytest.mark.parametrize("f", [1, 2])
-def test_nlm_matches_reference(denoisers, f):
+def test_nlm_matches_reference(denoisers, f, distance):
     color, _, _ = _scene()
+    relative = distance == "relative"
     for r, h, sigma in ((3, 0.12, 0.0), (2, 0.2, 0.05)):
-        out = denoisers.nl_means(color, search_radius=r, patch_radius=f, strength=h, sigma=sigma)
-        _close(out, ref_nlm(color, r, f, h, sigma))
+        out = denoisers.nl_means(
+            color, search_radius=r, patch_radius=f, strength=h, sigma=sigma, distance=distance
+        )
+        _close(out, ref_nlm(color, r, f, h, sigma, relative))
 
 
+@pytest.mark.parametrize("distance", ["absolute", "relative"])
 @pytest.mark.parametrize("f", [1, 2])
-def test_jnlm_matches_reference(denoisers, f):
+def test_jnlm_matches_reference(denoisers, f, distance):
     color, albedo, normal = _scene()
-    out = denoisers.joint_nl_means(color, albedo, normal, 3, f, strength=0.15)
-    _close(out, ref_jnlm(color, albedo, normal, 3, f, 0.15))
+    relative = distance == "relative"
+    out = denoisers.joint_nl_means(color, albedo, normal, 3, f, strength=0.15, distance=distance)
+    _close(out, ref_jnlm(color, albedo, normal, 3, f, 0.15, relative=relative))
     args = dict(strength=0.3, color_weight=0.5, normal_weight=2.0, albedo_weight=4.0)
-    out = denoisers.joint_nl_means(color, albedo, normal, 3, f, **args)
-    _close(out, ref_jnlm(color, albedo, normal, 3, f, 0.3, 0.5, 2.0, 4.0))
+    out = denoisers.joint_nl_means(color, albedo, normal, 3, f, distance=distance, **args)
+    _close(out, ref_jnlm(color, albedo, normal, 3, f, 0.3, 0.5, 2.0, 4.0, relative))
 
 
 @pytest.mark.parametrize("f", [1, 2])
@@ -264,19 +272,19 @@ def test_large_search_radius(dn_small):
     """Windows far wider than the image (the clamped border repeated) and the widest union rows
     of the offset pairs (r = 64: MAX_SEARCH_RADIUS)."""
     color, albedo, normal = _scene(h=12, w=17, seed=6)
-    _close(dn_small.nl_means(color, 64, 0, 0.3), ref_nlm(color, 64, 0, 0.3), r=64)
+    _close(dn_small.nl_means(color, 64, 0, 0.3), ref_nlm(color, 64, 0, 0.3, relative=True), r=64)
     out = dn_small.joint_nl_means(color, albedo, normal, 20, 1, 0.3)
-    _close(out, ref_jnlm(color, albedo, normal, 20, 1, 0.3), r=20)
+    _close(out, ref_jnlm(color, albedo, normal, 20, 1, 0.3, relative=True), r=20)
     b = _halves(9, 11, seed=8)
     _close(dn_small.variance_aware(b, 12, 1), ref_vnlm(b, 12, 1), r=12)
 
 
 def test_one_pixel_wide_and_radius_zero(dn):
     color, albedo, normal = _scene(h=9, w=1)
-    _close(dn.nl_means(color, 3, 2, 0.2), ref_nlm(color, 3, 2, 0.2))
+    _close(dn.nl_means(color, 3, 2, 0.2), ref_nlm(color, 3, 2, 0.2, relative=True))
     _close(
         dn.joint_nl_means(color, albedo, normal, 2, 1, 0.2),
-        ref_jnlm(color, albedo, normal, 2, 1, 0.2),
+        ref_jnlm(color, albedo, normal, 2, 1, 0.2, relative=True),
     )
     # no window: every filter returns its input (vnlm: the mean of the halves)
     np.testing.assert_array_equal(dn.nl_means(color, 0, 3), color)
@@ -384,8 +392,12 @@ def test_each_filter_lowers_the_error():
     variance = np.full_like(noisy, sigma**2)
     halves = DenoiseBuffers(noisy, variance, a, b, albedo, normal)
     outputs = {
-        "nlm": dn.nl_means(noisy, strength=sigma, sigma=sigma),
-        "jnlm": dn.joint_nl_means(noisy, albedo, normal, strength=1.2 * sigma),
+        # in radiance units: strengths of the noise's size
+        "nlm": dn.nl_means(noisy, strength=sigma, sigma=sigma, distance="absolute"),
+        "jnlm": dn.joint_nl_means(noisy, albedo, normal, strength=1.2 * sigma, distance="absolute"),
+        # relative: the defaults
+        "nlm relative": dn.nl_means(noisy),
+        "jnlm relative": dn.joint_nl_means(noisy, albedo, normal),
         "vnlm": dn.variance_aware(halves),
     }
     for name, out in outputs.items():
@@ -407,8 +419,10 @@ def test_required_buffers_and_denoise():
     out = denoise("vnlm", b, search_radius=2, patch_radius=1)
     _close(out, ref_vnlm(b, 2, 1))
     out = denoise("jnlm", b, search_radius=2, strength=0.2)
-    _close(out, ref_jnlm(b.color, b.albedo, b.normal, 2, 3, 0.2))
+    _close(out, ref_jnlm(b.color, b.albedo, b.normal, 2, 3, 0.2, relative=True))
     out = denoise("nlm", b, search_radius=2, patch_radius=1, strength=0.2)
+    _close(out, ref_nlm(b.color, 2, 1, 0.2, relative=True))
+    out = denoise("nlm", b, search_radius=2, patch_radius=1, strength=0.2, distance="absolute")
     _close(out, ref_nlm(b.color, 2, 1, 0.2))
 
 
@@ -447,6 +461,8 @@ def test_bad_parameters_and_input(dn):
         (lambda: dn.nl_means(color, patch_radius=9), "patch_radius"),
         (lambda: dn.nl_means(color, search_radius=2.5), "search_radius"),
         (lambda: dn.nl_means(color, strength=0), "strength"),
+        (lambda: dn.nl_means(color, distance="far"), "distance"),
+        (lambda: dn.joint_nl_means(color, color, color, distance=None), "distance"),
         (lambda: dn.nl_means(color, strength=-0.1), "strength"),
         (lambda: dn.nl_means(color, strength=float("nan")), "strength"),
         (lambda: dn.nl_means(bad), "non-finite"),
