@@ -7,7 +7,8 @@ Device half: kernels/geometry.cl. Every darts transform is baked into world spac
 - ``disk``: ``radius`` (default 1) in the local xy plane; normal local +z.
 - ``sphere``: ``radius`` (default 1) at the local origin. Its transform must scale uniformly.
 - ``triangle``: ``positions`` (three points), optional ``normals`` and ``uvs`` (three each).
-- ``mesh``: ``filename``, relative to the scene file: OBJ (pyrt/obj.py), or PLY, STL, glTF/GLB
+- ``mesh``: ``filename``, relative to the scene file: OBJ (pyrt/obj.py), binary PLY
+  (pyrt/ply.py; ASCII PLY and what that reader leaves out through trimesh), or STL, glTF/GLB
   through trimesh. ``vertex colorspace`` (darts: how ``v x y z r g b`` colors are stored; the
   exporter writes it) must be a string and is otherwise unused: pyrt has no vertex colors yet.
 
@@ -37,6 +38,7 @@ from . import layout
 from .errors import SceneWarning
 from .jsonpath import Node
 from .obj import ObjError, ObjMesh, read_obj
+from .ply import PlyError, PlyUnsupported, read_ply
 from .transform import transform_normal, transform_point, transform_vector
 
 
@@ -188,6 +190,9 @@ def load_mesh(
         filename_node.fail(f"mesh file '{filename}' {problem} (looked in {path})")
     if path.suffix.lower() == ".obj":
         positions, faces, normals, uvs, face_material = _read_obj(node, path, material, named)
+    elif path.suffix.lower() == ".ply":
+        positions, faces, normals, uvs = _read_ply(filename_node, path)
+        face_material = np.full(len(faces), material)
     else:
         positions, faces, normals, uvs = _read_with_trimesh(filename_node, path)
         face_material = np.full(len(faces), material)
@@ -229,6 +234,33 @@ def _read_obj(
         filename_node.fail(f"mesh '{filename}' contains no triangles")
     face_material = _usemtl_materials(node, obj, material, named or {})
     return obj.positions, obj.triangles, obj.normals, obj.uvs, face_material
+
+
+def _read_ply(
+    filename_node: Node, path: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Binary PLY through pyrt/ply.py; what it does not handle (ASCII PLY, per-corner uv
+    lists, ...) through trimesh, as before."""
+    filename = filename_node.as_str()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        filename_node.fail(f"cannot read mesh '{filename}': {exc.strerror or exc}")
+    try:
+        ply = read_ply(data)
+    except PlyUnsupported:
+        return _read_with_trimesh(filename_node, path)
+    except PlyError as exc:
+        filename_node.fail(f"cannot read mesh '{filename}': {exc}")
+    if not len(ply.triangles):
+        filename_node.fail(f"mesh '{filename}' contains no triangles")
+    finite = np.isfinite(ply.positions).all(axis=1)
+    if not finite.all():
+        bad = int(np.argmin(finite))
+        filename_node.fail(f"mesh '{filename}' has a non-finite vertex {bad}")
+    # normalized as the trimesh path's placement in the file (the identity) does
+    normals = None if ply.normals is None else transform_normal(np.eye(4), ply.normals)
+    return ply.positions, ply.triangles, normals, ply.uvs
 
 
 def _usemtl_materials(
