@@ -347,7 +347,7 @@ def sky_quad_expectation(local_value: Callable[[np.ndarray], np.ndarray], sub=1)
     return expected
 
 
-def microfacet_expectation(make_lobes, ax, ay, nodes=64, flip=False):
+def microfacet_expectation(make_lobes, ax, ay, nodes=48, flip=False):
     """sky_quad_expectation of a microfacet albedo, plus the quadrature's error (2n against n
     nodes at the pixel centres) in the slack."""
 
@@ -447,7 +447,7 @@ def dielectric_cases() -> list[Case]:
         cases.append(Case(
             f"dielectric smooth ior {ior:g}", "dielectrics", {"ior": ior, "view": 45},
             "closed form", "F + (1 - F) / ior^2 (Fresnel), sky-lit quad",
-            lambda _d, m=material: sky_quad_scene(m, 45.0), spp=32, seed=2, ci=ci,
+            lambda _d, m=material: sky_quad_scene(m, 45.0), spp=128, seed=2, ci=ci,
             energy_bound=1.0, sample_range=1.0,
             expected=sky_quad_expectation(_smooth_dielectric_value(ior, False), sub=2),
         ))  # fmt: skip
@@ -458,7 +458,7 @@ def dielectric_cases() -> list[Case]:
             f"dielectric rough ior {ior:g} alpha {alpha:g}", "dielectrics",
             {"ior": ior, "alpha": alpha, "view": 45}, "closed form",
             "GGX quadrature: F G2/G1 reflected + (1 - F) G2/G1 / ior^2 refracted, sky-lit quad",
-            lambda _d, m=material: sky_quad_scene(m, 45.0), spp=64, seed=2, ci=ci,
+            lambda _d, m=material: sky_quad_scene(m, 45.0), spp=128, seed=2, ci=ci,
             energy_bound=1.0, sample_range=1.0,
             expected=microfacet_expectation(lambda n=ior, a=alpha: dielectric_lobes(a, a, n),
                                             alpha, alpha)))  # fmt: skip
@@ -471,14 +471,14 @@ def dielectric_cases() -> list[Case]:
             {"ior": ior, "view": view, "fov": fov, "side": "inside"}, "closed form",
             "F(1/ior) + (1 - F) ior^2 (TIR: F = 1), quad seen from inside",
             lambda _d, m=material, v=view, f=fov: sky_quad_scene(m, v, below=True, fov=f),
-            spp=32, seed=2, ci=ci, energy_bound=ior**2, sample_range=ior**2,
+            spp=128, seed=2, ci=ci, energy_bound=ior**2, sample_range=ior**2,
             expected=sky_quad_expectation(_smooth_dielectric_value(ior, True), sub=4)))  # fmt: skip
     material = {"type": "rough dielectric", "ior": 1.5, "alpha": 0.3}
     cases.append(Case(
         "dielectric rough TIR ior 1.5 view 60", "dielectrics",
         {"ior": 1.5, "alpha": 0.3, "view": 60, "side": "inside"}, "closed form",
         "GGX quadrature from inside (eta = 1/ior, refraction times ior^2)",
-        lambda _d: sky_quad_scene(material, 60.0, below=True), spp=64, seed=2, ci=False,
+        lambda _d: sky_quad_scene(material, 60.0, below=True), spp=128, seed=2, ci=False,
         energy_bound=2.25, sample_range=2.25,
         expected=microfacet_expectation(lambda: dielectric_lobes(0.3, 0.3, 1 / 1.5), 0.3, 0.3,
                                         flip=True)))  # fmt: skip
@@ -1326,7 +1326,7 @@ def agreement(
                 if np.isfinite(e.count).all():
                     samples = _blocks(np.broadcast_to(e.count, shape), b)
                     v_mean = _blocks(e.var, b) / n**2
-                    bound = bound + bernstein(v_mean, samples / n, sample_range, level / 2)
+                    bound = bound + bernstein(v_mean, samples, sample_range, level / 2)
         ratio = (np.abs(m - r) - s) / np.maximum(bound, 1e-30)
         worst = max(worst, float(ratio.max()))
         for idx in zip(*np.nonzero(ratio > 1.0), strict=True):
@@ -1354,7 +1354,7 @@ def energy_excess(est: Estimate, bound: float, blocks: int, sample_range: float 
         if sample_range is None:
             allow = z * np.sqrt(v_mean + (ROUNDING * bound) ** 2)
         else:
-            samples = _blocks(np.broadcast_to(est.count, est.mean.shape), b) / n
+            samples = _blocks(np.broadcast_to(est.count, est.mean.shape), b)
             allow = ROUNDING * bound * z + bernstein(v_mean, samples, sample_range,
                                                      _per_test_level(tests))  # fmt: skip
         worst = max(worst, float(((m - bound) / np.maximum(allow, 1e-30)).max()))
@@ -1402,6 +1402,9 @@ def run_case(case: Case, extra_flags: frozenset[str] = frozenset()) -> CaseResul
     return result
 
 
+_EXPECTED: dict[tuple[str, bytes], Expectation] = {}
+
+
 def _run(case: Case, tmp: Path, result: CaseResult, extra_flags) -> None:
     data = case.scene(tmp)
     if case.check == "unsupported":
@@ -1444,7 +1447,10 @@ def _run(case: Case, tmp: Path, result: CaseResult, extra_flags) -> None:
             )
     ref, slack = None, 0.0
     if case.expected is not None:
-        e = case.expected(renderer.flat.camera)
+        key = (case.name, renderer.flat.camera.tobytes())
+        if key not in _EXPECTED:  # the negative control renders a case again: compute once
+            _EXPECTED[key] = case.expected(renderer.flat.camera)
+        e = _EXPECTED[key]
         ref, slack = Estimate.exact(e.image), e.slack
     elif case.neighbour is not None:
         twin = load(case.neighbour(tmp), tmp)

@@ -59,7 +59,7 @@ CONTROL = [
     "conductor alpha 1",
     "dielectric smooth ior 3",
     "dielectric TIR ior 1.5 view 45",
-    "mesh 2e+04 triangles",
+    "mesh 20000 triangles",
 ]
 
 
