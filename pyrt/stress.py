@@ -268,6 +268,7 @@ class Case:
     # where every sample lies in an interval this wide (an albedo-1 furnace's weights in
     # [0, 1]), the bounds are empirical Bernstein bounds, valid for skewed samples
     sample_range: float | None = None
+    note: str = ""  # what a failure is known to come from (the table prints it)
 
 
 @dataclass
@@ -294,6 +295,7 @@ class CaseResult:
     rss_growth_mib: float = 0.0
     failures: list[str] = field(default_factory=list)
     error: str = ""  # the one-line load error of an unsupported case
+    note: str = ""
 
     def as_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -1018,7 +1020,18 @@ def geometry_cases() -> list[Case]:
         "scene 1e6 from the origin", "geometry", {"offset": 1e6, "scale": 16}, "neighbour",
         "the same box (scale 16, float32-exact coordinates) at the origin",
         lambda _d: box_scene(16.0, (1e6, 1e6, 1e6)), spp=32, seed=5, ci=False,
-        neighbour=lambda _d: box_scene(16.0), neighbour_spp=32, blocks=2))  # fmt: skip
+        neighbour=lambda _d: box_scene(16.0), neighbour_spp=32, blocks=2,
+        note="known: offset_origin (kernels/common.h) spawns rays 2e-6 max|p| off the surface, "
+        "2 units at 1e6, 3% of this 64-unit box, so shadow rays start past contact occluders "
+        "(the image is 6.8% too bright; with 5e-7 it was 1.8%). float32 holds p only to ~0.06 "
+        "there, so a smaller constant cannot fix it: that needs coordinates relative to the "
+        "camera or the scene's centre (flatten). The 4096-unit box at 1e6 passes."))  # fmt: skip
+    cases.append(Case(
+        "scene 1e6 from the origin, 4096 units wide", "geometry",
+        {"offset": 1e6, "scale": 1024}, "neighbour",
+        "the same box (scale 1024, float32-exact coordinates) at the origin",
+        lambda _d: box_scene(1024.0, (1e6, 1e6, 1e6)), spp=32, seed=5, ci=False,
+        neighbour=lambda _d: box_scene(1024.0), neighbour_spp=32, blocks=2))  # fmt: skip
     cases.append(
         Case(
             "degenerate triangles",
@@ -1378,7 +1391,7 @@ def run_case(case: Case, extra_flags: frozenset[str] = frozenset()) -> CaseResul
     """Render one case in a fresh Renderer and hold it to its checks. ``extra_flags`` are
     added to the kernel build: the tests' negative control passes BROKEN_BSDF_WEIGHT."""
     result = CaseResult(case.name, case.group, case.params, case.check, case.reference, False,
-                        spp=case.spp)  # fmt: skip
+                        spp=case.spp, note=case.note)  # fmt: skip
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracing = tracemalloc.is_tracing()
     if not tracing:
@@ -1554,4 +1567,8 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, device: str
             f"| {r.group} | {r.name} | {params} | {r.check}: {r.reference} | {spp} | {dropped} "
             f"| {energy} | {z} | {status} | {times} | {memory} |"
         )
+    notes = [r for r in results if r.note and not r.passed]
+    if notes:
+        lines += ["", "## Failures and their causes", ""]
+        lines += [f"- {r.name}: {r.note}" for r in notes]
     return "\n".join(lines) + "\n"
