@@ -199,11 +199,7 @@ def load_mesh(
     world = transform_point(m, positions)
     if not np.all(np.isfinite(world)):
         filename_node.fail(f"mesh '{filename}' has a vertex that is not finite after its transform")
-    corners = world[faces]
-    doubled_area = np.linalg.norm(
-        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
-    )
-    if not np.any(doubled_area > 0.0):
+    if not _any_area(world, faces):
         filename_node.fail(
             f"mesh '{filename}' has zero area (all {len(faces)} triangles are degenerate)"
         )
@@ -215,6 +211,19 @@ def load_mesh(
     if uvs is not None:
         uvs = np.where(np.isfinite(uvs), uvs, 0.0)
     return _split_by_material(world, faces, shading_normals, uvs, face_material)
+
+
+def _any_area(world: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether some triangle has an area (the first thousand are tried first: a big mesh
+    usually has one there, and the whole mesh is only needed when it does not)."""
+    for part in (faces[:1000], faces[1000:]):
+        corners = world[part]
+        doubled_area = np.linalg.norm(
+            np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+        )
+        if np.any(doubled_area > 0.0):
+            return True
+    return False
 
 
 def _read_obj(
@@ -325,9 +334,10 @@ def _split_by_material(
 ) -> list[Mesh]:
     """One Mesh per material, in the order of their first face, each with the vertices its
     faces use (a Mesh has one material, which flatten, the lights and compare.py read)."""
+    if np.all(face_material == face_material[0]):
+        # one material (every PLY, STL and glTF mesh): no sorting of the faces
+        return [Mesh(world, faces, int(face_material[0]), normals, uvs)]
     kinds, first = np.unique(face_material, return_index=True)
-    if len(kinds) == 1:
-        return [Mesh(world, faces, int(kinds[0]), normals, uvs)]
     order = np.argsort(face_material, kind="stable")
     bounds = np.searchsorted(face_material[order], kinds)
     meshes = []

@@ -145,12 +145,20 @@ class _Reader:
         self.head, self.kind = head, kind
 
     def section(self, kind: int) -> tuple[np.ndarray, np.ndarray]:
-        """The lines of one kind without their keyword, each ending in a newline, as one byte
-        array; and the index of each of those lines in the file."""
+        """The lines of one kind without their keyword (or with it blanked), each ending in a
+        newline, as one byte array; and the index of each of those lines in the file."""
         lines = np.flatnonzero(self.kind == kind)
         if not len(lines):
             return np.zeros(0, np.uint8), lines
         keyword = 2 if kind in (_VT, _VN) else 1
+        first, last = int(lines[0]), int(lines[-1])
+        if last - first + 1 == len(lines):
+            # one block of lines, as exporters write them: a copy with the keywords as spaces
+            base = self.starts[first]
+            out = self.buf[base : self.ends[last] + 1].copy()
+            for k in range(keyword):
+                out[self.head[lines] - base + k] = _SPACE
+            return out, lines
         lengths = self.ends - self.starts + 1
         owner = np.repeat(self.kind == kind, lengths)
         for k in range(keyword):

@@ -299,15 +299,18 @@ def _faces(
             return np.zeros((0, 3), np.int64), offset + n * size
         corners = records["i"].reshape(n, first)
         return _triangulate({first: (np.arange(n), corners)}, vertices), offset + n * size
-    if uniform:  # every face that fits is like the first: the file is cut short
-        promised = offset + n * size
-        for e in after:
-            promised += e.length * e.record().itemsize
-        raise PlyError(
-            f"the file ends at byte {len(data)} inside face {fit} of {n}, "
-            f"its header promises {promised}"
-        )
-    starts, counts = _scan(data, offset, n, prefix, lst.count, isize, suffix)
+    if uniform:
+        # every face that fits is like the first (so those are the first faces): the file is
+        # cut short, or its last faces have fewer corners; the scan tells
+        promised = offset + n * size + sum(e.length * e.record().itemsize for e in after)
+        try:
+            starts, counts = _scan(data, offset, n, prefix, lst.count, isize, suffix)
+        except PlyError as exc:
+            raise PlyError(
+                f"{exc}, its header promises {promised} if all are like face 0"
+            ) from None
+    else:
+        starts, counts = _scan(data, offset, n, prefix, lst.count, isize, suffix)
     groups = {}
     buf = np.frombuffer(data, np.uint8)
     for c in np.unique(counts):

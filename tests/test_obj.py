@@ -14,7 +14,7 @@ import pytest
 from harness import scene_from_dict
 
 import pyrt
-from pyrt import layout
+from pyrt import layout, meshgen
 from pyrt.errors import SceneError, SceneWarning
 from pyrt.flatten import flatten
 from pyrt.obj import read_obj
@@ -486,23 +486,23 @@ def test_open_flat_shaded_mesh_with_a_medium_is_an_error(tmp_path):
 TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n"
 
 
-@pytest.mark.parametrize(
-    "face, problem",
-    [
-        ("f 1 2 4", "vertex index 4 is out of range (3 defined)"),
-        ("f 1 2 -4", "vertex index -4 is out of range (3 defined)"),
-        ("f 1 2 0", "index 0 (OBJ indices start at 1)"),
-        ("f 1 2 three", "'three' is not an index"),
-        ("f 1 2 3.0", "'3.0' is not an index"),
-        ("f 1 2-3", "'2-3' is not an index"),
-        ("f 1/1 2/2 3/1", "texture index 2 is out of range (1 defined)"),
-        ("f 1//1 2//1 3//9", "normal index 9 is out of range (1 defined)"),
-        ("f 1 2", "a face needs at least 3 corners"),
-        ("f 1/1/1/1 2 3", "a face corner has more than three indices"),
-        ("f /1 2/1 3/1", "a face corner has no vertex index"),
-        ("f", "'f' without values"),
-    ],
-)
+FACE_PROBLEMS = [
+    ("f 1 2 4", "vertex index 4 is out of range (3 defined)"),
+    ("f 1 2 -4", "vertex index -4 is out of range (3 defined)"),
+    ("f 1 2 0", "index 0 (OBJ indices start at 1)"),
+    ("f 1 2 three", "'three' is not an index"),
+    ("f 1 2 3.0", "'3.0' is not an index"),
+    ("f 1 2-3", "'2-3' is not an index"),
+    ("f 1/1 2/2 3/1", "texture index 2 is out of range (1 defined)"),
+    ("f 1//1 2//1 3//9", "normal index 9 is out of range (1 defined)"),
+    ("f 1 2", "a face needs at least 3 corners"),
+    ("f 1/1/1/1 2 3", "a face corner has more than three indices"),
+    ("f /1 2/1 3/1", "a face corner has no vertex index"),
+    ("f", "'f' without values"),
+]
+
+
+@pytest.mark.parametrize("face, problem", FACE_PROBLEMS)
 def test_broken_face_lines_name_the_file_and_line(tmp_path, face, problem):
     obj = TRIANGLE + "f 1 2 3\r\n# a comment\n\n" + face + "\nf 1 2 3\n"
     with pytest.raises(SceneError) as err:
@@ -528,6 +528,55 @@ def test_broken_vertex_lines_name_the_file_and_line(tmp_path, line, problem):
     with pytest.raises(SceneError) as err:
         mesh_scene(tmp_path, obj)
     assert f"mesh 'mesh.obj': {problem} (line 8: {line})" in str(err.value)
+
+
+@pytest.mark.parametrize("face, problem", FACE_PROBLEMS)
+def test_broken_face_lines_in_one_block_of_face_lines(tmp_path, face, problem):
+    """The same errors and lines where the f lines are one block (read as one slice of the
+    file) rather than lines between others."""
+    obj = TRIANGLE + "f 1 2 3\nf 1 2 3\n" + face + "\nf 1 2 3\n"
+    with pytest.raises(SceneError) as err:
+        mesh_scene(tmp_path, obj)
+    assert f"mesh 'mesh.obj': {problem} (line 8: {face})" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "lines, number, problem",
+    [
+        (["v 0 0 0", "v 1 2", "v 0 1 0"], 2, "a vertex needs at least 3 values"),
+        (["v 0 0 0", "v 1 0 0", "v 1 2 x"], 3, "'x' is not a number"),
+        (["  v 0 0 0", "v 1 0 0", "v 1 inf 0"], 3, "non-finite vertex"),
+    ],
+)
+def test_broken_vertex_lines_in_one_block(tmp_path, lines, number, problem):
+    obj = "\n".join(lines) + "\nvt 0 0\nvn 0 0 1\nvn 0 1\nf 1 2 3\n"
+    with pytest.raises(SceneError) as err:
+        mesh_scene(tmp_path, obj)
+    assert f"mesh 'mesh.obj': {problem} (line {number}: {lines[number - 1].strip()})" in str(
+        err.value
+    )
+    obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nvn 0 1\nf 1 2 3\n"
+    with pytest.raises(SceneError, match=r"a normal needs at least 3 values \(line 6: vn 0 1\)"):
+        mesh_scene(tmp_path, obj)
+
+
+def test_blocks_of_lines_read_as_lines_between_others():
+    """A file whose v, vt, vn and f lines are blocks (each read as one slice) gives the same
+    mesh as the same lines with a comment after each (each kind read line by line)."""
+    g = meshgen.displaced_sphere(600, seed=3)
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in g.positions.tolist()]
+    lines += [f"  vt {u!r} {v!r}" for u, v in g.uvs.tolist()]
+    lines += [f"vn {x!r} {y!r} {z!r}" for x, y, z in g.normals.tolist()]
+    lines += ["f " + " ".join(f"{i + 1}/{i + 1}/{i + 1}" for i in t) for t in g.indices]
+    lines.insert(len(lines) - 5, "f 1 2 3 4")  # a quad with another form
+    blocks = read_obj(("\n".join(lines) + "\n").encode())
+    mixed = read_obj(("\n# comment\n".join(lines) + "\n").encode())
+    for key in ("positions", "triangles", "normals", "uvs", "triangle_material"):
+        np.testing.assert_array_equal(getattr(blocks, key), getattr(mixed, key))
+    assert blocks.normals is None  # the quad's corners have no normals
+    np.testing.assert_array_equal(
+        blocks.positions[blocks.triangles[:5]], g.positions[g.indices[:5]]
+    )
 
 
 def test_binary_garbage_is_not_a_text_file(tmp_path):

@@ -397,7 +397,12 @@ def test_truncated_files_are_one_line_errors(tmp_path):
         message = scene_error(path)
         assert f"the file ends at byte {cut - 0}" in message, message
         if where == "faces":
-            assert f"promises {len(whole)}" in message
+            assert f"inside face {g.triangle_count - 1} of {g.triangle_count}" in message, message
+            assert f"promises {len(whole)} if all are like face 0" in message
+    # the last faces with fewer corners: not cut short
+    positions = np.eye(3)
+    path = write_ply(tmp_path / "last.ply", positions, [[0, 1, 2, 0]] * 10 + [[0, 1, 2]])
+    assert len(by_pyrt(path)[1]) == 21
     rng = np.random.default_rng(7)
     faces = random_polygons(rng, 50, 10, [3, 4, 5])
     mixed = write_ply(tmp_path / "mixed.ply", rng.uniform(size=(10, 3)), faces).read_bytes()
