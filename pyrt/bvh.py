@@ -134,15 +134,27 @@ def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray, s
     return cost, left_n, node_box
 
 
+# How build_bvh builds when no method is named: "numpy" (_build_sorted), "device" (PLOC in
+# OpenCL kernels, pyrt/bvh_device.py) or "reference" (_build_reference).
+DEFAULT_METHOD = "numpy"
+METHODS = ("numpy", "device", "reference")
+
+
 def build_bvh(
     lo: np.ndarray,
     hi: np.ndarray,
     reference: bool = False,
     shape: TreeShape | None = None,
     triangles: int = 0,
+    method: str | None = None,
 ) -> BVH:
     """BVH over boxes ``lo[i]..hi[i]`` (float arrays of shape (N, 3), N >= 1), `triangles` of
-    which bound triangles, of the shape ``tree_shape(N, triangles)`` unless one is given."""
+    which bound triangles, of the shape ``tree_shape(N, triangles)`` unless one is given, built
+    by ``method`` (one of METHODS; ``reference=True`` is method "reference"; default
+    DEFAULT_METHOD)."""
+    method = "reference" if reference else (method or DEFAULT_METHOD)
+    if method not in METHODS:
+        raise ValueError(f"unknown BVH build method {method!r} (one of {', '.join(METHODS)})")
     lo = np.asarray(lo, dtype=np.float32)
     hi = np.asarray(hi, dtype=np.float32)
     n = len(lo)
@@ -151,7 +163,12 @@ def build_bvh(
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("a BVH needs finite primitive bounds")
     shape = shape or tree_shape(n, triangles)
-    if reference:
+    if method == "device":
+        from . import bvh_device
+
+        node_lo, node_hi, start, count, fc, order, depth = bvh_device.binary_tree(lo, hi, shape)
+        return _finish(node_lo, node_hi, start, count, fc, order, depth, shape)
+    if method == "reference":
         levels, order, depth = _build_reference(lo, hi, shape)
     else:
         levels, order, depth = _build_sorted(lo, hi, shape)
@@ -363,6 +380,21 @@ def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int, shape: Tree
     node_start = np.concatenate(levels.start)
     node_count = np.concatenate(levels.count)
     fc = np.concatenate(levels.first_child)
+    return _finish(node_lo, node_hi, node_start, node_count, fc, order, depth, shape)
+
+
+def _finish(
+    node_lo: np.ndarray,
+    node_hi: np.ndarray,
+    node_start: np.ndarray,
+    node_count: np.ndarray,
+    fc: np.ndarray,
+    order: np.ndarray,
+    depth: int,
+    shape: TreeShape,
+) -> BVH:
+    """The BVH of a binary build tree: node 0 its root, interior node i's children at fc[i]
+    and fc[i] + 1 (fc -1 for a leaf, whose primitives are order[start:start + count])."""
     interior = fc >= 0
 
     # SAH cost of the whole tree, relative to the root's area.

@@ -1,0 +1,194 @@
+/* BVH construction on the device (pyrt/bvh_device.py drives these kernels and documents the
+ * steps). Its own program, built once per device like kernels/denoise.cl; it shares no code with
+ * the render program.
+ *
+ * 1. morton_keys: each primitive's centroid quantized to a 2^b per axis grid over the
+ *    centroids' bounds, its three b-bit coordinates interleaved bit by bit (a Morton code, a
+ *    z-order curve), above the primitive's index in one 64-bit key, so that sorting the keys (on
+ *    the host) gives a strict order and the permutation at once.
+ * 2. PLOC (parallel locally-ordered clustering, Meister and Bittner 2018): the sorted primitives
+ *    are the first clusters. Each pass, every cluster finds its nearest neighbour among the
+ *    `radius` clusters before and after it in the curve's order, the distance being the surface
+ *    area of the box around both (ploc_nearest); clusters that are each other's nearest
+ *    neighbour merge into a new node, which takes the place of the left one (ploc_merge), and the
+ *    list is compacted. Because the pair distance below is a strict total order on pairs, the
+ *    smallest pair of any pass is mutual, so every pass merges at least one pair.
+ * 3. sah_up: with the passes' node ranges visited in creation order (children before parents),
+ *    each node's primitive count and its cheapest SAH cost as a subtree: either one leaf of all
+ *    its primitives (allowed up to max_leaf of them) or an interior node over its children's
+ *    best subtrees. The tree that a renderer gets is the one these choices describe.
+ * 4. order_down: from the root down (the ranges in reverse), each node's first position in the
+ *    leaf order (its left child starts where it starts, its right child after the left child's
+ *    primitives), its depth, and whether it is part of the final tree (every ancestor interior).
+ */
+
+/* Spreads the low 21 bits of v so that bit k lands on bit 3k: each step copies the bits up by
+ * a shift (x | x << s) and the mask keeps the copies that land where the interleaved layout
+ * wants them, halving the groups' size (16, 8, 4, 2, 1 bits) step by step. */
+static ulong spread_bits(ulong v) {
+    v &= 0x1ffffful;
+    v = (v | v << 32) & 0x1f00000000fffful;
+    v = (v | v << 16) & 0x1f0000ff0000fful;
+    v = (v | v << 8) & 0x100f00f00f00f00ful;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ul;
+    v = (v | v << 2) & 0x1249249249249249ul;
+    return v;
+}
+
+/* lo, hi: the primitives' boxes, 3 floats each. origin and scale map the centroids' bounds to
+ * [0, 2^bits) per axis (scale 0 on an axis where all centroids are equal); the key is the
+ * 3 * bits-bit Morton code above index_bits bits of the primitive's index (pyrt/bvh_device.py
+ * picks bits = (64 - index_bits) / 3, at most 21). */
+__kernel void morton_keys(__global const float *lo, __global const float *hi, const float4 origin,
+                          const float4 scale, const int n, const int bits, const int index_bits,
+                          __global ulong *keys) {
+    int i = get_global_id(0);
+    if (i >= n) return;
+    float3 c = 0.5f * (vload3(i, lo) + vload3(i, hi));
+    float top = (float)((1 << bits) - 1);
+    float3 q = clamp((c - origin.xyz) * scale.xyz, 0.0f, top);
+    ulong code = (spread_bits((ulong)q.x) << 2) | (spread_bits((ulong)q.y) << 1) |
+                 spread_bits((ulong)q.z);
+    keys[i] = (code << index_bits) | (ulong)(uint)i;
+}
+
+/* Leaves: node k is the k-th primitive of the sorted order, its box the primitive's box; the
+ * clusters start as the leaves. The leaves' SAH data are filled here too: one primitive, and
+ * the cost of testing it (weighted by its box's half area, like every cost below). */
+static float half_area(float4 lo, float4 hi) {
+    float4 d = fmax(hi - lo, 0.0f);
+    return d.x * d.y + d.y * d.z + d.z * d.x;
+}
+
+__kernel void init_leaves(__global const float *lo, __global const float *hi,
+                          __global const ulong *sorted_keys, const ulong index_mask,
+                          const int n, const float intersect_cost, __global float4 *node_lo,
+                          __global float4 *node_hi, __global float4 *c_lo, __global float4 *c_hi,
+                          __global int *c_id, __global int *node_count, __global float *node_cost,
+                          __global uchar *node_leaf) {
+    int k = get_global_id(0);
+    if (k >= n) return;
+    int p = (int)(sorted_keys[k] & index_mask);
+    float4 l = (float4)(vload3(p, lo), 0.0f);
+    float4 h = (float4)(vload3(p, hi), 0.0f);
+    node_lo[k] = l;
+    node_hi[k] = h;
+    c_lo[k] = l;
+    c_hi[k] = h;
+    c_id[k] = k;
+    node_count[k] = 1;
+    node_cost[k] = intersect_cost * half_area(l, h);
+    node_leaf[k] = 1;
+}
+
+/* Is pair (i, j) closer than pair (i, b) at equal distance? Pairs are ordered by the distance,
+ * then by their gap in the list, then pairs whose left cluster sits at an even position first,
+ * then by the left position: a strict total order, the same seen from either cluster of a pair.
+ * The gap and parity steps matter for equal boxes (coincident primitives): there every cluster
+ * pairs with its even-positioned neighbour, so a pass halves the list instead of merging one
+ * pair (the first one) at a time, and the tree over them is balanced instead of a chain. */
+static bool tie_before(int i, int j, int b) {
+    int gj = abs(i - j), gb = abs(i - b);
+    if (gj != gb) return gj < gb;
+    int mj = min(i, j), mb = min(i, b);
+    int ej = mj & 1, eb = mb & 1;
+    if (ej != eb) return ej < eb;
+    return mj < mb;
+}
+
+__kernel void ploc_nearest(__global const float4 *c_lo, __global const float4 *c_hi,
+                           const int count, const int radius, __global int *nearest) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    float4 lo = c_lo[i], hi = c_hi[i];
+    int first = max(0, i - radius), last = min(count - 1, i + radius);
+    float best = INFINITY;
+    int best_j = i == 0 ? 1 : i - 1;
+    for (int j = first; j <= last; j++) {
+        if (j == i) continue;
+        float a = half_area(fmin(lo, c_lo[j]), fmax(hi, c_hi[j]));
+        if (a < best || (a == best && tie_before(i, j, best_j))) {
+            best = a;
+            best_j = j;
+        }
+    }
+    nearest[i] = best_j;
+}
+
+/* slot[i] = (destination of cluster i in the compacted list, new node id or -1): -1 as the
+ * destination drops the cluster (the right one of a merged pair). */
+__kernel void ploc_merge(__global const float4 *c_lo, __global const float4 *c_hi,
+                         __global const int *c_id, __global const int *nearest,
+                         __global const int2 *slot, const int count, __global float4 *out_lo,
+                         __global float4 *out_hi, __global int *out_id, __global float4 *node_lo,
+                         __global float4 *node_hi, __global int2 *children) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    int2 s = slot[i];
+    if (s.x < 0) return;
+    float4 lo = c_lo[i], hi = c_hi[i];
+    int id = c_id[i];
+    if (s.y >= 0) {
+        int j = nearest[i];
+        lo = fmin(lo, c_lo[j]);
+        hi = fmax(hi, c_hi[j]);
+        node_lo[s.y] = lo;
+        node_hi[s.y] = hi;
+        children[s.y] = (int2)(id, c_id[j]);
+        id = s.y;
+    }
+    out_lo[s.x] = lo;
+    out_hi[s.x] = hi;
+    out_id[s.x] = id;
+}
+
+/* Nodes first .. first + count - 1 (one pass's, whose children are all older). A node's best
+ * subtree costs traversal_cost * A + the children's best costs as an interior node, and
+ * intersect_cost * primitives * A as one leaf, which it may be if it holds at most max_leaf
+ * primitives; A is the node's half area (the ratios to the root's are the SAH's probabilities). */
+__kernel void sah_up(__global const float4 *node_lo, __global const float4 *node_hi,
+                     __global const int2 *children, const int first, const int count,
+                     const float traversal_cost, const float intersect_cost, const int max_leaf,
+                     __global int *node_count, __global float *node_cost,
+                     __global uchar *node_leaf) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = first + k;
+    int2 c = children[m];
+    int prims = node_count[c.x] + node_count[c.y];
+    float area = half_area(node_lo[m], node_hi[m]);
+    float interior = traversal_cost * area + node_cost[c.x] + node_cost[c.y];
+    float leaf = intersect_cost * (float)prims * area;
+    bool as_leaf = prims <= max_leaf && leaf <= interior;
+    node_count[m] = prims;
+    node_cost[m] = as_leaf ? leaf : interior;
+    node_leaf[m] = as_leaf ? 1 : 0;
+}
+
+/* The same ranges from the root down: node_start, node_depth and node_kept of the children
+ * from their parent's (the root's are set by the host: start 0, depth 0, kept). */
+__kernel void order_down(__global const int2 *children, const int first, const int count,
+                         __global const int *node_count, __global const uchar *node_leaf,
+                         __global int *node_start, __global int *node_depth,
+                         __global uchar *node_kept) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = first + k;
+    int2 c = children[m];
+    int start = node_start[m];
+    uchar kept = node_kept[m] && !node_leaf[m];
+    node_start[c.x] = start;
+    node_start[c.y] = start + node_count[c.x];
+    node_depth[c.x] = node_depth[m] + 1;
+    node_depth[c.y] = node_depth[m] + 1;
+    node_kept[c.x] = kept;
+    node_kept[c.y] = kept;
+}
+
+/* The leaf order: the primitive of leaf k (sorted position k) goes to its node's start. */
+__kernel void scatter_order(__global const ulong *sorted_keys, const ulong index_mask,
+                            __global const int *node_start, const int n, __global int *order) {
+    int k = get_global_id(0);
+    if (k >= n) return;
+    order[node_start[k]] = (int)(sorted_keys[k] & index_mask);
+}
