@@ -184,7 +184,7 @@ def load_flat_scene(
     if cache:
         try:
             key = scene_key(scene_path, resolution)
-        except OSError:  # an unreadable scene: load_scene says so in one line
+        except (OSError, ValueError):  # unreadable, not UTF-8, not JSON: load_scene says so
             cache = False
     entry = folder / f"{key}{SUFFIX}"
     if cache:
