@@ -429,6 +429,252 @@ inline float4 color_ramp(__global const TextureNode* d, int n, int interpolation
     return mix(left, ramp_color(d, right), f);
 }
 
+/* ---- math, white noise, wave, brick, separate (phase 3) ----------------------------------- */
+
+/* Blender's Math node as Cycles evaluates it (svm_math), with Cycles' safe functions: divide,
+ * modulo, snap and ping-pong give 0 where the divisor is 0; power 0 for a negative base and a
+ * non-integer exponent (else C's pow: 0^-1 is inf, as Cycles on the CPU); logarithm 0 where
+ * a <= 0 or the base b <= 0; sqrt of max(a, 0); inverse sqrt 0 where a <= 0; arcsine and
+ * arccosine of a clamped to [-1, 1]; sign 0 at 0; modulo is C's fmod (the sign of a), floored
+ * modulo a - floor(a / b) b; round floor(a + 1/2); wrap a - (b - c) floor((a - c) / (b - c))
+ * (c where b == c); compare 1 where a == b or |a - b| <= max(c, FLT_EPSILON); smooth min
+ * min(a, b) - h^3 c / 6 with h = max(c - |a - b|, 0) / c (min(a, b) where c == 0), smooth
+ * max its mirror -smin(-a, -b, c). */
+inline float math_safe_divide(float a, float b) { return b != 0.0f ? a / b : 0.0f; }
+inline float math_smooth_min(float a, float b, float k) {
+    if (k == 0.0f) return fmin(a, b);
+    float h = fmax(k - fabs(a - b), 0.0f) / k;
+    return fmin(a, b) - h * h * h * k * (1.0f / 6.0f);
+}
+inline float texture_math(int op, float a, float b, float c) {
+    switch (op) {
+    case TEX_MATH_ADD: return a + b;
+    case TEX_MATH_SUBTRACT: return a - b;
+    case TEX_MATH_MULTIPLY: return a * b;
+    case TEX_MATH_DIVIDE: return math_safe_divide(a, b);
+    case TEX_MATH_MULTIPLY_ADD: return a * b + c;
+    case TEX_MATH_POWER: return (a < 0.0f && b != (float)(int)b) ? 0.0f : pow(a, b);
+    case TEX_MATH_LOGARITHM: return (a <= 0.0f || b <= 0.0f) ? 0.0f : math_safe_divide(log(a), log(b));
+    case TEX_MATH_SQRT: return sqrt(fmax(a, 0.0f));
+    case TEX_MATH_INVERSE_SQRT: return a > 0.0f ? 1.0f / sqrt(a) : 0.0f;
+    case TEX_MATH_ABSOLUTE: return fabs(a);
+    case TEX_MATH_EXPONENT: return exp(a);
+    case TEX_MATH_MINIMUM: return fmin(a, b);
+    case TEX_MATH_MAXIMUM: return fmax(a, b);
+    case TEX_MATH_LESS_THAN: return a < b ? 1.0f : 0.0f;
+    case TEX_MATH_GREATER_THAN: return a > b ? 1.0f : 0.0f;
+    case TEX_MATH_SIGN: return a == 0.0f ? 0.0f : (a < 0.0f ? -1.0f : 1.0f);
+    case TEX_MATH_COMPARE: return (a == b || fabs(a - b) <= fmax(c, FLT_EPSILON)) ? 1.0f : 0.0f;
+    case TEX_MATH_SMOOTH_MIN: return math_smooth_min(a, b, c);
+    case TEX_MATH_SMOOTH_MAX: return -math_smooth_min(-a, -b, c);
+    case TEX_MATH_ROUND: return floor(a + 0.5f);
+    case TEX_MATH_FLOOR: return floor(a);
+    case TEX_MATH_CEIL: return ceil(a);
+    case TEX_MATH_TRUNC: return a >= 0.0f ? floor(a) : ceil(a);
+    case TEX_MATH_FRACT: return a - floor(a);
+    case TEX_MATH_MODULO: return b != 0.0f ? fmod(a, b) : 0.0f;
+    case TEX_MATH_FLOORED_MODULO: return b != 0.0f ? a - floor(a / b) * b : 0.0f;
+    case TEX_MATH_WRAP: {
+        float range = b - c;
+        return range != 0.0f ? a - range * floor((a - c) / range) : c;
+    }
+    case TEX_MATH_SNAP: return floor(math_safe_divide(a, b)) * b;
+    case TEX_MATH_PINGPONG: {
+        if (b == 0.0f) return 0.0f;
+        float t = (a - b) / (b * 2.0f);
+        return fabs((t - floor(t)) * b * 2.0f - b);
+    }
+    case TEX_MATH_SINE: return sin(a);
+    case TEX_MATH_COSINE: return cos(a);
+    case TEX_MATH_TANGENT: return tan(a);
+    case TEX_MATH_ARCSINE: return asin(clamp(a, -1.0f, 1.0f));
+    case TEX_MATH_ARCCOSINE: return acos(clamp(a, -1.0f, 1.0f));
+    case TEX_MATH_ARCTANGENT: return atan(a);
+    case TEX_MATH_ARCTAN2: return atan2(a, b);
+    case TEX_MATH_SINH: return sinh(a);
+    case TEX_MATH_COSH: return cosh(a);
+    case TEX_MATH_TANH: return tanh(a);
+    case TEX_MATH_RADIANS: return a * (M_PI_F / 180.0f);
+    case TEX_MATH_DEGREES: return a * (180.0f / M_PI_F);
+    default: return 0.0f;
+    }
+}
+
+/* lookup3's mix of (a, b, c), for the 4-word hash. */
+inline void jenkins_mix(uint* a, uint* b, uint* c) {
+    *a -= *c; *a ^= rotate(*c, 4u); *c += *b;
+    *b -= *a; *b ^= rotate(*a, 6u); *a += *c;
+    *c -= *b; *c ^= rotate(*b, 8u); *b += *a;
+    *a -= *c; *a ^= rotate(*c, 16u); *c += *b;
+    *b -= *a; *b ^= rotate(*a, 19u); *a += *c;
+    *c -= *b; *c ^= rotate(*b, 4u); *b += *a;
+}
+inline uint jenkins_hash1(uint x) {
+    uint a = 0xdeadbeefu + (1u << 2) + 13u;
+    return jenkins_final(a + x, a, a);
+}
+inline uint jenkins_hash4(uint x, uint y, uint z, uint w) {
+    uint a = 0xdeadbeefu + (4u << 2) + 13u, b = a, c = a;
+    a += x;
+    b += y;
+    c += z;
+    jenkins_mix(&a, &b, &c);
+    return jenkins_final(a + w, b, c);
+}
+/* Cycles' hash of 1 to 4 floats to [0, 1]: lookup3 of their bit patterns, times 2^-32. */
+inline float hash_floats(int count, float x, float y, float z, float w) {
+    uint h;
+    switch (count) {
+    case 1: h = jenkins_hash1(as_uint(x)); break;
+    case 2: h = jenkins_hash2(as_uint(x), as_uint(y)); break;
+    case 3: h = jenkins_hash3(as_uint(x), as_uint(y), as_uint(z)); break;
+    default: h = jenkins_hash4(as_uint(x), as_uint(y), as_uint(z), as_uint(w)); break;
+    }
+    return (float)h * (1.0f / 4294967296.0f);
+}
+
+/* Cycles' White Noise Texture of `dimensions` (1: w; 2: v.xy; 3: v; 4: (v, w)): the value is
+ * the hash of those floats, the color (hash(k), hash(k, 1), hash(k, 2)) with one more
+ * coordinate appended (4D: hash of (z, x, w, y) and of (w, z, y, x)), as Cycles'
+ * hash_float*_to_float3. */
+inline float3 white_noise(int dimensions, bool color, float3 v, float w) {
+    switch (dimensions) {
+    case 1: {
+        float value = hash_floats(1, w, 0.0f, 0.0f, 0.0f);
+        if (!color) return (float3)(value);
+        return (float3)(value, hash_floats(2, w, 1.0f, 0.0f, 0.0f),
+                        hash_floats(2, w, 2.0f, 0.0f, 0.0f));
+    }
+    case 2: {
+        float value = hash_floats(2, v.x, v.y, 0.0f, 0.0f);
+        if (!color) return (float3)(value);
+        return (float3)(value, hash_floats(3, v.x, v.y, 1.0f, 0.0f),
+                        hash_floats(3, v.x, v.y, 2.0f, 0.0f));
+    }
+    case 3: {
+        float value = hash_floats(3, v.x, v.y, v.z, 0.0f);
+        if (!color) return (float3)(value);
+        return (float3)(value, hash_floats(4, v.x, v.y, v.z, 1.0f),
+                        hash_floats(4, v.x, v.y, v.z, 2.0f));
+    }
+    default: {
+        float value = hash_floats(4, v.x, v.y, v.z, w);
+        if (!color) return (float3)(value);
+        return (float3)(value, hash_floats(4, v.z, v.x, w, v.y), hash_floats(4, w, v.z, v.y, v.x));
+    }
+    }
+}
+
+/* Cycles' Wave Texture at p (the vector times scale), nudged as the checker is: bands n = 20
+ * p.x (y, z; diagonal 10 (x + y + z)), rings n = 20 |p| with the direction's axis left out
+ * (spherical: all of p); n += phase, and with a distortion d, n += d (2 fbm(detail scale p) -
+ * 1) (Cycles' normalized fBm above, lacunarity 2, detail clamped to [0, 15] as Blender's
+ * socket is); sine 1/2 + sin(n - pi/2) / 2, saw frac(n / 2 pi), triangle 2 |n / 2 pi -
+ * floor(n / 2 pi + 1/2)|. */
+inline float wave_texture(int mode, float3 p, float distortion, float detail, float dscale,
+                          float droughness, float phase) {
+    p = (p + 0.000001f) * 0.999999f;
+    int direction = (mode >> 1) & 3;
+    float n;
+    if ((mode & 1) == TEX_WAVE_BANDS) {
+        n = direction == TEX_WAVE_X   ? 20.0f * p.x
+            : direction == TEX_WAVE_Y ? 20.0f * p.y
+            : direction == TEX_WAVE_Z ? 20.0f * p.z
+                                      : 10.0f * (p.x + p.y + p.z);
+    } else {
+        float3 r = p;
+        if (direction == TEX_WAVE_X) r.x = 0.0f;
+        if (direction == TEX_WAVE_Y) r.y = 0.0f;
+        if (direction == TEX_WAVE_Z) r.z = 0.0f;
+        n = 20.0f * length(r);
+    }
+    n += phase;
+    if (distortion != 0.0f) {
+        float f = noise_fbm(p * dscale, clamp(detail, 0.0f, 15.0f), droughness, 2.0f, true);
+        n += distortion * (2.0f * f - 1.0f);
+    }
+    int profile = mode >> 3;
+    if (profile == TEX_WAVE_SINE) return 0.5f + 0.5f * sin(n - M_PI_2_F);
+    n *= 0.5f * M_1_PI_F;
+    if (profile == TEX_WAVE_SAW) return n - floor(n);
+    return 2.0f * fabs(n - floor(n + 0.5f));
+}
+
+/* Cycles' integer noise of a brick's number: n = (n + 1013) & 0x7fffffff, n ^= n >> 13, then
+ * (n (n^2 60493 + 19990303) + 1376312589) & 0x7fffffff over 2^31. */
+inline float brick_noise(uint n) {
+    n = (n + 1013u) & 0x7fffffffu;
+    n = (n >> 13) ^ n;
+    uint m = (n * (n * n * 60493u + 19990303u) + 1376312589u) & 0x7fffffffu;
+    return 0.5f * ((float)m / 1073741824.0f);
+}
+
+/* Cycles' Brick Texture at p (the vector times scale): (tint, mortar). Row r = floor(y / row
+ * height); where r mod squash frequency is 0 the brick width is times squash, where r mod
+ * offset frequency is 0 the row shifts by width times offset; brick b = floor((x + shift) /
+ * width); tint = clamp(noise((r << 16) + (b & 0xffff)) + bias, 0, 1); with dist the distance to
+ * the brick's nearest edge, mortar 0 where dist >= mortar size, else 1 where the smoothness is
+ * 0, else smoothstep((1 - dist / size) / smoothness). */
+inline float2 brick_texture(float3 p, float mortar_size, float mortar_smooth, float bias,
+                            float brick_width, float row_height, __global const float* q) {
+    int row = (int)floor(p.y / row_height);
+    float offset_amount = q[0], squash_amount = q[2];
+    int offset_frequency = (int)q[1], squash_frequency = (int)q[3];
+    float shift = 0.0f;
+    brick_width *= (row % squash_frequency) ? 1.0f : squash_amount;
+    shift = (row % offset_frequency) ? 0.0f : brick_width * offset_amount;
+    int brick = (int)floor((p.x + shift) / brick_width);
+    float x = (p.x + shift) - brick_width * (float)brick;
+    float y = p.y - row_height * (float)row;
+    float tint = clamp(brick_noise(((uint)row << 16) + (uint)(brick & 0xFFFF)) + bias, 0.0f, 1.0f);
+    float dist = fmin(fmin(x, y), fmin(brick_width - x, row_height - y));
+    float mortar;
+    if (dist >= mortar_size) {
+        mortar = 0.0f;
+    } else if (mortar_smooth == 0.0f) {
+        mortar = 1.0f;
+    } else {
+        float t = clamp((1.0f - dist / mortar_size) / mortar_smooth, 0.0f, 1.0f);
+        mortar = t * t * (3.0f - 2.0f * t);
+    }
+    return (float2)(tint, mortar);
+}
+
+/* Cycles' rgb_to_hsv and rgb_to_hsl (hue in [0, 1)). */
+inline float3 texture_rgb_to_hsv(float3 c) {
+    float cmax = fmax(c.x, fmax(c.y, c.z)), cmin = fmin(c.x, fmin(c.y, c.z));
+    float delta = cmax - cmin;
+    float s = cmax != 0.0f ? delta / cmax : 0.0f, h = 0.0f;
+    if (s != 0.0f) {
+        float3 d = (cmax - c) / delta;
+        h = c.x == cmax ? d.z - d.y : (c.y == cmax ? 2.0f + d.x - d.z : 4.0f + d.y - d.x);
+        h /= 6.0f;
+        if (h < 0.0f) h += 1.0f;
+    }
+    return (float3)(h, s, cmax);
+}
+inline float3 texture_rgb_to_hsl(float3 c) {
+    float cmax = fmax(c.x, fmax(c.y, c.z)), cmin = fmin(c.x, fmin(c.y, c.z));
+    float l = fmin(1.0f, 0.5f * (cmax + cmin)), h = 0.0f, s = 0.0f;
+    if (cmax != cmin) {
+        float delta = cmax - cmin;
+        s = l > 0.5f ? delta / (2.0f - cmax - cmin) : delta / (cmax + cmin);
+        if (cmax == c.x) h = (c.y - c.z) / delta + (c.y < c.z ? 6.0f : 0.0f);
+        else if (cmax == c.y) h = (c.z - c.x) / delta + 2.0f;
+        else h = (c.x - c.y) / delta + 4.0f;
+    }
+    return (float3)(h / 6.0f, s, l);
+}
+
+/* Separate Color / XYZ: one component of c, after the mode's conversion. */
+inline float texture_separate(int mode, float3 c) {
+    int conversion = mode >> 2;
+    if (conversion == TEX_SEPARATE_HSV) c = texture_rgb_to_hsv(c);
+    if (conversion == TEX_SEPARATE_HSL) c = texture_rgb_to_hsl(c);
+    int k = mode & 3;
+    return k == 0 ? c.x : (k == 1 ? c.y : c.z);
+}
+
 /* ---- graphs ----------------------------------------------------------------------------- */
 
 /* The value of the texture graph whose root node is `root`, at surface point sf. */
@@ -511,6 +757,48 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             break;
         }
         case TEX_RAMP_DATA: break; /* read by the ramp that follows */
+        case TEX_MATH: { /* inputs: a (and b, c: n->image operands) */
+            top -= n->image - 1;
+            float a = texture_value(stack[top - 1]);
+            float b = n->image > 1 ? texture_value(stack[top]) : 0.0f;
+            float c = n->image > 2 ? texture_value(stack[top + 1]) : 0.0f;
+            float r = texture_math(n->mode & TEX_MATH_OP_MASK, a, b, c);
+            if (n->mode & TEX_MATH_CLAMP) r = fmin(fmax(r, 0.0f), 1.0f);
+            stack[top - 1] = (float3)(r);
+            break;
+        }
+        case TEX_WHITE_NOISE: /* inputs: vector, w */
+            top -= 1;
+            stack[top - 1] = white_noise(n->mode & 7, (n->mode & TEX_WHITE_NOISE_COLOR) != 0,
+                                         stack[top - 1], texture_value(stack[top]));
+            break;
+        case TEX_WAVE: { /* inputs: vector, scale, distortion, detail, detail scale, detail
+                            roughness, phase offset */
+            top -= 6;
+            float3 p = stack[top - 1] * texture_value(stack[top]);
+            stack[top - 1] = (float3)(wave_texture(
+                n->mode, p, texture_value(stack[top + 1]), texture_value(stack[top + 2]),
+                texture_value(stack[top + 3]), texture_value(stack[top + 4]),
+                texture_value(stack[top + 5])));
+            break;
+        }
+        case TEX_BRICK: { /* inputs: vector, color1, color2, mortar, scale, mortar size, mortar
+                             smooth, bias, brick width, row height */
+            top -= 9;
+            float3 p = stack[top - 1] * texture_value(stack[top + 3]);
+            float2 f = brick_texture(p, texture_value(stack[top + 4]),
+                                     texture_value(stack[top + 5]), texture_value(stack[top + 6]),
+                                     texture_value(stack[top + 7]), texture_value(stack[top + 8]),
+                                     q);
+            float3 brick = stack[top];
+            if (f.y != 1.0f) brick = (1.0f - f.x) * stack[top] + f.x * stack[top + 1];
+            stack[top - 1] = (n->mode & TEX_BRICK_FAC) ? (float3)(f.y)
+                                                       : brick * (1.0f - f.y) + stack[top + 2] * f.y;
+            break;
+        }
+        case TEX_SEPARATE: /* input: the color or vector */
+            stack[top - 1] = (float3)(texture_separate(n->mode, stack[top - 1]));
+            break;
         default: stack[top++] = (float3)(0.0f); break;
         }
     }

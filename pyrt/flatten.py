@@ -92,6 +92,19 @@ class FlatScene:
     background_texture: int = -1
 
     @property
+    def texture_memory(self) -> dict[str, int]:
+        """Bytes the scene's textures take on the device: ``texels`` (every image as float32
+        RGBA, and an environment map's sampling tables, which are stored after them),
+        ``nodes`` (the texture graphs' node records), ``tables`` (the image table and the
+        object spaces), ``total``; all 0 for a scene without textures (HAS_TEXTURES unset)."""
+        if "HAS_TEXTURES" not in self.flags:
+            return {"texels": 0, "nodes": 0, "tables": 0, "total": 0}
+        tables = self.texture_images.nbytes + self.texture_spaces.nbytes
+        tables += self.primitive_space.nbytes
+        out = {"texels": self.texels.nbytes, "nodes": self.texture_nodes.nbytes, "tables": tables}
+        return {**out, "total": sum(out.values())}
+
+    @property
     def triangle_count(self) -> int:
         return 0 if "HAS_TRIANGLES" not in self.flags else len(self.triangles)
 

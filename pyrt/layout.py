@@ -243,6 +243,65 @@ TEX_CONSTANT, TEX_COORD, TEX_MAPPING, TEX_CHECKER, TEX_MARBLE, TEX_IMAGE = range
     TEX_RAMP,
     TEX_RAMP_DATA,
 ) = range(6, 14)
+# phase 3: Blender's Math node (its operand count in `image`: 1 to 3), White Noise, Wave and
+# Brick textures, Separate Color / XYZ
+TEX_MATH, TEX_WHITE_NOISE, TEX_WAVE, TEX_BRICK, TEX_SEPARATE = range(14, 19)
+# math operations (mode & TEX_MATH_OP_MASK; textures.MATH_OPERATIONS names them) and use clamp
+(
+    TEX_MATH_ADD,
+    TEX_MATH_SUBTRACT,
+    TEX_MATH_MULTIPLY,
+    TEX_MATH_DIVIDE,
+    TEX_MATH_MULTIPLY_ADD,
+    TEX_MATH_POWER,
+    TEX_MATH_LOGARITHM,
+    TEX_MATH_SQRT,
+    TEX_MATH_INVERSE_SQRT,
+    TEX_MATH_ABSOLUTE,
+    TEX_MATH_EXPONENT,
+    TEX_MATH_MINIMUM,
+    TEX_MATH_MAXIMUM,
+    TEX_MATH_LESS_THAN,
+    TEX_MATH_GREATER_THAN,
+    TEX_MATH_SIGN,
+    TEX_MATH_COMPARE,
+    TEX_MATH_SMOOTH_MIN,
+    TEX_MATH_SMOOTH_MAX,
+    TEX_MATH_ROUND,
+    TEX_MATH_FLOOR,
+    TEX_MATH_CEIL,
+    TEX_MATH_TRUNC,
+    TEX_MATH_FRACT,
+    TEX_MATH_MODULO,
+    TEX_MATH_FLOORED_MODULO,
+    TEX_MATH_WRAP,
+    TEX_MATH_SNAP,
+    TEX_MATH_PINGPONG,
+    TEX_MATH_SINE,
+    TEX_MATH_COSINE,
+    TEX_MATH_TANGENT,
+    TEX_MATH_ARCSINE,
+    TEX_MATH_ARCCOSINE,
+    TEX_MATH_ARCTANGENT,
+    TEX_MATH_ARCTAN2,
+    TEX_MATH_SINH,
+    TEX_MATH_COSH,
+    TEX_MATH_TANH,
+    TEX_MATH_RADIANS,
+    TEX_MATH_DEGREES,
+) = range(41)
+TEX_MATH_OP_MASK, TEX_MATH_CLAMP = 0xFF, 0x100
+# white noise: mode = dimensions (1 to 4) | TEX_WHITE_NOISE_COLOR
+TEX_WHITE_NOISE_COLOR = 8
+# wave: mode = type | direction << 1 | profile << 3
+TEX_WAVE_BANDS, TEX_WAVE_RINGS = 0, 1
+TEX_WAVE_X, TEX_WAVE_Y, TEX_WAVE_Z, TEX_WAVE_DIAGONAL = range(4)  # rings: 3 is spherical
+TEX_WAVE_SINE, TEX_WAVE_SAW, TEX_WAVE_TRIANGLE = range(3)
+# brick: mode = TEX_BRICK_FAC for the fac output (else the color); params: offset, offset
+# frequency, squash, squash frequency
+TEX_BRICK_FAC = 1
+# separate: mode = component (0 to 2) | conversion << 2
+TEX_SEPARATE_RGB, TEX_SEPARATE_HSV, TEX_SEPARATE_HSL = range(3)
 # mix blend types (mode & TEX_MIX_BLEND_MASK) and flags
 (
     TEX_BLEND_MIX,

@@ -106,24 +106,24 @@ TEXTURE_TYPES = (
     "gradient",
     "image",
     "marble",
+    "math",
     "mix",
     "noise",
+    "separate",
+    "wave",
+    "white noise",
+    "brick",
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
 NOT_YET_TYPES = (
     "blackbody",
-    "brick",
     "envmap",
     "light path",
-    "math",
     "musgrave",
-    "separate",
     "vertex colors",
     "voronoi",
-    "wave",
     "wavelength",
-    "white noise",
     "wireframe",
 )
 BLEND_TYPES = {
@@ -161,6 +161,89 @@ RAMP_INTERPOLATIONS = {
     "cardinal": layout.TEX_RAMP_LINEAR,  # rendered as linear
 }
 MAX_RAMP_ELEMENTS = 32  # Blender's MAXCOLORBAND
+# Blender's Math operations as the exporter writes them (operation.lower() with "_" as " "),
+# each with its operand count (Blender's node shows that many inputs)
+MATH_OPERATIONS = {
+    "add": (layout.TEX_MATH_ADD, 2),
+    "subtract": (layout.TEX_MATH_SUBTRACT, 2),
+    "multiply": (layout.TEX_MATH_MULTIPLY, 2),
+    "divide": (layout.TEX_MATH_DIVIDE, 2),
+    "multiply add": (layout.TEX_MATH_MULTIPLY_ADD, 3),
+    "power": (layout.TEX_MATH_POWER, 2),
+    "logarithm": (layout.TEX_MATH_LOGARITHM, 2),
+    "sqrt": (layout.TEX_MATH_SQRT, 1),
+    "inverse sqrt": (layout.TEX_MATH_INVERSE_SQRT, 1),
+    "absolute": (layout.TEX_MATH_ABSOLUTE, 1),
+    "exponent": (layout.TEX_MATH_EXPONENT, 1),
+    "minimum": (layout.TEX_MATH_MINIMUM, 2),
+    "maximum": (layout.TEX_MATH_MAXIMUM, 2),
+    "less than": (layout.TEX_MATH_LESS_THAN, 2),
+    "greater than": (layout.TEX_MATH_GREATER_THAN, 2),
+    "sign": (layout.TEX_MATH_SIGN, 1),
+    "compare": (layout.TEX_MATH_COMPARE, 3),
+    "smooth min": (layout.TEX_MATH_SMOOTH_MIN, 3),
+    "smooth max": (layout.TEX_MATH_SMOOTH_MAX, 3),
+    "round": (layout.TEX_MATH_ROUND, 1),
+    "floor": (layout.TEX_MATH_FLOOR, 1),
+    "ceil": (layout.TEX_MATH_CEIL, 1),
+    "trunc": (layout.TEX_MATH_TRUNC, 1),
+    "fract": (layout.TEX_MATH_FRACT, 1),
+    "modulo": (layout.TEX_MATH_MODULO, 2),
+    "floored modulo": (layout.TEX_MATH_FLOORED_MODULO, 2),
+    "wrap": (layout.TEX_MATH_WRAP, 3),
+    "snap": (layout.TEX_MATH_SNAP, 2),
+    "pingpong": (layout.TEX_MATH_PINGPONG, 2),
+    "sine": (layout.TEX_MATH_SINE, 1),
+    "cosine": (layout.TEX_MATH_COSINE, 1),
+    "tangent": (layout.TEX_MATH_TANGENT, 1),
+    "arcsine": (layout.TEX_MATH_ARCSINE, 1),
+    "arccosine": (layout.TEX_MATH_ARCCOSINE, 1),
+    "arctangent": (layout.TEX_MATH_ARCTANGENT, 1),
+    "arctan2": (layout.TEX_MATH_ARCTAN2, 2),
+    "sinh": (layout.TEX_MATH_SINH, 1),
+    "cosh": (layout.TEX_MATH_COSH, 1),
+    "tanh": (layout.TEX_MATH_TANH, 1),
+    "radians": (layout.TEX_MATH_RADIANS, 1),
+    "degrees": (layout.TEX_MATH_DEGREES, 1),
+}
+# other spellings of the same operations (the UI's labels, Blender's enum names)
+MATH_ALIASES = {
+    "truncate": "trunc",
+    "fraction": "fract",
+    "ping-pong": "pingpong",
+    "ping pong": "pingpong",
+    "inv sqrt": "inverse sqrt",
+    "square root": "sqrt",
+    "inverse square root": "inverse sqrt",
+    "exp": "exponent",
+    "arctan 2": "arctan2",
+}
+WAVE_TYPES = {"bands": layout.TEX_WAVE_BANDS, "rings": layout.TEX_WAVE_RINGS}
+WAVE_DIRECTIONS = {
+    "bands": {"x": 0, "y": 1, "z": 2, "diagonal": 3},
+    "rings": {"x": 0, "y": 1, "z": 2, "spherical": 3},
+}
+WAVE_PROFILES = {
+    "sine": layout.TEX_WAVE_SINE,
+    "sin": layout.TEX_WAVE_SINE,
+    "saw": layout.TEX_WAVE_SAW,
+    "triangle": layout.TEX_WAVE_TRIANGLE,
+    "tri": layout.TEX_WAVE_TRIANGLE,
+}
+SEPARATE_MODES = {
+    "rgb": layout.TEX_SEPARATE_RGB,
+    "xyz": layout.TEX_SEPARATE_RGB,
+    "hsv": layout.TEX_SEPARATE_HSV,
+    "hsl": layout.TEX_SEPARATE_HSL,
+}
+# the output a separate node reads, by mode: Blender names the sockets red, green and blue in
+# every mode of Separate Color (hue, saturation, value or lightness are their labels)
+SEPARATE_COMPONENTS = {
+    "rgb": {"red": 0, "green": 1, "blue": 2, "r": 0, "g": 1, "b": 2},
+    "xyz": {"x": 0, "y": 1, "z": 2},
+    "hsv": {"red": 0, "green": 1, "blue": 2, "hue": 0, "saturation": 1, "value": 2},
+    "hsl": {"red": 0, "green": 1, "blue": 2, "hue": 0, "saturation": 1, "lightness": 2},
+}
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
     "uv": layout.COORD_UV,
@@ -244,6 +327,8 @@ class TextureTable:
         for i in range(first, len(self.nodes)):
             kind = int(self.nodes[i]["type"])
             arity = _ARITY[kind]
+            if kind == layout.TEX_MATH:  # as many operands as the operation takes
+                arity = int(self.nodes[i]["image"])
             if kind == layout.TEX_RAMP:
                 arity += (int(self.nodes[i]["image"]) + 1) // 2
             size = 1 + sum(stack[-arity:]) if arity else 1
@@ -456,6 +541,162 @@ class TextureTable:
         self._append(layout.TEX_RAMP, mode=mode, image=len(elements))
         return depth
 
+    def _math(self, node: Node) -> int:
+        node.check_keys({"type", "operation", "clamp", "use clamp", "a", "b", "c"})
+        name = node.string("operation", "add").lower().replace("_", " ")
+        name = MATH_ALIASES.get(name, name)
+        if name not in MATH_OPERATIONS:
+            node.child("operation").fail(
+                f"unknown math operation '{name}' (supported: {', '.join(MATH_OPERATIONS)})"
+            )
+        operation, operands = MATH_OPERATIONS[name]
+        clamp_key = "use clamp" if node.has("use clamp") else "clamp"
+        mode = operation | layout.TEX_MATH_CLAMP * node.boolean(clamp_key, False)
+        # Blender's three Value inputs default to 0.5; an operation reads only its operands
+        depth = self._inputs(
+            *(lambda key=key: self._any_input(node, key, 0.5) for key in "abc"[:operands])
+        )
+        self._append(layout.TEX_MATH, mode=mode, image=operands)
+        return depth
+
+    def _white_noise(self, node: Node) -> int:
+        node.check_keys({"type", "dimensions", "output", "w", "vector", "mapping"})
+        dimensions = node.integer("dimensions", 3)
+        if not 1 <= dimensions <= 4:
+            node.child("dimensions").fail(f"dimensions must be 1, 2, 3 or 4, got {dimensions}")
+        mode = dimensions
+        mode |= layout.TEX_WHITE_NOISE_COLOR * (
+            _output(node, ("float", "value", "color"), "color") == "color"
+        )
+        # Cycles' White Noise has no default coordinates: an unlinked vector is (0, 0, 0)
+        depth = self._inputs(
+            lambda: self._point_input(node),
+            lambda: self._any_input(node, "w", 0.0),
+        )
+        self._append(layout.TEX_WHITE_NOISE, mode=mode)
+        return depth
+
+    def _point_input(self, node: Node) -> int:
+        """White noise's vector: a vector node, else (0, 0, 0) (through a mapping if given)."""
+        vector = node.get("vector")
+        if vector is not None and vector.is_dict():
+            return self._vector_input(node, "generated")
+        self._append(layout.TEX_CONSTANT, params=np.zeros(3))
+        mapping = node.get("mapping")
+        if mapping is not None:
+            mapping.check_keys({"type", "transform", "vector type"})
+            self._mapping(mapping)
+        return 1
+
+    def _wave(self, node: Node) -> int:
+        node.check_keys(
+            {
+                "type",
+                "wave type",
+                "direction",
+                "bands direction",
+                "rings direction",
+                "profile",
+                "scale",
+                "distortion",
+                "detail",
+                "detail scale",
+                "detail roughness",
+                "phase offset",
+                "output",
+                "vector",
+                "mapping",
+            }
+        )
+        wave_type = _choice(node, "wave type", "bands", WAVE_TYPES, "wave type")
+        directions = WAVE_DIRECTIONS[wave_type]
+        key = "direction" if node.has("direction") else f"{wave_type} direction"
+        direction = _choice(node, key, "x", directions, "wave direction")
+        profile = _choice(node, "profile", "sine", WAVE_PROFILES, "wave profile")
+        _output(node, ("color", "float", "fac"), "color")  # the same value either way
+        mode = WAVE_TYPES[wave_type] | directions[direction] << 1 | WAVE_PROFILES[profile] << 3
+        depth = self._inputs(
+            lambda: self._vector_input(node, "generated"),
+            lambda: self._any_input(node, "scale", 5.0),
+            lambda: self._any_input(node, "distortion", 0.0),
+            lambda: self._any_input(node, "detail", 2.0),
+            lambda: self._any_input(node, "detail scale", 1.0),
+            lambda: self._any_input(node, "detail roughness", 0.5),
+            lambda: self._any_input(node, "phase offset", 0.0),
+        )
+        self._append(layout.TEX_WAVE, mode=mode)
+        return depth
+
+    def _brick(self, node: Node) -> int:
+        node.check_keys(
+            {
+                "type",
+                "offset",
+                "offset frequency",
+                "squash",
+                "squash frequency",
+                "color1",
+                "color2",
+                "mortar",
+                "scale",
+                "mortar size",
+                "mortar smooth",
+                "bias",
+                "brick width",
+                "row height",
+                "output",
+                "vector",
+                "mapping",
+            }
+        )
+        offset = _plain_number(node, "offset", 0.5)
+        squash = _plain_number(node, "squash", 1.0)
+        frequencies = []
+        for key in ("offset frequency", "squash frequency"):
+            value = node.integer(key, 2)
+            if not 1 <= value <= 99:
+                node.child(key).fail(f"{key} must be an integer in [1, 99], got {value}")
+            frequencies.append(value)
+        output = _output(node, ("color", "float", "fac"), "color")
+        depth = self._inputs(
+            lambda: self._vector_input(node, "generated"),
+            lambda: self._any_input(node, "color1", 0.8),
+            lambda: self._any_input(node, "color2", 0.2),
+            lambda: self._any_input(node, "mortar", 0.0),
+            lambda: self._any_input(node, "scale", 5.0),
+            lambda: self._any_input(node, "mortar size", 0.02),
+            lambda: self._any_input(node, "mortar smooth", 0.1),
+            lambda: self._any_input(node, "bias", 0.0),
+            lambda: self._any_input(node, "brick width", 0.5),
+            lambda: self._any_input(node, "row height", 0.25),
+        )
+        mode = layout.TEX_BRICK_FAC * (output != "color")
+        params = [offset, frequencies[0], squash, frequencies[1]]
+        self._append(layout.TEX_BRICK, mode=mode, params=params)
+        return depth
+
+    def _separate(self, node: Node) -> int:
+        node.check_keys({"type", "input", "color", "vector", "mode", "component"})
+        mode = node.string("mode", "rgb").lower()
+        if mode not in SEPARATE_MODES:
+            node.child("mode").fail(
+                f"unknown separate mode '{mode}' (supported: {', '.join(SEPARATE_MODES)})"
+            )
+        names = SEPARATE_COMPONENTS[mode]
+        component = node.string("component", next(iter(names))).lower()
+        if component not in names:
+            node.child("component").fail(
+                f"unknown component '{component}' for mode {mode} (supported: {', '.join(names)})"
+            )
+        key = next((k for k in ("input", "color", "vector") if node.has(k)), "input")
+        value = node.get(key)
+        if value is not None and value.is_dict() and value.string("type") in VECTOR_TYPES:
+            depth = self._vector(value, "generated")  # Separate XYZ of a vector
+        else:
+            depth = self._any_input(node, key, 0.8)  # Blender's default color
+        self._append(layout.TEX_SEPARATE, mode=names[component] | SEPARATE_MODES[mode] << 2)
+        return depth
+
     def _vector_input(self, node: Node, default: str) -> int:
         """The texture's ``vector`` (else the default coordinates), through darts' ``mapping``
         when the texture has one. A plain list is the exporter's unlinked socket (its hidden
@@ -602,6 +843,11 @@ _ARITY = {
     layout.TEX_GRADIENT: 1,
     layout.TEX_RAMP: 1,  # and its data records
     layout.TEX_RAMP_DATA: 0,
+    layout.TEX_MATH: 3,  # at most; the record's `image` holds the operation's count
+    layout.TEX_WHITE_NOISE: 2,
+    layout.TEX_WAVE: 7,
+    layout.TEX_BRICK: 10,
+    layout.TEX_SEPARATE: 1,
 }
 
 _PHASE2 = {
@@ -612,7 +858,29 @@ _PHASE2 = {
     "noise": TextureTable._noise,
     "gradient": TextureTable._gradient,
     "color ramp": TextureTable._color_ramp,
+    "math": TextureTable._math,
+    "white noise": TextureTable._white_noise,
+    "wave": TextureTable._wave,
+    "brick": TextureTable._brick,
+    "separate": TextureTable._separate,
 }
+
+
+def _choice(node: Node, key: str, default: str, table: dict, what: str) -> str:
+    value = node.string(key, default).lower()
+    if value not in table:
+        node.child(key).fail(f"unknown {what} '{value}' (supported: {', '.join(table)})")
+    return value
+
+
+def _plain_number(node: Node, key: str, default: float) -> float:
+    """A node property (not a socket): a number, or the exporter's color of equal parts."""
+    value = node.get(key)
+    if value is None:
+        return default
+    if value.is_dict():
+        value.fail(f"'{key}' is a property of the node: give a number, not a texture")
+    return float(_vector3(value)[0])
 
 
 def _vector3(node: Node) -> np.ndarray:

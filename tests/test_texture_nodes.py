@@ -1,0 +1,635 @@
+"""Texture nodes of phase 3 (pyrt/textures.py, kernels/textures.cl): Blender's Math node (every
+operation, Cycles' safe functions at their edge cases, use clamp), White Noise, Wave, Brick and
+Separate, each evaluated on the device at sampled points (tests/test_textures.py evaluate) and
+compared with a numpy transcription of Cycles' definition; loading errors; texture memory."""
+
+from __future__ import annotations
+
+import colorsys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pyrt import layout
+from pyrt.flatten import flatten
+from pyrt.textures import MATH_OPERATIONS, NOT_YET_TYPES
+from tests.harness import parse_error, scene_from_dict
+from tests.test_textures import (
+    _final,
+    checker_reference,
+    evaluate,
+    fbm_reference,
+    textured_scene,
+    write_png,
+)
+
+f32 = np.float32
+WORLD = {"type": "coord", "coordinate": "world"}
+
+
+def component(axis: str) -> dict:
+    """A number that varies over the points: one world coordinate (Separate XYZ of it)."""
+    return {"type": "separate", "input": WORLD, "mode": "xyz", "component": axis}
+
+
+# --- math ------------------------------------------------------------------------------------
+def math_reference(op: str, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Cycles' svm_math with its safe functions, in float32 as the kernel computes."""
+    zero, one, half = f32(0), f32(1), f32(0.5)
+
+    def safe_divide(x, y):
+        return np.where(y != 0, x / np.where(y != 0, y, one), zero)
+
+    def smooth_min(x, y, k):
+        kk = np.where(k != 0, k, one)
+        h = np.maximum(kk - np.abs(x - y), zero) / kk
+        return np.where(k != 0, np.minimum(x, y) - h * h * h * kk * f32(1 / 6), np.minimum(x, y))
+
+    with np.errstate(all="ignore"):
+        if op == "power":
+            return np.where((a < 0) & (b != np.trunc(b)), zero, np.power(a, b))
+        if op == "logarithm":
+            ok = (a > 0) & (b > 0)
+            return np.where(
+                ok, safe_divide(np.log(np.where(ok, a, one)), np.log(np.where(ok, b, one))), zero
+            )
+        if op == "wrap":
+            r = b - c
+            rr = np.where(r != 0, r, one)
+            return np.where(r != 0, a - rr * np.floor((a - c) / rr), c)
+        if op == "pingpong":
+            bb = np.where(b != 0, b, one)
+            t = (a - bb) / (bb * f32(2))
+            return np.where(b != 0, np.abs((t - np.floor(t)) * bb * f32(2) - bb), zero)
+        table = {
+            "add": lambda: a + b,
+            "subtract": lambda: a - b,
+            "multiply": lambda: a * b,
+            "divide": lambda: safe_divide(a, b),
+            "multiply add": lambda: a * b + c,
+            "sqrt": lambda: np.sqrt(np.maximum(a, zero)),
+            "inverse sqrt": lambda: np.where(a > 0, one / np.sqrt(np.where(a > 0, a, one)), zero),
+            "absolute": lambda: np.abs(a),
+            "exponent": lambda: np.exp(a),
+            "minimum": lambda: np.minimum(a, b),
+            "maximum": lambda: np.maximum(a, b),
+            "less than": lambda: (a < b).astype(f32),
+            "greater than": lambda: (a > b).astype(f32),
+            "sign": lambda: np.sign(a),
+            "compare": lambda: (
+                (a == b) | (np.abs(a - b) <= np.maximum(c, np.finfo(f32).eps))
+            ).astype(f32),
+            "smooth min": lambda: smooth_min(a, b, c),
+            "smooth max": lambda: -smooth_min(-a, -b, c),
+            "round": lambda: np.floor(a + half),
+            "floor": lambda: np.floor(a),
+            "ceil": lambda: np.ceil(a),
+            "trunc": lambda: np.trunc(a),
+            "fract": lambda: a - np.floor(a),
+            "modulo": lambda: np.where(b != 0, np.fmod(a, np.where(b != 0, b, one)), zero),
+            "floored modulo": lambda: np.where(
+                b != 0, a - np.floor(a / np.where(b != 0, b, one)) * b, zero
+            ),
+            "snap": lambda: np.floor(safe_divide(a, b)) * b,
+            "sine": lambda: np.sin(a),
+            "cosine": lambda: np.cos(a),
+            "tangent": lambda: np.tan(a),
+            "arcsine": lambda: np.arcsin(np.clip(a, -one, one)),
+            "arccosine": lambda: np.arccos(np.clip(a, -one, one)),
+            "arctangent": lambda: np.arctan(a),
+            "arctan2": lambda: np.arctan2(a, b),
+            "sinh": lambda: np.sinh(a),
+            "cosh": lambda: np.cosh(a),
+            "tanh": lambda: np.tanh(a),
+            "radians": lambda: a * (f32(np.pi) / f32(180)),
+            "degrees": lambda: a * (f32(180) / f32(np.pi)),
+        }
+        return table[op]().astype(f32)
+
+
+# (a, b, c) where Cycles' safe functions and the branches of the others matter
+MATH_EDGES = [
+    (1.5, 0.0, 0.0),  # divide, modulo, snap, ping-pong by 0: 0; log base 0: 0; smin with c = 0
+    (-2.0, 0.5, 0.3),  # log, sqrt, inverse sqrt of a negative; power: negative base, fraction
+    (-2.0, 3.0, 0.0),  # power: negative base, integer exponent (-8)
+    (-2.0, -2.0, 1.0),  # power (0.25); compare equal; wrap of range -3
+    (0.0, -1.0, 0.2),  # power 0^-1 (inf, as C's pow); sign 0; inverse sqrt 0; log of 0
+    (2.0, 1.0, 1.0),  # log base 1 (a safe division by log 1 = 0: 0); wrap where max == min
+    (0.7, 0.7 + 1e-7, 0.0),  # compare within FLT_EPSILON
+    (0.7, 0.75, 0.1),  # compare within c
+    (-1.5, 2.0, 0.5),  # fmod keeps the sign of a, floored modulo does not
+    (2.5, -1.0, 0.5),  # negative divisors
+    (-0.5, 0.25, 2.0),  # round -0.5 to 0, trunc and ceil of negatives
+    (5.0, -2.0, 1.5),  # arcsine and arccosine of a outside [-1, 1] clamped
+    (-3.0, 0.0, -1.0),  # arctan2(-3, 0)
+    (1.0, 3.0, 0.0),  # smooth min/max with c = 0: min/max
+    (3.25, 0.5, 10.0),  # snap, wrap upward
+]
+
+
+def math_points() -> np.ndarray:
+    rng = np.random.default_rng(5)
+    random = np.column_stack(
+        [rng.uniform(-3, 3, 40), rng.uniform(-3, 3, 40), rng.uniform(0.0, 2.0, 40)]
+    )
+    return np.vstack([random, np.array(MATH_EDGES)]).astype(f32)
+
+
+@pytest.mark.parametrize("operation", list(MATH_OPERATIONS))
+def test_math_operation(tmp_path: Path, operation: str) -> None:
+    """Each operation of a = x, b = y, c = z (world coordinates of the points), against Cycles'
+    definition in float32; the edge cases of MATH_EDGES among them."""
+    p = math_points()
+    texture = {
+        "type": "math",
+        "operation": operation,
+        "clamp": False,
+        "a": component("x"),
+        "b": component("y"),
+        "c": component("z"),
+    }
+    got = evaluate(textured_scene(texture), tmp_path, p)
+    want = math_reference(operation, p[:, 0], p[:, 1], p[:, 2])
+    assert np.array_equal(got[:, 0], got[:, 1]) and np.array_equal(got[:, 0], got[:, 2])
+    # the transcendental functions may differ from numpy's by a few ulp (OpenCL allows 4)
+    assert np.allclose(got[:, 0], want, rtol=2e-6, atol=2e-6, equal_nan=False), (
+        operation,
+        p[~np.isclose(got[:, 0], want, rtol=2e-6, atol=2e-6)],
+        got[~np.isclose(got[:, 0], want, rtol=2e-6, atol=2e-6), 0],
+    )
+
+
+def test_math_safe_functions_by_hand(tmp_path: Path) -> None:
+    """A few of the edge cases with their values written out (not through the reference)."""
+    cases = [
+        ("divide", 1.5, 0.0, 0.0),
+        ("logarithm", -2.0, 10.0, 0.0),
+        ("logarithm", 8.0, 2.0, 3.0),
+        ("sqrt", -4.0, 0.0, 0.0),
+        ("inverse sqrt", -4.0, 0.0, 0.0),
+        ("power", -2.0, 0.5, 0.0),
+        ("power", -2.0, 3.0, -8.0),
+        ("modulo", -1.5, 2.0, -1.5),
+        ("floored modulo", -1.5, 2.0, 0.5),
+        ("modulo", 1.0, 0.0, 0.0),
+        ("arcsine", 5.0, 0.0, np.pi / 2),
+        ("sign", 0.0, 0.0, 0.0),
+        ("round", -0.5, 0.0, 0.0),
+        ("pingpong", 5.0, 0.0, 0.0),
+        ("pingpong", 2.5, 2.0, 1.5),
+        ("snap", 3.25, 0.5, 3.0),
+    ]
+    for operation, a, b, want in cases:
+        texture = {"type": "math", "operation": operation, "a": a, "b": b}
+        got = evaluate(textured_scene(texture), tmp_path, np.zeros((1, 3)))[0, 0]
+        assert np.isclose(got, want, rtol=1e-6, atol=1e-6), (operation, a, b, got)
+
+
+@pytest.mark.parametrize("operation", ["subtract", "multiply", "sine", "power", "multiply add"])
+def test_math_use_clamp(tmp_path: Path, operation: str) -> None:
+    """``clamp`` (Blender's use_clamp) clamps the result to [0, 1]."""
+    p = math_points()
+    p = p[np.isfinite(math_reference(operation, p[:, 0], p[:, 1], p[:, 2]))]
+    texture = {
+        "type": "math",
+        "operation": operation,
+        "clamp": True,
+        "a": component("x"),
+        "b": component("y"),
+        "c": component("z"),
+    }
+    got = evaluate(textured_scene(texture), tmp_path, p)[:, 0]
+    raw = math_reference(operation, p[:, 0], p[:, 1], p[:, 2])
+    assert np.allclose(got, np.clip(raw, 0, 1), rtol=2e-6, atol=2e-6)
+    # the clamp did something: below 0 for all, above 1 for all but the sine
+    assert np.any(raw < 0) and got.min() == 0.0
+    assert operation == "sine" or (np.any(raw > 1) and got.max() == 1.0)
+
+
+def test_math_inputs_numbers_colors_textures_and_defaults(tmp_path: Path) -> None:
+    """Operands are numbers, the exporter's RGBA lists (a color read as a number is its
+    luminance), textures, or absent (Blender's 0.5); unused operands are not evaluated."""
+    p = np.array([[0.25, 0.5, 0.0], [0.75, -1.0, 0.0]], f32)
+
+    def run(texture):
+        return evaluate(textured_scene(texture), tmp_path, p)[:, 0]
+
+    assert np.allclose(run({"type": "math", "operation": "add"}), 1.0)
+    color = [0.2, 0.4, 0.6, 1.0]
+    luminance = 0.2126 * 0.2 + 0.7152 * 0.4 + 0.0722 * 0.6
+    got = run({"type": "math", "operation": "multiply", "a": color, "b": [3.0, 3.0, 3.0, 1.0]})
+    assert np.allclose(got, 3 * luminance, rtol=1e-6)
+    # nested: (x + 0.5) * y, then its square root
+    inner = {"type": "math", "operation": "add", "a": component("x"), "b": 0.5}
+    product = {"type": "math", "operation": "multiply", "a": inner, "b": component("y")}
+    got = run({"type": "math", "operation": "sqrt", "a": product, "b": {"type": "plasma"}})
+    assert np.allclose(got, np.sqrt(np.maximum((p[:, 0] + 0.5) * p[:, 1], 0)), rtol=1e-6)
+    # a math node as another texture's input (a mix factor)
+    factor = {"type": "math", "operation": "multiply", "a": component("x"), "b": 2.0}
+    mix = {"type": "mix", "factor": factor, "a": [1.0, 0.0, 0.0], "b": [0.0, 0.0, 1.0]}
+    got = evaluate(textured_scene(mix), tmp_path, p)
+    t = np.clip(2 * p[:, 0], 0, 1)
+    assert np.allclose(got, np.column_stack([1 - t, 0 * t, t]), atol=1e-6)
+
+
+def test_math_unused_operand_is_not_parsed(tmp_path: Path) -> None:
+    """An operation reads only its operands: sqrt ignores b (even a texture pyrt lacks)."""
+    texture = {"type": "math", "operation": "sqrt", "a": 4.0, "b": {"type": "plasma"}}
+    got = evaluate(textured_scene(texture), tmp_path, np.zeros((1, 3)))
+    assert np.allclose(got, 2.0)
+
+
+# --- white noise -----------------------------------------------------------------------------
+def _mix(a, b, c):
+    def rot(x, k):
+        return (x << np.uint32(k)) | (x >> np.uint32(32 - k))
+
+    with np.errstate(over="ignore"):
+        a = a - c
+        a = a ^ rot(c, 4)
+        c = c + b
+        b = b - a
+        b = b ^ rot(a, 6)
+        a = a + c
+        c = c - b
+        c = c ^ rot(b, 8)
+        b = b + a
+        a = a - c
+        a = a ^ rot(c, 16)
+        c = c + b
+        b = b - a
+        b = b ^ rot(a, 19)
+        a = a + c
+        c = c - b
+        c = c ^ rot(b, 4)
+        b = b + a
+    return a, b, c
+
+
+def lookup3(*words: np.ndarray) -> np.ndarray:
+    """Cycles' hash_uint..hash_uint4 (Bob Jenkins' lookup3, initval 13) of uint32 arrays."""
+    n = len(words)
+    init = np.uint32((0xDEADBEEF + (n << 2) + 13) & 0xFFFFFFFF)
+    shape = np.broadcast(*words).shape
+    a, b, c = (np.full(shape, init, np.uint32) for _ in range(3))
+    with np.errstate(over="ignore"):
+        if n == 4:
+            a, b, c = a + words[0], b + words[1], c + words[2]
+            a, b, c = _mix(a, b, c)
+            a = a + words[3]
+        else:
+            a = a + words[0]
+            if n > 1:
+                b = b + words[1]
+            if n > 2:
+                c = c + words[2]
+    return _final(a, b, c)
+
+
+def hash_to_float(*values) -> np.ndarray:
+    bits = [np.asarray(v, f32).view(np.uint32) for v in values]
+    bits = np.broadcast_arrays(*bits)
+    return lookup3(*bits).astype(f32) * f32(2.0**-32)
+
+
+def white_noise_reference(dimensions: int, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    one, two = np.full_like(x, 1.0), np.full_like(x, 2.0)
+    if dimensions == 1:
+        return np.column_stack([hash_to_float(w), hash_to_float(w, one), hash_to_float(w, two)])
+    if dimensions == 2:
+        return np.column_stack(
+            [hash_to_float(x, y), hash_to_float(x, y, one), hash_to_float(x, y, two)]
+        )
+    if dimensions == 3:
+        return np.column_stack(
+            [hash_to_float(x, y, z), hash_to_float(x, y, z, one), hash_to_float(x, y, z, two)]
+        )
+    return np.column_stack(
+        [hash_to_float(x, y, z, w), hash_to_float(z, x, w, y), hash_to_float(w, z, y, x)]
+    )
+
+
+def test_lookup3_reference_matches_the_published_value() -> None:
+    """The numpy lookup3 against a value of Bob Jenkins' hashword: hashword of the empty key
+    with initval 0 is 0xdeadbeef; of one word 0 with initval 13 (Cycles' hash_uint(0)) it is
+    what the 3-word form gives with the other words at their initial state."""
+    init = np.uint32(0xDEADBEEF + 4 + 13)
+    assert lookup3(np.uint32(0)) == _final(init, init, init)
+    # distinct inputs spread: no collisions among 4096 consecutive integers
+    keys = np.arange(4096, dtype=np.uint32)
+    assert len(np.unique(lookup3(keys))) == 4096
+    assert len(np.unique(lookup3(keys, keys, keys, keys))) == 4096
+
+
+@pytest.mark.parametrize("dimensions", [1, 2, 3, 4])
+def test_white_noise(tmp_path: Path, dimensions: int) -> None:
+    """Value and color outputs against Cycles' hash of the float bits (vector: the world
+    position; w: the point's x)."""
+    rng = np.random.default_rng(dimensions)
+    p = np.vstack([rng.uniform(-4, 4, (48, 3)), [[0, 0, 0], [-0.0, 1, 2]]]).astype(f32)
+    want = white_noise_reference(dimensions, p, p[:, 0])
+    for output in ("color", "float"):
+        texture = {
+            "type": "white noise",
+            "dimensions": dimensions,
+            "output": output,
+            "vector": WORLD,
+            "w": component("x"),
+        }
+        got = evaluate(textured_scene(texture), tmp_path, p)
+        expected = want if output == "color" else want[:, :1]
+        assert np.array_equal(got, np.broadcast_to(expected, got.shape)), output
+    assert 0.0 <= want.min() and want.max() <= 1.0
+
+
+def test_white_noise_without_a_vector_is_cycles_zero_vector(tmp_path: Path) -> None:
+    """Cycles' White Noise has no default coordinates: unlinked, its vector is (0, 0, 0), so
+    the texture is one color everywhere (the hash of three zeros)."""
+    p = np.random.default_rng(3).uniform(-1, 1, (8, 3))
+    got = evaluate(textured_scene({"type": "white noise", "dimensions": 3}), tmp_path, p)
+    want = white_noise_reference(3, np.zeros((1, 3), f32), np.zeros(1, f32))
+    assert np.array_equal(got, np.repeat(want, 8, axis=0))
+
+
+# --- wave ------------------------------------------------------------------------------------
+def wave_reference(p, kind, direction, profile, scale, distortion, detail, dscale, rough, phase):
+    p = (np.asarray(p, np.float64) * scale + 1e-6) * 0.999999
+    axis = {"x": 0, "y": 1, "z": 2}
+    if kind == "bands":
+        n = 10 * p.sum(axis=1) if direction == "diagonal" else 20 * p[:, axis[direction]]
+    else:
+        r = p.copy()
+        if direction in axis:
+            r[:, axis[direction]] = 0
+        n = 20 * np.linalg.norm(r, axis=1)
+    n = n + phase
+    if distortion != 0:
+        fbm = fbm_reference(p * dscale, min(max(detail, 0), 15), rough, 2.0, True)
+        n = n + distortion * (2 * fbm - 1)
+    if profile == "sine":
+        return 0.5 + 0.5 * np.sin(n - np.pi / 2)
+    n = n / (2 * np.pi)
+    if profile == "saw":
+        return n - np.floor(n)
+    return 2 * np.abs(n - np.floor(n + 0.5))
+
+
+WAVES = [
+    ("bands", "x", "sine", 5.0, 0.0, 2.0, 1.0, 0.5, 0.0),
+    ("bands", "y", "saw", 3.0, 0.0, 2.0, 1.0, 0.5, 1.3),
+    ("bands", "z", "triangle", 2.0, 0.0, 2.0, 1.0, 0.5, -0.7),
+    ("bands", "diagonal", "sine", 4.0, 2.5, 3.0, 1.5, 0.6, 0.0),
+    ("rings", "x", "triangle", 2.0, 1.0, 2.5, 2.0, 0.5, 0.4),
+    ("rings", "y", "saw", 1.5, 0.0, 2.0, 1.0, 0.5, 0.0),
+    ("rings", "z", "sine", 3.0, 4.0, 0.0, 0.8, 0.5, 2.0),
+    ("rings", "spherical", "sine", 1.0, 1.5, 20.0, 1.0, 0.5, 0.0),  # detail clamped to 15
+]
+
+
+@pytest.mark.parametrize("wave", WAVES, ids=lambda w: "-".join(map(str, w[:3])))
+def test_wave(tmp_path: Path, wave: tuple) -> None:
+    """The wave against Cycles' svm_wave (distortion through the fBm of the noise texture).
+    Saw is compared as a phase on the circle (|d| or 1 - |d|): where a point lies within float
+    rounding of a tooth, float32 and float64 may pick opposite sides of the jump."""
+    kind, direction, profile, scale, distortion, detail, dscale, rough, phase = wave
+    rng = np.random.default_rng(17)
+    p = rng.uniform(-1.5, 1.5, (96, 3)).astype(f32)
+    texture = {
+        "type": "wave",
+        "wave type": kind,
+        "direction": direction,
+        "profile": profile,
+        "scale": scale,
+        "distortion": distortion,
+        "detail": detail,
+        "detail scale": dscale,
+        "detail roughness": rough,
+        "phase offset": phase,
+        "vector": WORLD,
+    }
+    got = evaluate(textured_scene(texture), tmp_path, p)[:, 0]
+    want = wave_reference(p, *wave)
+    d = np.abs(got - want)
+    if profile == "saw":
+        d = np.minimum(d, 1 - d)
+    assert d.max() < 3e-4, d.max()
+    assert 0.0 <= got.min() and got.max() <= 1.0
+
+
+def test_wave_defaults_and_exporter_keys(tmp_path: Path) -> None:
+    """Defaults (bands along x, sine, scale 5, generated coordinates) and the exporter's form:
+    every socket written as a color of equal parts, the vector unlinked."""
+    p = np.column_stack([np.linspace(-1, 1, 11), np.zeros(11), np.zeros(11)]).astype(f32)
+    generated = (p + 1) / 2 * [1, 1, 0] + [0, 0, 0.5]  # the 2x2 quad's generated coordinates
+    want = wave_reference(generated, "bands", "x", "sine", 5.0, 0.0, 2.0, 1.0, 0.5, 0.0)
+    space = np.zeros(11, int)
+    got = evaluate(textured_scene({"type": "wave"}), tmp_path, p, space=space)[:, 0]
+    assert np.abs(got - want).max() < 1e-4
+    exported = {
+        "type": "wave",
+        "wave type": "bands",
+        "direction": "x",
+        "profile": "sine",
+        "scale": [5.0, 5.0, 5.0],
+        "distortion": [0.0, 0.0, 0.0],
+        "detail": [2.0, 2.0, 2.0],
+        "detail scale": [1.0, 1.0, 1.0],
+        "detail roughness": [0.5, 0.5, 0.5],
+        "phase offset": [0.0, 0.0, 0.0],
+    }
+    assert np.array_equal(evaluate(textured_scene(exported), tmp_path, p, space=space)[:, 0], got)
+
+
+# --- brick -----------------------------------------------------------------------------------
+def brick_noise_reference(n: np.ndarray) -> np.ndarray:
+    n = n.astype(np.uint32)
+    with np.errstate(over="ignore"):
+        n = (n + np.uint32(1013)) & np.uint32(0x7FFFFFFF)
+        n = (n >> np.uint32(13)) ^ n
+        m = n * (n * n * np.uint32(60493) + np.uint32(19990303)) + np.uint32(1376312589)
+    m = m & np.uint32(0x7FFFFFFF)
+    return f32(0.5) * (m.astype(f32) / f32(1073741824.0))
+
+
+def brick_reference(co, c1, c2, mortar_color, scale, size, smooth, bias, width, height, q):
+    """Cycles' svm_brick and its color mix, in float32 as the kernel computes."""
+    offset, offset_frequency, squash, squash_frequency = q
+    p = co.astype(f32) * f32(scale)
+    height, width = f32(height), f32(width)
+    row = np.floor(p[:, 1] / height).astype(np.int64)
+    w = np.where(row % squash_frequency != 0, width, width * f32(squash)).astype(f32)
+    shift = np.where(row % offset_frequency != 0, f32(0), w * f32(offset)).astype(f32)
+    brick = np.floor((p[:, 0] + shift) / w).astype(np.int64)
+    x = (p[:, 0] + shift) - w * brick.astype(f32)
+    y = p[:, 1] - height * row.astype(f32)
+    key = ((row << 16) + (brick & 0xFFFF)) & 0xFFFFFFFF
+    tint = np.clip(brick_noise_reference(key) + f32(bias), 0, 1).astype(f32)
+    dist = np.minimum(np.minimum(x, y), np.minimum(w - x, height - y))
+    if smooth == 0:
+        inside = np.ones_like(dist)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):  # size 0: no mortar anyway
+            t = np.clip((f32(1) - dist / f32(size)) / f32(smooth), 0, 1)
+        inside = t * t * (f32(3) - f32(2) * t)
+    fac = np.where(dist >= f32(size), f32(0), inside).astype(f32)
+    c1, c2, mortar_color = (np.asarray(c, f32) for c in (c1, c2, mortar_color))
+    tinted = np.where((fac != 1)[:, None], (1 - tint[:, None]) * c1 + tint[:, None] * c2, c1)
+    return tinted * (1 - fac[:, None]) + mortar_color * fac[:, None], fac
+
+
+BRICKS = [
+    # scale, mortar size, smooth, bias, width, height, (offset, freq, squash, freq)
+    (5.0, 0.02, 0.1, 0.0, 0.5, 0.25, (0.5, 2, 1.0, 2)),  # Blender's defaults
+    (3.0, 0.05, 0.0, 0.3, 0.7, 0.3, (0.25, 3, 0.6, 2)),  # hard mortar, squashed rows
+    (2.0, 0.08, 1.0, -0.4, 0.4, 0.2, (1.0, 1, 2.0, 3)),  # every row offset
+    (4.0, 0.0, 0.1, 0.0, 0.5, 0.25, (0.5, 2, 1.0, 2)),  # no mortar
+]
+
+
+@pytest.mark.parametrize("brick", BRICKS)
+def test_brick(tmp_path: Path, brick: tuple) -> None:
+    """Color and fac outputs against Cycles' Brick Texture, on points of both signs (negative
+    rows and bricks exercise C's % and the 16-bit brick number)."""
+    scale, size, smooth, bias, width, height, q = brick
+    rng = np.random.default_rng(23)
+    p = rng.uniform(-2, 2, (160, 3)).astype(f32)
+    c1, c2, mortar = [0.9, 0.3, 0.1], [0.1, 0.4, 0.8], [0.05, 0.05, 0.02]
+    texture = {
+        "type": "brick",
+        "offset": q[0],
+        "offset frequency": q[1],
+        "squash": q[2],
+        "squash frequency": q[3],
+        "color1": c1,
+        "color2": c2,
+        "mortar": mortar,
+        "scale": scale,
+        "mortar size": size,
+        "mortar smooth": smooth,
+        "bias": bias,
+        "brick width": width,
+        "row height": height,
+        "vector": WORLD,
+    }
+    color, fac = brick_reference(p, c1, c2, mortar, scale, size, smooth, bias, width, height, q)
+    got = evaluate(textured_scene(texture), tmp_path, p)
+    assert np.allclose(got, color, atol=2e-6), np.abs(got - color).max()
+    got_fac = evaluate(textured_scene({**texture, "output": "float"}), tmp_path, p)
+    assert np.allclose(got_fac, fac[:, None], atol=2e-6)
+    if size > 0:
+        assert 0 < np.count_nonzero(fac) < len(fac)  # both mortar and bricks were sampled
+    assert len(np.unique(np.round(got[fac == 0], 6), axis=0)) > 3  # tints differ by brick
+
+
+def test_brick_with_textured_inputs(tmp_path: Path) -> None:
+    """Colors and a number given as textures (a checker as color1, a math node as the row
+    height) go through the same stack: the result is the brick of those values."""
+    p = np.random.default_rng(4).uniform(0.1, 0.9, (64, 3)).astype(f32)
+    checker = {"type": "checker", "color1": [1, 0, 0], "color2": [0, 1, 0], "vector": WORLD}
+    height = {"type": "math", "operation": "multiply", "a": 0.125, "b": 2.0}
+    texture = {"type": "brick", "color1": checker, "row height": height, "vector": WORLD}
+    got = evaluate(textured_scene(texture), tmp_path, p)
+
+    c1 = checker_reference(p, 5.0, [1, 0, 0], [0, 1, 0]).astype(f32)  # per point
+    q = (0.5, 2, 1.0, 2)
+    want, _ = brick_reference(p, c1, [0.2] * 3, [0.0] * 3, 5.0, 0.02, 0.1, 0.0, 0.5, 0.25, q)
+    assert np.allclose(got, want, atol=2e-6)
+    assert np.any(got[:, 0] > 0.3) and np.any(got[:, 1] > 0.3)  # both checker colors show
+
+
+# --- separate --------------------------------------------------------------------------------
+def test_separate_rgb_xyz_hsv_hsl(tmp_path: Path) -> None:
+    """Separate XYZ of a vector and Separate Color of a color in RGB, HSV and HSL mode (against
+    Python's colorsys on colors in [0, 1]); the exporter's socket names red, green, blue."""
+    rng = np.random.default_rng(9)
+    p = np.vstack([rng.uniform(0, 1, (40, 3)), [[0.5, 0.5, 0.5], [0, 0, 0], [1, 0, 0]]]).astype(f32)
+    hsv = np.array([colorsys.rgb_to_hsv(*c) for c in p.astype(np.float64)])
+    hls = np.array([colorsys.rgb_to_hls(*c) for c in p.astype(np.float64)])
+    hsl = hls[:, [0, 2, 1]]
+    cases = {"xyz": p, "rgb": p, "hsv": hsv, "hsl": hsl}
+    names = {"xyz": ("x", "y", "z"), "rgb": ("red", "green", "blue")}
+    for mode, expected in cases.items():
+        for k, name in enumerate(names.get(mode, ("red", "green", "blue"))):
+            texture = {"type": "separate", "input": WORLD, "mode": mode, "component": name}
+            got = evaluate(textured_scene(texture), tmp_path, p)[:, 0]
+            assert np.allclose(got, expected[:, k], atol=2e-6), (mode, name)
+    # a color texture as the input, and labels as names (hue, saturation, value)
+    texture = {"type": "separate", "input": [0.2, 0.6, 0.4, 1.0], "mode": "hsv", "component": "hue"}
+    got = evaluate(textured_scene(texture), tmp_path, p[:1])[0, 0]
+    assert np.isclose(got, colorsys.rgb_to_hsv(0.2, 0.6, 0.4)[0], atol=1e-6)
+
+
+def test_separate_hsl_of_a_bright_color(tmp_path: Path) -> None:
+    """Cycles' HSL caps the lightness at 1 (colorsys does not): (2, 1, 0.5) has l = min(1,
+    1.25) = 1, and s = delta / (2 - max - min) = 1.5 / -0.5 = -3 from the l > 1/2 branch."""
+    values = []
+    for name in ("red", "green", "blue"):
+        texture = {"type": "separate", "input": [2.0, 1.0, 0.5], "mode": "hsl", "component": name}
+        values.append(evaluate(textured_scene(texture), tmp_path, np.zeros((1, 3)))[0, 0])
+    h = ((1.0 - 0.5) / 1.5) / 6
+    assert np.allclose(values, [h, -3.0, 1.0], atol=1e-6)
+
+
+# --- loading errors, what is left, memory ------------------------------------------------------
+@pytest.mark.parametrize(
+    "texture, where, words",
+    [
+        ({"type": "math", "operation": "cube"}, "color.operation", "unknown math operation 'cube'"),
+        ({"type": "math", "operation": "add", "a": "x"}, "color.a", "expected"),
+        ({"type": "math", "operation": "add", "clamp": 2}, "color.clamp", "true or false"),
+        ({"type": "math", "operation": "add", "d": 1}, "color", "'d'"),
+        ({"type": "white noise", "dimensions": 5}, "color.dimensions", "1, 2, 3 or 4"),
+        ({"type": "white noise", "output": "alpha"}, "color.output", "unknown output 'alpha'"),
+        ({"type": "wave", "wave type": "spiral"}, "color.wave type", "unknown wave type"),
+        (
+            {"type": "wave", "wave type": "rings", "direction": "diagonal"},
+            "color.direction",
+            "unknown wave direction 'diagonal' (supported: x, y, z, spherical)",
+        ),
+        ({"type": "wave", "profile": "square"}, "color.profile", "unknown wave profile"),
+        ({"type": "wave", "scale": {"type": "plasma"}}, "color.scale.type", "unknown texture"),
+        ({"type": "brick", "offset frequency": 0}, "color.offset frequency", "[1, 99]"),
+        ({"type": "brick", "squash frequency": 2.5}, "color.squash frequency", "integer"),
+        ({"type": "brick", "offset": {"type": "checker"}}, "color.offset", "property"),
+        ({"type": "brick", "mortar": "black"}, "color.mortar", "expected"),
+        ({"type": "separate", "mode": "cmyk"}, "color.mode", "unknown separate mode"),
+        (
+            {"type": "separate", "mode": "hsv", "component": "lightness"},
+            "color.component",
+            "unknown component 'lightness' for mode hsv",
+        ),
+    ],
+)
+def test_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -> None:
+    message = parse_error(textured_scene(texture), tmp_path)
+    assert f"materials[0].{where}" in message and words in message, message
+    assert "\n" not in message.strip()
+
+
+@pytest.mark.parametrize("kind", ["voronoi", "musgrave", "blackbody", "wireframe"])
+def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None:
+    assert kind in NOT_YET_TYPES
+    message = parse_error(textured_scene({"type": kind}), tmp_path)
+    assert message.endswith(
+        f"materials[0].color.type: the '{kind}' texture node is not supported yet"
+    )
+    for done in ("math", "white noise", "wave", "brick", "separate"):
+        assert done not in NOT_YET_TYPES
+
+
+def test_texture_memory(tmp_path: Path) -> None:
+    """FlatScene.texture_memory: texels (float32 RGBA), node records and tables in bytes; 0
+    without textures."""
+    plain = flatten(scene_from_dict(textured_scene([0.5, 0.5, 0.5]), tmp_path))
+    assert plain.texture_memory == {"texels": 0, "nodes": 0, "tables": 0, "total": 0}
+    write_png(tmp_path / "t.png", np.full((3, 5, 4), 200, np.uint8))
+    image = {"type": "image", "filename": "t.png"}
+    texture = {"type": "mix", "factor": {"type": "math", "operation": "sine"}, "a": image, "b": 1}
+    flat = flatten(scene_from_dict(textured_scene(texture), tmp_path))
+    memory = flat.texture_memory
+    assert memory["texels"] == 3 * 5 * 4 * 4
+    assert memory["nodes"] == len(flat.texture_nodes) * layout.TEXTURE_NODE.itemsize
+    assert len(flat.texture_nodes) == 6  # a, math, coord, image, b, mix
+    assert memory["total"] == memory["texels"] + memory["nodes"] + memory["tables"] > 0
