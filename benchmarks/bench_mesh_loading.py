@@ -15,8 +15,13 @@ trimesh's exporter (meshgen's ``write``). Then, interleaved in each of ``--repea
   PLY path before pyrt.ply.
 
 Times are medians over the rounds (and the min and max), in one process after one untimed
-load of each (so trimesh's ~0.3 s import is not counted); ratios are trimesh's median over
-pyrt's. The files' contents from both readers are compared once.
+load of each (so trimesh's import is not counted); ratios are trimesh's median over pyrt's.
+The files' contents from both readers are compared once.
+
+``--process-sizes`` (PLY only; default the 1.31M mesh of issue 16): whole processes, each
+``python -c`` importing pyrt.geometry and running load_mesh on the file, with pyrt's PLY
+reader and with it switched off (trimesh, and its import, as before), interleaved, medians
+of ``--repeats``: what a ``pyrt render`` of a PLY scene pays for its mesh.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -65,6 +71,30 @@ def trimesh_load(path: Path):
     return trimesh.load(str(path), process=False, maintain_order=True)
 
 
+PROCESS = """
+import sys
+from pathlib import Path
+import numpy as np
+from pyrt import geometry
+from pyrt.jsonpath import Node
+from pyrt.ply import PlyUnsupported
+path = Path(sys.argv[1])
+if sys.argv[2] == "trimesh":
+    def unsupported(data):
+        raise PlyUnsupported("switched off by the benchmark")
+    geometry.read_ply = unsupported
+node = Node({"type": "mesh", "filename": path.name, "material": 0}, str(path.parent / "s"))
+(mesh,) = geometry.load_mesh(node, np.eye(4), 0, path.parent, {})
+assert len(mesh.indices) > 0
+"""
+
+
+def process_time(path: Path, reader: str) -> float:
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", PROCESS, str(path), reader], check=True)
+    return time.perf_counter() - start
+
+
 def check(fmt: str, path: Path, g: meshgen.GeneratedMesh) -> None:
     """Both readers give the same mesh (for OBJ: the same triangle corners)."""
     t = trimesh_load(path)
@@ -92,9 +122,10 @@ def main() -> None:
     parser.add_argument("--sizes", default="1000000,1310000")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--formats", default="ply,obj")
+    parser.add_argument("--process-sizes", default="1310000", help="'' for none")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
+    sizes = [int(s) for s in args.sizes.split(",") if s]
     formats = args.formats.split(",")
     print(
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -159,6 +190,35 @@ def main() -> None:
                     flush=True,
                 )
                 path.unlink()
+        for size in [int(s) for s in args.process_sizes.split(",") if s]:
+            g = meshgen.displaced_sphere(size)
+            path = g.write(Path(tmp) / f"sphere_{size}.ply")
+            process_time(path, "pyrt")  # untimed: page cache
+            times = {"pyrt": [], "trimesh": []}
+            for _ in range(args.repeats):
+                for reader in times:
+                    times[reader].append(process_time(path, reader))
+            med = {k: statistics.median(v) for k, v in times.items()}
+            results.append(
+                {
+                    "format": "ply",
+                    "whole_process": True,
+                    "triangles": g.triangle_count,
+                    "median_s": med,
+                    "min_s": {k: min(v) for k, v in times.items()},
+                    "max_s": {k: max(v) for k, v in times.items()},
+                    "trimesh_over_pyrt": med["trimesh"] / med["pyrt"],
+                    "load_avg": os.getloadavg()[0],
+                }
+            )
+            print(
+                f"PLY {g.triangle_count} triangles, whole process (python -c, load_mesh): "
+                f"pyrt reader {med['pyrt']:.3f} s [{min(times['pyrt']):.3f}-"
+                f"{max(times['pyrt']):.3f}], trimesh {med['trimesh']:.3f} s "
+                f"[{min(times['trimesh']):.3f}-{max(times['trimesh']):.3f}]; "
+                f"{med['trimesh'] / med['pyrt']:.2f}x",
+                flush=True,
+            )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
 
