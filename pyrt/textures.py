@@ -67,7 +67,47 @@ read as a number is its luminance, a gray exactly its value (texture_value):
 - ``color ramp``: ``factor``, ``elements`` ({position, color, alpha}; sorted stably here),
   ``interpolation`` constant/linear/ease (b-spline, cardinal as linear), ``color mode`` rgb,
   ``output`` color or float (alpha). Its elements follow the factor as TEX_RAMP_DATA records.
+
+Phase 3 (Blender's Math and Separate nodes, the White Noise, Wave and Brick textures, as
+Cycles defines them; formulas at each function in kernels/textures.cl):
+
+- ``math``: ``operation`` (MATH_OPERATIONS, the exporter's operation.lower() with spaces;
+  MATH_ALIASES: ``truncate``, ``fraction``, ``ping-pong``, ...), ``clamp`` (Blender's use
+  clamp; also ``use clamp``: the result clamped to [0, 1]), operands ``a``, ``b``, ``c``
+  (numbers, colors read as their luminance, or textures; default 0.5, Blender's). Only the
+  operation's operands are parsed and evaluated (sqrt reads a; compare, multiply add, smooth
+  min/max and wrap read all three). Cycles' svm_math and safe functions: divide, modulo, snap
+  and ping-pong give 0 where the divisor is 0; power gives 0 for a negative base with a
+  fractional exponent, otherwise C's pow (0^-1 is inf, as Cycles on the CPU); logarithm 0
+  where a <= 0 or b <= 0 (and a / 0 for base 1: 0); sqrt of max(a, 0); inverse sqrt 0 for a
+  <= 0; arcsine and arccosine of a clamped to [-1, 1]; modulo is C's fmod (the sign of a),
+  floored modulo a - floor(a / b) b; round floor(a + 1/2); compare with max(c, FLT_EPSILON).
+- ``white noise``: ``dimensions`` 1 to 4 (1: ``w``; 2: vector x, y; 3: vector; 4: vector
+  and ``w``), ``output`` color (default) or float (``value``). Cycles' hash_float*_to_float
+  (Bob Jenkins' lookup3 of the floats' bits, times 2^-32) and hash_float*_to_float3 for the
+  color (the kernel equals a numpy transcription of them bit for bit). The vector defaults
+  to (0, 0, 0) as Cycles' node has no default coordinates (an unlinked White Noise is one
+  color).
+- ``wave``: ``wave type`` bands/rings, ``direction`` (or ``bands direction`` / ``rings
+  direction``) x, y, z, diagonal (bands) or spherical (rings), ``profile`` sine/saw/triangle
+  (``sin``, ``tri``), ``scale`` (5), ``distortion`` (0), ``detail`` (2, clamped to [0, 15]
+  as Blender's socket), ``detail scale`` (1), ``detail roughness`` (0.5), ``phase offset``
+  (0), ``vector`` (default generated); the distortion is the ``noise`` node's normalized fBm
+  (lacunarity 2).
+- ``brick``: ``offset`` (0.5), ``offset frequency`` (2), ``squash`` (1), ``squash
+  frequency`` (2) (node properties: numbers; frequencies integers in [1, 99]), ``color1``
+  (0.8), ``color2`` (0.2), ``mortar`` (0), ``scale`` (5), ``mortar size`` (0.02), ``mortar
+  smooth`` (0.1), ``bias`` (0), ``brick width`` (0.5), ``row height`` (0.25) (numbers,
+  colors or textures), ``output`` color or float (the mortar factor), ``vector`` (default
+  generated). Cycles' svm_brick, its integer noise for the tint, and its color mix.
+- ``separate``: ``input`` (a color, a texture, or a vector node for Separate XYZ), ``mode``
+  rgb (default), xyz, hsv, hsl (Cycles' rgb_to_hsv / rgb_to_hsl), ``component`` red, green,
+  blue (the exporter's socket names in every mode), or x, y, z / hue, saturation, value,
+  lightness.
 - NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
+
+Memory: ``FlatScene.texture_memory`` (pyrt/flatten.py) gives the bytes of texels, node
+records and tables that a scene uploads (0 without textures).
 
 Vector inputs (``vector``; a plain list, the exporter's unlinked socket, is the default):
 
