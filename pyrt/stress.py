@@ -25,8 +25,14 @@ var_mean from the render's Welford variance of the mean (``RenderResult.variance
 var_ref the neighbour's or Mitsuba's (0 for a closed form), 1e-5 relative for float32
 accumulation, and z the two-sided normal quantile at the Sidak-corrected level that makes a
 correct renderer fail one case with probability ALPHA = 1e-3 (normal approximation of block
-means; seeds are fixed, so the results repeat). The runner records render time (the sample
-passes, ``RenderStats.seconds``, and the whole case's wall time) and peak host memory: the
+means; seeds are fixed, so the results repeat). Where every sample is known to lie in an
+interval of width B (``Case.sample_range``: an albedo-1 furnace's weights in [0, 1], a floor
+lit by delta lights), the bound is instead the empirical Bernstein bound of each estimate
+(``bernstein``), which stays valid for skewed samples: a nearly smooth GGX lobe's rare
+zero-weight samples, two-valued pixels on a shadow's or a cone's edge whose 16 samples often
+agree, where a normal bound from the sample variance fails correct renders. The runner
+records render time (the sample passes, ``RenderStats.seconds``, and the whole case's wall
+time) and peak host memory: the
 tracemalloc peak of the case (Python and numpy allocations: scene, flattening, BVH, results;
 not PoCL's own buffers) and the growth of the process's ru_maxrss high-water mark.
 
@@ -407,7 +413,7 @@ def conductor_cases() -> list[Case]:
         material = {"type": "rough conductor", "alpha": alpha, **UNIT_F}
         cases.append(_conductor_case(f"conductor alpha {alpha:g}", {"alpha": alpha, "F": 1},
                                      material, alpha, alpha, 0.0, 1.0, ci=ci))  # fmt: skip
-    for au, av, ci in ((1e-3, 1.0, True), (1.0, 1e-3, False)):
+    for au, av, ci in ((1e-3, 1.0, False), (1.0, 1e-3, False)):
         material = {"type": "rough conductor", "alpha u": au, "alpha v": av, **UNIT_F}
         cases.append(_conductor_case(f"conductor anisotropic {au:g}/{av:g}",
                                      {"alpha u": au, "alpha v": av, "F": 1},
@@ -416,7 +422,7 @@ def conductor_cases() -> list[Case]:
         "conductor alpha 0.1 grazing 85", {"alpha": 0.1, "F": 1, "view": 85},
         {"type": "rough conductor", "alpha": 0.1, **UNIT_F}, 0.1, 0.1, 0.0, 1.0, view=85.0,
         ci=False))  # fmt: skip
-    for eta, k, ci in ((1.0, 0.0, True), (1.0, 100.0, False), (0.2, 100.0, False)):
+    for eta, k, ci in ((1.0, 0.0, False), (1.0, 100.0, False), (0.2, 100.0, False)):
         cases.append(
             _smooth_conductor_case(
                 f"conductor smooth eta {eta:g} k {k:g}", {"eta": eta, "k": k}, eta, k, ci=ci
@@ -624,7 +630,7 @@ def media_cases() -> list[Case]:
     cases.append(Case(
         "medium furnace chromatic 1e4", "media", {"sigma_t": [1e-3, 0.1, 10.0], "albedo": 1},
         "furnace", "1 per channel (spectral MIS), albedo-1 medium in a transparent sphere",
-        lambda _d: medium_furnace(chroma), spp=64, seed=3, ci=True, energy_bound=1.0,
+        lambda _d: medium_furnace(chroma), spp=64, seed=3, ci=False, energy_bound=1.0,
         expected=_furnace_one))  # fmt: skip
     null = {"type": "homogeneous", "albedo": 1, "total": 1000.0, "real fraction": 0.001}
     cases.append(Case(
@@ -633,7 +639,7 @@ def media_cases() -> list[Case]:
         "furnace", "1: real sigma 1 in 1000 of null collisions, transparent sphere, sky 1",
         lambda _d: medium_furnace(null), spp=16, seed=3, ci=False, energy_bound=1.0,
         expected=_furnace_one))  # fmt: skip
-    for total, ci in ((1e-6, True), (1e5, False), ([1e-2, 1.0, 1e2], True)):
+    for total, ci in ((1e-6, False), (1e5, False), ([1e-2, 1.0, 1e2], True)):
         medium = {"type": "homogeneous", "albedo": 0, "total": total}
         label = "chromatic 1e4" if isinstance(total, list) else f"{total:g}"
         cases.append(Case(
@@ -893,7 +899,7 @@ def light_cases() -> list[Case]:
         "closed form", "rho I / (pi R^2 (1 - rho)): direct plus all interreflections",
         lambda _d: _closed_sphere_scene(True), spp=64, seed=4, ci=False,
         expected=lambda cam: Expectation(np.full(_shape(cam), wall))))  # fmt: skip
-    for count, ci in ((100_000, False), (1000, True)):
+    for count, ci in ((100_000, False), (1000, False)):
         cases.append(Case(
             f"{count:g} point lights", "lights", {"lights": count}, "closed form",
             "rho/pi sum over the lights of I cos / d^2 on a diffuse floor",
@@ -1237,8 +1243,15 @@ def mitsuba_cases() -> list[Case]:
 
 
 def all_cases() -> list[Case]:
-    return [*conductor_cases(), *dielectric_cases(), *media_cases(), *light_cases(),
-            *geometry_cases(), *sampling_cases(), *mitsuba_cases()]  # fmt: skip
+    return [
+        *conductor_cases(),
+        *mitsuba_cases(),
+        *dielectric_cases(),
+        *media_cases(),
+        *light_cases(),
+        *geometry_cases(),
+        *sampling_cases(),
+    ]
 
 
 CASES = all_cases()
@@ -1513,7 +1526,7 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def markdown(results: list[CaseResult], subset: str, seconds: float, device: str = "") -> str:
+def markdown(results: list[CaseResult], subset: str, seconds: float, machine: str = "") -> str:
     passed = sum(r.passed for r in results)
     lines = [
         "# Numerical stability stress matrix",
@@ -1522,7 +1535,7 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, device: str
         "do not edit by hand.",
         "",
         f"Subset `{subset}`: {len(results)} cases, {passed} passed, "
-        f"{len(results) - passed} failed; {seconds:.0f} s in all{device}.",
+        f"{len(results) - passed} failed; {seconds:.0f} s in all{machine}.",
         "",
         "Checks: `closed form` (an expected image computed in float64 from the camera's rays, "
         "averaged over each pixel's box filter; its own error, the pixel average with 2s x 2s "
@@ -1546,25 +1559,28 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, device: str
         "scene, flattening, BVH, images; not PoCL's own allocations) / growth of the "
         "process's ru_maxrss high-water mark (0 when an earlier case went higher).",
         "",
-        "| group | case | parameters | check: reference | spp | dropped | energy | agreement "
+        "| group | case | parameters | check: reference | resolution | spp | dropped | energy "
+        "| agreement "
         "| result | time (s) | memory (MiB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         params = ", ".join(f"{k} {_fmt(v)}" for k, v in r.params.items())
-        energy = "" if r.energy is None else f"{r.energy:.2f} (<= {r.energy_bound:g})"
+        energy = "" if r.energy is None else f"{r.energy:.2f} (E <= {r.energy_bound:g})"
         if r.check == "unsupported":
             z = "-"
             status = ("load error: " + r.error.replace("|", "\\|")) if r.passed else "FAIL"
-            times, memory, spp, dropped = "-", "-", "-", "-"
+            times, memory, spp, dropped, res = "-", "-", "-", "-", "-"
         else:
             z = "" if r.agreement is None else f"{r.agreement:.2f} ({r.bound})"
             status = "pass" if r.passed else "FAIL: " + "; ".join(r.failures)[:300]
             times = f"{r.render_seconds:.2f} / {r.wall_seconds:.1f}"
             memory = f"{r.host_peak_mib:.0f} / {r.rss_growth_mib:.0f}"
             spp, dropped = str(r.spp), str(r.dropped_samples)
+            res = f"{r.resolution[0]}x{r.resolution[1]}"
         lines.append(
-            f"| {r.group} | {r.name} | {params} | {r.check}: {r.reference} | {spp} | {dropped} "
+            f"| {r.group} | {r.name} | {params} | {r.check}: {r.reference} | {res} | {spp} "
+            f"| {dropped} "
             f"| {energy} | {z} | {status} | {times} | {memory} |"
         )
     notes = [r for r in results if r.note and not r.passed]

@@ -64,6 +64,7 @@ def stress_command(args: argparse.Namespace) -> int:
         for failure in r.failures:
             print(f"      {failure}", flush=True)
 
+    load_before = os.getloadavg()[0]
     start = time.perf_counter()
     results = stress.run(cases, progress=line)
     seconds = time.perf_counter() - start
@@ -75,7 +76,12 @@ def stress_command(args: argparse.Namespace) -> int:
     else:
         print(f"{len(results) - len(failed)} of {len(results)} cases passed in {seconds:.0f} s")
     if args.markdown:
-        text = stress.markdown(results, args.subset, seconds)
+        machine = (
+            f" ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPU "
+            f"threads, load average {load_before:.1f} at the start, "
+            f"{os.getloadavg()[0]:.1f} at the end)"
+        )
+        text = stress.markdown(results, args.subset, seconds, machine)
         tmp = Path(args.markdown).with_suffix(".md.tmp")
         tmp.write_text(text)
         os.replace(tmp, args.markdown)

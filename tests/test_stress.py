@@ -85,7 +85,7 @@ def test_cli_json_and_markdown(tmp_path, monkeypatch, capsys):
     names = {"instancing 1e7 triangles", "conductor smooth eta 1 k 0"}
     monkeypatch.setattr(stress, "CASES", [c for c in stress.CASES if c.name in names])
     out = tmp_path / "stress.md"
-    assert main(["stress", "--subset", "ci", "--json", "--markdown", str(out)]) == 0
+    assert main(["stress", "--subset", "full", "--json", "--markdown", str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["passed"] == 2 and report["failed"] == 0
     assert {c["name"] for c in report["cases"]} == names
