@@ -633,3 +633,51 @@ def test_texture_memory(tmp_path: Path) -> None:
     assert memory["nodes"] == len(flat.texture_nodes) * layout.TEXTURE_NODE.itemsize
     assert len(flat.texture_nodes) == 6  # a, math, coord, image, b, mix
     assert memory["total"] == memory["texels"] + memory["nodes"] + memory["tables"] > 0
+
+
+def test_stack_depth_accounting(tmp_path: Path) -> None:
+    """TEXTURE_STACK_SIZE is the most values a graph keeps at once: a brick's 10 inputs, one
+    more where its last input is a binary math node (the 9 before it stay on the stack while
+    the math node's two operands are pushed)."""
+
+    def depth(texture):
+        flat = flatten(scene_from_dict(textured_scene(texture), tmp_path))
+        return flat.defines["TEXTURE_STACK_SIZE"]
+
+    assert depth({"type": "brick"}) == 10
+    height = {"type": "math", "operation": "multiply", "a": 0.125, "b": component("y")}
+    assert depth({"type": "brick", "row height": height}) == 11
+    assert depth({"type": "math", "operation": "sqrt", "a": 4.0}) == 1
+    assert depth({"type": "math", "operation": "wrap"}) == 3
+    assert depth({"type": "wave"}) == 7
+
+
+def test_brick_renders_as_its_texture(tmp_path: Path) -> None:
+    """A diffuse quad with a brick color, head on under a uniform background of 1 (one
+    bounce): each pixel is the brick texture averaged over the pixel (the reference averages
+    the device evaluation over 64x64 points per pixel)."""
+    from tests.test_textures import head_on_quad, render_image
+
+    res, sub, spp = 16, 64, 1024
+    brick = {
+        "type": "brick",
+        "color1": [0.9, 0.5, 0.2],
+        "color2": [0.2, 0.6, 0.9],
+        "mortar": [0.05, 0.05, 0.05],
+        "bias": 0.1,
+        "scale": 2.0,
+        "mortar size": 0.05,
+        "vector": WORLD,
+    }
+    image = render_image(
+        head_on_quad({"type": "diffuse", "name": "q", "color": brick}), tmp_path, spp
+    )
+    half = np.tan(np.radians(30))  # the view's half-width at the quad (z = 0, camera at z = 1)
+    k = (np.arange(res * sub) + 0.5) / (res * sub)
+    x, y = np.meshgrid((2 * k - 1) * half, (1 - 2 * k) * half)  # row 0 the top
+    p = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)]).astype(f32)
+    texture = evaluate(textured_scene(brick), tmp_path, p).reshape(res * sub, res * sub, 3)
+    expected = texture.reshape(res, sub, res, sub, 3).mean(axis=(1, 3))
+    assert len(np.unique(np.round(expected, 3).reshape(-1, 3), axis=0)) > 4  # bricks, mortar
+    assert np.abs(image - expected).mean() < 0.01
+    assert np.abs(image - expected).max() < 0.08
