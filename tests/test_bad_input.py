@@ -200,11 +200,11 @@ CASES = [
         edit(
             set_in(
                 ("materials", 0, "color"),
-                {"type": "mix", "factor": {"type": "math", "operation": "add"}, "a": 0, "b": 1},
+                {"type": "mix", "factor": {"type": "voronoi", "scale": 5}, "a": 0, "b": 1},
             )
         ),
         "materials[0].color.factor.type",
-        "the 'math' texture node is not supported yet",
+        "the 'voronoi' texture node is not supported yet",
         cli=False,
     ),
     Case(
