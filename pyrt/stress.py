@@ -1573,13 +1573,16 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, machine: st
             times, memory, spp, dropped, res = "-", "-", "-", "-", "-"
         else:
             z = "" if r.agreement is None else f"{r.agreement:.2f} ({r.bound})"
-            status = "pass" if r.passed else "FAIL: " + "; ".join(r.failures)[:300]
+            status = (
+                "pass" if r.passed else "FAIL: " + "; ".join(r.failures)[:300].replace("|", "\\|")
+            )
             times = f"{r.render_seconds:.2f} / {r.wall_seconds:.1f}"
             memory = f"{r.host_peak_mib:.0f} / {r.rss_growth_mib:.0f}"
             spp, dropped = str(r.spp), str(r.dropped_samples)
             res = f"{r.resolution[0]}x{r.resolution[1]}"
+        reference = r.reference.replace("|", "\\|")
         lines.append(
-            f"| {r.group} | {r.name} | {params} | {r.check}: {r.reference} | {res} | {spp} "
+            f"| {r.group} | {r.name} | {params} | {r.check}: {reference} | {res} | {spp} "
             f"| {dropped} "
             f"| {energy} | {z} | {status} | {times} | {memory} |"
         )
