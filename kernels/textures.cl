@@ -432,8 +432,9 @@ inline float4 color_ramp(__global const TextureNode* d, int n, int interpolation
 /* ---- math, white noise, wave, brick, separate (phase 3) ----------------------------------- */
 
 /* Blender's Math node as Cycles evaluates it (svm_math), with Cycles' safe functions: divide,
- * modulo, snap and ping-pong give 0 where the divisor is 0; power 0 for a negative base and a
- * non-integer exponent (else C's pow: 0^-1 is inf, as Cycles on the CPU); logarithm 0 where
+ * modulo, snap and ping-pong give 0 where the divisor is 0; power: a^0 = 1 (0^0 too), 0^b = 0
+ * (negative b too, as Cycles 5 renders it), 0 for a negative base and a non-integer exponent,
+ * +-|a|^b for a negative base by the exponent's parity; logarithm 0 where
  * a <= 0 or the base b <= 0; sqrt of max(a, 0); inverse sqrt 0 where a <= 0; arcsine and
  * arccosine of a clamped to [-1, 1]; sign 0 at 0; modulo is C's fmod (the sign of a), floored
  * modulo a - floor(a / b) b; round floor(a + 1/2); wrap a - (b - c) floor((a - c) / (b - c))
@@ -453,7 +454,15 @@ inline float texture_math(int op, float a, float b, float c) {
     case TEX_MATH_MULTIPLY: return a * b;
     case TEX_MATH_DIVIDE: return math_safe_divide(a, b);
     case TEX_MATH_MULTIPLY_ADD: return a * b + c;
-    case TEX_MATH_POWER: return (a < 0.0f && b != (float)(int)b) ? 0.0f : pow(a, b);
+    case TEX_MATH_POWER: /* Cycles' safe_powf and compatible_powf */
+        if (b == 0.0f) return 1.0f;
+        if (a == 0.0f) return 0.0f;
+        if (a < 0.0f) {
+            if (b != (float)(int)b) return 0.0f;
+            float r = pow(-a, b);
+            return fmod(-b, 2.0f) == 0.0f ? r : -r;
+        }
+        return pow(a, b);
     case TEX_MATH_LOGARITHM: return (a <= 0.0f || b <= 0.0f) ? 0.0f : math_safe_divide(log(a), log(b));
     case TEX_MATH_SQRT: return sqrt(fmax(a, 0.0f));
     case TEX_MATH_INVERSE_SQRT: return a > 0.0f ? 1.0f / sqrt(a) : 0.0f;

@@ -77,8 +77,8 @@ Cycles defines them; formulas at each function in kernels/textures.cl):
   (numbers, colors read as their luminance, or textures; default 0.5, Blender's). Only the
   operation's operands are parsed and evaluated (sqrt reads a; compare, multiply add, smooth
   min/max and wrap read all three). Cycles' svm_math and safe functions: divide, modulo, snap
-  and ping-pong give 0 where the divisor is 0; power gives 0 for a negative base with a
-  fractional exponent, otherwise C's pow (0^-1 is inf, as Cycles on the CPU); logarithm 0
+  and ping-pong give 0 where the divisor is 0; power: a^0 = 1, 0^b = 0 (negative b too, as
+  Cycles 5 renders it), 0 for a negative base with a fractional exponent; logarithm 0
   where a <= 0 or b <= 0 (and a / 0 for base 1: 0); sqrt of max(a, 0); inverse sqrt 0 for a
   <= 0; arcsine and arccosine of a clamped to [-1, 1]; modulo is C's fmod (the sign of a),
   floored modulo a - floor(a / b) b; round floor(a + 1/2); compare with max(c, FLT_EPSILON).

@@ -47,8 +47,9 @@ def math_reference(op: str, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
         return np.where(k != 0, np.minimum(x, y) - h * h * h * kk * f32(1 / 6), np.minimum(x, y))
 
     with np.errstate(all="ignore"):
-        if op == "power":
-            return np.where((a < 0) & (b != np.trunc(b)), zero, np.power(a, b))
+        if op == "power":  # Cycles' safe_powf / compatible_powf
+            r = np.where((a < 0) & (b != np.trunc(b)), zero, np.power(a, b))
+            return np.where(b == 0, one, np.where(a == 0, zero, r)).astype(f32)
         if op == "logarithm":
             ok = (a > 0) & (b > 0)
             return np.where(
@@ -114,7 +115,8 @@ MATH_EDGES = [
     (-2.0, 0.5, 0.3),  # log, sqrt, inverse sqrt of a negative; power: negative base, fraction
     (-2.0, 3.0, 0.0),  # power: negative base, integer exponent (-8)
     (-2.0, -2.0, 1.0),  # power (0.25); compare equal; wrap of range -3
-    (0.0, -1.0, 0.2),  # power 0^-1 (inf, as C's pow); sign 0; inverse sqrt 0; log of 0
+    (0.0, -1.0, 0.2),  # power 0^-1 (0, as Cycles 5); sign 0; inverse sqrt 0; log of 0
+    (0.0, 0.0, 0.2),  # power 0^0 = 1
     (2.0, 1.0, 1.0),  # log base 1 (a safe division by log 1 = 0: 0); wrap where max == min
     (0.7, 0.7 + 1e-7, 0.0),  # compare within FLT_EPSILON
     (0.7, 0.75, 0.1),  # compare within c
@@ -170,6 +172,9 @@ def test_math_safe_functions_by_hand(tmp_path: Path) -> None:
         ("inverse sqrt", -4.0, 0.0, 0.0),
         ("power", -2.0, 0.5, 0.0),
         ("power", -2.0, 3.0, -8.0),
+        ("power", -2.0, 2.0, 4.0),
+        ("power", 0.0, -1.0, 0.0),
+        ("power", 0.0, 0.0, 1.0),
         ("modulo", -1.5, 2.0, -1.5),
         ("floored modulo", -1.5, 2.0, 0.5),
         ("modulo", 1.0, 0.0, 0.0),
@@ -681,3 +686,102 @@ def test_brick_renders_as_its_texture(tmp_path: Path) -> None:
     assert len(np.unique(np.round(expected, 3).reshape(-1, 3), axis=0)) > 4  # bricks, mortar
     assert np.abs(image - expected).mean() < 0.01
     assert np.abs(image - expected).max() < 0.08
+
+
+# --- against Blender's Cycles ------------------------------------------------------------------
+CYCLES = Path(__file__).parent / "data" / "cycles_texture_nodes.npz"
+
+
+def cycles_reference() -> tuple[dict, dict]:
+    """The renders of tests/data/cycles_texture_nodes.py (Cycles itself, one pixel per grid
+    point) and the parameters they used."""
+    import json
+
+    with np.load(CYCLES) as data:
+        images = {key: data[key] for key in data.files if key != "cases"}
+        cases = json.loads(str(data["cases"]))
+    return images, cases
+
+
+def cycles_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pixel centres the reference quantizes to: (k + 1/2) / (n/2) - 1, row 0 the top."""
+    k = (np.arange(n) + 0.5) / (n / 2) - 1
+    qx, qy = np.meshgrid(k, k[::-1])
+    return qx.ravel().astype(f32), qy.ravel().astype(f32)
+
+
+def test_math_against_cycles(tmp_path: Path) -> None:
+    """Every operation on two grids of Cycles' renders (Blender 5.0.1): a = 3 qx, b = 3 qy, c =
+    qx + 1, and the edge grid a, b in {-2, -1.5, ..., 1.5}, c = 0 (division and modulo by 0,
+    logarithms of 0 and negatives and to base 1, 0^-1, negative bases). Within 2 float32 ulp of
+    the value (the transcendental functions' last bits)."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    grids = {
+        "math": np.column_stack([qx * f32(3), qy * f32(3), qx + f32(1)]),
+        "math edge": np.column_stack(
+            [np.floor(qx * f32(4)) * f32(0.5), np.floor(qy * f32(4)) * f32(0.5), 0 * qx]
+        ),
+    }
+    for grid, p in grids.items():
+        for op in cases["math"]:
+            texture = {
+                "type": "math",
+                "operation": op,
+                "a": component("x"),
+                "b": component("y"),
+                "c": component("z"),
+            }
+            got = evaluate(textured_scene(texture), tmp_path, p)[:, 0]
+            want = images[f"{grid} {op}"].ravel()
+            assert np.all(np.isfinite(want))
+            close = np.abs(got - want) <= 2 * np.spacing(np.abs(want).astype(f32))
+            assert np.all(close), (grid, op, p[~close][:4], got[~close][:4], want[~close][:4])
+
+
+def test_white_noise_wave_brick_separate_against_cycles(tmp_path: Path) -> None:
+    """White Noise (1D-4D, bit for bit), Wave (every direction and profile, with and without
+    distortion), Brick (color and fac) and Separate Color (rgb, hsv, hsl) against Cycles'
+    renders at the same points."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+    for dimensions in (1, 2, 3, 4):
+        texture = {"type": "white noise", "dimensions": dimensions, "vector": WORLD}
+        got = evaluate(textured_scene({**texture, "w": component("x")}), tmp_path, q)
+        assert np.array_equal(got, images[f"white noise {dimensions}"].reshape(-1, 3))
+    for k, wave in enumerate(cases["waves"]):
+        got = evaluate(textured_scene({"type": "wave", **wave, "vector": WORLD}), tmp_path, q)
+        d = np.abs(got[:, 0] - images[f"wave {k}"].ravel())
+        assert d.max() < 2e-5, (wave, d.max())  # the fBm's float32 sums in another order
+    mortar_points = 0
+    for k, brick in enumerate(cases["bricks"]):
+        texture = {"type": "brick", **brick, "vector": WORLD}
+        # in smooth mortar, a rounding of p (an ulp of |p| <= scale) moves the edge distance
+        # by as much, and the factor by up to 1.5 / (size smooth) times that (smoothstep's
+        # slope); Cycles' CPU build contracts and orders the float32 operations its own way
+        tol = 1e-6
+        if brick["mortar smooth"] > 0:
+            slope = 1.5 / (brick["mortar size"] * brick["mortar smooth"])
+            tol = max(tol, 2 * slope * float(np.spacing(f32(brick["scale"]))))
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        assert np.allclose(got, images[f"brick {k}"].reshape(-1, 3), rtol=0, atol=tol), brick
+        fac = evaluate(textured_scene({**texture, "output": "float"}), tmp_path, q)[:, 0]
+        assert np.allclose(fac, images[f"brick {k} fac"].ravel(), rtol=0, atol=tol), brick
+        mortar_points += np.count_nonzero(fac)
+    assert mortar_points > 20  # the grid meets mortar (smooth and hard) as well as bricks
+    color = np.column_stack([(qx + f32(1)) * f32(0.5), (qy + f32(1)) * f32(0.5), q[:, 2]])
+    for mode in ("rgb", "hsv", "hsl"):
+        got = np.column_stack(
+            [
+                evaluate(
+                    textured_scene(
+                        {"type": "separate", "input": WORLD, "mode": mode, "component": name}
+                    ),
+                    tmp_path,
+                    color,
+                )[:, 0]
+                for name in ("red", "green", "blue")
+            ]
+        )
+        assert np.allclose(got, images[f"separate {mode}"].reshape(-1, 3), atol=2e-7), mode
