@@ -518,9 +518,7 @@ class Renderer:
         active = None
         checkpoint = target
         if adaptive is not None:
-            active = ActivePixels(
-                self.queue, self.program, self.width, self.view_height, adaptive
-            )
+            active = ActivePixels(self.queue, self.program, self.width, self.view_height, adaptive)
             checkpoint = next_checkpoint(0, adaptive)
         done = 0  # samples of each pixel still rendering
         self.samples_taken = 0  # over all pixels, for progress reports
