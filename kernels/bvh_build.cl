@@ -10,8 +10,8 @@
  *    are the first clusters. Each pass, every cluster finds its nearest neighbour among the
  *    `radius` clusters before and after it in the curve's order, the distance being the surface
  *    area of the box around both (ploc_nearest); clusters that are each other's nearest
- *    neighbour merge into a new node, which takes the place of the left one (ploc_merge), and the
- *    list is compacted. Because the pair distance below is a strict total order on pairs, the
+ *    neighbour merge into a new node, which takes the place of the left one, and the list is
+ *    compacted (ploc_block_counts, ploc_merge_blocks). Because the pair distance below is a strict total order on pairs, the
  *    smallest pair of any pass is mutual, so every pass merges at least one pair.
  * 3. sah_up: with the passes' node ranges visited in creation order (children before parents),
  *    each node's primitive count and its cheapest SAH cost as a subtree: either one leaf of all
@@ -115,31 +115,58 @@ __kernel void ploc_nearest(__global const float4 *c_lo, __global const float4 *c
     nearest[i] = best_j;
 }
 
-/* slot[i] = (destination of cluster i in the compacted list, new node id or -1): -1 as the
- * destination drops the cluster (the right one of a merged pair). */
-__kernel void ploc_merge(__global const float4 *c_lo, __global const float4 *c_hi,
-                         __global const int *c_id, __global const int *nearest,
-                         __global const int2 *slot, const int count, __global float4 *out_lo,
-                         __global float4 *out_hi, __global int *out_id, __global float4 *node_lo,
-                         __global float4 *node_hi, __global int2 *children) {
-    int i = get_global_id(0);
-    if (i >= count) return;
-    int2 s = slot[i];
-    if (s.x < 0) return;
-    float4 lo = c_lo[i], hi = c_hi[i];
-    int id = c_id[i];
-    if (s.y >= 0) {
+/* The list's compaction after a pass, in blocks of `block` clusters, one work-item each: the
+ * first kernel counts what a block keeps and merges (all clusters but the right one of a mutual
+ * pair stay; the left one of each pair merges), the host turns the counts into each block's
+ * first destination and first new node id (exclusive prefix sums), and the second kernel walks
+ * each block again, merging pairs into new nodes and writing the compacted list. */
+__kernel void ploc_block_counts(__global const int *nearest, const int count, const int block,
+                                __global int2 *sums) {
+    int b = get_global_id(0);
+    int first = b * block;
+    if (first >= count) return;
+    int last = min(count, first + block);
+    int keep = 0, merge = 0;
+    for (int i = first; i < last; i++) {
         int j = nearest[i];
-        lo = fmin(lo, c_lo[j]);
-        hi = fmax(hi, c_hi[j]);
-        node_lo[s.y] = lo;
-        node_hi[s.y] = hi;
-        children[s.y] = (int2)(id, c_id[j]);
-        id = s.y;
+        bool mutual = nearest[j] == i;
+        keep += !mutual || i < j;
+        merge += mutual && i < j;
     }
-    out_lo[s.x] = lo;
-    out_hi[s.x] = hi;
-    out_id[s.x] = id;
+    sums[b] = (int2)(keep, merge);
+}
+
+__kernel void ploc_merge_blocks(__global const float4 *c_lo, __global const float4 *c_hi,
+                                __global const int *c_id, __global const int *nearest,
+                                __global const int2 *offsets, const int count, const int block,
+                                const int next_id, __global float4 *out_lo,
+                                __global float4 *out_hi, __global int *out_id,
+                                __global float4 *node_lo, __global float4 *node_hi,
+                                __global int2 *children) {
+    int b = get_global_id(0);
+    int first = b * block;
+    if (first >= count) return;
+    int last = min(count, first + block);
+    int dest = offsets[b].x, node = next_id + offsets[b].y;
+    for (int i = first; i < last; i++) {
+        int j = nearest[i];
+        bool mutual = nearest[j] == i;
+        if (mutual && i > j) continue;
+        float4 lo = c_lo[i], hi = c_hi[i];
+        int id = c_id[i];
+        if (mutual) {
+            lo = fmin(lo, c_lo[j]);
+            hi = fmax(hi, c_hi[j]);
+            node_lo[node] = lo;
+            node_hi[node] = hi;
+            children[node] = (int2)(id, c_id[j]);
+            id = node++;
+        }
+        out_lo[dest] = lo;
+        out_hi[dest] = hi;
+        out_id[dest] = id;
+        dest++;
+    }
 }
 
 /* Nodes first .. first + count - 1 (one pass's, whose children are all older). A node's best
@@ -191,4 +218,19 @@ __kernel void scatter_order(__global const ulong *sorted_keys, const ulong index
     int k = get_global_id(0);
     if (k >= n) return;
     order[node_start[k]] = (int)(sorted_keys[k] & index_mask);
+}
+
+/* The final tree's nodes, renumbered by the host (old[k]: the node that becomes node k): boxes,
+ * and (first leaf position, primitives, depth) per node. */
+__kernel void gather_kept(__global const int *old, const int count,
+                          __global const float4 *node_lo, __global const float4 *node_hi,
+                          __global const int *node_start, __global const int *node_count,
+                          __global const int *node_depth, __global float4 *out_lo,
+                          __global float4 *out_hi, __global int4 *out_info) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = old[k];
+    out_lo[k] = node_lo[m];
+    out_hi[k] = node_hi[m];
+    out_info[k] = (int4)(node_start[m], node_count[m], node_depth[m], 0);
 }

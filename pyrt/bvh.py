@@ -7,9 +7,14 @@ into a 4- or 8-wide tree (``tree_shape``) in the layout ``layout.bvh_node`` (all
 boxes stored in the parent, component-major, so kernels/bvh.cl tests them with one vector
 operation per plane), numbered depth-first.
 
-Two builders make the same kind of tree:
+Three builders make the same kind of tree (``build_bvh``'s ``method``; "auto", the default,
+takes the device build from DEVICE_FROM primitives on and the numpy one below):
 
-- ``build_bvh`` (the default, ~1M triangles in 2-3 s here): the active primitives' boxes are
+- ``method="device"``: PLOC clustering over Morton-sorted centroids in OpenCL kernels
+  (pyrt/bvh_device.py, kernels/bvh_build.cl), its binary tree cut into leaves for the least SAH
+  cost and collapsed here like the others' (1M triangles in ~0.6-1.6 s here depending on the
+  load, SAH cost ~1.08x the reference's).
+- ``method="numpy"`` (~1M triangles in 4-7 s here): the active primitives' boxes are
   kept component-major (lo xyz, -hi xyz) and physically in node order, so every pass reads
   memory in sequence; each level partitions them stably (row-wise scatters, no index
   indirection). Bins are filled with 1-D ``np.minimum.at`` (fast in numpy 2) into bin-major
@@ -134,10 +139,15 @@ def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray, s
     return cost, left_n, node_box
 
 
-# How build_bvh builds when no method is named: "numpy" (_build_sorted), "device" (PLOC in
-# OpenCL kernels, pyrt/bvh_device.py) or "reference" (_build_reference).
-DEFAULT_METHOD = "numpy"
-METHODS = ("numpy", "device", "reference")
+# How build_bvh builds: "numpy" (_build_sorted), "device" (PLOC in OpenCL kernels,
+# pyrt/bvh_device.py), "reference" (_build_reference), or "auto": the device from DEVICE_FROM
+# primitives on, numpy below (where it takes milliseconds and the device program's build, or
+# its load from the kernel cache, would cost more). Measured (benchmarks/README.md, "BVH build
+# on the device"): at 1M triangles the device build 7.3x faster, SAH cost 1.086x the
+# reference's (numpy 1.036x).
+DEFAULT_METHOD = "auto"
+METHODS = ("auto", "numpy", "device", "reference")
+DEVICE_FROM = 50_000
 
 
 def build_bvh(
@@ -163,16 +173,31 @@ def build_bvh(
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("a BVH needs finite primitive bounds")
     shape = shape or tree_shape(n, triangles)
-    if method == "device":
-        from . import bvh_device
+    if method == "auto":
+        method = "device" if n >= DEVICE_FROM else "numpy"
+        if method == "device":
+            import pyopencl as cl
 
-        node_lo, node_hi, start, count, fc, order, depth = bvh_device.binary_tree(lo, hi, shape)
-        return _finish(node_lo, node_hi, start, count, fc, order, depth, shape)
+            from .device import DeviceError
+
+            try:
+                return _build_device(lo, hi, shape)
+            except (DeviceError, cl.Error):  # no usable OpenCL device: the numpy build
+                method = "numpy"
+    if method == "device":
+        return _build_device(lo, hi, shape)
     if method == "reference":
         levels, order, depth = _build_reference(lo, hi, shape)
     else:
         levels, order, depth = _build_sorted(lo, hi, shape)
     return _flatten(levels, order, depth, n, shape)
+
+
+def _build_device(lo: np.ndarray, hi: np.ndarray, shape: TreeShape) -> BVH:
+    from . import bvh_device
+
+    node_lo, node_hi, start, count, fc, order, depth = bvh_device.binary_tree(lo, hi, shape)
+    return _finish(node_lo, node_hi, start, count, fc, order, depth, shape)
 
 
 def _build_sorted(
@@ -441,18 +466,24 @@ def _collapse(
     else:
         waves = []
         frontier = np.zeros(1, dtype=np.int64)
+        # a slot's score: its node's area if interior (it can be opened), else -1; kept per
+        # slot and updated where a step changes it, not recomputed over all slots each step
+        node_score = np.where(interior, areas, -1.0)
         while len(frontier):
+            rows_all = np.arange(len(frontier))
             slots = np.full((len(frontier), width), -1, dtype=np.int64)
             slots[:, 0], slots[:, 1] = fc[frontier], fc[frontier] + 1
+            score = np.full((len(frontier), width), -1.0)
+            score[:, 0], score[:, 1] = node_score[slots[:, 0]], node_score[slots[:, 1]]
             for k in range(2, width):
-                used = slots[:, :k]
-                expandable = (used >= 0) & interior[np.maximum(used, 0)]
-                score = np.where(expandable, areas[np.maximum(used, 0)], -1.0)
-                best = np.argmax(score, axis=1)
-                rows = np.flatnonzero(score[np.arange(len(slots)), best] >= 0.0)
-                opened = slots[rows, best[rows]]
-                slots[rows, best[rows]] = fc[opened]
+                best = np.argmax(score[:, :k], axis=1)
+                rows = np.flatnonzero(score[rows_all, best] >= 0.0)
+                at = best[rows]
+                opened = slots[rows, at]
+                slots[rows, at] = fc[opened]
                 slots[rows, k] = fc[opened] + 1
+                score[rows, at] = node_score[fc[opened]]
+                score[rows, k] = node_score[fc[opened] + 1]
             waves.append((frontier, slots))
             inner = slots[(slots >= 0) & interior[np.maximum(slots, 0)]]
             frontier = inner  # row-major: the next wave in slot order
@@ -485,17 +516,24 @@ def _collapse(
             (stack[parent] + pushes[parent])[:, None], child.shape
         )[is_inner]
 
-    nodes = np.zeros(total, dtype=layout.bvh_node(width))
+    # the fields as plain arrays first, stored into the records once at the end (fancy
+    # indexing of the structured records themselves was 0.4 s of a 1M-triangle build)
+    dtype = layout.bvh_node(width)
+    box_lo = np.empty((total, 3, width), dtype=np.float32)
+    box_hi = np.empty((total, 3, width), dtype=np.float32)
+    child_of = np.empty((total, width), dtype=dtype["child"].base)
+    count_of = np.empty((total, width), dtype=dtype["count"].base)
     for frontier, slots in waves:
-        record = nodes[position[wide_of[frontier]]]
+        rows = position[wide_of[frontier]]
         safe = np.maximum(slots, 0)
         empty = slots < 0
         inner = ~empty & interior[safe]
-        record["lo"] = np.where(empty[:, None, :], np.inf, node_lo[safe].transpose(0, 2, 1))
-        record["hi"] = np.where(empty[:, None, :], -np.inf, node_hi[safe].transpose(0, 2, 1))
-        record["child"] = np.where(
+        box_lo[rows] = np.where(empty[:, None, :], np.inf, node_lo[safe].transpose(0, 2, 1))
+        box_hi[rows] = np.where(empty[:, None, :], -np.inf, node_hi[safe].transpose(0, 2, 1))
+        child_of[rows] = np.where(
             inner, position[wide_of[safe]], np.where(empty, 0, node_start[safe])
         )
-        record["count"] = np.where(empty, -1, np.where(inner, 0, node_count[safe]))
-        nodes[position[wide_of[frontier]]] = record
+        count_of[rows] = np.where(empty, -1, np.where(inner, 0, node_count[safe]))
+    nodes = np.zeros(total, dtype=dtype)
+    nodes["lo"], nodes["hi"], nodes["child"], nodes["count"] = box_lo, box_hi, child_of, count_of
     return nodes, int((stack + pushes).max())

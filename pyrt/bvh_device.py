@@ -5,16 +5,19 @@ Steps (the kernel file explains each one's math):
 1. Morton keys of the primitives' centroids on the device; the keys (code << 32 | index) are
    sorted on the host with ``np.sort`` (numpy's vectorized sort of 64-bit integers, ~30 ms for
    1M keys here, the index half making every key distinct).
-2. PLOC clustering on the device, pass after pass until one cluster is left: nearest
-   neighbours within ``RADIUS`` positions (ploc_nearest), mutual pairs found and the list's
-   prefix sums on the host (numpy, over the nearest-neighbour array), merges and compaction on
-   the device (ploc_merge). The result is a binary tree of single-primitive leaves.
+2. PLOC clustering on the device, pass after pass: nearest neighbours within ``RADIUS``
+   positions (ploc_nearest); mutual pairs counted per block of ``BLOCK`` clusters
+   (ploc_block_counts), the blocks' prefix sums on the host, merges and compaction on the
+   device (ploc_merge_blocks). From ``HOST_TAIL`` clusters on, the passes (which then merge a
+   few pairs each) run on the host in numpy, with the same pair order. The result is a binary
+   tree over single-primitive leaves.
 3. The cheapest SAH cut of that tree into leaves of up to ``shape.max_leaf`` primitives, bottom
    up (sah_up), and the leaf order top down (order_down, scatter_order), both a launch per PLOC
-   pass (a pass's nodes depend only on older ones).
-4. The kept nodes (every ancestor interior) renumbered with siblings side by side, and handed to
-   pyrt/bvh.py's collapse into the wide nodes the traversal reads: the kernels and FlatScene see
-   the same layout as from the numpy builders.
+   pass (a pass's nodes depend only on older ones; the host passes' nodes on the host).
+4. The kept nodes (every ancestor interior) renumbered on the host with siblings side by side,
+   gathered on the device (gather_kept), and handed to pyrt/bvh.py's collapse into the wide
+   nodes the traversal reads: the kernels and FlatScene see the same layout as from the numpy
+   builders.
 
 The tree differs from the numpy builders' (PLOC groups bottom-up); its SAH cost against the
 reference builder is measured by tests/test_bvh_device.py and benchmarks/bench_bvh_build.py.
@@ -30,7 +33,16 @@ import pyopencl as cl
 from . import bvh as _bvh
 from .program import BuildResult, build_cached, for_device, kernel_dir
 
-RADIUS = 2  # PLOC search radius, measured: benchmarks/README.md (BVH build on the device)
+# PLOC's search radius. The SAH cost against the reference build, measured on displaced spheres
+# of 30k / 200k / 1M / 1.31M triangles (MESH trees): radius 1: 1.11-1.12, 2: 1.07-1.09,
+# 3: 1.08-1.09, 4: 1.08-1.10, 8: 1.09-1.11, 16: 1.11; on a 30k triangle soup larger radii do
+# better (1.06 at 2, 1.03 at 8). The greedy merges of a wide search hurt on meshes.
+RADIUS = 2
+HOST_TAIL = 1024  # clusters: from this many on, the passes run on the host (numpy)
+TAIL_RADIUS = 2  # the host passes' search radius
+
+BLOCK = 256  # clusters per work-item in the compaction after each pass
+
 # One work-group size for every launch (global sizes rounded up to it; the kernels skip the
 # extra items): PoCL compiles a kernel again for each new local size it is launched with, and
 # with its own choice (which follows the global size) the first build took a minute.
@@ -53,10 +65,12 @@ class DeviceBuilder:
         self.queue = cl.CommandQueue(self.context)
         source = for_device(build_source(), self.device)
         self.build: BuildResult = build_cached(self.context, self.device, source, [], start)
-        names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_merge", "sah_up")
-        names += ("order_down", "scatter_order")
+        names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_block_counts")
+        names += ("ploc_merge_blocks", "sah_up", "order_down", "scatter_order", "gather_kept")
         self.k = {name: cl.Kernel(self.build.program, name) for name in names}
         self.radius = RADIUS
+        self.host_tail = HOST_TAIL
+        self.tail_radius = TAIL_RADIUS
         self.timings: dict[str, float] = {}
         self.passes = 0
 
@@ -91,8 +105,10 @@ class DeviceBuilder:
         lo = np.ascontiguousarray(lo, dtype=np.float32)
         hi = np.ascontiguousarray(hi, dtype=np.float32)
         lo_b, hi_b = self._upload(lo), self._upload(hi)
-        centre = 0.5 * (lo + hi)
-        c_min, c_max = centre.min(axis=0), centre.max(axis=0)
+        # per axis: numpy reduces a column ~10x faster than an (n, 3) array along axis 0
+        centre = [0.5 * (lo[:, a] + hi[:, a]) for a in range(3)]
+        c_min = np.array([c.min() for c in centre])
+        c_max = np.array([c.max() for c in centre])
         extent = c_max - c_min
         index_bits = max(1, int(n - 1).bit_length())
         bits = min(21, (64 - index_bits) // 3)
@@ -123,7 +139,10 @@ class DeviceBuilder:
         c_lo = [self._buffer(f4 * n), self._buffer(f4 * n)]
         c_hi = [self._buffer(f4 * n), self._buffer(f4 * n)]
         c_id = [self._buffer(4 * n), self._buffer(4 * n)]
-        nearest_b, slot_b = self._buffer(4 * n), self._buffer(8 * n)
+        nearest_b = self._buffer(4 * n)
+        sums_b, offsets_b = self._buffer(8 * (n // BLOCK + 1)), self._buffer(8 * (n // BLOCK + 1))
+        start_b, depth_b, kept_b = self._buffer(4 * total), self._buffer(4 * total), None
+        kept_b = self._buffer(total)
         ci = np.float32(_bvh.INTERSECT_COST)
         self._run(
             "init_leaves",
@@ -146,9 +165,9 @@ class DeviceBuilder:
 
         # PLOC passes; passes[i] = (first node id, nodes) of the nodes pass i made
         passes: list[tuple[int, int]] = []
+        self.sizes = []
         count, next_id, cur = n, n, 0
-        index = np.arange(n, dtype=np.int64)
-        while count > 1:
+        while count > max(1, self.host_tail):
             self._run(
                 "ploc_nearest",
                 count,
@@ -158,27 +177,27 @@ class DeviceBuilder:
                 np.int32(self.radius),
                 nearest_b,
             )
-            nn = self._read(nearest_b, np.int32, count)
-            idx = index[:count]
-            mutual = nn[nn] == idx
-            merge = mutual & (idx < nn)
-            keep = ~mutual | merge
-            slot = np.empty((count, 2), dtype=np.int32)
-            dest = np.cumsum(keep) - 1
-            slot[:, 0] = np.where(keep, dest, -1)
-            merges = int(merge.sum())
-            slot[:, 1] = np.where(merge, next_id + np.cumsum(merge) - 1, -1)
-            cl.enqueue_copy(self.queue, slot_b, slot)
+            blocks = -(-count // BLOCK)
+            self._run(
+                "ploc_block_counts", blocks, nearest_b, np.int32(count), np.int32(BLOCK), sums_b
+            )
+            sums = self._read(sums_b, np.int32, 2 * blocks).reshape(blocks, 2)
+            offsets = np.zeros((blocks, 2), dtype=np.int32)
+            np.cumsum(sums[:-1], axis=0, out=offsets[1:])
+            merges = int(sums[:, 1].sum())
+            cl.enqueue_copy(self.queue, offsets_b, offsets)
             nxt = 1 - cur
             self._run(
-                "ploc_merge",
-                count,
+                "ploc_merge_blocks",
+                blocks,
                 c_lo[cur],
                 c_hi[cur],
                 c_id[cur],
                 nearest_b,
-                slot_b,
+                offsets_b,
                 np.int32(count),
+                np.int32(BLOCK),
+                np.int32(next_id),
                 c_lo[nxt],
                 c_hi[nxt],
                 c_id[nxt],
@@ -190,7 +209,7 @@ class DeviceBuilder:
             next_id += merges
             count -= merges
             cur = nxt
-        assert next_id == total
+        self.queue.finish()
         t["ploc"] = time.perf_counter()
 
         tc = np.float32(shape.traversal_cost)
@@ -210,12 +229,52 @@ class DeviceBuilder:
                 cost_b,
                 leaf_b,
             )
-        start_b, depth_b, kept_b = self._buffer(4 * total), self._buffer(4 * total), None
-        kept_b = self._buffer(total)
-        root = total - 1
-        cl.enqueue_copy(self.queue, start_b, np.zeros(1, np.int32), dst_offset=4 * root)
-        cl.enqueue_copy(self.queue, depth_b, np.zeros(1, np.int32), dst_offset=4 * root)
-        cl.enqueue_copy(self.queue, kept_b, np.ones(1, np.uint8), dst_offset=root)
+        # The last clusters (at most host_tail) are clustered on the host: the passes there
+        # merge a few pairs each, not worth a launch. Their nodes take the last ids.
+        ids = self._read(c_id[cur], np.int32, count)
+        node_count = self._read(count_b, np.int32, total)
+        node_cost = self._read(cost_b, np.float32, total)
+        tail = _host_tail(
+            self._read(c_lo[cur], np.float32, 4 * count).reshape(count, 4)[:, :3],
+            self._read(c_hi[cur], np.float32, 4 * count).reshape(count, 4)[:, :3],
+            ids,
+            node_count,
+            node_cost,
+            next_id,
+            shape,
+            self.tail_radius,
+        )
+        assert next_id + len(tail["children"]) == total
+        t["sah+tail"] = time.perf_counter()
+        start = np.zeros(total, dtype=np.int32)
+        depth = np.zeros(total, dtype=np.int32)
+        kept = np.zeros(total, dtype=np.uint8)
+        kept[total - 1] = 1
+        leaf = np.zeros(total, dtype=np.uint8)
+        leaf[next_id:] = tail["leaf"]
+        node_count[next_id:] = tail["count"]
+        node_children = np.zeros((total, 2), dtype=np.int32)
+        node_children[next_id:] = tail["children"]
+        for first, size in reversed(tail["passes"]):
+            m = np.arange(first, first + size)
+            c = node_children[m]
+            kids_kept = kept[m] & (leaf[m] == 0)
+            for side in (0, 1):
+                start[c[:, side]] = start[m] + (node_count[c[:, 0]] if side else 0)
+                depth[c[:, side]] = depth[m] + 1
+                kept[c[:, side]] = kids_kept
+        f4 = 16
+        for buf, host in ((start_b, start), (depth_b, depth), (kept_b, kept)):
+            cl.enqueue_copy(self.queue, buf, host)
+        if total > next_id:
+            for buf, host, size in (
+                (node_lo, tail["lo"], f4),
+                (node_hi, tail["hi"], f4),
+                (children, tail["children"], 8),
+                (count_b, tail["count"], 4),
+                (leaf_b, tail["leaf"], 1),
+            ):
+                cl.enqueue_copy(self.queue, buf, host, dst_offset=size * next_id)
         for first, size in reversed(passes):
             self._run(
                 "order_down",
@@ -229,26 +288,152 @@ class DeviceBuilder:
                 depth_b,
                 kept_b,
             )
+        self.queue.finish()
+        t["order"] = time.perf_counter()
         order_b = self._buffer(4 * n)
         self._run("scatter_order", n, keys_b, index_mask, start_b, np.int32(n), order_b)
+        # The kept nodes (every ancestor interior), renumbered: interior node of rank q (the
+        # root, the last node, first) gets its children at 2q + 1 and 2q + 2, the root is 0.
+        kept_h = self._read(kept_b, np.uint8, total).view(bool)
+        leaf_h = self._read(leaf_b, np.uint8, total).view(bool)
+        kids = self._read(children, np.int32, 2 * total).reshape(total, 2)
+        interior = np.flatnonzero(kept_h & ~leaf_h)[::-1]
+        final = 2 * len(interior) + 1
+        old = np.empty(final, dtype=np.int32)
+        old[0] = total - 1
+        old[1::2] = kids[interior, 0]
+        old[2::2] = kids[interior, 1]
+        new_id = np.empty(total, dtype=np.int32)
+        new_id[old] = np.arange(final, dtype=np.int32)
+        fc = np.full(final, -1, dtype=np.int64)
+        fc[new_id[interior]] = 2 * np.arange(len(interior), dtype=np.int64) + 1
+        old_b = self._upload(old)
+        out_lo, out_hi, info_b = self._buffer(16 * final), self._buffer(16 * final), None
+        info_b = self._buffer(16 * final)
+        self._run(
+            "gather_kept",
+            final,
+            old_b,
+            np.int32(final),
+            node_lo,
+            node_hi,
+            start_b,
+            count_b,
+            depth_b,
+            out_lo,
+            out_hi,
+            info_b,
+        )
+        info = self._read(info_b, np.int32, 4 * final).reshape(final, 4)
         out = {
-            "lo": self._read(node_lo, np.float32, 4 * total).reshape(total, 4)[:, :3],
-            "hi": self._read(node_hi, np.float32, 4 * total).reshape(total, 4)[:, :3],
-            "children": self._read(children, np.int32, 2 * total).reshape(total, 2),
-            "count": self._read(count_b, np.int32, total),
-            "leaf": self._read(leaf_b, np.uint8, total).astype(bool),
-            "start": self._read(start_b, np.int32, total),
-            "depth": self._read(depth_b, np.int32, total),
-            "kept": self._read(kept_b, np.uint8, total).astype(bool),
+            "lo": self._read(out_lo, np.float32, 4 * final).reshape(final, 4)[:, :3],
+            "hi": self._read(out_hi, np.float32, 4 * final).reshape(final, 4)[:, :3],
+            "start": info[:, 0].astype(np.int64),
+            "count": info[:, 1].astype(np.int64),
+            "fc": fc,
+            "depth": int(info[:, 2].max()) + 1,
             "order": self._read(order_b, np.int32, n),
-            "passes": passes,
         }
         self.queue.finish()
-        self.passes = len(passes)
-        t["sah+order"] = time.perf_counter()
+        self.passes = len(passes) + len(tail["passes"])
+        t["read"] = time.perf_counter()
         names = list(t)
         self.timings = {b: t[b] - t[a] for a, b in zip(names, names[1:], strict=False)}
         return out
+
+
+def _mutual(nn: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which clusters merge with their nearest neighbour (the left one of a mutual pair) and
+    which stay in the list (all but the right one of a mutual pair)."""
+    mutual = nn[nn] == idx
+    return mutual & (idx < nn), ~mutual | (idx < nn)
+
+
+def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    d = np.maximum(hi - lo, 0.0)
+    return d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0]
+
+
+def _host_nearest(lo: np.ndarray, hi: np.ndarray, radius: int) -> np.ndarray:
+    """kernels/bvh_build.cl ploc_nearest in numpy: the same pair order (distance, gap, even
+    left position first, left position), so mutual pairs are found the same way."""
+    count = len(lo)
+    i = np.arange(count)
+    best = np.full(count, np.inf)
+    best_j = np.where(i == 0, 1, i - 1)
+    for gap in range(1, radius + 1):
+        for sign in (-1, 1):
+            j = i + sign * gap
+            ok = (j >= 0) & (j < count)
+            jj = np.clip(j, 0, count - 1)
+            d = _half_area(np.minimum(lo, lo[jj]), np.maximum(hi, hi[jj]))
+            d = np.where(ok, d, np.inf)
+            # candidates come by increasing gap, so at equal distance a new one wins only
+            # over an old one of the same gap: the left of the pair at an even position first
+            bg = np.abs(best_j - i)
+            left_new, left_old = np.minimum(i, j), np.minimum(i, best_j)
+            tie = (bg == gap) & (
+                ((left_new & 1) < (left_old & 1))
+                | (((left_new & 1) == (left_old & 1)) & (left_new < left_old))
+            )
+            better = ok & ((d < best) | ((d == best) & tie))
+            best = np.where(better, d, best)
+            best_j = np.where(better, j, best_j)
+    return best_j
+
+
+def _host_tail(lo, hi, ids, node_count, node_cost, next_id, shape, radius) -> dict:
+    """PLOC passes on the host over the last clusters (boxes lo, hi, node ids ``ids``), down to
+    one, with sah_up's leaf choice: the new nodes' (ids next_id on) lo, hi (float4 rows),
+    children, count, leaf and cost, and the passes as (first id, nodes)."""
+    lo, hi = lo.astype(np.float64), hi.astype(np.float64)
+    ids = ids.astype(np.int64)
+    out_lo, out_hi, out_children, out_count, out_leaf = [], [], [], [], []
+    passes = []
+    nid = next_id
+    cnt = node_count[ids].astype(np.int64)
+    cost = node_cost[ids].astype(np.float64)
+    while len(ids) > 1:
+        nn = _host_nearest(lo, hi, radius)
+        merge, keep = _mutual(nn, np.arange(len(ids)))
+        a = np.flatnonzero(merge)
+        b = nn[a]
+        m_lo, m_hi = np.minimum(lo[a], lo[b]), np.maximum(hi[a], hi[b])
+        prims = cnt[a] + cnt[b]
+        area = _half_area(m_lo.astype(np.float32), m_hi.astype(np.float32)).astype(np.float64)
+        interior = shape.traversal_cost * area + cost[a] + cost[b]
+        as_leaf_cost = _bvh.INTERSECT_COST * prims * area
+        as_leaf = (prims <= shape.max_leaf) & (as_leaf_cost <= interior)
+        new_ids = nid + np.arange(len(a))
+        passes.append((nid, len(a)))
+        out_lo.append(m_lo)
+        out_hi.append(m_hi)
+        out_children.append(np.stack([ids[a], ids[b]], axis=1))
+        out_count.append(prims)
+        out_leaf.append(as_leaf)
+        nid += len(a)
+        lo[a], hi[a], ids[a] = m_lo, m_hi, new_ids
+        cnt[a] = prims
+        cost[a] = np.where(as_leaf, as_leaf_cost, interior)
+        lo, hi, ids, cnt, cost = lo[keep], hi[keep], ids[keep], cnt[keep], cost[keep]
+    k = nid - next_id
+    four = np.zeros((k, 4), dtype=np.float32)
+    box_lo, box_hi = four.copy(), four.copy()
+    if k:
+        box_lo[:, :3] = np.concatenate(out_lo)
+        box_hi[:, :3] = np.concatenate(out_hi)
+
+    def cat(parts, dtype, empty_shape):
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(empty_shape, dtype)
+
+    return {
+        "lo": box_lo,
+        "hi": box_hi,
+        "children": cat(out_children, np.int32, (0, 2)),
+        "count": cat(out_count, np.int32, 0),
+        "leaf": cat(out_leaf, np.uint8, 0),
+        "passes": passes,
+    }
 
 
 _BUILDERS: dict[object, DeviceBuilder] = {}
@@ -278,29 +463,5 @@ def binary_tree(lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape, device=No
             np.zeros(1, np.int32),
             1,
         )
-    b = builder(device)
-    t = b.tree(lo, hi, shape)
-    kept, leaf, children = t["kept"], t["leaf"], t["children"]
-    # interior nodes of the final tree, the root (the last node) first: the one of rank q has
-    # its children at 2q + 1 and 2q + 2; the root is node 0
-    interior = np.flatnonzero(kept & ~leaf)[::-1]
-    total = 2 * len(interior) + 1
-    new_id = np.full(len(kept), -1, dtype=np.int64)
-    new_id[len(kept) - 1] = 0
-    rank = np.arange(len(interior), dtype=np.int64)
-    new_id[children[interior, 0]] = 2 * rank + 1
-    new_id[children[interior, 1]] = 2 * rank + 2
-    old = np.empty(total, dtype=np.int64)
-    old[new_id[kept]] = np.flatnonzero(kept)
-    fc = np.full(total, -1, dtype=np.int64)
-    fc[new_id[interior]] = 2 * rank + 1
-    depth = int(t["depth"][kept].max()) + 1
-    return (
-        t["lo"][old],
-        t["hi"][old],
-        t["start"][old].astype(np.int64),
-        t["count"][old].astype(np.int64),
-        fc,
-        t["order"],
-        depth,
-    )
+    t = builder(device).tree(lo, hi, shape)
+    return t["lo"], t["hi"], t["start"], t["count"], t["fc"], t["order"], t["depth"]
