@@ -248,7 +248,8 @@ def _vertices(data: bytes, offset: int, vertex: _Element):
                 if next_dtype != dtype or next_at != at + run * dtype.itemsize:
                     break
                 run += 1
-            out[:, k : k + run] = raw[:, at : at + run * dtype.itemsize].view(dtype)
+            with np.errstate(invalid="ignore"):  # a signalling NaN in the file
+                out[:, k : k + run] = raw[:, at : at + run * dtype.itemsize].view(dtype)
             k += run
         return out
 

@@ -4,6 +4,7 @@ both read, trimesh for the rest (ASCII, per-corner uv lists), one-line errors fo
 from __future__ import annotations
 
 import struct
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -463,3 +464,63 @@ def test_empty_and_face_less_files(tmp_path):
     nan[1, 1] = np.nan
     path = write_ply(tmp_path / "nan.ply", nan, [[0, 1, 2]])
     assert "non-finite vertex 1" in scene_error(path)
+
+
+def test_cut_flipped_and_dropped_bytes_give_a_mesh_or_a_ply_error(tmp_path):
+    """Random damage to three files (triangles with normals and uvs; big-endian mixed
+    polygons with a signed count, short indices and a face property after the list; ushort
+    counts, uchar indices and an element after the faces): read_ply returns a mesh, raises
+    PlyError or leaves the file to trimesh, without a warning; through a scene, a SceneError
+    of one line naming the file."""
+    rng = np.random.default_rng(8)
+    g = sphere(200)
+    files = [
+        write_ply(tmp_path / "a.ply", g.positions, g.indices, normals=g.normals, uvs=g.uvs),
+        write_ply(
+            tmp_path / "b.ply",
+            rng.uniform(size=(30, 3)),
+            random_polygons(rng, 100, 30, [1, 3, 4, 5, 7]),
+            endian=">",
+            count_type="i1",
+            index_type="i2",
+            face_after=[("q", "f4")],
+        ),
+        write_ply(
+            tmp_path / "c.ply",
+            rng.uniform(size=(30, 3)),
+            random_polygons(rng, 100, 30, [3, 4]),
+            count_type="u2",
+            index_type="u1",
+            after=[("m", 2, [("a", "u1")])],
+        ),
+    ]
+    outcomes = {"mesh": 0, "error": 0, "trimesh": 0}
+    for number, path in enumerate(files):
+        data = path.read_bytes()
+        for trial in range(400):
+            damaged = bytearray(data)
+            if trial % 3 == 0:
+                damaged = damaged[: rng.integers(0, len(damaged))]
+            elif trial % 3 == 1:
+                for _ in range(rng.integers(1, 4)):
+                    damaged[rng.integers(0, len(damaged))] = rng.integers(0, 256)
+            else:
+                at = rng.integers(0, len(damaged))
+                damaged = damaged[:at] + damaged[at + rng.integers(1, 5) :]
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                try:
+                    read_ply(bytes(damaged))
+                    outcomes["mesh"] += 1
+                except PlyError:
+                    outcomes["error"] += 1
+                except PlyUnsupported:
+                    outcomes["trimesh"] += 1
+            if trial % 40 == 0:  # some through a scene: a mesh or one line naming the file
+                damaged_path = tmp_path / f"damaged_{number}_{trial}.ply"
+                damaged_path.write_bytes(bytes(damaged))
+                try:
+                    load_file_scene(damaged_path)
+                except SceneError as err:
+                    assert "\n" not in str(err) and damaged_path.name in str(err), str(err)
+    assert min(outcomes.values()) > 0, outcomes
