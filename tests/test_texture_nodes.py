@@ -351,11 +351,14 @@ def test_white_noise(tmp_path: Path, dimensions: int) -> None:
 
 def test_white_noise_without_a_vector_is_cycles_zero_vector(tmp_path: Path) -> None:
     """Cycles' White Noise has no default coordinates: unlinked, its vector is (0, 0, 0), so
-    the texture is one color everywhere (the hash of three zeros)."""
+    the texture is one color everywhere (the hash of three zeros). Blender 5.0.1 renders an
+    unlinked 3D White Noise as one color too, (0.61106765, 0.10291273, 0.86515272) (printed
+    from its EXR)."""
     p = np.random.default_rng(3).uniform(-1, 1, (8, 3))
     got = evaluate(textured_scene({"type": "white noise", "dimensions": 3}), tmp_path, p)
     want = white_noise_reference(3, np.zeros((1, 3), f32), np.zeros(1, f32))
     assert np.array_equal(got, np.repeat(want, 8, axis=0))
+    assert np.allclose(want, [0.61106765, 0.10291273, 0.86515272], rtol=0, atol=1e-7)
 
 
 # --- wave ------------------------------------------------------------------------------------
