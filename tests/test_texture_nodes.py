@@ -788,3 +788,19 @@ def test_white_noise_wave_brick_separate_against_cycles(tmp_path: Path) -> None:
             ]
         )
         assert np.allclose(got, images[f"separate {mode}"].reshape(-1, 3), atol=2e-7), mode
+
+
+def test_noise_against_cycles(tmp_path: Path) -> None:
+    """The Noise Texture (3D fBm, color output; with distortion, a fractional detail, no
+    normalization, another lacunarity) against Cycles' renders. Within 2e-4: the color's
+    offsets put p near 100-200, where one float32 ulp is 8e-6 to 1.5e-5, and Cycles' CPU
+    kernel (SSE Perlin) orders the operations its own way."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+    for k, noise in enumerate(cases["noises"]):
+        texture = {"type": "noise", **noise, "output": "color", "vector": WORLD}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        want = images[f"noise {k}"].reshape(-1, 3)
+        assert np.abs(got - want).max() < 2e-4, (noise, np.abs(got - want).max())
+        assert want.std() > 0.05  # a pattern, not a constant

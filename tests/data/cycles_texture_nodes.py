@@ -9,9 +9,10 @@ pixel's centre, q = (floor(N/2 P) + 1/2) / (N/2) (robust to Cycles' pixel jitter
 0.01), so every pixel evaluates the node at a point pyrt can evaluate too. Math nodes take a =
 3 qx, b = 3 qy, c = qx + 1, and on the "edge" grid a = floor(4 qx) / 2, b = floor(4 qy) / 2, c
 = 0 (zero divisors, negative and zero logarithms, integer and fractional powers of negative
-bases); White Noise, Wave and Brick the vector (qx, qy, 0.3) (White Noise's w = qx); Separate
-Color the color ((qx + 1) / 2, (qy + 1) / 2, 0.3). The parameters go into the file as JSON
-("cases"), with Blender's version, so tests/test_texture_nodes.py builds the same nodes."""
+bases); White Noise, Wave, Brick and Noise (fBm, 3D) the vector (qx, qy, 0.3) (White Noise's
+w = qx); Separate Color the color ((qx + 1) / 2, (qy + 1) / 2, 0.3). The parameters go into the
+file as JSON ("cases"), with Blender's version, so tests/test_texture_nodes.py builds the same
+nodes."""
 
 import json
 import sys
@@ -49,6 +50,14 @@ BRICKS = [
 ]
 BRICK_KEYS = ("scale", "mortar size", "mortar smooth", "bias", "brick width", "row height",
               "offset", "offset frequency", "squash", "squash frequency")  # fmt: skip
+NOISES = [
+    # scale, detail, roughness, distortion, lacunarity, normalize
+    (5.0, 2.0, 0.5, 0.0, 2.0, True),
+    (2.5, 3.4, 0.7, 0.8, 2.0, True),
+    (1.0, 0.0, 0.5, 0.0, 2.0, False),
+    (1.5, 4.5, 0.6, -0.4, 2.5, True),
+]
+NOISE_KEYS = ("scale", "detail", "roughness", "distortion", "lacunarity", "normalize")
 BRICK_COLORS = {"color1": [0.9, 0.3, 0.1], "color2": [0.1, 0.4, 0.8], "mortar": [0.05, 0.05, 0.02]}
 
 
@@ -193,6 +202,15 @@ for k, values in enumerate(BRICKS):
     tree.links.new(q, node.inputs["Vector"])
     results[f"brick {k}"] = render(node.outputs["Color"])
     results[f"brick {k} fac"] = render(node.outputs["Fac"])[..., 0]
+for k, values in enumerate(NOISES):
+    noise = dict(zip(NOISE_KEYS, values, strict=True))
+    node = tree.nodes.new("ShaderNodeTexNoise")
+    node.noise_dimensions = "3D"
+    node.normalize = noise["normalize"]
+    for key in NOISE_KEYS[:5]:
+        node.inputs[key.title()].default_value = noise[key]
+    tree.links.new(q, node.inputs["Vector"])
+    results[f"noise {k}"] = render(node.outputs["Color"])
 for mode in ("RGB", "HSV", "HSL"):
     color = combine(
         math("MULTIPLY", math("ADD", qx, 1.0), 0.5),
@@ -211,6 +229,7 @@ cases = {
     "n": N,
     "math": [op.lower().replace("_", " ") for op in MATH],
     "waves": [dict(zip(WAVE_KEYS, w, strict=True)) for w in WAVES],
+    "noises": [dict(zip(NOISE_KEYS, n, strict=True)) for n in NOISES],
     "bricks": [{**dict(zip(BRICK_KEYS, b, strict=True)), **BRICK_COLORS} for b in BRICKS],
 }
 np.savez_compressed(sys.argv[-1], cases=json.dumps(cases), **results)
