@@ -137,6 +137,7 @@ from .jsonpath import Node
 from .transform import parse_transform
 
 TEXTURE_TYPES = (
+    "brick",
     "checker",
     "clamp",
     "color ramp",
@@ -152,7 +153,6 @@ TEXTURE_TYPES = (
     "separate",
     "wave",
     "white noise",
-    "brick",
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
