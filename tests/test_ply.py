@@ -364,11 +364,14 @@ def test_per_corner_texcoord_lists_fall_back_to_trimesh(tmp_path):
 
 
 def test_corpus_ply_files_equal_trimesh():
-    """Debian's assimp-testmodels PLY files (when installed): every one the reader takes
-    equals trimesh's reading (cube_binary.ply; the others are ASCII, or pond.0.ply, a point
-    cloud), and the broken ones fail in trimesh too."""
-    corpus = Path("/usr/share/assimp/models")
-    files = sorted(corpus.rglob("*.ply")) if corpus.is_dir() else []
+    """Debian's assimp-testmodels PLY files (installed as test_meshes.py's corpus test does):
+    every one the reader takes equals trimesh's reading (cube_binary.ply; the others are
+    ASCII, or pond.0.ply, a point cloud), and the broken ones fail in trimesh too."""
+    from test_meshes import CORPUS, ensure_corpus
+
+    ensure_corpus()
+    files = sorted(CORPUS.rglob("*.ply"))
+    assert len(files) >= 5
     taken = 0
     for path in files:
         try:
@@ -381,8 +384,7 @@ def test_corpus_ply_files_equal_trimesh():
             continue
         taken += 1
         assert_equal_to(ours, by_trimesh(path))
-    if files:
-        assert taken >= 1
+    assert taken >= 1
 
 
 # ---- broken files --------------------------------------------------------------------------
