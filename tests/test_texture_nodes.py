@@ -804,3 +804,21 @@ def test_noise_against_cycles(tmp_path: Path) -> None:
         want = images[f"noise {k}"].reshape(-1, 3)
         assert np.abs(got - want).max() < 2e-4, (noise, np.abs(got - want).max())
         assert want.std() > 0.05  # a pattern, not a constant
+
+
+def test_gradient_and_checker_against_cycles(tmp_path: Path) -> None:
+    """The Gradient (every type, on (1.3 qx, qy, 0.3) so that it leaves [0, 1] and crosses the
+    origin's neighbourhood) and Checker (3 scales) textures against Cycles' renders."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+    g = np.column_stack([qx * f32(1.3), qy, q[:, 2]])
+    for kind in cases["gradients"]:
+        texture = {"type": "gradient", "gradient type": kind, "vector": WORLD}
+        got = evaluate(textured_scene(texture), tmp_path, g)[:, 0]
+        assert np.allclose(got, images[f"gradient {kind}"].ravel(), rtol=0, atol=2e-7), kind
+    colors = {"color1": [0.9, 0.3, 0.1], "color2": [0.1, 0.4, 0.8]}
+    for k, scale in enumerate(cases["checker scales"]):
+        texture = {"type": "checker", "scale": scale, **colors, "vector": WORLD}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        assert np.array_equal(got, images[f"checker {k}"].reshape(-1, 3)), scale

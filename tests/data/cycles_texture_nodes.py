@@ -9,10 +9,10 @@ pixel's centre, q = (floor(N/2 P) + 1/2) / (N/2) (robust to Cycles' pixel jitter
 0.01), so every pixel evaluates the node at a point pyrt can evaluate too. Math nodes take a =
 3 qx, b = 3 qy, c = qx + 1, and on the "edge" grid a = floor(4 qx) / 2, b = floor(4 qy) / 2, c
 = 0 (zero divisors, negative and zero logarithms, integer and fractional powers of negative
-bases); White Noise, Wave, Brick and Noise (fBm, 3D) the vector (qx, qy, 0.3) (White Noise's
-w = qx); Separate Color the color ((qx + 1) / 2, (qy + 1) / 2, 0.3). The parameters go into the
-file as JSON ("cases"), with Blender's version, so tests/test_texture_nodes.py builds the same
-nodes."""
+bases); White Noise, Wave, Brick, Noise (fBm, 3D) and Checker the vector (qx, qy, 0.3) (White
+Noise's w = qx), Gradient (1.3 qx, qy, 0.3); Separate Color the color ((qx + 1) / 2, (qy + 1)
+/ 2, 0.3). The parameters go into the file as JSON ("cases"), with Blender's version, so
+tests/test_texture_nodes.py builds the same nodes."""
 
 import json
 import sys
@@ -58,6 +58,8 @@ NOISES = [
     (1.5, 4.5, 0.6, -0.4, 2.5, True),
 ]
 NOISE_KEYS = ("scale", "detail", "roughness", "distortion", "lacunarity", "normalize")
+GRADIENTS = ["linear", "quadratic", "easing", "diagonal", "spherical", "quadratic sphere", "radial"]
+CHECKER_SCALES = [5.0, 3.0, 1.7]
 BRICK_COLORS = {"color1": [0.9, 0.3, 0.1], "color2": [0.1, 0.4, 0.8], "mortar": [0.05, 0.05, 0.02]}
 
 
@@ -211,6 +213,18 @@ for k, values in enumerate(NOISES):
         node.inputs[key.title()].default_value = noise[key]
     tree.links.new(q, node.inputs["Vector"])
     results[f"noise {k}"] = render(node.outputs["Color"])
+for kind in GRADIENTS:
+    node = tree.nodes.new("ShaderNodeTexGradient")
+    node.gradient_type = kind.upper().replace(" ", "_")
+    tree.links.new(combine(math("MULTIPLY", qx, 1.3), qy, 0.3), node.inputs[0])
+    results[f"gradient {kind}"] = render(node.outputs["Fac"])[..., 0]
+for k, scale in enumerate(CHECKER_SCALES):
+    node = tree.nodes.new("ShaderNodeTexChecker")
+    node.inputs["Color1"].default_value = (0.9, 0.3, 0.1, 1.0)
+    node.inputs["Color2"].default_value = (0.1, 0.4, 0.8, 1.0)
+    node.inputs["Scale"].default_value = scale
+    tree.links.new(q, node.inputs["Vector"])
+    results[f"checker {k}"] = render(node.outputs["Color"])
 for mode in ("RGB", "HSV", "HSL"):
     color = combine(
         math("MULTIPLY", math("ADD", qx, 1.0), 0.5),
@@ -229,6 +243,8 @@ cases = {
     "n": N,
     "math": [op.lower().replace("_", " ") for op in MATH],
     "waves": [dict(zip(WAVE_KEYS, w, strict=True)) for w in WAVES],
+    "gradients": GRADIENTS,
+    "checker scales": CHECKER_SCALES,
     "noises": [dict(zip(NOISE_KEYS, n, strict=True)) for n in NOISES],
     "bricks": [{**dict(zip(BRICK_KEYS, b, strict=True)), **BRICK_COLORS} for b in BRICKS],
 }
