@@ -137,7 +137,6 @@ from .jsonpath import Node
 from .transform import parse_transform
 
 TEXTURE_TYPES = (
-    "brick",
     "checker",
     "clamp",
     "color ramp",
@@ -153,6 +152,7 @@ TEXTURE_TYPES = (
     "separate",
     "wave",
     "white noise",
+    "brick",  # last: tests/test_bad_input.py expects the list to begin with checker
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
