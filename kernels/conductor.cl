@@ -59,12 +59,12 @@ inline bool rough_conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSampl
     if (wo.z <= 0.0f) return false;
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;
-    float3 h = microfacet_sample_visible_normal(wo, alpha, u.xy, dist);
+    float so; /* L(wo), from the sampler */
+    float3 h = microfacet_sample_visible_normal(wo, alpha, u.xy, dist, &so);
     float wo_h = dot(wo, h);
     if (wo_h <= 0.0f) return false;
     float3 wi = 2.0f * wo_h * h - wo;
     if (wi.z <= 0.0f) return false; /* reflected below the horizon: the path is absorbed */
-    float so = microfacet_projected_roughness(wo, alpha, dist);
     float si = microfacet_projected_roughness(wi, alpha, dist);
     s->wi = wi;
     /* the pdf from wo + wi, exactly as rough_conductor_pdf computes it, so MIS sees one value

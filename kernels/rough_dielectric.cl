@@ -37,15 +37,14 @@ inline float rough_dielectric_eta(MaterialRef m, float wo_z, float* flip) {
     return wo_z >= 0.0f ? m->ior : 1.0f / m->ior;
 }
 
-/* f cos (pdf != NULL: and the pdf) of the pair (wo, wi) in the mirrored frame (wo.z > 0). */
-inline float3 rough_dielectric_eval_pdf(MaterialRef m, float eta, float3 wo,
-                                        float3 wi, float* pdf) {
+/* f cos and the pdf of the pair (wo, wi) in the mirrored frame (wo.z > 0), given
+ * lo = L(wo) and li = L(wi). */
+inline float3 rough_dielectric_eval_pdf_l(MaterialRef m, float eta, float3 wo, float3 wi,
+                                          float lo, float li, float* pdf) {
     *pdf = 0.0f;
     if (!(wo.z > 0.0f) || wi.z == 0.0f) return (float3)(0.0f);
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;
-    float lo = microfacet_projected_roughness(wo, alpha, dist);
-    float li = microfacet_projected_roughness(wi, alpha, dist);
     float cos_t;
     if (wi.z > 0.0f) {
         float3 h = normalize(wo + wi);
@@ -69,6 +68,16 @@ inline float3 rough_dielectric_eval_pdf(MaterialRef m, float eta, float3 wo,
     return V3(m->color2) * (common * a_wi_z / fmax(lo * a_wi_z + li * wo.z, 1e-30f));
 }
 
+/* f cos and the pdf of the pair (wo, wi) in the mirrored frame (wo.z > 0). */
+inline float3 rough_dielectric_eval_pdf(MaterialRef m, float eta, float3 wo,
+                                        float3 wi, float* pdf) {
+    float2 alpha = microfacet_alphas(m);
+    int dist = m->distribution;
+    float lo = microfacet_projected_roughness(wo, alpha, dist);
+    float li = microfacet_projected_roughness(wi, alpha, dist);
+    return rough_dielectric_eval_pdf_l(m, eta, wo, wi, lo, li, pdf);
+}
+
 inline bool rough_dielectric_sample(MaterialRef m, float3 wo_in, float4 u,
                                     BsdfSample* s) {
     float flip;
@@ -77,7 +86,8 @@ inline bool rough_dielectric_sample(MaterialRef m, float3 wo_in, float4 u,
     if (!(wo.z > 0.0f)) return false;
     float2 alpha = microfacet_alphas(m);
     int dist = m->distribution;
-    float3 h = microfacet_sample_visible_normal(wo, alpha, u.xy, dist);
+    float lo; /* L(wo), from the sampler */
+    float3 h = microfacet_sample_visible_normal(wo, alpha, u.xy, dist, &lo);
     float wo_h = dot(wo, h);
     if (wo_h <= 0.0f) return false;
     float cos_t;
@@ -93,14 +103,13 @@ inline bool rough_dielectric_sample(MaterialRef m, float3 wo_in, float4 u,
         wi = normalize((inv_eta * wo_h - cos_t) * h - inv_eta * wo);
         if (wi.z >= 0.0f) return false; /* refracted back to wo's side: absorbed */
     }
-    float lo = microfacet_projected_roughness(wo, alpha, dist);
     float li = microfacet_projected_roughness(wi, alpha, dist);
     float a_wi_z = fabs(wi.z);
     float g_ratio = a_wi_z * (wo.z + lo) / fmax(lo * a_wi_z + li * wo.z, 1e-30f); /* G2 / G1 */
-    /* the pdf from (wo, wi), as rough_dielectric_pdf computes it: MIS sees one value for a
-     * direction whichever strategy produced it */
+    /* the pdf from (wo, wi), as rough_dielectric_pdf computes it (lo and li are the values
+     * it computes): MIS sees one value for a direction whichever strategy produced it */
     float pdf;
-    rough_dielectric_eval_pdf(m, eta, wo, wi, &pdf);
+    rough_dielectric_eval_pdf_l(m, eta, wo, wi, lo, li, &pdf);
     s->wi = (float3)(wi.x, wi.y, flip * wi.z);
     s->weight = reflect ? V3(m->color) * g_ratio : V3(m->color2) * (g_ratio / (eta * eta));
     s->pdf = pdf;

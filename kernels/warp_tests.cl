@@ -156,3 +156,49 @@ __kernel void shadow_rays(SCENE_ARGS, int world, int hero, uint seed, int count,
     vstore3(r_l, i, r_l_out);
 }
 #endif
+
+/* ---- Microfacet distributions (tests/test_microfacet.py) ---- */
+
+#ifdef TEST_KERNELS
+/* beckmann_visible_slope_x for a batch of incidences (cos theta, sin theta) of the alpha = 1
+ * configuration (2 floats each) and uniforms u. */
+__kernel void beckmann_slopes(int count, __global const float* cs, __global const float* u,
+                              __global float* out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    float c = cs[2 * i], s = cs[2 * i + 1];
+    float a = c / s;
+    out[i] = beckmann_visible_slope_x(c, s, a, exp(-a * a), beckmann_erfcx(a), u[i]);
+}
+
+/* erfc(z) as kernels/microfacet.h takes it, e^{-z^2} beckmann_erfcx(z), for z >= 0. */
+__kernel void beckmann_erfc(int count, __global const float* z, __global float* out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    out[i] = exp(-z[i] * z[i]) * beckmann_erfcx(z[i]);
+}
+
+/* L(w) = microfacet_projected_roughness of a batch of directions (3 floats each). */
+__kernel void projected_roughness_batch(int distribution, float alpha_u, float alpha_v,
+                                        int count, __global const float* w,
+                                        __global float* out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    out[i] = microfacet_projected_roughness(vload3(i, w), (float2)(alpha_u, alpha_v),
+                                            distribution);
+}
+
+/* microfacet_sample_visible_normal for one wo (3 floats) and a batch of uniforms: the
+ * normals (3 floats each) and the L(wo) that the sampler returns with each. */
+__kernel void visible_normals(int distribution, float alpha_u, float alpha_v,
+                              __global const float* wo, int count, __global const float2* u,
+                              __global float* h_out, __global float* l_out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    float l;
+    float3 h = microfacet_sample_visible_normal(vload3(0, wo), (float2)(alpha_u, alpha_v), u[i],
+                                                distribution, &l);
+    vstore3(h, i, h_out);
+    l_out[i] = l;
+}
+#endif
