@@ -523,13 +523,17 @@ def _collapse(
     box_hi = np.empty((total, 3, width), dtype=np.float32)
     child_of = np.empty((total, width), dtype=dtype["child"].base)
     count_of = np.empty((total, width), dtype=dtype["count"].base)
+    # per component: a 1-D gather is ~5x faster than one of (n, 3) rows (measured at 1M)
+    lo_c = [np.ascontiguousarray(node_lo[:, a]) for a in range(3)]
+    hi_c = [np.ascontiguousarray(node_hi[:, a]) for a in range(3)]
     for frontier, slots in waves:
         rows = position[wide_of[frontier]]
         safe = np.maximum(slots, 0)
         empty = slots < 0
         inner = ~empty & interior[safe]
-        box_lo[rows] = np.where(empty[:, None, :], np.inf, node_lo[safe].transpose(0, 2, 1))
-        box_hi[rows] = np.where(empty[:, None, :], -np.inf, node_hi[safe].transpose(0, 2, 1))
+        for a in range(3):
+            box_lo[rows, a] = np.where(empty, np.inf, lo_c[a][safe])
+            box_hi[rows, a] = np.where(empty, -np.inf, hi_c[a][safe])
         child_of[rows] = np.where(
             inner, position[wide_of[safe]], np.where(empty, 0, node_start[safe])
         )
