@@ -24,6 +24,7 @@ HERE = Path(__file__).resolve().parent
 # Cells shared by every notebook
 
 SETUP = '''
+import io
 import os
 import time
 from pathlib import Path
@@ -61,11 +62,23 @@ def load(name, width=None):
     return scene
 
 
+MAX_PNG_BYTES = 800_000  # the README's figures are committed: each stays under this
+
+
 def save(fig, name):
-    """Save a figure as FIGURES/name.png (only when PYRT_FIGURES_DIR is set)."""
-    if FIGURES:
-        Path(FIGURES).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIGURES) / f"{name}.png", dpi=100, bbox_inches="tight")
+    """Save a figure as FIGURES/name.png (only when PYRT_FIGURES_DIR is set), at 100 dpi, or
+    at less where that PNG would be larger than MAX_PNG_BYTES."""
+    if not FIGURES:
+        return
+    dpi = 100
+    while True:
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+        if buffer.tell() <= MAX_PNG_BYTES or dpi <= 40:
+            break
+        dpi = int(dpi * 0.85)
+    Path(FIGURES).mkdir(parents=True, exist_ok=True)
+    (Path(FIGURES) / f"{name}.png").write_bytes(buffer.getvalue())
 
 
 def markdown_table(header, rows):
@@ -129,8 +142,9 @@ def against_mitsuba(label, scene, spp, mitsuba_scene=None, note="", volpath="vol
 
 
 def verdict(pair):
+    """The z test's verdict; a pair with a note compares what Mitsuba cannot match exactly."""
     if pair.test.ok:
-        return "agree"
+        return "test passes (see note)" if pair.note else "agree"
     return "differ (expected)" if pair.note else "**differ**"
 
 
@@ -329,8 +343,11 @@ summary(point_pairs)
         Each sun has its own colour (red, green, blue) and direction. The 0-degree sun is
         Mitsuba's `directional` light and should agree. The other two have no Mitsuba equivalent:
         beside them is Mitsuba's directional light, and their difference is the penumbra around
-        the posts' shadows, which widens with the angle. At small sizes a 1.5-degree penumbra
-        covers about a pixel, so the test may not see it; the 6-degree one it should.
+        the posts' shadows, which widens with the angle. The z test compares region means, and
+        a penumbra only moves light from just outside a shadow's edge to just inside it, so the
+        test can pass where the suns differ: the error map and the relMSE against its noise
+        estimate show the penumbra (at full size, 360x200 at 256 samples, the 6-degree sun's
+        relMSE was 3.3 times its noise estimate while max |z| stayed below the threshold).
         """
     ),
     code(
@@ -362,10 +379,11 @@ summary(spot_pairs)
         """
         ## Summary
 
-        Every light that Mitsuba has should agree (the rows whose verdict is "agree"); the rows
-        marked "differ (expected)" are the pyrt features that have no Mitsuba equivalent, shown
-        beside the nearest light Mitsuba has. A "**differ**" without a note would be a bug in one
-        of the two renderers or in the exporter.
+        Every light that Mitsuba has should agree (the rows whose verdict is "agree"). The rows
+        with a note are the pyrt features that have no Mitsuba equivalent, shown beside the
+        nearest light Mitsuba has: "differ (expected)" where the test sees the difference, "test
+        passes (see note)" where it does not (the penumbrae above). A "**differ**" without a note
+        would be a bug in one of the two renderers or in the exporter.
         """
     ),
     code(
@@ -392,7 +410,16 @@ CONDUCTORS = [
         are lit by an emissive quad above a diffuse floor. `pyrt.compare` exports each `rough
         conductor` as Mitsuba's `roughconductor` (GGX, visible-normal sampling, the same eta and
         k per channel, the same alpha, `twosided` because pyrt's conductors reflect on both
-        sides), so every pair should agree to within noise.
+        sides).
+
+        One term differs by design: pyrt's masking-shadowing term is the height-correlated
+        Smith G2 = 1 / (1 + Λ(wo) + Λ(wi)) (Heitz 2014), Mitsuba's the separable
+        G1(wo) G1(wi) (`MicrofacetDistribution::G` in its `microfacet.h`), which is never larger.
+        They are equal where either G1 is 1 and differ most at high roughness and grazing
+        angles: measured at 200x75 pixels with 1024 pyrt samples against 8 x 128 Mitsuba ones,
+        one 8x8 region of the roughness-0.8 sphere (alpha 0.64) was 2.4% brighter in pyrt
+        (z 7.6) while the whole image agreed to 0.02%. So the rough gold series may fail the
+        test, by this term; the metals at roughness 0.3 (alpha 0.09) should agree.
 
         Sizes: small (CI) renders 64 pixels wide at 16 samples per pixel; full (the README's
         figures) at the scenes' resolution and 256.
@@ -465,14 +492,15 @@ summary(metal_pairs)
         ## Gold from nearly smooth to rough
 
         At roughness 0.01 (alpha 1e-4) the sphere is nearly a mirror of the lamp and the floor; at
-        0.8 the reflection is a broad glow. The rough spheres are where a sampling or a masking
-        term that differs would show.
+        0.8 the reflection is a broad glow. The rough spheres are where the two masking terms
+        part (see above), so this pair carries a note.
         """
     ),
     code(
         """
 gold = scenes["gold_roughness_series.json"]
-gold_pairs = [against_mitsuba(SCENES["gold_roughness_series.json"], gold, SPP)]
+label = SCENES["gold_roughness_series.json"]
+gold_pairs = [against_mitsuba(label, gold, SPP, note="its G is separable")]
 plot_pairs(gold_pairs, "conductors_gold_roughness", "Gold roughness: pyrt vs Mitsuba 3")
 summary(gold_pairs)
 """
@@ -547,8 +575,8 @@ MEDIA = [
         beside it is Mitsuba's hard-edged spot of the same cutoff, so that row differs at the
         edge of the beam, by design (in small renders the edge may be too few pixels to see).
 
-        Sizes: small (CI) renders 48 pixels wide at 16 samples per pixel; full (the README's
-        figures) at the scenes' 320x240 and 128.
+        Sizes: small (CI) renders 48x36 at 16 samples per pixel; full (the README's figure)
+        160x120 at 256.
         """
     ),
     code(SETUP),
@@ -558,8 +586,8 @@ MEDIA = [
         """
 from dataclasses import replace
 
-WIDTH = {"small": 48, "full": None}[SIZE]
-SPP = {"small": 16, "full": 128}[SIZE]
+WIDTH = {"small": 48, "full": 160}[SIZE]
+SPP = {"small": 16, "full": 256}[SIZE]
 NAMES = sorted(p.name for p in (ROOT / "scenes").glob("media_*.json"))
 
 
@@ -638,9 +666,11 @@ ADAPTIVE = [
         2. the denoisers (`pyrt.denoise`: `nlm`, `jnlm`, `vnlm`; `pyrt.oidn`) on one render, each
            beside its error map.
 
-        Every error is measured against a high-sample pyrt render of the same scene (its own
-        remaining noise is given as the "reference's noise"). Sizes: small (CI) is 64x64 with a
-        1024-sample reference; full (the README's figures) 256x256 with 4096.
+        Every error is measured against a high-sample pyrt render of the same scene; its own
+        remaining noise is printed below as a relMSE (from its per-pixel variance, which misses
+        what rare paths have not shown yet: the light focused through the glass sphere onto
+        the ceiling still leaves fireflies there at 4096 samples). Sizes: small (CI) is 64x64
+        with a 1024-sample reference; full (the README's figures) 256x256 with 4096.
         """
     ),
     code(SETUP),
@@ -649,6 +679,7 @@ ADAPTIVE = [
 from pyrt.adaptive import AdaptiveSettings
 from pyrt.denoise import DenoiseBuffers, denoise
 from pyrt.oidn import denoise_oidn
+from pyrt.reference import reference_image
 
 WIDTH = {"small": 64, "full": 256}[SIZE]
 REFERENCE_SPP = {"small": 1024, "full": 4096}[SIZE]
@@ -658,15 +689,19 @@ ADAPTIVE = AdaptiveSettings(min_samples=16, max_samples=1024, threshold=THRESHOL
 AOVS = ("albedo", "normal", "half_a", "half_b", "variance")
 
 scene = load("cornell_box.json", WIDTH)
+# pyrt's reference at its own seed, cached by a hash of the scene and the settings
+ref = reference_image(
+    ROOT / "scenes" / "cornell_box.json", spp=REFERENCE_SPP, resolution=(WIDTH, WIDTH)
+)
+reference = ref.image
+how = "from the cache" if ref.cached else f"rendered in {ref.seconds:.1f} s"
 renderer = pyrt.Renderer(scene, aovs=AOVS)  # built once, rendered several times
-start = time.perf_counter()
-high = renderer.render(spp=REFERENCE_SPP, seed=1000)
-reference = high.image
-epsilon = metrics.RELATIVE_EPSILON
-reference_noise = float(np.mean(high.variance_of_mean / (reference**2 + epsilon)))
+# the reference's own noise: a render's variance of one sample over the reference's samples
+probe = renderer.render(spp=64, seed=3)
+noise = probe.variance / REFERENCE_SPP / (reference**2 + metrics.RELATIVE_EPSILON)
 print(
-    f"reference: {REFERENCE_SPP} spp in {time.perf_counter() - start:.1f} s; "
-    f"its noise alone is a relMSE of about {reference_noise:.2g}"
+    f"reference: {REFERENCE_SPP} spp, {how}; its noise alone is a relMSE of about "
+    f"{float(np.mean(noise)):.2g}"
 )
 """
     ),
@@ -840,13 +875,21 @@ markdown_table(
     ),
     code(
         """
+import PIL.Image
 from IPython.display import Image
 
 images = {f"reference, {REFERENCE_SPP} spp": reference}
 images.update({label: image for label, (image, _) in results.items()})
 grid = figures.crop_grid_png(images)
-if FIGURES:
-    (Path(FIGURES) / "denoisers_crops.png").write_bytes(grid)
+if FIGURES:  # through PIL, halved until it is small enough
+    picture = PIL.Image.open(io.BytesIO(grid))
+    while True:
+        buffer = io.BytesIO()
+        picture.save(buffer, format="PNG", optimize=True)
+        if buffer.tell() <= MAX_PNG_BYTES:
+            break
+        picture = picture.resize((picture.width // 2, picture.height // 2), PIL.Image.LANCZOS)
+    (Path(FIGURES) / "denoisers_crops.png").write_bytes(buffer.getvalue())
 Image(grid)
 """
     ),
@@ -877,11 +920,11 @@ ERROR_VS_TIME = [
 
         The scene is `cornell_diffuse.json` (diffuse walls and boxes under a quad light), which
         Mitsuba renders too. The reference is pyrt's at many samples from
-        `pyrt.reference.reference_image` (cached by a hash of the scene and the settings); a
-        Mitsuba reference at the same samples shows how far apart the two references are. Times
-        leave out pyrt's kernel build and Mitsuba's compilation; both use the machine's cores.
+        `pyrt.reference.reference_image` (cached by a hash of the scene and the settings).
+        Times leave out pyrt's kernel build and Mitsuba's compilation; both renderers use all
+        the machine's cores, and other work on the machine shows in the times.
 
-        Sizes: small (CI) is 64x48 with 0.5 s per configuration and a 2048-sample reference;
+        Sizes: small (CI) is 64x48 with 0.25 s per configuration and a 2048-sample reference;
         full (the README's figure) 320x240, 15 s per configuration, 4096 samples.
         """
     ),
@@ -893,33 +936,22 @@ from pyrt.reference import reference_image
 
 SCENE = "cornell_diffuse.json"
 WIDTH, HEIGHT = {"small": (64, 48), "full": (320, 240)}[SIZE]
-SECONDS = {"small": 0.5, "full": 15.0}[SIZE]
+SECONDS = {"small": 0.25, "full": 15.0}[SIZE]
 REFERENCE_SPP = {"small": 2048, "full": 4096}[SIZE]
 CONFIGS = ("uniform", "adaptive", "jnlm", "vnlm", "oidn", "mitsuba")
 
 scene = load(SCENE)
 scene.camera.width, scene.camera.height = WIDTH, HEIGHT
-references = {
-    engine: reference_image(
-        ROOT / "scenes" / SCENE, spp=REFERENCE_SPP, engine=engine, resolution=(WIDTH, HEIGHT)
-    )
-    for engine in ("pyrt", "mitsuba")
-}
-for engine, ref in references.items():
-    how = "from the cache" if ref.cached else f"rendered in {ref.seconds:.1f} s"
-    print(f"{engine} reference, {REFERENCE_SPP} spp: {how}")
-reference = references["pyrt"].image
-between = metrics.relmse(references["mitsuba"].image, reference)
-fig, axes = plt.subplots(1, 3, figsize=(11, 2.9))
-axes[0].imshow(figures.tonemap(reference))
-axes[0].set_title(f"pyrt reference, {REFERENCE_SPP} spp", fontsize=9)
-axes[1].imshow(figures.tonemap(references["mitsuba"].image))
-axes[1].set_title(f"Mitsuba reference, {REFERENCE_SPP} spp", fontsize=9)
-error = error_map(axes[2], references["mitsuba"].image, reference)
-axes[2].set_title(f"relMSE per pixel; relMSE {between:.3g}", fontsize=9)
-fig.colorbar(error, ax=axes[2], fraction=0.046, pad=0.02)
-for ax in axes:
-    ax.set_axis_off()
+ref = reference_image(
+    ROOT / "scenes" / SCENE, spp=REFERENCE_SPP, engine="pyrt", resolution=(WIDTH, HEIGHT)
+)
+how = "from the cache" if ref.cached else f"rendered in {ref.seconds:.1f} s"
+print(f"pyrt reference, {REFERENCE_SPP} spp: {how}")
+reference = ref.image
+plt.figure(figsize=(4, 3))
+plt.imshow(figures.tonemap(reference))
+plt.title(f"the reference, {REFERENCE_SPP} spp", fontsize=9)
+plt.axis("off")
 plt.show()
 """
     ),
@@ -936,9 +968,12 @@ print(f"all configurations: {time.perf_counter() - start:.0f} s")
 
         Left: against wall time, the plot `pyrt convergence` writes. Right: the same points
         against the mean samples per pixel, which leaves out how fast each renderer takes a
-        sample. The dotted line is an estimate of the reference's own noise (the uniform run's
-        last relMSE times its samples over the reference's): no configuration can measure
-        below about that, so curves flatten near it.
+        sample. Against samples, Mitsuba's line lay on pyrt's uniform one in every run
+        measured: the two renderers' samples have the same variance, and Mitsuba's error keeps
+        falling against pyrt's reference, which it would not if the two converged to different
+        images. The dotted
+        line is an estimate of the reference's own noise (the uniform run's last relMSE times
+        its samples over the reference's): no configuration can measure below about that.
         """
     ),
     code(

@@ -71,13 +71,15 @@ def execute(
     if figures is not None:
         env["PYRT_FIGURES_DIR"] = str(Path(figures).resolve())
     with tempfile.TemporaryDirectory() as spec_dir:
+        km = _kernel_manager(Path(spec_dir))
         client = NotebookClient(
-            nb,
-            km=_kernel_manager(Path(spec_dir)),
-            timeout=timeout,
-            resources={"metadata": {"path": str(path.parent)}},
+            nb, km=km, timeout=timeout, resources={"metadata": {"path": str(path.parent)}}
         )
-        client.execute(env=env)
+        try:
+            client.execute(env=env)
+        finally:  # nbclient leaves a kernel it was given running
+            if km.has_kernel:
+                km.shutdown_kernel(now=True)
     return nb
 
 
