@@ -12,14 +12,14 @@ takes the device build from DEVICE_FROM primitives on and the numpy one below):
 
 - ``method="device"``: PLOC clustering over Morton-sorted centroids in OpenCL kernels
   (pyrt/bvh_device.py, kernels/bvh_build.cl), its binary tree cut into leaves for the least SAH
-  cost and collapsed here like the others' (1M triangles in ~0.6-1.6 s here depending on the
-  load, SAH cost ~1.08x the reference's).
-- ``method="numpy"`` (~1M triangles in 4-7 s here): the active primitives' boxes are
-  kept component-major (lo xyz, -hi xyz) and physically in node order, so every pass reads
-  memory in sequence; each level partitions them stably (row-wise scatters, no index
-  indirection). Bins are filled with 1-D ``np.minimum.at`` (fast in numpy 2) into bin-major
-  tables whose prefix/suffix scans are whole-row minimums. Each node bins along its widest
-  centroid axis only, and levels whose nodes are small use fewer bins (4..16).
+  cost and collapsed here like the others' (1M triangles in 0.49 s here, 1.1-1.6 s under a
+  load of 6-9; SAH cost ~1.08x the reference's).
+- ``method="numpy"`` (~1M triangles in 2.8 s here, 5-11 s under load): the active primitives' boxes
+  are kept component-major (lo xyz, -hi xyz) and physically in node order, so every pass reads
+  memory in sequence; each level partitions them stably (row-wise scatters, no index indirection).
+  Bins are filled with 1-D ``np.minimum.at`` (fast in numpy 2) into bin-major tables whose
+  prefix/suffix scans are whole-row minimums. Each node bins along its widest centroid axis only,
+  and levels whose nodes are small use fewer bins (4..16).
 - ``build_bvh(..., reference=True)``: the original full binned SAH (16 bins on all three
   axes, 2-D ``ufunc.at``), about 8x slower; kept to check the fast one's SAH cost (within
   ~3-4% of it on the meshes of tests/test_bvh_scale.py and benchmarks/bench_meshes.py).
@@ -143,8 +143,8 @@ def _split_costs(table: np.ndarray, bin_count: np.ndarray, counts: np.ndarray, s
 # pyrt/bvh_device.py), "reference" (_build_reference), or "auto": the device from DEVICE_FROM
 # primitives on, numpy below (where it takes milliseconds and the device program's build, or
 # its load from the kernel cache, would cost more). Measured (benchmarks/README.md, "BVH build
-# on the device"): at 1M triangles the device build 7.3x faster, SAH cost 1.086x the
-# reference's (numpy 1.036x).
+# on the device"): 998k triangles in 0.49 s against numpy's 2.81 s on the nearly quiet 2-core
+# machine, SAH cost 1.086x the reference's (numpy 1.036x).
 DEFAULT_METHOD = "auto"
 METHODS = ("auto", "numpy", "device", "reference")
 DEVICE_FROM = 50_000
