@@ -33,6 +33,44 @@ def scene_from_dict(data: dict, directory: Path | str = ".") -> Scene:
     return parse_scene(Node(data, "<test scene>"), Path(directory))
 
 
+LAMP_QUAD = {
+    "type": "quad",
+    "size": 4,
+    "material": "lamp",
+    "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
+}
+
+
+def lit_scene(
+    width: int,
+    height: int,
+    surfaces: list[dict] | None = None,
+    materials: list[dict] | None = None,
+) -> dict:
+    """A small scene dict: the camera 4 units from the origin, a grey diffuse sphere of radius
+    1 (or ``surfaces``) under a quad lamp of radiance 3, background 0.1, 8 spp, the MIS path
+    tracer with 4 bounces. ``materials`` come after "grey" and "lamp"."""
+    return {
+        "background": 0.1,
+        "camera": {
+            "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [width, height],
+        },
+        "sampler": {"type": "independent", "samples": 8},
+        "integrator": {"type": "path tracer mis", "max bounces": 4},
+        "materials": [
+            {"name": "grey", "type": "diffuse", "color": 0.5},
+            {"name": "lamp", "type": "emission", "color": 3},
+            *(materials or []),
+        ],
+        "surfaces": [
+            *(surfaces or [{"type": "sphere", "radius": 1, "material": "grey"}]),
+            dict(LAMP_QUAD),
+        ],
+    }
+
+
 def material_of(material: dict) -> Material:
     """The parsed form of one material, on a sphere of a minimal scene."""
     scene = scene_from_dict(

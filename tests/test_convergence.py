@@ -10,36 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from harness import scene_from_dict
+from harness import lit_scene, scene_from_dict
 
 from pyrt import cli
 from pyrt.convergence import convergence, convergence_csv
 from pyrt.image_io import write_exr
 from pyrt.render import Renderer
 
-SCENE = {
-    "background": 0.1,
-    "camera": {
-        "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
-        "vertical fov": 40,
-        "resolution": [20, 16],
-    },
-    "sampler": {"type": "independent", "samples": 8},
-    "integrator": {"type": "path tracer mis", "max bounces": 4},
-    "materials": [
-        {"name": "grey", "type": "diffuse", "color": 0.5},
-        {"name": "lamp", "type": "emission", "color": 3},
-    ],
-    "surfaces": [
-        {"type": "sphere", "radius": 1, "material": "grey"},
-        {
-            "type": "quad",
-            "size": 4,
-            "material": "lamp",
-            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
-        },
-    ],
-}
+SCENE = lit_scene(20, 16)
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from harness import lit_scene
 
 from pyrt import cli, distributed
 from pyrt.adaptive import AdaptiveSettings
@@ -22,31 +23,15 @@ from pyrt.image_io import read_exr
 from pyrt.render import Renderer
 from pyrt.scene import load_scene
 
-SCENE = {
-    "background": 0.1,
-    "camera": {
-        "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
-        "vertical fov": 40,
-        "resolution": [32, 24],
-    },
-    "sampler": {"type": "independent", "samples": 8},
-    "integrator": {"type": "path tracer mis", "max bounces": 4},
-    "materials": [
-        {"name": "grey", "type": "diffuse", "color": 0.5},
-        {"name": "gold", "type": "rough conductor", "material": "Au", "roughness": 0.2},
-        {"name": "lamp", "type": "emission", "color": 3},
-    ],
-    "surfaces": [
+SCENE = lit_scene(
+    32,
+    24,
+    surfaces=[
         {"type": "mesh", "filename": "meshes/floor.obj", "material": "grey"},
         {"type": "sphere", "radius": 1, "material": "gold"},
-        {
-            "type": "quad",
-            "size": 4,
-            "material": "lamp",
-            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
-        },
     ],
-}
+    materials=[{"name": "gold", "type": "rough conductor", "material": "Au", "roughness": 0.2}],
+)
 FLOOR = "v -4 -1 -4\nv 4 -1 -4\nv 4 -1 4\nv -4 -1 4\nf 1 3 2\nf 1 4 3\n"
 
 

@@ -9,35 +9,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from harness import lit_scene, scene_from_dict
 
 from pyrt import cli, metrics
 from pyrt.image_io import read_exr
 from pyrt.reference import REFERENCE_SEED, reference_image, scene_assets
 
-SCENE = {
-    "background": 0.1,
-    "camera": {
-        "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
-        "vertical fov": 40,
-        "resolution": [20, 16],
-    },
-    "sampler": {"type": "independent", "samples": 8},
-    "integrator": {"type": "path tracer mis", "max bounces": 4},
-    "materials": [
-        {"name": "grey", "type": "diffuse", "color": 0.5},
-        {"name": "lamp", "type": "emission", "color": 3},
-    ],
-    "surfaces": [
+SCENE = lit_scene(
+    20,
+    16,
+    surfaces=[
         {"type": "mesh", "filename": "tri.obj", "material": "grey"},
         {"type": "sphere", "radius": 0.6, "material": "grey"},
-        {
-            "type": "quad",
-            "size": 4,
-            "material": "lamp",
-            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
-        },
     ],
-}
+)
 TRIANGLE = "v -2 -1 -1\nv 2 -1 -1\nv 0 -1 -3\nf 1 2 3\n"
 
 
@@ -99,7 +84,6 @@ def test_mitsuba_reference_agrees_with_pyrt(tmp_path):
     """Both engines' references of the sphere scene, against each other: their relMSE is what
     their noise alone gives (each one's variance of the mean, relative to pyrt's image),
     within 4 standard errors of the mean of the per-value terms."""
-    from harness import scene_from_dict
 
     from pyrt.compare import render_mitsuba_seeds
     from pyrt.reference import _mitsuba_variant

@@ -10,35 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from harness import lit_scene
 
 from pyrt import cli, scene_cache
 from pyrt.errors import SceneWarning
 from pyrt.image_io import read_exr
 from pyrt.render import Renderer
 
-SCENE = {
-    "background": 0.1,
-    "camera": {
-        "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
-        "vertical fov": 40,
-        "resolution": [24, 18],
-    },
-    "sampler": {"type": "independent", "samples": 8},
-    "integrator": {"type": "path tracer mis", "max bounces": 4},
-    "materials": [
-        {"name": "grey", "type": "diffuse", "color": 0.5},
-        {"name": "lamp", "type": "emission", "color": 3},
-    ],
-    "surfaces": [
-        {"type": "mesh", "filename": "tri.obj", "material": "grey"},
-        {
-            "type": "quad",
-            "size": 4,
-            "material": "lamp",
-            "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
-        },
-    ],
-}
+SCENE = lit_scene(24, 18, surfaces=[{"type": "mesh", "filename": "tri.obj", "material": "grey"}])
 TRIANGLES = "v -2 -1 -1\nv 2 -1 -1\nv 0 1.5 -2\nv 0 -1 -3\nf 1 2 3\nf 1 4 2\n"
 
 
