@@ -17,7 +17,8 @@ no FLIP value has ``flip = None``). The time of the records is the render's own 
 passes and adaptive decisions, without the time spent on error records, which is reported
 separately (``ErrorLog.overhead_seconds``) and does not count against ``--time``.
 
-``write_error_log`` writes the records as CSV and as JSON (the schema is in its docstring).
+``error_log_csv`` and ``error_log_json`` give the records as CSV and as JSON (the schema is
+in the latter's docstring); ``pyrt render`` writes them beside its first output.
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
@@ -266,16 +266,6 @@ def error_log_csv(log: ErrorLog) -> str:
         writer.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v)
                          for k, v in row.items()})  # fmt: skip
     return out.getvalue()
-
-
-def write_error_log(
-    csv_path: Path, json_path: Path, log: ErrorLog, extra: dict | None = None
-) -> None:
-    """Write the records as CSV and JSON (each replaced whole, or left as it was)."""
-    from .image_io import write_text
-
-    write_text(csv_path, error_log_csv(log))
-    write_text(json_path, error_log_json(log, extra))
 
 
 def summary(log: ErrorLog) -> str:
