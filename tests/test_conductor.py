@@ -594,8 +594,7 @@ def test_beckmann_matches_mitsuba_roughconductor_eval():
     pyrt's 0.3 differs by more than that."""
     import mitsuba as mi
 
-    if mi.variant() is None:
-        mi.set_variant("scalar_rgb")
+    mi.set_variant("scalar_rgb")  # whatever variant earlier tests left set
     eta, k = metals.lookup("Au")
     wo, wi = random_hemisphere(1500, 21, min_cos=0.05), random_hemisphere(1500, 22, min_cos=0.05)
     wo, wi = wo.astype(np.float32).astype(np.float64), wi.astype(np.float32).astype(np.float64)

@@ -722,8 +722,7 @@ def test_thin_dielectric_matches_closed_form(h, ior, side):
 def _mitsuba():
     import mitsuba as mi
 
-    if mi.variant() is None:
-        mi.set_variant("scalar_rgb")
+    mi.set_variant("scalar_rgb")  # whatever variant earlier tests left set
     return mi
 
 
