@@ -86,9 +86,17 @@ def reference_key(scene_path: Path, settings: dict, engine_identity: str) -> str
 
 
 def _mitsuba_variant() -> str:
+    """llvm_ad_rgb where it loads (Dr.Jit needs an LLVM shared library: libLLVM 19 on Debian
+    12, ``apt-get install libllvm19``), else scalar_rgb, which is slower but always there."""
     import mitsuba as mi
 
-    return "llvm_ad_rgb" if "llvm_ad_rgb" in mi.variants() else "scalar_rgb"
+    if "llvm_ad_rgb" in mi.variants():
+        try:
+            mi.set_variant("llvm_ad_rgb")
+            return "llvm_ad_rgb"
+        except (ImportError, RuntimeError):  # no LLVM library for Dr.Jit
+            pass
+    return "scalar_rgb"
 
 
 def _render_pyrt(scene, spp: int, seed: int, device: str | None, threads: int | None):
