@@ -267,6 +267,28 @@ def _adaptive_settings(args: argparse.Namespace, scene):
     )
 
 
+def _output_layers(
+    args: argparse.Namespace, outputs: list[Path]
+) -> tuple[tuple[str, ...], tuple[str, ...]] | str:
+    """(--aov layers, the denoiser's layers) for these outputs, or why they cannot be written
+    (checked before any time is spent loading or rendering)."""
+    from .render import AOVS
+
+    problem = _check_outputs(outputs)
+    if problem:
+        return problem
+    aovs = tuple(a for a in (s.strip() for s in args.aov.split(",")) if a)
+    for a in aovs:
+        if a not in AOVS:
+            return f"--aov: unknown AOV '{a}' (choose from {', '.join(AOVS)})"
+    if aovs and not any(o.suffix.lower() == ".exr" for o in outputs):
+        return "--aov needs an .exr output"
+    try:
+        return aovs, _denoiser_layers(args.denoise)
+    except (ImportError, ValueError, RuntimeError) as exc:  # RuntimeError: no OIDN
+        return str(exc)
+
+
 def _denoiser_layers(method: str | None) -> tuple[str, ...]:
     """The AOV layers a denoiser reads (checked before any time is spent rendering)."""
     from .denoise import render_layers
@@ -285,22 +307,12 @@ def render_command(args: argparse.Namespace) -> int:
 
         return cluster_render_command(args)
     from .errors import SceneError, SceneWarning
-    from .render import AOVS
 
     outputs = [Path(p) for p in (args.output or [Path(args.scene).with_suffix(".exr").name])]
-    problem = _check_outputs(outputs)
-    if problem:
-        return _error(problem)
-    aovs = tuple(a for a in (s.strip() for s in args.aov.split(",")) if a)
-    for a in aovs:
-        if a not in AOVS:
-            return _error(f"--aov: unknown AOV '{a}' (choose from {', '.join(AOVS)})")
-    if aovs and not any(o.suffix.lower() == ".exr" for o in outputs):
-        return _error("--aov needs an .exr output")
-    try:
-        denoise_layers = _denoiser_layers(args.denoise)
-    except (ImportError, ValueError, RuntimeError) as exc:  # RuntimeError: no OIDN
-        return _error(str(exc))
+    layers = _output_layers(args, outputs)
+    if isinstance(layers, str):
+        return _error(layers)
+    aovs, denoise_layers = layers
 
     from .scene_cache import load_flat_scene
 

@@ -14,9 +14,8 @@ from .cli import (
     EXIT_INTERRUPTED,
     NOTHING_RENDERED,
     _adaptive_settings,
-    _check_outputs,
-    _denoiser_layers,
     _error,
+    _output_layers,
     _sibling,
     _tiles_unsupported,
     _write_result,
@@ -33,7 +32,6 @@ def _cluster_error(message: str) -> int:
 def cluster_render_command(args: argparse.Namespace) -> int:
     from .distributed import TILE_ROWS, ClusterError, collect, connect, submit_render
     from .errors import SceneError, SceneWarning
-    from .render import AOVS
     from .scene import load_scene
 
     if not (args.cluster or args.workers):
@@ -52,19 +50,10 @@ def cluster_render_command(args: argparse.Namespace) -> int:
     outputs = [Path(p) for p in (args.output or [Path(s).with_suffix(".exr").name for s in scenes])]
     if len(set(outputs)) != len(outputs):
         return _error("two scenes would write the same output: name them with -o")
-    problem = _check_outputs(outputs)
-    if problem:
-        return _error(problem)
-    aovs = tuple(a for a in (s.strip() for s in args.aov.split(",")) if a)
-    for a in aovs:
-        if a not in AOVS:
-            return _error(f"--aov: unknown AOV '{a}' (choose from {', '.join(AOVS)})")
-    if aovs and not any(o.suffix.lower() == ".exr" for o in outputs):
-        return _error("--aov needs an .exr output")
-    try:
-        denoise_layers = _denoiser_layers(args.denoise)
-    except (ImportError, ValueError, RuntimeError) as exc:
-        return _error(str(exc))
+    layers = _output_layers(args, outputs)
+    if isinstance(layers, str):
+        return _error(layers)
+    aovs, denoise_layers = layers
 
     seeds = [args.seed]
     if args.seeds:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -96,14 +95,13 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def _output_problem(out: Path, inputs: list[Path]) -> str | None:
-    """Why ``out`` cannot be written (checked before anything is read or computed)."""
-    folder = out.parent
-    if not folder.is_dir():
-        return f"{out}: folder '{folder}' does not exist"
-    if out.is_dir():
-        return f"{out}: is a folder"
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return f"{out}: folder '{folder}' is not writable"
+    """Why ``out`` (a .png) cannot be written (checked before anything is read or computed):
+    pyrt render's output checks, and not over an input image."""
+    from .cli import _check_outputs
+
+    problem = _check_outputs([out])
+    if problem:
+        return problem
     for path in inputs:
         if _same_file(out, path):
             return f"{out}: is also an input image (it would be overwritten)"

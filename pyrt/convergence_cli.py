@@ -92,7 +92,7 @@ def _reference(args: argparse.Namespace, scene_path: str, spp: int, engine: str,
         return str(exc)
     except ImportError:
         return f'--engine {engine} needs Mitsuba 3: pip install "pyrt[compare]"'
-    except (ValueError, NotImplementedError) as exc:  # what Mitsuba's export cannot carry
+    except ValueError as exc:  # pyrt.compare names what Mitsuba's export cannot carry
         return f"{scene_path}: {exc}"
 
 
@@ -189,7 +189,7 @@ def convergence_command(args: argparse.Namespace) -> int:
         )
     except DeviceError as exc:
         return _error(str(exc))
-    except (ValueError, NotImplementedError) as exc:
+    except ValueError as exc:  # a feature Mitsuba's export lacks, or the reference's size
         return _error(f"{args.scene}: {exc}")
     table = out.with_suffix(".csv")
     try:
