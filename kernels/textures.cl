@@ -39,9 +39,15 @@ inline float2 spherical_uv(float3 d) {
 }
 
 /* Texture coordinates `kind` (COORD_*) at surface point sf. Without an object space (space
- * -1: the background, whose sf.p is the ray's direction) object and generated are sf.p. */
+ * -1: the background, whose sf.p is the ray's direction) object and generated are sf.p.
+ * WORLD_OFFSET: the scene was flattened relative to the camera (pyrt/flatten.py world_offset),
+ * and a surface point's world position is sf.p + WORLD_OFFSET; object spaces include it. */
 inline float3 texture_coordinate(const SceneData* scene, const Surface* sf, int kind) {
+#ifdef WORLD_OFFSET
+    if (kind == COORD_WORLD) return sf->space < 0 ? sf->p : sf->p + WORLD_OFFSET;
+#else
     if (kind == COORD_WORLD) return sf->p;
+#endif
     if (kind == COORD_NORMAL) return sf->ns;
     if (sf->space < 0) return kind == COORD_UV ? (float3)(sf->uv, 0.0f) : sf->p;
     __global const TextureSpace* space = &scene->texture_spaces[sf->space];

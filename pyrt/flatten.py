@@ -3,6 +3,7 @@ select which kernel code is compiled (see pyrt/program.py)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -90,6 +91,10 @@ class FlatScene:
     texture_spaces: np.ndarray = field(default_factory=lambda: np.zeros(1, layout.TEXTURE_SPACE))
     primitive_space: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.int32))
     background_texture: int = -1
+    # float64 (3,): what was subtracted from every world position before the float32 packing
+    # (world_offset below; 0 for a scene near the origin). A position p of these arrays, the
+    # camera's origin included, is the world point p + world_offset.
+    world_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def texture_memory(self) -> dict[str, int]:
@@ -266,13 +271,76 @@ def stack_size_define(bvh: BVH) -> int:
     return 64 * max(1, -(-bvh.stack_bound // 64))
 
 
+# Camera-relative coordinates. Far from the origin float32 resolves a coordinate only to
+# 6e-8 |p| (0.06 at 1e6) and offset_origin (kernels/common.h) spawns rays 2e-6 |p| off the
+# surface (2 units at 1e6): a 64-unit box 1e6 away rendered 6.8% too bright, its shadow rays
+# starting past the occluders they touch. Where the scene's coordinates are more than
+# FAR_RATIO times larger than they are around the camera, flatten translates everything by
+# the camera's position (rounded to a grid of OFFSET_BITS significant bits, so that the
+# offset is exact in float32 and the same for nearby cameras), in float64 before the float32
+# packing; scenes around the origin keep offset 0 and exactly today's arrays.
+FAR_RATIO = 16.0
+OFFSET_BITS = 16
+
+
+def world_offset(scene: Scene) -> np.ndarray:
+    """The float64 offset flatten subtracts from every world position (module comment): the
+    camera's position rounded to a power-of-two grid where that makes the largest coordinate
+    of the scene's bounds (its shapes, meshes, point and spot lights and the camera) FAR_RATIO
+    times smaller, else exactly 0."""
+    eye = np.asarray(scene.camera.to_world[:3, 3], dtype=np.float64)
+    points = [eye[None]]
+    for s in scene.shapes:
+        points += [np.asarray(b, dtype=np.float64)[None] for b in s.bounds()]
+    for mesh in scene.meshes:
+        if len(mesh.positions):
+            points += [mesh.positions.min(axis=0)[None], mesh.positions.max(axis=0)[None]]
+    points += [light.position[None] for light in scene.lights if light.type != layout.LIGHT_SUN]
+    lo = np.min([p.min(axis=0) for p in points], axis=0)
+    hi = np.max([p.max(axis=0) for p in points], axis=0)
+    reach = float(np.max(np.abs([lo, hi])))
+    size = float(np.max(np.abs(eye)))
+    if not (np.isfinite(reach) and size > 0.0):
+        return np.zeros(3)
+    grid = 2.0 ** (math.ceil(math.log2(size)) - OFFSET_BITS)
+    offset = np.round(eye / grid) * grid
+    if float(np.max(np.abs([lo - offset, hi - offset]))) * FAR_RATIO > reach:
+        return np.zeros(3)
+    return offset
+
+
+def _translated(scene: Scene, offset: np.ndarray) -> tuple[list[Shape], list, list]:
+    """Copies of the scene's shapes, meshes and lights moved by -offset (float64); the texture
+    spaces of the shapes follow (their transforms are moved too)."""
+    move = np.eye(4)
+    move[:3, 3] = -offset
+    shapes = [
+        dataclasses.replace(
+            s,
+            center=s.center - offset,
+            transform=None if s.transform is None else move @ s.transform,
+        )
+        for s in scene.shapes
+    ]
+    meshes = [dataclasses.replace(m, positions=m.positions - offset) for m in scene.meshes]
+    lights = [dataclasses.replace(li, position=li.position - offset) for li in scene.lights]
+    return shapes, meshes, lights
+
+
 def flatten(scene: Scene) -> FlatScene:
+    offset = world_offset(scene)
+    far = bool(np.any(offset != 0.0))
+    camera = scene.camera.record()
+    scene_lights, scene_meshes = scene.lights, scene.meshes
     materials: list[Material] = list(scene.materials)
     shapes: list[Shape] = list(scene.shapes)
+    if far:
+        shapes, scene_meshes, scene_lights = _translated(scene, offset)
+        camera["origin"] = scene.camera.to_world[:3, 3] - offset
 
     # Point and spot lights with a radius are emissive spheres (hittable, so MIS applies).
     sphere_lights: list[tuple[int, int]] = []  # (light index in scene.lights, shape index)
-    for i, light in enumerate(scene.lights):
+    for i, light in enumerate(scene_lights):
         if light.type in (layout.LIGHT_POINT, layout.LIGHT_SPOT) and light.radius > 0:
             materials.append(Material(layout.MAT_EMISSION, color=light.sphere_radiance))
             shapes.append(
@@ -283,9 +351,9 @@ def flatten(scene: Scene) -> FlatScene:
     # Triangles from all meshes, one vertex array.
     tri_v, tri_mat, positions, normals, uvs, tri_flags = [], [], [], [], [], []
     vertex_offset = 0
-    any_normals = any(m.normals is not None for m in scene.meshes)
-    any_uvs = any(m.uvs is not None for m in scene.meshes)
-    for mesh in scene.meshes:
+    any_normals = any(m.normals is not None for m in scene_meshes)
+    any_uvs = any(m.uvs is not None for m in scene_meshes)
+    for mesh in scene_meshes:
         tri_v.append(mesh.indices + vertex_offset)
         tri_mat.append(np.full(len(mesh.indices), mesh.material))
         positions.append(mesh.positions)
@@ -351,10 +419,10 @@ def flatten(scene: Scene) -> FlatScene:
         return count - len(records[-1])
 
     sphere_of = dict(sphere_lights)
-    suns = [i for i, light in enumerate(scene.lights) if light.type == layout.LIGHT_SUN]
-    others = [i for i, light in enumerate(scene.lights) if light.type != layout.LIGHT_SUN]
+    suns = [i for i, light in enumerate(scene_lights) if light.type == layout.LIGHT_SUN]
+    others = [i for i, light in enumerate(scene_lights) if light.type != layout.LIGHT_SUN]
     for i in suns:
-        add(*light_record(scene.lights[i], -1, scene_radius))
+        add(*light_record(scene_lights[i], -1, scene_radius))
     # The environment map right after the suns (kernels/lights.cl ENVMAP_LIGHT); its sampling
     # distribution goes after the texels (pyrt/envmap.py device_data).
     envmap_light, envmap_data = -1, np.zeros(0, dtype=np.float32)
@@ -390,7 +458,7 @@ def flatten(scene: Scene) -> FlatScene:
             triangles["light"][tri_ids] = first + np.arange(len(tri_ids))
     for i in others:
         prim = sphere_of.get(i, -1)
-        index = add(*light_record(scene.lights[i], prim, scene_radius))
+        index = add(*light_record(scene_lights[i], prim, scene_radius))
         if prim >= 0:
             shapes[prim].light = index
     lights = np.zeros(max(count, 1), dtype=layout.LIGHT)
@@ -457,6 +525,9 @@ def flatten(scene: Scene) -> FlatScene:
     }
     if textured:
         defines["TEXTURE_STACK_SIZE"] = max(scene.textures.stack_depth, 1)
+        if far:  # world coordinates add it back (kernels/textures.cl); exact in float32
+            xyz = ",".join(f"{float(np.float32(v))!r}f" for v in offset)
+            defines["WORLD_OFFSET"] = f"(float3)({xyz})"
     if envmap_light >= 0:
         defines["ENVMAP_LIGHT"] = envmap_light
     if integ.mis_power not in (1.0, 2.0):
@@ -485,7 +556,7 @@ def flatten(scene: Scene) -> FlatScene:
         images, texels = scene.textures.image_records()
         if len(envmap_data):
             texels = np.concatenate([texels, envmap_data])
-        spaces, primitive_space = texture_spaces(shapes, scene.meshes, triangle_source)
+        spaces, primitive_space = texture_spaces(shapes, scene_meshes, triangle_source, offset)
         texture_data = {
             "texture_nodes": scene.textures.node_records(),
             "texture_images": images,
@@ -505,7 +576,7 @@ def flatten(scene: Scene) -> FlatScene:
         lights=lights,
         alias_probability=prob,
         alias_index=alias,
-        camera=scene.camera.record(),
+        camera=camera,
         background=scene.background.astype(np.float32),
         scene_radius=scene_radius,
         shape_count=len(shapes),
@@ -521,5 +592,6 @@ def flatten(scene: Scene) -> FlatScene:
             else np.zeros(6, dtype=np.float32)
         ),
         media=medium_records(scene.media),
+        world_offset=offset,
         **texture_data,
     )

@@ -1022,16 +1022,13 @@ def geometry_cases() -> list[Case]:
             "the same box at scale 1 (radiance does not depend on the scale)",
             lambda _d, s=scale: box_scene(s), spp=32, seed=5, ci=ci,
             neighbour=lambda _d: box_scene(1.0), neighbour_spp=32, blocks=2))  # fmt: skip
+    # Flattened relative to the camera (pyrt/flatten.py world_offset); in world coordinates
+    # offset_origin's 2e-6 max|p| (2 units at 1e6) made this box 6.8% too bright.
     cases.append(Case(
         "scene 1e6 from the origin", "geometry", {"offset": 1e6, "scale": 16}, "neighbour",
         "the same box (scale 16, float32-exact coordinates) at the origin",
-        lambda _d: box_scene(16.0, (1e6, 1e6, 1e6)), spp=32, seed=5, ci=False,
-        neighbour=lambda _d: box_scene(16.0), neighbour_spp=32, blocks=2,
-        note="known: offset_origin (kernels/common.h) spawns rays 2e-6 max|p| off the surface, "
-        "2 units at 1e6, 3% of this 64-unit box, so shadow rays start past contact occluders "
-        "(the image is 6.8% too bright; with 5e-7 it was 1.8%). float32 holds p only to ~0.06 "
-        "there, so a smaller constant cannot fix it: that needs coordinates relative to the "
-        "camera or the scene's centre (flatten). The 4096-unit box at 1e6 passes."))  # fmt: skip
+        lambda _d: box_scene(16.0, (1e6, 1e6, 1e6)), spp=32, seed=5, ci=True,
+        neighbour=lambda _d: box_scene(16.0), neighbour_spp=32, blocks=2))  # fmt: skip
     cases.append(Case(
         "scene 1e6 from the origin, 4096 units wide", "geometry",
         {"offset": 1e6, "scale": 1024}, "neighbour",
@@ -1387,6 +1384,15 @@ def energy_excess(est: Estimate, bound: float, blocks: int, sample_range: float 
     return worst
 
 
+def world_camera(flat) -> np.ndarray:
+    """The flat scene's camera record with its origin in world space (a far scene is
+    flattened relative to the camera: FlatScene.world_offset), for the closed forms."""
+    camera = flat.camera.copy()
+    if np.any(flat.world_offset != 0.0):
+        camera["origin"] = camera["origin"].astype(np.float64) + flat.world_offset
+    return camera
+
+
 def _render(scene: Scene, spp: int, seed: int, adaptive: dict | None, extra_flags=frozenset()):
     from .adaptive import AdaptiveSettings
     from .flatten import flatten
@@ -1473,9 +1479,10 @@ def _run(case: Case, tmp: Path, result: CaseResult, extra_flags) -> None:
             )
     ref, slack = None, 0.0
     if case.expected is not None:
-        key = (case.name, renderer.flat.camera.tobytes())
+        camera = world_camera(renderer.flat)
+        key = (case.name, camera.tobytes())
         if key not in _EXPECTED:  # the negative control renders a case again: compute once
-            _EXPECTED[key] = case.expected(renderer.flat.camera)
+            _EXPECTED[key] = case.expected(camera)
         e = _EXPECTED[key]
         ref, slack = Estimate.exact(e.image), e.slack
     elif case.neighbour is not None:

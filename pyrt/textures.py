@@ -1091,11 +1091,16 @@ def _read_hdr(path: Path) -> np.ndarray:
 
 
 def texture_spaces(
-    shapes: list, meshes: list, triangle_source: np.ndarray
+    shapes: list, meshes: list, triangle_source: np.ndarray, world_offset=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The object spaces (layout.TEXTURE_SPACE) of the shapes, then of the meshes, and the
     space of every primitive as the kernels number them (shapes, then triangles in their
-    device order; ``triangle_source`` maps that order to the meshes' triangles)."""
+    device order; ``triangle_source`` maps that order to the meshes' triangles).
+
+    ``world_offset`` (pyrt/flatten.py world_offset): the shapes and meshes are given moved by
+    -world_offset, and so are the points the kernel maps (the shapes' transforms were moved
+    with them, so their object spaces are unchanged); a mesh's object space, world space, maps
+    the moved point p to p + world_offset."""
     spaces = np.zeros(max(len(shapes) + len(meshes), 1), dtype=layout.TEXTURE_SPACE)
     kinds = {
         layout.SHAPE_SPHERE: layout.SPACE_SPHERE,
@@ -1110,9 +1115,13 @@ def texture_spaces(
             to_object[:3, 3] = -shape.center
             extent = np.full(3, shape.radius)
         _space(spaces[i], to_object, np.zeros(3), extent, kinds[shape.type])
+    to_world = np.eye(4)
+    if world_offset is not None:
+        to_world[:3, 3] = world_offset
     for j, mesh in enumerate(meshes):
         lo, hi = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
-        _space(spaces[len(shapes) + j], np.eye(4), (lo + hi) / 2, (hi - lo) / 2, layout.SPACE_MESH)
+        centre = (lo + hi) / 2 + to_world[:3, 3]
+        _space(spaces[len(shapes) + j], to_world, centre, (hi - lo) / 2, layout.SPACE_MESH)
     counts = np.array([len(mesh.indices) for mesh in meshes], dtype=np.int64)
     mesh_of = np.searchsorted(np.cumsum(counts), triangle_source, side="right")
     primitive = np.concatenate([np.arange(len(shapes)), len(shapes) + mesh_of]).astype(np.int32)
