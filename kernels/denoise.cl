@@ -218,9 +218,21 @@ __kernel void dn_pad_normal4(__global const float* src, __global float* planes, 
 
 /* The feature normalization of Rousselle, Manzi and Zwicker 2013 ("Robust denoising using
  * feature and color information", their Phi_j): 1 / (k_f^2 max(tau, Var_j[p], |grad_j[p]|^2))
- * per channel. The gradient is by central differences on the image clamped to its edge:
- * ((F(x+1) - F(x-1)) / 2, (F(y+1) - F(y-1)) / 2); a negative variance counts as 0. Written for
- * the whole padded plane (outside the image: its clamped pixel's value). */
+ * per channel, a negative variance counting as 0. The squared gradient is, in x and in y, the
+ * smaller of the two squared one-sided differences, on the image clamped to its edge: a clean
+ * step (an object's outline in the albedo or the normal) gets no gradient on either side, so it
+ * keeps its full feature distance, while a smooth ramp (a curved surface's normal) is measured
+ * against its own slope. That is the discrete form of an independent implementation of RMZ
+ * 2013 (ETH's "advanced-denoising-mcrenderings", flt.cpp compute_gradient); a central
+ * difference, used before, gave both sides of a step a gradient of (step / 2)^2, which caps
+ * the feature distance across any step at 4 / k_f^2. The same implementation has k_f = 0.6,
+ * tau = 1e-3 and epsilon = 1e-10, pyrt's defaults (pyrt/denoise.py). Written for the whole
+ * padded plane (outside the image: its clamped pixel's value). */
+inline float3 dn_gradient2(float3 c, float3 a, float3 b) {
+    float3 da = c - a, db = c - b;
+    return fmin(da * da, db * db);
+}
+
 __kernel void dn_feature_scale(__global const float* feature, __global const float* variance,
                                __global float* planes, int first_plane, int4 geometry,
                                int width, int height, float kf2, float tau) {
@@ -231,9 +243,9 @@ __kernel void dn_feature_scale(__global const float* feature, __global const flo
     int x = s.x, y = s.y;
     int xl = max(x - 1, 0), xr = min(x + 1, width - 1);
     int yu = max(y - 1, 0), yd = min(y + 1, height - 1);
-    float3 gx = 0.5f * (vload3(y * width + xr, feature) - vload3(y * width + xl, feature));
-    float3 gy = 0.5f * (vload3(yd * width + x, feature) - vload3(yu * width + x, feature));
-    float3 grad2 = gx * gx + gy * gy;
+    float3 c = vload3(y * width + x, feature);
+    float3 grad2 = dn_gradient2(c, vload3(y * width + xl, feature), vload3(y * width + xr, feature)) +
+                   dn_gradient2(c, vload3(yu * width + x, feature), vload3(yd * width + x, feature));
     float3 var = fmax(vload3(y * width + x, variance), 0.0f);
     float3 scale = 1.0f / (kf2 * fmax(fmax(var, grad2), (float3)(tau)));
     int i = first_plane * g.plane + Y * g.pw + X;
@@ -514,10 +526,12 @@ __kernel void dn_jnlm(__global const float* img, __global const float* albedo,
  * half B's distances and half B with those of half A. Features after Rousselle, Manzi and
  * Zwicker 2013 ("Robust denoising using feature and color information"), per pixel:
  *   Phi2_j(p, q) = mean over RGB of ((f_p - f_q)^2 - (Var_p + min(Var_p, Var_q))) s_j(p)
- * clamped to DN_DIST_MAX, with s_j = 1 / (k_f^2 max(tau, Var_j[p], |grad_j[p]|^2)) from dn_feature_scale; the feature
+ * clamped to DN_DIST_MAX, with s_j = 1 / (k_f^2 max(tau, Var_j[p], |grad_j[p]|^2)) from
+ * dn_feature_scale; the feature
  * distance is the larger of albedo's and normal's, and w = min(color weight, feature weight)
- * = exp(-max(0, d2_color, d2_feature)). d2 is not symmetric in p and q, so every offset of the
- * window but the centre is its own pass (offsets from the host: all but o = 0). planes holds,
+ * = exp(-max(0, d2_color, d2_feature)). d2 is not symmetric in p and q, so the pairs (o, -o)
+ * of nlm/jnlm do not apply; a pass takes two consecutive offsets of the host's list (all but
+ * o = 0) instead (vn_pass). planes holds,
  * 3 planes each: half A, half B, the half variance, albedo, its variance, its scale s, normal,
  * its variance, its scale. */
 #define VN_A 0
@@ -531,85 +545,156 @@ __kernel void dn_jnlm(__global const float* img, __global const float* albedo,
 /* min of two finite vectors in one instruction (fmin's NaN rule costs a compare and a blend) */
 inline float8 vn_min(float8 a, float8 b) { return a < b ? a : b; }
 
-inline float8 vn_feature(__global const float* planes, int plane, int p, int shift) {
-    float8 s = 0.0f;
+/* The feature distance of one feature (3 planes of values, then variances, then scales) for the
+ * offsets at shift1 and, with `two`, shift2: the centre's values, variance and scale are loaded
+ * once for both. */
+inline void vn_feature(__global const float* planes, int plane, int p, int shift1, int shift2,
+                       const bool two, float8* out1, float8* out2) {
+    float8 s1 = 0.0f, s2 = 0.0f;
 #pragma unroll
     for (int c = 0; c < 3; ++c, p += plane) {
-        float8 e = dn_load(planes, p) - dn_load(planes, p + shift);
-        float8 vp = dn_load(planes, p + 3 * plane), vq = dn_load(planes, p + 3 * plane + shift);
-        s = fma(e * e - (vp + vn_min(vp, vq)), dn_load(planes, p + 6 * plane), s);
+        float8 fp = dn_load(planes, p), vp = dn_load(planes, p + 3 * plane);
+        float8 sp = dn_load(planes, p + 6 * plane);
+        float8 e = fp - dn_load(planes, p + shift1), vq = dn_load(planes, p + 3 * plane + shift1);
+        s1 = fma(e * e - (vp + vn_min(vp, vq)), sp, s1);
+        if (two) {
+            e = fp - dn_load(planes, p + shift2);
+            vq = dn_load(planes, p + 3 * plane + shift2);
+            s2 = fma(e * e - (vp + vn_min(vp, vq)), sp, s2);
+        }
     }
-    return fmin(s, 3.0f * DN_DIST_MAX) * (1.0f / 3.0f);
+    *out1 = fmin(s1, 3.0f * DN_DIST_MAX) * (1.0f / 3.0f);
+    *out2 = fmin(s2, 3.0f * DN_DIST_MAX) * (1.0f / 3.0f);
+}
+
+/* Both halves' colour distances of 8 pixels at c for the offset at `shift`, the centre's values
+ * given: (half A, half B, half variance). */
+inline void vn_color(__global const float* planes, int plane, int c, int shift, float8 ap,
+                     float8 bp, float8 vp, float k2, float alpha, float eps, float8* sa,
+                     float8* sb) {
+    float8 vq = dn_load(planes, c + VN_VAR * plane + shift);
+    float8 cancel = alpha * (vp + vn_min(vp, vq));
+    float8 inv = 1.0f / (eps + k2 * (vp + vq));
+    float8 ea = ap - dn_load(planes, c + shift);
+    float8 eb = bp - dn_load(planes, c + VN_B * plane + shift);
+    *sa = fma(ea * ea - cancel, inv, *sa);
+    *sb = fma(eb * eb - cancel, inv, *sb);
+}
+
+typedef struct VnArgs {
+    float k2, alpha, eps, inv_norm;
+    int f;
+} VnArgs;
+
+/* One pass over the tile for the offsets o1 and, with `two`, o2 (the next offset of the host's
+ * list): the centre's loads are shared, and each accumulator update takes o1's contribution and
+ * then o2's, the order of one offset per pass, so the image is the same bit for bit (measured:
+ * benchmarks/README.md, "vnlm's time"). Per offset m, da/db hold 2 rows of each half's distances,
+ * ring_a/ring_b the last 2f + 1 rows of their horizontal patch sums, sum_a/sum_b one row of patch
+ * sums, each array 2 offsets long. */
+inline void vn_pass(__global const float* planes, __global float* acc, DnGeometry g, int2 o1,
+                    int2 o2, const bool two, VnArgs a, float* da, float* db, float* ring_a,
+                    float* ring_b, float* sum_a, float* sum_b) {
+    int x0 = get_global_id(0) * g.tile_w, y0 = get_global_id(1) * g.tile_h;
+    int f = a.f, rows = 2 * f + 1, last = g.tile_h + 2 * f, tv = g.tile_w / 8;
+    int plane = g.plane, slot = 0, ap = g.acc_plane;
+    int shift1 = o1.y * g.pw + o1.x, shift2 = two ? o2.y * g.pw + o2.x : shift1;
+    const int DA = 2 * VN_ROW, RING = DN_RING_ROWS * VN_W; /* offset 2's part of each array */
+    for (int i = 0; i <= last; ++i) {
+        if (i < last) { /* both halves' distances of row i (patch sums: row i - 1) */
+            int c0 = dn_at(g, x0 - DENOISE_HALO, y0 - a.f + i);
+            int row = (i & 1) * VN_ROW;
+            for (int j = 0; j < tv + 2 * DENOISE_HALO / 8; ++j) {
+                float8 sa1 = 0.0f, sb1 = 0.0f, sa2 = 0.0f, sb2 = 0.0f;
+                int c = c0 + 8 * j;
+#pragma unroll
+                for (int ch = 0; ch < 3; ++ch, c += plane) {
+                    float8 ua = dn_load(planes, c), ub = dn_load(planes, c + VN_B * plane);
+                    float8 vp = dn_load(planes, c + VN_VAR * plane);
+                    vn_color(planes, plane, c, shift1, ua, ub, vp, a.k2, a.alpha, a.eps, &sa1,
+                             &sb1);
+                    if (two)
+                        vn_color(planes, plane, c, shift2, ua, ub, vp, a.k2, a.alpha, a.eps,
+                                 &sa2, &sb2);
+                }
+                /* the RGB sum (3 x the mean) clamped */
+                vstore8(fmin(sa1, 3.0f * DN_DIST_MAX), j, da + row);
+                vstore8(fmin(sb1, 3.0f * DN_DIST_MAX), j, db + row);
+                if (two) {
+                    vstore8(fmin(sa2, 3.0f * DN_DIST_MAX), j, da + DA + row);
+                    vstore8(fmin(sb2, 3.0f * DN_DIST_MAX), j, db + DA + row);
+                }
+            }
+        }
+        if (i == 0) continue;
+        int previous = ((i - 1) & 1) * VN_ROW;
+        dn_box_row(da + previous, ring_a + slot * VN_W, tv, f);
+        dn_box_row(db + previous, ring_b + slot * VN_W, tv, f);
+        if (two) {
+            dn_box_row(da + DA + previous, ring_a + RING + slot * VN_W, tv, f);
+            dn_box_row(db + DA + previous, ring_b + RING + slot * VN_W, tv, f);
+        }
+        slot = slot + 1 == rows ? 0 : slot + 1;
+        int y = y0 + i - 1 - 2 * f;
+        if (y < y0) continue;
+        dn_ring_sums(ring_a, VN_W, rows, tv, sum_a);
+        dn_ring_sums(ring_b, VN_W, rows, tv, sum_b);
+        if (two) {
+            dn_ring_sums(ring_a + RING, VN_W, rows, tv, sum_a + VN_W);
+            dn_ring_sums(ring_b + RING, VN_W, rows, tv, sum_b + VN_W);
+        }
+        int p = dn_at(g, x0, y), at = y * g.acc_w + x0;
+        for (int v = 0; v < tv; ++v, p += 8, at += 8) {
+            float8 al1, al2, no1, no2;
+            vn_feature(planes + VN_ALBEDO * plane, plane, p, shift1, shift2, two, &al1, &al2);
+            vn_feature(planes + VN_NORMAL * plane, plane, p, shift1, shift2, two, &no1, &no2);
+            float8 feature1 = fmax(fmax(al1, no1), 0.0f), feature2 = fmax(fmax(al2, no2), 0.0f);
+            /* half A with half B's weights, half B with half A's */
+            float8 wa1 = dn_weight(fmax(vload8(v, sum_b) * a.inv_norm, feature1));
+            float8 wb1 = dn_weight(fmax(vload8(v, sum_a) * a.inv_norm, feature1));
+            float8 wa2 = 0.0f, wb2 = 0.0f;
+            if (two) {
+                wa2 = dn_weight(fmax(vload8(v, sum_b + VN_W) * a.inv_norm, feature2));
+                wb2 = dn_weight(fmax(vload8(v, sum_a + VN_W) * a.inv_norm, feature2));
+            }
+            int q1 = p + shift1, q2 = p + shift2;
+            __global float* ta = acc + at;
+            __global float* tb = acc + 4 * ap + at;
+            float8 sum = vload8(0, ta) + wa1, sumb = vload8(0, tb) + wb1;
+            vstore8(two ? sum + wa2 : sum, 0, ta);
+            vstore8(two ? sumb + wb2 : sumb, 0, tb);
+#pragma unroll
+            for (int ch = 0; ch < 3; ++ch) {
+                int qa = ch * plane, qb = (VN_B + ch) * plane, t = (ch + 1) * ap;
+                sum = fma(wa1, dn_load(planes, q1 + qa), vload8(0, ta + t));
+                sumb = fma(wb1, dn_load(planes, q1 + qb), vload8(0, tb + t));
+                if (two) {
+                    sum = fma(wa2, dn_load(planes, q2 + qa), sum);
+                    sumb = fma(wb2, dn_load(planes, q2 + qb), sumb);
+                }
+                vstore8(sum, 0, ta + t);
+                vstore8(sumb, 0, tb + t);
+            }
+        }
+    }
 }
 
 __kernel void dn_vnlm(__global const float* planes, __global float* acc, int4 geometry,
                       int2 accg, int4 tile, __global const int2* offsets, int first, int count,
                       int f, float inv_norm, float4 params) {
     DnGeometry g = dn_tiled(geometry, accg, tile);
-    int x0 = get_global_id(0) * g.tile_w, y0 = get_global_id(1) * g.tile_h;
-    int rows = 2 * f + 1, last = g.tile_h + 2 * f, tv = g.tile_w / 8;
-    float k2 = params.x, alpha = params.y, eps = params.z;
-    int plane = g.plane;
-    float da[2 * VN_ROW], db[2 * VN_ROW];
-    float ring_a[DN_RING_ROWS * VN_W], ring_b[DN_RING_ROWS * VN_W];
-    float sum_a[VN_W], sum_b[VN_W];
-    for (int j = 0; j < 2 * VN_ROW; ++j) da[j] = db[j] = 0.0f; /* as in dn_pairs_run */
-    for (int k = first; k < first + count; ++k) {
-        int2 o = offsets[k];
-        int shift = o.y * g.pw + o.x, slot = 0;
-        for (int i = 0; i <= last; ++i) {
-            if (i < last) { /* both halves' distances of row i (patch sums: row i - 1) */
-                int c0 = dn_at(g, x0 - DENOISE_HALO, y0 - f + i);
-                float* row_a = da + (i & 1) * VN_ROW;
-                float* row_b = db + (i & 1) * VN_ROW;
-                for (int j = 0; j < tv + 2 * DENOISE_HALO / 8; ++j) {
-                    float8 sa = 0.0f, sb = 0.0f;
-                    int p = c0 + 8 * j;
-#pragma unroll
-                    for (int c = 0; c < 3; ++c, p += plane) {
-                        float8 vp = dn_load(planes, p + VN_VAR * plane);
-                        float8 vq = dn_load(planes, p + VN_VAR * plane + shift);
-                        float8 cancel = alpha * (vp + vn_min(vp, vq));
-                        float8 inv = 1.0f / (eps + k2 * (vp + vq));
-                        float8 ea = dn_load(planes, p) - dn_load(planes, p + shift);
-                        float8 eb = dn_load(planes, p + VN_B * plane) -
-                                    dn_load(planes, p + VN_B * plane + shift);
-                        sa = fma(ea * ea - cancel, inv, sa);
-                        sb = fma(eb * eb - cancel, inv, sb);
-                    }
-                    /* the RGB sum (3 x the mean) clamped */
-                    vstore8(fmin(sa, 3.0f * DN_DIST_MAX), j, row_a);
-                    vstore8(fmin(sb, 3.0f * DN_DIST_MAX), j, row_b);
-                }
-            }
-            if (i == 0) continue;
-            int previous = ((i - 1) & 1) * VN_ROW;
-            dn_box_row(da + previous, ring_a + slot * VN_W, tv, f);
-            dn_box_row(db + previous, ring_b + slot * VN_W, tv, f);
-            slot = slot + 1 == rows ? 0 : slot + 1;
-            int y = y0 + i - 1 - 2 * f;
-            if (y < y0) continue;
-            dn_ring_sums(ring_a, VN_W, rows, tv, sum_a);
-            dn_ring_sums(ring_b, VN_W, rows, tv, sum_b);
-            int p = dn_at(g, x0, y), at = y * g.acc_w + x0;
-            for (int v = 0; v < tv; ++v, p += 8, at += 8) {
-                float8 feature = fmax(vn_feature(planes + VN_ALBEDO * plane, plane, p, shift),
-                                      vn_feature(planes + VN_NORMAL * plane, plane, p, shift));
-                feature = fmax(feature, 0.0f);
-                float8 from_a = vload8(v, sum_a) * inv_norm;
-                float8 from_b = vload8(v, sum_b) * inv_norm;
-                int q = p + shift;
-                /* half A with half B's weights, half B with half A's */
-                dn_accumulate(acc, at, g.acc_plane, dn_weight(fmax(from_b, feature)),
-                              dn_load(planes, q), dn_load(planes, q + plane),
-                              dn_load(planes, q + 2 * plane));
-                dn_accumulate(acc + 4 * g.acc_plane, at, g.acc_plane,
-                              dn_weight(fmax(from_a, feature)), dn_load(planes, q + VN_B * plane),
-                              dn_load(planes, q + (VN_B + 1) * plane),
-                              dn_load(planes, q + (VN_B + 2) * plane));
-            }
-        }
-    }
+    VnArgs a = {params.x, params.y, params.z, inv_norm, f};
+    float da[2 * 2 * VN_ROW], db[2 * 2 * VN_ROW];
+    float ring_a[2 * DN_RING_ROWS * VN_W], ring_b[2 * DN_RING_ROWS * VN_W];
+    float sum_a[2 * VN_W], sum_b[2 * VN_W];
+    for (int j = 0; j < 2 * 2 * VN_ROW; ++j) da[j] = db[j] = 0.0f; /* as in dn_pairs_run */
+    int k = first, end = first + count;
+    for (; k + 1 < end; k += 2)
+        vn_pass(planes, acc, g, offsets[k], offsets[k + 1], true, a, da, db, ring_a, ring_b,
+                sum_a, sum_b);
+    if (k < end)
+        vn_pass(planes, acc, g, offsets[k], offsets[k], false, a, da, db, ring_a, ring_b, sum_a,
+                sum_b);
 }
 
 /* ---- Output: the weighted means, (H, W, 3) ---- */

@@ -33,10 +33,11 @@ neighbour q = p + o:
     filtered with); the output is the mean of the two filtered halves. Per pixel feature
     distances for albedo and normal, ``Phi2 = mean over RGB of ((f_p - f_q)^2 - (Vf_p +
     min(Vf_p, Vf_q))) / (feature_k^2 max(tau, Vf_p, |grad f_p|^2))`` clamped to 1e4, with Vf
-    the variance of the feature's mean (0 where not given) and the gradient by central
-    differences; ``w = min(exp(-max(0, d2)), exp(-max(0, Phi2_albedo, Phi2_normal)))``. Unlike
-    RMZ 2013 the features are used as given (not prefiltered), and the normal feature is the
-    mean normal itself.
+    the variance of the feature's mean (0 where not given) and ``|grad f_p|^2`` the sum over x
+    and y of the smaller squared one-sided difference (a clean step has none, a ramp its slope
+    squared; kernels/denoise.cl dn_feature_scale); ``w = min(exp(-max(0, d2)), exp(-max(0,
+    Phi2_albedo, Phi2_normal)))``. Unlike RMZ 2013 the features are used as given (not
+    prefiltered), and the normal feature is the mean normal itself.
 
 Parameters (all three take ``search_radius`` and ``patch_radius``):
 
@@ -59,9 +60,14 @@ tau            1e-3    vnlm: floor of the feature normalization, > 0
 eps            1e-10   vnlm: keeps a zero-variance pixel's denominator positive, > 0
 ============== ======= ========================================================================
 
-k = 0.45, k_f = 0.6 and tau = 1e-3 are the colour and feature settings of RKZ 2012 and RMZ 2013
-as we read those papers; eps = 1e-10 and alpha = 1 are those of the final filter pass in the
-authors' released NL-means code (its distance kernel, in pbrt). The relative strengths of nlm
+k = 0.45 is RKZ 2012's colour bandwidth (RMZ 2013 uses 2 in its candidate filters and 0.45
+in its colour-only second pass). The feature constants were checked against RMZ 2013's feature
+distance as restated in public notes on the paper, and against an independent implementation
+of it (ETH's "advanced-denoising-mcrenderings", flt.cpp / implementations/basic.cpp): k_f =
+0.6 and tau = 1e-3 in its joint candidate filters (1e-4 in the feature-only one), epsilon =
+1e-10, and the gradient term as above (it was a central difference here, now the smaller
+one-sided difference: tests/test_denoise.py's reference has it); alpha = 1 cancels the
+expected noise. The relative strengths of nlm
 (0.18) and jnlm (0.2) are the best of 0.1 .. 0.8 on the Cornell box at 160x120 and 320x240 and
 the three metals at 160x120, 8 and 32 spp (benchmarks/README.md); vnlm's distances are
 normalized by the variance instead.
@@ -78,8 +84,10 @@ distances between p and p + o is summed over the patch by a box filter in x and 
 and jnlm's weights are symmetric in p and q, so their kernel takes the offsets in pairs (o, -o)
 and computes each pair's weights once, over the union of the tile and the tile shifted by -o,
 two neighbouring offsets of a window row per pass; vnlm's distances are not symmetric (Var_p
-and the feature normalization are the centre's) and it takes every offset on its own. Measured
-speeds and the tuning: benchmarks/README_denoise.md.
+and the feature normalization are the centre's), and it takes two consecutive offsets of the
+window per pass, sharing the centre's loads, with each accumulator update adding the first
+offset's contribution and then the second's (the same image bit for bit as one offset per
+pass). Measured speeds and the tuning: benchmarks/README.md, "Denoisers".
 """
 
 from __future__ import annotations
@@ -105,10 +113,12 @@ METHODS = ("nlm", "jnlm", "vnlm")
 MAX_PATCH_RADIUS = 8  # kernels/denoise.cl DENOISE_MAX_PATCH_RADIUS
 MAX_SEARCH_RADIUS = 64  # kernels/denoise.cl DENOISE_MAX_EXTRA = ceil(64 / 8)
 _HALO = 8  # kernels/denoise.cl DENOISE_HALO
+# accumulator planes start 4 KiB-aligned plus a 64-byte line per plane (_Grid.acc_plane)
+ACC_PLANE_ALIGN, ACC_PLANE_SKEW = 1024, 16
 _VNLM_PLANES = 27  # the planes of dn_vnlm: half A, B, variance, albedo (3 x 3), normal (3 x 3)
 
 # Pixels per work-item for nlm/jnlm (``tile``) and vnlm (``vnlm_tile``), and offsets per launch,
-# measured on PoCL (2-core AMD EPYC, AVX2): benchmarks/README_denoise.md. A GPU gets small
+# measured on PoCL (2-core AMD EPYC, AVX2): benchmarks/README.md, "Denoisers". A GPU gets small
 # tiles (many work-items, small private arrays) and launches short enough for a watchdog. The
 # tiles are launch arguments: the program, built once per device, takes any tile up to the
 # device's widest (its private arrays are sized for that one).
@@ -239,7 +249,11 @@ class _Grid:
 
     @property
     def acc_plane(self) -> int:
-        return self.acc_w * self.acc_h
+        """Floats per accumulator plane: the plane rounded up to 4 KiB, plus one 64-byte line.
+        Unpadded, 640 x 480 planes are 300 x 4 KiB apart, so a pixel's 8 accumulators (vnlm's two
+        halves) fall in one L1 set and every load 4K-aliases the store to the plane before it
+        (measured: vnlm 1.3x slower; benchmarks/README.md, "vnlm's time")."""
+        return -(-self.acc_w * self.acc_h // ACC_PLANE_ALIGN) * ACC_PLANE_ALIGN + ACC_PLANE_SKEW
 
     def geometry(self) -> np.ndarray:
         return cltypes.make_int4(self.pw, self.plane, self.pad_x, self.pad_y)

@@ -105,11 +105,18 @@ def ref_jnlm(u, albedo, normal, r, f, h, cw=1.0, nw=1.0, aw=1.0, relative=False)
 
 
 def _gradient2(feature):
-    """|grad|^2 per channel by central differences with the image clamped to its edge."""
+    """|grad|^2 per channel as RMZ 2013's feature normalization takes it: in x and in y the
+    smaller of the two squared one-sided differences, the image clamped to its edge (a clean
+    step has no gradient on either side of it; a ramp has its slope squared)."""
     fp = _pad(feature, 1)
-    gx = 0.5 * (_shifted(fp, 1, feature.shape, 0, 1) - _shifted(fp, 1, feature.shape, 0, -1))
-    gy = 0.5 * (_shifted(fp, 1, feature.shape, 1, 0) - _shifted(fp, 1, feature.shape, -1, 0))
-    return gx**2 + gy**2
+    f = np.asarray(feature, np.float64)
+
+    def at(dy, dx):
+        return _shifted(fp, 1, feature.shape, dy, dx)
+
+    gx = np.minimum((f - at(0, -1)) ** 2, (f - at(0, 1)) ** 2)
+    gy = np.minimum((f - at(-1, 0)) ** 2, (f - at(1, 0)) ** 2)
+    return gx + gy
 
 
 def ref_vnlm(b: DenoiseBuffers, r, f, k=0.45, kf=0.6, alpha=1.0, tau=1e-3, eps=1e-10, dmax=1e4):
@@ -356,6 +363,29 @@ def test_each_half_is_filtered_with_the_other_halves_weights(dn):
     # and swapping the halves swaps nothing: the output is symmetric in A and B
     swapped = DenoiseBuffers(buffers.color, buffers.variance, b, a, flat, normal)
     np.testing.assert_allclose(dn.variance_aware(swapped, r, 1), out, atol=2e-6)
+
+
+def test_vnlm_is_the_same_whatever_the_offsets_per_pass_and_launch(dn):
+    """dn_vnlm takes two consecutive offsets per pass and adds their contributions in the order
+    of one offset per pass: a launch of an odd number of offsets (its last pass has one) gives
+    the same image bit for bit, on a radius whose window spans several launches."""
+    b = _halves(23, 37, seed=6)
+    b.half_a[5, 7] = 1e6  # a firefly: its distances meet the clamp
+    odd = Denoiser(offsets_per_launch=7)
+    one = Denoiser(offsets_per_launch=1)
+    out = dn.variance_aware(b, search_radius=4, patch_radius=2)
+    np.testing.assert_array_equal(odd.variance_aware(b, search_radius=4, patch_radius=2), out)
+    np.testing.assert_array_equal(one.variance_aware(b, search_radius=4, patch_radius=2), out)
+
+
+def test_accumulator_planes_do_not_share_4k_alignment():
+    """The accumulator planes start 64 bytes further into a 4 KiB page each (a pixel's 8
+    accumulators in 8 L1 sets, no 4K aliasing between them), and hold the whole tile grid."""
+    d = Denoiser.__new__(Denoiser)  # _grid needs no device
+    for shape in ((480, 640, 3), (20, 24, 3), (1, 1, 3), (1080, 1920, 3)):
+        grid = d._grid(shape, 10, 3, (128, 16), pairs=False)
+        assert grid.acc_plane >= grid.acc_w * grid.acc_h
+        assert (4 * grid.acc_plane) % 4096 == 64
 
 
 # ---------------------------------------------------------------------------------------------
