@@ -123,6 +123,17 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
                                             CORNER_BLOCK, rt, 0.0f, limit, &t, &u, &v);
 #endif
         }
+#ifdef RAY_SKIPS
+        if (ok && rt.skip_count > 0 && ray_skips(&rt, prim, t)) {
+#ifdef HAS_SHAPES
+            /* a passed shape may be hit again further on (a sphere's far side) */
+            ok = prim < scene->shape_count &&
+                 intersect_shape(&scene->shapes[prim], ray, rt.skip_t, limit, &t, &u, &v);
+#else
+            ok = false;
+#endif
+        }
+#endif
         if (ok && keep_hit(t, prim, *tmax, hit)) {
             *tmax = t;
             hit->t = t;
@@ -164,6 +175,12 @@ inline bool intersect_triangle_run(const SceneData* scene, int first, int count,
         int8 index = base + lane;
         int8 in_leaf = (index >= first) & (index < end);
         t = select((float8)(INF_F), t, in_leaf);
+#ifdef RAY_SKIPS
+        for (int s = 0; s < rt.skip_count; ++s) { /* triangles the ray passes (ray_skips) */
+            t = select(t, (float8)(INF_F), (index + scene->shape_count == rt.skip[s]) &
+                                               (t <= rt.skip_t));
+        }
+#endif
         int unsure_bits = lane_mask8(unsure & in_leaf);
         if (unsure_bits) { /* hits that may lie behind the origin: settled exactly */
             float lanes_t[8];
@@ -318,6 +335,21 @@ inline bool intersect_scene(const SceneData* scene, Ray ray, float tmax, bool an
     return traverse_from(scene, 0, ray, &box_ray, ray_tri_setup(ray.origin, ray.dir), tmax,
                          any_hit, hit);
 }
+
+#ifdef RAY_SKIPS
+/* The closest hit as intersect_scene, passing the primitives skip[0..count-1] while t <=
+ * skip_t (kernels/media.cl, "Coincident boundaries"). */
+inline bool intersect_scene_skipping(const SceneData* scene, Ray ray, float tmax,
+                                     const int* skip, int count, float skip_t, Hit* hit) {
+    hit->primitive = -1;
+    BoxRay box_ray = box_ray_setup(ray);
+    RayTri rt = ray_tri_setup(ray.origin, ray.dir);
+    rt.skip_count = min(count, SKIP_MAX);
+    rt.skip_t = skip_t;
+    for (int i = 0; i < rt.skip_count; ++i) rt.skip[i] = skip[i];
+    return traverse_from(scene, 0, ray, &box_ray, rt, tmax, false, hit);
+}
+#endif
 
 /* Is the segment from origin along dir, of length dist, free of occluders? */
 inline bool visible(const SceneData* scene, Ray ray, float dist) {

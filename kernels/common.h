@@ -154,8 +154,10 @@ inline float3 reflect_about(float3 w, float3 n) { return 2.0f * dot(w, n) * n - 
  * normal, to the side the new direction leaves on, by an amount that scales with the magnitude
  * of the point's coordinates (float error in p is relative to |p|), so tiny and huge scenes
  * both avoid self-intersection. */
+inline float offset_distance(float3 p) { return 2e-6f * fmax(max_abs_component(p), 1e-4f); }
+
 inline float3 offset_origin(float3 p, float3 geometric_normal, float3 dir) {
-    float eps = 2e-6f * fmax(max_abs_component(p), 1e-4f);
+    float eps = offset_distance(p);
     return p + (dot(dir, geometric_normal) >= 0.0f ? eps : -eps) * geometric_normal;
 }
 

@@ -10,10 +10,22 @@ typedef struct Hit {
 /* Precomputed per-ray data for the watertight triangle test (Woop, Benthin, Wald 2013): the
  * axes permuted so that z is the ray's dominant axis, the shear that maps the ray onto +z, and
  * the origin in the permuted axes (vertices are then read straight into ray space). */
+#if defined(INTEGRATOR_VOLPATH) || defined(TEST_KERNELS)
+#define RAY_SKIPS  /* rays that pass the boundaries they have just crossed (kernels/media.cl) */
+#define SKIP_MAX 4 /* the most surfaces a ray crosses at one point (more: offset past them) */
+#endif
+
 typedef struct RayTri {
     int kx, ky, kz;
     float sx, sy, sz;
     float ox, oy, oz;
+#ifdef RAY_SKIPS
+    /* primitives the ray finds no hit on while t <= skip_t: the boundaries it crossed at the
+     * point it restarts just before (kernels/media.cl, "Coincident boundaries") */
+    int skip_count;
+    float skip_t;
+    int skip[SKIP_MAX];
+#endif
 } RayTri;
 
 inline float component(float3 v, int k) { return k == 0 ? v.x : (k == 1 ? v.y : v.z); }
@@ -36,8 +48,22 @@ inline RayTri ray_tri_setup(float3 origin, float3 d) {
     r.ox = component(origin, r.kx);
     r.oy = component(origin, r.ky);
     r.oz = component(origin, r.kz);
+#ifdef RAY_SKIPS
+    r.skip_count = 0;
+#endif
     return r;
 }
+
+#ifdef RAY_SKIPS
+/* Is a hit on primitive prim at t one the ray passes? */
+inline bool ray_skips(const RayTri* rt, int prim, float t) {
+    if (!(t <= rt->skip_t)) return false;
+    for (int i = 0; i < rt->skip_count; ++i) {
+        if (rt->skip[i] == prim) return true;
+    }
+    return false;
+}
+#endif
 
 /* Sphere: t of the nearest root in (tmin, tmax). The discriminant uses the distance of the
  * centre from the ray line (Hearn-Baker form) which stays accurate for small spheres far away. */

@@ -258,6 +258,93 @@ inline float spawn_gap(float3 p, float3 o, float3 ng, float3 dir) {
     return length(o - p) / fmax(fabs(dot(dir, ng)), 1e-3f);
 }
 
+/* ---- Coincident boundaries ----
+ * Closed surfaces may share a face: two boxes of media touching, a smoke box standing on the
+ * floor. A ray spawned past a boundary by offset_origin would skip the other surface there. So
+ * a ray that goes through a surface restarts a little before the point, on its new line, at
+ * t = -delta from the point (delta: offset_origin's distance over |cos|), and passes the
+ * primitives it crossed there while t <= 2 delta (RayTri's skip list): the other surfaces at
+ * that point are found and crossed too, in whichever order the float tests give them, and a
+ * segment's medium is sampled from the point on (gap -delta). The crossings are kept with
+ * their normals, so that a direction that turns back at that point (a reflection off the
+ * floor under the box, a light sampled from there) undoes the ones it turns back across. */
+typedef struct Crossings {
+    int count;    /* surfaces crossed at the point the ray restarted before; 0: none */
+    float skip_t; /* the ray's t up to which they lie at that point */
+    int entered;  /* bit i: crossing i went against the normal (into the interior) */
+    int primitive[SKIP_MAX];
+    int material[SKIP_MAX];
+    float3 ng[SKIP_MAX]; /* geometric normals */
+} Crossings;
+
+inline Crossings no_crossings(void) {
+    Crossings c;
+    c.count = 0;
+    c.skip_t = 0.0f;
+    c.entered = 0;
+    return c;
+}
+
+/* Does a hit at t lie at the point of the crossings? */
+inline bool at_crossings(const Crossings* c, float t) { return c->count > 0 && t <= c->skip_t; }
+
+/* The closest hit of a ray that passes the surfaces it crossed at its restart point. */
+inline bool intersect_passing(const SceneData* scene, Ray ray, float tmax, const Crossings* c,
+                              Hit* hit) {
+    if (c->count == 0) return intersect_scene(scene, ray, tmax, false, hit);
+    return intersect_scene_skipping(scene, ray, tmax, c->primitive, c->count, c->skip_t, hit);
+}
+
+/* Undo, in s, the crossings at this point that direction dir turns back across. */
+inline void turn_back(const SceneData* scene, const Crossings* c, MediumStack* s, float3 dir) {
+    for (int i = c->count - 1; i >= 0; --i) {
+        bool went_in = (c->entered >> i) & 1;
+        float side = dot(dir, c->ng[i]);
+        if (went_in ? side > 0.0f : side < 0.0f) {
+            cross_boundary(scene, s, c->material[i], c->ng[i], dir);
+        }
+    }
+}
+
+/* The ray, which found surface sf at t (primitive prim), goes through it along new_dir (its
+ * own direction through a transparent boundary, or a refraction): the medium changes as
+ * cross_boundary says, and the ray restarts before the point with the crossing recorded (or,
+ * grazing or past SKIP_MAX crossings at one point, past the point with offset_origin). *gap
+ * is what the next segment's medium adds to the hit distance (kernels/volpath.cl). */
+inline void pass_through(const SceneData* scene, MediumStack* s, Crossings* c, Ray* ray,
+                         float* gap, float t, int prim, const Surface* sf, float3 new_dir) {
+    bool here = at_crossings(c, t);
+    if (!here) c->count = 0;
+    float cos_n = dot(new_dir, sf->ng);
+    /* the same material crossed the same way at the same point is the same closed surface
+     * met again (the triangle beside the one crossed, where the ray meets their edge) */
+    bool again = false;
+    for (int i = 0; i < c->count; ++i) {
+        again |= c->material[i] == sf->material && ((c->entered >> i) & 1) == (cos_n < 0.0f);
+    }
+    if (!again) cross_boundary(scene, s, sf->material, sf->ng, new_dir);
+    if (c->count == SKIP_MAX || fabs(cos_n) < 1e-3f) {
+        ray->origin = offset_origin(sf->p, sf->ng, new_dir);
+        ray->dir = new_dir;
+        *gap = spawn_gap(sf->p, ray->origin, sf->ng, new_dir);
+        c->count = 0;
+        return;
+    }
+    int i = c->count++;
+    c->primitive[i] = prim;
+    c->material[i] = sf->material;
+    c->ng[i] = sf->ng;
+    c->entered = (c->entered & ((1 << i) - 1)) | (cos_n < 0.0f ? 1 << i : 0);
+    bool same_line = new_dir.x == ray->dir.x && new_dir.y == ray->dir.y && new_dir.z == ray->dir.z;
+    if (here && same_line) return; /* the ray already restarts before this point */
+    /* from the point, not from the old origin: t's rounding (relative to t) may exceed delta */
+    float delta = offset_distance(sf->p) / fabs(cos_n);
+    ray->origin = sf->p - delta * new_dir;
+    ray->dir = new_dir;
+    *gap = -delta;
+    c->skip_t = 2.0f * delta;
+}
+
 /* ---- Shadow rays ----
  * The transmittance from ray.origin along ray.dir over dist (plus `gap`, spawn_gap of the
  * origin, in the first medium), starting in the media of
@@ -271,10 +358,11 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
                                    MediumStack stack, int hero, Rng* rng, float3* r_u,
                                    float3* r_l) {
     float3 tr = (float3)(1.0f);
+    Crossings crossed = no_crossings();
     for (int crossing = 0; crossing <= MAX_NULL_CROSSINGS; ++crossing) {
 #ifdef HAS_MAT_TRANSPARENT
         Hit hit;
-        bool found = intersect_scene(scene, ray, dist, false, &hit);
+        bool found = intersect_passing(scene, ray, dist, &crossed, &hit);
         float seg = found ? hit.t : dist;
 #else
         if (!visible(scene, ray, dist)) return (float3)(0.0f);
@@ -286,7 +374,8 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
 #endif
         int medium = medium_now(&stack);
         if (medium >= 0) {
-            segment_transmittance(&scene->media[medium], seg + gap, hero, rng, &tr, r_u, r_l);
+            segment_transmittance(&scene->media[medium], fmax(seg + gap, 0.0f), hero, rng, &tr,
+                                  r_u, r_l);
             if (is_black(tr)) return tr;
         }
 #endif
@@ -297,11 +386,9 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
                                               dot(sf.ns, -ray.dir), dot(sf.ng, ray.dir) < 0.0f);
         if (is_black(passed)) return passed;
         tr *= passed;
-        cross_boundary(scene, &stack, sf.material, sf.ng, ray.dir);
-        float3 o = offset_origin(sf.p, sf.ng, ray.dir);
-        gap = spawn_gap(sf.p, o, sf.ng, ray.dir);
-        dist -= dot(o - ray.origin, ray.dir);
-        ray.origin = o;
+        float3 before = ray.origin;
+        pass_through(scene, &stack, &crossed, &ray, &gap, hit.t, hit.primitive, &sf, ray.dir);
+        dist -= dot(ray.origin - before, ray.dir);
         if (!(dist > 0.0f)) return tr;
 #else
         return tr;

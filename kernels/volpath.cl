@@ -18,10 +18,11 @@ inline float3 emission_found(float3 beta, float3 r_u, float3 r_l, bool specular,
 
 /* The next-event estimate from a vertex at p, added to *radiance: a surface vertex where
  * frame is given (mat seen from wo, offset along ng), else a medium vertex (the phase function
- * `g` about dir). */
+ * `g` about dir). `crossed`: the crossings at a surface vertex's point (kernels/media.cl), or
+ * NULL. */
 inline void next_event(const SceneData* scene, float3 p, const Frame* frame, float g, float3 dir,
-                       MaterialRef mat, float3 wo, float3 ng,
-                       const MediumStack* media, int hero, float3 beta, float3 r_u, float4 u,
+                       MaterialRef mat, float3 wo, float3 ng, const MediumStack* media,
+                       const Crossings* crossed, int hero, float3 beta, float3 r_u, float4 u,
                        Rng* rng, float3* radiance) {
     LightSample ls;
     bool on_surface = frame != NULL;
@@ -44,8 +45,10 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
     float max_t = isinf(ls.dist) ? INF_F : ls.dist * (1.0f - 1e-4f);
     float gap = on_surface ? spawn_gap(p, origin, ng, ls.wi) : 0.0f;
     float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
+    MediumStack shadow_media = *media;
+    if (crossed) turn_back(scene, crossed, &shadow_media, ls.wi);
     float3 tr =
-        shadow_transmittance(scene, shadow, max_t, gap, *media, hero, rng, &seg_u, &seg_l);
+        shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
     float3 contribution = beta * f * tr * ls.li / mean3(denom);
@@ -91,7 +94,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
     bool specular = true;
     int depth = 0, crossings = 0;
     MediumStack media = medium_stack(world_medium);
-    float gap = 0.0f; /* spawn_gap of the ray's origin (kernels/media.cl) */
+    float gap = 0.0f; /* what the ray's first segment has of medium beyond hit.t (media.cl) */
+    Crossings crossed = no_crossings(); /* the surfaces just crossed, which the ray passes */
     *aovs = aovs_start(); /* recorded as kernels/path.cl describes */
 #ifdef HAS_CHROMATIC_MEDIA
     int hero = min((int)(rng_next4(rng).x * 3.0f), 2);
@@ -100,7 +104,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
 #endif
     for (;;) {
         Hit hit;
-        bool found = intersect_scene(scene, ray, INF_F, false, &hit);
+        bool found = intersect_passing(scene, ray, INF_F, &crossed, &hit);
 #ifdef HAS_MEDIA
         /* a ray that leaves the scene is outside every closed surface, also where a grazing
          * exit was missed, so it cannot carry an interior medium to infinity */
@@ -109,8 +113,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (medium >= 0) {
             __global const Medium* m = &scene->media[medium];
             float t;
-            int event =
-                sample_medium(m, found ? hit.t + gap : INF_F, hero, rng, &beta, &r_u, &r_l, &t);
+            int event = sample_medium(m, found ? fmax(hit.t + gap, 0.0f) : INF_F, hero, rng,
+                                      &beta, &r_u, &r_l, &t);
 #ifdef PATH_AOVS
             if (event != MEDIUM_PASS) aov_medium(aovs, m, ray.dir);
 #endif
@@ -119,8 +123,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (depth >= MAX_BOUNCES) break;
                 float3 p = ray.origin + (t - gap) * ray.dir;
                 float4 u_light = rng_next4(rng), u_phase = rng_next4(rng);
-                next_event(scene, p, NULL, m->g, ray.dir, NULL, ray.dir, ray.dir, &media, hero,
-                           beta, r_u, u_light, rng, &radiance);
+                next_event(scene, p, NULL, m->g, ray.dir, NULL, ray.dir, ray.dir, &media, NULL,
+                           hero, beta, r_u, u_light, rng, &radiance);
                 float pdf;
                 float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
                 if (!(pdf > 0.0f)) break;
@@ -130,6 +134,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 ray.origin = p;
                 ray.dir = wi;
                 gap = 0.0f;
+                crossed = no_crossings();
                 depth += 1;
                 if (!russian_roulette(depth, r_u, u_phase.z, &beta)) break;
                 continue;
@@ -200,9 +205,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 aovs->normal = dot(sf.ns, wo_world) >= 0.0f ? sf.ns : -sf.ns;
             }
 #endif
-            cross_boundary(scene, &media, sf.material, sf.ng, ray.dir);
-            ray.origin = offset_origin(sf.p, sf.ng, ray.dir);
-            gap = spawn_gap(sf.p, ray.origin, sf.ng, ray.dir);
+            pass_through(scene, &media, &crossed, &ray, &gap, hit.t, hit.primitive, &sf, ray.dir);
             continue;
         }
 #ifdef PATH_AOVS
@@ -225,9 +228,11 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         Frame frame = shading_frame(scene, mat, &sf, wo_world, &ns, &ng);
         float3 wo = to_local(frame, wo_world);
         float4 u_light = rng_next4(rng), u_bsdf = rng_next4(rng);
+        /* a surface at the point of crossings just made (the floor under a smoke box) */
+        const Crossings* here = at_crossings(&crossed, hit.t) ? &crossed : NULL;
         if (!material_is_delta(mat)) {
-            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, wo, ng, &media, hero, beta, r_u,
-                       u_light, rng, &radiance);
+            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, wo, ng, &media, here, hero, beta,
+                       r_u, u_light, rng, &radiance);
         }
         BsdfSample bs;
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;
@@ -241,13 +246,18 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         specular = bs.delta != 0;
         if (!specular) r_l = r_u / bs.pdf;
         prev_p = sf.p;
-        if (transmitted) cross_boundary(scene, &media, sf.material, sf.ng, wi_world);
+        if (here) turn_back(scene, here, &media, wi_world);
         depth += 1;
         if (!russian_roulette(depth, r_u, u_bsdf.w, &beta)) break;
         if (is_black(beta)) break;
-        ray.origin = offset_origin(sf.p, sf.ng, wi_world);
-        ray.dir = wi_world;
-        gap = spawn_gap(sf.p, ray.origin, sf.ng, wi_world);
+        if (transmitted) {
+            pass_through(scene, &media, &crossed, &ray, &gap, hit.t, hit.primitive, &sf, wi_world);
+        } else {
+            crossed = no_crossings();
+            ray.origin = offset_origin(sf.p, sf.ng, wi_world);
+            ray.dir = wi_world;
+            gap = spawn_gap(sf.p, ray.origin, sf.ng, wi_world);
+        }
     }
     return radiance;
 }

@@ -1185,9 +1185,8 @@ def box_obj(path: Path, lo, hi) -> str:
 def test_adjacent_boxes(tmp_path):
     """Two absorbing boxes 1e-3 apart along x: a ray leaves medium A and goes straight into
     medium B. Seen along +x through both (every ray passes both boxes' full length), each
-    pixel is EMISSION exp(-(sigma_A + sigma_B) / |d_x|). (Boxes that share a face, coincident
-    boundaries of two media, are not supported: the spawn offset past one face skips the
-    other; README, "Participating media".)"""
+    pixel is EMISSION exp(-(sigma_A + sigma_B) / |d_x|). test_coincident_boxes has them
+    share a face."""
     s_a, s_b = np.array([0.3, 0.6, 1.2]), np.array([1.0, 0.1, 0.5])
     media = [
         {"name": "a", "type": "homogeneous", "albedo": 0, "total": s_a.tolist()},
@@ -1214,6 +1213,107 @@ def test_adjacent_boxes(tmp_path):
     assert np.all(np.abs(o[1:] + d[..., 1:] * (1 - o[0]) / d[..., :1]) < 1)  # through both
     ref = ray_image(scene, lambda o, d: EMISSION * np.exp(-sigma / d[..., :1]), tmp_path)
     assert_ray_image(result, spp, ref, what="adjacent boxes")
+
+
+TWO_MEDIA = [
+    {"name": "a", "type": "homogeneous", "albedo": 0, "total": [0.3, 0.6, 1.2]},
+    {"name": "b", "type": "homogeneous", "albedo": 0, "total": [1.0, 0.1, 0.5]},
+]
+TWO_SHELLS = [
+    {"name": "shell a", "type": "transparent", "interior medium": "a"},
+    {"name": "shell b", "type": "transparent", "interior medium": "b"},
+]
+SIGMA_A, SIGMA_B = (f32(m["total"]) for m in TWO_MEDIA)
+
+
+@pytest.mark.parametrize("eye_x", [-4.0, 4.0], ids=["a first", "b first"])
+def test_coincident_boxes(tmp_path, eye_x):
+    """Two absorbing boxes that share the face x = 0 (coincident boundaries of two media: a
+    ray leaves A and enters B at one point, and the float tests find either face first), seen
+    along the x axis through both from either side: each pixel is EMISSION exp(-(sigma_A +
+    sigma_B) / |d_x|). Before the boundaries were passed at a point (kernels/media.cl,
+    "Coincident boundaries"), a ray spawned past one face skipped the other: B's medium was
+    missing behind it."""
+    surfaces = [
+        {"type": "mesh", "filename": box_obj(tmp_path / "a.obj", (-1, -1, -1), (0, 1, 1)),
+         "material": "shell a"},
+        {"type": "mesh", "filename": box_obj(tmp_path / "b.obj", (0, -1, -1), (1, 1, 1)),
+         "material": "shell b"},
+        {"type": "quad", "size": 20, "material": "panel",
+         "transform": [{"rotate": [-90 if eye_x < 0 else 90, 0, 1, 0]},
+                       {"translate": [-3 * np.sign(eye_x), 0, 0]}]},
+    ]  # fmt: skip
+    scene = panel_scene(TWO_MEDIA, TWO_SHELLS, surfaces, res=16, fov=16, eye=(eye_x, 0, 0))
+    scene["surfaces"].pop(0)  # the panel along x instead of the one behind z
+    spp = 16
+    result = render(scene, spp=spp, seed=8, directory=tmp_path)
+    sigma = SIGMA_A + SIGMA_B
+    ref = ray_image(scene, lambda o, d: EMISSION * np.exp(-sigma / np.abs(d[..., :1])), tmp_path)
+    assert_ray_image(result, spp, ref, what=f"coincident boxes, eye at x = {eye_x}")
+
+
+def box_on_floor_scene(tmp_path, floor: dict, light: dict, max_bounces: int) -> dict:
+    """An absorbing box [-1, 1]^2 x [0, 1] (medium A) standing on a floor at z = 0 (its bottom
+    face coincident with the floor), seen from (0, 0, 5) looking down, 8 degrees: every camera
+    ray passes the box's top and meets the floor where the box's bottom is."""
+    surfaces = [
+        {"type": "mesh", "filename": box_obj(tmp_path / "box.obj", (-1, -1, 0), (1, 1, 1)),
+         "material": "shell a"},
+        {"type": "quad", "size": 20, "material": "floor"},
+        light,
+    ]
+    scene = panel_scene(TWO_MEDIA[:1], [TWO_SHELLS[0], floor], surfaces, res=12, fov=8,
+                        eye=(0, 0, 5), max_bounces=max_bounces)  # fmt: skip
+    scene["surfaces"].pop(0)  # no panel behind
+    return scene
+
+
+def test_box_on_a_diffuse_floor(tmp_path):
+    """Next-event estimation from a floor point that is also a point of the box's bottom face:
+    a point light (power P at height 3) through the box onto a diffuse floor (albedo rho),
+    one bounce: each pixel is rho / pi I cos / r^2 exp(-sigma_A (1 / cos_light + 1 / cos_view)),
+    I = P / (4 pi), for the floor point x the camera ray meets. A ray that meets the box's
+    bottom first turns back to the light across it (kernels/media.cl turn_back); before, it
+    went on below the floor and found nothing."""
+    power, rho, height = 60.0, 0.5, 3.0
+    floor = {"name": "floor", "type": "diffuse", "color": rho}
+    light = {"type": "point light", "power": power, "transform": {"translate": [0, 0, height]}}
+    scene = box_on_floor_scene(tmp_path, floor, light, max_bounces=1)
+    spp = 16
+    result = render(scene, spp=spp, seed=11, directory=tmp_path)
+    intensity = f32(power) / (4 * math.pi)
+
+    def radiance(o, d):
+        x = o + d * (-o[2] / d[..., 2:3])  # the floor point, z = 0
+        to_light = np.array([0.0, 0.0, height]) - x
+        r2 = np.sum(to_light * to_light, axis=-1, keepdims=True)
+        cos_light = to_light[..., 2:3] / np.sqrt(r2)
+        depth = SIGMA_A * (1 / cos_light + 1 / np.abs(d[..., 2:3]))
+        return rho / math.pi * intensity * cos_light / r2 * np.exp(-depth)
+
+    ref = ray_image(scene, radiance, tmp_path)
+    assert_ray_image(result, spp, ref, what="box on a diffuse floor")
+
+
+def test_box_on_a_mirror_floor(tmp_path):
+    """A path that bounces at a floor point that is also a point of the box's bottom face: a
+    mirror floor (darts' metal, roughness 0, colour R) under the box, an emitter of radiance E
+    facing down at height 6 above the camera: each pixel is R E exp(-2 sigma_A / cos_view),
+    the box passed twice. A reflected ray that left the box through its bottom first must be
+    back in the box's medium (turn_back), else it sees E exp(-sigma_A / cos) R."""
+    reflectance = 0.8
+    floor = {"name": "floor", "type": "metal", "color": reflectance, "roughness": 0}
+    sky = {"type": "quad", "size": 40, "material": "panel",
+           "transform": [{"rotate": [180, 1, 0, 0]}, {"translate": [0, 0, 6]}]}  # fmt: skip
+    scene = box_on_floor_scene(tmp_path, floor, sky, max_bounces=2)
+    spp = 16
+    result = render(scene, spp=spp, seed=12, directory=tmp_path)
+
+    def radiance(o, d):
+        return reflectance * EMISSION * np.exp(-2 * SIGMA_A / np.abs(d[..., 2:3]))
+
+    ref = ray_image(scene, radiance, tmp_path)
+    assert_ray_image(result, spp, ref, what="box on a mirror floor")
 
 
 def test_thin_slab(tmp_path):
