@@ -1257,8 +1257,11 @@ def box_on_floor_scene(tmp_path, floor: dict, light: dict, max_bounces: int) -> 
     face coincident with the floor), seen from (0, 0, 5) looking down, 8 degrees: every camera
     ray passes the box's top and meets the floor where the box's bottom is."""
     surfaces = [
-        {"type": "mesh", "filename": box_obj(tmp_path / "box.obj", (-1, -1, 0), (1, 1, 1)),
-         "material": "shell a"},
+        {
+            "type": "mesh",
+            "filename": box_obj(tmp_path / "box.obj", (-1, -1, 0), (1, 1, 1)),
+            "material": "shell a",
+        },
         {"type": "quad", "size": 20, "material": "floor"},
         light,
     ]
