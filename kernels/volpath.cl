@@ -17,13 +17,14 @@ inline float3 emission_found(float3 beta, float3 r_u, float3 r_l, bool specular,
 }
 
 /* The next-event estimate from a vertex at p, added to *radiance: a surface vertex where
- * frame is given (mat seen from wo, offset along ng), else a medium vertex (the phase function
- * `g` about dir). `crossed`: the crossings at a surface vertex's point (kernels/media.cl), or
+ * frame is given (mat seen from wo, offset along ng, at surface `sf`, whose boundary a light
+ * sampled through it is seen across), else a medium vertex (the phase function `g` about
+ * dir). `crossed`: the crossings at a surface vertex's point (kernels/media.cl), or
  * NULL. */
 inline void next_event(const SceneData* scene, float3 p, const Frame* frame, float g, float3 dir,
-                       MaterialRef mat, float3 wo, float3 ng, const MediumStack* media,
-                       const Crossings* crossed, int hero, float3 beta, float3 r_u, float4 u,
-                       Rng* rng, float3* radiance) {
+                       MaterialRef mat, const Surface* sf, float3 wo, float3 ng,
+                       const MediumStack* media, const Crossings* crossed, int hero, float3 beta,
+                       float3 r_u, float4 u, Rng* rng, float3* radiance) {
     LightSample ls;
     bool on_surface = frame != NULL;
     float3 origin = on_surface ? offset_origin(p, ng, ng) : p;
@@ -47,6 +48,10 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
     float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
     MediumStack shadow_media = *media;
     if (crossed) turn_back(scene, crossed, &shadow_media, ls.wi);
+    /* a light behind a transmitting surface is seen through it, in the far side's medium */
+    if (on_surface && dot(ls.wi, ng) * wo.z < 0.0f) {
+        cross_boundary(scene, &shadow_media, sf->material, sf->ng, ls.wi);
+    }
     float3 tr =
         shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
@@ -123,7 +128,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (depth >= MAX_BOUNCES) break;
                 float3 p = ray.origin + (t - gap) * ray.dir;
                 float4 u_light = rng_next4(rng), u_phase = rng_next4(rng);
-                next_event(scene, p, NULL, m->g, ray.dir, NULL, ray.dir, ray.dir, &media, NULL,
+                next_event(scene, p, NULL, m->g, ray.dir, NULL, NULL, ray.dir, ray.dir, &media, NULL,
                            hero, beta, r_u, u_light, rng, &radiance);
                 float pdf;
                 float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
@@ -231,8 +236,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         /* a surface at the point of crossings just made (the floor under a smoke box) */
         const Crossings* here = at_crossings(&crossed, hit.t) ? &crossed : NULL;
         if (!material_is_delta(mat)) {
-            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, wo, ng, &media, here, hero, beta,
-                       r_u, u_light, rng, &radiance);
+            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, &sf, wo, ng, &media,
+                       here, hero, beta, r_u, u_light, rng, &radiance);
         }
         BsdfSample bs;
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;

@@ -224,6 +224,19 @@ def _bsdf(
             "specular_reflectance": color(layout.TEXTURED_COLOR, material.color),
             "specular_transmittance": color(layout.TEXTURED_COLOR2, material.color2),
         }
+    if kind == layout.MAT_ROUGH_DIELECTRIC:
+        beckmann = material.distribution == layout.MICROFACET_BECKMANN
+        return {
+            "type": "roughdielectric",
+            "distribution": "beckmann" if beckmann else "ggx",
+            "sample_visible": True,
+            "alpha_u": float(material.alpha_u),
+            "alpha_v": float(material.alpha_v),
+            "int_ior": float(material.ior),
+            "ext_ior": 1.0,
+            "specular_reflectance": color(layout.TEXTURED_COLOR, material.color),
+            "specular_transmittance": color(layout.TEXTURED_COLOR2, material.color2),
+        }
     if kind == layout.MAT_METAL:
         if material.roughness != 0.0:
             raise ValueError(

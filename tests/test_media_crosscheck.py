@@ -329,6 +329,19 @@ def test_dielectric_sphere_filled_with_a_scattering_medium():
     rejects_edited(result, scene, scaled_medium(0, albedo=0.95))
 
 
+def test_rough_dielectric_sphere_filled_with_a_scattering_medium():
+    """Rough glass (GGX, alpha 0.3) around the milk: next-event estimation through the
+    surface, from inside to the light outside and from outside into the milk, must see the
+    far side's medium. Seeing the near side's (the milk for the whole shadow ray) made the
+    image 3% darker, z -15.8 against Mitsuba."""
+    data = glass_of_milk_scene()
+    glass = next(m for m in data["materials"] if m["name"] == "glass")
+    glass.update({"type": "rough dielectric", "alpha": 0.3})
+    scene = scene_from_dict(data)
+    result, _ = crosscheck(scene, PYRT_SPP, MITSUBA_SPP)
+    rejects_edited(result, scene, scaled_medium(0, albedo=0.95))
+
+
 def test_camera_inside_fog():
     scene = scene_from_dict(foggy_camera_scene())
     result, _ = crosscheck(scene, PYRT_SPP, MITSUBA_SPP)
