@@ -1,6 +1,7 @@
 """Denoiser benchmark: pyrt's NL-means kernels (pyrt/denoise.py) against scikit-image and OpenCV.
 
-    python benchmarks/bench_denoise.py [--spp 4] [--repeats 9] [--sweep] [--reference-spp N]
+    python benchmarks/bench_denoise.py [--spp 4] [--repeats 9] [--sweep] [--profile]
+        [--reference-spp N]
 
 Renders scenes/cornell_box.json at 640x480 with pyrt at low spp, with the albedo, normal,
 variance and half-buffer AOVs (where the renderer has no half buffers, two renders with
@@ -20,9 +21,10 @@ The table shows the median and minimum wall time over the repeats, the process C
 and OpenCV pyrt's filter is (their median over its median). The machine is shared: the load
 average before and after is printed with the table.
 
-``--sweep`` times tile shapes (pixels per work-item), offsets per launch and the work-group
-size of the kernels (each tile shape is a separate build). ``--reference-spp N`` also renders
-a reference at N spp and prints each filter's relative MSE against it.
+``--profile`` prints each filter's device seconds per kernel (OpenCL profiling events) beside
+its wall time. ``--sweep`` times tile shapes (pixels per work-item), offsets per launch and the
+work-group size of the kernels (each tile shape is a separate build). ``--reference-spp N``
+also renders a reference at N spp and prints each filter's relative MSE against it.
 """
 
 from __future__ import annotations
@@ -171,6 +173,32 @@ def sweep(b: DenoiseBuffers, repeats: int) -> None:
             print(f"{name:44s} median {r['median']:.3f} min {r['min']:.3f} cpu {r['cpu']:.3f}")
 
 
+def profile(b: DenoiseBuffers, repeats: int) -> None:
+    """Device seconds per kernel of each filter (OpenCL profiling events, median over the
+    repeats), against the call's wall time: the rest is upload, download and the host."""
+    d = Denoiser(profile=True)
+    calls = {
+        "nl_means": lambda: d.nl_means(b.color),
+        "joint_nl_means": lambda: d.joint_nl_means(b.color, b.albedo, b.normal),
+        "variance_aware": lambda: d.variance_aware(b),
+    }
+    print("\n-- profile: device seconds per kernel, median of the repeats --")
+    for name, call in calls.items():
+        call()
+        d.kernel_seconds()
+        walls: list[float] = []
+        kernels: dict[str, list[float]] = {}
+        for _ in range(repeats):
+            t = time.perf_counter()
+            call()
+            walls.append(time.perf_counter() - t)
+            for kernel, seconds in d.kernel_seconds().items():
+                kernels.setdefault(kernel, []).append(seconds)
+        wall = statistics.median(walls)
+        parts = ", ".join(f"{k} {statistics.median(v):.4f}" for k, v in kernels.items())
+        print(f"{name:16s} wall {wall:.3f} s: {parts}")
+
+
 def quality(d: Denoiser, b: DenoiseBuffers, reference: np.ndarray) -> None:
     def relmse(image: np.ndarray) -> float:
         return float(np.mean((image - reference) ** 2 / (reference**2 + 0.01)))
@@ -188,6 +216,7 @@ def main() -> int:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--sweep", action="store_true")
+    parser.add_argument("--profile", action="store_true")
     parser.add_argument("--reference-spp", type=int, default=0)
     args = parser.parse_args()
 
@@ -213,7 +242,7 @@ def main() -> int:
     # reflects the image at its border, pyrt clamps it to the edge)
     from skimage.restoration import denoise_nl_means
 
-    ours = d.nl_means(b.color, strength=0.1)
+    ours = d.nl_means(b.color, strength=0.1, distance="absolute")  # skimage's distance
     theirs = denoise_nl_means(
         b.color, patch_size=7, patch_distance=10, h=0.1, fast_mode=True, channel_axis=-1
     )
@@ -226,6 +255,8 @@ def main() -> int:
     if args.reference_spp:
         ref = render_buffers(args.width, args.height, args.reference_spp, seed=1000).color
         quality(d, b, ref)
+    if args.profile:
+        profile(b, max(3, args.repeats // 2))
     if args.sweep:
         sweep(b, max(3, args.repeats // 2))
     return 0

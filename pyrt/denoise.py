@@ -290,11 +290,15 @@ class Denoiser:
         vnlm_tile: tuple[int, int] | None = None,
         offsets_per_launch: int | None = None,
         local_size: tuple[int, int] | None = (1, 1),
+        profile: bool = False,
     ) -> None:
         start = time.perf_counter()
         self.device = choose_device(device)
         self.context = cl.Context([self.device])
-        self.queue = cl.CommandQueue(self.context)
+        properties = cl.command_queue_properties.PROFILING_ENABLE if profile else 0
+        self.queue = cl.CommandQueue(self.context, properties=properties)
+        # with ``profile``: (kernel name, event) of every launch, for kernel_seconds()
+        self.events: list[tuple[str, cl.Event]] | None = [] if profile else None
         cpu = bool(self.device.type & cl.device_type.CPU)
         widest = CPU_MAX_TILE_W if cpu else GPU_MAX_TILE_W
         self.tile = _tile(tile or (CPU_TILE if cpu else GPU_TILE), "tile", widest)
@@ -312,6 +316,8 @@ class Denoiser:
         self._buffers: dict[str, cl.Buffer] = {}
         self._offsets: dict[tuple[int, bool], tuple[cl.Buffer, int]] = {}
         self._warm_up()
+        if self.events is not None:
+            self.events.clear()
         self.build_seconds = time.perf_counter() - start
 
     def _warm_up(self) -> None:
@@ -475,7 +481,24 @@ class Denoiser:
     def _launch(self, kernel: str, size: tuple[int, int], *args: object) -> None:
         k = self._kernels[kernel]
         k.set_args(*args)
-        cl.enqueue_nd_range_kernel(self.queue, k, size, None)
+        self._record(kernel, cl.enqueue_nd_range_kernel(self.queue, k, size, None))
+
+    def _record(self, kernel: str, event: cl.Event) -> None:
+        if self.events is not None:
+            self.events.append((kernel, event))
+
+    def kernel_seconds(self) -> dict[str, float]:
+        """With ``profile``: device seconds per kernel of the launches since the last call
+        (from the queue's profiling events), and the list emptied."""
+        if self.events is None:
+            raise ValueError("kernel_seconds needs Denoiser(profile=True)")
+        self.queue.finish()
+        seconds: dict[str, float] = {}
+        for kernel, event in self.events:
+            span = (event.profile.end - event.profile.start) * 1e-9
+            seconds[kernel] = seconds.get(kernel, 0.0) + span
+        self.events.clear()
+        return seconds
 
     def _pad_into(
         self,
@@ -569,7 +592,7 @@ class Denoiser:
         for first in range(0, count, step):
             n = min(step, count - first)
             k.set_args(*args, offsets, np.int32(first), np.int32(n), *tail)
-            cl.enqueue_nd_range_kernel(self.queue, k, grid.tiles, local)
+            self._record(kernel, cl.enqueue_nd_range_kernel(self.queue, k, grid.tiles, local))
 
     def _resolve(self, acc: cl.Buffer, grid: _Grid, halves: int) -> np.ndarray:
         out = self._buffer("out", grid.height * grid.width * 3)

@@ -71,7 +71,7 @@ class _Oidn:
 
     def __init__(self, pyoidn: Any) -> None:
         self.pyoidn = pyoidn
-        self.device = pyoidn.Device(pyoidn.OIDN_DEVICE_TYPE_CPU)
+        self.device: Any = pyoidn.Device(pyoidn.OIDN_DEVICE_TYPE_CPU)
         self.check("creating the CPU device")
         self.device.commit()
         self.check("committing the CPU device")
@@ -110,10 +110,15 @@ class _Oidn:
         self.check(f"denoising the {role} image")
 
     def close(self) -> None:
+        """Release the filters and the device; a second call does nothing (the atexit hook
+        runs it again, and releasing twice corrupted the heap)."""
         for flt in self.filters.values():
             flt.release()
         self.filters.clear()
-        self.device.release()
+        self.bound.clear()
+        if self.device is not None:
+            self.device.release()
+            self.device = None
 
 
 _STATE: _Oidn | None = None

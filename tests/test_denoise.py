@@ -378,6 +378,22 @@ def test_vnlm_is_the_same_whatever_the_offsets_per_pass_and_launch(dn):
     np.testing.assert_array_equal(one.variance_aware(b, search_radius=4, patch_radius=2), out)
 
 
+def test_kernel_seconds_profile_each_launch(dn):
+    """Denoiser(profile=True) times every kernel of a call (bench_denoise.py --profile); the
+    image is the unprofiled one, and without profiling kernel_seconds is a one-line error."""
+    b = _halves()
+    timed = Denoiser(profile=True)
+    np.testing.assert_array_equal(timed.variance_aware(b, 3, 1), dn.variance_aware(b, 3, 1))
+    seconds = timed.kernel_seconds()
+    assert set(seconds) == {"dn_pad3", "dn_feature_scale", "dn_init", "dn_vnlm", "dn_resolve"}
+    assert all(s > 0 for s in seconds.values())
+    assert timed.kernel_seconds() == {}  # emptied
+    timed.nl_means(b.color, 3, 1)
+    assert set(timed.kernel_seconds()) == {"dn_pad3", "dn_init", "dn_nlm", "dn_resolve"}
+    with pytest.raises(ValueError, match="profile=True"):
+        dn.kernel_seconds()
+
+
 def test_accumulator_planes_do_not_share_4k_alignment():
     """The accumulator planes start 64 bytes further into a 4 KiB page each (a pixel's 8
     accumulators in 8 L1 sets, no 4K aliasing between them), and hold the whole tile grid."""

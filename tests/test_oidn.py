@@ -98,6 +98,44 @@ def test_clean_aux_skips_the_prefilter():
 
 
 @needs_pyoidn
+def test_one_device_and_three_filters_per_process(monkeypatch):
+    """OIDN's device and its three RT filters (albedo, normal, colour) are made once and kept:
+    further calls, of the same size or another, create none, and only the first commit of a
+    filter for a size is slow (measured: benchmarks/README.md, "OIDN's time")."""
+    import pyoidn
+
+    import pyrt.oidn as oidn
+
+    made = {"device": 0, "filter": 0}
+
+    class CountedDevice(pyoidn.Device):
+        def __init__(self, *args, **kwargs):
+            made["device"] += 1
+            super().__init__(*args, **kwargs)
+
+    class CountedFilter(pyoidn.Filter):
+        def __init__(self, *args, **kwargs):
+            made["filter"] += 1
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(pyoidn, "Device", CountedDevice)
+    monkeypatch.setattr(pyoidn, "Filter", CountedFilter)
+    monkeypatch.setattr(oidn, "_STATE", None)  # this test's own process state
+    _, noisy = renders()
+    albedo, normal = noisy.aovs["albedo"], noisy.aovs["normal"]
+    first = denoise_oidn(noisy.image, albedo, normal)
+    assert made == {"device": 1, "filter": 3}
+    np.testing.assert_array_equal(denoise_oidn(noisy.image, albedo, normal), first)
+    half = (slice(0, 24), slice(0, 32))
+    denoise_oidn(noisy.image[half].copy(), albedo[half].copy(), normal[half].copy())
+    denoise_oidn(noisy.image, albedo, clean_aux=True)
+    assert made == {"device": 1, "filter": 3}
+    state = oidn._STATE
+    assert state is not None and set(state.filters) == {"albedo", "normal", "color"}
+    state.close()
+
+
+@needs_pyoidn
 def test_ldr_and_quality_modes():
     _, noisy = renders()
     ldr = np.clip(noisy.image, 0.0, 1.0)
