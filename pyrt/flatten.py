@@ -194,8 +194,9 @@ def _packed_triangles(build: np.ndarray, normals: np.ndarray | None, file: str) 
     packed["info"] = index | build["flags"] | np.where(emissive, layout.TRI_EMISSIVE, 0)
     if normals is not None:
         with_normals = (build["flags"] & layout.TRI_HAS_NORMALS) != 0
-        corner_normals = normals[build["v"][with_normals]].reshape(-1, 3)
-        packed["normal"][with_normals] = octahedral_encode(corner_normals).reshape(-1, 3)
+        # each vertex once, then gathered per corner: a mesh has about half as many vertices
+        # as triangles, so 1/6 of the encodings (1.31M triangles: 1.32 s -> 0.2 s)
+        packed["normal"][with_normals] = octahedral_encode(normals)[build["v"][with_normals]]
     return packed
 
 
