@@ -385,9 +385,13 @@ def flatten(scene: Scene) -> FlatScene:
         lo_parts.append(np.array([b[0] for b in shape_bounds]))
         hi_parts.append(np.array([b[1] for b in shape_bounds]))
     if n_tri:
-        corners = pos[triangles["v"][:n_tri]]  # (T, 3, 3)
-        lo_parts.append(corners.min(axis=1))
-        hi_parts.append(corners.max(axis=1))
+        # corner by corner: a (T, 3, 3) gather reduced over its short middle axis took 2.2x
+        # as long (1.31M triangles)
+        corner_index = np.ascontiguousarray(triangles["v"][:n_tri].T)
+        c0, c1, c2 = (pos[corner_index[k]] for k in range(3))
+        lo_parts.append(np.minimum(np.minimum(c0, c1), c2))
+        hi_parts.append(np.maximum(np.maximum(c0, c1), c2))
+        del c0, c1, c2
     if lo_parts:
         prim_lo = np.concatenate(lo_parts)
         prim_hi = np.concatenate(hi_parts)
