@@ -97,7 +97,7 @@ def bench_pass_cost(repeats: int) -> None:
         "25%": rng.random((240, 320)) < 0.25,
         "5%": rng.random((240, 320)) < 0.05,
     }
-    pixels = ActivePixels(renderer.queue, renderer.program, 320, 240, AdaptiveSettings())
+    pixels = ActivePixels(renderer.queue, renderer.statistics_program, 320, 240, AdaptiveSettings())
     times: dict[str, list[float]] = {k: [] for k in masks}
     items: dict[str, int] = {}
     for _ in range(repeats):

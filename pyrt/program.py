@@ -56,8 +56,6 @@ KERNEL_FILES = [
     "utility_integrators.cl",
     "packet.cl",
     "accumulate.cl",
-    "adaptive.cl",
-    "error_metrics.cl",
     "warp_tests.cl",
 ]
 
@@ -119,6 +117,29 @@ def for_device(source: str, device: cl.Device) -> str:
 def device_source(device: cl.Device) -> str:
     """program_source(), with every function compiled for pocl_library_cpu() where that is set."""
     return for_device(program_source(), device)
+
+
+# The per-pixel statistics kernels, a program of their own built only for the renders that
+# use them: adaptive sampling's decisions (pyrt/adaptive.py) and the error against a reference
+# (pyrt/error_tracking.py). Inside the render program PoCL compiled them for every scene,
+# cold, when their binary was stored: the Cornell box's cold build took 4.2 + 5.1 s with them
+# and 2.7 + 2.5 s without (build + binary, load 7).
+STATISTICS_FILES = ["common.h", "adaptive.cl", "error_metrics.cl"]
+
+
+def statistics_source() -> str:
+    directory = kernel_dir()
+    parts = ["/* generated from pyrt/layout.py */\n" + c_declarations()]
+    parts += [
+        f"/* ---- {name} ---- */\n" + (directory / name).read_text() for name in STATISTICS_FILES
+    ]
+    return "\n".join(parts)
+
+
+def build_statistics(context: cl.Context, device: cl.Device) -> BuildResult:
+    """Build (or load from the cache) the statistics program (STATISTICS_FILES)."""
+    start = time.perf_counter()
+    return build_cached(context, device, for_device(statistics_source(), device), [], start)
 
 
 # The image filters' program: common math first, then the filters (pyrt/denoise.py).

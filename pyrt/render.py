@@ -23,7 +23,7 @@ from .adaptive import ActivePixels, AdaptiveSettings, next_checkpoint
 from .device import DeviceError, DeviceScene, choose_device, limit_threads
 from .error_tracking import ErrorLog, ErrorTracker
 from .flatten import FlatScene, flatten
-from .program import build_program
+from .program import build_program, build_statistics
 from .scene import Scene
 
 PASS_SECONDS = 0.25
@@ -330,10 +330,22 @@ class Renderer:
         self.lanes = self.flat.defines.get("PACKET_LANES", 1)
         self.local_size = max(1, LOCAL_SIZE // self.lanes) if LOCAL_SIZE else None
         self.build_seconds = 0.0
+        self._statistics: cl.Program | None = None
         # the rows [view_begin, view_begin + view_height) that a render covers (all of them,
         # unless render() is given a band of rows: a tile of a distributed render)
         self.view_begin, self.view_height = 0, self.height
         self._build(self.aovs)
+
+    @property
+    def statistics_program(self) -> cl.Program:
+        """The program of adaptive sampling's and error tracking's kernels
+        (pyrt.program.build_statistics), built at its first use; its build time is added to
+        build_seconds."""
+        if self._statistics is None:
+            build = build_statistics(self.context, self.device)
+            self._statistics = build.program
+            self.build_seconds += build.seconds
+        return self._statistics
 
     def _build(self, aovs: tuple[str, ...]) -> None:
         """Build the program for the scene's flags and the feature buffers of ``aovs``."""
@@ -506,10 +518,14 @@ class Renderer:
             pixels=n,
             adaptive=adaptive,
         )
+        if reference is not None or record_error or adaptive is not None:
+            before = self.build_seconds
+            statistics = self.statistics_program  # built here, before the time it may take counts
+            run.build_seconds += self.build_seconds - before
         tracker = None
         if reference is not None or record_error:
             tracker = ErrorTracker(
-                self.queue, self.program, self.width, self.view_height, reference,
+                self.queue, statistics, self.width, self.view_height, reference,
                 reference_name, flip,
             )  # fmt: skip
             run.errors = tracker.log
@@ -518,7 +534,7 @@ class Renderer:
         active = None
         checkpoint = target
         if adaptive is not None:
-            active = ActivePixels(self.queue, self.program, self.width, self.view_height, adaptive)
+            active = ActivePixels(self.queue, statistics, self.width, self.view_height, adaptive)
             checkpoint = next_checkpoint(0, adaptive)
         done = 0  # samples of each pixel still rendering
         self.samples_taken = 0  # over all pixels, for progress reports

@@ -159,7 +159,7 @@ def pyrt_scores(stats: np.ndarray, width: int, height: int) -> np.ndarray:
 def device_decision(stats: np.ndarray, even: np.ndarray, width, height, settings, active=None):
     """One checkpoint's decision by kernels/adaptive.cl on the given statistics."""
     renderer = pyrt.Renderer(empty_scene(0.0, width, height))
-    pixels = ActivePixels(renderer.queue, renderer.program, width, height, settings)
+    pixels = ActivePixels(renderer.queue, renderer.statistics_program, width, height, settings)
     if active is not None:
         pixels.set_active(active)
     mf = cl.mem_flags
@@ -330,7 +330,7 @@ def test_passes_launch_work_for_the_active_pixels_only() -> None:
 
 def test_pass_over_five_percent_launches_five_percent(tmp_path: Path) -> None:
     renderer = pyrt.Renderer(small_cornell(80, 60))
-    pixels = ActivePixels(renderer.queue, renderer.program, 80, 60, AdaptiveSettings())
+    pixels = ActivePixels(renderer.queue, renderer.statistics_program, 80, 60, AdaptiveSettings())
     mask = np.random.default_rng(0).random((60, 80)) < 0.05
     count = pixels.set_active(mask)
     bufs = renderer._buffers()
