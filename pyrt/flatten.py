@@ -14,7 +14,7 @@ from .bvh import BVH, build_bvh, empty_bvh
 from .envmap import device_data, envmap_record, sampling_weights
 from .errors import SceneError
 from .geometry import Shape, shape_records
-from .lights import alias_table, area_light_record, light_record
+from .lights import alias_table, area_light_record, light_record, point_light_records
 from .materials import FLAGS as MATERIAL_FLAGS
 from .materials import MAX_NESTING, Material, material_records
 from .media import medium_records
@@ -296,7 +296,9 @@ def world_offset(scene: Scene) -> np.ndarray:
     for mesh in scene.meshes:
         if len(mesh.positions):
             points += [mesh.positions.min(axis=0)[None], mesh.positions.max(axis=0)[None]]
-    points += [light.position[None] for light in scene.lights if light.type != layout.LIGHT_SUN]
+    placed = [light.position for light in scene.lights if light.type != layout.LIGHT_SUN]
+    if placed:
+        points.append(np.array(placed, dtype=np.float64).reshape(-1, 3))
     lo = np.min([p.min(axis=0) for p in points], axis=0)
     hi = np.max([p.max(axis=0) for p in points], axis=0)
     reach = float(np.max(np.abs([lo, hi])))
@@ -461,11 +463,11 @@ def flatten(scene: Scene) -> FlatScene:
             lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
             first = add(tri_records, lum * math.pi * areas)
             triangles["light"][tri_ids] = first + np.arange(len(tri_ids))
-    for i in others:
-        prim = sphere_of.get(i, -1)
-        index = add(*light_record(scene_lights[i], prim, scene_radius))
-        if prim >= 0:
-            shapes[prim].light = index
+    if others:  # point and spot lights, in one vectorized chunk
+        prims = np.array([sphere_of.get(i, -1) for i in others], dtype=np.int32)
+        first = add(*point_light_records([scene_lights[i] for i in others], prims))
+        for k in np.flatnonzero(prims >= 0):
+            shapes[int(prims[k])].light = first + int(k)
     lights = np.zeros(max(count, 1), dtype=layout.LIGHT)
     if records:
         lights[:count] = np.concatenate(records)

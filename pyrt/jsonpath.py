@@ -60,28 +60,66 @@ def parse_json(data: bytes, file: str) -> Node:
 def check_tree(root: Node) -> None:
     """Reject non-finite or out-of-range numbers anywhere in the tree (also in values pyrt
     would otherwise not read), naming the first one's JSON path. A repeated key is a
-    SceneWarning: darts reads such files (the last value wins), so pyrt must too."""
-    stack = [root]
+    SceneWarning: darts reads such files (the last value wins), so pyrt must too.
+
+    Walks the raw values depth first, in order, and makes a value's path (and a Node) only
+    for what it reports: a scene of 1e5 lights holds a million values, and numbers are
+    checked where their container is read, without an object of their own."""
+    _check_value(root, root.value, None)
+    stack: list[tuple[Any, Any]] = []
+    if isinstance(root.value, (dict, list)):
+        stack.append((_children(root.value), None))
     while stack:
-        node = stack.pop()
-        v = node.value
-        if isinstance(v, dict):
-            for key in getattr(v, "duplicates", ()):
-                warnings.warn(
-                    SceneWarning(
-                        node.file,
-                        node.child(key).path,
-                        f"the key '{key}' appears more than once; the last value is used",
-                    ),
-                    stacklevel=2,
-                )
-            stack.extend(reversed([node.child(key) for key in v]))
-        elif isinstance(v, list):
-            stack.extend(reversed(list(node.items())))
-        elif isinstance(v, float) and not math.isfinite(v):
-            node.fail(f"expected a finite number, got {v}")
-        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _MAX_INT:
-            node.fail("the number is too large")
+        children, where = stack[-1]
+        for key, v in children:
+            if isinstance(v, (dict, list)):
+                inner = (where, key)
+                _check_value(root, v, inner)
+                stack.append((_children(v), inner))
+                break
+            if isinstance(v, (float, int)):
+                _check_value(root, v, (where, key))
+        else:
+            stack.pop()
+
+
+def _children(v):
+    return iter(v.items()) if isinstance(v, dict) else enumerate(v)
+
+
+def _check_value(root: Node, v, where) -> None:
+    """check_tree's test of one value: a dict's repeated keys, a number's range."""
+    if isinstance(v, dict):
+        for key in getattr(v, "duplicates", ()):
+            warnings.warn(
+                SceneWarning(
+                    root.file,
+                    _path(root, (where, key)),
+                    f"the key '{key}' appears more than once; the last value is used",
+                ),
+                stacklevel=3,
+            )
+    elif isinstance(v, float):
+        if not math.isfinite(v):
+            Node(v, root.file, _path(root, where)).fail(f"expected a finite number, got {v}")
+    elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _MAX_INT:
+        Node(v, root.file, _path(root, where)).fail("the number is too large")
+
+
+def _path(root: Node, where) -> str:
+    """The JSON path of check_tree's (parent, key or index) chain, as Node.child and
+    Node.items write it."""
+    steps = []
+    while where is not None:
+        where, step = where
+        steps.append(step)
+    path = root.path
+    for step in reversed(steps):
+        if isinstance(step, int):
+            path = f"{path}[{step}]"
+        else:
+            path = f"{path}.{step}" if path else step
+    return path
 
 
 _MAX_INT = 2**63 - 1

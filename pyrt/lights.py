@@ -144,6 +144,41 @@ def light_record(
     return r, power
 
 
+def point_light_records(
+    lights: list[PunctualLight], primitives: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """light_record of many point and spot lights at once (no per-light numpy calls: 1e5
+    lights in a few tens of milliseconds), with the same float64 arithmetic, so the same
+    records and powers bit for bit. ``primitives``: each one's emissive sphere, or -1."""
+    n = len(lights)
+    records = np.zeros(n, dtype=layout.LIGHT)
+    if n == 0:
+        return records, np.zeros(0)
+    power = np.array([light.power for light in lights], dtype=np.float64).reshape(n, 3)
+    radius = np.array([light.radius for light in lights], dtype=np.float64)
+    kind = np.array([light.type for light in lights], dtype=np.int32)
+    records["type"] = kind
+    records["primitive"] = primitives
+    records["position"] = np.array([light.position for light in lights], np.float64).reshape(n, 3)
+    records["direction"] = np.array([light.direction for light in lights], np.float64).reshape(n, 3)
+    records["radius"] = radius
+    sphere = np.asarray(primitives) >= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sphere_radiance = power / (4.0 * math.pi**2 * radius**2)[:, None]
+    records["radiance"] = np.where(sphere[:, None], sphere_radiance, power / (4.0 * math.pi))
+    selection = 0.2126 * power[:, 0] + 0.7152 * power[:, 1] + 0.0722 * power[:, 2]
+    spot = np.flatnonzero(kind == layout.LIGHT_SPOT)
+    if len(spot):
+        cos_cutoff = np.array([lights[i].cos_cutoff for i in spot], dtype=np.float64)
+        blur = np.array([lights[i].blur for i in spot], dtype=np.float64)
+        one_minus_cos = 1.0 - cos_cutoff
+        records["cos_cutoff"][spot] = cos_cutoff
+        records["one_minus_cos_angle"][spot] = one_minus_cos
+        records["blur_width"][spot] = one_minus_cos * blur
+        selection[spot] *= np.maximum(one_minus_cos / 2.0, 1e-9)
+    return records, selection
+
+
 def area_light_record(
     kind: int, primitive: int, radiance: np.ndarray, area: float
 ) -> tuple[np.void, float]:

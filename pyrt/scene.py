@@ -28,7 +28,7 @@ from .adaptive import DEFAULT_MIN_SAMPLES, DEFAULT_THRESHOLD, ESTIMATORS, Adapti
 from .envmap import Envmap
 from .errors import SceneError
 from .geometry import Mesh, Shape, load_mesh, make_planar, make_sphere, make_triangle
-from .jsonpath import Node, check_tree, parse_json
+from .jsonpath import MAX_NUMBER, Node, check_tree, parse_json
 from .lights import LIGHT_TYPES, PunctualLight, parse_light
 from .materials import Material, MaterialTable
 from .media import Medium, parse_medium
@@ -502,6 +502,11 @@ def parse_surface(
     """One entry of ``surfaces``; a ``group`` (darts: ``children``, a list of surfaces, and a
     ``transform`` applied after each child's own) adds its children. ``parent`` is the
     transform of the groups around the entry."""
+    if parent is None:
+        light = plain_point_light(node.value)
+        if light is not None:
+            scene.lights.append(light)
+            return
     type_name = node.string("type")
     if type_name not in SURFACE_KEYS and type_name not in LIGHT_TYPES and type_name != "group":
         supported = ", ".join([*SURFACE_KEYS, "group", *LIGHT_TYPES])
@@ -531,6 +536,56 @@ def parse_surface(
     meshes_before = len(scene.meshes)
     _add_geometry(node, type_name, m, material, scene, scene_dir, named)
     _check_closed(node, type_name, scene, material, scene.meshes[meshes_before:])
+
+
+_PLAIN_LIGHT_KEYS = frozenset({"type", "name", "transform", "power"})
+_DOWN = (0.0, 0.0, -1.0)
+
+
+def _plain_number(v) -> bool:
+    return type(v) in (int, float) and math.isfinite(v) and abs(v) <= MAX_NUMBER
+
+
+def plain_point_light(value) -> PunctualLight | None:
+    """A point light of radius 0 at the top level whose transform is absent or one
+    ``translate``, with plain numbers everywhere: what a scene of 1e5 lights is made of,
+    parsed without the per-value Node and numpy work of parse_light (1e5 lights: 11 s there,
+    see pyrt/stress.py). The same light as parse_light, bit for bit; anything else, errors
+    included, returns None and takes the general path, which reports them."""
+    if type(value) is not dict or value.get("type") != "point light":
+        return None
+    if not _PLAIN_LIGHT_KEYS.issuperset(value) or getattr(value, "duplicates", None):
+        return None
+    if "name" in value and type(value["name"]) is not str:
+        return None
+    power = value.get("power", 1.0)
+    if type(power) is list:
+        if len(power) != 3 or not all(_plain_number(c) and c >= 0 for c in power):
+            return None
+        rgb = [float(c) for c in power]
+    elif _plain_number(power) and power >= 0:
+        rgb = [float(power)] * 3
+    else:
+        return None
+    position = [0.0, 0.0, 0.0]
+    if "transform" in value:
+        transform = value["transform"]
+        if type(transform) is not dict or list(transform) != ["translate"]:
+            return None
+        t = transform["translate"]
+        if type(t) is list:
+            if len(t) != 3 or not all(_plain_number(c) for c in t):
+                return None
+            position = [0.0 + float(c) for c in t]  # as M (0, 0, 0, 1): -0.0 becomes 0.0
+        elif _plain_number(t):
+            position = [0.0 + float(t)] * 3
+        else:
+            return None
+        if max(abs(c) for c in position) > MAX_COORDINATE:
+            return None
+    return PunctualLight(
+        layout.LIGHT_POINT, np.array(rgb), np.array(position), np.array(_DOWN), 0.0
+    )
 
 
 def _check_closed(

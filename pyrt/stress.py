@@ -42,6 +42,7 @@ not PoCL's own buffers) and the growth of the process's ru_maxrss high-water mar
 from __future__ import annotations
 
 import math
+import os
 import resource
 import tempfile
 import time
@@ -119,10 +120,14 @@ def fresnel_conductor(cos_i: np.ndarray, eta, k) -> np.ndarray:
     """Unpolarized reflectance of the complex index n = eta + i k, (..., 3) per channel."""
     c = np.clip(np.abs(cos_i), 0.0, 1.0)[..., None].astype(np.complex128)
     n = np.asarray(eta, np.float64) + 1j * np.asarray(k, np.float64)
+    gray = n.ndim == 0 or bool(np.all(n == n.ravel()[0]))  # one index: compute one channel
+    if gray:
+        n = n.ravel()[0]
     cos_t = np.sqrt(1.0 - (1.0 - c**2) / n**2)
     rs = (c - n * cos_t) / (c + n * cos_t)
     rp = (n * c - cos_t) / (n * c + cos_t)
-    return 0.5 * (np.abs(rs) ** 2 + np.abs(rp) ** 2)
+    f = 0.5 * (np.abs(rs) ** 2 + np.abs(rp) ** 2)
+    return np.repeat(f, 3, axis=-1) if gray else f
 
 
 def _ggx_lambda(w: np.ndarray, ax: float, ay: float) -> np.ndarray:
@@ -327,12 +332,22 @@ def _view_from(view_deg: float, below: bool = False, distance: float = 3.0) -> t
     return (0.0, -distance * math.sin(t), (-1 if below else 1) * distance * math.cos(t))
 
 
+# Declared in every sky-quad scene and used by none: the conductor and dielectric cases then
+# compile one kernel program (the feature flags follow the declared materials), not four.
+SURFACE_PALETTE = [
+    {"name": "unused conductor", "type": "conductor"},
+    {"name": "unused rough conductor", "type": "rough conductor", "alpha": 0.5},
+    {"name": "unused dielectric", "type": "dielectric"},
+    {"name": "unused rough dielectric", "type": "rough dielectric", "alpha": 0.5},
+]
+
+
 def sky_quad_scene(material: dict, view_deg: float, below=False, fov=10.0, res=16) -> dict:
     return {
         "camera": _camera(_view_from(view_deg, below), (0, 0, 0), up=(1, 0, 0), fov=fov, res=res),
         "background": 1.0,
         "integrator": {"type": "path tracer mats", "max bounces": 4, "russian roulette": False},
-        "materials": [{"name": "m", **material}],
+        "materials": [{"name": "m", **material}, *SURFACE_PALETTE],
         "surfaces": [{"type": "quad", "size": 2 * QUAD_HALF, "material": "m"}],
     }
 
@@ -796,13 +811,14 @@ def _many_lights(count: int) -> tuple[list[dict], np.ndarray]:
 def _many_expectation(count: int):
     intensity = POWER / count * 4 / (4 * math.pi)
 
+    pos = _light_grid(count)
+
     def e(p):
-        pos = _light_grid(count)
         total = np.zeros(len(p))
         for chunk in range(0, len(pos), 2000):
-            v = pos[None, chunk : chunk + 2000] - p[:, None]
-            d2 = np.sum(v * v, axis=-1)
-            total += np.sum(v[..., 2] / d2**1.5, axis=1)
+            lx, ly, lz = (pos[chunk : chunk + 2000, a][None] - p[:, a, None] for a in range(3))
+            d2 = lx * lx + ly * ly + lz * lz
+            total += np.sum(lz / (d2 * np.sqrt(d2)), axis=1)
         return intensity * total
 
     return floor_expectation(e, sub=1)
@@ -1511,8 +1527,68 @@ def _run(case: Case, tmp: Path, result: CaseResult, extra_flags) -> None:
     result.failures += lines
 
 
+def _program_key(flat, extra_flags) -> tuple:
+    return tuple(sorted(flat.flags | set(extra_flags))), tuple(sorted(flat.defines.items()))
+
+
+def _scenes(case: Case, tmp: Path) -> list[tuple[str, Scene]]:
+    """The case's scene, and its neighbour's if it has one, loaded (in ``tmp``)."""
+    out = [("scene", load(case.scene(tmp), tmp))]
+    if case.neighbour is not None:
+        out.append(("neighbour", load(case.neighbour(tmp), tmp)))
+    return out
+
+
+def _prebuild_one(name: str, which: str, extra_flags: frozenset[str]) -> float:
+    """In a worker process: build the program of one case's scene (or neighbour's) as
+    run_case's Renderer does, its first launch included, so that both caches (pyrt's
+    binaries, PoCL's kernels for the work-group size) hold it. Returns the seconds."""
+    from .flatten import flatten
+    from .render import Renderer
+
+    case = next(c for c in CASES if c.name == name)
+    with tempfile.TemporaryDirectory(prefix="pyrt-stress-") as tmp:
+        scene = dict(_scenes(case, Path(tmp)))[which]
+        flat = flatten(scene)
+        flat.flags |= set(extra_flags)
+        return Renderer(scene, flat=flat).build_seconds
+
+
+def prebuild(jobs: list[tuple[Case, frozenset[str]]], workers: int | None = None) -> dict:
+    """Compile the distinct kernel programs of ``jobs`` (cases and the extra flags they run
+    with) into the kernel caches, ``workers`` processes at once (default: the machine's CPUs,
+    at most 4): kernel compiles are single-threaded, and cold they are most of a subset's
+    time. run_case then loads each program from the caches. Returns {"programs": distinct
+    programs, "seconds": wall time}."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .flatten import flatten
+
+    start = time.perf_counter()
+    todo: dict[tuple, tuple[str, str, frozenset[str]]] = {}
+    with tempfile.TemporaryDirectory(prefix="pyrt-stress-") as tmp:
+        for case, extra in jobs:
+            if case.check == "unsupported":
+                continue
+            for which, scene in _scenes(case, Path(tmp)):
+                key = _program_key(flatten(scene), extra)
+                todo.setdefault(key, (case.name, which, frozenset(extra)))
+    workers = workers or min(os.cpu_count() or 1, 4)
+    if len(todo) > 1 and workers > 1:
+        spawn = multiprocessing.get_context("spawn")  # no OpenCL state forked into a child
+        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=spawn) as pool:
+            list(pool.map(_prebuild_one, *zip(*todo.values(), strict=True)))
+    return {"programs": len(todo), "seconds": time.perf_counter() - start}
+
+
 def run(cases: list[Case], progress: Callable[[CaseResult], None] | None = None,
-        extra_flags: frozenset[str] = frozenset()) -> list[CaseResult]:  # fmt: skip
+        extra_flags: frozenset[str] = frozenset(), parallel_build: bool = True,
+        ) -> list[CaseResult]:  # fmt: skip
+    """Run the cases one after another (after compiling their programs in parallel,
+    ``prebuild``, unless ``parallel_build`` is False)."""
+    if parallel_build:
+        prebuild([(case, extra_flags) for case in cases])
     results = []
     for case in cases:
         res = run_case(case, extra_flags)

@@ -24,6 +24,25 @@ from pyrt.cli import main
 from pyrt.flatten import flatten
 
 CI = stress.select("ci")
+CONTROL = [
+    "conductor alpha 0.0001",
+    "conductor alpha 1",
+    "dielectric smooth ior 3",
+    "dielectric TIR ior 1.5 view 45",
+    "mesh 20000 triangles",
+]
+CLI_CASES = {"instancing 1e7 triangles", "conductor smooth eta 1 k 0"}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_programs():
+    """Every distinct program of this module's renders, compiled in parallel into the kernel
+    caches first (stress.prebuild); the cases then load them (the results do not change)."""
+    broken = frozenset({stress.BROKEN_BSDF_WEIGHT})
+    jobs = [(case, frozenset()) for case in CI]
+    jobs += [(case, broken) for case in CI if case.name in CONTROL]
+    jobs += [(case, frozenset()) for case in stress.CASES if case.name in CLI_CASES]
+    return stress.prebuild(jobs)
 
 
 def test_grid_size_and_ci_groups():
@@ -54,15 +73,6 @@ def test_ci_case(case):
         assert result.energy is not None and result.energy <= 1.0
 
 
-CONTROL = [
-    "conductor alpha 0.0001",
-    "conductor alpha 1",
-    "dielectric smooth ior 3",
-    "dielectric TIR ior 1.5 view 45",
-    "mesh 20000 triangles",
-]
-
-
 @pytest.mark.parametrize("name", CONTROL)
 def test_negative_control_is_caught(name):
     """A BSDF sample weight 5% too large fails the case (its agreement, not a build error)."""
@@ -82,7 +92,7 @@ def test_broken_flag_is_never_a_scene_flag(tmp_path):
 
 
 def test_cli_json_and_markdown(tmp_path, monkeypatch, capsys):
-    names = {"instancing 1e7 triangles", "conductor smooth eta 1 k 0"}
+    names = CLI_CASES
     monkeypatch.setattr(stress, "CASES", [c for c in stress.CASES if c.name in names])
     out = tmp_path / "stress.md"
     assert main(["stress", "--subset", "full", "--json", "--markdown", str(out)]) == 0

@@ -20,14 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyrt import stress
+from pyrt import layout, stress
 from pyrt.distributed import TileOptions, bundle_scene, render_tile
 from pyrt.flatten import OFFSET_BITS, flatten
 from pyrt.render import Renderer
 from pyrt.scene import load_scene
 from pyrt.scene_cache import load_flat_scene
-from tests.harness import scene_from_dict
-from tests.test_textures import evaluate
+from tests.harness import harness, scene_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 FAR = np.array([1.0e6 + 3.25, -2.0e6 + 0.5, 5.0e5])
@@ -72,19 +71,50 @@ def test_far_offset_is_exact_and_positions_are_relative(tmp_path):
     assert np.allclose(centres, near.shapes["center"][: near.shape_count] + shift, atol=1e-5)
 
 
-def _coordinate_scene(coordinate: str, component: str, centre, surface: str) -> dict:
-    texture = {"type": "separate", "mode": "xyz", "component": component,
-               "input": {"type": "coord", "coordinate": coordinate}}  # fmt: skip
+TEXTURES = [(c, a) for c in ("world", "object") for a in "xyz"]  # material i: TEXTURES[i]
+LOCAL_TRIANGLE = np.array([[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0]])
+
+
+def _coordinate_scene(centre) -> dict:
+    """A quad (space 0), a sphere (space 1) and a triangle (space 2) around ``centre``, and one
+    material per (coordinate, axis) of TEXTURES: Separate XYZ of that coordinate. Near and
+    far, one program each (the tests' kernels take a while to compile)."""
     centre = [float(v) for v in centre]
-    shape = {"type": surface, "material": "t", "transform": {"translate": centre}}
-    shape.update({"radius": 2.0} if surface == "sphere" else {"size": 4.0})
+    materials = [
+        {"type": "diffuse", "name": f"{c} {a}",
+         "color": {"type": "separate", "mode": "xyz", "component": a,
+                   "input": {"type": "coord", "coordinate": c}}}
+        for c, a in TEXTURES
+    ]  # fmt: skip
+    at = {"translate": centre}
     return {
         "camera": {"transform": {"from": [centre[0], centre[1], centre[2] + 6.0],
                                  "at": centre, "up": [0, 1, 0]}, "resolution": [8, 8]},
         "background": 0,
-        "materials": [{"type": "diffuse", "name": "t", "color": texture}],
-        "surfaces": [shape],
+        "materials": materials,
+        "surfaces": [
+            {"type": "quad", "size": 4.0, "material": "world x", "transform": at},
+            {"type": "sphere", "radius": 2.0, "material": "world x", "transform": at},
+            {"type": "triangle", "positions": (np.asarray(centre) + LOCAL_TRIANGLE).tolist(),
+             "material": "world x"},
+        ],
     }  # fmt: skip
+
+
+def _evaluate(scene: dict, directory: Path, texture: tuple[str, str], p, space: int):
+    """tests/test_textures.py's evaluate, of material TEXTURES.index(texture)'s color."""
+    parsed = scene_from_dict(scene, directory)
+    flat = flatten(parsed)
+    h = harness(flat)
+    count = len(p)
+    n = np.tile([0.0, 0.0, 1.0], (count, 1)).astype(np.float32)
+    root = int(parsed.materials[TEXTURES.index(texture)].textures[layout.TEXTURED_COLOR])
+    out, ob = h.output((count, 3))
+    uv = np.zeros((count, 2), np.float32)
+    h.run("texture_eval_batch", count, *h.scene_args, np.int32(root), np.int32(count),
+          h.buffer(np.asarray(p, np.float32)), h.buffer(n), h.buffer(uv),
+          h.buffer(np.full(count, space, np.int32)), h.buffer(n), ob)  # fmt: skip
+    return h.read(out, ob)[:, 0].astype(np.float64), flat
 
 
 def _points(surface: str) -> np.ndarray:
@@ -95,57 +125,49 @@ def _points(surface: str) -> np.ndarray:
     return np.column_stack([rng.uniform(-2, 2, (64, 2)), np.zeros(64)])
 
 
-@pytest.mark.parametrize("component", ["x", "y", "z"])
-def test_world_coordinates_far_equal_near(tmp_path, component):
-    axis = "xyz".index(component)
+@pytest.mark.parametrize("axis", "xyz")
+def test_world_coordinates_far_equal_near(tmp_path, axis):
+    k = "xyz".index(axis)
     local = _points("quad")
-    far_scene = _coordinate_scene("world", component, FAR, "quad")
-    flat = flatten(scene_from_dict(far_scene, tmp_path))
+    far_scene = _coordinate_scene(FAR)
+    offset = flatten(scene_from_dict(far_scene, tmp_path)).world_offset
+    far, flat = _evaluate(far_scene, tmp_path, ("world", axis), FAR + local - offset, 0)
     assert np.any(flat.world_offset != 0) and "WORLD_OFFSET" in flat.defines
-    relative = (FAR + local - flat.world_offset).astype(np.float32)
-    space = np.zeros(len(local), np.int32)
-    far = evaluate(far_scene, tmp_path, relative, space=space)[:, 0].astype(np.float64)
-    near = evaluate(_coordinate_scene("world", component, (0, 0, 0), "quad"), tmp_path,
-                    local.astype(np.float32), space=space)[:, 0]  # fmt: skip
-    world = FAR[axis] + local[:, axis]
+    near, _ = _evaluate(_coordinate_scene((0, 0, 0)), tmp_path, ("world", axis), local, 0)
+    world = FAR[k] + local[:, k]
     # the world position to one float32 rounding (of the relative point, then of the sum)
     ulp = np.spacing(np.float32(np.abs(world).max())).astype(np.float64)
     assert np.abs(far - world).max() <= ulp
-    assert np.abs((far - FAR[axis]) - near).max() <= ulp + 1e-6
+    assert np.abs((far - FAR[k]) - near).max() <= ulp + 1e-6
     # the background's coordinates are its direction, whatever the offset
-    d = np.tile([[0.0, 0.6, 0.8]], (4, 1)).astype(np.float32)
-    background = evaluate(far_scene, tmp_path, d, space=np.full(4, -1, np.int32))[:, 0]
-    assert np.allclose(background, d[:, axis], atol=1e-7)
+    d = np.tile([[0.0, 0.6, 0.8]], (4, 1))
+    background, _ = _evaluate(far_scene, tmp_path, ("world", axis), d, -1)
+    assert np.allclose(background, d[:, k], atol=1e-7)
 
 
-@pytest.mark.parametrize("surface", ["sphere", "quad"])
-@pytest.mark.parametrize("component", ["x", "z"])
-def test_object_coordinates_far_equal_near(tmp_path, surface, component):
+@pytest.mark.parametrize(("surface", "space"), [("quad", 0), ("sphere", 1)])
+def test_object_coordinates_far_equal_near(tmp_path, surface, space):
     local = _points(surface)
-    far_scene = _coordinate_scene("object", component, FAR, surface)
-    flat = flatten(scene_from_dict(far_scene, tmp_path))
-    relative = (FAR + local - flat.world_offset).astype(np.float32)
-    space = np.zeros(len(local), np.int32)
-    far = evaluate(far_scene, tmp_path, relative, space=space)[:, 0]
-    near = evaluate(_coordinate_scene("object", component, (0, 0, 0), surface), tmp_path,
-                    local.astype(np.float32), space=space)[:, 0]  # fmt: skip
-    # small object coordinates stay exact to float32 rounding near the camera, far or not
-    assert np.abs(far - local[:, "xyz".index(component)]).max() <= 1e-5
-    assert np.abs(far - near).max() <= 1e-5
+    far_scene = _coordinate_scene(FAR)
+    offset = flatten(scene_from_dict(far_scene, tmp_path)).world_offset
+    for k, axis in enumerate("xyz"):
+        far, _ = _evaluate(far_scene, tmp_path, ("object", axis), FAR + local - offset, space)
+        near, _ = _evaluate(_coordinate_scene((0, 0, 0)), tmp_path, ("object", axis), local,
+                            space)  # fmt: skip
+        # small object coordinates stay exact to float32 rounding near the camera, far or not
+        assert np.abs(far - local[:, k]).max() <= 1e-5, axis
+        assert np.abs(far - near).max() <= 1e-5, axis
 
 
 def test_mesh_object_coordinates_are_world_coordinates(tmp_path):
     """A mesh's object space is world space: far, the coordinate is the world position."""
-    local = np.array([[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0]])
-    scene = _coordinate_scene("object", "x", FAR, "quad")
-    scene["surfaces"] = [{"type": "triangle", "positions": (FAR + local).tolist(), "material": "t"}]
-    flat = flatten(scene_from_dict(scene, tmp_path))
-    assert np.any(flat.world_offset != 0)
+    far_scene = _coordinate_scene(FAR)
+    offset = flatten(scene_from_dict(far_scene, tmp_path)).world_offset
     points = FAR + np.array([[0.5, -1.0, 0.0], [1.5, -1.5, 0.0]])
-    relative = (points - flat.world_offset).astype(np.float32)
-    value = evaluate(scene, tmp_path, relative, space=np.zeros(2, np.int32))[:, 0]
-    ulp = np.spacing(np.float32(np.abs(points[:, 0]).max()))
-    assert np.abs(value.astype(np.float64) - points[:, 0]).max() <= ulp
+    for k, axis in enumerate("xyz"):
+        value, _ = _evaluate(far_scene, tmp_path, ("object", axis), points - offset, 2)
+        ulp = np.spacing(np.float32(np.abs(points[:, k]).max()))
+        assert np.abs(value - points[:, k]).max() <= ulp, axis
 
 
 def test_far_scene_tiles_and_scene_cache_equal_the_render(tmp_path):
