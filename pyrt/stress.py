@@ -1579,6 +1579,9 @@ def prebuild(jobs: list[tuple[Case, frozenset[str]]], workers: int | None = None
         spawn = multiprocessing.get_context("spawn")  # no OpenCL state forked into a child
         with ProcessPoolExecutor(min(workers, len(todo)), mp_context=spawn) as pool:
             list(pool.map(_prebuild_one, *zip(*todo.values(), strict=True)))
+    else:  # nothing to overlap: here, one after another
+        for job in todo.values():
+            _prebuild_one(*job)
     return {"programs": len(todo), "seconds": time.perf_counter() - start}
 
 
@@ -1637,8 +1640,9 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, machine: st
         "events of a nearly smooth microfacet lobe). `agreement` is the worst (|diff| - "
         "slack) / bound (<= 1 passes); `energy` the worst (block mean - energy bound) / its "
         "allowance, the same one-sided (<= 1 passes). Dropped: NaN/Inf samples dropped (must "
-        "be 0). Time: the sample passes / the whole case (scene, BVH, kernel build or cache "
-        "load, render, reference). Memory: tracemalloc peak of the case (Python and numpy: "
+        "be 0). Time: the sample passes / the whole case (scene, BVH, kernel cache load, "
+        "render, reference; the kernels are compiled before the cases, in parallel). "
+        "Memory: tracemalloc peak of the case (Python and numpy: "
         "scene, flattening, BVH, images; not PoCL's own allocations) / growth of the "
         "process's ru_maxrss high-water mark (0 when an earlier case went higher).",
         "",

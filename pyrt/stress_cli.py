@@ -66,7 +66,10 @@ def stress_command(args: argparse.Namespace) -> int:
 
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
-    results = stress.run(cases, progress=line)
+    built = stress.prebuild([(case, frozenset()) for case in cases])
+    if not args.json:
+        print(f"compiled {built['programs']} programs in {built['seconds']:.0f} s", flush=True)
+    results = stress.run(cases, progress=line, parallel_build=False)
     seconds = time.perf_counter() - start
     failed = [r for r in results if not r.passed]
     if args.json:
@@ -79,7 +82,8 @@ def stress_command(args: argparse.Namespace) -> int:
         machine = (
             f" ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPU "
             f"threads, load average {load_before:.1f} at the start, "
-            f"{os.getloadavg()[0]:.1f} at the end)"
+            f"{os.getloadavg()[0]:.1f} at the end; its {built['programs']} kernel programs "
+            f"compiled first, in parallel, in {built['seconds']:.0f} s)"
         )
         text = stress.markdown(results, args.subset, seconds, machine)
         tmp = Path(args.markdown).with_suffix(".md.tmp")

@@ -104,5 +104,6 @@ def test_cli_json_and_markdown(tmp_path, monkeypatch, capsys):
     assert "| conductors | conductor smooth eta 1 k 0 |" in text
     assert main(["stress", "--only", "geometry", "--subset", "ci"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("pass  geometry") and "instancing" in lines[0]
+    assert lines[0].startswith("compiled 0 programs")  # the unsupported case compiles none
+    assert lines[1].startswith("pass  geometry") and "instancing" in lines[1]
     assert lines[-1] == "1 of 1 cases passed in 0 s" or lines[-1].startswith("1 of 1 cases")
