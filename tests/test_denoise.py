@@ -10,6 +10,9 @@ against the ground truth with a margin from the noise statistics.
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -392,6 +395,26 @@ def test_kernel_seconds_profile_each_launch(dn):
     assert set(timed.kernel_seconds()) == {"dn_pad3", "dn_init", "dn_nlm", "dn_resolve"}
     with pytest.raises(ValueError, match="profile=True"):
         dn.kernel_seconds()
+
+
+def test_vnlm_runs_with_work_groups_that_pocl_chooses():
+    """Denoiser(local_size=None) lets PoCL size the work-groups; a vnlm whose private arrays were
+    4 offsets long (about 90 KB a work-item) overflowed the stack there at 640 x 480 and killed
+    the process (benchmarks/README.md, "vnlm's time"). In a child process, against the default
+    work-groups, bit for bit."""
+    code = (
+        "import numpy as np\n"
+        "from pyrt.denoise import DenoiseBuffers, Denoiser\n"
+        "rng = np.random.default_rng(7)\n"
+        "im = lambda s: (rng.random((480, 640, 3)) * s).astype(np.float32)\n"
+        "b = DenoiseBuffers(im(1), im(0.01), im(1), im(1), im(1), im(2) - 1, im(1e-3), im(1e-3))\n"
+        "out = Denoiser(local_size=None).variance_aware(b, search_radius=3)\n"
+        "ref = Denoiser().variance_aware(b, search_radius=3)\n"
+        "assert np.array_equal(out, ref)\n"
+        "print('same')\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0 and run.stdout.strip() == "same", (run.returncode, run.stderr[-500:])
 
 
 def test_accumulator_planes_do_not_share_4k_alignment():
