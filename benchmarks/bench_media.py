@@ -15,6 +15,11 @@ without media.
         of pyrt (spectral MIS), Mitsuba volpath (one channel per path, no MIS) and Mitsuba
         volpathmis (spectral MIS), each rendering for about the same wall time (Mitsuba's spp
         from a timed probe render; build and JIT left out)
+    python benchmarks/bench_media.py equiangular [--seconds 4] [--reference-spp 1024]
+        the camera in fog with a spot light (media_fog_spotlight): relMSE at equal time of
+        pyrt with equiangular sampling (kernels/media.cl) and without it (NO_EQUIANGULAR:
+        free flights alone, as Mitsuba's volpath samples distances; Mitsuba has no spot blur,
+        so it is not run), against a pyrt render of --reference-spp
 """
 
 from __future__ import annotations
@@ -216,9 +221,38 @@ def bench_equal_time(seconds: float, reference_spp: int) -> None:
     print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
 
 
+def bench_equiangular(seconds: float, reference_spp: int) -> None:
+    from pyrt.flatten import flatten
+
+    scene = pyrt.load_scene(ROOT / "scenes" / "media_fog_spotlight.json")
+    renderers = {}
+    for label, off in (("pyrt, equiangular + free flight", False), ("pyrt, free flight", True)):
+        flat = flatten(scene)
+        if off:
+            flat.flags.add("NO_EQUIANGULAR")
+        renderers[label] = pyrt.Renderer(scene, flat=flat)
+    print(
+        f"== equal time ({seconds:g} s), media_fog_spotlight: relMSE against a pyrt render of "
+        f"{reference_spp} spp (equiangular) =="
+    )
+    first = next(iter(renderers.values()))
+    reference = first.render(spp=reference_spp, seed=1000).image
+    results = {}
+    for label, renderer in renderers.items():
+        result = renderer.render(seed=1, time_budget=seconds)
+        results[label] = (result.stats.samples_per_pixel, result.stats.seconds, result.image)
+    for label, (spp, took, image) in results.items():
+        print(
+            f"{label}: {spp} spp in {took:.2f} s, relMSE "
+            f"{rel_mse(image, reference):.5f}, image mean {np.round(image.mean(axis=(0, 1)), 4)}",
+            flush=True,
+        )
+    print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["cost", "mitsuba", "equal-time"])
+    parser.add_argument("which", choices=["cost", "mitsuba", "equal-time", "equiangular"])
     parser.add_argument("--before", default="689306d")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--spp", type=int, default=64)
@@ -229,6 +263,8 @@ def main() -> None:
         bench_cost(args.before, args.repeats)
     elif args.which == "mitsuba":
         bench_mitsuba(args.spp, args.repeats)
+    elif args.which == "equiangular":
+        bench_equiangular(args.seconds, args.reference_spp)
     else:
         bench_equal_time(args.seconds, args.reference_spp)
 

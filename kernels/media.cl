@@ -247,6 +247,59 @@ inline void segment_transmittance(__global const Medium* m, float d, int hero, R
     *tr *= exp_neg(sigma_a + sigma_s, d - t);
 }
 
+
+#if defined(HAS_LIGHT_DELTA_POINT) && !defined(NO_EQUIANGULAR) /* NO_EQUIANGULAR: for A/B */
+/* ---- Equiangular sampling (Kulla and Fajardo 2012) ----
+ * Single scattering from a delta point or spot light in thin fog: a free flight stops where
+ * the medium is dense, not where the light is bright, so a second distance strategy samples
+ * the segment start + s dir, s in [0, length], toward the light at c. With t_c = dot(c -
+ * start, dir) (the foot of the perpendicular) and h the light's distance from the line, s =
+ * t_c + h tan(theta) for theta uniform between the angles of the segment's ends:
+ * pdf(s) = h / ((theta_b - theta_a) (h^2 + (s - t_c)^2)), the inverse square law along the
+ * line. kernels/volpath.cl combines it with the free flight by the balance heuristic, over the
+ * RGB channels as everywhere (the free flight's density of scattering at s is sigma_s T(s) per
+ * channel), in media without a null part. */
+#define EQUIANGULAR
+
+typedef struct MediumSegment {
+    float3 start, dir;
+    float length; /* INF_F for a ray that leaves the scene */
+} MediumSegment;
+
+inline bool equiangular_angles(const MediumSegment* seg, float3 c, float* t_c, float* h,
+                               float* theta_a, float* theta_b) {
+    float3 to = c - seg->start;
+    *t_c = dot(to, seg->dir);
+    *h = length(to - *t_c * seg->dir);
+    if (!(*h > 0.0f)) return false; /* the light on the line: no angle to sample */
+    *theta_a = atan2(-*t_c, *h);
+    *theta_b = isinf(seg->length) ? 0.5f * PI : atan2(seg->length - *t_c, *h);
+    return *theta_b > *theta_a;
+}
+
+inline float equiangular_pdf(const MediumSegment* seg, float3 c, float s) {
+    float t_c, h, theta_a, theta_b;
+    if (!(s >= 0.0f && s <= seg->length)) return 0.0f;
+    if (!equiangular_angles(seg, c, &t_c, &h, &theta_a, &theta_b)) return 0.0f;
+    float x = s - t_c;
+    return h / ((theta_b - theta_a) * fma(h, h, x * x));
+}
+
+inline bool equiangular_sample(const MediumSegment* seg, float3 c, float u, float* s,
+                               float* pdf) {
+    float t_c, h, theta_a, theta_b;
+    if (!equiangular_angles(seg, c, &t_c, &h, &theta_a, &theta_b)) return false;
+    float x = h * tan(mix(theta_a, theta_b, u));
+    *s = clamp(t_c + x, 0.0f, seg->length);
+    *pdf = h / ((theta_b - theta_a) * fma(h, h, x * x));
+    return *pdf > 0.0f && isfinite(*pdf) && isfinite(*s);
+}
+
+/* The free flight's density of scattering at s, per channel (no null part): sigma_s T(s). */
+inline float3 scatter_density(__global const Medium* m, float s) {
+    return V3(m->sigma_s) * exp_neg(V3(m->sigma_s) + V3(m->sigma_a), s);
+}
+#endif /* HAS_LIGHT_DELTA_POINT */
 #endif /* HAS_MEDIA */
 
 /* The stretch of a medium that a ray spawned at o, offset from the surface point p (normal

@@ -16,15 +16,33 @@ inline float3 emission_found(float3 beta, float3 r_u, float3 r_l, bool specular,
     return beta * le / mean3(denom);
 }
 
+#ifdef EQUIANGULAR
+/* What the next-event estimate at a free flight's scattering point needs to weigh itself
+ * against equiangular sampling of the same segment (kernels/media.cl): the segment, the
+ * point's s on it, the path's r_u before the flight and the hero's density of scattering at
+ * s, which the flight divided by. */
+typedef struct FlightMis {
+    MediumSegment segment;
+    float s;
+    float3 r_u_before;
+    float density_hero;
+} FlightMis;
+#else
+typedef struct FlightMis {
+    int unused;
+} FlightMis;
+#endif
+
 /* The next-event estimate from a vertex at p, added to *radiance: a surface vertex where
  * frame is given (mat seen from wo, offset along ng, at surface `sf`, whose boundary a light
  * sampled through it is seen across), else a medium vertex (the phase function `g` about
- * dir). `crossed`: the crossings at a surface vertex's point (kernels/media.cl), or
- * NULL. */
+ * dir; `flight`, or NULL, where it is a free flight's that equiangular sampling competes
+ * with). `crossed`: the crossings at a surface vertex's point (kernels/media.cl), or NULL. */
 inline void next_event(const SceneData* scene, float3 p, const Frame* frame, float g, float3 dir,
                        MaterialRef mat, const Surface* sf, float3 wo, float3 ng,
-                       const MediumStack* media, const Crossings* crossed, int hero, float3 beta,
-                       float3 r_u, float4 u, Rng* rng, float3* radiance) {
+                       const FlightMis* flight, const MediumStack* media,
+                       const Crossings* crossed, int hero, float3 beta, float3 r_u, float4 u,
+                       Rng* rng, float3* radiance) {
     LightSample ls;
     bool on_surface = frame != NULL;
     float3 origin = on_surface ? offset_origin(p, ng, ng) : p;
@@ -56,9 +74,47 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
         shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
+#ifdef EQUIANGULAR
+    if (flight && ls.delta && !isinf(ls.dist)) { /* a point or spot light: also equiangular */
+        float eq = equiangular_pdf(&flight->segment, p + ls.wi * ls.dist, flight->s);
+        denom += flight->r_u_before * (eq / flight->density_hero) * ls.pdf * seg_l;
+    }
+#endif
     float3 contribution = beta * f * tr * ls.li / mean3(denom);
     if (all_finite(contribution)) *radiance += contribution;
 }
+
+#ifdef EQUIANGULAR
+/* The equiangular strategy's estimate for the medium segment seg of m (kernels/media.cl): a
+ * light picked as next_event picks one; for a delta point or spot light, a point on the
+ * segment sampled toward it and the light's single scattering from there, weighted by the
+ * balance heuristic against the free flight's estimate of the same (light, s), over the
+ * channels (beta, r_u: the path before the segment). */
+inline void equiangular_event(const SceneData* scene, __global const Medium* m,
+                              const MediumSegment* seg, const MediumStack* media, int hero,
+                              float3 beta, float3 r_u, Rng* rng, float3* radiance) {
+    float4 u = rng_next4(rng);
+    if (scene->light_count == 0) return;
+    __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
+    if (l->primitive >= 0 || (l->type != LIGHT_POINT && l->type != LIGHT_SPOT)) return;
+    float s, pdf;
+    if (!equiangular_sample(seg, V3(l->position), u.z, &s, &pdf)) return;
+    float3 p = seg->start + s * seg->dir;
+    LightSample ls;
+    if (!sample_point_light(l, p, &ls)) return;
+    float3 density = scatter_density(m, s);
+    float3 f = density * hg_pdf(m->g, seg->dir, ls.wi);
+    if (is_black(f)) return;
+    Ray shadow = {p, ls.wi};
+    float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
+    float3 tr = shadow_transmittance(scene, shadow, ls.dist * (1.0f - 1e-4f), 0.0f, *media, hero,
+                                     rng, &seg_u, &seg_l);
+    if (is_black(tr)) return;
+    float3 denom = r_u * (density + pdf) * l->pmf * seg_l;
+    float3 contribution = beta * f * tr * ls.li / mean3(denom);
+    if (all_finite(contribution)) *radiance += contribution;
+}
+#endif
 
 /* Russian roulette after the scattering event that made `depth` (as kernels/path.cl), on the
  * path's MIS-weighted throughput beta / mean(r_u): false if the path ends. */
@@ -118,6 +174,18 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (medium >= 0) {
             __global const Medium* m = &scene->media[medium];
             float t;
+#ifdef EQUIANGULAR
+            FlightMis flight;
+            flight.segment.start = ray.origin - gap * ray.dir;
+            flight.segment.dir = ray.dir;
+            flight.segment.length = found ? fmax(hit.t + gap, 0.0f) : INF_F;
+            flight.r_u_before = r_u;
+            bool equiangular = m->scatters && !m->has_null && depth < MAX_BOUNCES;
+            if (equiangular) {
+                equiangular_event(scene, m, &flight.segment, &media, hero, beta, r_u, rng,
+                                  &radiance);
+            }
+#endif
             int event = sample_medium(m, found ? fmax(hit.t + gap, 0.0f) : INF_F, hero, rng,
                                       &beta, &r_u, &r_l, &t);
 #ifdef PATH_AOVS
@@ -128,8 +196,14 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (depth >= MAX_BOUNCES) break;
                 float3 p = ray.origin + (t - gap) * ray.dir;
                 float4 u_light = rng_next4(rng), u_phase = rng_next4(rng);
-                next_event(scene, p, NULL, m->g, ray.dir, NULL, NULL, ray.dir, ray.dir, &media, NULL,
-                           hero, beta, r_u, u_light, rng, &radiance);
+                const FlightMis* flight_mis = NULL;
+#ifdef EQUIANGULAR
+                flight.s = t;
+                flight.density_hero = channel(scatter_density(m, t), hero);
+                if (equiangular) flight_mis = &flight;
+#endif
+                next_event(scene, p, NULL, m->g, ray.dir, NULL, NULL, ray.dir, ray.dir,
+                           flight_mis, &media, NULL, hero, beta, r_u, u_light, rng, &radiance);
                 float pdf;
                 float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
                 if (!(pdf > 0.0f)) break;
@@ -236,8 +310,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         /* a surface at the point of crossings just made (the floor under a smoke box) */
         const Crossings* here = at_crossings(&crossed, hit.t) ? &crossed : NULL;
         if (!material_is_delta(mat)) {
-            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, &sf, wo, ng, &media,
-                       here, hero, beta, r_u, u_light, rng, &radiance);
+            next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, &sf, wo, ng, NULL, &media, here,
+                       hero, beta, r_u, u_light, rng, &radiance);
         }
         BsdfSample bs;
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;

@@ -36,6 +36,7 @@ from scipy import integrate
 from scipy.stats import norm
 
 import pyrt
+from pyrt.flatten import flatten
 from pyrt.media import Medium, medium_records
 
 ALPHA = 1e-3  # chance that one whole test fails although the code is right (normal bounds)
@@ -1490,6 +1491,40 @@ def test_single_scattering_camera_in_world_fog(chromatic):
     expected = expected_single_scatter(scene, f32(light), sigma_s + sigma_a, sigma_s, 0.0)
     assert_pixels(result, expected, rel=1e-4, what="single scattering in world fog")
     assert np.all(np.sqrt(result.variance_of_mean) < 0.03 * expected)  # the bound has power
+
+
+def test_equiangular_sampling_in_thin_fog():
+    """Thin world fog (sigma_t 0.05, albedo 0.9) around the camera and a point light: single
+    scattering equals the closed form with equiangular sampling (kernels/media.cl) combined
+    with the free flight, and its variance is far below the free flight's alone (the program
+    built with NO_EQUIANGULAR, same scene and seed): measured 0.0025 of it. The bound 0.05
+    leaves a 20x margin for the variance estimates' own noise (256 pixels x 256 samples)."""
+    fog = {"name": "fog", "type": "homogeneous", "albedo": 0.9, "total": 0.05}
+    light = np.array([0.3, 0.5, -3.0])
+    scene = {
+        "camera": camera((0, 0, 0), (0, 0, -1), 40, 16, medium="fog"),
+        "background": 0,
+        "integrator": {"type": "volpath", "max bounces": 1},
+        "media": [fog],
+        "surfaces": [
+            {"type": "point light", "power": POWER, "transform": {"translate": light.tolist()}}
+        ],
+    }
+    loaded = load(scene)
+    variance = {}
+    for off in (False, True):
+        flat = flatten(loaded)
+        assert "HAS_LIGHT_DELTA_POINT" in flat.flags
+        if off:
+            flat.flags.add("NO_EQUIANGULAR")
+        result = pyrt.Renderer(loaded, flat=flat).render(spp=256, seed=15)
+        assert result.stats.dropped_samples == 0
+        variance[off] = float(result.variance_of_mean.mean())
+        if not off:
+            sigma_s, sigma_a, _ = device_coefficients(homogeneous(0.05, 0.9))
+            expected = expected_single_scatter(scene, f32(light), sigma_s + sigma_a, sigma_s, 0.0)
+            assert_pixels(result, expected, rel=1e-4, what="equiangular single scattering")
+    assert variance[False] < 0.05 * variance[True], variance
 
 
 def test_single_scattering_light_inside_medium_sphere():
