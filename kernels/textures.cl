@@ -690,6 +690,622 @@ inline float texture_separate(int mode, float3 c) {
     return k == 0 ? c.x : (k == 1 ? c.y : c.z);
 }
 
+/* ---- voronoi, fractal noise types, blackbody, wavelength (phase 4) ----------------------- */
+/* Each is compiled only where the scene has one (HAS_TEX_VORONOI, HAS_TEX_FRACTAL_NOISE,
+ * HAS_TEX_BLACKBODY, HAS_TEX_WAVELENGTH: pyrt/textures.py TextureTable.kernel_flags). */
+
+#ifdef HAS_TEX_VORONOI
+/* One octave of the Voronoi Texture: its distance, color and position (1D: in w). */
+typedef struct {
+    float distance;
+    float3 color;
+    float4 position;
+} VoronoiOctave;
+
+/* The node's parameters after Cycles' clamps: detail in [0, 15], roughness and randomness in
+ * [0, 1], smoothness halved into [0, 1/2]. */
+typedef struct {
+    int dims, feature, metric;
+    bool normalize;
+    float detail, roughness, lacunarity, smoothness, exponent, randomness, max_distance;
+} VoronoiParams;
+
+/* Cycles' PCG hashes of integer cells (hash_pcg2d_i, hash_pcg3d_i, hash_pcg4d_i; Jarzynski and
+ * Olano's PCG on signed integers) in wrapping uint arithmetic with arithmetic right shifts,
+ * each component & 0x7fffffff times 1 / (float)0x7fffffff = 2^-31; unused components 0. */
+inline uint pcg_shift(uint v) { return v ^ as_uint(as_int(v) >> 16); }
+inline float4 voronoi_pcg(int dims, int4 cell) {
+    uint4 v = as_uint4(cell) * 1664525u + 1013904223u;
+    if (dims == 2) {
+        v.x += v.y * 1664525u;
+        v.y += v.x * 1664525u;
+        v.x = pcg_shift(v.x);
+        v.y = pcg_shift(v.y);
+        v.x += v.y * 1664525u;
+        v.y += v.x * 1664525u;
+        v.z = v.w = 0u;
+    } else if (dims == 3) {
+        for (int round = 0; round < 2; ++round) {
+            if (round) v = (uint4)(pcg_shift(v.x), pcg_shift(v.y), pcg_shift(v.z), 0u);
+            v.x += v.y * v.z;
+            v.y += v.z * v.x;
+            v.z += v.x * v.y;
+        }
+        v.w = 0u;
+    } else {
+        for (int round = 0; round < 2; ++round) {
+            if (round) v = (uint4)(pcg_shift(v.x), pcg_shift(v.y), pcg_shift(v.z), pcg_shift(v.w));
+            v.x += v.y * v.w;
+            v.y += v.z * v.x;
+            v.z += v.x * v.y;
+            v.w += v.y * v.z;
+        }
+    }
+    return convert_float4(as_int4(v & 0x7fffffffu)) * (1.0f / 2147483648.0f);
+}
+
+/* A cell's color: Cycles' hash_int3_to_float3 of (x, y, 0) in 2D, of (x, y, z) in 3D, the
+ * first three components of hash_int4_to_float4 in 4D. */
+inline float3 voronoi_cell_color(int dims, int4 cell) {
+    if (dims == 2) cell.z = 0;
+    return voronoi_pcg(dims == 2 ? 3 : dims, cell).xyz;
+}
+
+/* The metric of d = a - b over the first `dims` components (the others are 0): euclidean
+ * |d| (squared for a bound), manhattan sum |d_i|, chebychev max |d_i|, minkowski (sum
+ * |d_i|^e)^(1/e) (without the root for a bound: the same order of distances). Sums pairwise
+ * ((x + y) + (z + w)), as Cycles' SSE dot products. */
+inline float voronoi_metric(const VoronoiParams* v, float4 d, bool bound) {
+    d = fabs(d);
+    switch (v->metric) {
+    case TEX_VORONOI_MANHATTAN: return (d.x + d.y) + (d.z + d.w);
+    case TEX_VORONOI_CHEBYCHEV: return fmax(fmax(d.x, d.y), fmax(d.z, d.w));
+    case TEX_VORONOI_MINKOWSKI: {
+        float e = v->exponent;
+        float z = v->dims > 2 ? pow(d.z, e) : 0.0f, w = v->dims > 3 ? pow(d.w, e) : 0.0f;
+        float s = (pow(d.x, e) + pow(d.y, e)) + (z + w);
+        return bound ? s : pow(s, 1.0f / e);
+    }
+    default: {
+        float s = (d.x * d.x + d.y * d.y) + (d.z * d.z + d.w * d.w);
+        return bound ? s : sqrt(s);
+    }
+    }
+}
+inline float voronoi_dot(float4 a, float4 b) {
+    return (a.x * b.x + a.y * b.y) + (a.z * b.z + a.w * b.w);
+}
+
+/* Cycles' smoothstep(0, 1, x): (3 - 2 t) t^2 of t = x clamped to [0, 1]. */
+inline float voronoi_smoothstep(float x) {
+    if (x < 0.0f) return 0.0f;
+    if (x >= 1.0f) return 1.0f;
+    return (3.0f - 2.0f * x) * (x * x);
+}
+
+/* The feature point of the cell at `offset` from the cell of the point: offset + hash *
+ * randomness (1D: in w, hashed as Cycles' hash_float_to_float of the cell's float). */
+inline float4 voronoi_point(const VoronoiParams* v, int4 cell, int4 offset) {
+    if (v->dims == 1) {
+        float c = (float)cell.w + (float)offset.w;
+        float h = hash_floats(1, c, 0.0f, 0.0f, 0.0f);
+        return (float4)(0.0f, 0.0f, 0.0f, (float)offset.w + h * v->randomness);
+    }
+    return convert_float4(offset) + voronoi_pcg(v->dims, cell + offset) * v->randomness;
+}
+inline float3 voronoi_color(const VoronoiParams* v, int4 cell) {
+    if (v->dims == 1) return white_noise(1, true, (float3)(0.0f), (float)cell.w);
+    return voronoi_cell_color(v->dims, cell);
+}
+inline float voronoi_distance(const VoronoiParams* v, float4 a, float4 b) {
+    return v->dims == 1 ? fabs(b.w - a.w) : voronoi_metric(v, a - b, false);
+}
+
+/* The cells around the point's cell, in Cycles' order (the last axis outermost): offsets
+ * (oi, oj, ok, ou) in [-r, r] along the used axes (1D: w alone), 0 along the others. */
+inline int4 voronoi_extent(const VoronoiParams* v, int r) {
+    switch (v->dims) {
+    case 1: return (int4)(0, 0, 0, r);
+    case 2: return (int4)(r, r, 0, 0);
+    case 3: return (int4)(r, r, r, 0);
+    default: return (int4)(r);
+    }
+}
+#define VORONOI_CELLS(e)                                                                      \
+    for (int ou = -(e).w; ou <= (e).w; ++ou)                                                 \
+        for (int ok = -(e).z; ok <= (e).z; ++ok)                                             \
+            for (int oj = -(e).y; oj <= (e).y; ++oj)                                         \
+                for (int oi = -(e).x; oi <= (e).x; ++oi)
+
+/* Cycles' mix(a, b, t) = a + t (b - a). */
+inline float vmix(float a, float b, float t) { return a + t * (b - a); }
+inline float3 vmix3(float3 a, float3 b, float t) { return a + t * (b - a); }
+inline float4 vmix4(float4 a, float4 b, float t) { return a + t * (b - a); }
+
+/* Cycles' voronoi_f1: the nearest feature point of the 3^d cells around p (the bound metric
+ * picks it, the metric measures it), its cell's color and its position. */
+inline VoronoiOctave voronoi_f1(const VoronoiParams* v, float4 coord) {
+    float4 cellf = floor(coord), inner = coord - cellf;
+    int4 cell = convert_int4(cellf), extent = voronoi_extent(v, 1);
+    float best = FLT_MAX;
+    int4 target = (int4)(0);
+    float4 target_point = (float4)(0.0f);
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 point = voronoi_point(v, cell, offset);
+        float d = v->dims == 1 ? fabs(inner.w - point.w) : voronoi_metric(v, point - inner, true);
+        if (d < best) {
+            target = offset;
+            best = d;
+            target_point = point;
+        }
+    }
+    VoronoiOctave o;
+    o.distance = voronoi_distance(v, target_point, inner);
+    o.color = voronoi_color(v, cell + target);
+    o.position = target_point + cellf;
+    return o;
+}
+
+/* Cycles' voronoi_smooth_f1 over the 5^d cells: distance, color and position blended point
+ * by point with h = smoothstep(1/2 + (previous - d) / (2 s)) (1 for the first), each less
+ * a correction s h (1 - h) (divided by 1 + 3 s for color and position). */
+inline VoronoiOctave voronoi_smooth_f1(const VoronoiParams* v, float4 coord) {
+    float4 cellf = floor(coord), inner = coord - cellf;
+    int4 cell = convert_int4(cellf), extent = voronoi_extent(v, 2);
+    /* the axes the correction applies to (Cycles' positions have d components) */
+    float4 used = v->dims == 1 ? (float4)(0.0f, 0.0f, 0.0f, 1.0f)
+                               : (float4)(1.0f, 1.0f, v->dims > 2 ? 1.0f : 0.0f,
+                                          v->dims > 3 ? 1.0f : 0.0f);
+    float s = v->smoothness, distance = 0.0f, h = -1.0f;
+    float3 color = (float3)(0.0f);
+    float4 position = (float4)(0.0f);
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 point = voronoi_point(v, cell, offset);
+        float d = voronoi_distance(v, point, inner);
+        h = h == -1.0f ? 1.0f : voronoi_smoothstep(0.5f + 0.5f * (distance - d) / s);
+        float correction = s * h * (1.0f - h);
+        distance = vmix(distance, d, h) - correction;
+        correction /= 1.0f + 3.0f * s;
+        color = vmix3(color, voronoi_color(v, cell + offset), h) - correction;
+        position = vmix4(position, point, h) - correction * used;
+    }
+    VoronoiOctave o;
+    o.distance = distance;
+    o.color = color;
+    o.position = cellf + position;
+    return o;
+}
+
+/* Cycles' voronoi_f2: the second nearest feature point of the 3^d cells. */
+inline VoronoiOctave voronoi_f2(const VoronoiParams* v, float4 coord) {
+    float4 cellf = floor(coord), inner = coord - cellf;
+    int4 cell = convert_int4(cellf), extent = voronoi_extent(v, 1);
+    float d1 = FLT_MAX, d2 = FLT_MAX;
+    int4 offset1 = (int4)(0), offset2 = (int4)(0);
+    float4 point1 = (float4)(0.0f), point2 = (float4)(0.0f);
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 point = voronoi_point(v, cell, offset);
+        float d = voronoi_distance(v, point, inner);
+        if (d < d1) {
+            d2 = d1;
+            d1 = d;
+            offset2 = offset1;
+            offset1 = offset;
+            point2 = point1;
+            point1 = point;
+        } else if (d < d2) {
+            d2 = d;
+            offset2 = offset;
+            point2 = point;
+        }
+    }
+    VoronoiOctave o;
+    o.distance = d2;
+    o.color = voronoi_color(v, cell + offset2);
+    o.position = point2 + cellf;
+    return o;
+}
+
+/* Cycles' voronoi_distance_to_edge: with c the vector to the nearest point (by squared
+ * euclidean distance), the least dot((c + q) / 2, normalize(q - c)) over the other points'
+ * vectors q with |q - c|^2 > 1e-4. 1D: the distance to the nearer midpoint between the cell's
+ * point and its neighbours'. */
+inline float voronoi_distance_to_edge(const VoronoiParams* v, float4 coord) {
+    float4 cellf = floor(coord), inner = coord - cellf;
+    int4 cell = convert_int4(cellf), extent = voronoi_extent(v, 1);
+    if (v->dims == 1) {
+        float mid = voronoi_point(v, cell, (int4)(0)).w;
+        float left = voronoi_point(v, cell, (int4)(0, 0, 0, -1)).w;
+        float right = voronoi_point(v, cell, (int4)(0, 0, 0, 1)).w;
+        return fmin(fabs((mid + left) / 2.0f - inner.w), fabs((mid + right) / 2.0f - inner.w));
+    }
+    float4 closest = (float4)(0.0f);
+    float best = FLT_MAX;
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 q = voronoi_point(v, cell, offset) - inner;
+        float d = voronoi_dot(q, q);
+        if (d < best) {
+            best = d;
+            closest = q;
+        }
+    }
+    best = FLT_MAX;
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 q = voronoi_point(v, cell, offset) - inner;
+        float4 perpendicular = q - closest;
+        float len2 = voronoi_dot(perpendicular, perpendicular);
+        if (len2 > 0.0001f) {
+            best = fmin(best, voronoi_dot((closest + q) / 2.0f, perpendicular / sqrt(len2)));
+        }
+    }
+    return best;
+}
+
+/* Cycles' voronoi_n_sphere_radius: half the euclidean distance from the nearest feature point
+ * to the point nearest to it among the 3^d cells around the nearest point's cell. */
+inline float voronoi_n_sphere_radius(const VoronoiParams* v, float4 coord) {
+    float4 cellf = floor(coord), inner = coord - cellf;
+    int4 cell = convert_int4(cellf), extent = voronoi_extent(v, 1);
+    float4 closest = (float4)(0.0f);
+    int4 closest_offset = (int4)(0);
+    float best = FLT_MAX;
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        float4 point = voronoi_point(v, cell, offset);
+        float4 d = point - inner;
+        float d2 = v->dims == 1 ? fabs(d.w) : voronoi_dot(d, d);
+        if (d2 < best) {
+            best = d2;
+            closest = point;
+            closest_offset = offset;
+        }
+    }
+    best = FLT_MAX;
+    float4 nearest = (float4)(0.0f);
+    VORONOI_CELLS(extent) {
+        int4 offset = (int4)(oi, oj, ok, ou);
+        if (offset.x == 0 && offset.y == 0 && offset.z == 0 && offset.w == 0) continue;
+        float4 point = voronoi_point(v, cell, offset + closest_offset);
+        float4 d = closest - point;
+        float d2 = v->dims == 1 ? fabs(d.w) : voronoi_dot(d, d);
+        if (d2 < best) {
+            best = d2;
+            nearest = point;
+        }
+    }
+    float4 d = nearest - closest;
+    return (v->dims == 1 ? fabs(d.w) : sqrt(voronoi_dot(d, d))) / 2.0f;
+}
+
+/* One octave of feature F1, F2 or smooth F1 (smooth F1 with smoothness 0 is F1). */
+inline VoronoiOctave voronoi_octave(const VoronoiParams* v, float4 coord) {
+    if (v->feature == TEX_VORONOI_F2) return voronoi_f2(v, coord);
+    if (v->feature == TEX_VORONOI_SMOOTH_F1 && v->smoothness != 0.0f) {
+        return voronoi_smooth_f1(v, coord);
+    }
+    return voronoi_f1(v, coord);
+}
+
+/* Cycles' fractal Voronoi (Blender 4.0+): octaves i = 0..ceil(detail) at lacunarity^i times
+ * the coordinates, amplitudes roughness^i: distances and colors summed, positions (over the
+ * octave's scale) blended in by the amplitude; the octave past floor(detail) blended in by
+ * frac(detail); one octave where detail or roughness is 0. Normalized: the distance over the
+ * sum of amplitudes times the largest distance of the metric, the color over the sum. The
+ * position over the node's scale. */
+inline VoronoiOctave fractal_voronoi(const VoronoiParams* v, float4 coord, float node_scale) {
+    float amplitude = 1.0f, max_amplitude = 0.0f, scale = 1.0f;
+    VoronoiOctave out;
+    out.distance = 0.0f;
+    out.color = (float3)(0.0f);
+    out.position = (float4)(0.0f);
+    bool single = v->detail == 0.0f || v->roughness == 0.0f;
+    for (int i = 0; i <= ceil(v->detail); ++i) {
+        VoronoiOctave o = voronoi_octave(v, coord * scale);
+        if (single) {
+            max_amplitude = 1.0f;
+            out = o;
+            break;
+        }
+        if (i <= v->detail) {
+            max_amplitude += amplitude;
+            out.distance += o.distance * amplitude;
+            out.color += o.color * amplitude;
+            out.position = vmix4(out.position, o.position / scale, amplitude);
+            scale *= v->lacunarity;
+            amplitude *= v->roughness;
+        } else {
+            float rest = v->detail - floor(v->detail);
+            if (rest != 0.0f) {
+                max_amplitude = vmix(max_amplitude, max_amplitude + amplitude, rest);
+                out.distance = vmix(out.distance, out.distance + o.distance * amplitude, rest);
+                out.color = vmix3(out.color, out.color + o.color * amplitude, rest);
+                float4 position = vmix4(out.position, o.position / scale, amplitude);
+                out.position = vmix4(out.position, position, rest);
+            }
+        }
+    }
+    if (v->normalize) {
+        out.distance /= max_amplitude * v->max_distance;
+        out.color /= max_amplitude;
+    }
+    out.position = node_scale != 0.0f ? out.position / node_scale : (float4)(0.0f);
+    return out;
+}
+
+/* Cycles' fractal distance to edge: the least of the octaves' distances over their scales,
+ * each taken in by its amplitude (mix(d, min(d, d_i / scale), amplitude)), normalized by
+ * the same blend of (1 + randomness) / 2 over the scales. */
+inline float fractal_voronoi_edge(const VoronoiParams* v, float4 coord) {
+    float amplitude = 1.0f, max_amplitude = v->max_distance, scale = 1.0f, distance = 8.0f;
+    bool single = v->detail == 0.0f || v->roughness == 0.0f;
+    for (int i = 0; i <= ceil(v->detail); ++i) {
+        float d = voronoi_distance_to_edge(v, coord * scale);
+        if (single) {
+            distance = d;
+            break;
+        }
+        if (i <= v->detail) {
+            max_amplitude = vmix(max_amplitude, v->max_distance / scale, amplitude);
+            distance = vmix(distance, fmin(distance, d / scale), amplitude);
+            scale *= v->lacunarity;
+            amplitude *= v->roughness;
+        } else {
+            float rest = v->detail - floor(v->detail);
+            if (rest != 0.0f) {
+                float lerp_amplitude = vmix(max_amplitude, v->max_distance / scale, amplitude);
+                max_amplitude = vmix(max_amplitude, lerp_amplitude, rest);
+                float lerp_distance = vmix(distance, fmin(distance, d / scale), amplitude);
+                distance = vmix(distance, fmin(distance, lerp_distance), rest);
+            }
+        }
+    }
+    return v->normalize ? distance / max_amplitude : distance;
+}
+
+/* Cycles' Voronoi Texture (svm_node_tex_voronoi) of the vector v and w, both times scale:
+ * 1D takes w, 2D v.xy, 3D v, 4D (v, w). The output (mode >> 8) is the distance, the color,
+ * the position (x, y, z), its w, or the n-sphere radius. */
+inline float3 voronoi_texture(int mode, float3 p, float w, float scale, float detail,
+                              float roughness, float lacunarity, float smoothness, float exponent,
+                              float randomness) {
+    VoronoiParams v;
+    v.dims = mode & 7;
+    v.feature = (mode >> 3) & 7;
+    v.metric = (mode >> 6) & 3;
+    v.normalize = (mode & TEX_VORONOI_NORMALIZE) != 0;
+    v.detail = clamp(detail, 0.0f, 15.0f);
+    v.roughness = clamp(roughness, 0.0f, 1.0f);
+    v.lacunarity = lacunarity;
+    v.smoothness = clamp(smoothness / 2.0f, 0.0f, 0.5f);
+    v.exponent = exponent;
+    v.randomness = clamp(randomness, 0.0f, 1.0f);
+    p *= scale;
+    w *= scale;
+    float4 coord = v.dims == 1 ? (float4)(0.0f, 0.0f, 0.0f, w)
+                               : (float4)(p.x, p.y, v.dims > 2 ? p.z : 0.0f, v.dims > 3 ? w : 0.0f);
+    float m = 0.5f + 0.5f * v.randomness;
+    if (v.feature == TEX_VORONOI_EDGE) {
+        v.max_distance = m;
+        return (float3)(fractal_voronoi_edge(&v, coord));
+    }
+    if (v.feature == TEX_VORONOI_RADIUS) return (float3)(voronoi_n_sphere_radius(&v, coord));
+    float4 corner = v.dims == 1 ? (float4)(0.0f)
+                                : (float4)(m, m, v.dims > 2 ? m : 0.0f, v.dims > 3 ? m : 0.0f);
+    v.max_distance = (v.dims == 1 ? m : voronoi_metric(&v, corner, false)) *
+                     (v.feature == TEX_VORONOI_F2 ? 2.0f : 1.0f);
+    VoronoiOctave o = fractal_voronoi(&v, coord, scale);
+    switch ((mode >> 8) & 7) {
+    case TEX_VORONOI_OUT_COLOR: return o.color;
+    case TEX_VORONOI_OUT_POSITION: return o.position.xyz;
+    case TEX_VORONOI_OUT_W: return (float3)(o.position.w);
+    default: return (float3)(o.distance);
+    }
+}
+#endif /* HAS_TEX_VORONOI */
+
+#ifdef HAS_TEX_FRACTAL_NOISE
+/* Cycles' fractal noise types (kernel/svm/fractal_noise.h, 3D) of snoise at p, lacunarity^i p,
+ * ..., octaves i = 0..floor(detail) (the fractional rest of detail weighs one more, where
+ * the type has it). Multifractal: the product of (roughness^i snoise + 1). */
+inline float noise_multi_fractal(float3 p, float detail, float roughness, float lacunarity) {
+    float value = 1.0f, pwr = 1.0f;
+    for (int i = 0; i <= (int)detail; ++i) {
+        value *= pwr * cycles_snoise(p) + 1.0f;
+        pwr *= roughness;
+        p *= lacunarity;
+    }
+    float rest = detail - floor(detail);
+    if (rest != 0.0f) value *= rest * pwr * cycles_snoise(p) + 1.0f;
+    return value;
+}
+
+/* Hetero terrain: v = offset + snoise(p), then v += (snoise + offset) roughness^i v. */
+inline float noise_hetero_terrain(float3 p, float detail, float roughness, float lacunarity,
+                                  float offset) {
+    float pwr = roughness, value = offset + cycles_snoise(p);
+    p *= lacunarity;
+    for (int i = 1; i <= (int)detail; ++i) {
+        value += (cycles_snoise(p) + offset) * pwr * value;
+        pwr *= roughness;
+        p *= lacunarity;
+    }
+    float rest = detail - floor(detail);
+    if (rest != 0.0f) value += rest * ((cycles_snoise(p) + offset) * pwr * value);
+    return value;
+}
+
+/* Hybrid multifractal: the signals (snoise + offset) roughness^i summed with a weight that
+ * starts at 1, is capped at 1 and is multiplied by gain times each signal; stops once the
+ * weight is at most 0.001. */
+inline float noise_hybrid_multi_fractal(float3 p, float detail, float roughness,
+                                        float lacunarity, float offset, float gain) {
+    float pwr = 1.0f, value = 0.0f, weight = 1.0f;
+    for (int i = 0; (weight > 0.001f) && (i <= (int)detail); ++i) {
+        weight = fmin(weight, 1.0f);
+        float signal = (cycles_snoise(p) + offset) * pwr;
+        pwr *= roughness;
+        value += weight * signal;
+        weight *= gain * signal;
+        p *= lacunarity;
+    }
+    float rest = detail - floor(detail);
+    if (rest != 0.0f && weight > 0.001f) {
+        weight = fmin(weight, 1.0f);
+        value += rest * weight * ((cycles_snoise(p) + offset) * pwr);
+    }
+    return value;
+}
+
+/* Ridged multifractal: signals (offset - |snoise|)^2, each after the first times the weight
+ * clamp(gain times the previous signal, 0, 1), summed with amplitudes roughness^i (no
+ * fractional octave). */
+inline float noise_ridged_multi_fractal(float3 p, float detail, float roughness,
+                                        float lacunarity, float offset, float gain) {
+    float pwr = roughness, signal = offset - fabs(cycles_snoise(p));
+    signal *= signal;
+    float value = signal;
+    for (int i = 1; i <= (int)detail; ++i) {
+        p *= lacunarity;
+        float weight = clamp(signal * gain, 0.0f, 1.0f);
+        signal = offset - fabs(cycles_snoise(p));
+        signal *= signal;
+        signal *= weight;
+        value += signal * pwr;
+        pwr *= roughness;
+    }
+    return value;
+}
+
+/* Cycles' random_float3_offset, 100 + 100 u, rounded twice as Cycles' kernels round it (the
+ * product, then the sum: two statements, which the compiler does not fuse into one
+ * multiply-add, as it may noise_offset's one expression; a fused one is a float32 ulp off for
+ * some seeds, which the octaves' lacunarity^i multiplies). */
+inline float3 fractal_noise_offset(float seed) {
+    float3 u = (float3)((float)jenkins_hash2(as_uint(seed), as_uint(0.0f)),
+                        (float)jenkins_hash2(as_uint(seed), as_uint(1.0f)),
+                        (float)jenkins_hash2(as_uint(seed), as_uint(2.0f)));
+    u *= 1.0f / 4294967296.0f;
+    float3 t = u * 100.0f;
+    return 100.0f + t;
+}
+
+inline float noise_select(int type, float3 p, float detail, float roughness, float lacunarity,
+                          float offset, float gain, bool normalize) {
+    switch (type) {
+    case TEX_NOISE_MULTIFRACTAL: return noise_multi_fractal(p, detail, roughness, lacunarity);
+    case TEX_NOISE_RIDGED_MULTIFRACTAL:
+        return noise_ridged_multi_fractal(p, detail, roughness, lacunarity, offset, gain);
+    case TEX_NOISE_HYBRID_MULTIFRACTAL:
+        return noise_hybrid_multi_fractal(p, detail, roughness, lacunarity, offset, gain);
+    case TEX_NOISE_HETERO_TERRAIN:
+        return noise_hetero_terrain(p, detail, roughness, lacunarity, offset);
+    default: return noise_fbm(p, detail, roughness, lacunarity, normalize);
+    }
+}
+
+/* Cycles' 3D Noise Texture of any type (svm_node_tex_noise) at p (the vector times scale):
+ * detail clamped to [0, 15], roughness to >= 0 (lacunarity as given); a distortion k moves p
+ * by k (snoise(p + offset(0)), snoise(p + offset(1)), snoise(p + offset(2))); the color is
+ * (value, value at p + offset(3), value at p + offset(4)). */
+inline float3 fractal_noise_texture(int mode, float3 p, float detail, float roughness,
+                                    float lacunarity, float offset, float gain, float distortion) {
+    int type = mode & 7;
+    bool normalize = (mode & TEX_FRACTAL_NORMALIZE) != 0;
+    detail = clamp(detail, 0.0f, 15.0f);
+    roughness = fmax(roughness, 0.0f);
+    if (distortion != 0.0f) {
+        float3 d = (float3)(cycles_snoise(p + fractal_noise_offset(0.0f)),
+                            cycles_snoise(p + fractal_noise_offset(1.0f)),
+                            cycles_snoise(p + fractal_noise_offset(2.0f))) * distortion;
+        p += d; /* rounded apart, as Cycles' */
+    }
+    float value = noise_select(type, p, detail, roughness, lacunarity, offset, gain, normalize);
+    if (!(mode & TEX_FRACTAL_COLOR)) return (float3)(value);
+    float3 p3 = p + fractal_noise_offset(3.0f), p4 = p + fractal_noise_offset(4.0f);
+    return (float3)(value,
+                    noise_select(type, p3, detail, roughness, lacunarity, offset, gain, normalize),
+                    noise_select(type, p4, detail, roughness, lacunarity, offset, gain, normalize));
+}
+#endif /* HAS_TEX_FRACTAL_NOISE */
+
+#ifdef HAS_TEX_BLACKBODY
+/* Cycles' Blackbody (svm_math_blackbody_color_rec709, the scene linear space being Rec. 709):
+ * in 7 ranges of temperature from 800 K to 12000 K, r and g = a / t + b t + c and b = ((a t + b)
+ * t + c) t + d with the coefficients of Cycles' kernel/tables.h (blackbody_table_r, _g, _b;
+ * Apache-2.0, Blender Foundation); constant colors below 800 K and from 12000 K; clamped to
+ * >= 0. */
+__constant float blackbody_r[7][3] = {
+    {1.61919106e+03f, -2.05010916e-03f, 5.02995757e+00f},
+    {2.48845471e+03f, -1.11330907e-03f, 3.22621544e+00f},
+    {3.34143193e+03f, -4.86551192e-04f, 1.76486769e+00f},
+    {4.09461742e+03f, -1.27446582e-04f, 7.25731635e-01f},
+    {4.67028036e+03f, 2.91258199e-05f, 1.26703442e-01f},
+    {4.59509185e+03f, 2.87495649e-05f, 1.50345020e-01f},
+    {3.78717450e+03f, 9.35907826e-06f, 3.99075871e-01f}};
+__constant float blackbody_g[7][3] = {
+    {-4.88999748e+02f, 6.04330754e-04f, -7.55807526e-02f},
+    {-7.55994277e+02f, 3.16730098e-04f, 4.78306139e-01f},
+    {-1.02363977e+03f, 1.20223470e-04f, 9.36662319e-01f},
+    {-1.26571316e+03f, 4.87340896e-06f, 1.27054498e+00f},
+    {-1.42529332e+03f, -4.01150431e-05f, 1.43972784e+00f},
+    {-1.17554822e+03f, -2.16378048e-05f, 1.30408023e+00f},
+    {-5.00799571e+02f, -4.59832026e-06f, 1.09098763e+00f}};
+__constant float blackbody_b[7][4] = {
+    {5.96945309e-11f, -4.85742887e-08f, -9.70622247e-05f, -4.07936148e-03f},
+    {2.40430366e-11f, 5.55021075e-08f, -1.98503712e-04f, 2.89312858e-02f},
+    {-1.40949732e-11f, 1.89878968e-07f, -3.56632824e-04f, 9.10767778e-02f},
+    {-3.61460868e-11f, 2.84822009e-07f, -4.93211319e-04f, 1.56723440e-01f},
+    {-1.97075738e-11f, 1.75359352e-07f, -2.50542825e-04f, -2.22783266e-02f},
+    {-1.61997957e-13f, -1.64216008e-08f, 3.86216271e-04f, -7.38077418e-01f},
+    {6.72650283e-13f, -2.73078809e-08f, 4.24098264e-04f, -7.52335691e-01f}};
+inline float3 blackbody_color(float t) {
+    float3 c;
+    if (t >= 12000.0f) {
+        c = (float3)(0.8262954810464208f, 0.9945080501520986f, 1.566307710274283f);
+    } else if (t < 800.0f) {
+        c = (float3)(5.413294490189271f, -0.20319390035873933f, -0.0822535242887164f);
+    } else {
+        int i = t >= 6365.0f ? 6 : t >= 3315.0f ? 5 : t >= 1902.0f ? 4 : t >= 1449.0f ? 3
+              : t >= 1167.0f ? 2 : t >= 965.0f ? 1 : 0;
+        __constant float* r = blackbody_r[i];
+        __constant float* g = blackbody_g[i];
+        __constant float* b = blackbody_b[i];
+        float t_inv = 1.0f / t;
+        c = (float3)(r[0] * t_inv + r[1] * t + r[2], g[0] * t_inv + g[1] * t + g[2],
+                     ((b[0] * t + b[1]) * t + b[2]) * t + b[3]);
+    }
+    return fmax(c, 0.0f);
+}
+#endif /* HAS_TEX_BLACKBODY */
+
+#ifdef HAS_TEX_WAVELENGTH
+/* Cycles' Wavelength: the CIE 1931 color matching functions at lambda (nm), linear between
+ * the 81 rows of the table (380 to 780 nm by 5, image `table`; i = (int)((lambda - 380) / 5)
+ * truncates, so 375 to 380 nm extrapolates the first two rows, as Cycles' does), 0 outside
+ * [380, 780); times the XYZ to scene linear matrix m, over 2.52, clamped to >= 0. */
+inline float3 wavelength_color(const SceneData* scene, int table, __global const float* m,
+                               float lambda) {
+    float ii = (lambda - 380.0f) * (1.0f / 5.0f);
+    int i = (int)ii;
+    float3 xyz = (float3)(0.0f);
+    if (i >= 0 && i < 80) {
+        ii -= (float)i;
+        int offset = scene->texture_images[table].offset;
+        float3 a = scene->texels[offset + i].xyz, b = scene->texels[offset + i + 1].xyz;
+        xyz = a + ii * (b - a);
+    }
+    float3 rgb = (float3)((m[0] * xyz.x + m[1] * xyz.y) + m[2] * xyz.z,
+                          (m[3] * xyz.x + m[4] * xyz.y) + m[5] * xyz.z,
+                          (m[6] * xyz.x + m[7] * xyz.y) + m[8] * xyz.z);
+    return fmax(rgb * (1.0f / 2.52f), 0.0f);
+}
+#endif /* HAS_TEX_WAVELENGTH */
+
 /* ---- graphs ----------------------------------------------------------------------------- */
 
 /* The value of the texture graph whose root node is `root`, at surface point sf. */
@@ -814,6 +1430,40 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
         case TEX_SEPARATE: /* input: the color or vector */
             stack[top - 1] = (float3)(texture_separate(n->mode, stack[top - 1]));
             break;
+#ifdef HAS_TEX_VORONOI
+        case TEX_VORONOI: { /* inputs: vector, w, scale, detail, roughness, lacunarity,
+                               smoothness, exponent, randomness */
+            top -= 8;
+            stack[top - 1] = voronoi_texture(
+                n->mode, stack[top - 1], texture_value(stack[top]), texture_value(stack[top + 1]),
+                texture_value(stack[top + 2]), texture_value(stack[top + 3]),
+                texture_value(stack[top + 4]), texture_value(stack[top + 5]),
+                texture_value(stack[top + 6]), texture_value(stack[top + 7]));
+            break;
+        }
+#endif
+#ifdef HAS_TEX_FRACTAL_NOISE
+        case TEX_FRACTAL_NOISE: { /* inputs: vector, scale, detail, roughness, lacunarity,
+                                     offset, gain, distortion */
+            top -= 7;
+            float3 p = stack[top - 1] * texture_value(stack[top]);
+            stack[top - 1] = fractal_noise_texture(
+                n->mode, p, texture_value(stack[top + 1]), texture_value(stack[top + 2]),
+                texture_value(stack[top + 3]), texture_value(stack[top + 4]),
+                texture_value(stack[top + 5]), texture_value(stack[top + 6]));
+            break;
+        }
+#endif
+#ifdef HAS_TEX_BLACKBODY
+        case TEX_BLACKBODY: /* input: temperature (K) */
+            stack[top - 1] = blackbody_color(texture_value(stack[top - 1]));
+            break;
+#endif
+#ifdef HAS_TEX_WAVELENGTH
+        case TEX_WAVELENGTH: /* input: wavelength (nm) */
+            stack[top - 1] = wavelength_color(scene, n->image, q, texture_value(stack[top - 1]));
+            break;
+#endif
         default: stack[top++] = (float3)(0.0f); break;
         }
     }

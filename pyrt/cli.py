@@ -382,6 +382,7 @@ def render_command(args: argparse.Namespace) -> int:
         print(NOTHING_RENDERED, file=sys.stderr)
         return EXIT_INTERRUPTED
 
+    stats.texture_bytes = loaded.flat.texture_memory["total"]
     return _write_result(args, scene, result, outputs, adaptive, layers_asked, reference)
 
 
@@ -472,7 +473,8 @@ def _write_result(args, scene, result, outputs: list[Path], adaptive, layers_ask
         f"pyrt: {scene.camera.width}x{scene.camera.height}, {samples} in "
         f"{stats.seconds:.2f} s: {stats.msamples_per_second:.2f} Msamples/s; "
         f"{stats.dropped_samples} NaN/Inf samples dropped; scene {stats.flatten_seconds:.2f} s"
-        f"{' (cached)' if stats.scene_cached else ''}; kernel build {stats.build_seconds:.2f} s"
+        f"{' (cached)' if stats.scene_cached else ''}{_texture_note(stats.texture_bytes)}; "
+        f"kernel build {stats.build_seconds:.2f} s"
         f"{' (cached)' if stats.build_cached else ''}; wrote {', '.join(map(str, written))}{note}",
         file=sys.stderr,
     )
@@ -481,6 +483,16 @@ def _write_result(args, scene, result, outputs: list[Path], adaptive, layers_ask
 
         print(f"pyrt: {summary(stats.errors)}", file=sys.stderr)
     return EXIT_INTERRUPTED if stats.interrupted or interrupted else 0
+
+
+def _texture_note(size: int) -> str:
+    """The summary's note of the device memory a scene's textures take (none without)."""
+    if size <= 0:
+        return ""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if size >= scale:
+            return f"; textures {size / scale:.1f} {unit}"
+    return f"; textures {size} B"
 
 
 def denoise_command(args: argparse.Namespace) -> int:

@@ -497,6 +497,7 @@ def flatten(scene: Scene) -> FlatScene:
     )
     if textured:
         flags.add("HAS_TEXTURES")
+        flags |= scene.textures.kernel_flags  # the node types beyond the common ones
     flags |= light_flags(lights[:count])
     integ = scene.integrator
     flags.add(

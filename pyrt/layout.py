@@ -114,7 +114,9 @@ MATERIAL = np.dtype(
 # the nodes before it) and pushes its result. `mode` and `image` mean what the type says
 # (pyrt/textures.py); params: constant: its color; mapping: a 3x4 matrix, row major;
 # checker and marble: params[0] is the scale; fresnel: params[0] the ior; color ramp: `image`
-# is its element count; a TEX_RAMP_DATA record: two elements as (position, r, g, b, alpha).
+# is its element count; a TEX_RAMP_DATA record: two elements as (position, r, g, b, alpha);
+# wavelength: `image` is the CIE 1931 table (an image of 81 texels, x, y, z), params the XYZ to
+# RGB matrix, row major.
 TEXTURE_NODE = np.dtype(
     [
         ("type", I),  # TEX_*
@@ -246,6 +248,38 @@ TEX_CONSTANT, TEX_COORD, TEX_MAPPING, TEX_CHECKER, TEX_MARBLE, TEX_IMAGE = range
 # phase 3: Blender's Math node (its operand count in `image`: 1 to 3), White Noise, Wave and
 # Brick textures, Separate Color / XYZ
 TEX_MATH, TEX_WHITE_NOISE, TEX_WAVE, TEX_BRICK, TEX_SEPARATE = range(14, 19)
+# phase 4: the Voronoi Texture, the Noise Texture of any type with all its sockets as inputs
+# (Blender 4.1+'s noise types, and the old Musgrave Texture), Blackbody and Wavelength; each
+# compiled only where a scene has one (kernel flags HAS_TEX_VORONOI, HAS_TEX_FRACTAL_NOISE,
+# HAS_TEX_BLACKBODY, HAS_TEX_WAVELENGTH)
+TEX_VORONOI, TEX_FRACTAL_NOISE, TEX_BLACKBODY, TEX_WAVELENGTH = range(19, 23)
+# voronoi: mode = dimensions (1 to 4) | feature << 3 | metric << 6 | output << 8 | normalize
+TEX_VORONOI_F1, TEX_VORONOI_F2, TEX_VORONOI_SMOOTH_F1, TEX_VORONOI_EDGE, TEX_VORONOI_RADIUS = range(
+    5
+)
+(
+    TEX_VORONOI_EUCLIDEAN,
+    TEX_VORONOI_MANHATTAN,
+    TEX_VORONOI_CHEBYCHEV,
+    TEX_VORONOI_MINKOWSKI,
+) = range(4)
+(
+    TEX_VORONOI_OUT_DISTANCE,
+    TEX_VORONOI_OUT_COLOR,
+    TEX_VORONOI_OUT_POSITION,
+    TEX_VORONOI_OUT_W,
+    TEX_VORONOI_OUT_RADIUS,
+) = range(5)
+TEX_VORONOI_NORMALIZE = 1 << 11
+# fractal noise: mode = noise type | TEX_FRACTAL_COLOR | TEX_FRACTAL_NORMALIZE
+(
+    TEX_NOISE_FBM,
+    TEX_NOISE_MULTIFRACTAL,
+    TEX_NOISE_RIDGED_MULTIFRACTAL,
+    TEX_NOISE_HYBRID_MULTIFRACTAL,
+    TEX_NOISE_HETERO_TERRAIN,
+) = range(5)
+TEX_FRACTAL_COLOR, TEX_FRACTAL_NORMALIZE = 8, 16
 # math operations (mode & TEX_MATH_OP_MASK; textures.MATH_OPERATIONS names them) and use clamp
 (
     TEX_MATH_ADD,

@@ -184,6 +184,7 @@ class RenderStats:
     build_cached: bool = False
     flatten_seconds: float = 0.0  # loading and flattening (or reading the scene cache)
     scene_cached: bool = False  # the scene came from the scene cache (pyrt/scene_cache.py)
+    texture_bytes: int = 0  # the scene's textures on the device (FlatScene.texture_memory)
     dropped_samples: int = 0
     interrupted: bool = False
     device: str = ""

@@ -104,6 +104,26 @@ Cycles defines them; formulas at each function in kernels/textures.cl):
   rgb (default), xyz, hsv, hsl (Cycles' rgb_to_hsv / rgb_to_hsl), ``component`` red, green,
   blue (the exporter's socket names in every mode), or x, y, z / hue, saturation, value,
   lightness.
+
+Phase 4 (the Voronoi Texture, the Noise Texture's other types and the old Musgrave, Blackbody,
+Wavelength, as Cycles 5 defines them; formulas at each function in kernels/textures.cl; each
+compiles only where a scene has one: ``kernel_flags``):
+
+- ``voronoi``: ``dimensions`` 1 to 4, ``feature`` (VORONOI_FEATURES, the exporter's
+  feature.lower() with spaces), ``distance`` (the metric: VORONOI_METRICS), ``output``
+  (VORONOI_OUTPUTS, the socket's name; only those Blender's node shows for the feature and
+  dimensions), ``scale`` (5), ``randomness`` (1), ``smoothness`` (1), ``exponent`` (0.5),
+  ``w`` (0), ``vector`` (default generated); Blender 4's fractal inputs, which the exporter
+  does not write: ``detail`` (0), ``roughness`` (0.5), ``lacunarity`` (2), ``normalize``
+  (false). All sockets are inputs (numbers, colors as their luminance, or textures).
+- ``noise`` with ``noise type`` (NOISE_TYPES; Blender 4.1+'s noise_type) other than ``fbm``,
+  or with a textured ``lacunarity``: the fractal noise node, every socket an input (``scale``,
+  ``detail``, ``roughness``, ``lacunarity``, ``offset`` (0), ``gain`` (1), ``distortion``).
+- ``musgrave`` (Blender 4.0's node as the exporter writes it: ``fractal type``, ``scale``,
+  ``detail``, ``dimension``, ``lacunarity``, ``offset``, ``gain``, ``dimensions`` 3): the
+  fractal noise node and Math nodes, as Blender 4.1+'s versioning converts it (_musgrave).
+- ``blackbody`` (``temperature``, 1500) and ``wavelength`` (``wavelength``, 500): Cycles'
+  converters; the wavelength's CIE 1931 table (cie_1931_table) is an image of 81 texels.
 - NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
 
 Memory: ``FlatScene.texture_memory`` (pyrt/flatten.py) gives the bytes of texels, node
@@ -152,18 +172,18 @@ TEXTURE_TYPES = (
     "separate",
     "wave",
     "white noise",
+    "voronoi",
+    "musgrave",
+    "blackbody",
+    "wavelength",
     "brick",  # last: tests/test_bad_input.py expects the list to begin with checker
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
 NOT_YET_TYPES = (
-    "blackbody",
     "envmap",
     "light path",
-    "musgrave",
     "vertex colors",
-    "voronoi",
-    "wavelength",
     "wireframe",
 )
 BLEND_TYPES = {
@@ -283,6 +303,62 @@ SEPARATE_COMPONENTS = {
     "xyz": {"x": 0, "y": 1, "z": 2},
     "hsv": {"red": 0, "green": 1, "blue": 2, "hue": 0, "saturation": 1, "value": 2},
     "hsl": {"red": 0, "green": 1, "blue": 2, "hue": 0, "saturation": 1, "lightness": 2},
+}
+# the Voronoi Texture as the exporter writes it (node.feature.lower() with spaces, the metric
+# as "distance", the output socket's name lower-cased)
+VORONOI_FEATURES = {
+    "f1": layout.TEX_VORONOI_F1,
+    "f2": layout.TEX_VORONOI_F2,
+    "smooth f1": layout.TEX_VORONOI_SMOOTH_F1,
+    "distance to edge": layout.TEX_VORONOI_EDGE,
+    "n sphere radius": layout.TEX_VORONOI_RADIUS,
+}
+VORONOI_METRICS = {
+    "euclidean": layout.TEX_VORONOI_EUCLIDEAN,
+    "manhattan": layout.TEX_VORONOI_MANHATTAN,
+    "chebychev": layout.TEX_VORONOI_CHEBYCHEV,
+    "minkowski": layout.TEX_VORONOI_MINKOWSKI,
+}
+VORONOI_OUTPUTS = {
+    "distance": layout.TEX_VORONOI_OUT_DISTANCE,
+    "color": layout.TEX_VORONOI_OUT_COLOR,
+    "position": layout.TEX_VORONOI_OUT_POSITION,
+    "w": layout.TEX_VORONOI_OUT_W,
+    "radius": layout.TEX_VORONOI_OUT_RADIUS,
+}
+VORONOI_KEYS = {
+    "type",
+    "dimensions",
+    "feature",
+    "distance",
+    "output",
+    "normalize",
+    "scale",
+    "randomness",
+    "smoothness",
+    "exponent",
+    "detail",
+    "roughness",
+    "lacunarity",
+    "w",
+    "vector",
+    "mapping",
+}
+# the Noise Texture's types (Blender 4.1+'s noise_type, lower-cased with spaces) and the old
+# Musgrave Texture's (its musgrave_type, which the exporter writes as "fractal type")
+NOISE_TYPES = {
+    "fbm": layout.TEX_NOISE_FBM,
+    "multifractal": layout.TEX_NOISE_MULTIFRACTAL,
+    "ridged multifractal": layout.TEX_NOISE_RIDGED_MULTIFRACTAL,
+    "hybrid multifractal": layout.TEX_NOISE_HYBRID_MULTIFRACTAL,
+    "hetero terrain": layout.TEX_NOISE_HETERO_TERRAIN,
+}
+# the kernel code each node type needs beyond the common texture code (kernels/textures.cl)
+KERNEL_FLAGS = {
+    layout.TEX_VORONOI: "HAS_TEX_VORONOI",
+    layout.TEX_FRACTAL_NOISE: "HAS_TEX_FRACTAL_NOISE",
+    layout.TEX_BLACKBODY: "HAS_TEX_BLACKBODY",
+    layout.TEX_WAVELENGTH: "HAS_TEX_WAVELENGTH",
 }
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
@@ -506,11 +582,14 @@ class TextureTable:
         node.check_keys(
             {
                 "type",
+                "noise type",
                 "scale",
                 "detail",
                 "roughness",
                 "distortion",
                 "lacunarity",
+                "offset",
+                "gain",
                 "dimensions",
                 "normalize",
                 "output",
@@ -524,9 +603,15 @@ class TextureTable:
             node.child("dimensions").fail(
                 f"{dimensions}D noise is not supported yet (supported: 3)"
             )
-        mode = layout.TEX_NOISE_NORMALIZE * node.boolean("normalize", True)
-        mode |= layout.TEX_NOISE_COLOR * (_output(node, ("float", "color"), "color") == "color")
-        lacunarity = float(_vector3(node.child("lacunarity"))[0]) if node.has("lacunarity") else 2.0
+        kind = _choice(node, "noise type", "fbm", NOISE_TYPES, "noise type")
+        normalize = node.boolean("normalize", True)
+        color = _output(node, ("float", "color"), "color") == "color"
+        lacunarity = node.get("lacunarity")
+        if kind != "fbm" or (lacunarity is not None and lacunarity.is_dict()):
+            # Blender 4.1+'s other types (and a textured lacunarity): every socket an input
+            return self._fractal_noise(node, NOISE_TYPES[kind], normalize, color)
+        mode = layout.TEX_NOISE_NORMALIZE * normalize | layout.TEX_NOISE_COLOR * color
+        lacunarity = float(_vector3(lacunarity)[0]) if lacunarity is not None else 2.0
         depth = self._inputs(
             lambda: self._vector_input(node, "generated"),
             lambda: self._any_input(node, "scale", 5.0),
@@ -536,6 +621,208 @@ class TextureTable:
         )
         self._append(layout.TEX_NOISE, mode=mode, params=[lacunarity])
         return depth
+
+    def _fractal_noise(
+        self,
+        node: Node,
+        kind: int,
+        normalize: bool,
+        color: bool,
+        detail=None,
+        roughness=None,
+        lacunarity=None,
+    ) -> int:
+        """A Noise Texture of type ``kind`` with its sockets as inputs: the node's own, or for
+        detail, roughness and lacunarity the pushes given (the Musgrave Texture's versioned
+        inputs)."""
+        mode = kind | layout.TEX_FRACTAL_NORMALIZE * normalize | layout.TEX_FRACTAL_COLOR * color
+        depth = self._inputs(
+            lambda: self._vector_input(node, "generated"),
+            lambda: self._any_input(node, "scale", 5.0),
+            detail or (lambda: self._any_input(node, "detail", 2.0)),
+            roughness or (lambda: self._any_input(node, "roughness", 0.5)),
+            lacunarity or (lambda: self._any_input(node, "lacunarity", 2.0)),
+            lambda: self._any_input(node, "offset", 0.0),
+            lambda: self._any_input(node, "gain", 1.0),
+            lambda: self._any_input(node, "distortion", 0.0),
+        )
+        self._append(layout.TEX_FRACTAL_NOISE, mode=mode)
+        return depth
+
+    def _musgrave(self, node: Node) -> int:
+        """Blender 4.0's Musgrave Texture as Blender 4.1+ opens it (versioning_replace_musgrave
+        _texture_node): a Noise Texture of the same type, not normalized, with roughness =
+        lacunarity^-dimension, detail less 1 (capped at 14; ridged multifractal and hetero
+        terrain keep a detail below 1 and take 1 off only above it), and where the detail
+        is below 1 (fBm, multifractal, hybrid multifractal) the value times the detail
+        (multifractal: plus 1 - detail) at detail 0. The lacunarity and a dimension of a
+        number are kept above 1e-5; a textured one above -1e-5 (Blender's Maximum nodes)."""
+        node.check_keys(
+            {
+                "type",
+                "fractal type",
+                "scale",
+                "detail",
+                "dimension",
+                "lacunarity",
+                "offset",
+                "gain",
+                "dimensions",
+                "w",
+                "vector",
+                "mapping",
+            }
+        )
+        dimensions = node.integer("dimensions", 3)
+        if dimensions != 3:
+            node.child("dimensions").fail(
+                f"{dimensions}D musgrave is not supported yet (supported: 3)"
+            )
+        kind = _choice(node, "fractal type", "fbm", NOISE_TYPES, "fractal type")
+        peaks = kind in ("ridged multifractal", "hetero terrain")
+        detail, dimension, lacunarity = (
+            _socket_number(node, key, 2.0) for key in ("detail", "dimension", "lacunarity")
+        )
+
+        # pushes of the graph Blender's versioning makes (each returns the stack depth)
+        def linked(key):
+            return lambda: self._texture(node.child(key))
+
+        def const(value):
+            return lambda: self._const(value)
+
+        def math(operation, *operands, clamp=False):
+            return lambda: self._math_node(operation, *operands, clamp=clamp)
+
+        def clamp01(operand):
+            return lambda: self._clamp_node(operand, 0.0, 1.0)
+
+        scale = add = None  # the Math nodes after the value where the detail is below 1
+        if detail is None:
+            one_off = math("greater than", linked("detail"), const(1.0)) if peaks else const(1.0)
+            detail_in = math("minimum", math("subtract", linked("detail"), one_off), const(14.0))
+            if not peaks:
+                scale = clamp01(linked("detail"))
+                if kind == "multifractal":
+                    add = math("subtract", const(1.0), linked("detail"), clamp=True)
+        else:
+            if detail < 1.0 and not peaks:
+                scale = const(detail)
+                add = const(1.0 - detail) if kind == "multifractal" else None
+                detail = 0.0
+            elif detail >= 1.0:
+                detail = min(detail - 1.0, 14.0)
+            detail_in = const(detail)
+        if lacunarity is None:
+            lacunarity_in = math("maximum", linked("lacunarity"), const(-1e-5))
+        else:
+            lacunarity = max(lacunarity, 1e-5)
+            lacunarity_in = const(lacunarity)
+        if dimension is None:
+            minus = math(
+                "multiply", math("maximum", linked("dimension"), const(-1e-5)), const(-1.0)
+            )
+            roughness_in = math("power", lacunarity_in, minus)
+        elif lacunarity is None:
+            roughness_in = math("power", lacunarity_in, const(-max(dimension, 1e-5)))
+        else:  # in float32, as Blender's std::pow of floats
+            power = np.power(np.float32(lacunarity), np.float32(-max(dimension, 1e-5)))
+            roughness_in = const(float(power))
+
+        def value() -> int:
+            return self._fractal_noise(
+                node, NOISE_TYPES[kind], False, False, detail_in, roughness_in, lacunarity_in
+            )
+
+        if scale is not None:
+            value = math("multiply", value, scale)
+        if add is not None:
+            value = math("add", value, add)
+        return value()
+
+    def _const(self, value: float) -> int:
+        self._append(layout.TEX_CONSTANT, params=np.full(3, value))
+        return 1
+
+    def _math_node(self, operation: str, *pushes, clamp: bool = False) -> int:
+        """A Math node of the operands pushed (for the graphs pyrt builds itself)."""
+        depth = self._inputs(*pushes)
+        op, operands = MATH_OPERATIONS[operation]
+        assert operands == len(pushes)
+        self._append(layout.TEX_MATH, mode=op | layout.TEX_MATH_CLAMP * clamp, image=operands)
+        return depth
+
+    def _clamp_node(self, push, lo: float, hi: float) -> int:
+        depth = self._inputs(push, lambda: self._const(lo), lambda: self._const(hi))
+        self._append(layout.TEX_CLAMP)
+        return depth
+
+    def _voronoi(self, node: Node) -> int:
+        node.check_keys(VORONOI_KEYS)
+        dimensions = node.integer("dimensions", 3)
+        if not 1 <= dimensions <= 4:
+            node.child("dimensions").fail(f"dimensions must be 1, 2, 3 or 4, got {dimensions}")
+        feature = _choice(node, "feature", "f1", VORONOI_FEATURES, "voronoi feature")
+        metric = _choice(node, "distance", "euclidean", VORONOI_METRICS, "distance metric")
+        # the outputs Blender's node shows for the feature and dimensions
+        if feature == "distance to edge":
+            outputs = ["distance"]
+        elif feature == "n sphere radius":
+            outputs = ["radius"]
+        else:
+            outputs = ["distance", "color"]
+            outputs += ["position"] if dimensions != 1 else []
+            outputs += ["w"] if dimensions in (1, 4) else []
+        output = node.string("output", outputs[0]).lower()
+        if output not in VORONOI_OUTPUTS:
+            node.child("output").fail(
+                f"unknown output '{output}' (supported: {', '.join(VORONOI_OUTPUTS)})"
+            )
+        if output not in outputs:
+            node.child("output").fail(
+                f"a {dimensions}D '{feature}' voronoi has no '{output}' output (outputs: "
+                f"{', '.join(outputs)})"
+            )
+        mode = dimensions | VORONOI_FEATURES[feature] << 3 | VORONOI_METRICS[metric] << 6
+        mode |= VORONOI_OUTPUTS[output] << 8
+        mode |= layout.TEX_VORONOI_NORMALIZE * node.boolean("normalize", False)
+        depth = self._inputs(
+            (lambda: self._vector_input(node, "generated"))
+            if dimensions != 1
+            else (lambda: self._const(0.0)),  # 1D reads w alone
+            lambda: self._any_input(node, "w", 0.0),
+            lambda: self._any_input(node, "scale", 5.0),
+            lambda: self._any_input(node, "detail", 0.0),
+            lambda: self._any_input(node, "roughness", 0.5),
+            lambda: self._any_input(node, "lacunarity", 2.0),
+            lambda: self._any_input(node, "smoothness", 1.0),
+            lambda: self._any_input(node, "exponent", 0.5),
+            lambda: self._any_input(node, "randomness", 1.0),
+        )
+        self._append(layout.TEX_VORONOI, mode=mode)
+        return depth
+
+    def _blackbody(self, node: Node) -> int:
+        node.check_keys({"type", "temperature"})
+        depth = self._any_input(node, "temperature", 1500.0)
+        self._append(layout.TEX_BLACKBODY)
+        return depth
+
+    def _wavelength(self, node: Node) -> int:
+        node.check_keys({"type", "wavelength"})
+        depth = self._any_input(node, "wavelength", 500.0)
+        self._append(layout.TEX_WAVELENGTH, image=self._cie_table(), params=xyz_to_rec709())
+        return depth
+
+    def _cie_table(self) -> int:
+        """The CIE 1931 table of the wavelength nodes, as an image of 81 texels (x, y, z, 0)."""
+        key = ("<CIE 1931 2 degree observer>", True)
+        if key not in self.image_index:
+            self.image_index[key] = len(self.images)
+            table = np.zeros((1, 81, 4), np.float32)
+            table[0, :, :3] = cie_1931_table()
+            self.images.append(table)
+        return self.image_index[key]
 
     def _gradient(self, node: Node) -> int:
         node.check_keys({"type", "gradient type", "vector", "mapping"})
@@ -866,6 +1153,13 @@ class TextureTable:
     def texel_bytes(self) -> int:
         return sum(image.nbytes for image in self.images)
 
+    @property
+    def kernel_flags(self) -> set[str]:
+        """The kernel flags of the node types the scene's graphs use (KERNEL_FLAGS): a scene
+        without a Voronoi, fractal noise, Blackbody or Wavelength node compiles none of them."""
+        kinds = {int(record["type"]) for record in self.nodes}
+        return {flag for kind, flag in KERNEL_FLAGS.items() if kind in kinds}
+
 
 # Inputs each node type pops off the stack.
 _ARITY = {
@@ -888,6 +1182,10 @@ _ARITY = {
     layout.TEX_WAVE: 7,
     layout.TEX_BRICK: 10,
     layout.TEX_SEPARATE: 1,
+    layout.TEX_VORONOI: 9,
+    layout.TEX_FRACTAL_NOISE: 8,
+    layout.TEX_BLACKBODY: 1,
+    layout.TEX_WAVELENGTH: 1,
 }
 
 _PHASE2 = {
@@ -903,6 +1201,10 @@ _PHASE2 = {
     "wave": TextureTable._wave,
     "brick": TextureTable._brick,
     "separate": TextureTable._separate,
+    "voronoi": TextureTable._voronoi,
+    "musgrave": TextureTable._musgrave,
+    "blackbody": TextureTable._blackbody,
+    "wavelength": TextureTable._wavelength,
 }
 
 
@@ -921,6 +1223,41 @@ def _plain_number(node: Node, key: str, default: float) -> float:
     if value.is_dict():
         value.fail(f"'{key}' is a property of the node: give a number, not a texture")
     return float(_vector3(value)[0])
+
+
+def _socket_number(node: Node, key: str, default: float) -> float | None:
+    """A socket's number (a number, or the exporter's color of equal parts), None where it is
+    a texture."""
+    value = node.get(key)
+    if value is None:
+        return default
+    if value.is_dict():
+        constant = _constant(value)
+        return None if constant is None else float(constant[0])
+    return float(_vector3(value)[0])
+
+
+def cie_1931_table() -> np.ndarray:
+    """Cycles' table for the Wavelength node: the CIE 1931 2 degree standard observer's color
+    matching functions (x, y, z) from 380 to 780 nm by 5 nm, rounded to 4 decimals (equal to
+    Cycles' cie_color_match), as float32 (81, 3)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # colour warns about optional plotting dependencies
+        import colour
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    return np.round(cmfs[np.arange(380, 781, 5)], 4).astype(np.float32)
+
+
+def xyz_to_rec709() -> np.ndarray:
+    """CIE XYZ (D65) to linear Rec. 709, Blender's scene linear space: the inverse of the
+    normalized primary matrix of the Rec. 709 primaries and the D65 white (colour-science;
+    what Cycles takes from Blender's OpenColorIO config, to within 1e-7)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import colour
+    space = colour.RGB_COLOURSPACES["ITU-R BT.709"]
+    npm = colour.normalised_primary_matrix(space.primaries, space.whitepoint)
+    return np.linalg.inv(npm)
 
 
 def _vector3(node: Node) -> np.ndarray:

@@ -176,9 +176,9 @@ CASES = [
     ),
     Case(
         "an exporter texture node pyrt does not evaluate yet",
-        edit(set_in(("materials", 0, "color"), {"type": "voronoi", "scale": 5})),
+        edit(set_in(("materials", 0, "color"), {"type": "wireframe", "size": 0.01})),
         "materials[0].color.type",
-        "the 'voronoi' texture node is not supported yet",
+        "the 'wireframe' texture node is not supported yet",
     ),
     Case(
         "an exporter texture node not evaluated yet, nested in a mix factor",
@@ -200,11 +200,11 @@ CASES = [
         edit(
             set_in(
                 ("materials", 0, "color"),
-                {"type": "mix", "factor": {"type": "voronoi", "scale": 5}, "a": 0, "b": 1},
+                {"type": "mix", "factor": {"type": "light path"}, "a": 0, "b": 1},
             )
         ),
         "materials[0].color.factor.type",
-        "the 'voronoi' texture node is not supported yet",
+        "the 'light path' texture node is not supported yet",
         cli=False,
     ),
     Case(

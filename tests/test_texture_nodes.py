@@ -1,7 +1,9 @@
-"""Texture nodes of phase 3 (pyrt/textures.py, kernels/textures.cl): Blender's Math node (every
-operation, Cycles' safe functions at their edge cases, use clamp), White Noise, Wave, Brick and
-Separate, each evaluated on the device at sampled points (tests/test_textures.py evaluate) and
-compared with a numpy transcription of Cycles' definition; loading errors; texture memory."""
+"""Texture nodes of phases 3 and 4 (pyrt/textures.py, kernels/textures.cl): Blender's Math node
+(every operation, Cycles' safe functions at their edge cases, use clamp), White Noise, Wave,
+Brick and Separate; Voronoi, the Noise Texture's types and Musgrave, Blackbody and Wavelength;
+each evaluated on the device at sampled points (tests/test_textures.py evaluate) and compared
+with a numpy transcription of Cycles' definition where useful and with Cycles' own renders
+(tests/data/cycles_texture_nodes.npz); loading errors; texture memory; kernel flags."""
 
 from __future__ import annotations
 
@@ -616,15 +618,16 @@ def test_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -
     assert "\n" not in message.strip()
 
 
-@pytest.mark.parametrize("kind", ["voronoi", "musgrave", "blackbody", "wireframe"])
+@pytest.mark.parametrize("kind", ["wireframe", "light path", "vertex colors"])
 def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None:
     assert kind in NOT_YET_TYPES
     message = parse_error(textured_scene({"type": kind}), tmp_path)
     assert message.endswith(
         f"materials[0].color.type: the '{kind}' texture node is not supported yet"
     )
-    for done in ("math", "white noise", "wave", "brick", "separate"):
-        assert done not in NOT_YET_TYPES
+    done = ("math", "white noise", "wave", "brick", "separate", "voronoi", "musgrave")
+    for name in (*done, "blackbody", "wavelength"):
+        assert name not in NOT_YET_TYPES
 
 
 def test_texture_memory(tmp_path: Path) -> None:
@@ -822,3 +825,469 @@ def test_gradient_and_checker_against_cycles(tmp_path: Path) -> None:
         texture = {"type": "checker", "scale": scale, **colors, "vector": WORLD}
         got = evaluate(textured_scene(texture), tmp_path, q)
         assert np.array_equal(got, images[f"checker {k}"].reshape(-1, 3)), scale
+
+
+# --- phase 4: voronoi, the noise types and musgrave, blackbody, wavelength ----------------------
+W_OF_Q = {
+    "type": "math",
+    "operation": "multiply add",
+    "a": component("y"),
+    "b": 0.0625,
+    "c": component("x"),
+}  # the reference's w = qx + qy / 16
+
+
+def pcg_reference(dims: int, cells: np.ndarray) -> np.ndarray:
+    """Cycles' hash_pcg2d_i / 3d / 4d of integer cells (n, 4) as floats in [0, 1] (n, 4),
+    unused components 0: int32 arithmetic that wraps, arithmetic shifts."""
+    k = np.uint32(1664525)
+    with np.errstate(over="ignore"):
+        v = cells.astype(np.int64).astype(np.uint32) * k + np.uint32(1013904223)
+        x, y, z, w = (v[:, i].copy() for i in range(4))
+
+        def shift(a):
+            return a ^ (a.view(np.int32) >> 16).view(np.uint32)
+
+        if dims == 2:
+            x += y * k
+            y += x * k
+            x, y = shift(x), shift(y)
+            x += y * k
+            y += x * k
+            z[:] = 0
+            w[:] = 0
+        elif dims == 3:
+            for r in range(2):
+                if r:
+                    x, y, z = shift(x), shift(y), shift(z)
+                x += y * z
+                y += z * x
+                z += x * y
+            w[:] = 0
+        else:
+            for r in range(2):
+                if r:
+                    x, y, z, w = shift(x), shift(y), shift(z), shift(w)
+                x += y * w
+                y += z * x
+                z += x * y
+                w += y * z
+    h = np.column_stack([x, y, z, w]) & np.uint32(0x7FFFFFFF)
+    return h.view(np.int32).astype(f32) * f32(2.0**-31)
+
+
+def voronoi_metric_reference(d: np.ndarray, dims: int, metric: str, e: float) -> np.ndarray:
+    a = np.abs(d).astype(f32)
+    if metric == "manhattan":
+        return (a[:, 0] + a[:, 1]) + (a[:, 2] + a[:, 3])
+    if metric == "chebychev":
+        return np.maximum(np.maximum(a[:, 0], a[:, 1]), np.maximum(a[:, 2], a[:, 3]))
+    if metric == "minkowski":
+        powers = np.power(a, f32(e)) * (np.arange(4) < dims)
+        return np.power((powers[:, 0] + powers[:, 1]) + (powers[:, 2] + powers[:, 3]), f32(1 / e))
+    return np.sqrt(
+        (a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]) + (a[:, 2] * a[:, 2] + a[:, 3] * a[:, 3])
+    )
+
+
+def voronoi_reference(
+    p, dims, feature, metric="euclidean", exponent=0.5, randomness=1.0, scale=1.0
+):
+    """One octave of Cycles' Voronoi F1 or F2 in 2D-4D (p: (n, 4), its unused components 0)
+    in float32: (distance, color, position)."""
+    coord = (np.asarray(p, f32) * f32(scale)).astype(f32)
+    coord[:, dims:] = 0
+    cellf = np.floor(coord)
+    inner = coord - cellf
+    cell = cellf.astype(np.int64)
+    radius = [1 if axis < dims else 0 for axis in range(4)]
+    n = len(coord)
+    best = np.full((2, n), np.inf, f32)
+    off = np.zeros((2, n, 4), np.int64)
+    point = np.zeros((2, n, 4), f32)
+    for u in range(-radius[3], radius[3] + 1):
+        for k in range(-radius[2], radius[2] + 1):
+            for j in range(-radius[1], radius[1] + 1):
+                for i in range(-radius[0], radius[0] + 1):
+                    o = np.array([i, j, k, u])
+                    q = o.astype(f32) + pcg_reference(dims, cell + o) * f32(randomness)
+                    d = voronoi_metric_reference(q - inner, dims, metric, exponent)
+                    first = d < best[0]
+                    second = ~first & (d < best[1])
+                    for arr, new in ((best, d), (off, np.broadcast_to(o, (n, 4))), (point, q)):
+                        shape = (n,) + (1,) * (arr.ndim - 2)
+                        f, s = first.reshape(shape), second.reshape(shape)
+                        arr[1] = np.where(f, arr[0], np.where(s, new, arr[1]))
+                        arr[0] = np.where(f, new, arr[0])
+    r = 0 if feature == "f1" else 1
+    colour_cells = cell + off[r]
+    if dims == 2:
+        colour_cells[:, 2] = 0
+    color = pcg_reference(3 if dims == 2 else dims, colour_cells)[:, :3]
+    return best[r], color, (point[r] + cellf) / f32(scale)
+
+
+@pytest.mark.parametrize(
+    "dims, feature, metric",
+    [
+        (3, "f1", "euclidean"),
+        (3, "f2", "manhattan"),
+        (2, "f1", "chebychev"),
+        (2, "f2", "minkowski"),
+        (4, "f1", "euclidean"),
+        (3, "f1", "minkowski"),
+    ],
+)
+def test_voronoi_matches_a_numpy_transcription(tmp_path: Path, dims, feature, metric) -> None:
+    """F1 and F2 of 2D, 3D and 4D Voronoi against numpy (Cycles' PCG cell hashes, its metrics)
+    far from the origin on both sides (cells of +-60), its distance, color and position."""
+    rng = np.random.default_rng(dims * 7 + len(metric))
+    p = rng.uniform(-35, 35, (96, 3)).astype(f32)
+    assert np.all(np.floor(p * f32(1.7)).min(axis=0) < -50)
+    params = {
+        "dimensions": dims,
+        "feature": feature,
+        "distance": metric,
+        "exponent": 1.3,
+        "randomness": 0.85,
+        "scale": 1.7,
+        "vector": WORLD,
+        "w": component("z"),
+    }
+    # w is the point's z (4D: (x, y, z, z))
+    want = voronoi_reference(np.column_stack([p, p[:, 2]]), dims, feature, metric, 1.3, 0.85, 1.7)
+    for k, output in enumerate(("distance", "color", "position")):
+        got = evaluate(textured_scene({"type": "voronoi", **params, "output": output}), tmp_path, p)
+        expected = want[k][:, :3] if k else np.repeat(want[0][:, None], 3, axis=1)
+        assert np.allclose(got, expected, rtol=0, atol=2e-6), (output, np.abs(got - expected).max())
+
+
+def test_voronoi_of_a_regular_lattice(tmp_path: Path) -> None:
+    """Randomness 0 puts every feature point at its cell's corner, a regular lattice: with c the
+    scaled point and d = c - round(c), F1 is |d| (euclidean; manhattan in 2D: |d_x| + |d_y|;
+    1D: |d| of w) at the position round(c) / scale, normalized F1 |d| over its largest value
+    sqrt(3) / 2, the distance to the edge 1/2 - max |d_i|, the n-sphere radius 1/2."""
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-4, 4, (64, 3)).astype(f32)
+    scale = 3.0
+    c = (p * f32(scale)).astype(f32)
+    d = c - np.round(c)
+
+    def run(**params):
+        texture = {"type": "voronoi", "randomness": 0.0, "scale": scale, "vector": WORLD, **params}
+        return evaluate(textured_scene(texture), tmp_path, p)
+
+    f1 = run(feature="f1")[:, 0]
+    assert np.allclose(f1, np.linalg.norm(d, axis=1), atol=2e-6)
+    position = run(feature="f1", output="position")
+    assert np.allclose(position, np.round(c) / scale, atol=2e-6)
+    normalized = run(feature="f1", normalize=True)[:, 0]
+    assert np.allclose(normalized, np.linalg.norm(d, axis=1) / (np.sqrt(3) / 2), atol=4e-6)
+    edge = run(feature="distance to edge")[:, 0]
+    assert np.allclose(edge, 0.5 - np.abs(d).max(axis=1), atol=2e-6)
+    radius = run(feature="n sphere radius")[:, 0]
+    assert np.allclose(radius, 0.5, atol=1e-6)
+    manhattan = run(feature="f1", distance="manhattan", dimensions=2)[:, 0]
+    assert np.allclose(manhattan, np.abs(d[:, :2]).sum(axis=1), atol=2e-6)
+    # 1D: the distance to the nearest integer of w (here the point's x) times the scale
+    line = run(feature="f1", dimensions=1, w=component("x"))[:, 0]
+    assert np.allclose(line, np.abs(d[:, 0]), atol=2e-6)
+
+
+def test_voronoi_smooth_f1_of_smoothness_0_is_f1(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    p = rng.uniform(-3, 3, (48, 3)).astype(f32)
+
+    def run(**params):
+        texture = {"type": "voronoi", "scale": 2.0, "vector": WORLD, "output": "color", **params}
+        return evaluate(textured_scene(texture), tmp_path, p)
+
+    assert np.array_equal(run(feature="smooth f1", smoothness=0.0), run(feature="f1"))
+    smooth = run(feature="smooth f1", smoothness=1.0)
+    assert not np.array_equal(smooth, run(feature="f1"))
+
+
+def test_voronoi_against_cycles(tmp_path: Path) -> None:
+    """Every feature (F1, F2, smooth F1, distance to edge, n-sphere radius), every metric
+    (minkowski with exponents 1.5 and 0.8), randomness, fractal detail (fractional too),
+    roughness, lacunarity and normalize, in 1D, 2D, 3D and 4D, every output the node shows
+    (distance, color, position, w, radius), against Cycles' renders (Blender 5.0.1): within
+    1e-6 (float32 roundings of Cycles' SSE sums; no cell is picked differently)."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+    outputs = ("distance", "color", "position", "w", "radius")
+    checked = 0
+    for k, voronoi in enumerate(cases["voronois"]):
+        for output in outputs:
+            key = f"voronoi {k} {output}"
+            if key not in images:
+                continue
+            texture = {"type": "voronoi", **voronoi, "output": output, "vector": WORLD, "w": W_OF_Q}
+            got = evaluate(textured_scene(texture), tmp_path, q)
+            want = images[key].reshape(len(q), -1)
+            got = got[:, : want.shape[1]]
+            assert np.abs(got - want).max() <= 1e-6, (voronoi, output, np.abs(got - want).max())
+            assert want.std() > 0.01  # a pattern
+            checked += 1
+    assert checked == 66
+
+
+def test_noise_types_and_musgrave_against_cycles(tmp_path: Path) -> None:
+    """Blender 4.1+'s Noise Texture types (multifractal, ridged and hybrid multifractal,
+    hetero terrain; fBm without normalization; detail 0; distortion) with the color output,
+    and Blender 4.0's Musgrave Texture as Blender 5 opens it (a Noise Texture and the Math
+    nodes of its versioning, built the same way by the reference script), against Cycles'
+    renders. Within 1e-6 of max(1, |value|) without distortion; with it within 1e-4: the
+    distortion moves p by snoise's own roundings (Cycles' SSE Perlin orders its sums its own
+    way), which the octaves (lacunarity^i p) magnify. The plain fBm (the noise node of phase
+    2) keeps its 2e-4 (its color offsets are one float32 ulp off for seed 3, see
+    kernels/textures.cl fractal_noise_offset)."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+    for k, noise in enumerate(cases["noise types"]):
+        texture = {"type": "noise", **noise, "output": "color", "vector": WORLD}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        want = images[f"noise type {k}"].reshape(-1, 3)
+        if noise["noise type"] == "fbm":
+            tol = 2e-4
+        else:
+            tol = 1e-4 if noise.get("distortion", 0) else 1e-6
+        err = np.abs(got - want) / np.maximum(1, np.abs(want))
+        assert err.max() <= tol, (noise, err.max())
+        assert want.std() > 0.02
+    for k, musgrave in enumerate(cases["musgraves"]):
+        texture = {"type": "musgrave", **musgrave, "vector": WORLD}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        want = images[f"musgrave {k}"].ravel()
+        assert np.array_equal(got[:, 0], got[:, 1])
+        err = np.abs(got[:, 0] - want) / np.maximum(1, np.abs(want))
+        assert err.max() <= 1e-6, (musgrave, err.max())
+
+
+def test_blackbody_and_wavelength_against_cycles(tmp_path: Path) -> None:
+    """Blackbody at 308 K to 14692 K (every range of Cycles' fit and both constant ends) and
+    Wavelength at 352 to 808 nm (0 outside [380, 780), the extrapolation of 375 to 380 nm)
+    against Cycles' renders: blackbody within 1 float32 ulp (Cycles' fit coefficients), the
+    wavelength within 1e-6 (colour-science's CIE 1931 table and Rec. 709 matrix)."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+
+    def affine(a, b, c):  # a qx + b qy + c, exact on the grid
+        inner = {"type": "math", "operation": "multiply add", "a": component("x"), "b": a, "c": c}
+        return {
+            "type": "math",
+            "operation": "multiply add",
+            "a": component("y"),
+            "b": b,
+            "c": inner,
+        }
+
+    got = evaluate(
+        textured_scene({"type": "blackbody", "temperature": affine(7168.0, 256.0, 7500.0)}),
+        tmp_path,
+        q,
+    )
+    want = images["blackbody"].reshape(-1, 3)
+    assert np.all(np.abs(got - want) <= np.spacing(np.abs(want).astype(f32)))
+    got = evaluate(
+        textured_scene({"type": "wavelength", "wavelength": affine(224.0, 4.0, 580.0)}), tmp_path, q
+    )
+    want = images["wavelength"].reshape(-1, 3)
+    assert np.abs(got - want).max() <= 1e-6
+    assert np.count_nonzero(want.max(axis=1) == 0) > 20  # outside the table
+    lam = qy * f32(4) + (qx * f32(224) + f32(580))
+    assert np.any((lam > 375) & (lam < 380) & (want.max(axis=1) > 0))
+
+
+def test_blackbody_and_wavelength_defaults_and_tables(tmp_path: Path) -> None:
+    """Defaults (1500 K, 500 nm) against the closed forms; the CIE table is Cycles' (the CIE
+    1931 observer rounded to 4 decimals: 0.0014, 0.0000, 0.0065 at 380 nm; 0.0049, 0.3230,
+    0.2720 at 500 nm), an image of 81 texels counted in the texture memory."""
+    from pyrt.textures import cie_1931_table, xyz_to_rec709
+
+    table = cie_1931_table()
+    assert table.shape == (81, 3)
+    assert np.allclose(table[0], [0.0014, 0.0, 0.0065]) and np.allclose(
+        table[24], [0.0049, 0.3230, 0.2720]
+    )
+    got = evaluate(textured_scene({"type": "wavelength"}), tmp_path, np.zeros((1, 3)))[0]
+    assert np.allclose(got, np.maximum(xyz_to_rec709() @ table[24] / 2.52, 0), atol=1e-6)
+    got = evaluate(textured_scene({"type": "blackbody"}), tmp_path, np.zeros((1, 3)))[0]
+    t = 1500.0  # range 3 of Cycles' fit: t in [1449, 1902)
+    r = 4.09461742e03 / t - 1.27446582e-04 * t + 7.25731635e-01
+    g = -1.26571316e03 / t + 4.87340896e-06 * t + 1.27054498e00
+    b = ((-3.61460868e-11 * t + 2.84822009e-07) * t - 4.93211319e-04) * t + 1.56723440e-01
+    assert np.allclose(got, np.maximum([r, g, b], 0), rtol=1e-5, atol=1e-6)
+    flat = flatten(scene_from_dict(textured_scene({"type": "wavelength"}), tmp_path))
+    assert flat.texture_memory["texels"] == 81 * 16
+    assert "HAS_TEX_WAVELENGTH" in flat.flags
+
+
+def test_musgrave_of_textured_sockets_equals_its_numbers(tmp_path: Path) -> None:
+    """Blender's versioning makes Math nodes of a Musgrave's linked detail, dimension and
+    lacunarity; on constant inputs (a math node, which is not folded) that graph gives what the
+    numbers give (detail below and above 1, each type)."""
+    rng = np.random.default_rng(8)
+    p = rng.uniform(-2, 2, (40, 3)).astype(f32)
+
+    def linked(value):
+        return {"type": "math", "operation": "add", "a": value, "b": 0.0}
+
+    for kind in (
+        "fbm",
+        "multifractal",
+        "ridged multifractal",
+        "hybrid multifractal",
+        "hetero terrain",
+    ):
+        for detail in (0.6, 2.5):
+            numbers = {
+                "type": "musgrave",
+                "fractal type": kind,
+                "scale": 2.0,
+                "detail": detail,
+                "dimension": 1.2,
+                "lacunarity": 2.3,
+                "offset": 0.4,
+                "gain": 1.3,
+                "vector": WORLD,
+            }
+            want = evaluate(textured_scene(numbers), tmp_path, p)
+            for keys in (("detail",), ("dimension",), ("lacunarity",), ("dimension", "lacunarity")):
+                texture = {**numbers, **{key: linked(numbers[key]) for key in keys}}
+                got = evaluate(textured_scene(texture), tmp_path, p)
+                assert np.allclose(got, want, rtol=1e-5, atol=1e-6), (kind, detail, keys)
+
+
+def test_fbm_noise_of_a_textured_lacunarity(tmp_path: Path) -> None:
+    """The fBm noise of phase 2 takes its lacunarity as a number; a textured one goes through
+    the fractal noise node, which gives the same fBm (but for the color's offsets, rounded as
+    Cycles rounds them)."""
+    rng = np.random.default_rng(9)
+    p = rng.uniform(-2, 2, (40, 3)).astype(f32)
+    noise = {
+        "type": "noise",
+        "scale": 3.0,
+        "detail": 3.5,
+        "lacunarity": 2.2,
+        "output": "float",
+        "vector": WORLD,
+    }
+    want = evaluate(textured_scene(noise), tmp_path, p)
+    textured = {**noise, "lacunarity": {"type": "math", "operation": "add", "a": 2.2, "b": 0.0}}
+    flat = flatten(scene_from_dict(textured_scene(textured), tmp_path))
+    assert "HAS_TEX_FRACTAL_NOISE" in flat.flags
+    got = evaluate(textured_scene(textured), tmp_path, p)
+    assert np.allclose(got, want, rtol=0, atol=1e-6)
+
+
+def test_new_nodes_compile_only_where_used(tmp_path: Path) -> None:
+    """A scene compiles the code of a phase 4 node type only if it has one: its kernel flag
+    (and none of the others'); a textured scene without them has none."""
+    flags = {"HAS_TEX_VORONOI", "HAS_TEX_FRACTAL_NOISE", "HAS_TEX_BLACKBODY", "HAS_TEX_WAVELENGTH"}
+
+    def new_flags(texture):
+        return flatten(scene_from_dict(textured_scene(texture), tmp_path)).flags & flags
+
+    assert new_flags([0.5, 0.5, 0.5]) == set()
+    assert new_flags({"type": "checker"}) == set()
+    assert new_flags({"type": "noise", "detail": 3}) == set()
+    assert new_flags({"type": "wave", "distortion": 1.0}) == set()
+    assert new_flags({"type": "voronoi"}) == {"HAS_TEX_VORONOI"}
+    assert new_flags({"type": "noise", "noise type": "hetero terrain"}) == {"HAS_TEX_FRACTAL_NOISE"}
+    assert new_flags({"type": "musgrave"}) == {"HAS_TEX_FRACTAL_NOISE"}
+    mixed = {
+        "type": "mix",
+        "factor": {"type": "voronoi"},
+        "a": {"type": "blackbody"},
+        "b": {"type": "wavelength"},
+    }
+    assert new_flags(mixed) == {"HAS_TEX_VORONOI", "HAS_TEX_BLACKBODY", "HAS_TEX_WAVELENGTH"}
+
+
+def test_phase4_stack_depths(tmp_path: Path) -> None:
+    def depth(texture):
+        flat = flatten(scene_from_dict(textured_scene(texture), tmp_path))
+        return flat.defines["TEXTURE_STACK_SIZE"]
+
+    assert depth({"type": "voronoi"}) == 9
+    assert depth({"type": "voronoi", "randomness": component("x")}) == 9
+    assert depth({"type": "voronoi", "randomness": {"type": "math", "operation": "add"}}) == 10
+    assert depth({"type": "noise", "noise type": "multifractal"}) == 8
+    assert depth({"type": "musgrave", "detail": 0.5}) == 8  # (noise) * 0.5
+    assert depth({"type": "blackbody"}) == 1
+
+
+@pytest.mark.parametrize(
+    "texture, where, words",
+    [
+        ({"type": "voronoi", "dimensions": 5}, "color.dimensions", "1, 2, 3 or 4"),
+        ({"type": "voronoi", "feature": "f3"}, "color.feature", "unknown voronoi feature 'f3'"),
+        ({"type": "voronoi", "distance": "hamming"}, "color.distance", "unknown distance metric"),
+        ({"type": "voronoi", "output": "fac"}, "color.output", "unknown output 'fac'"),
+        (
+            {"type": "voronoi", "feature": "distance to edge", "output": "color"},
+            "color.output",
+            "a 3D 'distance to edge' voronoi has no 'color' output (outputs: distance)",
+        ),
+        (
+            {"type": "voronoi", "output": "w"},
+            "color.output",
+            "a 3D 'f1' voronoi has no 'w' output (outputs: distance, color, position)",
+        ),
+        (
+            {"type": "voronoi", "dimensions": 1, "output": "position"},
+            "color.output",
+            "outputs: distance, color, w",
+        ),
+        ({"type": "voronoi", "coloring": "cells"}, "color", "'coloring'"),
+        ({"type": "voronoi", "scale": {"type": "plasma"}}, "color.scale.type", "unknown texture"),
+        ({"type": "noise", "noise type": "simplex"}, "color.noise type", "unknown noise type"),
+        (
+            {"type": "noise", "noise type": "multifractal", "dimensions": 4},
+            "color.dimensions",
+            "4D noise is not supported yet",
+        ),
+        ({"type": "musgrave", "fractal type": "fbn"}, "color.fractal type", "unknown fractal type"),
+        ({"type": "musgrave", "dimensions": 2}, "color.dimensions", "2D musgrave"),
+        (
+            {"type": "musgrave", "detail": {"type": "plasma"}},
+            "color.detail.type",
+            "unknown texture",
+        ),
+        ({"type": "blackbody", "temperature": "hot"}, "color.temperature", "expected"),
+        ({"type": "wavelength", "color": 1}, "color", "'color'"),
+    ],
+)
+def test_phase4_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -> None:
+    message = parse_error(textured_scene(texture), tmp_path)
+    assert f"materials[0].{where}" in message and words in message, message
+    assert "\n" not in message.strip()
+
+
+def test_render_summary_reports_texture_memory(tmp_path: Path, capsys) -> None:
+    """``pyrt render``'s summary line gives the device memory of the scene's textures."""
+    from pyrt import cli
+
+    assert cli._texture_note(0) == ""
+    assert cli._texture_note(1296) == "; textures 1.3 kB"
+    assert cli._texture_note(512) == "; textures 512 B"
+    assert cli._texture_note(3 * 10**9) == "; textures 3.0 GB"
+    scene = {**textured_scene({"type": "wavelength"}), "sampler": {"samples": 1}}
+    scene["camera"] = {**CAMERA_SMALL}
+    path = tmp_path / "scene.json"
+    path.write_text(__import__("json").dumps(scene))
+    out = tmp_path / "out.exr"
+    assert cli.main(["render", str(path), "-o", str(out), "--no-progress", "--no-cache"]) == 0
+    memory = flatten(scene_from_dict(scene, tmp_path)).texture_memory["total"]
+    assert cli._texture_note(memory) in capsys.readouterr().err
+
+
+CAMERA_SMALL = {
+    "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+    "vertical fov": 30,
+    "resolution": [4, 4],
+}

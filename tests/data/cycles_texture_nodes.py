@@ -11,8 +11,12 @@ pixel's centre, q = (floor(N/2 P) + 1/2) / (N/2) (robust to Cycles' pixel jitter
 = 0 (zero divisors, negative and zero logarithms, integer and fractional powers of negative
 bases); White Noise, Wave, Brick, Noise (fBm, 3D) and Checker the vector (qx, qy, 0.3) (White
 Noise's w = qx), Gradient (1.3 qx, qy, 0.3); Separate Color the color ((qx + 1) / 2, (qy + 1)
-/ 2, 0.3). The parameters go into the file as JSON ("cases"), with Blender's version, so
-tests/test_texture_nodes.py builds the same nodes."""
+/ 2, 0.3); Voronoi the vector q and w = qx + qy / 16 (1D, 4D), every output its feature shows;
+the Noise Texture's types (and Musgrave, as Blender 5 opens it: musgrave() below) q;
+Blackbody the temperature 7500 + 7168 qx + 256 qy K, Wavelength 580 + 224 qx + 4 qy nm (exact
+in float32). The parameters go into the file as JSON ("cases"), with Blender's version, so
+tests/test_texture_nodes.py builds the same nodes. Regenerating keeps every earlier case's
+values bit for bit (checked when the phase 4 cases were added)."""
 
 import json
 import sys
@@ -61,6 +65,86 @@ NOISE_KEYS = ("scale", "detail", "roughness", "distortion", "lacunarity", "norma
 GRADIENTS = ["linear", "quadratic", "easing", "diagonal", "spherical", "quadratic sphere", "radial"]
 CHECKER_SCALES = [5.0, 3.0, 1.7]
 BRICK_COLORS = {"color1": [0.9, 0.3, 0.1], "color2": [0.1, 0.4, 0.8], "mortar": [0.05, 0.05, 0.02]}
+# Voronoi (pyrt's keys, the exporter's spelling; Blender's defaults where a key is absent:
+# scale 5, randomness 1, smoothness 1, exponent 0.5, detail 0, roughness 0.5, lacunarity 2,
+# normalize false, metric euclidean); 1D and 4D take w = qx + qy / 16
+VORONOIS = [
+    {"dimensions": 3, "feature": "f1", "distance": "euclidean", "scale": 5.0},
+    {"dimensions": 3, "feature": "f2", "distance": "manhattan", "scale": 3.0, "randomness": 0.8},
+    {"dimensions": 3, "feature": "smooth f1", "distance": "chebychev", "scale": 4.0,
+     "smoothness": 0.7},
+    {"dimensions": 3, "feature": "f1", "distance": "minkowski", "exponent": 1.5, "scale": 2.5,
+     "randomness": 0.6},
+    {"dimensions": 3, "feature": "distance to edge", "scale": 4.0, "randomness": 0.9},
+    {"dimensions": 3, "feature": "n sphere radius", "scale": 3.5},
+    {"dimensions": 3, "feature": "f1", "scale": 2.0, "detail": 2.5, "roughness": 0.6,
+     "lacunarity": 2.2, "normalize": True},
+    {"dimensions": 3, "feature": "f2", "scale": 2.0, "randomness": 0.7, "detail": 1.0,
+     "normalize": True},
+    {"dimensions": 3, "feature": "smooth f1", "scale": 3.0, "smoothness": 0.4, "detail": 1.7,
+     "lacunarity": 1.8},
+    {"dimensions": 3, "feature": "distance to edge", "scale": 2.0, "detail": 2.3,
+     "roughness": 0.55, "lacunarity": 2.1, "normalize": True},
+    {"dimensions": 2, "feature": "f1", "distance": "euclidean", "scale": 5.0},
+    {"dimensions": 2, "feature": "f2", "distance": "minkowski", "exponent": 0.8, "scale": 4.0},
+    {"dimensions": 2, "feature": "smooth f1", "distance": "manhattan", "scale": 3.0,
+     "randomness": 0.8},
+    {"dimensions": 2, "feature": "distance to edge", "scale": 5.0},
+    {"dimensions": 2, "feature": "n sphere radius", "scale": 4.0, "randomness": 0.7},
+    {"dimensions": 2, "feature": "f1", "distance": "chebychev", "scale": 3.0, "detail": 3.0,
+     "roughness": 0.7, "normalize": True},
+    {"dimensions": 1, "feature": "f1", "scale": 3.0},
+    {"dimensions": 1, "feature": "f2", "scale": 2.0, "randomness": 0.8},
+    {"dimensions": 1, "feature": "smooth f1", "scale": 4.0, "smoothness": 0.5},
+    {"dimensions": 1, "feature": "distance to edge", "scale": 3.0},
+    {"dimensions": 1, "feature": "n sphere radius", "scale": 5.0},
+    {"dimensions": 1, "feature": "f1", "scale": 2.0, "detail": 2.0, "normalize": True},
+    {"dimensions": 4, "feature": "f1", "distance": "euclidean", "scale": 2.0},
+    {"dimensions": 4, "feature": "f2", "distance": "manhattan", "scale": 2.5},
+    {"dimensions": 4, "feature": "smooth f1", "scale": 2.0, "smoothness": 0.6},
+    {"dimensions": 4, "feature": "distance to edge", "scale": 3.0},
+    {"dimensions": 4, "feature": "n sphere radius", "scale": 2.0},
+]  # fmt: skip
+VORONOI_SOCKETS = ("scale", "randomness", "smoothness", "exponent", "detail", "roughness",
+                   "lacunarity")  # fmt: skip
+# Noise Texture types of Blender 4.1+ (3D, color output)
+NOISE_TYPES = [
+    {"noise type": "multifractal", "scale": 3.0, "detail": 2.0, "roughness": 0.5},
+    {"noise type": "ridged multifractal", "scale": 2.5, "detail": 3.5, "roughness": 0.6,
+     "lacunarity": 2.1, "offset": 1.0, "gain": 2.0},
+    {"noise type": "hybrid multifractal", "scale": 2.0, "detail": 4.3, "roughness": 0.55,
+     "lacunarity": 1.9, "offset": 0.3, "gain": 1.5},
+    {"noise type": "hetero terrain", "scale": 4.0, "detail": 2.7, "roughness": 0.5,
+     "offset": 0.5},
+    {"noise type": "multifractal", "scale": 1.5, "detail": 5.5, "roughness": 0.4,
+     "lacunarity": 2.5, "distortion": 0.6},
+    {"noise type": "ridged multifractal", "scale": 3.0, "detail": 0.0, "offset": 0.8,
+     "gain": 1.0},
+    {"noise type": "hybrid multifractal", "scale": 3.0, "detail": 6.0, "roughness": 0.7,
+     "offset": 0.0, "gain": 0.5, "distortion": -0.3},
+    {"noise type": "fbm", "scale": 2.0, "detail": 3.0, "roughness": 0.5, "lacunarity": 3.0,
+     "normalize": False},
+]  # fmt: skip
+NOISE_TYPE_SOCKETS = ("scale", "detail", "roughness", "lacunarity", "offset", "gain", "distortion")
+# Blender 4.0's Musgrave Texture (3D) as pyrt reads the exporter's "musgrave" node; Blender
+# 4.1+ opens such a node as a Noise Texture (versioning_replace_musgrave_texture_node), which
+# musgrave() below builds the same way: the rendered reference is that Noise Texture's Fac
+MUSGRAVES = [
+    {"fractal type": "fbm", "scale": 3.0, "detail": 2.0, "dimension": 2.0, "lacunarity": 2.0},
+    {"fractal type": "multifractal", "scale": 2.5, "detail": 0.6, "dimension": 1.0,
+     "lacunarity": 2.0},
+    {"fractal type": "ridged multifractal", "scale": 2.0, "detail": 4.0, "dimension": 1.0,
+     "lacunarity": 2.2, "offset": 1.0, "gain": 2.0},
+    {"fractal type": "hybrid multifractal", "scale": 2.0, "detail": 3.5, "dimension": 0.5,
+     "lacunarity": 2.0, "offset": 0.7, "gain": 1.0},
+    {"fractal type": "hetero terrain", "scale": 3.0, "detail": 0.5, "dimension": 1.5,
+     "lacunarity": 1.8, "offset": 0.5},
+    {"fractal type": "fbm", "scale": 4.0, "detail": 0.4, "dimension": 0.0, "lacunarity": 2.0},
+    {"fractal type": "multifractal", "scale": 2.0, "detail": 17.0, "dimension": 0.8,
+     "lacunarity": 1.7},
+]  # fmt: skip
+MUSGRAVE_DEFAULTS = {"scale": 5.0, "detail": 2.0, "dimension": 2.0, "lacunarity": 2.0,
+                     "offset": 0.0, "gain": 1.0}  # fmt: skip
 
 
 def setup():
@@ -238,6 +322,87 @@ for mode in ("RGB", "HSV", "HSL"):
     for k in range(3):
         tree.links.new(node.outputs[k], joined.inputs[k])
     results[f"separate {mode.lower()}"] = render(joined.outputs[0])
+w = math("MULTIPLY_ADD", qy, 0.0625, qx)  # qx + qy / 16, exact
+for k, voronoi in enumerate(VORONOIS):
+    node = tree.nodes.new("ShaderNodeTexVoronoi")
+    node.voronoi_dimensions = f"{voronoi['dimensions']}D"
+    node.feature = voronoi["feature"].upper().replace(" ", "_")
+    node.distance = voronoi.get("distance", "euclidean").upper()
+    node.normalize = voronoi.get("normalize", False)
+    for key in VORONOI_SOCKETS:
+        if key in voronoi:
+            node.inputs[key.title()].default_value = voronoi[key]
+    if voronoi["dimensions"] != 1:
+        tree.links.new(q, node.inputs["Vector"])
+    if voronoi["dimensions"] in (1, 4):
+        tree.links.new(w, node.inputs["W"])
+    if voronoi["feature"] == "n sphere radius":
+        results[f"voronoi {k} radius"] = render(node.outputs["Radius"])[..., 0]
+        continue
+    results[f"voronoi {k} distance"] = render(node.outputs["Distance"])[..., 0]
+    if voronoi["feature"] == "distance to edge":
+        continue
+    results[f"voronoi {k} color"] = render(node.outputs["Color"])
+    if voronoi["dimensions"] != 1:
+        results[f"voronoi {k} position"] = render(node.outputs["Position"])
+    if voronoi["dimensions"] in (1, 4):
+        results[f"voronoi {k} w"] = render(node.outputs["W"])[..., 0]
+for k, noise in enumerate(NOISE_TYPES):
+    node = tree.nodes.new("ShaderNodeTexNoise")
+    node.noise_dimensions = "3D"
+    node.noise_type = noise["noise type"].upper().replace(" ", "_")
+    node.normalize = noise.get("normalize", True)
+    for key in NOISE_TYPE_SOCKETS:
+        if key in noise:
+            node.inputs[key.title()].default_value = noise[key]
+    tree.links.new(q, node.inputs["Vector"])
+    results[f"noise type {k}"] = render(node.outputs["Color"])
+
+
+def musgrave(params):
+    """The Noise Texture (and Math nodes) that Blender 4.1+ makes of a Musgrave Texture whose
+    inputs are not linked (versioning_replace_musgrave_texture_node): its Fac socket."""
+    m = {**MUSGRAVE_DEFAULTS, **params}
+    kind = m["fractal type"]
+    node = tree.nodes.new("ShaderNodeTexNoise")
+    node.noise_dimensions = "3D"
+    node.noise_type = kind.upper().replace(" ", "_")
+    node.normalize = False
+    tree.links.new(q, node.inputs["Vector"])
+    fac, detail = node.outputs["Fac"], m["detail"]
+    if detail < 1.0:
+        if kind not in ("ridged multifractal", "hetero terrain"):
+            fac = math("MULTIPLY", fac, detail)
+            if kind == "multifractal":
+                fac = math("ADD", fac, 1.0 - detail)
+            detail = 0.0
+    else:
+        detail = min(detail - 1.0, 14.0)
+    lacunarity = max(m["lacunarity"], 1e-5)
+    roughness = lacunarity ** -max(m["dimension"], 1e-5)
+    for key, value in (
+        ("scale", m["scale"]),
+        ("detail", detail),
+        ("roughness", roughness),
+        ("lacunarity", lacunarity),
+        ("offset", m["offset"]),
+        ("gain", m["gain"]),
+    ):
+        if key.title() in node.inputs:  # offset and gain only where the type has them
+            node.inputs[key.title()].default_value = value
+    return fac
+
+
+for k, params in enumerate(MUSGRAVES):
+    results[f"musgrave {k}"] = render(musgrave(params))[..., 0]
+blackbody = tree.nodes.new("ShaderNodeBlackbody")  # T = 7500 + 7168 qx + 256 qy, exact
+temperature = math("MULTIPLY_ADD", qy, 256.0, math("MULTIPLY_ADD", qx, 7168.0, 7500.0))
+tree.links.new(temperature, blackbody.inputs["Temperature"])
+results["blackbody"] = render(blackbody.outputs["Color"])
+wavelength = tree.nodes.new("ShaderNodeWavelength")  # 580 + 224 qx + 4 qy nm, exact
+nanometres = math("MULTIPLY_ADD", qy, 4.0, math("MULTIPLY_ADD", qx, 224.0, 580.0))
+tree.links.new(nanometres, wavelength.inputs["Wavelength"])
+results["wavelength"] = render(wavelength.outputs["Color"])
 cases = {
     "blender": bpy.app.version_string,
     "n": N,
@@ -247,6 +412,9 @@ cases = {
     "checker scales": CHECKER_SCALES,
     "noises": [dict(zip(NOISE_KEYS, n, strict=True)) for n in NOISES],
     "bricks": [{**dict(zip(BRICK_KEYS, b, strict=True)), **BRICK_COLORS} for b in BRICKS],
+    "voronois": VORONOIS,
+    "noise types": NOISE_TYPES,
+    "musgraves": MUSGRAVES,
 }
 np.savez_compressed(sys.argv[-1], cases=json.dumps(cases), **results)
 print("wrote", sys.argv[-1], "with Blender", bpy.app.version_string)
