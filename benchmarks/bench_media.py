@@ -1,12 +1,14 @@
 """Participating media: pyrt's volpath against Mitsuba 3's, and what media support costs scenes
 without media.
 
-    python benchmarks/bench_media.py cost [--before 689306d] [--repeats 7]
-        scenes without media, rendered in one process by the program of today's kernels and
-        by the program of the kernels at commit --before (git show), interleaved, median of
-        --repeats: scenes/cornell_diffuse.json (16 spp, the packet tracer) and the
-        1M-triangle render of bench_meshes.py (128x128, 16 spp, bundles); with the largest
-        pixel difference between the two images
+    python benchmarks/bench_media.py cost [--repeats 7]
+        scenes without media, rendered in one process by today's program and by the program
+        of today's kernel files without media.cl and volpath.cl (the media code outside them
+        is behind INTEGRATOR_VOLPATH and HAS_MEDIA), interleaved, median of --repeats:
+        scenes/cornell_diffuse.json (16 spp, the packet tracer) and the 1M-triangle render of
+        bench_meshes.py (128x128, 16 spp, bundles); with the largest pixel difference. (Until
+        the kernel files outgrew it, this compared against the kernels of commit 689306d,
+        from before media: 0.985 and 0.971 under load, at 54cde88 of this script.)
     python benchmarks/bench_media.py mitsuba [--spp 64] [--repeats 5]
         the smoke box and the glass sphere full of a scattering medium, pyrt against
         Mitsuba 3 llvm_ad_rgb volpath (2 threads each) at equal samples, interleaved
@@ -27,7 +29,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,50 +38,33 @@ os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM.s
 import numpy as np  # noqa: E402
 
 import pyrt  # noqa: E402
+import pyrt.layout  # noqa: E402
 import pyrt.program  # noqa: E402
 from pyrt import meshgen  # noqa: E402
-from pyrt.device import DeviceScene  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-# the kernel files as they were before media (pyrt/program.py at the --before commit)
-FILES_BEFORE_MEDIA = [f for f in pyrt.program.KERNEL_FILES if f not in ("media.cl", "volpath.cl")]
+WITHOUT_MEDIA = [f for f in pyrt.program.KERNEL_FILES if f not in ("media.cl", "volpath.cl")]
 
 
-def source_at(commit: str) -> str:
-    """The assembled program source with the kernels of `commit` (today's generated struct
-    header: the structs of that commit are a subset, of the same layout)."""
+def source_without_media() -> str:
+    """The assembled program source without the media kernel files."""
+    directory = pyrt.program.kernel_dir()
     parts = ["/* generated from pyrt/layout.py */\n" + pyrt.layout.c_declarations()]
-    for name in FILES_BEFORE_MEDIA:
-        text = subprocess.run(
-            ["git", "show", f"{commit}:kernels/{name}"],
-            cwd=ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
-        parts.append(f"/* ---- {name} ---- */\n" + text)
+    parts += [
+        f"/* ---- {name} ---- */\n" + (directory / name).read_text() for name in WITHOUT_MEDIA
+    ]
     return "\n".join(parts)
 
 
-def renderer_at(scene, commit: str) -> pyrt.Renderer:
-    """A Renderer whose kernel is built from the kernels of `commit`, which take the scene's
-    buffers without the media buffer (SCENE_ARGS before media)."""
-    source, upload = pyrt.program.program_source, DeviceScene.upload
-
-    def upload_without_media(context, flat):
-        args = list(upload(context, flat).args)
-        del args[9]  # pyrt/device.py DeviceScene.upload: media, the buffer after alias_index
-        return DeviceScene(args)
-
-    pyrt.program.program_source = lambda: source_at(commit)
-    DeviceScene.upload = upload_without_media
+def renderer_without_media(scene) -> pyrt.Renderer:
+    source = pyrt.program.program_source
+    pyrt.program.program_source = source_without_media
     try:
         return pyrt.Renderer(scene)
     finally:
         pyrt.program.program_source = source
-        DeviceScene.upload = upload
 
 
 def timed(renderer: pyrt.Renderer, spp: int) -> tuple[float, np.ndarray]:
@@ -90,7 +74,7 @@ def timed(renderer: pyrt.Renderer, spp: int) -> tuple[float, np.ndarray]:
     return time.perf_counter() - start, result.image
 
 
-def bench_cost(before: str, repeats: int) -> None:
+def bench_cost(repeats: int) -> None:
     from bench_meshes import mesh_scene
 
     scenes = {
@@ -103,10 +87,10 @@ def bench_cost(before: str, repeats: int) -> None:
             16,
         ),
     }
-    print(f"== scenes without media: today's kernels against those of {before}, one process ==")
+    print("== scenes without media: today's program against it without media.cl, volpath.cl ==")
     for label, (scene, spp) in scenes.items():
         after = pyrt.Renderer(scene)
-        old = renderer_at(scene, before)
+        old = renderer_without_media(scene)
         for r in (after, old):
             r.render(spp=1, seed=99)  # warm-up
         times: dict[str, list[float]] = {"before": [], "after": []}
@@ -253,14 +237,13 @@ def bench_equiangular(seconds: float, reference_spp: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("which", choices=["cost", "mitsuba", "equal-time", "equiangular"])
-    parser.add_argument("--before", default="689306d")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seconds", type=float, default=4.0)
     parser.add_argument("--reference-spp", type=int, default=4096)
     args = parser.parse_args()
     if args.which == "cost":
-        bench_cost(args.before, args.repeats)
+        bench_cost(args.repeats)
     elif args.which == "mitsuba":
         bench_mitsuba(args.spp, args.repeats)
     elif args.which == "equiangular":
