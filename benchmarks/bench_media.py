@@ -169,6 +169,17 @@ def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
     return float(np.mean((image - reference) ** 2 / (reference**2 + 1e-2)))
 
 
+def print_equal_time(results: dict, reference: np.ndarray) -> None:
+    """One line per contender of results[label] = (spp, seconds, image)."""
+    for label, (spp, took, image) in results.items():
+        print(
+            f"{label}: {spp} spp in {took:.2f} s, relMSE "
+            f"{rel_mse(image, reference):.5f}, image mean {np.round(image.mean(axis=(0, 1)), 4)}",
+            flush=True,
+        )
+    print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
+
+
 def bench_equal_time(seconds: float, reference_spp: int) -> None:
     scene = pyrt.load_scene(ROOT / "scenes" / "media_chromatic_smoke.json")
     renderer = pyrt.Renderer(scene)
@@ -196,13 +207,7 @@ def bench_equal_time(seconds: float, reference_spp: int) -> None:
         start = time.perf_counter()
         image = render(1)
         results[f"Mitsuba {integrator}"] = (spp, time.perf_counter() - start, image)
-    for label, (spp, took, image) in results.items():
-        print(
-            f"{label}: {spp} spp in {took:.2f} s, relMSE "
-            f"{rel_mse(image, reference):.5f}, image mean {np.round(image.mean(axis=(0, 1)), 4)}",
-            flush=True,
-        )
-    print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
+    print_equal_time(results, reference)
 
 
 def bench_equiangular(seconds: float, reference_spp: int) -> None:
@@ -225,13 +230,7 @@ def bench_equiangular(seconds: float, reference_spp: int) -> None:
     for label, renderer in renderers.items():
         result = renderer.render(seed=1, time_budget=seconds)
         results[label] = (result.stats.samples_per_pixel, result.stats.seconds, result.image)
-    for label, (spp, took, image) in results.items():
-        print(
-            f"{label}: {spp} spp in {took:.2f} s, relMSE "
-            f"{rel_mse(image, reference):.5f}, image mean {np.round(image.mean(axis=(0, 1)), 4)}",
-            flush=True,
-        )
-    print(f"reference mean {np.round(reference.mean(axis=(0, 1)), 4)}")
+    print_equal_time(results, reference)
 
 
 def main() -> None:
