@@ -1,17 +1,20 @@
 """The numerical stability stress matrix (issue 15): stiff and extreme scenes, each checked.
 
 The grid is data: ``CASES``, one ``Case`` per scene, each naming its group (conductors,
-dielectrics, media, lights, geometry, sampling), its parameters, and the check it is held to:
+dielectrics, media, textures, lights, geometry, sampling), its parameters, and the check it is
+held to:
 
 - ``closed form``: a per-pixel expectation computed here in float64 (numpy) from the camera's
   own rays (``FlatScene.camera``) averaged over the pixel's box filter: Fresnel terms, a
   quadrature of the GGX microfacet albedo, transmittance exp(-sigma d), irradiance of point,
-  spot, sun and polygon lights. Its own error (the pixel average with 2s x 2s points against
-  s x s, and the quadrature with 2n against n nodes) is an explicit slack, stated per case.
+  spot, sun and polygon lights, texel values, sRGB decoding, a checker's mean. Its own error
+  (the pixel average with 2s x 2s points against s x s, the quadrature with 2n against n
+  nodes, float32's resolution where a case depends on it) is an explicit slack, stated per
+  case.
 - ``furnace``: the closed form 1 of an albedo-1 scene under a uniform background of radiance 1.
 - ``neighbour``: a well-conditioned scene with the same expected image (the same medium in
-  null-collision form, the scene at scale 1 or at the origin, the mirror limit), rendered with
-  an independent seed.
+  null-collision form, the scene at scale 1 or at the origin, the mirror limit, a 1x1 image's
+  texel as a plain colour), rendered with an independent seed.
 - ``mitsuba``: Mitsuba 3 renders of the exported scene (pyrt.compare), K seeds.
 - ``unsupported``: a feature pyrt lacks; the check is that loading fails with one line.
 
@@ -60,7 +63,7 @@ from .scene import Scene, parse_scene
 
 ALPHA = 1e-3  # chance that a correct renderer fails one case (normal approximation)
 ROUNDING = 1e-5  # relative float32 accumulation error allowed on every block mean
-GROUPS = ("conductors", "dielectrics", "media", "lights", "geometry", "sampling")
+GROUPS = ("conductors", "dielectrics", "media", "textures", "lights", "geometry", "sampling")
 # The define that breaks the estimator for the negative control (kernels/bsdf.cl): never set
 # by pyrt/flatten.py, only passed by run_case(..., extra_flags=...) from the tests.
 BROKEN_BSDF_WEIGHT = "TEST_BROKEN_BSDF_WEIGHT"
@@ -689,7 +692,158 @@ def media_cases() -> list[Case]:
             spp=32, seed=3, ci=ci, energy_bound=1.0,
             neighbour=lambda _d, m=twin, b=bounces: medium_furnace(m, max_bounces=b),
             neighbour_spp=32))  # fmt: skip
+    for eye_x, ci in ((-4.0, True), (4.0, False)):
+        first = "A" if eye_x < 0 else "B"
+        cases.append(Case(
+            f"media coincident boxes, {first} first", "media",
+            {"sigma A": TWO_SIGMA[0], "sigma B": TWO_SIGMA[1], "shared face": "x = 0",
+             "view": f"+x from {first}" if eye_x < 0 else f"-x from {first}"}, "closed form",
+            "E exp(-(sigma_A + sigma_B) / |d_x|): two absorbing boxes sharing a face, seen "
+            "through both (tests/test_media.py test_coincident_boxes)",
+            lambda d, x=eye_x: _coincident_boxes_scene(d, x), spp=16, seed=3, ci=ci,
+            energy_bound=EMISSION, expected=_coincident_boxes_expectation))  # fmt: skip
+    cases.append(Case(
+        "media box on a mirror floor", "media",
+        {"sigma": TWO_SIGMA[0], "floor": "mirror", "R": MIRROR_R}, "closed form",
+        "R E exp(-2 sigma / |cos|): the box's bottom face on a mirror floor, passed twice "
+        "(tests/test_media.py test_box_on_a_mirror_floor)",
+        _box_on_mirror_scene, spp=16, seed=3, ci=True, energy_bound=EMISSION,
+        expected=_box_on_mirror_expectation))  # fmt: skip
+    cases.append(Case(
+        "media box on a diffuse floor", "media",
+        {"sigma": TWO_SIGMA[0], "floor": "diffuse", "rho": RHO, "light": "point"},
+        "closed form",
+        "rho/pi I cos / r^2 exp(-sigma (1/cos_light + 1/cos_view)): next-event estimation "
+        "from the box's bottom face on the floor (tests/test_media.py "
+        "test_box_on_a_diffuse_floor)",
+        _box_on_diffuse_scene, spp=16, seed=3, ci=False, expected=_box_on_diffuse_expectation,
+    ))  # fmt: skip
     return cases
+
+
+# Two absorbing media (tests/test_media.py TWO_MEDIA) for the coincident boundaries: two boxes
+# sharing the face x = 0, and box A standing on a floor (its bottom face on the floor's plane).
+TWO_SIGMA = ([0.3, 0.6, 1.2], [1.0, 0.1, 0.5])
+MIRROR_R = 0.8
+BOX_LIGHT_POWER, BOX_LIGHT_HEIGHT = 60.0, 3.0
+
+
+def _two_media() -> list[dict]:
+    return [{"name": n, "type": "homogeneous", "albedo": 0, "total": s}
+            for n, s in zip("ab", TWO_SIGMA, strict=True)]  # fmt: skip
+
+
+def _two_shells() -> list[dict]:
+    return [{"name": f"shell {n}", "type": "transparent", "interior medium": n} for n in "ab"]
+
+
+def _coincident_boxes_scene(directory: Path, eye_x: float) -> dict:
+    """Boxes A = [-1, 0] x [-1, 1]^2 and B = [0, 1] x [-1, 1]^2, seen along x from eye_x
+    (16 degrees: every ray passes both boxes' full length) in front of an emitter at x =
+    -3 sign(eye_x) facing the camera."""
+    a = box_obj(directory / "a.obj", (-1, -1, -1), (0, 1, 1))
+    b = box_obj(directory / "b.obj", (0, -1, -1), (1, 1, 1))
+    side = 1.0 if eye_x < 0 else -1.0
+    return {
+        "camera": _camera((eye_x, 0, 0), (0, 0, 0), fov=16, res=16),
+        "background": 0,
+        "integrator": {"type": "volpath", "max bounces": 64, "russian roulette": False},
+        "media": _two_media(),
+        # the mirror floor's metal, unused here: these and the floor cases share one program
+        "materials": [{"name": "panel", "type": "emission", "color": EMISSION}, *_two_shells(),
+                      {"name": "unused mirror", "type": "metal", "color": MIRROR_R,
+                       "roughness": 0}],
+        "surfaces": [
+            {"type": "mesh", "filename": a, "material": "shell a"},
+            {"type": "mesh", "filename": b, "material": "shell b"},
+            {"type": "quad", "size": 20, "material": "panel",
+             "transform": [{"rotate": [-90 * side, 0, 1, 0]}, {"translate": [3 * side, 0, 0]}]},
+        ],
+    }  # fmt: skip
+
+
+def _float_sigma(i: int) -> np.ndarray:
+    return np.asarray(TWO_SIGMA[i], np.float32).astype(np.float64)
+
+
+def _coincident_boxes_expectation(camera):
+    sigma = _float_sigma(0) + _float_sigma(1)
+
+    def radiance(o, d):
+        return EMISSION * np.exp(-sigma / np.abs(d[:, :1]))
+
+    def float_error(o, d):  # 3 faces placed by float32 (|p| <= 5, 1.2e-7 each), along 1/|d_x|
+        return radiance(o, d) * sigma * 3 * 5 * 1.2e-7 / np.abs(d[:, :1])
+
+    image, slack = pixel_average(camera, radiance, 2)
+    extra, _ = pixel_average(camera, float_error, 1)
+    return Expectation(image, slack + extra)
+
+
+def _box_on_floor_scene(directory: Path, floor: dict, light: dict) -> dict:
+    """tests/test_media.py box_on_floor_scene: box A = [-1, 1]^2 x [0, 1] standing on a
+    floor at z = 0, seen from (0, 0, 5) looking down (8 degrees: every ray passes the box's
+    top and meets the floor where the box's bottom is)."""
+    box = box_obj(directory / "box.obj", (-1, -1, 0), (1, 1, 1))
+    return {
+        "camera": _camera((0, 0, 5), (0, 0, 0), fov=8, res=12),
+        "background": 0,
+        "integrator": {"type": "volpath", "max bounces": 64, "russian roulette": False},
+        "media": _two_media()[:1],
+        "materials": [_two_shells()[0], {"name": "floor", **floor},
+                      {"name": "panel", "type": "emission", "color": EMISSION}],
+        "surfaces": [{"type": "mesh", "filename": box, "material": "shell a"},
+                     {"type": "quad", "size": 20, "material": "floor"}, light],
+    }  # fmt: skip
+
+
+def _box_on_mirror_scene(directory: Path) -> dict:
+    """A mirror floor (darts' metal, roughness 0) under the box, an emitter of radiance E
+    facing down at height 6 above the camera."""
+    sky = {"type": "quad", "size": 40, "material": "panel",
+           "transform": [{"rotate": [180, 1, 0, 0]}, {"translate": [0, 0, 6]}]}  # fmt: skip
+    return _box_on_floor_scene(directory, {"type": "metal", "color": MIRROR_R, "roughness": 0}, sky)
+
+
+def _box_float_error(o, d, value):
+    """float32's placement of the faces and hit points (|p| <= 6, 1.2e-7 each; 4 crossings)
+    along 1/|cos|, times sigma."""
+    return value * _float_sigma(0) * 4 * 6 * 1.2e-7 * 2 / np.abs(d[:, 2:3])
+
+
+def _box_on_mirror_expectation(camera):
+    sigma = _float_sigma(0)
+    r = float(np.float32(MIRROR_R))
+
+    def radiance(o, d):
+        return r * EMISSION * np.exp(-2 * sigma / np.abs(d[:, 2:3]))
+
+    image, slack = pixel_average(camera, radiance, 2)
+    extra, _ = pixel_average(camera, lambda o, d: _box_float_error(o, d, radiance(o, d)), 1)
+    return Expectation(image, slack + extra)
+
+
+def _box_on_diffuse_scene(directory: Path) -> dict:
+    light = {"type": "point light", "power": BOX_LIGHT_POWER,
+             "transform": {"translate": [0, 0, BOX_LIGHT_HEIGHT]}}  # fmt: skip
+    return _box_on_floor_scene(directory, {"type": "diffuse", "color": RHO}, light)
+
+
+def _box_on_diffuse_expectation(camera):
+    sigma = _float_sigma(0)
+    intensity = float(np.float32(BOX_LIGHT_POWER)) / (4 * math.pi)
+
+    def radiance(o, d):
+        x = o + d * (-o[2] / d[:, 2:3])  # the floor point, z = 0
+        to_light = np.array([0.0, 0.0, BOX_LIGHT_HEIGHT]) - x
+        r2 = np.sum(to_light * to_light, axis=-1, keepdims=True)
+        cos_light = to_light[:, 2:3] / np.sqrt(r2)
+        depth = sigma * (1 / cos_light + 1 / np.abs(d[:, 2:3]))
+        return RHO / math.pi * intensity * cos_light / r2 * np.exp(-depth)
+
+    image, slack = pixel_average(camera, radiance, 2)
+    extra, _ = pixel_average(camera, lambda o, d: _box_float_error(o, d, radiance(o, d)), 1)
+    return Expectation(image, slack + extra)
 
 
 # -- lights: a diffuse floor (albedo 0.5, z = 0) seen from above, background 0 -------------------
@@ -922,6 +1076,303 @@ def light_cases() -> list[Case]:
             lambda _d, n=count: floor_scene(_many_lights(n)[0], res=16), spp=64, seed=4, ci=ci,
             sample_range=RHO / math.pi * 4 * POWER / (4 * math.pi) / 1.5**2,
             expected=_many_expectation(count)))  # fmt: skip
+    return cases
+
+
+# -- textures: a textured diffuse floor (a quad of side TEX_SIZE at z = 0) under the sun -------
+#
+# The camera looks straight down from TEX_HEIGHT and sees exactly the quad (its uv, the quad's
+# generated x and y, span [0, 1] over the image), so pixel edges are uv multiples of 1 /
+# TEX_RES and texel edges of images up to TEX_RES texels wide lie on pixel edges: each pixel
+# then sees one texel and is deterministic (the sun is sampled exactly; the BSDF sample sees
+# the black sky). A pixel is albedo / pi E cos(30 deg).
+
+TEX_SIZE, TEX_HEIGHT, TEX_RES = 4.0, 3.0, 32
+TEX_FOV = math.degrees(2.0 * math.atan(0.5 * TEX_SIZE / TEX_HEIGHT))
+SUN_SCALE = 3.0 * SUN_COS / math.pi  # albedo 1 under _sun(0) seen from anywhere
+# Declared in every textured scene and used by none, so that the textured cases compile one
+# program: the normal-map code (HAS_NORMAL_MAPS) and the deepest graph (TEXTURE_STACK_SIZE).
+TEXTURE_PALETTE = [
+    {
+        "name": "unused normal map",
+        "type": "normal map",
+        "normals": {"type": "checker", "color1": [0.5, 0.5, 1.0], "color2": [0.6, 0.5, 0.9]},
+        "nested": {
+            "type": "diffuse",
+            "color": {
+                "type": "mix",
+                "factor": {"type": "checker"},
+                "a": {"type": "checker"},
+                "b": 0.5,
+            },
+        },
+    },
+]
+
+
+def texture_floor(color, res=TEX_RES, offset=(0.0, 0.0, 0.0), material=None) -> dict:
+    """The quad (material ``floor``: diffuse of ``color``, or ``material``) under _sun(0)."""
+    o = np.asarray(offset, np.float64)
+    floor = material or {"type": "diffuse", "color": color}
+    return {
+        "camera": _camera(o + [0.0, 0.0, TEX_HEIGHT], o, fov=TEX_FOV, res=res),
+        "background": 0,
+        "integrator": {"type": "path tracer mis", "max bounces": 4, "russian roulette": False},
+        "materials": [{"name": "floor", **floor}, *TEXTURE_PALETTE],
+        "surfaces": [{"type": "quad", "size": TEX_SIZE, "material": "floor",
+                      "transform": {"translate": o.tolist()}}, _sun(0.0)],
+    }  # fmt: skip
+
+
+def floor_uv(o: np.ndarray, d: np.ndarray, offset=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, ...]:
+    """(hit mask, u, v) of rays on the textured quad (its generated x, y)."""
+    c = np.asarray(offset, np.float64)
+    hit, p = rect_hit(o - c, d, 0.0, 0.5 * TEX_SIZE)
+    return hit, (p[:, 0] / TEX_SIZE + 0.5), (p[:, 1] / TEX_SIZE + 0.5)
+
+
+def texel_lookup(texels: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Closest-texel lookup with repeat, as kernels/textures.cl image_lookup: texels (H, W, 3)
+    in file order (row 0 the top), texel (i, j) covers [i / W, (i + 1) / W) x [j / H, ...)
+    with j = 0 the bottom row."""
+    h, w = texels.shape[:2]
+    i = np.floor(u * w).astype(np.int64) % w
+    j = np.floor(v * h).astype(np.int64) % h
+    return texels[h - 1 - j, i]
+
+
+def textured_floor_expectation(albedo: Callable[[np.ndarray, np.ndarray], np.ndarray], sub=2,
+                               slack: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                               ) -> Callable[[np.ndarray], Expectation]:  # fmt: skip
+    """SUN_SCALE times albedo(u, v) (N, 3) where rays hit the quad, 0 elsewhere; ``slack(u, v)``
+    (N, 3) is the albedo's own error bound per ray (float32's, stated per case)."""
+
+    def per_ray(fn):
+        def value(o, d):
+            hit, u, v = floor_uv(o, d)
+            out = np.zeros((len(d), 3))
+            if hit.any():
+                out[hit] = SUN_SCALE * fn(u[hit], v[hit])
+            return out
+
+        return value
+
+    def expected(camera):
+        image, err = pixel_average(camera, per_ray(albedo), sub)
+        if slack is not None:
+            extra, _ = pixel_average(camera, per_ray(slack), sub)
+            err = err + extra
+        return Expectation(image, err)
+
+    return expected
+
+
+def srgb_eotf(encoded: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1's sRGB decoding, written out (not pyrt's colour-science call)."""
+    c = np.asarray(encoded, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+ONE_TEXEL = np.array([0.7, 0.35, 0.1], np.float32).astype(np.float64)
+# a 2 x 2 image (file order) of four distinct colours, and 16 8-bit codes across both sides of
+# sRGB's linear segment (10 / 255 below 0.04045, 11 / 255 above) in a 4 x 4 image
+FOUR_TEXELS = np.array([[[0.9, 0.1, 0.1], [0.1, 0.8, 0.2]], [[0.2, 0.3, 0.9], [0.7, 0.7, 0.05]]],
+                       np.float32).astype(np.float64)  # fmt: skip
+SRGB_CODES = np.array([0, 1, 5, 10, 11, 12, 32, 64, 100, 128, 150, 187, 200, 230, 254, 255])
+SRGB_IMAGE = np.stack([SRGB_CODES.reshape(4, 4), SRGB_CODES[::-1].reshape(4, 4),
+                       np.roll(SRGB_CODES, 5).reshape(4, 4)], axis=-1).astype(np.uint8)  # fmt: skip
+UV_SHIFT = 1.0e6
+CHECKER_SCALE = 1.0e4
+CHECKER_COLORS = (np.array([0.8, 0.6, 0.2]), np.array([0.1, 0.3, 0.05]))
+FAR_TEXTURE = np.array([1.0e5, 1.0e5, 0.0])
+GRADIENT_SLOPE = 0.25  # albedo per world unit along x: 0 to 1 across the quad
+
+
+def _exr(directory: Path, name: str, texels: np.ndarray) -> str:
+    from .image_io import write_exr
+
+    write_exr(directory / name, texels.astype(np.float32))
+    return name
+
+
+def _png(directory: Path, name: str, codes: np.ndarray) -> str:
+    from PIL import Image
+
+    Image.fromarray(codes, "RGB").save(directory / name)
+    return name
+
+
+def _image(filename: str, **extra) -> dict:
+    return {"type": "image", "filename": filename, **extra}
+
+
+def _uv_shift_expectation(camera):
+    """The texels at fl32(u + 1e6): at 1e6 float32 resolves uv to 1/16, so each rounds to its
+    nearest multiple of 1/16 (ties to even) before the lookup. With 32 pixels per uv unit the
+    ties lie on odd pixel edges; the slack covers samples within 1e-5 uv of a tie (the
+    kernel's float32 u is within 1e-6 of the exact one), a band 2e-5 * 32 of the pixel on each
+    tie line (at most one per axis), times the largest texel difference."""
+    spread = FOUR_TEXELS.reshape(-1, 3).max(axis=0) - FOUR_TEXELS.reshape(-1, 3).min(axis=0)
+
+    def albedo(u, v):
+        su = np.float32(u + UV_SHIFT).astype(np.float64)
+        sv = np.float32(v + UV_SHIFT).astype(np.float64)
+        return texel_lookup(FOUR_TEXELS, su, sv)
+
+    def slack(u, v):
+        return np.broadcast_to(spread * 2 * (2 * 1e-5 * TEX_RES), (len(u), 3))
+
+    return textured_floor_expectation(albedo, sub=2, slack=slack)(camera)
+
+
+def _checker_expectation(camera):
+    """The mean of the two colours. A pixel's footprint is an axis-aligned rectangle a x a
+    checks (a = scale / TEX_RES = 312.5); with p_x, p_y its fractions in even columns and
+    rows, its colour-1 fraction is 1/2 + 2 (p_x - 1/2)(p_y - 1/2), and |p - 1/2| <= 1 / (2 a)
+    + eps (the finite footprint's partial checks, any phase; eps = 4 float32 ulps of 1e4
+    (the coordinate's and Cycles' nudge's roundings) of each check's width): slack |c1 - c2|
+    2 (1 / (2 a) + eps)^2."""
+    c1, c2 = (np.asarray(c, np.float32).astype(np.float64) for c in CHECKER_COLORS)
+    a = CHECKER_SCALE / TEX_RES
+    eps = 4 * float(np.spacing(np.float32(CHECKER_SCALE)))
+    bias = np.abs(c1 - c2) * 2 * (1 / (2 * a) + eps) ** 2
+
+    def albedo(u, v):
+        return np.broadcast_to((c1 + c2) / 2, (len(u), 3))
+
+    return textured_floor_expectation(albedo, sub=1, slack=lambda u, v: np.broadcast_to(
+        bias, (len(u), 3)))(camera)  # fmt: skip
+
+
+def _far_gradient_scene(_d: Path) -> dict:
+    """A linear gradient of the world x (a mapping: 0.25 (x - X) + 1/2, X the quad's centre)
+    on the quad 1e5 from the origin, flattened relative to the camera (WORLD_OFFSET)."""
+    x0 = float(FAR_TEXTURE[0])
+    mapping = {"type": "mapping", "vector": {"type": "coord", "coordinate": "world"},
+               "transform": [GRADIENT_SLOPE, 0, 0, 0.5 - GRADIENT_SLOPE * x0,
+                             0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]}  # fmt: skip
+    color = {"type": "gradient", "gradient type": "linear", "vector": mapping}
+    return texture_floor(color, offset=FAR_TEXTURE)
+
+
+def _far_gradient_expectation(camera):
+    """0.25 (x - X) + 1/2 at the world point in float64; slack: the world coordinate to one
+    float32 ulp at 1e5 (2^-7: the relative point's rounding, then the sum's; the mapping's
+    0.25 x and the exact translation add none), times the slope."""
+    ulp = float(np.spacing(np.float32(FAR_TEXTURE[0] + TEX_SIZE)))
+
+    def albedo(u, v):
+        x = (u - 0.5) * TEX_SIZE  # relative to the quad's centre
+        return np.repeat(np.clip(GRADIENT_SLOPE * x + 0.5, 0, 1)[:, None], 3, axis=1)
+
+    def slack(u, v):
+        return np.full((len(u), 3), GRADIENT_SLOPE * (ulp + 1e-5))
+
+    def expected(cam):
+        def per_ray(fn):
+            def value(o, d):
+                hit, u, v = floor_uv(o, d, FAR_TEXTURE)
+                out = np.zeros((len(d), 3))
+                if hit.any():
+                    out[hit] = SUN_SCALE * fn(u[hit], v[hit])
+                return out
+
+            return value
+
+        image, err = pixel_average(cam, per_ray(albedo), 2)
+        extra, _ = pixel_average(cam, per_ray(slack), 1)
+        return Expectation(image, err + extra)
+
+    return expected(camera)
+
+
+def _normal_map_sphere(directory: Path) -> dict:
+    """A unit sphere (a flat tangent-space normal map around a diffuse of RHO, its uv frame
+    degenerate at the poles) lit by _sun(0), seen from above at 45 degrees (the pole in
+    view)."""
+    flat = _exr(directory, "flat.exr", np.full((2, 2, 3), [0.5, 0.5, 1.0]))
+    material = {"type": "normal map", "normals": _image(flat, raw=True, interpolation="closest"),
+                "nested": {"type": "diffuse", "color": RHO}}  # fmt: skip
+    return {
+        "camera": _camera((0, -2.5, 2.5), (0, 0, 0), fov=50, res=TEX_RES),
+        "background": 0,
+        "integrator": {"type": "path tracer mis", "max bounces": 4, "russian roulette": False},
+        "materials": [{"name": "floor", **material}, *TEXTURE_PALETTE],
+        "surfaces": [{"type": "sphere", "radius": 1, "material": "floor"}, _sun(0.0)],
+    }  # fmt: skip
+
+
+SUN_DIR = np.array([0.5, 0.0, SUN_COS])
+
+
+def _normal_map_sphere_expectation(camera):
+    def fn(o, d):
+        oc = o
+        b = d @ oc
+        disc = b * b - (oc @ oc - 1.0)
+        t = -b - np.sqrt(np.maximum(disc, 0.0))
+        n = o + t[:, None] * d
+        value = RHO / math.pi * 3.0 * np.maximum(n @ SUN_DIR, 0.0)
+        return np.repeat(np.where(disc > 0, value, 0.0)[:, None], 3, axis=1)
+
+    image, slack = pixel_average(camera, fn, 4)
+    return Expectation(image, slack)
+
+
+def texture_cases() -> list[Case]:
+    cases = [
+        Case(
+            "image 1x1 equals its colour", "textures",
+            {"image": "1x1 EXR", "interpolation": "linear", "extension": "repeat"}, "neighbour",
+            "the same floor with the texel's colour as a plain colour (no texture code)",
+            lambda d: texture_floor(_image(_exr(d, "one.exr", ONE_TEXEL[None, None]))),
+            spp=16, seed=8, ci=True, neighbour=lambda _d: texture_floor(ONE_TEXEL.tolist()),
+            neighbour_spp=16, energy_bound=SUN_SCALE),
+        Case(
+            "image uv 1e6 repeat", "textures",
+            {"uv": "uv + 1e6 (mapping)", "image": "2x2 EXR", "interpolation": "closest",
+             "extension": "repeat"}, "closed form",
+            "the texels at the float32 uv (1/16 steps at 1e6) from their values; slack within "
+            "1e-5 of a rounding tie",
+            lambda d: texture_floor(_image(
+                _exr(d, "four.exr", FOUR_TEXELS), interpolation="closest",
+                vector={"type": "mapping", "vector": {"type": "coord", "coordinate": "uv"},
+                        "transform": {"translate": [UV_SHIFT, UV_SHIFT, 0]}})),
+            spp=16, seed=8, ci=True, expected=_uv_shift_expectation),
+        Case(
+            "checker scale 1e4", "textures",
+            {"scale": CHECKER_SCALE, "checks per pixel": (CHECKER_SCALE / TEX_RES) ** 2},
+            "closed form",
+            "the mean of the two colours over each pixel (312.5 x 312.5 checks); slack from "
+            "the footprint's partial checks and float32",
+            lambda _d: texture_floor({"type": "checker", "scale": CHECKER_SCALE,
+                                      "color1": CHECKER_COLORS[0].tolist(),
+                                      "color2": CHECKER_COLORS[1].tolist()}),
+            spp=16, seed=8, ci=True, expected=_checker_expectation),
+        Case(
+            "image sRGB 8-bit decoding", "textures",
+            {"image": "4x4 PNG", "codes": "0 .. 255 (16)", "interpolation": "closest"},
+            "closed form",
+            "IEC 61966-2-1 decoding of each texel's 8-bit code (written out in float64)",
+            lambda d: texture_floor(_image(_png(d, "codes.png", SRGB_IMAGE),
+                                           interpolation="closest")),
+            spp=4, seed=8, ci=False, expected=textured_floor_expectation(
+                lambda u, v: texel_lookup(srgb_eotf(SRGB_IMAGE / 255.0), u, v))),
+        Case(
+            "texture 1e5 from the origin", "textures",
+            {"offset": 1e5, "vector": "world x (mapping)", "texture": "linear gradient"},
+            "closed form",
+            "0.25 (x - X) + 1/2 at the float64 world point (the near scene's image); slack "
+            "one float32 ulp of x at 1e5 times the slope",
+            _far_gradient_scene, spp=16, seed=8, ci=False,
+            expected=_far_gradient_expectation),
+        Case(
+            "flat normal map on a sphere", "textures",
+            {"normals": "(0.5, 0.5, 1) EXR", "surface": "sphere, pole in view"}, "closed form",
+            "rho/pi E max(n.l, 0): the map changes nothing (no map's image)",
+            _normal_map_sphere, spp=16, seed=8, ci=False, sample_range=RHO / math.pi * 3.0,
+            expected=_normal_map_sphere_expectation),
+    ]  # fmt: skip
     return cases
 
 
@@ -1261,6 +1712,7 @@ def all_cases() -> list[Case]:
         *mitsuba_cases(),
         *dielectric_cases(),
         *media_cases(),
+        *texture_cases(),
         *light_cases(),
         *geometry_cases(),
         *sampling_cases(),
@@ -1625,7 +2077,8 @@ def markdown(results: list[CaseResult], subset: str, seconds: float, machine: st
         "",
         "Checks: `closed form` (an expected image computed in float64 from the camera's rays, "
         "averaged over each pixel's box filter; its own error, the pixel average with 2s x 2s "
-        "against s x s points and a quadrature with 2n against n nodes, is the slack), "
+        "against s x s points, a quadrature with 2n against n nodes and float32's resolution "
+        "where a case depends on it (stated in its reference), is the slack), "
         "`furnace` (the closed form 1), `neighbour` (a well-conditioned scene with the same "
         "expected image, another seed), `mitsuba` (Mitsuba 3 renders of the exported scene), "
         "`unsupported` (loading must fail with a one-line error). Agreement: on blocks of the "

@@ -10,6 +10,8 @@ case, and a negative control.
   every sampled BSDF weight 5% too large, a flag only run_case's extra_flags sets) must fail
   where a BSDF sample carries the estimate (conductors, dielectrics, a diffuse furnace), and
   the flag is in no scene's own flags.
+- The textured cases of the CI subset compile one program (stress.TEXTURE_PALETTE), and so
+  do the coincident-boundary media cases (two boxes sharing a face, a box on a mirror floor).
 - ``pyrt stress`` writes its one line per case, ``--json`` and ``--markdown``.
 """
 
@@ -57,6 +59,18 @@ def test_grid_size_and_ci_groups():
             assert case.expected is not None, case.name
         if case.check == "neighbour":
             assert case.neighbour is not None, case.name
+
+
+def test_new_rows_share_their_programs(tmp_path):
+    """The CI subset's texture cases (and the 1x1 image's plain-colour neighbour) share one
+    kernel program, and its coincident-boundary media cases another: a new row of either
+    kind costs no compile."""
+    for prefix in (("image", "checker", "texture", "flat normal"), ("media ",)):
+        rows = [c for c in CI if c.name.startswith(prefix)]
+        assert len(rows) >= 2, prefix
+        keys = {stress._program_key(flatten(scene), frozenset())
+                for case in rows for _, scene in stress._scenes(case, tmp_path)}  # fmt: skip
+        assert len(keys) == 1, prefix
 
 
 @pytest.mark.parametrize("case", CI, ids=[c.name for c in CI])
