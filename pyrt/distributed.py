@@ -11,8 +11,11 @@ that end at the tile's edges, so it equals the single-process render *in the sam
 single-process whole-image adaptive render, whose mean score is the image's.
 
 The scene file and every file it names (pyrt.reference.scene_assets) travel to the workers as
-bytes, scattered once to every worker (no shared file system); a worker writes them to a
-temporary folder, loads the scene and keeps the built ``Renderer`` resident between tasks,
+bytes, in a task of their own that every tile depends on (no shared file system). They are not
+scattered: Dask's active memory manager drops the extra replicas of scattered data, and a
+worker that died with the last one made the whole render fail ("lost scattered data, which
+can't be recovered"), while a lost task result is recomputed from its spec. A worker writes
+them to a temporary folder, loads the scene and keeps the built ``Renderer`` resident between tasks,
 keyed by a hash of the files and the settings, so a task costs its samples and not a rebuild.
 Dask reruns the tasks of a worker that dies; tiles already finished are kept. Ctrl-C cancels
 the futures and returns the tiles finished so far (the rest have no samples).
@@ -24,6 +27,7 @@ import hashlib
 import os
 import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +52,11 @@ class SceneBundle:
     scene: str  # the scene file's relative path
     files: tuple[tuple[str, bytes], ...]
     key: str  # hash of the paths and bytes
+
+
+def _scene_bundle(bundle: SceneBundle) -> SceneBundle:
+    """The task whose result is the scene's bundle on a worker (see the module docstring)."""
+    return bundle
 
 
 def bundle_scene(scene_path: str | Path) -> SceneBundle:
@@ -274,6 +283,7 @@ class PendingRender:
     adaptive: AdaptiveSettings | None
     tiles: int
     start: float
+    scene: object = None  # the future of the scene's bundle (the tiles' dependency)
 
 
 def submit_render(
@@ -299,8 +309,14 @@ def submit_render(
     options = TileOptions(spp or scene.samples, seed, adaptive, resolution, tuple(aovs), device)
     bands = tile_rows(height, rows)
     start = time.perf_counter()
-    shared = client.scatter(bundle, broadcast=True, hash=False)
     stamp = time.time_ns()
+    with warnings.catch_warnings():
+        # the graph carries the scene on purpose (module docstring): Dask's advice to scatter
+        # large graph inputs ahead of time is what made a worker's death fatal
+        warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
+        shared = client.submit(
+            _scene_bundle, bundle, key=f"pyrt-scene-{bundle.key}-{stamp}", pure=False
+        )
     futures = [
         client.submit(
             render_tile,
@@ -313,7 +329,7 @@ def submit_render(
         for band in bands
     ]
     stitched = Stitched(width, height, options.aovs)
-    return PendingRender(str(scene_path), futures, stitched, adaptive, len(bands), start)
+    return PendingRender(str(scene_path), futures, stitched, adaptive, len(bands), start, shared)
 
 
 def collect(

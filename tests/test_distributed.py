@@ -115,6 +115,37 @@ def test_killed_worker_costs_only_its_tasks(scene_path):
         cluster.close()
 
 
+def test_render_survives_losing_every_copy_of_its_scene(scene_path):
+    """After the first tile, every worker that holds the scene's bundle is killed: the bundle
+    is a task's result, which Dask recomputes from its spec, so the render still equals the
+    single-process image. (Scattered, as before, the bundle kept one replica once Dask's
+    active memory manager had dropped the others, and a worker that died with it failed the
+    render: "lost scattered data, which can't be recovered".)"""
+    client = distributed.connect(workers=2, threads=1)
+    try:
+        single = Renderer(load_scene(scene_path)).render(spp=64, seed=5)
+        pending = distributed.submit_render(client, scene_path, spp=64, seed=5, rows=1)
+        killed: list[int] = []
+
+        def kill_holders(done: int, total: int, samples: int) -> None:
+            if killed:
+                return
+            holders = client.who_has([pending.scene])[pending.scene.key]
+            pids = client.run(os.getpid, workers=list(holders))
+            for pid in pids.values():
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+
+        (result,) = distributed.collect(client, [pending], kill_holders)
+        assert killed
+        np.testing.assert_array_equal(result.image, single.image)
+        np.testing.assert_array_equal(result.sample_count, single.sample_count)
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
