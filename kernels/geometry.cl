@@ -7,14 +7,15 @@ typedef struct Hit {
     float u, v;    /* planar (u, v) or triangle barycentrics of v1, v2 */
 } Hit;
 
+#define SKIP_MAX 4 /* the most surfaces a ray crosses at one point (more: offset past them) */
+/* NO_COINCIDENT: without it, for A/B (bench_ab.py define NO_COINCIDENT) */
+#if (defined(INTEGRATOR_VOLPATH) || defined(TEST_KERNELS)) && !defined(NO_COINCIDENT)
+#define RAY_SKIPS /* rays that pass the boundaries they have just crossed (kernels/media.cl) */
+#endif
+
 /* Precomputed per-ray data for the watertight triangle test (Woop, Benthin, Wald 2013): the
  * axes permuted so that z is the ray's dominant axis, the shear that maps the ray onto +z, and
  * the origin in the permuted axes (vertices are then read straight into ray space). */
-#if defined(INTEGRATOR_VOLPATH) || defined(TEST_KERNELS)
-#define RAY_SKIPS  /* rays that pass the boundaries they have just crossed (kernels/media.cl) */
-#define SKIP_MAX 4 /* the most surfaces a ray crosses at one point (more: offset past them) */
-#endif
-
 typedef struct RayTri {
     int kx, ky, kz;
     float sx, sy, sz;

@@ -344,8 +344,12 @@ inline bool at_crossings(const Crossings* c, float t) { return c->count > 0 && t
 /* The closest hit of a ray that passes the surfaces it crossed at its restart point. */
 inline bool intersect_passing(const SceneData* scene, Ray ray, float tmax, const Crossings* c,
                               Hit* hit) {
+#ifdef RAY_SKIPS
     if (c->count == 0) return intersect_scene(scene, ray, tmax, false, hit);
     return intersect_scene_skipping(scene, ray, tmax, c->primitive, c->count, c->skip_t, hit);
+#else
+    return intersect_scene(scene, ray, tmax, false, hit);
+#endif
 }
 
 /* Undo, in s, the crossings at this point that direction dir turns back across. */
@@ -376,7 +380,12 @@ inline void pass_through(const SceneData* scene, MediumStack* s, Crossings* c, R
         again |= c->material[i] == sf->material && ((c->entered >> i) & 1) == (cos_n < 0.0f);
     }
     if (!again) cross_boundary(scene, s, sf->material, sf->ng, new_dir);
-    if (c->count == SKIP_MAX || fabs(cos_n) < 1e-3f) {
+#ifdef RAY_SKIPS
+    bool past = c->count == SKIP_MAX || fabs(cos_n) < 1e-3f;
+#else
+    bool past = true;
+#endif
+    if (past) {
         ray->origin = offset_origin(sf->p, sf->ng, new_dir);
         ray->dir = new_dir;
         *gap = spawn_gap(sf->p, ray->origin, sf->ng, new_dir);
