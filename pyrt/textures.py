@@ -598,11 +598,7 @@ class TextureTable:
                 "mapping",
             }
         )
-        dimensions = node.integer("dimensions", 3)
-        if dimensions != 3:
-            node.child("dimensions").fail(
-                f"{dimensions}D noise is not supported yet (supported: 3)"
-            )
+        _only_3d(node, "noise")
         kind = _choice(node, "noise type", "fbm", NOISE_TYPES, "noise type")
         normalize = node.boolean("normalize", True)
         color = _output(node, ("float", "color"), "color") == "color"
@@ -673,11 +669,7 @@ class TextureTable:
                 "mapping",
             }
         )
-        dimensions = node.integer("dimensions", 3)
-        if dimensions != 3:
-            node.child("dimensions").fail(
-                f"{dimensions}D musgrave is not supported yet (supported: 3)"
-            )
+        _only_3d(node, "musgrave")
         kind = _choice(node, "fractal type", "fbm", NOISE_TYPES, "fractal type")
         peaks = kind in ("ridged multifractal", "hetero terrain")
         detail, dimension, lacunarity = (
@@ -1223,6 +1215,13 @@ def _plain_number(node: Node, key: str, default: float) -> float:
     if value.is_dict():
         value.fail(f"'{key}' is a property of the node: give a number, not a texture")
     return float(_vector3(value)[0])
+
+
+def _only_3d(node: Node, what: str) -> None:
+    """A one-line error for a node's `dimensions` other than 3 (noise and musgrave)."""
+    dimensions = node.integer("dimensions", 3)
+    if dimensions != 3:
+        node.child("dimensions").fail(f"{dimensions}D {what} is not supported yet (supported: 3)")
 
 
 def _socket_number(node: Node, key: str, default: float) -> float | None:

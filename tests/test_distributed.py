@@ -90,22 +90,23 @@ def test_tiles_reach_workers_without_the_files(client, scene_path, tmp_path):
     assert os.getpid() not in pids
 
 
-def test_killed_worker_costs_only_its_tasks(scene_path):
+def assert_render_survives(scene_path, seed: int, victims) -> None:
+    """A 2-worker render of 1-row tiles during which, after its first tile, the workers whose
+    pids ``victims(client, pending)`` gives are killed: it must still equal the single-process
+    image and sample counts."""
     client = distributed.connect(workers=2, threads=1)
     try:
-        single = Renderer(load_scene(scene_path)).render(spp=64, seed=3)
-        pending = distributed.submit_render(client, scene_path, spp=64, seed=3, rows=1)
+        single = Renderer(load_scene(scene_path)).render(spp=64, seed=seed)
+        pending = distributed.submit_render(client, scene_path, spp=64, seed=seed, rows=1)
         killed: list[int] = []
 
-        def kill_one(done: int, total: int, samples: int) -> None:
-            if not killed:  # after the first tile: kill the worker that did not finish it
-                finished = pending.stitched.tiles[0].worker_pid
-                pids = client.run(os.getpid)
-                victim = next(pid for pid in pids.values() if pid != finished)
-                os.kill(victim, signal.SIGKILL)
-                killed.append(victim)
+        def kill(done: int, total: int, samples: int) -> None:
+            if not killed:
+                for pid in victims(client, pending):
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
 
-        (result,) = distributed.collect(client, [pending], kill_one)
+        (result,) = distributed.collect(client, [pending], kill)
         assert killed
         np.testing.assert_array_equal(result.image, single.image)
         np.testing.assert_array_equal(result.sample_count, single.sample_count)
@@ -113,6 +114,14 @@ def test_killed_worker_costs_only_its_tasks(scene_path):
         cluster = client.cluster
         client.close()
         cluster.close()
+
+
+def test_killed_worker_costs_only_its_tasks(scene_path):
+    def other_worker(client, pending):  # the worker that did not finish the first tile
+        finished = pending.stitched.tiles[0].worker_pid
+        return [next(pid for pid in client.run(os.getpid).values() if pid != finished)]
+
+    assert_render_survives(scene_path, 3, other_worker)
 
 
 def test_render_survives_losing_every_copy_of_its_scene(scene_path):
@@ -121,29 +130,12 @@ def test_render_survives_losing_every_copy_of_its_scene(scene_path):
     single-process image. (Scattered, as before, the bundle kept one replica once Dask's
     active memory manager had dropped the others, and a worker that died with it failed the
     render: "lost scattered data, which can't be recovered".)"""
-    client = distributed.connect(workers=2, threads=1)
-    try:
-        single = Renderer(load_scene(scene_path)).render(spp=64, seed=5)
-        pending = distributed.submit_render(client, scene_path, spp=64, seed=5, rows=1)
-        killed: list[int] = []
 
-        def kill_holders(done: int, total: int, samples: int) -> None:
-            if killed:
-                return
-            holders = client.who_has([pending.scene])[pending.scene.key]
-            pids = client.run(os.getpid, workers=list(holders))
-            for pid in pids.values():
-                os.kill(pid, signal.SIGKILL)
-                killed.append(pid)
+    def holders(client, pending):
+        workers = client.who_has([pending.scene])[pending.scene.key]
+        return list(client.run(os.getpid, workers=list(workers)).values())
 
-        (result,) = distributed.collect(client, [pending], kill_holders)
-        assert killed
-        np.testing.assert_array_equal(result.image, single.image)
-        np.testing.assert_array_equal(result.sample_count, single.sample_count)
-    finally:
-        cluster = client.cluster
-        client.close()
-        cluster.close()
+    assert_render_survives(scene_path, 5, holders)
 
 
 def _free_port() -> int:
