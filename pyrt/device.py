@@ -85,12 +85,17 @@ class DeviceScene:
 
     @classmethod
     def upload(cls, context: cl.Context, flat: FlatScene) -> DeviceScene:
+        """The scene's buffers: on a CPU device the flat scene's arrays themselves (host memory
+        is its memory, and pyopencl keeps them alive with the buffers; they must not change
+        while the buffers are used), elsewhere copies. Measured on the 1.31M-triangle scene
+        of benchmarks/bench_whole_process.py: its 90 MB took 0.075 s to copy from a cached
+        entry's mapped arrays, about 0.01 s in place."""
         mf = cl.mem_flags
+        host = all(d.type & cl.device_type.CPU for d in context.devices)
+        where = mf.USE_HOST_PTR if host else mf.COPY_HOST_PTR
 
         def buf(a: np.ndarray) -> cl.Buffer:
-            return cl.Buffer(
-                context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a)
-            )
+            return cl.Buffer(context, mf.READ_ONLY | where, hostbuf=np.ascontiguousarray(a))
 
         background = np.array([*flat.background, flat.scene_radius], dtype=np.float32)
         args = [

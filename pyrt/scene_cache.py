@@ -7,23 +7,31 @@ source of pyrt's own Python modules (the loaders, the flattening and the BVH bui
 entry's contents, and change between versions during development). It lives in
 ``<cache>/scenes/<key>.pyrtscene`` (the cache folder of pyrt/program.py). Its layout:
 
-    MAGIC (8 bytes) | payload length (8, little endian) | CRC-32 of the payload (4) | payload
+    MAGIC (8 bytes) | pickle length (8, little endian) | buffer count (8) | length of all
+    that follows the header (8) | CRC-32 of the file but for these 4 bytes (4) | pickle |
+    the buffers' (offset, length) pairs (8 + 8 each) | the buffers, each at an offset that is
+    a multiple of ALIGN
 
-where the payload pickles the scene (without its meshes' and images' arrays, which the flat
-scene holds), the FlatScene, and the loader's warnings, which are given again when the entry is
-used. An entry whose magic, length or checksum does not match (truncated, corrupt, another
-format) is rebuilt and replaced, never used. (CRC-32, not a cryptographic hash: it finds
-truncation and damage, at 0.07 s for the 153 MB entry of a 1.3M-triangle scene where SHA-256
-took 0.22 s; the cache is the user's own folder, not an adversary's.) Entries are written to a
-temporary name and renamed, so readers see whole entries only. After each write, the least
-recently used entries go until the folder holds at most ``PYRT_SCENE_CACHE_MB`` megabytes
-(DEFAULT_LIMIT_MB).
+where the pickle (protocol 5) holds the scene (without its meshes' and images' arrays, which
+the flat scene holds), the FlatScene, and the loader's warnings, which are given again when
+the entry is used; the contents of its numpy arrays are the out-of-band buffers after it.
+An entry is read by mapping the file (private, copy-on-write): the arrays are views of the
+mapping, so nothing is copied and only the pages something reads are read (153 MB for a
+1.31M-triangle scene: 0.30 s to read and unpickle with copies, about 0.06 s mapped, most of it
+the checksum). An entry whose magic, lengths or checksum do not match (truncated, corrupt,
+another format) is rebuilt and replaced, never used. (CRC-32, not a cryptographic hash: it
+finds truncation and damage, at 0.05 s for that entry where SHA-256 took 0.22 s; the cache is
+the user's own folder, not an adversary's.) Entries are written to a temporary name and
+renamed, and evicted by unlinking, never rewritten in place, so a mapped entry keeps its
+contents. After each write, the least recently used entries go until the folder holds at most
+``PYRT_SCENE_CACHE_MB`` megabytes (DEFAULT_LIMIT_MB).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import mmap
 import os
 import pickle
 import struct
@@ -37,8 +45,10 @@ from pathlib import Path
 from .flatten import FlatScene, flatten
 from .scene import Scene
 
-MAGIC = b"PYRTSC02"
-HEADER = struct.Struct("<8sQI")
+MAGIC = b"PYRTSC03"
+HEADER = struct.Struct("<8sQQQI")
+SPAN = struct.Struct("<QQ")  # a buffer's offset in the file and its length
+ALIGN = 64  # every buffer starts at a multiple of this many bytes (a cache line)
 SUFFIX = ".pyrtscene"
 DEFAULT_LIMIT_MB = 4096
 
@@ -96,22 +106,31 @@ def _slim(scene: Scene) -> Scene:
 
 
 def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
-    """An entry's contents, or None where it is missing, truncated or corrupt."""
+    """An entry's contents, or None where it is missing, truncated or corrupt. Its arrays are
+    writable views of a private mapping of the file (writes do not reach the file)."""
     try:
         with open(path, "rb") as f:
-            header = f.read(HEADER.size)
-            if len(header) != HEADER.size:
+            size = os.fstat(f.fileno()).st_size
+            if size < HEADER.size:
                 return None
-            magic, length, checksum = HEADER.unpack(header)
-            if magic != MAGIC:
-                return None
-            payload = f.read(length + 1)
-    except OSError:
+            mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_COPY)
+    except (OSError, ValueError):
         return None
-    if len(payload) != length or zlib.crc32(payload) != checksum:
+    data = memoryview(mapped)
+    magic, pickle_length, count, length, checksum = HEADER.unpack(data[: HEADER.size])
+    table = HEADER.size + pickle_length
+    if magic != MAGIC or length != size - HEADER.size or table + count * SPAN.size > size:
         return None
+    if zlib.crc32(data[HEADER.size :], zlib.crc32(data[: HEADER.size - 4])) != checksum:
+        return None
+    buffers = []
+    for i in range(count):
+        offset, nbytes = SPAN.unpack_from(data, table + i * SPAN.size)
+        if offset + nbytes > size:
+            return None
+        buffers.append(data[offset : offset + nbytes])
     try:
-        scene, flat, messages = pickle.loads(payload)
+        scene, flat, messages = pickle.loads(data[HEADER.size : table], buffers=buffers)
     except Exception:  # written by other code under the same key: rebuild it
         return None
     if not isinstance(scene, Scene) or not isinstance(flat, FlatScene):
@@ -120,14 +139,33 @@ def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
 
 
 def _write(path: Path, scene: Scene, flat: FlatScene, messages: list[str]) -> None:
-    payload = pickle.dumps((_slim(scene), flat, messages), protocol=5)
-    header = HEADER.pack(MAGIC, len(payload), zlib.crc32(payload))
+    buffers: list[pickle.PickleBuffer] = []
+    payload = pickle.dumps(
+        (_slim(scene), flat, messages), protocol=5, buffer_callback=buffers.append
+    )
+    raw = [b.raw() for b in buffers]
+    offset = HEADER.size + len(payload) + len(raw) * SPAN.size
+    spans, pads = [], []
+    for chunk in raw:
+        pad = -offset % ALIGN
+        spans.append(SPAN.pack(offset + pad, chunk.nbytes))
+        pads.append(bytes(pad))
+        offset += pad + chunk.nbytes
+    parts: list[bytes | memoryview] = [payload, *spans]
+    for pad, chunk in zip(pads, raw, strict=True):
+        parts += [pad, chunk]
+    header = HEADER.pack(MAGIC, len(payload), len(raw), offset - HEADER.size, 0)
+    checksum = zlib.crc32(header[:-4])
+    for part in parts:
+        checksum = zlib.crc32(part, checksum)
+    header = header[:-4] + struct.pack("<I", checksum)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".entry.", suffix=SUFFIX, dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(header)
-            f.write(payload)
+            for part in parts:
+                f.write(part)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
