@@ -2,7 +2,7 @@
 scene cache (issue 16).
 
     python benchmarks/bench_whole_process.py [--triangles 1310000] [--resolution 320x240]
-            [--spp 32] [--bounces 8] [--repeats 3]
+            [--spp 32] [--bounces 8] [--repeats 3] [--baseline TREE] [--no-bytecode]
 
 The scene: a displaced sphere of --triangles triangles (pyrt.meshgen, written as binary PLY by
 trimesh) over a diffuse floor under a quad light, path tracer with MIS. Each run is a fresh
@@ -13,6 +13,16 @@ process, timed from start to exit, both renderers on 2 threads, interleaved --re
   writes an EXR.
 pyrt's parts (scene load + build or cache read, kernel build, render) come from its summary
 line. The kernel cache is warm for every pyrt run (its cold build is measured elsewhere).
+
+--baseline TREE: another pyrt source tree (e.g. ``git archive`` of an older commit) timed the
+same two ways in the same rounds, as the reference of a change; the times of this tree are
+then also given as ratios against it.
+
+Python's bytecode: an installed package has its modules compiled (pip does it, and so does the
+first import of a writable tree), so every process here writes and reads its bytecode in a
+folder of the run (PYTHONPYCACHEPREFIX, PYTHONDONTWRITEBYTECODE unset; the untimed first runs
+fill it). --no-bytecode keeps the caller's environment instead: where PYTHONDONTWRITEBYTECODE
+is set, every run then compiles pyrt's modules again (about 0.2 s).
 """
 
 from __future__ import annotations
@@ -111,6 +121,10 @@ def main() -> None:
     parser.add_argument("--spp", type=int, default=32)
     parser.add_argument("--bounces", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--baseline", help="another pyrt source tree, timed the same way")
+    parser.add_argument(
+        "--no-bytecode", action="store_true", help="keep the environment's bytecode settings"
+    )
     args = parser.parse_args()
     width, height = (int(v) for v in args.resolution.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -119,22 +133,30 @@ def main() -> None:
         env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="2", DRJIT_NUM_THREADS="2", CI="1")
         env.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
         env["PYRT_CACHE_DIR"] = os.environ.get("PYRT_CACHE_DIR", str(Path.home() / ".cache/pyrt"))
+        if not args.no_bytecode:
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            env["PYTHONPYCACHEPREFIX"] = str(folder / "bytecode")
         scene = str(folder / "scene.json")
         pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, "-o", str(folder / "p.exr")]
         pyrt += ["--no-progress"]
         mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
         mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
-        timed(pyrt, env)  # fills the kernel and scene caches
+        trees = {"pyrt": env}
+        if args.baseline:
+            base = str(Path(args.baseline).resolve())
+            trees["baseline"] = dict(env, PYTHONPATH=base)
+        cases = []  # (name, command, environment)
+        for tree, tree_env in trees.items():
+            timed(pyrt, tree_env)  # fills the kernel and scene caches (and the bytecode)
+            cases.append((f"{tree} --no-cache", pyrt + ["--no-cache"], tree_env))
+            cases.append((f"{tree} (warm scene cache)", pyrt, tree_env))
         timed(mitsuba, env)  # Dr.Jit's kernel cache
-        runs = {"pyrt --no-cache": [], "pyrt (warm scene cache)": [], "mitsuba": []}
-        parts = {name: [] for name in runs if name.startswith("pyrt")}
+        cases.append(("mitsuba", mitsuba, env))
+        runs: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+        parts: dict[str, list] = {name: [] for name, _, _ in cases if name != "mitsuba"}
         for _ in range(args.repeats):
-            for name, command in (
-                ("pyrt --no-cache", pyrt + ["--no-cache"]),
-                ("pyrt (warm scene cache)", pyrt),
-                ("mitsuba", mitsuba),
-            ):
-                seconds, err = timed(command, env)
+            for name, command, case_env in cases:
+                seconds, err = timed(command, case_env)
                 runs[name].append(seconds)
                 match = PARTS.search(err)
                 if name in parts and match:
@@ -144,12 +166,15 @@ def main() -> None:
     mitsuba_time = statistics.median(runs["mitsuba"])
     for name, values in runs.items():
         median = statistics.median(values)
-        text = f"{name:24s} {median:6.2f} s  Mitsuba/this {mitsuba_time / median:.2f}"
+        text = f"{name:28s} {median:6.2f} s  Mitsuba/this {mitsuba_time / median:.2f}"
         if parts.get(name):
             scene_s, build, render = (
                 statistics.median(p[i] for p in parts[name]) for i in range(3)
             )
             text += f"  (scene {scene_s:.2f} s, kernel build {build:.2f} s, render {render:.2f} s)"
+        if args.baseline and name.startswith("pyrt"):
+            reference = statistics.median(runs[name.replace("pyrt", "baseline", 1)])
+            text += f"  baseline/this {reference / median:.2f}"
         print(text)
 
 

@@ -141,23 +141,39 @@ BLOCK_ROWS = 9 + 4
 
 
 def triangle_blocks(
-    corners: np.ndarray, records: np.ndarray | None = None, block: int | None = None
+    positions: np.ndarray,
+    vertices: np.ndarray,
+    records: np.ndarray | None = None,
+    block: int | None = None,
 ) -> np.ndarray:
-    """The (T, 3, 3) corners and the T layout.TRIANGLE records as the kernels read them
+    """The corners of the T triangles ``vertices`` ((T, 3) indices into the float32 (V, 3)
+    ``positions``) and their T layout.TRIANGLE records as the kernels read them
     (kernels/scene.cl corner_row): float32 blocks of `block` triangles, each BLOCK_ROWS rows of
     `block` entries (the records' words as float32 bit patterns); the last block padded with
-    zeros (degenerate triangles, which no leaf names)."""
+    zeros (degenerate triangles, which no leaf names). Filled row by row from 1-D gathers of
+    one coordinate (1.31M triangles: 0.13 s -> 0.05 s against gathering (T, 3, 3) corners and
+    transposing them)."""
     block = block or CORNER_BLOCK
-    blocks = max(1, -(-len(corners) // block))
-    padded = np.zeros((blocks * block, BLOCK_ROWS), dtype=np.float32)
-    padded[: len(corners), :9] = corners.reshape(len(corners), 9)
+    blocks = max(1, -(-len(vertices) // block))
+    out = np.zeros((blocks, BLOCK_ROWS, block), dtype=np.float32)
+    words = out.view(np.uint32)
+
+    def put(target: np.ndarray, row: int, values: np.ndarray) -> None:
+        full, rest = divmod(len(values), block)
+        target[:full, row, :] = values[: full * block].reshape(full, block)
+        if rest:
+            target[full, row, :rest] = values[full * block :]
+
+    coordinate = [np.ascontiguousarray(positions[:, a]) for a in range(3)]
+    for k in range(3):
+        corner = np.ascontiguousarray(vertices[:, k])
+        for a in range(3):
+            put(out, 3 * k + a, coordinate[a][corner])
     if records is not None and len(records):
-        words = np.zeros((len(records), 4), dtype=np.uint32)
-        words[:, 0] = records["info"].astype(np.int32).view(np.uint32)
-        words[:, 1:] = records["normal"]
-        padded[: len(records), 9:] = words.view(np.float32)
-    rows = padded.reshape(blocks, block, BLOCK_ROWS).transpose(0, 2, 1)
-    return np.ascontiguousarray(rows).ravel()
+        put(words, 9, records["info"].astype(np.int32).view(np.uint32))
+        for k in range(3):
+            put(words, 10 + k, np.ascontiguousarray(records["normal"][:, k]))
+    return out.ravel()
 
 
 # Triangles while the scene is flattened: material, light and flags apart, packed into
@@ -196,7 +212,12 @@ def _packed_triangles(build: np.ndarray, normals: np.ndarray | None, file: str) 
         with_normals = (build["flags"] & layout.TRI_HAS_NORMALS) != 0
         # each vertex once, then gathered per corner: a mesh has about half as many vertices
         # as triangles, so 1/6 of the encodings (1.31M triangles: 1.32 s -> 0.2 s)
-        packed["normal"][with_normals] = octahedral_encode(normals)[build["v"][with_normals]]
+        encoded = octahedral_encode(normals)
+        if with_normals.all():  # corner by corner: 1-D gathers (1.31M: 0.095 s -> 0.02 s)
+            for k in range(3):
+                packed["normal"][:, k] = encoded[build["v"][:, k]]
+        else:
+            packed["normal"][with_normals] = encoded[build["v"][with_normals]]
     return packed
 
 
@@ -241,20 +262,22 @@ def _in_leaf_order(
     order = index[is_triangle] - shape_count  # new triangle i is old triangle order[i]
     index[is_triangle] = shape_count + np.arange(len(order), dtype=index.dtype)
     _mark_triangle_runs(bvh, shape_count)
-    triangles = triangles[order]
+    # np.take, not fancy indexing: several times faster for rows of records or coordinates
+    # (1.31M triangles: 0.08 s -> 0.02 s for the records)
+    triangles = np.take(triangles, order)
     used = triangles["v"].ravel()
     first_use = np.full(len(positions), len(used), dtype=np.int64)  # unused: after all others
     np.minimum.at(first_use, used, np.arange(len(used)))
     vertex_order = np.argsort(first_use, kind="stable")
     new_number = np.empty(len(positions), dtype=np.int64)
     new_number[vertex_order] = np.arange(len(positions))
-    triangles["v"] = new_number[triangles["v"]]
+    triangles["v"] = np.take(new_number, triangles["v"])
     return (
         order,
         triangles,
-        positions[vertex_order],
-        normals[vertex_order] if has_normals else normals,
-        uvs[vertex_order] if has_uvs else uvs,
+        np.take(positions, vertex_order, axis=0),
+        np.take(normals, vertex_order, axis=0) if has_normals else normals,
+        np.take(uvs, vertex_order, axis=0) if has_uvs else uvs,
     )
 
 
@@ -386,19 +409,37 @@ def flatten(scene: Scene) -> FlatScene:
     if shapes:
         lo_parts.append(np.array([b[0] for b in shape_bounds]))
         hi_parts.append(np.array([b[1] for b in shape_bounds]))
+    scene_lo, scene_hi = np.full(3, np.inf), np.full(3, -np.inf)
+    if shapes:
+        scene_lo, scene_hi = lo_parts[0].min(axis=0), hi_parts[0].max(axis=0)
     if n_tri:
-        # corner by corner: a (T, 3, 3) gather reduced over its short middle axis took 2.2x
-        # as long (1.31M triangles)
+        # The triangles' boxes in float32, coordinate by coordinate from 1-D gathers of the
+        # float32 positions: rounding to float32 keeps order, so they are the float64 boxes'
+        # rounding bit for bit, which is what build_bvh takes (1.31M triangles: 0.2 s -> 0.06
+        # s against (T, 3) gathers of float64 rows). The scene's bounds stay float64: those of
+        # the vertices the triangles use.
         corner_index = np.ascontiguousarray(triangles["v"][:n_tri].T)
-        c0, c1, c2 = (pos[corner_index[k]] for k in range(3))
-        lo_parts.append(np.minimum(np.minimum(c0, c1), c2))
-        hi_parts.append(np.maximum(np.maximum(c0, c1), c2))
+        tri_lo = np.empty((n_tri, 3), dtype=np.float32)
+        tri_hi = np.empty((n_tri, 3), dtype=np.float32)
+        for a in range(3):
+            column = pos[:, a].astype(np.float32)
+            c0, c1, c2 = (column[corner_index[k]] for k in range(3))
+            tri_lo[:, a] = np.minimum(np.minimum(c0, c1), c2)
+            tri_hi[:, a] = np.maximum(np.maximum(c0, c1), c2)
         del c0, c1, c2
+        lo_parts.append(tri_lo)
+        hi_parts.append(tri_hi)
+        used = np.zeros(len(pos), dtype=bool)
+        used[corner_index.ravel()] = True
+        every = bool(used.all())
+        for a in range(3):
+            column = pos[:, a] if every else pos[used, a]
+            scene_lo[a] = min(scene_lo[a], column.min())
+            scene_hi[a] = max(scene_hi[a], column.max())
     if lo_parts:
-        prim_lo = np.concatenate(lo_parts)
-        prim_hi = np.concatenate(hi_parts)
+        prim_lo = np.concatenate(lo_parts) if len(lo_parts) > 1 else lo_parts[0]
+        prim_hi = np.concatenate(hi_parts) if len(hi_parts) > 1 else hi_parts[0]
         bvh = build_bvh(prim_lo, prim_hi, triangles=n_tri)
-        scene_lo, scene_hi = prim_lo.min(axis=0), prim_hi.max(axis=0)
         scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
     else:
         bvh = empty_bvh()
@@ -573,10 +614,11 @@ def flatten(scene: Scene) -> FlatScene:
             "primitive_space": primitive_space,
             "background_texture": scene.background_texture,
         }
+    pos32 = pos.astype(np.float32)
     return FlatScene(
         shapes=shape_records(shapes),
         triangles=records,
-        positions=pos.astype(np.float32).ravel(),
+        positions=pos32.ravel(),
         normals=normal_array.astype(np.float32).ravel(),
         uvs=uv_array.astype(np.float32).ravel(),
         bvh=bvh,
@@ -592,10 +634,10 @@ def flatten(scene: Scene) -> FlatScene:
         flags=flags,
         defines=defines,
         triangle_source=triangle_source,
-        corners=triangle_blocks(pos.astype(np.float32)[triangles["v"][:n_tri]], records[:n_tri]),
+        corners=triangle_blocks(pos32, triangles["v"][:n_tri], records[:n_tri]),
         triangle_vertices=triangles["v"][:n_tri].astype(np.int32),
         triangle_uvs=(
-            uv_array.astype(np.float32)[triangles["v"][:n_tri]].ravel()
+            np.take(uv_array.astype(np.float32), triangles["v"][:n_tri], axis=0).ravel()
             if any_uvs and n_tri
             else np.zeros(6, dtype=np.float32)
         ),
