@@ -291,6 +291,8 @@ def _output_layers(
 
 def _denoiser_layers(method: str | None) -> tuple[str, ...]:
     """The AOV layers a denoiser reads (checked before any time is spent rendering)."""
+    if method is None:  # without importing the denoisers
+        return ()
     from .denoise import render_layers
 
     return render_layers(method)

@@ -60,10 +60,10 @@ import numpy as np
 from .errors import SceneError
 from .jsonpath import Node
 from .scene import Scene, parse_scene
+from .stress_cli import GROUPS
 
 ALPHA = 1e-3  # chance that a correct renderer fails one case (normal approximation)
 ROUNDING = 1e-5  # relative float32 accumulation error allowed on every block mean
-GROUPS = ("conductors", "dielectrics", "media", "textures", "lights", "geometry", "sampling")
 # The define that breaks the estimator for the negative control (kernels/bsdf.cl): never set
 # by pyrt/flatten.py, only passed by run_case(..., extra_flags=...) from the tests.
 BROKEN_BSDF_WEIGHT = "TEST_BROKEN_BSDF_WEIGHT"

@@ -15,11 +15,13 @@ import sys
 import time
 from pathlib import Path
 
+# The stress matrix's groups (pyrt/stress.py takes them from here: the parser of every ``pyrt``
+# command lists them, and importing the matrix for that took 0.03-0.05 s of every render)
+GROUPS = ("conductors", "dielectrics", "media", "textures", "lights", "geometry", "sampling")
+
 
 def add_stress_parser(subparsers) -> argparse.ArgumentParser:
     """The ``stress`` subcommand, on the ``add_subparsers()`` object of pyrt's parser."""
-    from .stress import GROUPS
-
     p = subparsers.add_parser(
         "stress",
         help="the numerical stability stress matrix (stiff and extreme scenes, each checked)",
