@@ -82,6 +82,39 @@ inline float emission_scale(__global const Light* l, float3 emit_dir) {
     return 1.0f;
 }
 
+/* The radiance light l sends from its surface point sf (toward sf.wo): an emission color
+ * that is a texture evaluated there (pyrt/flatten.py emission_texture), else the constant. */
+inline float3 light_radiance_at(const SceneData* scene, __global const Light* l, const Surface* sf) {
+#ifdef HAS_TEXTURED_EMISSION
+    if (l->emission_texture >= 0) return fmax(texture_eval(scene, l->emission_texture, sf), 0.0f);
+#endif
+    return V3(l->radiance);
+}
+
+#ifdef HAS_TEXTURED_EMISSION
+/* The same at the point of light l that light sampling picked from ref: the point at distance
+ * dist along wi, with barycentrics b of corners 1 and 2 on a triangle; its surface is what a
+ * ray from ref along wi finds there (surface_at), so both strategies see one texture value. */
+inline float3 sampled_light_radiance(const SceneData* scene, __global const Light* l, float3 ref,
+                                     float3 wi, float dist, float2 b) {
+    if (l->emission_texture < 0) return V3(l->radiance);
+    Ray ray;
+    ray.origin = ref;
+    ray.dir = wi;
+    Hit hit;
+    hit.t = dist;
+    hit.u = b.x;
+    hit.v = b.y;
+    hit.primitive = l->type == LIGHT_TRIANGLE ? scene->shape_count + l->primitive : l->primitive;
+    Surface sf = surface_at(scene, ray, hit);
+    return light_radiance_at(scene, l, &sf);
+}
+#define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) \
+    sampled_light_radiance(scene, l, ref, wi, dist, b)
+#else
+#define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) V3((l)->radiance)
+#endif
+
 /* Solid-angle pdf, without the selection pmf, of sampling the point `hit` on the light's
  * primitive from `ref`. Spheres seen from outside are sampled by the cone they subtend;
  * everything else by area. */
@@ -125,12 +158,13 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
                                    float2 u, LightSample* ls) {
     float3 p, n;
     float area;
+    float2 b = (float2)(0.0f); /* a triangle's barycentrics of the point */
 #ifdef HAS_TRIANGLES
     if (l->type == LIGHT_TRIANGLE) {
         float3 p0 = triangle_corner(scene, l->primitive, 0);
         float3 p1 = triangle_corner(scene, l->primitive, 1);
         float3 p2 = triangle_corner(scene, l->primitive, 2);
-        float2 b = sample_uniform_triangle(u);
+        b = sample_uniform_triangle(u);
         p = (1.0f - b.x - b.y) * p0 + b.x * p1 + b.y * p2;
         float3 c = cross(p1 - p0, p2 - p0);
         area = 0.5f * length(c);
@@ -160,7 +194,7 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
             ls->wi = wi;
             ls->dist = fmax(dist - margin, 0.0f);
             ls->pdf = uniform_cone_pdf(omc);
-            ls->li = V3(l->radiance) * scale;
+            ls->li = SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) * scale;
             ls->delta = 0;
             /* a point outside a spot's cone sends nothing: no shadow ray for it */
             return scale > 0.0f && ls->pdf > 0.0f && isfinite(ls->pdf) && dist >= 0.0f;
@@ -185,7 +219,7 @@ inline bool sample_primitive_light(const SceneData* scene, __global const Light*
     ls->wi = wi;
     ls->dist = fmax(dist - LIGHT_SHADOW_END_EPS * max_abs_component(p), 0.0f);
     ls->pdf = d2 / (area * cos_l);
-    ls->li = V3(l->radiance) * emission_scale(l, -wi);
+    ls->li = SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) * emission_scale(l, -wi);
     ls->delta = 0;
     return isfinite(ls->pdf) && ls->pdf > 0.0f;
 }

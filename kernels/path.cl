@@ -380,7 +380,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     if (sf.light >= 0 && dot(sf.ng, wo_world) > 0.0f) {
         __global const Light* l = &scene->lights[sf.light];
         /* the point hit sends its light back along the ray: -ray.dir = wo_world */
-        float3 le = V3(l->radiance) * emission_scale(l, wo_world);
+        float3 le = light_radiance_at(scene, l, &sf) * emission_scale(l, wo_world);
 #if defined(INTEGRATOR_MATS)
         float w = 1.0f;
 #elif defined(INTEGRATOR_NEE)

@@ -1472,7 +1472,8 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
 
 /* Material `index` with its textured fields replaced by their values at sf: colors clamped
  * to >= 0, a roughness r (the gray of its texture) clamped to [0, 1], which the microfacet
- * materials take as alpha = r^2 (Blender's), the others as it is. */
+ * materials take as alpha = r^2 (Blender's), the others as it is, and an ior at least 1e-5
+ * (Cycles' glass clamps it so). */
 inline Material textured_material(const SceneData* scene, int index, const Surface* sf) {
     Material m = scene->materials[index];
     if (m.texture[TEXTURED_COLOR] >= 0) {
@@ -1495,6 +1496,15 @@ inline Material textured_material(const SceneData* scene, int index, const Surfa
         } else {
             m.roughness = r;
         }
+    }
+    /* the slot of a mix's factor is the dielectrics' ior (leaves have no factor) */
+    if (m.texture[TEXTURED_IOR] >= 0) {
+        m.ior = fmax(texture_value(texture_eval(scene, m.texture[TEXTURED_IOR], sf)), 1e-5f);
+#ifdef HAS_MAT_THIN_DIELECTRIC
+        /* index matched: no reflection, no bending, however rough (as the loader makes a
+         * rough dielectric of ior 1); the microfacet refraction has no half vector there */
+        if (m.type == MAT_ROUGH_DIELECTRIC && m.ior == 1.0f) m.type = MAT_THIN_DIELECTRIC;
+#endif
     }
     return m;
 }

@@ -294,7 +294,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         if (sf.light >= 0 && dot(sf.ng, wo_world) > 0.0f) {
             __global const Light* l = &scene->lights[sf.light];
             /* the point hit sends its light back along the ray: -ray.dir = wo_world */
-            float3 le = V3(l->radiance) * emission_scale(l, wo_world);
+            float3 le = light_radiance_at(scene, l, &sf) * emission_scale(l, wo_world);
             float light_pdf =
                 specular ? 0.0f : l->pmf * primitive_light_pdf(scene, l, prev_p, sf.p, sf.ng);
             radiance += emission_found(beta, r_u, r_l, specular, light_pdf, le);

@@ -216,6 +216,9 @@ def _bsdf(
                 "reflectance": color(layout.TEXTURED_COLOR, material.color),
             },
         }
+    if kind in (layout.MAT_DIELECTRIC, layout.MAT_ROUGH_DIELECTRIC, layout.MAT_THIN_DIELECTRIC):
+        if material.textures[layout.TEXTURED_IOR] >= 0:
+            raise ValueError(f"{label}: a textured ior has no Mitsuba equivalent")
     if kind == layout.MAT_DIELECTRIC:
         return {
             "type": "dielectric",
@@ -280,9 +283,16 @@ def _uses_textures(scene: Scene, index: int) -> bool:
     return False
 
 
-def _area_emitter(material: Material) -> dict | None:
+def _area_emitter(material: Material, textures: _TextureExport | None = None) -> dict | None:
+    """Mitsuba's area emitter of an emission material; a textured color needs ``textures``
+    (the surface it is on)."""
     if material.type == layout.MAT_EMISSION and material.is_emissive:
-        return {"type": "area", "radiance": _rgb(material.color)}
+        root = material.emission_texture
+        if root < 0:
+            return {"type": "area", "radiance": _rgb(material.color)}
+        if textures is None:
+            raise ValueError("a textured emission is exported on quads and spheres only")
+        return {"type": "area", "radiance": textures.color(root)}
     return None
 
 
@@ -992,7 +1002,11 @@ def mitsuba_scene_dict(
                 surface = _rectangle_surface(shape, frame, label)
             else:
                 raise ValueError(f"{label}: textures on a disk have no Mitsuba equivalent")
-            entry["bsdf"] = bsdf_of(shape.material, _TextureExport(scene, surface))
+            export = _TextureExport(scene, surface)
+            entry["bsdf"] = bsdf_of(shape.material, export)
+            emitter = _area_emitter(material, export)
+            if emitter is not None:
+                entry["emitter"] = emitter
             entry.update(interface(f"shape_{i}", material))
             out[f"shape_{i}"] = entry
             continue

@@ -483,10 +483,15 @@ def flatten(scene: Scene) -> FlatScene:
         texel_floats = sum(im.size for im in scene.textures.images)
         envmap_light = add(*envmap_record(scene.envmap, image, texel_floats, scene_radius))
     sphere_shapes = set(sphere_of.values())
+    # (light, root texture node) of the emitters whose color is a texture
+    textured_emitters: list[tuple[np.ndarray | int, np.ndarray | int]] = []
+    emission_roots = np.array([m.emission_texture for m in materials] or [-1])
     for index, s in enumerate(shapes):
         if materials[s.material].is_emissive and index not in sphere_shapes:
             color = materials[s.material].color
             s.light = add(*area_light_record(layout.LIGHT_SHAPE, index, color, s.area))
+            if emission_roots[s.material] >= 0:
+                textured_emitters.append((s.light, emission_roots[s.material]))
     if n_tri:
         emissive = np.array([m.is_emissive for m in materials] or [False])
         tri_ids = np.flatnonzero(emissive[triangles["material"][:n_tri]])
@@ -504,6 +509,9 @@ def flatten(scene: Scene) -> FlatScene:
             lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
             first = add(tri_records, lum * math.pi * areas)
             triangles["light"][tri_ids] = first + np.arange(len(tri_ids))
+            roots = emission_roots[tri_records["material"]]
+            if np.any(roots >= 0):
+                textured_emitters.append((first + np.arange(len(tri_ids)), roots))
     if others:  # point and spot lights, in one vectorized chunk
         prims = np.array([sphere_of.get(i, -1) for i in others], dtype=np.int32)
         first = add(*point_light_records([scene_lights[i] for i in others], prims))
@@ -512,6 +520,9 @@ def flatten(scene: Scene) -> FlatScene:
     lights = np.zeros(max(count, 1), dtype=layout.LIGHT)
     if records:
         lights[:count] = np.concatenate(records)
+    lights["emission_texture"] = -1
+    for index, root in textured_emitters:
+        lights["emission_texture"][index] = root
     prob, alias, pmf = alias_table(np.concatenate(powers) if powers else np.zeros(0))
     lights["pmf"][: len(pmf)] = pmf
 
@@ -526,6 +537,10 @@ def flatten(scene: Scene) -> FlatScene:
         flags.add(MATERIAL_FLAGS[m.type])
         if m.is_anisotropic:
             flags.add("HAS_ANISOTROPY")
+        if m.emission_texture >= 0:
+            flags.add("HAS_TEXTURED_EMISSION")
+        if m.type == layout.MAT_ROUGH_DIELECTRIC and m.textures[layout.TEXTURED_IOR] >= 0:
+            flags.add("HAS_MAT_THIN_DIELECTRIC")  # where its ior is 1 (textured_material)
     # normal and bump maps (kernels/path.cl perturbed_normal) evaluate their maps as textures
     perturbed = any(m.perturb != layout.PERTURB_NONE for m in materials)
     if perturbed:

@@ -162,7 +162,9 @@ LIGHT = np.dtype(
         ("cos_angle", F),  # sun: cos of the half-angle of its disk
         ("blur_width", F),  # spot: (1 - cos_cutoff) * blur
         ("one_minus_cos_angle", F),  # sun: 1 - cos_angle, computed in double (tiny suns)
-        ("pad1", F),
+        # area lights of a textured emission color: its root texture node, else -1
+        # (kernels/lights.cl light_radiance_at)
+        ("emission_texture", I),
     ]
 )
 
@@ -372,6 +374,7 @@ COORD_UV, COORD_GENERATED, COORD_OBJECT, COORD_WORLD, COORD_NORMAL = range(5)
 TEX_IMAGE_LINEAR, TEX_IMAGE_CLAMP, TEX_IMAGE_BLACK, TEX_IMAGE_ALPHA = 1, 2, 4, 8
 TEX_MAPPING_NORMALIZE = 1  # a normal mapping: the result is normalized
 TEXTURED_COLOR, TEXTURED_COLOR2, TEXTURED_ROUGHNESS, TEXTURED_FACTOR = range(4)
+TEXTURED_IOR = TEXTURED_FACTOR  # the dielectrics' ior: the slot of a mix's factor (no leaf has one)
 PERTURB_NONE, PERTURB_NORMAL_MAP, PERTURB_BUMP_MAP = range(3)
 PERTURB_SLOT_MAP, PERTURB_SLOT_STRENGTH, PERTURB_SLOT_DISTANCE = range(3)
 SPACE_SPHERE, SPACE_QUAD, SPACE_DISK, SPACE_MESH = range(4)

@@ -8,6 +8,7 @@ Parameters, by ``"type"``:
   Oren-Nayar closure (kernels/diffuse.cl).
 - ``metal``: ``color`` (default 1), ``roughness`` in [0, 1] (darts' fuzz radius, default 0).
 - ``dielectric``: ``ior`` (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1).
+  The ``ior`` of every dielectric may be a texture (its gray at each hit).
 - ``rough dielectric``: rough glass, microfacet reflection and refraction (Walter et al. 2007;
   kernels/rough_dielectric.cl) from either side (inside, the index ratio inverts): ``ior``
   (default 1.5), ``reflectance`` and ``transmittance`` tints (default 1; the exporter writes both
@@ -23,7 +24,8 @@ Parameters, by ``"type"``:
   lobes (kernels/thin_dielectric.cl); it changes no medium, unless it names an ``interior
   medium``: then, like any surface, it is the boundary of that medium.
 - ``phong`` and ``blinn-phong``: ``color`` (default 1), ``exponent`` (default 20).
-- ``emission``: ``color``, the emitted radiance of the front side (default 1).
+- ``emission``: ``color``, the emitted radiance of the front side (default 1; a texture is
+  evaluated at each point of the emitter, by rays that hit it and by light sampling).
 - ``transparent``: a null boundary (index matched: no bending, no reflection) that only
   separates media; ``color`` tints what passes through (Blender's Transparent BSDF, default 1).
   It is no scattering event: the volumetric integrator (kernels/volpath.cl) passes through it.
@@ -192,6 +194,11 @@ class Material:
     def is_emissive(self) -> bool:
         emits = self.type == layout.MAT_EMISSION or self.type in COMPOSITES
         return emits and bool(np.any(self.color > 0))
+
+    @property
+    def emission_texture(self) -> int:
+        """The root texture node of an emission material's color, else -1."""
+        return self.textures[layout.TEXTURED_COLOR] if self.type == layout.MAT_EMISSION else -1
 
     @property
     def is_anisotropic(self) -> bool:
@@ -394,6 +401,11 @@ class MaterialTable:
                         "emission under a textured mix factor is not supported yet (its weight "
                         "would depend on the point)"
                     )
+                if child.is_textured:
+                    node.child(key).fail(
+                        "a textured emission under a mix or add is not supported yet (its light "
+                        "would be the mix's, of one radiance)"
+                    )
                 emitted = emitted + weight * child.color
         return emitted
 
@@ -519,10 +531,7 @@ def _parse_material(node: Node, kind: int, textures: TextureTable, slots: list[i
         }
     if kind == layout.MAT_DIELECTRIC:
         node.check_keys(common | {"ior", "reflectance", "transmittance"})
-        ior = node.number("ior", 1.5)
-        if ior <= 0.0:
-            node.child("ior").fail("ior must be > 0")
-        return Material(kind, name, ior=ior, **tints)
+        return Material(kind, name, ior=_dielectric_ior(node, textures, slots), **tints)
     if kind in (layout.MAT_ROUGH_DIELECTRIC, layout.MAT_THIN_DIELECTRIC):
         return _parse_rough_or_thin_dielectric(node, kind, name, tints, textures, slots)
     if kind in (layout.MAT_PHONG, layout.MAT_BLINN_PHONG):
@@ -539,7 +548,8 @@ def _parse_material(node: Node, kind: int, textures: TextureTable, slots: list[i
         return Material(kind, name, color=_nonnegative_color(node, "color", 1.0))
     node.check_keys(common | {"color", "emit"})
     key = "emit" if node.has("emit") else "color"
-    return Material(kind, name, color=_nonnegative_color(node, key, 1.0))
+    color = _textured_color(node, key, 1.0, textures, slots, layout.TEXTURED_COLOR)
+    return Material(kind, name, color=color)
 
 
 CONDUCTOR_KEYS = {"type", "name", "color", "eta", "k", "material", "interior medium"}
@@ -604,9 +614,7 @@ def _parse_rough_or_thin_dielectric(
 ) -> Material:
     rough = kind == layout.MAT_ROUGH_DIELECTRIC
     node.check_keys(DIELECTRIC_KEYS | (ROUGHNESS_KEYS if rough else set()))
-    ior = node.number("ior", 1.5)
-    if not ior > 0.0:
-        node.child("ior").fail("ior must be > 0")
+    ior = _dielectric_ior(node, textures, slots)
     optics = {**tints, "ior": ior}
     if kind == layout.MAT_THIN_DIELECTRIC:
         return Material(kind, name, **optics)
@@ -627,6 +635,22 @@ def _parse_rough_or_thin_dielectric(
         tangent_rotation=_tangent_rotation(node),
         **optics,
     )
+
+
+def _dielectric_ior(node: Node, textures: TextureTable, slots: list[int]) -> float:
+    """``ior``: a number > 0, or a texture (slots[TEXTURED_IOR]; its gray at each hit, at least
+    1e-5 as Cycles' glass clamps it). A textured ior returns the placeholder 1.5, which keeps
+    the material what its type says (an ior of exactly 1 would make it a thin dielectric)."""
+    value = node.get("ior")
+    if value is not None and value.is_dict():
+        ior, slots[layout.TEXTURED_IOR] = textures.number(node, "ior", 1.5)
+        if slots[layout.TEXTURED_IOR] >= 0:
+            return 1.5
+    else:
+        ior = node.number("ior", 1.5)
+    if not ior > 0.0:
+        node.child("ior").fail("ior must be > 0")
+    return ior
 
 
 # Microfacet distributions by name; "blinn" (the exporter's name for Blender's Ashikhmin-Shirley)

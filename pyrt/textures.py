@@ -16,8 +16,11 @@ Where: ``color`` of every material that has one (``diffuse``, ``metal``, ``phong
 ``transmittance`` tints, ``roughness`` (``diffuse``: Oren-Nayar sigma; ``metal``: darts' fuzz;
 the rough conductor and rough dielectric: alpha = roughness^2 along both axes), a ``mix``'s
 ``factor``, and the ``background`` (evaluated with the ray's direction as its position and
-normal, generated and object coordinates; uv (0, 0)). ``emission`` and ``transparent`` colors
-take only constants for now (their values feed light sampling and shadow rays).
+normal, generated and object coordinates; uv (0, 0)). A dielectric's ``ior`` (its gray, at
+least 1e-5; materials.py _dielectric_ior) and an ``emission`` material's ``color``, evaluated
+at a hit and, for light sampling, at the sampled point of the emitter (kernels/lights.cl
+light_radiance_at; the light's selection probability comes from the placeholder 0.5).
+``transparent`` colors take only constants for now (they feed shadow rays).
 
 Texture types (``"type"``):
 

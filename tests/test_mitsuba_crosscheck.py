@@ -612,3 +612,36 @@ def test_textures_without_a_mitsuba_equivalent_are_refused(tmp_path, texture, wo
     data["materials"][0]["color"] = texture
     with pytest.raises(ValueError, match=words):
         mitsuba_scene_dict(scene_from_dict(data, tmp_path))
+
+
+def test_textured_quad_emitter_matches_mitsuba(tmp_path):
+    """A quad lamp whose emission is a checker (generated coordinates, Mitsuba's checkerboard
+    as the area emitter's radiance) lighting the floor scene: found by BSDF rays and by light
+    sampling (pyrt evaluates the texture at the sampled point). Negative control: the
+    checker's colors swapped."""
+    checker = {
+        "type": "checker",
+        "color1": [0.9, 0.3, 0.1],  # Mitsuba's scalar_rgb checkerboard takes [0, 1]
+        "color2": [0.05, 0.2, 0.8],
+        "scale": 2.0,
+    }
+    lamp = {
+        "type": "quad",
+        "size": 2.0,
+        "material": "lamp",
+        "transform": [
+            {"rotate": [90, 1, 0, 0]},
+            {"rotate": [30, 0, 1, 0]},
+            {"translate": [0.3, 1.6, 0]},
+        ],
+    }
+    data = floor_scene([lamp])
+    data["materials"].append({"name": "lamp", "type": "emission", "color": checker})
+    scene, result, _, _ = crosscheck(data, pyrt_spp=128, mitsuba_spp=32)
+    mi_dict = mitsuba_scene_dict(scene, 32)
+    board = mi_dict["shape_2"]["emitter"]["radiance"]
+    board["color0"], board["color1"] = board["color1"], board["color0"]
+    negative = compare_images(
+        result, render_scene_dict_seeds(mi_dict, 32, range(1, 9)), blocks=4, alpha=ALPHA
+    )
+    assert not negative.ok, f"the swapped checker passed: {negative.report()}"

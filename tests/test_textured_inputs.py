@@ -1,0 +1,229 @@
+"""Textured inputs beyond colors: a dielectric's ``ior`` and an emission material's ``color``
+(pyrt/materials.py, kernels/textures.cl textured_material, kernels/lights.cl
+light_radiance_at and sampled_light_radiance)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pyrt
+from pyrt import layout
+from pyrt.flatten import flatten
+from pyrt.image_io import write_exr
+from tests.harness import parse_error, scene_from_dict
+
+
+def render(scene: dict, directory: Path, spp: int, seed: int = 3) -> pyrt.RenderResult:
+    path = directory / "scene.json"
+    path.write_text(json.dumps(scene))
+    return pyrt.render(pyrt.load_scene(path), spp=spp, seed=seed)
+
+
+def head_on(material: dict, distance: float = 1.0, fov: float = 60.0) -> dict:
+    """A quad "q" that fills the view exactly, facing the camera, under a uniform background of
+    radiance 1; 16 x 16 pixels."""
+    size = 2 * distance * np.tan(np.radians(fov / 2))
+    return {
+        "camera": {
+            "transform": {"from": [0, 0, distance], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": fov,
+            "resolution": [16, 16],
+        },
+        "background": 1.0,
+        "integrator": {"type": "path tracer mis", "max bounces": 4},
+        "materials": [material],
+        "surfaces": [{"type": "quad", "size": size, "material": "q"}],
+    }
+
+
+def halves(directory: Path, left, right) -> dict:
+    """An EXR of 2 x 1 texels (linear floats), read with closest interpolation: on a quad,
+    whose uv is its generated x, y, the left half is `left` and the right half `right`."""
+    write_exr(directory / "halves.exr", np.array([[left, right]], dtype=np.float32))
+    return {"type": "image", "filename": "halves.exr", "interpolation": "closest"}
+
+
+def fresnel_normal(n: float) -> float:
+    return ((n - 1) / (n + 1)) ** 2
+
+
+# --- ior -----------------------------------------------------------------------------------
+def test_textured_ior_of_smooth_glass_against_the_closed_form(tmp_path: Path) -> None:
+    """A glass quad seen head on (angles below 0.6 degrees) under a background of 1: a camera
+    ray reflects with probability F (the background behind the camera, 1) or refracts into the
+    glass, its radiance scaled by 1 / n^2, and escapes (1). So a pixel is F + (1 - F) / n^2 with
+    the ior n of its half: 1.5 on the left, 2.5 on the right."""
+    ior = halves(tmp_path, [1.5] * 3, [2.5] * 3)
+    material = {"type": "dielectric", "name": "q", "ior": ior}
+    scene = head_on(material, distance=100.0, fov=1.0)
+    flat = flatten(scene_from_dict(scene, tmp_path))
+    assert flat.materials["texture"][0][layout.TEXTURED_IOR] >= 0
+    result = render(scene, tmp_path, 64)
+    for columns, n in ((slice(0, 8), 1.5), (slice(8, 16), 2.5)):
+        f = fresnel_normal(n)
+        expected = f + (1 - f) / n**2
+        mean = result.image[:, columns].mean()
+        error = np.sqrt(result.variance_of_mean[:, columns].sum()) / result.image[:, columns].size
+        assert abs(mean - expected) < 5 * error + 1e-4, (n, mean, expected, error)
+    # the placeholder 1.5 everywhere would give the left value on the right too
+    assert abs(result.image[:, 8:].mean() - result.image[:, :8].mean()) > 0.1
+
+
+def test_textured_ior_of_one_makes_rough_glass_index_matched(tmp_path: Path) -> None:
+    """Where a rough dielectric's textured ior is exactly 1 it neither reflects nor bends (as
+    the loader makes a rough dielectric of ior 1): every pixel is the background, exactly."""
+    ior = {"type": "checker", "color1": 1.0, "color2": 1.0}
+    material = {"type": "rough dielectric", "name": "q", "roughness": 0.5, "ior": ior}
+    scene = head_on(material)
+    assert "HAS_MAT_THIN_DIELECTRIC" in flatten(scene_from_dict(scene, tmp_path)).flags
+    image = render(scene, tmp_path, 8).image
+    assert np.all(image == 1.0)
+
+
+def test_textured_ior_on_rough_glass_follows_the_texture(tmp_path: Path) -> None:
+    """A rough dielectric whose ior is a texture of the same value everywhere renders as the
+    plain material of that ior, bit for bit (the value replaces the field, nothing else)."""
+    plain = {"type": "rough dielectric", "name": "q", "roughness": 0.4, "ior": 1.7}
+    textured = dict(plain, ior={"type": "checker", "color1": 1.7, "color2": 1.7})
+    images = [render(head_on(m), tmp_path, 8).image for m in (plain, textured)]
+    assert np.array_equal(images[0], images[1])
+
+
+# --- emission ------------------------------------------------------------------------------
+def test_textured_emission_seen_directly_is_the_texture(tmp_path: Path) -> None:
+    """An emitting quad seen head on shows its texture: the left half one radiance, the right
+    half another."""
+    left, right = [2.0, 0.5, 0.25], [0.1, 1.0, 3.0]
+    material = {"type": "emission", "name": "q", "color": halves(tmp_path, left, right)}
+    image = render(head_on(material), tmp_path, 4).image
+    assert np.allclose(image[:, :8], left, rtol=1e-6)
+    assert np.allclose(image[:, 8:], right, rtol=1e-6)
+
+
+LAMPS = {
+    # the lamp's two halves meet at x = 0; each faces down (-y)
+    "quad": {
+        "type": "quad",
+        "size": 2,
+        "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 1, 0]}],
+    },
+    "triangles": None,  # two triangles with uvs, built below
+    "sphere": {"type": "sphere", "radius": 0.4, "transform": {"translate": [0, 1.2, 0]}},
+}
+
+
+def lamp_triangles() -> list[dict]:
+    """The quad lamp as two triangles in y = 1 with uvs (x + 1) / 2, (z + 1) / 2, wound so that
+    they face down."""
+    corners = np.array([[-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1]], dtype=float)
+    uvs = (corners[:, [0, 2]] + 1) / 2
+    out = []
+    for tri in ((0, 1, 2), (0, 2, 3)):
+        out.append(
+            {
+                "type": "triangle",
+                "positions": corners[list(tri)].tolist(),
+                "uvs": uvs[list(tri)].tolist(),
+            }
+        )
+    return out
+
+
+def lit_by_a_textured_lamp(directory: Path, lamp: str, integrator: str) -> dict:
+    """A diffuse floor (y = 0) lit by a lamp whose emission is a texture, one bounce, no
+    background: what the floor shows is the lamp's light by next-event estimation alone
+    (nee) or by BSDF rays alone (mats)."""
+    texture = halves(directory, [4.0, 1.0, 0.5], [0.5, 2.0, 6.0])
+    if lamp == "sphere":  # the sphere's uvs come from its direction: a checker in object space
+        texture = {
+            "type": "checker",
+            "color1": [4.0, 1.0, 0.5],
+            "color2": [0.5, 2.0, 6.0],
+            "scale": 2.0,
+            "vector": {"type": "coord", "coordinate": "object"},
+        }
+    surfaces = lamp_triangles() if lamp == "triangles" else [dict(LAMPS[lamp])]
+    for s in surfaces:
+        s["material"] = "lamp"
+    floor = {
+        "type": "quad",
+        "size": 6,
+        "material": "floor",
+        "transform": {"rotate": [-90, 1, 0, 0]},
+    }
+    return {
+        "camera": {
+            "transform": {"from": [0, 0.4, 5], "at": [0, 0, 0], "up": [0, 1, 0]},
+            "vertical fov": 40,
+            "resolution": [16, 16],
+        },
+        "background": 0.0,
+        "integrator": {"type": integrator, "max bounces": 1},
+        "materials": [
+            {"type": "diffuse", "name": "floor", "color": 0.8},
+            {"type": "emission", "name": "lamp", "color": texture},
+        ],
+        "surfaces": [floor, *surfaces],
+    }
+
+
+@pytest.mark.parametrize(
+    "lamp, integrator",
+    [
+        ("quad", "path tracer nee"),
+        ("triangles", "path tracer nee"),
+        ("sphere", "path tracer nee"),
+        ("quad", "volpath"),
+    ],
+)
+def test_textured_emission_light_sampling_agrees_with_bsdf_sampling(
+    tmp_path: Path, lamp: str, integrator: str
+) -> None:
+    """The floor lit by next-event estimation alone (or the volumetric path tracer's MIS of
+    both) equals the floor lit by BSDF rays alone: the first evaluates the texture at the point
+    that light sampling picks, the second where a ray hits the lamp. Compared on each quarter
+    of the image, each channel, within 4.5 standard errors (from the renders' variances). Were
+    light sampling to use the constant placeholder instead of the texture, the two would differ
+    by many standard errors (checked by hand: all three nee cases fail so)."""
+    data = lit_by_a_textured_lamp(tmp_path, lamp, integrator)
+    assert "HAS_TEXTURED_EMISSION" in flatten(scene_from_dict(data, tmp_path)).flags
+    nee = render(data, tmp_path, 256)
+    mats = render(lit_by_a_textured_lamp(tmp_path, lamp, "path tracer mats"), tmp_path, 1024)
+    checked = 0
+    for rows in (slice(0, 8), slice(8, 16)):
+        for columns in (slice(0, 8), slice(8, 16)):
+            a, b = nee.image[rows, columns], mats.image[rows, columns]
+            count = a.shape[0] * a.shape[1]
+            var = (
+                nee.variance_of_mean[rows, columns].sum(axis=(0, 1))
+                + mats.variance_of_mean[rows, columns].sum(axis=(0, 1))
+            ) / count**2
+            diff = a.mean(axis=(0, 1)) - b.mean(axis=(0, 1))
+            assert np.all(np.abs(diff) <= 4.5 * np.sqrt(var) + 1e-6), (
+                lamp,
+                integrator,
+                diff,
+                np.sqrt(var),
+            )
+            checked += int(np.any(a.mean(axis=(0, 1)) > 0.01))
+    assert checked >= 2  # the lamp lights a good part of the floor
+
+
+def test_textured_emission_bad_input(tmp_path: Path) -> None:
+    scene = head_on({"type": "emission", "name": "q", "color": {"type": "gradient", "bogus": 1}})
+    assert "bogus" in parse_error(scene, tmp_path)
+    mixed = {
+        "type": "mix",
+        "name": "q",
+        "a": {"type": "diffuse"},
+        "b": {"type": "emission", "color": {"type": "checker"}},
+    }
+    message = parse_error(head_on(mixed), tmp_path)
+    assert "materials[0].b" in message and "textured emission under a mix" in message
+    glass = {"type": "dielectric", "name": "q", "ior": {"type": "constant", "value": -1}}
+    message = parse_error(head_on(glass), tmp_path)
+    assert "materials[0].ior" in message and "ior must be > 0" in message
