@@ -4,7 +4,8 @@ of the same scene skips loading its meshes and images and building its BVH.
 An entry is keyed by a SHA-256 hash of the scene file's bytes, the bytes of every file it names
 (pyrt.reference.scene_assets: meshes, images), the resolution override, pyrt's version and the
 source of pyrt's own Python modules (the loaders, the flattening and the BVH build decide an
-entry's contents, and change between versions during development). It lives in
+entry's contents, and change between versions during development); a named file's SHA-256 is
+taken again only when its stat signature changed (asset_digest). An entry lives in
 ``<cache>/scenes/<key>.pyrtscene`` (the cache folder of pyrt/program.py). Its layout:
 
     MAGIC (8 bytes) | pickle length (8, little endian) | buffer count (8) | length of all
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import mmap
 import os
 import pickle
@@ -87,12 +89,59 @@ def _code_identity() -> bytes:
     return digest.digest()
 
 
-def scene_key(scene_path: Path, resolution: tuple[int, int] | None) -> str:
+# An asset's digest is kept (in ``<cache>/scenes/assets``) with its stat signature, and reused
+# while the file's signature is unchanged, once the file has been left alone for SETTLED_NS:
+# a file changes its ctime whenever its bytes (or its times) change, and a change after the
+# digest was taken gets a timestamp at least SETTLED_NS later than the one kept, however
+# coarse the file system's clock (FAT's is 2 s). Hashing the 32 MB PLY of the 1.31M-triangle
+# scene took 0.05-0.08 s of every warm render.
+SETTLED_NS = 3_000_000_000
+
+
+def _signature(status: os.stat_result) -> list[int]:
+    return [status.st_dev, status.st_ino, status.st_size, status.st_mtime_ns, status.st_ctime_ns]
+
+
+def asset_digest(asset: Path, memo_folder: Path | None = None) -> bytes:
+    """SHA-256 of the file's bytes, from the memo in ``memo_folder`` where the file has not
+    changed since it was taken (see SETTLED_NS); without a folder, always read."""
+    if memo_folder is None:
+        return hashlib.sha256(asset.read_bytes()).digest()
+    name = str(asset).encode()
+    memo = memo_folder / f"{hashlib.sha256(name).hexdigest()[:32]}.json"
+    checked = time.time_ns()
+    before = _signature(asset.stat())
+    try:
+        kept = json.loads(memo.read_text())
+        if kept["path"] == str(asset) and kept["signature"] == before:
+            return bytes.fromhex(kept["sha256"])
+    except (OSError, ValueError, KeyError, TypeError):  # none yet, or unreadable: hash again
+        pass
+    digest = hashlib.sha256(asset.read_bytes()).digest()
+    settled = checked - max(before[3], before[4]) > SETTLED_NS
+    if settled and _signature(asset.stat()) == before:
+        record = {"path": str(asset), "signature": before, "sha256": digest.hex()}
+        try:
+            memo_folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=".memo.", dir=memo_folder)
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps(record))
+            os.replace(tmp, memo)
+        except OSError:  # a read-only or full cache folder: no memo, the digest is right
+            pass
+    return digest
+
+
+def scene_key(
+    scene_path: Path, resolution: tuple[int, int] | None, memo_folder: Path | None = None
+) -> str:
+    """The entry's key (module docstring); asset digests through ``memo_folder`` where given
+    (asset_digest)."""
     from .reference import scene_assets
 
     digest = hashlib.sha256(Path(scene_path).read_bytes())
     for asset in scene_assets(scene_path):
-        digest.update(str(asset).encode() + b"\0" + hashlib.sha256(asset.read_bytes()).digest())
+        digest.update(str(asset).encode() + b"\0" + asset_digest(asset, memo_folder))
     digest.update(repr(resolution).encode())
     digest.update(_code_identity())
     return digest.hexdigest()[:40]
@@ -221,7 +270,7 @@ def load_flat_scene(
     key = ""
     if cache:
         try:
-            key = scene_key(scene_path, resolution)
+            key = scene_key(scene_path, resolution, folder / "assets")
         except (OSError, ValueError):  # unreadable, not UTF-8, not JSON: load_scene says so
             cache = False
     entry = folder / f"{key}{SUFFIX}"

@@ -5,6 +5,7 @@ version each force a rebuild; the least recently used entries go over the size l
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -126,3 +127,34 @@ def test_cli_uses_the_cache_and_no_cache_skips_it(scene_path, tmp_path, monkeypa
     assert "scene" in capsys.readouterr().err.splitlines()[-1]
     np.testing.assert_array_equal(read_exr(out)["RGB"], uncached)
     assert len(list((tmp_path / "cache").glob(f"*{scene_cache.SUFFIX}"))) == 1
+
+
+def test_an_asset_is_hashed_again_only_when_it_changed(scene_path, tmp_path, monkeypatch):
+    """A settled asset's digest is kept with its stat signature; rewriting it with bytes of the
+    same size and then putting its modification time back still forces a rebuild (its ctime
+    moved), and a file changed within SETTLED_NS of being hashed gets no memo at all."""
+    folder = tmp_path / "cache"
+    asset = scene_path.parent / "tri.obj"
+    hashed: list[Path] = []
+    real = scene_cache.hashlib.sha256
+
+    def counting(data=b""):
+        if bytes(data) == asset.read_bytes():  # the asset's bytes, as they are now
+            hashed.append(asset)
+        return real(data)
+
+    monkeypatch.setattr(scene_cache.hashlib, "sha256", counting)
+    assert not load(scene_path, folder).cached
+    assert len(hashed) == 1 and not (folder / "assets").exists()  # just written: not settled
+    monkeypatch.setattr(scene_cache, "SETTLED_NS", -(10**12))  # every file counts as settled
+    first = load(scene_path, folder)
+    assert first.cached and len(hashed) == 2 and len(list((folder / "assets").iterdir())) == 1
+    again = load(scene_path, folder)
+    assert again.cached and again.key == first.key and len(hashed) == 2  # from the memo
+    status = asset.stat()
+    asset.write_text(TRIANGLES.replace("0 1.5 -2", "0 1.6 -2"))  # the same size
+    assert asset.stat().st_size == status.st_size
+    os.utime(asset, ns=(status.st_atime_ns, status.st_mtime_ns))
+    changed = load(scene_path, folder)
+    assert not changed.cached and changed.key != first.key and len(hashed) == 3
+    assert not np.array_equal(changed.flat.positions, first.flat.positions)
