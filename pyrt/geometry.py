@@ -207,7 +207,8 @@ def load_mesh(
     if normals is not None:
         # A zero or non-finite normal becomes 0: the kernel then shades with the geometric one.
         shading_normals = transform_normal(m, normals)
-        shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
+        if not np.isfinite(shading_normals).all():  # the rows only where some are not
+            shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
     if uvs is not None:
         uvs = np.where(np.isfinite(uvs), uvs, 0.0)
     return _split_by_material(world, faces, shading_normals, uvs, face_material)
@@ -263,9 +264,8 @@ def _read_ply(
         filename_node.fail(f"cannot read mesh '{filename}': {exc}")
     if not len(ply.triangles):
         filename_node.fail(f"mesh '{filename}' contains no triangles")
-    finite = np.isfinite(ply.positions).all(axis=1)
-    if not finite.all():
-        bad = int(np.argmin(finite))
+    if not np.isfinite(ply.positions).all():  # the rows only where some are not
+        bad = int(np.argmin(np.isfinite(ply.positions).all(axis=1)))
         filename_node.fail(f"mesh '{filename}' has a non-finite vertex {bad}")
     # normalized as the trimesh path's placement in the file (the identity) does
     normals = None if ply.normals is None else transform_normal(np.eye(4), ply.normals)

@@ -129,5 +129,11 @@ def transform_normal(m: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Normals transform with the inverse transpose; the result is normalized."""
     inv_t = np.linalg.inv(m[:3, :3]).T
     out = (inv_t @ np.asarray(n, dtype=np.float64).T).T
-    length = np.linalg.norm(out, axis=-1, keepdims=True)
+    if out.ndim == 2 and out.shape[1] == 3:
+        # from the columns, summed left to right as np.linalg.norm's (N, 3) reduction does (the
+        # same bits), which took 2-3x as long (1.31M-triangle mesh: 0.06 s a call)
+        x, y, z = out[:, 0], out[:, 1], out[:, 2]
+        length = np.sqrt(x * x + y * y + z * z)[:, None]
+    else:
+        length = np.linalg.norm(out, axis=-1, keepdims=True)
     return out / np.where(length > 0, length, 1.0)
