@@ -13,9 +13,16 @@ of --repeats), so a ratio compares like with like.
     python benchmarks/bench_ab.py bvh-width [--sizes 2000,20000,200000,1000000] [--repeats 7]
         4-wide against 8-wide BVH nodes (pyrt.bvh.NARROW against pyrt.bvh.MESH, the tree meshes
         get), incoherent closest-hit rays inside displaced-sphere meshes (as bench_meshes.py)
+    python benchmarks/bench_ab.py families [--scenes cornell_diffuse,...] [--spp 8] [--repeats 5]
+        the three traversal families on the scenes that take packets (the shipped ones and
+        benchmarks/bench_lights.py's sphere + spot light scene, "bench_lights"): packets
+        (kernels/packet.cl), bundles (kernels/bundle.cl) and one ray a work item, each a
+        program of its own in one process, runs interleaved, with the largest pixel
+        difference to the packets' image
     python benchmarks/bench_ab.py define NAME [--scenes cornell_diffuse] [--spp 8] [--repeats 5]
         a kernel change behind a temporary preprocessor define: the scenes rendered by
-        programs built with and without -DNAME, with the largest pixel difference
+        programs built with and without -DNAME, with the largest pixel difference (scenes:
+        shipped ones, or "bench_lights")
     python benchmarks/bench_ab.py revision REV [--scenes cornell_box] [--spp 16] [--repeats 5]
         this tree against git revision REV (checked out in a temporary worktree): each run a
         fresh process per side, interleaved, timing the render alone (kernels cached), with
@@ -115,10 +122,65 @@ def ab_packets(spp: int, repeats: int, scenes: dict | None = None) -> None:
         )
 
 
+def packet_scene(name: str) -> Scene:
+    """A shipped scene, or "bench_lights": benchmarks/bench_lights.py's sphere + spot light
+    scene at 320x240."""
+    if name != "bench_lights":
+        return pyrt.load_scene(SCENES / f"{name}.json")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_lights
+
+    return bench_lights.load(bench_lights.base_scene(bench_lights.mitsuba_lights(), (320, 240)))
+
+
+def family_flat(scene: Scene, family: str) -> flatten_module.FlatScene:
+    """The scene flattened for one traversal family: "packets", "bundles" or "one ray"."""
+    flat = flatten_module.flatten(scene)
+    flat.flags = set(flat.flags) - {"PACKET_PATHS", "RAY_BUNDLES"}
+    flat.defines = {k: v for k, v in flat.defines.items() if k != "PACKET_LANES"}
+    if family == "packets":
+        flat.flags.add("PACKET_PATHS")
+        flat.defines["PACKET_LANES"] = flatten_module.PACKET_LANES
+    elif family == "bundles":
+        flat.flags.add("RAY_BUNDLES")
+    return flat
+
+
+def ab_families(scene_names: list[str], spp: int, repeats: int) -> None:
+    print(f"== packets, bundles and one ray a work item, {spp} spp, best of {repeats} ==")
+    families = ("packets", "bundles", "one ray")
+    for scene_name in scene_names:
+        scene = packet_scene(scene_name)
+        renderers = {}
+        for family in families:
+            renderer = pyrt.Renderer(scene, flat=family_flat(scene, family))
+            renderer.render(spp=1, seed=9)  # first launch
+            renderers[family] = renderer
+        best = dict.fromkeys(families, 0.0)
+        best_cpu = dict.fromkeys(families, 0.0)
+        images = {}
+        for repeat in range(repeats):
+            order = list(renderers.items())
+            for family, renderer in order if repeat % 2 else order[::-1]:
+                cpu0 = time.process_time()
+                result = renderer.render(spp=spp, seed=0)
+                cpu = time.process_time() - cpu0
+                best[family] = max(best[family], result.stats.samples / result.stats.seconds)
+                best_cpu[family] = max(best_cpu[family], result.stats.samples / cpu)
+                images[family] = result.image
+        parts = [
+            f"{family} {best[family] / 1e6:6.3f} ({best_cpu[family] / 1e6:6.3f} per CPU s, "
+            f"{best_cpu[family] / best_cpu['packets']:.3f}x; largest pixel difference "
+            f"{float(np.abs(images[family] - images['packets']).max()):.1e})"
+            for family in families
+        ]
+        print(f"{scene_name:16s} Msamples/s: " + ", ".join(parts), flush=True)
+
+
 def ab_define(name: str, scene_names: list[str], spp: int, repeats: int) -> None:
     print(f"== -D{name} against without, {spp} spp, best of {repeats} ==")
     for scene_name in scene_names:
-        scene = pyrt.load_scene(SCENES / f"{scene_name}.json")
+        scene = packet_scene(scene_name)
         renderers = {}
         for variant in ("without", "with"):
             flat = flatten_module.flatten(scene)
@@ -280,7 +342,7 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "which", choices=["packets", "packet-limit", "bvh-width", "define", "revision"]
+        "which", choices=["packets", "families", "packet-limit", "bvh-width", "define", "revision"]
     )
     parser.add_argument(
         "name", nargs="?", help="define: the preprocessor name; revision: the git revision"
@@ -293,6 +355,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.which == "packets":
         ab_packets(args.spp, args.repeats or 4)
+    elif args.which == "families":
+        ab_families(args.scenes.split(","), args.spp, args.repeats or 5)
     elif args.which == "packet-limit":
         counts = [int(n) for n in args.shapes.split(",")]
         ab_packets(args.spp, args.repeats or 3, {f"{n} shapes": spheres_scene(n) for n in counts})

@@ -194,6 +194,18 @@ def build_program(
     return build_cached(context, device, source, build_options(flags, defines), start)
 
 
+def use_generic_work_groups(device: cl.Device) -> None:
+    """Let PoCL run the work-group function it compiles into a program binary, instead of
+    compiling a second one specialized for the launch's local size and offset at the first
+    launch (POCL_WORK_GROUP_SPECIALIZATION, read when PoCL compiles a launch's work-group
+    function; a value the user set is kept). Storing the binary (build_cached) makes PoCL
+    compile the generic one in any case, and the specialized one alone was 0.77-1.1 s of the
+    Cornell box's 2.5-4.0 s cold build; nor was the specialized one in the stored binary, so
+    a warm build with an empty PoCL cache compiled it again (benchmarks/README.md)."""
+    if "portable computing language" in device.platform.name.lower():
+        os.environ.setdefault("POCL_WORK_GROUP_SPECIALIZATION", "0")
+
+
 def build_cached(
     context: cl.Context,
     device: cl.Device,
@@ -207,6 +219,7 @@ def build_cached(
     time. ``start`` (a time.perf_counter() value) is where the reported seconds begin: the
     caller's assembly of the source can count too. A compiler error raises KernelBuildError."""
     start = time.perf_counter() if start is None else start
+    use_generic_work_groups(device)
     ident = "\n".join(
         [
             source,

@@ -1,0 +1,123 @@
+"""Kernel build time of a scene's render program, this tree against a git revision.
+
+    python benchmarks/bench_kernel_build.py [--scenes cornell_box,cornell_diffuse]
+        [--against REV] [--repeats 3]
+
+Each measurement is a fresh process that builds a pyrt.Renderer and prints its build_seconds
+(the program's build or load from the cache, plus PoCL's compile at the first launch), in
+three states of the caches:
+
+- cold: empty PYRT_CACHE_DIR and POCL_CACHE_DIR;
+- warm: both as the cold run left them;
+- pyrt cache only: pyrt's stored binary, but an empty POCL_CACHE_DIR (a machine where PoCL's
+  cache was cleared, or a pyrt cache copied from elsewhere).
+
+With --against REV the same runs are made in a temporary worktree of REV, interleaved with this
+tree's, so both sides see the same load; the ratio is REV's median over this tree's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# in a fresh interpreter inside one side's tree: the Renderer's build seconds
+_BUILD_RUN = """
+import sys, pyrt
+renderer = pyrt.Renderer(pyrt.load_scene(sys.argv[1]))
+print(renderer.build_seconds, renderer.build.cached)
+"""
+
+STATES = ("cold", "warm", "pyrt cache only")
+
+
+def build_seconds(root: Path, scene: Path, pyrt_cache: Path, pocl_cache: Path) -> float:
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(root),
+        "PYRT_CACHE_DIR": str(pyrt_cache),
+        "POCL_CACHE_DIR": str(pocl_cache),
+    }
+    run = subprocess.run(
+        [sys.executable, "-c", _BUILD_RUN, str(scene)],
+        cwd=root,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return float(run.stdout.split()[-2])
+
+
+def measure(root: Path, scene: Path, tmp: Path) -> dict[str, float]:
+    """One cold, warm and pyrt-cache-only build of ``scene`` in the tree ``root``."""
+    pyrt_cache, pocl_cache = tmp / "pyrt", tmp / "pocl"
+    out = {"cold": build_seconds(root, scene, pyrt_cache, pocl_cache)}
+    out["warm"] = build_seconds(root, scene, pyrt_cache, pocl_cache)
+    out["pyrt cache only"] = build_seconds(root, scene, pyrt_cache, tmp / "pocl-empty")
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", default="cornell_box,cornell_diffuse")
+    parser.add_argument("--against", help="a git revision to compare with")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="pyrt-build-") as tmp_name:
+        tmp = Path(tmp_name)
+        sides = {"this tree": ROOT}
+        if args.against:
+            base = tmp / "base"
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.against],
+                check=True,
+                capture_output=True,
+            )
+            sides[args.against] = base
+        try:
+            for name in args.scenes.split(","):
+                scene = ROOT / "scenes" / f"{name}.json"
+                runs: dict[str, dict[str, list[float]]] = {
+                    side: {state: [] for state in STATES} for side in sides
+                }
+                for repeat in range(args.repeats):
+                    for side, root in sides.items():
+                        got = measure(root, scene, tmp / f"{name}-{side}-{repeat}")
+                        for state, seconds in got.items():
+                            runs[side][state].append(seconds)
+                for side in sides:
+                    parts = []
+                    for state in STATES:
+                        values = runs[side][state]
+                        spread = ", ".join(f"{v:.3f}" for v in values)
+                        parts.append(f"{state} {statistics.median(values):.3f} s ({spread})")
+                    print(f"{name:16s} {side:12s} " + "; ".join(parts), flush=True)
+                if args.against:
+                    medians = {
+                        side: {state: statistics.median(runs[side][state]) for state in STATES}
+                        for side in sides
+                    }
+                    ratios = [
+                        f"{state} {medians[args.against][state] / medians['this tree'][state]:.2f}x"
+                        for state in STATES
+                    ]
+                    print(f"{name:16s} {args.against} / this tree: " + ", ".join(ratios))
+        finally:
+            if args.against:
+                subprocess.run(
+                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "base")],
+                    check=False,
+                    capture_output=True,
+                )
+
+
+if __name__ == "__main__":
+    main()
