@@ -197,6 +197,18 @@ inline float2 cos_sin_quarter(float t) {
     return (float2)(c, s * t);
 }
 
+/* (cos, sin) of the angle 2 pi u for u in [0, 1]: the nearest quarter turn k and the rest
+ * t = 2 pi u - k pi / 2, |t| <= pi / 4 (4 u - k is exact), then (cos t, sin t) turned by k
+ * quarter turns, which only swaps and negates. The azimuth of every sampled direction:
+ * PoCL's cos and sin of it spent a fifth of their time in argument reduction. */
+inline float2 cos_sin_turn(float u) {
+    float k = rint(4.0f * u);
+    float2 cs = cos_sin_quarter((PI / 2.0f) * (4.0f * u - k));
+    int quarter = (int)k & 3;
+    float2 turned = quarter & 1 ? (float2)(-cs.y, cs.x) : cs;
+    return quarter & 2 ? -turned : turned;
+}
+
 inline float2 sample_concentric_disk(float2 u) {
     float2 o = 2.0f * u - (float2)(1.0f, 1.0f);
     if (o.x == 0.0f && o.y == 0.0f) return (float2)(0.0f, 0.0f);
@@ -220,8 +232,8 @@ inline float3 sample_uniform_cone(float2 u, float one_minus_cos_max) {
     float x = u.x * one_minus_cos_max; /* 1 - cos(theta) */
     float cos_theta = 1.0f - x;
     float sin_theta = safe_sqrt(x * (2.0f - x));
-    float phi = 2.0f * PI * u.y;
-    return (float3)(cos(phi) * sin_theta, sin(phi) * sin_theta, cos_theta);
+    float2 cs = cos_sin_turn(u.y);
+    return (float3)(cs.x * sin_theta, cs.y * sin_theta, cos_theta);
 }
 inline float uniform_cone_pdf(float one_minus_cos_max) {
     return 1.0f / (2.0f * PI * fmax(one_minus_cos_max, 1e-35f));
@@ -233,8 +245,8 @@ inline float one_minus_cos_from_sin2(float s2) { return s2 / (1.0f + safe_sqrt(1
 inline float3 sample_uniform_sphere(float2 u) {
     float z = 1.0f - 2.0f * u.x;
     float r = safe_sqrt(1.0f - z * z);
-    float phi = 2.0f * PI * u.y;
-    return (float3)(r * cos(phi), r * sin(phi), z);
+    float2 cs = cos_sin_turn(u.y);
+    return (float3)(r * cs.x, r * cs.y, z);
 }
 
 /* Uniform barycentrics on a triangle (the square-root parameterization). */
@@ -247,8 +259,8 @@ inline float2 sample_uniform_triangle(float2 u) {
 inline float3 sample_cosine_power(float2 u, float exponent) {
     float cos_theta = pow(u.x, 1.0f / (exponent + 1.0f));
     float sin_theta = safe_sqrt(1.0f - cos_theta * cos_theta);
-    float phi = 2.0f * PI * u.y;
-    return (float3)(cos(phi) * sin_theta, sin(phi) * sin_theta, cos_theta);
+    float2 cs = cos_sin_turn(u.y);
+    return (float3)(cs.x * sin_theta, cs.y * sin_theta, cos_theta);
 }
 inline float cosine_power_pdf(float cos_theta, float exponent) {
     return cos_theta > 0.0f ? (exponent + 1.0f) * INV_TWO_PI * pow(cos_theta, exponent) : 0.0f;

@@ -67,9 +67,9 @@ inline float3 hg_sample(float g, float3 dir, float2 u, float* pdf) {
     float s = (1.0f - a) * (1.0f + a) / denom;
     float omc = clamp((1.0f - a) * u.x * (s + 1.0f - a) / denom, 0.0f, 2.0f);
     float sin_theta = safe_sqrt(omc * (2.0f - omc));
-    float cos_phi, sin_phi = sincos(2.0f * PI * u.y, &cos_phi);
+    float2 cs = cos_sin_turn(u.y);
     *pdf = hg_pdf_omc(a, omc);
-    float3 w = (float3)(sin_theta * cos_phi, sin_theta * sin_phi, 1.0f - omc);
+    float3 w = (float3)(sin_theta * cs.x, sin_theta * cs.y, 1.0f - omc);
     return to_world(frame_from_normal(axis), w);
 }
 

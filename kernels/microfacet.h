@@ -52,10 +52,10 @@ inline float ggx_projected_roughness(float3 w, float2 alpha) {
  * by v: Dupuy and Benyoub 2023) and unstretch. */
 inline float3 ggx_sample_visible_normal(float3 wo, float2 alpha, float2 u) {
     float3 v = normalize((float3)(alpha.x * wo.x, alpha.y * wo.y, wo.z));
-    float phi = 2.0f * PI * u.x;
+    float2 cs = cos_sin_turn(u.x);
     float z = fma(1.0f - u.y, 1.0f + v.z, -v.z);
     float sin_theta = safe_sqrt(1.0f - z * z);
-    float3 hs = (float3)(sin_theta * cos(phi), sin_theta * sin(phi), z) + v;
+    float3 hs = (float3)(sin_theta * cs.x, sin_theta * cs.y, z) + v;
     float3 h = (float3)(alpha.x * hs.x, alpha.y * hs.y, fmax(hs.z, 0.0f));
     float len2 = dot(h, h);
     return len2 > 1e-30f ? h * rsqrt(len2) : (float3)(0.0f, 0.0f, 1.0f);

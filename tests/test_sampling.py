@@ -22,7 +22,7 @@ from pyrt import layout
 
 N = 200_000
 WARP_COSINE_HEMISPHERE, WARP_UNIFORM_CONE, WARP_UNIFORM_SPHERE, WARP_COSINE_POWER = range(4)
-WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE = range(2)
+WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE, WARP_COS_SIN_TURN = range(3)
 
 
 @pytest.fixture(scope="module")
@@ -231,6 +231,25 @@ def test_point_warps_on_the_square_boundary(h):
     assert np.array_equal(centre, [[0.0, 0.0]])
     tri = warp_points(h, WARP_UNIFORM_TRIANGLE, edges)
     assert np.all(tri >= 0.0) and np.all(tri.sum(axis=1) <= 1.0 + 1e-6)
+
+
+def test_cos_sin_turn_is_cos_and_sin_of_the_turn(h):
+    """cos_sin_turn(u) (the azimuth of the direction warps, the GGX visible normals and the
+    phase function) against float64 cos and sin of 2 pi u, within 2 float ulps of 1, on a
+    dense grid of [0, 1], the quarter turns and the points half way between them (where the
+    nearest quarter turn changes) and their float neighbours."""
+    grid = np.linspace(0.0, 1.0, 100_001, dtype=np.float32)
+    marks = np.arange(9, dtype=np.float32) / 8.0
+    neighbours = [np.nextafter(marks, np.float32(-1)), np.nextafter(marks, np.float32(2))]
+    u = np.clip(np.concatenate([grid, marks, *neighbours]), 0.0, 1.0).astype(np.float32)
+    got = warp_points(h, WARP_COS_SIN_TURN, np.stack([u, np.zeros_like(u)], axis=1))
+    angle = 2.0 * np.pi * u.astype(np.float64)
+    assert np.abs(got[:, 0] - np.cos(angle)).max() <= 2.0 * 2.0**-23
+    assert np.abs(got[:, 1] - np.sin(angle)).max() <= 2.0 * 2.0**-23
+    quarters = warp_points(
+        h, WARP_COS_SIN_TURN, np.array([[q / 4, 0] for q in range(5)], np.float32)
+    )
+    assert np.array_equal(quarters, [[1, 0], [0, 1], [-1, 0], [0, -1], [1, 0]])
 
 
 # ---- BSDF sampling: bsdf_sample_batch against bsdf_pdf and the analytic pdfs ----
