@@ -298,6 +298,27 @@ inline uint jenkins_hash2(uint x, uint y) {
     uint a = 0xdeadbeefu + (2u << 2) + 13u;
     return jenkins_final(a + x, a + y, a);
 }
+/* lookup3's mix of (a, b, c), for the 4-word hash. */
+inline void jenkins_mix(uint* a, uint* b, uint* c) {
+    *a -= *c; *a ^= rotate(*c, 4u); *c += *b;
+    *b -= *a; *b ^= rotate(*a, 6u); *a += *c;
+    *c -= *b; *c ^= rotate(*b, 8u); *b += *a;
+    *a -= *c; *a ^= rotate(*c, 16u); *c += *b;
+    *b -= *a; *b ^= rotate(*a, 19u); *a += *c;
+    *c -= *b; *c ^= rotate(*b, 4u); *b += *a;
+}
+inline uint jenkins_hash1(uint x) {
+    uint a = 0xdeadbeefu + (1u << 2) + 13u;
+    return jenkins_final(a + x, a, a);
+}
+inline uint jenkins_hash4(uint x, uint y, uint z, uint w) {
+    uint a = 0xdeadbeefu + (4u << 2) + 13u, b = a, c = a;
+    a += x;
+    b += y;
+    c += z;
+    jenkins_mix(&a, &b, &c);
+    return jenkins_final(a + w, b, c);
+}
 
 /* Cycles' gradient at a lattice corner: h = hash & 15 picks u = (h < 8 ? x : y) and v = (h < 4
  * ? y : h == 12 or 14 ? x : z), signs from bits 0 and 1: +-u +-v (Perlin's 12 cube-edge
@@ -330,23 +351,107 @@ inline float cycles_snoise(float3 p) {
     return isfinite(r) ? r : 0.0f;
 }
 
+#ifdef HAS_TEX_FRACTAL_NOISE
+/* Cycles' gradients of 1D, 2D and 4D Perlin noise at a lattice corner (grad1: +-(1 + (h & 7))
+ * x with h = hash & 15; grad2: +-u +-2v with h = hash & 7, (u, v) = (x, y) for h < 4, else
+ * (y, x); grad4: +-u +-v +-s with h = hash & 31, u = h < 24 ? x : y, v = h < 16 ? y : z,
+ * s = h < 8 ? z : w; the signs from bits 0, 1 (and 2 for grad1's 8, grad4's 4)). */
+inline float noise_gradient1(uint hash, float x) {
+    uint h = hash & 15u;
+    float g = (float)(1u + (h & 7u));
+    return ((h & 8u) ? -g : g) * x;
+}
+inline float noise_gradient2(uint hash, float x, float y) {
+    uint h = hash & 7u;
+    float u = h < 4u ? x : y;
+    float v = 2.0f * (h < 4u ? y : x);
+    return ((h & 1u) ? -u : u) + ((h & 2u) ? -v : v);
+}
+inline float noise_gradient4(uint hash, float x, float y, float z, float w) {
+    uint h = hash & 31u;
+    float u = h < 24u ? x : y;
+    float v = h < 16u ? y : z;
+    float s = h < 8u ? z : w;
+    return ((h & 1u) ? -u : u) + ((h & 2u) ? -v : v) + ((h & 4u) ? -s : s);
+}
+
+inline float noise_fade(float t) { return t * t * t * (t * (t * 6.0f - 15.0f) + 10.0f); }
+
+/* Cycles' signed Perlin noise in 1D, 2D and 4D: the corner gradients blended with the fade of
+ * the offsets (1D: a + u (b - a); 2D: Cycles' bi_mix; 4D: its quad_mix, two tri_mixes and
+ * a + w (b - a)), times 0.25, 0.6616 and 0.8344 (Cycles' scales to about [-1, 1]);
+ * non-finite results are 0. */
+inline float cycles_snoise1(float p) {
+    float cell = floor(p), f = p - cell;
+    int x = (int)cell;
+    float a = noise_gradient1(jenkins_hash1((uint)x), f);
+    float b = noise_gradient1(jenkins_hash1((uint)(x + 1)), f - 1.0f);
+    float r = a + noise_fade(f) * (b - a);
+    return isfinite(r) ? 0.25f * r : 0.0f;
+}
+inline float cycles_snoise2(float2 p) {
+    float2 cell = floor(p), f = p - cell;
+    int x = (int)cell.x, y = (int)cell.y;
+    float c0 = noise_gradient2(jenkins_hash2((uint)x, (uint)y), f.x, f.y);
+    float c1 = noise_gradient2(jenkins_hash2((uint)(x + 1), (uint)y), f.x - 1.0f, f.y);
+    float c2 = noise_gradient2(jenkins_hash2((uint)x, (uint)(y + 1)), f.x, f.y - 1.0f);
+    float c3 = noise_gradient2(jenkins_hash2((uint)(x + 1), (uint)(y + 1)), f.x - 1.0f,
+                               f.y - 1.0f);
+    float u = noise_fade(f.x), v = noise_fade(f.y), u1 = 1.0f - u;
+    float r = (1.0f - v) * (c0 * u1 + c1 * u) + v * (c2 * u1 + c3 * u);
+    return isfinite(r) ? 0.6616f * r : 0.0f;
+}
+inline float cycles_snoise4(float4 p) {
+    float4 cell = floor(p), f = p - cell;
+    int4 i = convert_int4(cell);
+    float c[16];
+    for (int k = 0; k < 16; ++k) {
+        int dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1, dw = k >> 3;
+        c[k] = noise_gradient4(
+            jenkins_hash4((uint)(i.x + dx), (uint)(i.y + dy), (uint)(i.z + dz), (uint)(i.w + dw)),
+            f.x - (float)dx, f.y - (float)dy, f.z - (float)dz, f.w - (float)dw);
+    }
+    float x = noise_fade(f.x), y = noise_fade(f.y), z = noise_fade(f.z), w = noise_fade(f.w);
+    float x1 = 1.0f - x, y1 = 1.0f - y, z1 = 1.0f - z;
+    float t[2];
+    for (int h = 0; h < 2; ++h) { /* Cycles' tri_mix of the corners of w = h */
+        const float* v = c + 8 * h;
+        t[h] = z1 * (y1 * (v[0] * x1 + v[1] * x) + y * (v[2] * x1 + v[3] * x)) +
+               z * (y1 * (v[4] * x1 + v[5] * x) + y * (v[6] * x1 + v[7] * x));
+    }
+    float r = t[0] + w * (t[1] - t[0]);
+    return isfinite(r) ? 0.8344f * r : 0.0f;
+}
+#endif
+
+/* Cycles' signed noise of p's first `dims` components (1, 2 and 4 with HAS_TEX_FRACTAL_NOISE:
+ * the fractal noise node; everything else is 3D). */
+inline float snoise_n(int dims, float4 p) {
+#ifdef HAS_TEX_FRACTAL_NOISE
+    if (dims == 1) return cycles_snoise1(p.x);
+    if (dims == 2) return cycles_snoise2(p.xy);
+    if (dims == 4) return cycles_snoise4(p);
+#endif
+    return cycles_snoise(p.xyz);
+}
+
 /* Cycles' fractal Brownian motion: octaves i = 0..floor(d) of snoise(l^i p) with amplitudes
  * r^i (d = detail, r = roughness, l = lacunarity), and for a fractional detail one more octave
  * blended in by frac(d). Normalized: each partial sum s maps to s / (sum of amplitudes) / 2 +
  * 1/2 before the blend (Blender 4's normalize, the only form of Blender 3). */
-inline float noise_fbm(float3 p, float detail, float roughness, float lacunarity,
+inline float noise_fbm(int dims, float4 p, float detail, float roughness, float lacunarity,
                        bool normalize) {
     float scale = 1.0f, amp = 1.0f, max_amp = 0.0f, sum = 0.0f;
     int octaves = (int)detail;
     for (int i = 0; i <= octaves; ++i) {
-        sum += amp * cycles_snoise(scale * p);
+        sum += amp * snoise_n(dims, scale * p);
         max_amp += amp;
         amp *= roughness;
         scale *= lacunarity;
     }
     float rest = detail - floor(detail);
     if (rest != 0.0f) {
-        float sum2 = sum + amp * cycles_snoise(scale * p);
+        float sum2 = sum + amp * snoise_n(dims, scale * p);
         return normalize ? mix(0.5f * sum / max_amp + 0.5f, 0.5f * sum2 / (max_amp + amp) + 0.5f,
                                rest)
                          : mix(sum, sum2, rest);
@@ -379,10 +484,12 @@ inline float3 noise_texture(float3 p, float detail, float roughness, float disto
                                    cycles_snoise(p + noise_offset(1.0f)),
                                    cycles_snoise(p + noise_offset(2.0f)));
     }
-    float value = noise_fbm(p, detail, roughness, lacunarity, normalize);
+    float value = noise_fbm(3, (float4)(p, 0.0f), detail, roughness, lacunarity, normalize);
     if (!(mode & TEX_NOISE_COLOR)) return (float3)(value);
-    return (float3)(value, noise_fbm(p + noise_offset(3.0f), detail, roughness, lacunarity, normalize),
-                    noise_fbm(p + noise_offset(4.0f), detail, roughness, lacunarity, normalize));
+    return (float3)(
+        value,
+        noise_fbm(3, (float4)(p + noise_offset(3.0f), 0.0f), detail, roughness, lacunarity, normalize),
+        noise_fbm(3, (float4)(p + noise_offset(4.0f), 0.0f), detail, roughness, lacunarity, normalize));
 }
 
 /* Cycles' Gradient Texture of p = (x, y, z), clamped to [0, 1]: linear x; quadratic max(x,
@@ -515,27 +622,6 @@ inline float texture_math(int op, float a, float b, float c) {
     }
 }
 
-/* lookup3's mix of (a, b, c), for the 4-word hash. */
-inline void jenkins_mix(uint* a, uint* b, uint* c) {
-    *a -= *c; *a ^= rotate(*c, 4u); *c += *b;
-    *b -= *a; *b ^= rotate(*a, 6u); *a += *c;
-    *c -= *b; *c ^= rotate(*b, 8u); *b += *a;
-    *a -= *c; *a ^= rotate(*c, 16u); *c += *b;
-    *b -= *a; *b ^= rotate(*a, 19u); *a += *c;
-    *c -= *b; *c ^= rotate(*b, 4u); *b += *a;
-}
-inline uint jenkins_hash1(uint x) {
-    uint a = 0xdeadbeefu + (1u << 2) + 13u;
-    return jenkins_final(a + x, a, a);
-}
-inline uint jenkins_hash4(uint x, uint y, uint z, uint w) {
-    uint a = 0xdeadbeefu + (4u << 2) + 13u, b = a, c = a;
-    a += x;
-    b += y;
-    c += z;
-    jenkins_mix(&a, &b, &c);
-    return jenkins_final(a + w, b, c);
-}
 /* Cycles' hash of 1 to 4 floats to [0, 1]: lookup3 of their bit patterns, times 2^-32. */
 inline float hash_floats(int count, float x, float y, float z, float w) {
     uint h;
@@ -605,7 +691,8 @@ inline float wave_texture(int mode, float3 p, float distortion, float detail, fl
     }
     n += phase;
     if (distortion != 0.0f) {
-        float f = noise_fbm(p * dscale, clamp(detail, 0.0f, 15.0f), droughness, 2.0f, true);
+        float f = noise_fbm(3, (float4)(p * dscale, 0.0f), clamp(detail, 0.0f, 15.0f), droughness,
+                            2.0f, true);
         n += distortion * (2.0f * f - 1.0f);
     }
     int profile = mode >> 3;
@@ -1109,45 +1196,45 @@ inline float3 voronoi_texture(int mode, float3 p, float w, float scale, float de
 #endif /* HAS_TEX_VORONOI */
 
 #ifdef HAS_TEX_FRACTAL_NOISE
-/* Cycles' fractal noise types (kernel/svm/fractal_noise.h, 3D) of snoise at p, lacunarity^i p,
+/* Cycles' fractal noise types (kernel/svm/fractal_noise.h) in `dims` dimensions of snoise at p, lacunarity^i p,
  * ..., octaves i = 0..floor(detail) (the fractional rest of detail weighs one more, where
  * the type has it). Multifractal: the product of (roughness^i snoise + 1). */
-inline float noise_multi_fractal(float3 p, float detail, float roughness, float lacunarity) {
+inline float noise_multi_fractal(int dims, float4 p, float detail, float roughness, float lacunarity) {
     float value = 1.0f, pwr = 1.0f;
     for (int i = 0; i <= (int)detail; ++i) {
-        value *= pwr * cycles_snoise(p) + 1.0f;
+        value *= pwr * snoise_n(dims, p) + 1.0f;
         pwr *= roughness;
         p *= lacunarity;
     }
     float rest = detail - floor(detail);
-    if (rest != 0.0f) value *= rest * pwr * cycles_snoise(p) + 1.0f;
+    if (rest != 0.0f) value *= rest * pwr * snoise_n(dims, p) + 1.0f;
     return value;
 }
 
 /* Hetero terrain: v = offset + snoise(p), then v += (snoise + offset) roughness^i v. */
-inline float noise_hetero_terrain(float3 p, float detail, float roughness, float lacunarity,
+inline float noise_hetero_terrain(int dims, float4 p, float detail, float roughness, float lacunarity,
                                   float offset) {
-    float pwr = roughness, value = offset + cycles_snoise(p);
+    float pwr = roughness, value = offset + snoise_n(dims, p);
     p *= lacunarity;
     for (int i = 1; i <= (int)detail; ++i) {
-        value += (cycles_snoise(p) + offset) * pwr * value;
+        value += (snoise_n(dims, p) + offset) * pwr * value;
         pwr *= roughness;
         p *= lacunarity;
     }
     float rest = detail - floor(detail);
-    if (rest != 0.0f) value += rest * ((cycles_snoise(p) + offset) * pwr * value);
+    if (rest != 0.0f) value += rest * ((snoise_n(dims, p) + offset) * pwr * value);
     return value;
 }
 
 /* Hybrid multifractal: the signals (snoise + offset) roughness^i summed with a weight that
  * starts at 1, is capped at 1 and is multiplied by gain times each signal; stops once the
  * weight is at most 0.001. */
-inline float noise_hybrid_multi_fractal(float3 p, float detail, float roughness,
+inline float noise_hybrid_multi_fractal(int dims, float4 p, float detail, float roughness,
                                         float lacunarity, float offset, float gain) {
     float pwr = 1.0f, value = 0.0f, weight = 1.0f;
     for (int i = 0; (weight > 0.001f) && (i <= (int)detail); ++i) {
         weight = fmin(weight, 1.0f);
-        float signal = (cycles_snoise(p) + offset) * pwr;
+        float signal = (snoise_n(dims, p) + offset) * pwr;
         pwr *= roughness;
         value += weight * signal;
         weight *= gain * signal;
@@ -1156,7 +1243,7 @@ inline float noise_hybrid_multi_fractal(float3 p, float detail, float roughness,
     float rest = detail - floor(detail);
     if (rest != 0.0f && weight > 0.001f) {
         weight = fmin(weight, 1.0f);
-        value += rest * weight * ((cycles_snoise(p) + offset) * pwr);
+        value += rest * weight * ((snoise_n(dims, p) + offset) * pwr);
     }
     return value;
 }
@@ -1164,15 +1251,15 @@ inline float noise_hybrid_multi_fractal(float3 p, float detail, float roughness,
 /* Ridged multifractal: signals (offset - |snoise|)^2, each after the first times the weight
  * clamp(gain times the previous signal, 0, 1), summed with amplitudes roughness^i (no
  * fractional octave). */
-inline float noise_ridged_multi_fractal(float3 p, float detail, float roughness,
+inline float noise_ridged_multi_fractal(int dims, float4 p, float detail, float roughness,
                                         float lacunarity, float offset, float gain) {
-    float pwr = roughness, signal = offset - fabs(cycles_snoise(p));
+    float pwr = roughness, signal = offset - fabs(snoise_n(dims, p));
     signal *= signal;
     float value = signal;
     for (int i = 1; i <= (int)detail; ++i) {
         p *= lacunarity;
         float weight = clamp(signal * gain, 0.0f, 1.0f);
-        signal = offset - fabs(cycles_snoise(p));
+        signal = offset - fabs(snoise_n(dims, p));
         signal *= signal;
         signal *= weight;
         value += signal * pwr;
@@ -1181,55 +1268,67 @@ inline float noise_ridged_multi_fractal(float3 p, float detail, float roughness,
     return value;
 }
 
-/* Cycles' random_float3_offset, 100 + 100 u, rounded twice as Cycles' kernels round it (the
- * product, then the sum: two statements, which the compiler does not fuse into one
- * multiply-add, as it may noise_offset's one expression; a fused one is a float32 ulp off for
- * some seeds, which the octaves' lacunarity^i multiplies). */
-inline float3 fractal_noise_offset(float seed) {
-    float3 u = (float3)((float)jenkins_hash2(as_uint(seed), as_uint(0.0f)),
-                        (float)jenkins_hash2(as_uint(seed), as_uint(1.0f)),
-                        (float)jenkins_hash2(as_uint(seed), as_uint(2.0f)));
+/* Cycles' random_float_offset .. random_float4_offset in `dims` dimensions: 100 + 100 u per
+ * component i, u = the hash of the seed (1D) or of (seed, i) as floats, times 2^-32; rounded
+ * twice as Cycles' kernels round it (the product, then the sum: two statements, which the
+ * compiler does not fuse into one multiply-add; a fused one is a float32 ulp off for some
+ * seeds, which the octaves' lacunarity^i multiplies). Components past dims are unused. */
+inline float4 fractal_noise_offset(int dims, float seed) {
+    float4 u;
+    if (dims == 1) {
+        u = (float4)((float)jenkins_hash1(as_uint(seed)), 0.0f, 0.0f, 0.0f);
+    } else {
+        u = (float4)((float)jenkins_hash2(as_uint(seed), as_uint(0.0f)),
+                     (float)jenkins_hash2(as_uint(seed), as_uint(1.0f)),
+                     (float)jenkins_hash2(as_uint(seed), as_uint(2.0f)),
+                     (float)jenkins_hash2(as_uint(seed), as_uint(3.0f)));
+    }
     u *= 1.0f / 4294967296.0f;
-    float3 t = u * 100.0f;
+    float4 t = u * 100.0f;
     return 100.0f + t;
 }
 
-inline float noise_select(int type, float3 p, float detail, float roughness, float lacunarity,
-                          float offset, float gain, bool normalize) {
+inline float noise_select(int dims, int type, float4 p, float detail, float roughness,
+                          float lacunarity, float offset, float gain, bool normalize) {
     switch (type) {
-    case TEX_NOISE_MULTIFRACTAL: return noise_multi_fractal(p, detail, roughness, lacunarity);
+    case TEX_NOISE_MULTIFRACTAL: return noise_multi_fractal(dims, p, detail, roughness, lacunarity);
     case TEX_NOISE_RIDGED_MULTIFRACTAL:
-        return noise_ridged_multi_fractal(p, detail, roughness, lacunarity, offset, gain);
+        return noise_ridged_multi_fractal(dims, p, detail, roughness, lacunarity, offset, gain);
     case TEX_NOISE_HYBRID_MULTIFRACTAL:
-        return noise_hybrid_multi_fractal(p, detail, roughness, lacunarity, offset, gain);
+        return noise_hybrid_multi_fractal(dims, p, detail, roughness, lacunarity, offset, gain);
     case TEX_NOISE_HETERO_TERRAIN:
-        return noise_hetero_terrain(p, detail, roughness, lacunarity, offset);
-    default: return noise_fbm(p, detail, roughness, lacunarity, normalize);
+        return noise_hetero_terrain(dims, p, detail, roughness, lacunarity, offset);
+    default: return noise_fbm(dims, p, detail, roughness, lacunarity, normalize);
     }
 }
 
-/* Cycles' 3D Noise Texture of any type (svm_node_tex_noise) at p (the vector times scale):
- * detail clamped to [0, 15], roughness to >= 0 (lacunarity as given); a distortion k moves p
- * by k (snoise(p + offset(0)), snoise(p + offset(1)), snoise(p + offset(2))); the color is
- * (value, value at p + offset(3), value at p + offset(4)). */
-inline float3 fractal_noise_texture(int mode, float3 p, float detail, float roughness,
+/* Cycles' Noise Texture of any type in `dims` dimensions (mode >> TEX_FRACTAL_DIMENSIONS_SHIFT; svm_node_tex_noise,
+ * noise_texture_1d .. _4d) at p (the coordinates times scale: 1D (w), 2D (x, y), 3D (x, y, z),
+ * 4D (x, y, z, w)): detail clamped to [0, 15], roughness to >= 0 (lacunarity as given); a
+ * distortion k moves component i by k snoise(p + offset(i)); the color is (value, value at
+ * p + offset(dims), value at p + offset(dims + 1)). */
+inline float3 fractal_noise_texture(int mode, float4 p, float detail, float roughness,
                                     float lacunarity, float offset, float gain, float distortion) {
-    int type = mode & 7;
+    int type = mode & 7, dims = (mode >> TEX_FRACTAL_DIMENSIONS_SHIFT) & 7;
     bool normalize = (mode & TEX_FRACTAL_NORMALIZE) != 0;
     detail = clamp(detail, 0.0f, 15.0f);
     roughness = fmax(roughness, 0.0f);
     if (distortion != 0.0f) {
-        float3 d = (float3)(cycles_snoise(p + fractal_noise_offset(0.0f)),
-                            cycles_snoise(p + fractal_noise_offset(1.0f)),
-                            cycles_snoise(p + fractal_noise_offset(2.0f))) * distortion;
+        float4 d = (float4)(0.0f);
+        d.x = snoise_n(dims, p + fractal_noise_offset(dims, 0.0f));
+        if (dims > 1) d.y = snoise_n(dims, p + fractal_noise_offset(dims, 1.0f));
+        if (dims > 2) d.z = snoise_n(dims, p + fractal_noise_offset(dims, 2.0f));
+        if (dims > 3) d.w = snoise_n(dims, p + fractal_noise_offset(dims, 3.0f));
+        d *= distortion;
         p += d; /* rounded apart, as Cycles' */
     }
-    float value = noise_select(type, p, detail, roughness, lacunarity, offset, gain, normalize);
+    float value = noise_select(dims, type, p, detail, roughness, lacunarity, offset, gain, normalize);
     if (!(mode & TEX_FRACTAL_COLOR)) return (float3)(value);
-    float3 p3 = p + fractal_noise_offset(3.0f), p4 = p + fractal_noise_offset(4.0f);
-    return (float3)(value,
-                    noise_select(type, p3, detail, roughness, lacunarity, offset, gain, normalize),
-                    noise_select(type, p4, detail, roughness, lacunarity, offset, gain, normalize));
+    float4 p1 = p + fractal_noise_offset(dims, (float)dims);
+    float4 p2 = p + fractal_noise_offset(dims, (float)(dims + 1));
+    return (float3)(
+        value, noise_select(dims, type, p1, detail, roughness, lacunarity, offset, gain, normalize),
+        noise_select(dims, type, p2, detail, roughness, lacunarity, offset, gain, normalize));
 }
 #endif /* HAS_TEX_FRACTAL_NOISE */
 
@@ -1443,14 +1542,17 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
         }
 #endif
 #ifdef HAS_TEX_FRACTAL_NOISE
-        case TEX_FRACTAL_NOISE: { /* inputs: vector, scale, detail, roughness, lacunarity,
+        case TEX_FRACTAL_NOISE: { /* inputs: vector, w, scale, detail, roughness, lacunarity,
                                      offset, gain, distortion */
-            top -= 7;
-            float3 p = stack[top - 1] * texture_value(stack[top]);
+            top -= 8;
+            float scale = texture_value(stack[top + 1]);
+            float3 v = stack[top - 1] * scale; /* Cycles scales the vector and w apart */
+            float w = texture_value(stack[top]) * scale;
+            float4 p = ((n->mode >> TEX_FRACTAL_DIMENSIONS_SHIFT) & 7) == 1 ? (float4)(w, 0.0f, 0.0f, 0.0f) : (float4)(v, w);
             stack[top - 1] = fractal_noise_texture(
-                n->mode, p, texture_value(stack[top + 1]), texture_value(stack[top + 2]),
-                texture_value(stack[top + 3]), texture_value(stack[top + 4]),
-                texture_value(stack[top + 5]), texture_value(stack[top + 6]));
+                n->mode, p, texture_value(stack[top + 2]), texture_value(stack[top + 3]),
+                texture_value(stack[top + 4]), texture_value(stack[top + 5]),
+                texture_value(stack[top + 6]), texture_value(stack[top + 7]));
             break;
         }
 #endif

@@ -273,7 +273,7 @@ TEX_VORONOI_F1, TEX_VORONOI_F2, TEX_VORONOI_SMOOTH_F1, TEX_VORONOI_EDGE, TEX_VOR
     TEX_VORONOI_OUT_RADIUS,
 ) = range(5)
 TEX_VORONOI_NORMALIZE = 1 << 11
-# fractal noise: mode = noise type | TEX_FRACTAL_COLOR | TEX_FRACTAL_NORMALIZE
+# fractal noise: mode = noise type | TEX_FRACTAL_COLOR | TEX_FRACTAL_NORMALIZE | dimensions << 5
 (
     TEX_NOISE_FBM,
     TEX_NOISE_MULTIFRACTAL,
@@ -282,6 +282,7 @@ TEX_VORONOI_NORMALIZE = 1 << 11
     TEX_NOISE_HETERO_TERRAIN,
 ) = range(5)
 TEX_FRACTAL_COLOR, TEX_FRACTAL_NORMALIZE = 8, 16
+TEX_FRACTAL_DIMENSIONS_SHIFT = 5  # mode >> 5: the dimensions, 1 to 4
 # math operations (mode & TEX_MATH_OP_MASK; textures.MATH_OPERATIONS names them) and use clamp
 (
     TEX_MATH_ADD,

@@ -65,7 +65,8 @@ read as a number is its luminance, a gray exactly its value (texture_value):
   true, as MixRGB always clamps), ``clamp result`` (default false).
 - ``clamp``: ``value``, ``min``, ``max``, ``clamp type`` ``minmax`` or ``range``.
 - ``noise``: Cycles' 3D fBm Noise Texture (Blender 4.x): ``scale``, ``detail``, ``roughness``,
-  ``distortion``, ``lacunarity``, ``normalize``, ``output`` color/float, ``dimensions`` 3.
+  ``distortion``, ``lacunarity``, ``normalize``, ``output`` color/float, ``dimensions`` 3
+  (1, 2 and 4: the fractal noise node of phase 4).
 - ``gradient``: ``gradient type`` (GRADIENT_TYPES), ``vector``.
 - ``color ramp``: ``factor``, ``elements`` ({position, color, alpha}; sorted stably here),
   ``interpolation`` constant/linear/ease (b-spline, cardinal as linear), ``color mode`` rgb,
@@ -120,10 +121,12 @@ compiles only where a scene has one: ``kernel_flags``):
   does not write: ``detail`` (0), ``roughness`` (0.5), ``lacunarity`` (2), ``normalize``
   (false). All sockets are inputs (numbers, colors as their luminance, or textures).
 - ``noise`` with ``noise type`` (NOISE_TYPES; Blender 4.1+'s noise_type) other than ``fbm``,
-  or with a textured ``lacunarity``: the fractal noise node, every socket an input (``scale``,
-  ``detail``, ``roughness``, ``lacunarity``, ``offset`` (0), ``gain`` (1), ``distortion``).
+  with a textured ``lacunarity`` or ``dimensions`` other than 3: the fractal noise node, every
+  socket an input (``w`` (0; read in 1D and 4D), ``scale``, ``detail``, ``roughness``,
+  ``lacunarity``, ``offset`` (0), ``gain`` (1), ``distortion``); in 1D, 2D and 4D Cycles'
+  Perlin noise of those dimensions (kernels/textures.cl cycles_snoise1, 2, 4).
 - ``musgrave`` (Blender 4.0's node as the exporter writes it: ``fractal type``, ``scale``,
-  ``detail``, ``dimension``, ``lacunarity``, ``offset``, ``gain``, ``dimensions`` 3): the
+  ``detail``, ``dimension``, ``lacunarity``, ``offset``, ``gain``, ``dimensions`` 1-4, ``w``): the
   fractal noise node and Math nodes, as Blender 4.1+'s versioning converts it (_musgrave).
 - ``blackbody`` (``temperature``, 1500) and ``wavelength`` (``wavelength``, 500): Cycles'
   converters; the wavelength's CIE 1931 table (cie_1931_table) is an image of 81 texels.
@@ -601,14 +604,15 @@ class TextureTable:
                 "mapping",
             }
         )
-        _only_3d(node, "noise")
+        dimensions = _dimensions(node)
         kind = _choice(node, "noise type", "fbm", NOISE_TYPES, "noise type")
         normalize = node.boolean("normalize", True)
         color = _output(node, ("float", "color"), "color") == "color"
         lacunarity = node.get("lacunarity")
-        if kind != "fbm" or (lacunarity is not None and lacunarity.is_dict()):
-            # Blender 4.1+'s other types (and a textured lacunarity): every socket an input
-            return self._fractal_noise(node, NOISE_TYPES[kind], normalize, color)
+        if kind != "fbm" or (lacunarity is not None and lacunarity.is_dict()) or dimensions != 3:
+            # Blender 4.1+'s other types, a textured lacunarity, dimensions other than 3: every
+            # socket an input
+            return self._fractal_noise(node, NOISE_TYPES[kind], normalize, color, dimensions)
         mode = layout.TEX_NOISE_NORMALIZE * normalize | layout.TEX_NOISE_COLOR * color
         lacunarity = float(_vector3(lacunarity)[0]) if lacunarity is not None else 2.0
         depth = self._inputs(
@@ -627,16 +631,23 @@ class TextureTable:
         kind: int,
         normalize: bool,
         color: bool,
+        dimensions: int,
         detail=None,
         roughness=None,
         lacunarity=None,
     ) -> int:
-        """A Noise Texture of type ``kind`` with its sockets as inputs: the node's own, or for
-        detail, roughness and lacunarity the pushes given (the Musgrave Texture's versioned
-        inputs)."""
+        """A Noise Texture of type ``kind`` in ``dimensions`` with its sockets as inputs: the
+        node's own, or for detail, roughness and lacunarity the pushes given (the Musgrave
+        Texture's versioned inputs). 1D reads w alone, 2D and 3D the vector alone."""
         mode = kind | layout.TEX_FRACTAL_NORMALIZE * normalize | layout.TEX_FRACTAL_COLOR * color
+        mode |= dimensions << layout.TEX_FRACTAL_DIMENSIONS_SHIFT
         depth = self._inputs(
-            lambda: self._vector_input(node, "generated"),
+            (lambda: self._vector_input(node, "generated"))
+            if dimensions != 1
+            else (lambda: self._const(0.0)),
+            (lambda: self._any_input(node, "w", 0.0))
+            if dimensions in (1, 4)
+            else (lambda: self._const(0.0)),
             lambda: self._any_input(node, "scale", 5.0),
             detail or (lambda: self._any_input(node, "detail", 2.0)),
             roughness or (lambda: self._any_input(node, "roughness", 0.5)),
@@ -672,7 +683,7 @@ class TextureTable:
                 "mapping",
             }
         )
-        _only_3d(node, "musgrave")
+        dimensions = _dimensions(node)
         kind = _choice(node, "fractal type", "fbm", NOISE_TYPES, "fractal type")
         peaks = kind in ("ridged multifractal", "hetero terrain")
         detail, dimension, lacunarity = (
@@ -726,7 +737,14 @@ class TextureTable:
 
         def value() -> int:
             return self._fractal_noise(
-                node, NOISE_TYPES[kind], False, False, detail_in, roughness_in, lacunarity_in
+                node,
+                NOISE_TYPES[kind],
+                False,
+                False,
+                dimensions,
+                detail_in,
+                roughness_in,
+                lacunarity_in,
             )
 
         if scale is not None:
@@ -1178,7 +1196,7 @@ _ARITY = {
     layout.TEX_BRICK: 10,
     layout.TEX_SEPARATE: 1,
     layout.TEX_VORONOI: 9,
-    layout.TEX_FRACTAL_NOISE: 8,
+    layout.TEX_FRACTAL_NOISE: 9,
     layout.TEX_BLACKBODY: 1,
     layout.TEX_WAVELENGTH: 1,
 }
@@ -1220,11 +1238,12 @@ def _plain_number(node: Node, key: str, default: float) -> float:
     return float(_vector3(value)[0])
 
 
-def _only_3d(node: Node, what: str) -> None:
-    """A one-line error for a node's `dimensions` other than 3 (noise and musgrave)."""
+def _dimensions(node: Node) -> int:
+    """A noise node's ``dimensions``: 1 to 4 (default 3)."""
     dimensions = node.integer("dimensions", 3)
-    if dimensions != 3:
-        node.child("dimensions").fail(f"{dimensions}D {what} is not supported yet (supported: 3)")
+    if not 1 <= dimensions <= 4:
+        node.child("dimensions").fail(f"dimensions must be 1, 2, 3 or 4, got {dimensions}")
+    return dimensions
 
 
 def _socket_number(node: Node, key: str, default: float) -> float | None:

@@ -1066,6 +1066,41 @@ def test_noise_types_and_musgrave_against_cycles(tmp_path: Path) -> None:
         assert err.max() <= 1e-6, (musgrave, err.max())
 
 
+def test_noise_and_musgrave_dimensions_against_cycles(tmp_path: Path) -> None:
+    """The Noise Texture in 1D (w), 2D (x, y) and 4D (x, y, z, w) with several types, the
+    distortion and the color output (its channels come from the dimensions' own offsets), and
+    the Musgrave Texture in those dimensions, against Cycles' renders (Blender 5.0.1), w = qx +
+    qy / 16 (exact in float32, from Separate XYZ and a multiply-add as the reference script
+    computes it). The same bounds as the 3D types: 1e-6 of max(1, |value|) without distortion,
+    1e-4 with it (measured: 2e-7 in 1D, 9.1e-5 in 2D at detail 4.5, 1.9e-5 in 4D; each case's
+    other values agree to about 1e-7; the 2D case at lacunarity 2.5 instead of 2 showed 4.4e-4
+    at 7 of 3072 values, its last octave magnifying the distortion's rounding 2.5^5 times)."""
+    images, cases = cycles_reference()
+    qx, qy = cycles_grid(cases["n"])
+    q = np.column_stack([qx, qy, np.full_like(qx, f32(0.3))])
+
+    def component(name: str) -> dict:
+        return {"type": "separate", "mode": "xyz", "input": WORLD, "component": name}
+
+    w = {"type": "math", "operation": "multiply add", "a": component("y"), "b": 0.0625}
+    w["c"] = component("x")
+    for k, noise in enumerate(cases["noise dimensions"]):
+        texture = {"type": "noise", **noise, "output": "color", "vector": WORLD, "w": w}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        want = images[f"noise dimensions {k}"].reshape(-1, 3)
+        tol = 1e-4 if noise.get("distortion", 0) else 1e-6
+        err = np.abs(got - want) / np.maximum(1, np.abs(want))
+        assert err.max() <= tol, (noise, err.max())
+        assert want.std() > 0.02
+    for k, musgrave in enumerate(cases["musgrave dimensions"]):
+        texture = {"type": "musgrave", **musgrave, "vector": WORLD, "w": w}
+        got = evaluate(textured_scene(texture), tmp_path, q)
+        want = images[f"musgrave dimensions {k}"].ravel()
+        err = np.abs(got[:, 0] - want) / np.maximum(1, np.abs(want))
+        assert err.max() <= 1e-6, (musgrave, err.max())
+        assert want.std() > 0.02
+
+
 def test_blackbody_and_wavelength_against_cycles(tmp_path: Path) -> None:
     """Blackbody at 308 K to 14692 K (every range of Cycles' fit and both constant ends) and
     Wavelength at 352 to 808 nm (0 outside [380, 780), the extrapolation of 375 to 380 nm)
@@ -1216,8 +1251,11 @@ def test_phase4_stack_depths(tmp_path: Path) -> None:
     assert depth({"type": "voronoi"}) == 9
     assert depth({"type": "voronoi", "randomness": component("x")}) == 9
     assert depth({"type": "voronoi", "randomness": {"type": "math", "operation": "add"}}) == 10
-    assert depth({"type": "noise", "noise type": "multifractal"}) == 8
-    assert depth({"type": "musgrave", "detail": 0.5}) == 8  # (noise) * 0.5
+    # the fractal noise node's 9 inputs: vector, w, scale, detail, roughness, lacunarity,
+    # offset, gain, distortion
+    assert depth({"type": "noise", "noise type": "multifractal"}) == 9
+    assert depth({"type": "noise", "dimensions": 1}) == 9
+    assert depth({"type": "musgrave", "detail": 0.5}) == 9  # (noise) * 0.5
     assert depth({"type": "blackbody"}) == 1
 
 
@@ -1247,12 +1285,13 @@ def test_phase4_stack_depths(tmp_path: Path) -> None:
         ({"type": "voronoi", "scale": {"type": "plasma"}}, "color.scale.type", "unknown texture"),
         ({"type": "noise", "noise type": "simplex"}, "color.noise type", "unknown noise type"),
         (
-            {"type": "noise", "noise type": "multifractal", "dimensions": 4},
+            {"type": "noise", "noise type": "multifractal", "dimensions": 5},
             "color.dimensions",
-            "4D noise is not supported yet",
+            "dimensions must be 1, 2, 3 or 4, got 5",
         ),
         ({"type": "musgrave", "fractal type": "fbn"}, "color.fractal type", "unknown fractal type"),
-        ({"type": "musgrave", "dimensions": 2}, "color.dimensions", "2D musgrave"),
+        ({"type": "musgrave", "dimensions": 0}, "color.dimensions", "1, 2, 3 or 4, got 0"),
+        ({"type": "noise", "dimensions": 1, "w": {"type": "plasma"}}, "color.w.type", "unknown"),
         (
             {"type": "musgrave", "detail": {"type": "plasma"}},
             "color.detail.type",

@@ -12,7 +12,8 @@ pixel's centre, q = (floor(N/2 P) + 1/2) / (N/2) (robust to Cycles' pixel jitter
 bases); White Noise, Wave, Brick, Noise (fBm, 3D) and Checker the vector (qx, qy, 0.3) (White
 Noise's w = qx), Gradient (1.3 qx, qy, 0.3); Separate Color the color ((qx + 1) / 2, (qy + 1)
 / 2, 0.3); Voronoi the vector q and w = qx + qy / 16 (1D, 4D), every output its feature shows;
-the Noise Texture's types (and Musgrave, as Blender 5 opens it: musgrave() below) q;
+the Noise Texture's types (and Musgrave, as Blender 5 opens it: musgrave() below) q, in 1D,
+2D and 4D also w = qx + qy / 16;
 Blackbody the temperature 7500 + 7168 qx + 256 qy K, Wavelength 580 + 224 qx + 4 qy nm (exact
 in float32). The parameters go into the file as JSON ("cases"), with Blender's version, so
 tests/test_texture_nodes.py builds the same nodes. Regenerating keeps every earlier case's
@@ -145,6 +146,37 @@ MUSGRAVES = [
 ]  # fmt: skip
 MUSGRAVE_DEFAULTS = {"scale": 5.0, "detail": 2.0, "dimension": 2.0, "lacunarity": 2.0,
                      "offset": 0.0, "gain": 1.0}  # fmt: skip
+# the Noise Texture in 1D, 2D and 4D (1D and 4D take w = qx + qy / 16), color output, and the
+# Musgrave Texture in those dimensions
+NOISE_DIMENSIONS = [
+    {"dimensions": 1, "noise type": "fbm", "scale": 3.0, "detail": 2.0, "roughness": 0.5},
+    {"dimensions": 1, "noise type": "fbm", "scale": 2.0, "detail": 3.4, "roughness": 0.6,
+     "distortion": 0.7},
+    {"dimensions": 1, "noise type": "ridged multifractal", "scale": 2.5, "detail": 3.0,
+     "roughness": 0.6, "offset": 1.0, "gain": 2.0},
+    {"dimensions": 2, "noise type": "fbm", "scale": 5.0, "detail": 2.0, "roughness": 0.5},
+    {"dimensions": 2, "noise type": "fbm", "scale": 2.5, "detail": 4.5, "roughness": 0.7,
+     "lacunarity": 2.0, "distortion": 0.8, "normalize": False},
+    {"dimensions": 2, "noise type": "hybrid multifractal", "scale": 2.0, "detail": 4.3,
+     "roughness": 0.55, "lacunarity": 1.9, "offset": 0.3, "gain": 1.5},
+    {"dimensions": 2, "noise type": "hetero terrain", "scale": 4.0, "detail": 2.7,
+     "roughness": 0.5, "offset": 0.5},
+    {"dimensions": 4, "noise type": "fbm", "scale": 2.0, "detail": 2.0, "roughness": 0.5},
+    {"dimensions": 4, "noise type": "fbm", "scale": 1.5, "detail": 3.5, "roughness": 0.6,
+     "distortion": -0.5},
+    {"dimensions": 4, "noise type": "multifractal", "scale": 2.0, "detail": 3.0,
+     "roughness": 0.5},
+    {"dimensions": 4, "noise type": "ridged multifractal", "scale": 3.0, "detail": 2.0,
+     "roughness": 0.5, "offset": 0.8, "gain": 1.0},
+]  # fmt: skip
+MUSGRAVE_DIMENSIONS = [
+    {"dimensions": 1, "fractal type": "fbm", "scale": 3.0, "detail": 2.0, "dimension": 2.0,
+     "lacunarity": 2.0},
+    {"dimensions": 2, "fractal type": "ridged multifractal", "scale": 2.0, "detail": 4.0,
+     "dimension": 1.0, "lacunarity": 2.2, "offset": 1.0, "gain": 2.0},
+    {"dimensions": 4, "fractal type": "hetero terrain", "scale": 2.0, "detail": 2.5,
+     "dimension": 1.5, "lacunarity": 1.8, "offset": 0.5},
+]  # fmt: skip
 
 
 def setup():
@@ -365,10 +397,14 @@ def musgrave(params):
     m = {**MUSGRAVE_DEFAULTS, **params}
     kind = m["fractal type"]
     node = tree.nodes.new("ShaderNodeTexNoise")
-    node.noise_dimensions = "3D"
+    dimensions = m.get("dimensions", 3)
+    node.noise_dimensions = f"{dimensions}D"
     node.noise_type = kind.upper().replace(" ", "_")
     node.normalize = False
-    tree.links.new(q, node.inputs["Vector"])
+    if dimensions != 1:
+        tree.links.new(q, node.inputs["Vector"])
+    if dimensions in (1, 4):
+        tree.links.new(w, node.inputs["W"])
     fac, detail = node.outputs["Fac"], m["detail"]
     if detail < 1.0:
         if kind not in ("ridged multifractal", "hetero terrain"):
@@ -395,6 +431,21 @@ def musgrave(params):
 
 for k, params in enumerate(MUSGRAVES):
     results[f"musgrave {k}"] = render(musgrave(params))[..., 0]
+for k, noise in enumerate(NOISE_DIMENSIONS):
+    node = tree.nodes.new("ShaderNodeTexNoise")
+    node.noise_dimensions = f"{noise['dimensions']}D"
+    node.noise_type = noise["noise type"].upper().replace(" ", "_")
+    node.normalize = noise.get("normalize", True)
+    for key in NOISE_TYPE_SOCKETS:
+        if key in noise:
+            node.inputs[key.title()].default_value = noise[key]
+    if noise["dimensions"] != 1:
+        tree.links.new(q, node.inputs["Vector"])
+    if noise["dimensions"] in (1, 4):
+        tree.links.new(w, node.inputs["W"])
+    results[f"noise dimensions {k}"] = render(node.outputs["Color"])
+for k, params in enumerate(MUSGRAVE_DIMENSIONS):
+    results[f"musgrave dimensions {k}"] = render(musgrave(params))[..., 0]
 blackbody = tree.nodes.new("ShaderNodeBlackbody")  # T = 7500 + 7168 qx + 256 qy, exact
 temperature = math("MULTIPLY_ADD", qy, 256.0, math("MULTIPLY_ADD", qx, 7168.0, 7500.0))
 tree.links.new(temperature, blackbody.inputs["Temperature"])
@@ -415,6 +466,8 @@ cases = {
     "voronois": VORONOIS,
     "noise types": NOISE_TYPES,
     "musgraves": MUSGRAVES,
+    "noise dimensions": NOISE_DIMENSIONS,
+    "musgrave dimensions": MUSGRAVE_DIMENSIONS,
 }
 np.savez_compressed(sys.argv[-1], cases=json.dumps(cases), **results)
 print("wrote", sys.argv[-1], "with Blender", bpy.app.version_string)
