@@ -27,6 +27,7 @@ takes the device build from DEVICE_FROM primitives on and the numpy one below):
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,6 +163,49 @@ def build_bvh(
     which bound triangles, of the shape ``tree_shape(N, triangles)`` unless one is given, built
     by ``method`` (one of METHODS; ``reference=True`` is method "reference"; default
     DEFAULT_METHOD)."""
+    return _finish(*_binary_tree(lo, hi, reference, shape, triangles, method))
+
+
+class PendingBVH:
+    """build_bvh's tree whose collapse into wide nodes runs in a thread (start_bvh): its leaf
+    order ``primitive_index`` is final at once, ``result()`` waits for the BVH (whose
+    primitive_index is that same array)."""
+
+    def __init__(self, parts: tuple) -> None:
+        self.primitive_index: np.ndarray = parts[5]
+        self._done: dict[str, object] = {}
+        self._thread = threading.Thread(target=self._collapse, args=(parts,), daemon=True)
+        self._thread.start()
+
+    def _collapse(self, parts: tuple) -> None:
+        try:
+            self._done["bvh"] = _finish(*parts)
+        except BaseException as exc:  # given to the caller of result()
+            self._done["error"] = exc
+
+    def result(self) -> BVH:
+        self._thread.join()
+        if "error" in self._done:
+            raise self._done["error"]  # type: ignore[misc]
+        return self._done["bvh"]  # type: ignore[return-value]
+
+
+def start_bvh(lo: np.ndarray, hi: np.ndarray, triangles: int = 0) -> PendingBVH:
+    """build_bvh(lo, hi, triangles=triangles) with its collapse into wide nodes (numpy, one
+    core) left to a thread, so that the caller's work on the leaf order (pyrt/flatten.py's
+    renumbering and packing of the triangles, numpy that releases the GIL) runs beside it."""
+    return PendingBVH(_binary_tree(lo, hi, False, None, triangles, None))
+
+
+def _binary_tree(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    reference: bool,
+    shape: TreeShape | None,
+    triangles: int,
+    method: str | None,
+) -> tuple:
+    """The binary build tree as _finish's arguments."""
     method = "reference" if reference else (method or DEFAULT_METHOD)
     if method not in METHODS:
         raise ValueError(f"unknown BVH build method {method!r} (one of {', '.join(METHODS)})")
@@ -190,14 +234,14 @@ def build_bvh(
         levels, order, depth = _build_reference(lo, hi, shape)
     else:
         levels, order, depth = _build_sorted(lo, hi, shape)
-    return _flatten(levels, order, depth, n, shape)
+    return _flatten(levels, order, depth, shape)
 
 
-def _build_device(lo: np.ndarray, hi: np.ndarray, shape: TreeShape) -> BVH:
+def _build_device(lo: np.ndarray, hi: np.ndarray, shape: TreeShape) -> tuple:
     from . import bvh_device
 
     node_lo, node_hi, start, count, fc, order, depth = bvh_device.binary_tree(lo, hi, shape)
-    return _finish(node_lo, node_hi, start, count, fc, order, depth, shape)
+    return node_lo, node_hi, start, count, fc, order, depth, shape
 
 
 def _build_sorted(
@@ -399,13 +443,13 @@ def _build_reference(
     return levels, order.astype(np.int32), depth
 
 
-def _flatten(levels: _Levels, order: np.ndarray, depth: int, n: int, shape: TreeShape) -> BVH:
+def _flatten(levels: _Levels, order: np.ndarray, depth: int, shape: TreeShape) -> tuple:
     node_lo = np.concatenate(levels.lo)
     node_hi = np.concatenate(levels.hi)
     node_start = np.concatenate(levels.start)
     node_count = np.concatenate(levels.count)
     fc = np.concatenate(levels.first_child)
-    return _finish(node_lo, node_hi, node_start, node_count, fc, order, depth, shape)
+    return node_lo, node_hi, node_start, node_count, fc, order, depth, shape
 
 
 def _finish(

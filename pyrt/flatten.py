@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import layout
-from .bvh import BVH, build_bvh, empty_bvh
+from .bvh import BVH, empty_bvh, start_bvh
 from .envmap import device_data, envmap_record, sampling_weights
 from .errors import SceneError
 from .geometry import Shape, shape_records
@@ -238,7 +238,7 @@ def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
 
 
 def _in_leaf_order(
-    bvh: BVH,
+    index: np.ndarray,
     shape_count: int,
     triangles: np.ndarray,
     positions: np.ndarray,
@@ -248,8 +248,8 @@ def _in_leaf_order(
     has_uvs: bool,
 ):
     """Triangles renumbered in the order the BVH's leaves list them, and vertices in the order
-    of their first use by those triangles (bvh.primitive_index is updated to match, and the
-    leaves of triangles only point straight at them: _mark_triangle_runs). Returns
+    of their first use by those triangles (the BVH's primitive ``index`` is updated to match;
+    _mark_triangle_runs then points the leaves of triangles only straight at them). Returns
     the old number of each new triangle, then the renumbered arrays.
 
     A leaf's triangles are then consecutive records and their vertices mostly a few nearby
@@ -257,11 +257,9 @@ def _in_leaf_order(
     incoherent rays, one process): 1.76 -> 1.83 Mrays/s for the generator's already coherent
     order, and 1.59 for the same mesh in random order, which this turns into the 1.83 case.
     Nothing else refers to triangle or vertex numbers yet (mesh lights come after this)."""
-    index = bvh.primitive_index
     is_triangle = index >= shape_count
     order = index[is_triangle] - shape_count  # new triangle i is old triangle order[i]
     index[is_triangle] = shape_count + np.arange(len(order), dtype=index.dtype)
-    _mark_triangle_runs(bvh, shape_count)
     # np.take, not fancy indexing: several times faster for rows of records or coordinates
     # (1.31M triangles: 0.08 s -> 0.02 s for the records)
     triangles = np.take(triangles, order)
@@ -439,10 +437,12 @@ def flatten(scene: Scene) -> FlatScene:
     if lo_parts:
         prim_lo = np.concatenate(lo_parts) if len(lo_parts) > 1 else lo_parts[0]
         prim_hi = np.concatenate(hi_parts) if len(hi_parts) > 1 else hi_parts[0]
-        bvh = build_bvh(prim_lo, prim_hi, triangles=n_tri)
+        # the collapse into wide nodes runs beside the triangles' renumbering and packing below,
+        # which need only the leaf order (1.31M triangles: ~0.15 s of each, on two cores)
+        pending = start_bvh(prim_lo, prim_hi, triangles=n_tri)
         scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
     else:
-        bvh = empty_bvh()
+        pending = None
         scene_radius = 1.0
     scene_radius = max(scene_radius, 1e-6)
     normal_array = np.concatenate(normals) if normals else np.zeros((1, 3))
@@ -450,7 +450,14 @@ def flatten(scene: Scene) -> FlatScene:
     triangle_source = np.arange(n_tri)
     if n_tri:
         triangle_source, triangles[:n_tri], pos, normal_array, uv_array = _in_leaf_order(
-            bvh, len(shapes), triangles[:n_tri], pos, normal_array, uv_array, any_normals, any_uvs
+            pending.primitive_index,
+            len(shapes),
+            triangles[:n_tri],
+            pos,
+            normal_array,
+            uv_array,
+            any_normals,
+            any_uvs,
         )
 
     # Lights: the suns first (escaped rays look only at that prefix, kernels/lights.cl), then
@@ -525,6 +532,15 @@ def flatten(scene: Scene) -> FlatScene:
         lights["emission_texture"][index] = root
     prob, alias, pmf = alias_table(np.concatenate(powers) if powers else np.zeros(0))
     lights["pmf"][: len(pmf)] = pmf
+
+    records = _packed_triangles(
+        triangles, normal_array if any_normals and n_tri else None, scene.file
+    )
+    pos32 = pos.astype(np.float32)
+    corners = triangle_blocks(pos32, triangles["v"][:n_tri], records[:n_tri])
+    bvh = pending.result() if pending is not None else empty_bvh()
+    if n_tri:
+        _mark_triangle_runs(bvh, len(shapes))
 
     flags: set[str] = set()
     for s in shapes:
@@ -612,9 +628,6 @@ def flatten(scene: Scene) -> FlatScene:
         # (pyrt.program.bundle_rays), 1.10x more on that render
         flags.add("RAY_BUNDLES")
 
-    records = _packed_triangles(
-        triangles, normal_array if any_normals and n_tri else None, scene.file
-    )
     texture_data = {}
     if textured:
         images, texels = scene.textures.image_records()
@@ -629,7 +642,6 @@ def flatten(scene: Scene) -> FlatScene:
             "primitive_space": primitive_space,
             "background_texture": scene.background_texture,
         }
-    pos32 = pos.astype(np.float32)
     return FlatScene(
         shapes=shape_records(shapes),
         triangles=records,
@@ -649,7 +661,7 @@ def flatten(scene: Scene) -> FlatScene:
         flags=flags,
         defines=defines,
         triangle_source=triangle_source,
-        corners=triangle_blocks(pos32, triangles["v"][:n_tri], records[:n_tri]),
+        corners=corners,
         triangle_vertices=triangles["v"][:n_tri].astype(np.int32),
         triangle_uvs=(
             np.take(uv_array.astype(np.float32), triangles["v"][:n_tri], axis=0).ravel()
