@@ -11,8 +11,12 @@ import threading
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import one_line
+
+if TYPE_CHECKING:
+    from .scene_cache import CachedScene
 
 # bad arguments, a bad scene, or a request the device cannot run (no such device, out of
 # memory, a kernel that does not build): nothing was rendered or written
@@ -321,9 +325,28 @@ def render_command(args: argparse.Namespace) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SceneWarning)
-            loaded = load_flat_scene(args.scene, args.resolution, cache=not args.no_cache)
+            loaded = load_flat_scene(
+                args.scene, args.resolution, cache=not args.no_cache, background=True
+            )
     except SceneError as exc:
         return _error(str(exc))
+    try:  # a new cache entry is written while the scene renders
+        return _render_loaded(args, loaded, caught, outputs, aovs, denoise_layers)
+    finally:
+        loaded.stored()
+
+
+def _render_loaded(
+    args: argparse.Namespace,
+    loaded: CachedScene,
+    caught: list[warnings.WarningMessage],
+    outputs: list[Path],
+    aovs: tuple[str, ...],
+    denoise_layers: tuple[str, ...],
+) -> int:
+    """render_command's render of the loaded scene, its loader's warnings ``caught``."""
+    from .errors import SceneWarning
+
     for w in caught:
         if issubclass(w.category, SceneWarning):
             print(f"pyrt: warning: {w.message}", file=sys.stderr)

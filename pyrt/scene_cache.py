@@ -38,6 +38,7 @@ import os
 import pickle
 import struct
 import tempfile
+import threading
 import time
 import warnings
 import zlib
@@ -62,6 +63,12 @@ class CachedScene:
     cached: bool  # read from the cache
     seconds: float  # loading and flattening, or reading the entry
     key: str
+    writer: threading.Thread | None = None  # the entry's write, where it runs in the background
+
+    def stored(self) -> None:
+        """Wait for the entry's write to end (where load_flat_scene left it to a thread)."""
+        if self.writer is not None:
+            self.writer.join()
 
 
 def cache_folder() -> Path:
@@ -187,7 +194,9 @@ def _read(path: Path) -> tuple[Scene, FlatScene, list[str]] | None:
     return scene, flat, messages
 
 
-def _write(path: Path, scene: Scene, flat: FlatScene, messages: list[str]) -> None:
+def _encode(scene: Scene, flat: FlatScene, messages: list[str]) -> tuple[bytes, list]:
+    """An entry's header but for its checksum, and the parts that follow it (the arrays' as
+    views of their memory, not copies)."""
     buffers: list[pickle.PickleBuffer] = []
     payload = pickle.dumps(
         (_slim(scene), flat, messages), protocol=5, buffer_callback=buffers.append
@@ -204,15 +213,19 @@ def _write(path: Path, scene: Scene, flat: FlatScene, messages: list[str]) -> No
     for pad, chunk in zip(pads, raw, strict=True):
         parts += [pad, chunk]
     header = HEADER.pack(MAGIC, len(payload), len(raw), offset - HEADER.size, 0)
-    checksum = zlib.crc32(header[:-4])
+    return header[:-4], parts
+
+
+def _store(path: Path, head: bytes, parts: list) -> None:
+    """Write an entry (its checksum taken here) under a temporary name, then rename it."""
+    checksum = zlib.crc32(head)
     for part in parts:
         checksum = zlib.crc32(part, checksum)
-    header = header[:-4] + struct.pack("<I", checksum)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".entry.", suffix=SUFFIX, dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(header)
+            f.write(head + struct.pack("<I", checksum))
             for part in parts:
                 f.write(part)
         os.replace(tmp, path)
@@ -258,10 +271,13 @@ def load_flat_scene(
     resolution: tuple[int, int] | None = None,
     cache: bool = True,
     folder: Path | None = None,
+    background: bool = False,
 ) -> CachedScene:
     """The scene and its FlatScene: from the cache, or loaded, flattened and (with ``cache``)
     stored. Warnings of the loader (pyrt.errors.SceneWarning) are given either way; a bad
-    scene raises SceneError, as load_scene does."""
+    scene raises SceneError, as load_scene does. With ``background`` a new entry is written
+    by a thread (CachedScene.stored() waits for it; the interpreter does too, at its exit)
+    while the caller renders: the scene's arrays must not change until then."""
     from .scene import load_scene
 
     start = time.perf_counter()
@@ -295,10 +311,20 @@ def load_flat_scene(
 
         if issubclass(w.category, SceneWarning):
             messages.append(str(w.message))
+    writer = None
     if cache:
-        try:
-            _write(entry, scene, flat, messages)
-            evict(folder, limit_bytes(), keep=entry)
-        except OSError:  # a full or read-only cache folder costs the cache, not the render
-            pass
-    return CachedScene(scene, flat, False, time.perf_counter() - start, key)
+        head, parts = _encode(scene, flat, messages)
+
+        def store() -> None:
+            try:
+                _store(entry, head, parts)
+                evict(folder, limit_bytes(), keep=entry)
+            except OSError:  # a full or read-only cache folder costs the cache, not the render
+                pass
+
+        if background:
+            writer = threading.Thread(target=store, name="pyrt scene cache write")
+            writer.start()
+        else:
+            store()
+    return CachedScene(scene, flat, False, time.perf_counter() - start, key, writer)

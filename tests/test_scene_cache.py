@@ -158,3 +158,20 @@ def test_an_asset_is_hashed_again_only_when_it_changed(scene_path, tmp_path, mon
     changed = load(scene_path, folder)
     assert not changed.cached and changed.key != first.key and len(hashed) == 3
     assert not np.array_equal(changed.flat.positions, first.flat.positions)
+
+
+def test_an_entry_written_in_the_background_is_the_same_entry(scene_path, tmp_path):
+    """load_flat_scene(background=True) leaves the write to a thread; once stored() returns,
+    the entry holds the same bytes as one written in the foreground."""
+    behind, ahead = tmp_path / "behind", tmp_path / "ahead"
+    first = load(scene_path, behind, background=True)
+    assert not first.cached and first.writer is not None
+    first.stored()
+    assert not first.writer.is_alive()
+    foreground = load(scene_path, ahead)
+    assert foreground.writer is None and foreground.key == first.key
+    name = f"{first.key}{scene_cache.SUFFIX}"
+    assert (behind / name).read_bytes() == (ahead / name).read_bytes()
+    again = load(scene_path, behind)
+    assert again.cached
+    np.testing.assert_array_equal(again.flat.corners, first.flat.corners)
