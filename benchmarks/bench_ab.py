@@ -25,8 +25,9 @@ of --repeats), so a ratio compares like with like.
         shipped ones, or "bench_lights")
     python benchmarks/bench_ab.py revision REV [--scenes cornell_box] [--spp 16] [--repeats 5]
         this tree against git revision REV (checked out in a temporary worktree): each run a
-        fresh process per side, interleaved, timing the render alone (kernels cached), with
-        the largest pixel difference of the two images
+        fresh process per side, interleaved, timing the render alone (kernels cached), per wall
+        and per CPU second, with the largest pixel difference of the two images (scenes:
+        shipped ones, or "bench_lights")
 """
 
 from __future__ import annotations
@@ -276,17 +277,26 @@ def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
         )
 
 
-# Run in a fresh interpreter inside one side's tree: render a shipped scene, print the render's
-# Msamples/s (after a warm-up render that builds or loads the kernels) and the image's path.
+# Run in a fresh interpreter inside one side's tree: render a shipped scene (or bench_lights's
+# sphere + spot light scene), print the render's Msamples/s per wall and per CPU second (after
+# a warm-up render that builds or loads the kernels) and save the image.
 _REVISION_RUN = """
 import sys, time, numpy as np, pyrt
-scene = pyrt.load_scene(sys.argv[1]); spp = int(sys.argv[2])
+name, spp = sys.argv[1], int(sys.argv[2])
+if name == "bench_lights":
+    sys.path.insert(0, "benchmarks")
+    import bench_lights
+    scene = bench_lights.load(bench_lights.base_scene(bench_lights.mitsuba_lights(), (320, 240)))
+else:
+    scene = pyrt.load_scene(f"scenes/{name}.json")
 renderer = pyrt.Renderer(scene)
 renderer.render(spp=1, seed=1)
-start = time.perf_counter(); result = renderer.render(spp=spp, seed=1)
-seconds = time.perf_counter() - start
+start, cpu = time.perf_counter(), time.process_time()
+result = renderer.render(spp=spp, seed=1)
+seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
 np.save(sys.argv[3], result.image)
-print(scene.camera.width * scene.camera.height * spp / seconds / 1e6)
+samples = scene.camera.width * scene.camera.height * spp
+print(samples / seconds / 1e6, samples / cpu / 1e6)
 """
 
 
@@ -301,24 +311,27 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
         )
         try:
             for name in scene_names:
-                scene = SCENES / f"{name}.json"
                 rates: dict[str, list[float]] = {"this tree": [], revision: []}
+                cpu_rates: dict[str, list[float]] = {"this tree": [], revision: []}
                 images = {}
                 for _ in range(repeats):
                     for side, root in (("this tree", here), (revision, base)):
                         out = Path(tmp) / f"{len(images)}.npy"
                         run = subprocess.run(
-                            [sys.executable, "-c", _REVISION_RUN, str(scene), str(spp), str(out)],
+                            [sys.executable, "-c", _REVISION_RUN, name, str(spp), str(out)],
                             cwd=root,
                             env={**os.environ, "PYTHONPATH": str(root)},
                             check=True,
                             capture_output=True,
                             text=True,
                         )
-                        rates[side].append(float(run.stdout.split()[-1]))
+                        wall_rate, cpu_rate = run.stdout.split()[-2:]
+                        rates[side].append(float(wall_rate))
+                        cpu_rates[side].append(float(cpu_rate))
                         images[side] = np.load(out)
                 diff = float(np.abs(images["this tree"] - images[revision]).max())
                 best = {side: max(r) for side, r in rates.items()}
+                best_cpu = {side: max(r) for side, r in cpu_rates.items()}
                 print(
                     json.dumps(
                         {
@@ -327,6 +340,8 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
                             "msamples_per_s": rates,
                             "best": best,
                             "ratio_best": best["this tree"] / best[revision],
+                            "msamples_per_cpu_s": cpu_rates,
+                            "ratio_best_per_cpu_s": best_cpu["this tree"] / best_cpu[revision],
                             "max_pixel_difference": diff,
                         }
                     )

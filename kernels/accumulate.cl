@@ -172,7 +172,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
         /* the first vertices' random numbers, and their surfaces where they are triangles, in
          * vector code */
         float4 drawn[BUNDLE_RAYS][2];
-        vertex_draws(pixel, s0, 0, seed, count, drawn);
+        vertex_draws((uintb)(pixel), (uintb)(s0) + LANE_INDEX, 1u, seed, count, drawn);
         Surface surfaces[BUNDLE_RAYS];
         int computed = 0;
 #if defined(HAS_TRIANGLES) && !defined(HAS_ANISOTROPY) && !defined(HAS_TEXTURES)
@@ -246,20 +246,26 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
     int lanes = (int)min((uint)PACKET_LANES, item_count - first);
     uint pixels[PACKET_LANES], indices[PACKET_LANES];
     PixelAccum acc[PACKET_LANES];
-    for (int k = 0; k < lanes; ++k) {
-        indices[k] = pixel_of(active, use_active, first + (uint)k);
+    for (int k = 0; k < PACKET_LANES; ++k) {
+        /* lanes past the last item repeat its pixel: their values are never used */
+        indices[k] = pixel_of(active, use_active, first + (uint)min(k, lanes - 1));
         pixels[k] = pixel_offset + indices[k];
-        acc[k] = accum_begin(ACCUM_NAMES, indices[k]);
+        if (k < lanes) acc[k] = accum_begin(ACCUM_NAMES, indices[k]);
     }
+    uintb pixel_lanes = vload8(0, pixels); /* PACKET_LANES is 8 */
+    floatb x_lanes = convert_floatb(pixel_lanes % width), y_lanes = convert_floatb(pixel_lanes / width);
     for (uint s = sample_begin; s < sample_end; ++s) {
+        /* the lanes' camera draws and rays in vector code, camera_ray's values */
+        floatb u[4];
+        lane_uniforms(pixel_lanes, (uintb)(s), 0u, seed, u);
+        Ray camera_lanes[PACKET_LANES];
+        lane_camera_rays(camera, x_lanes + u[0], y_lanes + u[1], u[2], u[3], lanes, camera_lanes);
         PathState path[PACKET_LANES];
         for (int k = 0; k < PACKET_LANES; ++k) {
             if (k < lanes) {
-                uint pixel = pixels[k];
-                Rng rng = rng_make(pixel, s, seed);
-                float4 u = rng_next4(&rng);
-                uint x = pixel % width, y = pixel / width;
-                path[k] = path_start(camera_ray(camera, (float)x + u.x, (float)y + u.y, u.zw), rng);
+                Rng rng = rng_make(pixels[k], s, seed);
+                rng.dimension = 1u; /* after the camera's draw */
+                path[k] = path_start(camera_lanes[k], rng);
             } else {
                 path[k].alive = false;
                 path[k].ray = NO_RAY; /* traced masked: any ray will do */
@@ -285,24 +291,24 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             if (!any_alive && !any_shadow) break;
             RayPacket rays = ray_packet(LANES_OF(path, .ray));
             RayPacket shadow_rays = ray_packet(LANES_OF(shadow, .ray));
-            floatp t, u, v;
-            intp shape, blocked = (intp)(0);
+            floatb t, u, v;
+            intb shape, blocked = (intb)(0);
             if (!any_shadow) {
-                shape = intersect_packet(&scene, &rays, vloadp(0, tmax), false, &t, &u, &v);
+                shape = intersect_packet(&scene, &rays, vloadb(0, tmax), false, &t, &u, &v);
             } else if (!any_alive) {
-                shape = intersect_packet(&scene, &shadow_rays, vloadp(0, shadow_tmax), true, &t, &u,
+                shape = intersect_packet(&scene, &shadow_rays, vloadb(0, shadow_tmax), true, &t, &u,
                                          &v);
                 blocked = shape >= 0;
             } else {
-                shape = intersect_occlude_packet(&scene, &rays, vloadp(0, tmax), &shadow_rays,
-                                                 vloadp(0, shadow_tmax), &t, &blocked);
+                shape = intersect_occlude_packet(&scene, &rays, vloadb(0, tmax), &shadow_rays,
+                                                 vloadb(0, shadow_tmax), &t, &blocked);
             }
             float t_lane[PACKET_LANES];
             int shape_lane[PACKET_LANES], blocked_lane[PACKET_LANES];
-            vstorep(t, 0, t_lane);
-            vstorep(shape, 0, shape_lane);
+            vstoreb(t, 0, t_lane);
+            vstoreb(shape, 0, shape_lane);
             if (any_shadow) {
-                vstorep(blocked, 0, blocked_lane);
+                vstoreb(blocked, 0, blocked_lane);
                 for (int k = 0; k < PACKET_LANES; ++k) {
                     if (shadow[k].pending && !blocked_lane[k]) {
                         path[k].radiance += shadow[k].contribution;
@@ -310,12 +316,22 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
                 }
             }
             if (!any_alive) break;
+            /* the live paths are at one depth, so their vertices' draws share a dimension:
+             * drawn for all lanes in vector code (a lane at another dimension, which none is,
+             * would draw its own) */
+            uint dimension = 0u;
+            for (int k = PACKET_LANES - 1; k >= 0; --k) {
+                if (path[k].alive) dimension = path[k].rng.dimension;
+            }
+            float4 drawn[PACKET_LANES][2];
+            vertex_draws(pixel_lanes, (uintb)(s), dimension, seed, PACKET_LANES, drawn);
             for (int k = 0; k < PACKET_LANES; ++k) {
                 shadow[k].pending = false;
                 if (!path[k].alive) continue;
                 /* (u, v) are read for triangles only, which packet scenes have none of */
                 Hit hit = {t_lane[k], shape_lane[k], 0.0f, 0.0f};
-                path_step(&scene, &path[k], shape_lane[k] >= 0, hit, &shadow[k]);
+                const float4* given = path[k].rng.dimension == dimension ? drawn[k] : NULL;
+                path_step_given(&scene, &path[k], shape_lane[k] >= 0, hit, NULL, given, &shadow[k]);
             }
         }
         for (int k = 0; k < lanes; ++k) accum_add(&acc[k], path[k].radiance, path[k].aovs, s);

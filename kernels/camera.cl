@@ -37,29 +37,25 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
     return ray;
 }
 
-#ifdef RAY_BUNDLES
-/* The camera rays of samples sample .. sample + count - 1 of pixel (x, y), and their random
- * number streams after the camera's draw: camera_ray's arithmetic lane by lane for a pinhole
+#if defined(RAY_BUNDLES) || defined(PACKET_PATHS)
+/* The camera rays of lane k: pixel position (px[k], py[k]) and lens draw (lens_x[k],
+ * lens_y[k]), into rays[0 .. count - 1]: camera_ray's arithmetic lane by lane for a pinhole
  * camera, the loop of camera_ray calls for a lens. In vector code, against the loop: 1.04-1.05x
  * on the 1M-triangle render of benchmarks/bench_meshes.py (16 lanes, one process, same image). */
-inline void camera_rays(__global const Camera* cam, uint pixel, uint x, uint y, uint sample,
-                        int count, uint seed, Ray* rays, Rng* rngs) {
-    floatb u[4];
-    lane_uniforms(pixel, sample, 0u, seed, u);
-    float lane_u[4][BUNDLE_RAYS];
-    for (int i = 0; i < 4; ++i) vstoreb(u[i], 0, lane_u[i]);
-    for (int k = 0; k < count; ++k) {
-        rngs[k] = rng_make(pixel, sample + (uint)k, seed);
-        rngs[k].dimension = 1u;
-    }
+inline void lane_camera_rays(__global const Camera* cam, floatb px, floatb py, floatb lens_x,
+                             floatb lens_y, int count, Ray* rays) {
     if (cam->lens_radius > 0.0f) {
+        float lane_px[LANES], lane_py[LANES], lane_lx[LANES], lane_ly[LANES];
+        vstoreb(px, 0, lane_px);
+        vstoreb(py, 0, lane_py);
+        vstoreb(lens_x, 0, lane_lx);
+        vstoreb(lens_y, 0, lane_ly);
         for (int k = 0; k < count; ++k) {
-            float2 lens_u = (float2)(lane_u[2][k], lane_u[3][k]);
-            rays[k] = camera_ray(cam, (float)x + lane_u[0][k], (float)y + lane_u[1][k], lens_u);
+            float2 lens_u = (float2)(lane_lx[k], lane_ly[k]);
+            rays[k] = camera_ray(cam, lane_px[k], lane_py[k], lens_u);
         }
         return;
     }
-    floatb px = (float)x + u[0], py = (float)y + u[1];
     floatb sx = (2.0f * px / (float)cam->width - 1.0f) * cam->tan_half_fov * cam->aspect;
     floatb sy = (1.0f - 2.0f * py / (float)cam->height) * cam->tan_half_fov;
     floatb sz = (floatb)(1.0f);
@@ -68,7 +64,7 @@ inline void camera_rays(__global const Camera* cam, uint pixel, uint x, uint y, 
     floatb dy = sx * right.y + sy * up.y + sz * forward.y;
     floatb dz = sx * right.z + sy * up.z + sz * forward.z;
     floatb inv = 1.0f / sqrt_lanes(dx * dx + dy * dy + dz * dz);
-    float lane_d[3][BUNDLE_RAYS];
+    float lane_d[3][LANES];
     vstoreb(dx * inv, 0, lane_d[0]);
     vstoreb(dy * inv, 0, lane_d[1]);
     vstoreb(dz * inv, 0, lane_d[2]);
@@ -76,6 +72,60 @@ inline void camera_rays(__global const Camera* cam, uint pixel, uint x, uint y, 
     for (int k = 0; k < count; ++k) {
         rays[k].origin = origin;
         rays[k].dir = (float3)(lane_d[0][k], lane_d[1][k], lane_d[2][k]);
+    }
+}
+#endif
+
+#ifdef RAY_BUNDLES
+/* The camera rays of samples sample .. sample + count - 1 of pixel (x, y), and their random
+ * number streams after the camera's draw. */
+inline void camera_rays(__global const Camera* cam, uint pixel, uint x, uint y, uint sample,
+                        int count, uint seed, Ray* rays, Rng* rngs) {
+    floatb u[4];
+    lane_uniforms((uintb)(pixel), (uintb)(sample) + LANE_INDEX, 0u, seed, u);
+    for (int k = 0; k < count; ++k) {
+        rngs[k] = rng_make(pixel, sample + (uint)k, seed);
+        rngs[k].dimension = 1u;
+    }
+    lane_camera_rays(cam, (float)x + u[0], (float)y + u[1], u[2], u[3], count, rays);
+}
+#endif
+
+#if defined(TEST_KERNELS) && (defined(RAY_BUNDLES) || defined(PACKET_PATHS))
+/* For tests (tests/test_packet.py): lane k of work item i is pixel i LANES + k at sample
+ * sample + k. Per lane, 14 floats: the camera ray's origin and direction and the two draws of
+ * the vertex at `dimension`, from the vector code (lane_uniforms, lane_camera_rays,
+ * vertex_draws) into vector_out, from camera_ray and rng_next4 into scalar_out. */
+__kernel void lane_camera_draws(__global const Camera* camera, uint sample, uint seed,
+                                uint dimension, __global float* vector_out,
+                                __global float* scalar_out) {
+    uint first = get_global_id(0) * LANES;
+    uint width = (uint)camera->width;
+    uintb pixel = (uintb)(first) + LANE_INDEX, samples = (uintb)(sample) + LANE_INDEX;
+    floatb u[4];
+    lane_uniforms(pixel, samples, 0u, seed, u);
+    Ray rays[LANES];
+    lane_camera_rays(camera, convert_floatb(pixel % width) + u[0],
+                     convert_floatb(pixel / width) + u[1], u[2], u[3], LANES, rays);
+    float4 drawn[LANES][2];
+    vertex_draws(pixel, samples, dimension, seed, LANES, drawn);
+    for (int k = 0; k < LANES; ++k) {
+        uint i = first + (uint)k;
+        __global float* v = vector_out + 14 * i;
+        vstore3(rays[k].origin, 0, v);
+        vstore3(rays[k].dir, 1, v);
+        vstore4(drawn[k][0], 0, v + 6);
+        vstore4(drawn[k][1], 1, v + 6);
+        Rng rng = rng_make(i, sample + (uint)k, seed);
+        float4 c = rng_next4(&rng);
+        Ray r = camera_ray(camera, (float)(i % width) + c.x, (float)(i / width) + c.y, c.zw);
+        rng.dimension = dimension;
+        float4 d0 = rng_next4(&rng), d1 = rng_next4(&rng);
+        __global float* s = scalar_out + 14 * i;
+        vstore3(r.origin, 0, s);
+        vstore3(r.dir, 1, s);
+        vstore4(d0, 0, s + 6);
+        vstore4(d1, 1, s + 6);
     }
 }
 #endif

@@ -17,19 +17,25 @@ typedef struct Ray {
     float3 dir; /* unit length */
 } Ray;
 
+#if defined(RAY_BUNDLES) || defined(PACKET_PATHS)
+/* Vector lanes, one sample per lane: bundles (BUNDLE_RAYS samples of a pixel at a time,
+ * kernels/bundle.cl traces their rays; pyrt/program.py bundle_rays picks 16 where the device
+ * has 16-lane vectors) or packets (one sample of PACKET_LANES pixels, kernels/packet.cl).
+ * kernels/rng.cl draws their random numbers and kernels/camera.cl makes their camera rays. */
 #ifdef RAY_BUNDLES
-/* Bundle lanes: BUNDLE_RAYS samples of a pixel at a time, one per vector lane (kernels/bundle.cl
- * traces their rays, kernels/rng.cl draws their random numbers, kernels/camera.cl makes their
- * camera rays). pyrt/program.py bundle_rays picks 16 where the device has 16-lane vectors. */
 #ifndef BUNDLE_RAYS
 #define BUNDLE_RAYS 8
+#endif
+#define LANES BUNDLE_RAYS
+#else
+#define LANES PACKET_LANES
 #endif
 inline float max_of_8(float8 a) {
     float4 h = fmax(a.lo, a.hi);
     float2 q = fmax(h.lo, h.hi);
     return fmax(q.x, q.y);
 }
-#if BUNDLE_RAYS == 8
+#if LANES == 8
 typedef float8 floatb;
 typedef int8 intb;
 typedef uint8 uintb;
@@ -45,7 +51,7 @@ typedef uint8 uintb;
 #define as_intb as_int8
 #define as_uintb as_uint8
 #define bundle_max max_of_8
-#elif BUNDLE_RAYS == 16
+#elif LANES == 16
 typedef float16 floatb;
 typedef int16 intb;
 typedef uint16 uintb;
@@ -70,10 +76,10 @@ typedef uint16 uintb;
 #define as_uintb as_uint16
 inline float bundle_max(float16 a) { return max_of_8(fmax(a.lo, a.hi)); }
 #else
-#error "BUNDLE_RAYS must be 8 or 16"
+#error "the lanes (BUNDLE_RAYS or PACKET_LANES) must be 8 or 16"
 #endif
 #define abs_lanes(x) as_floatb(as_intb(x) & 0x7fffffff) /* fabs, lane by lane */
-#endif /* RAY_BUNDLES */
+#endif /* RAY_BUNDLES || PACKET_PATHS */
 
 inline float max_component(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
 inline float max_abs_component(float3 v) { return max_component(fabs(v)); }

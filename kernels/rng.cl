@@ -45,11 +45,12 @@ inline float4 rng_next4(Rng* r) {
     return convert_float4(h >> 8u) * (1.0f / 16777216.0f);
 }
 
-#ifdef RAY_BUNDLES
-/* The four uniforms of `dimension` (rng_next4) of samples sample .. sample + BUNDLE_RAYS - 1
- * of a pixel, one sample per lane: pcg4d's integer arithmetic lane by lane. */
-inline void lane_uniforms(uint pixel, uint sample, uint dimension, uint seed, floatb* u) {
-    uintb x = (uintb)(pixel), y = (uintb)(sample) + LANE_INDEX, z = (uintb)(dimension);
+#if defined(RAY_BUNDLES) || defined(PACKET_PATHS)
+/* The four uniforms of `dimension` (rng_next4) of sample sample[k] of pixel pixel[k] in lane k
+ * (kernels/common.h's lanes: a bundle's samples of one pixel, or a packet's pixels at one
+ * sample): pcg4d's integer arithmetic lane by lane. */
+inline void lane_uniforms(uintb pixel, uintb sample, uint dimension, uint seed, floatb* u) {
+    uintb x = pixel, y = sample, z = (uintb)(dimension);
     uintb w = (uintb)(seed);
     PCG4D(x, y, z, w);
     u[0] = convert_floatb(x >> 8u) * (1.0f / 16777216.0f);
@@ -58,17 +59,17 @@ inline void lane_uniforms(uint pixel, uint sample, uint dimension, uint seed, fl
     u[3] = convert_floatb(w >> 8u) * (1.0f / 16777216.0f);
 }
 
-/* The two draws of every lane's path vertex at `depth` (rng_next4 of dimensions 2 depth + 1
- * and 2 depth + 2: the camera takes 0, every vertex before takes two), for path_step_given
- * (kernels/path.cl). For the first vertices of a bundle, against each path drawing its own:
- * 1.025-1.035x on the 1M-triangle render (16 lanes, one process, same image); for the second
- * vertices, fewer of which are left, 1.00x more. */
-inline void vertex_draws(uint pixel, uint sample, int depth, uint seed, int count,
+/* The two draws of a path vertex (rng_next4 of dimensions `dimension` and `dimension` + 1: the
+ * camera takes 0, every vertex before takes two) of the lanes 0 .. count - 1, for
+ * path_step_given (kernels/path.cl). For the first vertices of a bundle, against each path
+ * drawing its own: 1.025-1.035x on the 1M-triangle render (16 lanes, one process, same image);
+ * for the second vertices, fewer of which are left, 1.00x more. */
+inline void vertex_draws(uintb pixel, uintb sample, uint dimension, uint seed, int count,
                          float4 (*drawn)[2]) {
     for (int d = 0; d < 2; ++d) {
         floatb u[4];
-        lane_uniforms(pixel, sample, 2u * (uint)depth + 1u + (uint)d, seed, u);
-        float lane_u[4][BUNDLE_RAYS];
+        lane_uniforms(pixel, sample, dimension + (uint)d, seed, u);
+        float lane_u[4][LANES];
         for (int i = 0; i < 4; ++i) vstoreb(u[i], 0, lane_u[i]);
         for (int k = 0; k < count; ++k) {
             drawn[k][d] = (float4)(lane_u[0][k], lane_u[1][k], lane_u[2][k], lane_u[3][k]);

@@ -101,3 +101,45 @@ def test_packet_render_equals_the_scalar_tracer(scene_file, monkeypatch):
     for name in ("albedo", "normal"):
         np.testing.assert_allclose(a.aovs[name], b.aovs[name], atol=1e-5)
     np.testing.assert_array_equal(a.sample_count, b.sample_count)
+
+
+LENS = {"aperture diameter": 0.1, "focus distance": 4.0}
+
+
+@pytest.mark.parametrize("family", ["packets", "bundles"])
+@pytest.mark.parametrize(
+    "lens", [{}, LENS, {**LENS, "aperture blades": 6}], ids=["pinhole", "lens", "blades"]
+)
+def test_lane_camera_rays_and_draws_equal_the_scalar_ones(family: str, lens: dict) -> None:
+    """The camera rays and vertex draws that packets and bundles compute in vector code
+    (kernels/camera.cl lane_camera_rays, kernels/rng.cl lane_uniforms and vertex_draws), lane
+    by lane against camera_ray and rng_next4, bit for bit: so a packet's paths are the scalar
+    tracer's. 37x23 pixels (a partial last row), each lane its own pixel and sample."""
+    camera = {"resolution": [37, 23], "transform": {"from": [0.3, 1, 5], "at": [0, 0, 0]}}
+    camera.update(lens)
+    data = {"camera": camera, "materials": MATERIALS}
+    data["surfaces"] = [{"type": "sphere", "radius": 1, "material": MATERIALS[0]["name"]}]
+    scene = harness.scene_from_dict(data)
+    flat = flatten_module.flatten(scene)
+    if family == "bundles":  # what a scene of triangles gets, on a scene of one sphere
+        flat.flags = (set(flat.flags) - {"PACKET_PATHS"}) | {"RAY_BUNDLES"}
+        flat.defines = {k: v for k, v in flat.defines.items() if k != "PACKET_LANES"}
+    h = harness.harness(flat)
+    lanes = flat.defines.get("PACKET_LANES", h.bundle_rays)
+    items = -(-37 * 23 // lanes)
+    vector_out, vector_buf = h.output(items * lanes * 14)
+    scalar_out, scalar_buf = h.output(items * lanes * 14)
+    for sample, dimension in ((0, 1), (5, 3), (1000, 9)):
+        h.run(
+            "lane_camera_draws",
+            items,
+            h.buffer(flat.camera),
+            np.uint32(sample),
+            np.uint32(11),
+            np.uint32(dimension),
+            vector_buf,
+            scalar_buf,
+        )
+        vector, scalar = h.read(vector_out, vector_buf), h.read(scalar_out, scalar_buf)
+        assert np.isfinite(scalar).all() and np.unique(scalar[6::14]).size > 100
+        assert np.array_equal(vector.view(np.uint32), scalar.view(np.uint32))
