@@ -102,9 +102,11 @@ def write_scene(folder: Path, triangles: int, width: int, height: int, spp: int,
     (folder / "mitsuba_run.py").write_text(MITSUBA_SCRIPT)
 
 
-def timed(command: list[str], env: dict) -> tuple[float, str]:
+def timed(command: list[str], env: dict, folder: Path) -> tuple[float, str]:
+    """Run in the scene's folder: ``python -m`` puts the working folder first on sys.path, and
+    there it holds no pyrt, so PYTHONPATH (or the installed package) decides which one runs."""
     start = time.perf_counter()
-    done = subprocess.run(command, env=env, capture_output=True, text=True)
+    done = subprocess.run(command, env=env, capture_output=True, text=True, cwd=folder)
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{command[0]} failed: {done.stderr.strip()[-400:]}")
@@ -147,16 +149,16 @@ def main() -> None:
             trees["baseline"] = dict(env, PYTHONPATH=base)
         cases = []  # (name, command, environment)
         for tree, tree_env in trees.items():
-            timed(pyrt, tree_env)  # fills the kernel and scene caches (and the bytecode)
+            timed(pyrt, tree_env, folder)  # fills the kernel and scene caches (and the bytecode)
             cases.append((f"{tree} --no-cache", pyrt + ["--no-cache"], tree_env))
             cases.append((f"{tree} (warm scene cache)", pyrt, tree_env))
-        timed(mitsuba, env)  # Dr.Jit's kernel cache
+        timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
         cases.append(("mitsuba", mitsuba, env))
         runs: dict[str, list[float]] = {name: [] for name, _, _ in cases}
         parts: dict[str, list] = {name: [] for name, _, _ in cases if name != "mitsuba"}
         for _ in range(args.repeats):
             for name, command, case_env in cases:
-                seconds, err = timed(command, case_env)
+                seconds, err = timed(command, case_env, folder)
                 runs[name].append(seconds)
                 match = PARTS.search(err)
                 if name in parts and match:
