@@ -193,10 +193,15 @@ BREAKDOWN = {
 }
 
 
+TEXEL_STORAGES = {"compact": True, "float": False}  # pyrt/texels.py formats; float32 RGBA
+
+
 def breakdown(spp: int, repeats: int, res: tuple[int, int]) -> None:
     """pyrt alone, in this process: the plain scene with only some of its textures put back
-    (BREAKDOWN), each renderer built once, renders interleaved ``repeats`` times."""
+    (BREAKDOWN), each with its images in pyrt/texels.py's compact formats and all as float32
+    RGBA (TEXEL_STORAGES), each renderer built once, renders interleaved ``repeats`` times."""
     import pyrt
+    from pyrt.flatten import flatten
     from pyrt.jsonpath import Node
     from pyrt.scene import parse_scene
 
@@ -205,7 +210,7 @@ def breakdown(spp: int, repeats: int, res: tuple[int, int]) -> None:
         directory = Path(tmp)
         write_images(directory)
         plain = plain_scene(directory)
-        renderers = {}
+        renderers, memory = {}, {}
         for name, keep in BREAKDOWN.items():
             data = copy.deepcopy(plain)
             for textured, material in zip(SCENE["materials"], data["materials"], strict=True):
@@ -214,23 +219,38 @@ def breakdown(spp: int, repeats: int, res: tuple[int, int]) -> None:
                         material[key] = textured[key]
             scene = parse_scene(Node(data, "<bench_textures>"), directory)
             scene.camera.width, scene.camera.height = res
-            renderers[name] = pyrt.Renderer(scene)
-            renderers[name].render(spp=1, seed=repeats + 1)  # warm-up
-        rates: dict[str, list[float]] = {name: [] for name in BREAKDOWN}
+            for storage, compact in TEXEL_STORAGES.items():
+                if not scene.textures.images and not compact:
+                    continue  # no images: the same program either way
+                flat = flatten(scene, compact_texels=compact)
+                memory[name, storage] = flat.texture_memory["texels"]
+                renderer = renderers[name, storage] = pyrt.Renderer(scene, flat=flat)
+                renderer.render(spp=1, seed=repeats + 1)  # warm-up
+        rates: dict[tuple[str, str], list[float]] = {key: [] for key in renderers}
         for k in range(repeats):
-            for name, renderer in renderers.items():
+            for key, renderer in renderers.items():
                 stats = renderer.render(spp=spp, seed=k).stats
-                rates[name].append(stats.samples / stats.seconds / 1e6)
+                rates[key].append(stats.samples / stats.seconds / 1e6)
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"pyrt alone, one process, {res[0]}x{res[1]}, {spp} spp, {repeats} interleaved repeats")
-    base = statistics.median(rates["plain"])
-    for name, values in rates.items():
+    base = statistics.median(rates["plain", "compact"])
+    for (name, storage), values in rates.items():
         runs = ", ".join(f"{v:.3f}" for v in values)
         median = statistics.median(values)
+        texels = memory[name, storage] / 2**20
         print(
-            f"  {name:15s} best {max(values):.3f}, median {median:.3f} Msamples/s ({runs}); "
-            f"{median / base:.2f}x plain"
+            f"  {name:15s} {storage:8s} best {max(values):.3f}, median {median:.3f} Msamples/s "
+            f"({runs}); {median / base:.2f}x plain; texels {texels:.2f} MiB"
         )
+    for name in BREAKDOWN:
+        if (name, "float") in rates:
+            pairs = [
+                c / f for c, f in zip(rates[name, "compact"], rates[name, "float"], strict=True)
+            ]
+            print(
+                f"  {name:15s} compact / float: median of pairs {statistics.median(pairs):.3f}, "
+                f"best-of {max(rates[name, 'compact']) / max(rates[name, 'float']):.3f}"
+            )
 
 
 def run_worker(args: list[str], env: dict[str, str]) -> dict:

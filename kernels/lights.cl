@@ -294,33 +294,12 @@ inline float3 envmap_from_map(const SceneData* scene, __global const Light* l, f
                     r[2] * m.x + r[5] * m.y + r[8] * m.z);
 }
 
-/* Texel (i, j) wrapped around in u (the map is periodic in phi), clamped in v (the poles). */
-inline float3 envmap_texel(const SceneData* scene, __global const TextureImage* img, int i, int j) {
-    int w = img->width;
-    i %= w;
-    i += i < 0 ? w : 0;
-    j = clamp(j, 0, img->height - 1);
-    return scene->texels[img->offset + j * w + i].xyz;
-}
-
-/* The radiance of the map at (u, v): the texel containing it (closest), or the bilinear blend
- * of the four texels whose centres surround it, as kernels/textures.cl image_lookup. */
+/* The radiance of the map at (u, v): kernels/textures.cl image_sample, wrapped around in u (the
+ * map is periodic in phi) and clamped in v (the poles), closest or bilinear. */
 inline float3 envmap_lookup(const SceneData* scene, __global const Light* l, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
-    float fx = uv.x * (float)img->width, fy = uv.y * (float)img->height;
-    float3 c;
-    if (l->radius == 0.0f) {
-        c = envmap_texel(scene, img, (int)floor(fx), (int)floor(fy));
-    } else {
-        fx -= 0.5f;
-        fy -= 0.5f;
-        float ix = floor(fx), iy = floor(fy);
-        float tx = fx - ix, ty = fy - iy;
-        int i = (int)ix, j = (int)iy;
-        float3 bottom = mix(envmap_texel(scene, img, i, j), envmap_texel(scene, img, i + 1, j), tx);
-        float3 top = mix(envmap_texel(scene, img, i, j + 1), envmap_texel(scene, img, i + 1, j + 1), tx);
-        c = mix(bottom, top, ty);
-    }
+    float3 c = image_sample(scene, img, uv.x, uv.y, 0 /* repeat */, TEX_IMAGE_CLAMP,
+                            l->radius != 0.0f).xyz;
     return fmax(c, 0.0f) * V3(l->radiance);
 }
 

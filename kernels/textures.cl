@@ -63,43 +63,84 @@ inline float3 texture_coordinate(const SceneData* scene, const Surface* sf, int 
 
 /* ---- images ----------------------------------------------------------------------------- */
 
-/* Texel (i, j) (j = 0 the bottom row) of image `img` under the extension mode: repeat wraps
- * the indices, CLAMP (Blender's EXTEND) clamps them to the border, black (CLIP) is 0 outside. */
-inline float4 image_texel(const SceneData* scene, __global const TextureImage* img, int i, int j,
-                          int mode) {
-    int w = img->width, h = img->height;
-    if (mode & TEX_IMAGE_BLACK) {
-        if (i < 0 || j < 0 || i >= w || j >= h) return (float4)(0.0f);
-    } else if (mode & TEX_IMAGE_CLAMP) {
-        i = clamp(i, 0, w - 1);
-        j = clamp(j, 0, h - 1);
-    } else {
-        i %= w;
-        j %= h;
-        i += i < 0 ? w : 0;
-        j += j < 0 ? h : 0;
+/* Texel k (row by row) of image `img` as float RGBA, from its storage format (pyrt/texels.py):
+ * 8-bit codes read the decode tables at words 0-255 (sRGB) and 256-511 (linear, also alpha),
+ * which hold exactly the floats the loader made; each format compiles where a scene has it. */
+inline float4 texel_fetch(const SceneData* scene, __global const TextureImage* img, int k) {
+    __global const float* words = (__global const float*)scene->texels;
+#if defined(HAS_TEXELS_RGBA8) || defined(HAS_TEXELS_GRAY8)
+    __global const float* decode = words + ((img->format & TEXEL_SRGB) ? 0 : 256);
+#endif
+    int format = img->format & TEXEL_FORMAT_MASK;
+#ifdef HAS_TEXELS_RGBA8
+    if (format == TEXEL_RGBA8) {
+        uchar4 c = ((__global const uchar4*)(words + img->offset))[k];
+        return (float4)(decode[c.x], decode[c.y], decode[c.z], words[256 + c.w]);
     }
-    return scene->texels[img->offset + j * w + i];
+#endif
+#ifdef HAS_TEXELS_GRAY8
+    if (format == TEXEL_GRAY8) {
+        float g = decode[((__global const uchar*)(words + img->offset))[k]];
+        return (float4)(g, g, g, 1.0f);
+    }
+#endif
+#ifdef HAS_TEXELS_GRAY32F
+    if (format == TEXEL_GRAY32F) {
+        float g = words[img->offset + k];
+        return (float4)(g, g, g, 1.0f);
+    }
+#endif
+    return ((__global const float4*)(words + img->offset))[k];
 }
 
-/* The image at (x, y) in [0, 1]^2 over the image (outside: the extension mode), as Cycles
- * samples: texel (i, j) covers [i / w, (i + 1) / w) x [j / h, (j + 1) / h); closest returns the
- * texel that contains the point, linear blends the four texels whose centres surround it. */
-inline float4 image_lookup(const SceneData* scene, int image, float x, float y, int mode) {
-    __global const TextureImage* img = &scene->texture_images[image];
-    float fx = x * (float)img->width, fy = y * (float)img->height;
-    if (!(mode & TEX_IMAGE_LINEAR)) {
-        return image_texel(scene, img, (int)floor(fx), (int)floor(fy), mode);
+/* Column (or row) i of an image n texels wide under the extension mode: repeat wraps it, CLAMP
+ * (Blender's EXTEND) clamps it to the border, black (CLIP) gives -1 outside the image. */
+inline int texel_index(int i, int n, int mode) {
+    if (mode & TEX_IMAGE_BLACK) return (i < 0 || i >= n) ? -1 : i;
+    if (mode & TEX_IMAGE_CLAMP) return clamp(i, 0, n - 1);
+    i %= n;
+    return i < 0 ? i + n : i;
+}
+
+/* texel_index(i + 1, n, mode) given i0 = texel_index(i, n, mode), without a second division. */
+inline int texel_next(int i0, int i, int n, int mode) {
+    if (mode & (TEX_IMAGE_BLACK | TEX_IMAGE_CLAMP)) return texel_index(i + 1, n, mode);
+    return i0 + 1 == n ? 0 : i0 + 1;
+}
+
+/* Texel (i, j) (j = 0 the bottom row; indices from texel_index): 0 outside the image. */
+inline float4 texel_at(const SceneData* scene, __global const TextureImage* img, int i, int j) {
+    return (i < 0 || j < 0) ? (float4)(0.0f) : texel_fetch(scene, img, j * img->width + i);
+}
+
+/* The image at (x, y) in [0, 1]^2 over the image (outside: extension mode_x along x, mode_y
+ * along y), as Cycles samples: texel (i, j) covers [i / w, (i + 1) / w) x [j / h, (j + 1) / h);
+ * closest returns the texel that contains the point, linear blends the four texels whose
+ * centres surround it. Image textures and the environment map (kernels/lights.cl) share it. */
+inline float4 image_sample(const SceneData* scene, __global const TextureImage* img, float x,
+                           float y, int mode_x, int mode_y, bool linear) {
+    int w = img->width, h = img->height;
+    float fx = x * (float)w, fy = y * (float)h;
+    if (!linear) {
+        return texel_at(scene, img, texel_index((int)floor(fx), w, mode_x),
+                        texel_index((int)floor(fy), h, mode_y));
     }
     fx -= 0.5f;
     fy -= 0.5f;
     float ix = floor(fx), iy = floor(fy);
     float tx = fx - ix, ty = fy - iy;
     int i = (int)ix, j = (int)iy;
-    float4 bottom = mix(image_texel(scene, img, i, j, mode), image_texel(scene, img, i + 1, j, mode), tx);
-    float4 top = mix(image_texel(scene, img, i, j + 1, mode),
-                     image_texel(scene, img, i + 1, j + 1, mode), tx);
+    int i0 = texel_index(i, w, mode_x), i1 = texel_next(i0, i, w, mode_x);
+    int j0 = texel_index(j, h, mode_y), j1 = texel_next(j0, j, h, mode_y);
+    float4 bottom = mix(texel_at(scene, img, i0, j0), texel_at(scene, img, i1, j0), tx);
+    float4 top = mix(texel_at(scene, img, i0, j1), texel_at(scene, img, i1, j1), tx);
     return mix(bottom, top, ty);
+}
+
+/* Image `image` of the table at (x, y) under its node's mode (TEX_IMAGE_*). */
+inline float4 image_lookup(const SceneData* scene, int image, float x, float y, int mode) {
+    return image_sample(scene, &scene->texture_images[image], x, y, mode, mode,
+                        (mode & TEX_IMAGE_LINEAR) != 0);
 }
 
 /* ---- procedural ------------------------------------------------------------------------- */
@@ -1394,8 +1435,8 @@ inline float3 wavelength_color(const SceneData* scene, int table, __global const
     float3 xyz = (float3)(0.0f);
     if (i >= 0 && i < 80) {
         ii -= (float)i;
-        int offset = scene->texture_images[table].offset;
-        float3 a = scene->texels[offset + i].xyz, b = scene->texels[offset + i + 1].xyz;
+        __global const TextureImage* img = &scene->texture_images[table];
+        float3 a = texel_fetch(scene, img, i).xyz, b = texel_fetch(scene, img, i + 1).xyz;
         xyz = a + ii * (b - a);
     }
     float3 rgb = (float3)((m[0] * xyz.x + m[1] * xyz.y) + m[2] * xyz.z,

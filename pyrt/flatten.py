@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import layout
+from . import layout, texels
 from .bvh import BVH, empty_bvh, start_bvh
 from .envmap import device_data, envmap_record, sampling_weights
 from .errors import SceneError
@@ -82,7 +82,7 @@ class FlatScene:
     # layout.MEDIUM records of the scene's media (one unused entry without any)
     media: np.ndarray = field(default_factory=lambda: medium_records([]))
     # Textures (pyrt/textures.py; one unused entry each without HAS_TEXTURES): the nodes of
-    # every texture graph, the image table and all texels (float32 RGBA), the object spaces
+    # every texture graph, the image table and all texels (pyrt/texels.py), the object spaces
     # and every primitive's space (shapes, then triangles in device order), and the root node
     # of the background's texture (-1: the plain background color)
     texture_nodes: np.ndarray = field(default_factory=lambda: np.zeros(1, layout.TEXTURE_NODE))
@@ -98,8 +98,8 @@ class FlatScene:
 
     @property
     def texture_memory(self) -> dict[str, int]:
-        """Bytes the scene's textures take on the device: ``texels`` (every image as float32
-        RGBA, and an environment map's sampling tables, which are stored after them),
+        """Bytes the scene's textures take on the device: ``texels`` (every image in its
+        pyrt/texels.py format, and an environment map's sampling tables, stored after them),
         ``nodes`` (the texture graphs' node records), ``tables`` (the image table and the
         object spaces), ``total``; all 0 for a scene without textures (HAS_TEXTURES unset)."""
         if "HAS_TEXTURES" not in self.flags:
@@ -351,7 +351,7 @@ def _translated(scene: Scene, offset: np.ndarray) -> tuple[list[Shape], list, li
     return shapes, meshes, lights
 
 
-def flatten(scene: Scene) -> FlatScene:
+def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     offset = world_offset(scene)
     far = bool(np.any(offset != 0.0))
     camera = scene.camera.record()
@@ -481,14 +481,16 @@ def flatten(scene: Scene) -> FlatScene:
     # The environment map right after the suns (kernels/lights.cl ENVMAP_LIGHT); its sampling
     # distribution goes after the texels (pyrt/envmap.py device_data).
     envmap_light, envmap_data = -1, np.zeros(0, dtype=np.float32)
+    packed_images = None  # (the image table, the texel buffer): pyrt/texels.py
     if scene.envmap is not None:
         image = scene.textures.images[scene.envmap.image]
         envmap_data = device_data(
             sampling_weights(image, scene.envmap.linear), scene.envmap.rotation
         )
         envmap_data = np.pad(envmap_data, (0, -len(envmap_data) % 4))  # whole float4s
-        texel_floats = sum(im.size for im in scene.textures.images)
-        envmap_light = add(*envmap_record(scene.envmap, image, texel_floats, scene_radius))
+        packed_images = scene.textures.image_records(compact_texels)
+        texel_words = len(packed_images[1])
+        envmap_light = add(*envmap_record(scene.envmap, image, texel_words, scene_radius))
     sphere_shapes = set(sphere_of.values())
     # (light, root texture node) of the emitters whose color is a texture
     textured_emitters: list[tuple[np.ndarray | int, np.ndarray | int]] = []
@@ -570,6 +572,8 @@ def flatten(scene: Scene) -> FlatScene:
     if textured:
         flags.add("HAS_TEXTURES")
         flags |= scene.textures.kernel_flags  # the node types beyond the common ones
+        packed_images = packed_images or scene.textures.image_records(compact_texels)
+        flags |= texels.kernel_flags(packed_images[0])  # the texel formats
     flags |= light_flags(lights[:count])
     integ = scene.integrator
     flags.add(
@@ -630,14 +634,14 @@ def flatten(scene: Scene) -> FlatScene:
 
     texture_data = {}
     if textured:
-        images, texels = scene.textures.image_records()
+        images, texel_words = packed_images
         if len(envmap_data):
-            texels = np.concatenate([texels, envmap_data])
+            texel_words = np.concatenate([texel_words, envmap_data])
         spaces, primitive_space = texture_spaces(shapes, scene_meshes, triangle_source, offset)
         texture_data = {
             "texture_nodes": scene.textures.node_records(),
             "texture_images": images,
-            "texels": texels,
+            "texels": texel_words,
             "texture_spaces": spaces,
             "primitive_space": primitive_space,
             "background_texture": scene.background_texture,

@@ -127,9 +127,10 @@ TEXTURE_NODE = np.dtype(
     ]
 )
 
-# An image of a scene's textures: its texels are RGBA float32 in one buffer, row by row from
-# the bottom row up (Blender's y = 0 is the image's bottom), starting at `offset` texels.
-TEXTURE_IMAGE = np.dtype([("offset", I), ("width", I), ("height", I), ("pad", I)])
+# An image of a scene's textures: its texels in one buffer, row by row from the bottom row up
+# (Blender's y = 0 is the image's bottom), starting at `offset` 32-bit words, stored as
+# `format` says (TEXEL_*, pyrt/texels.py).
+TEXTURE_IMAGE = np.dtype([("offset", I), ("width", I), ("height", I), ("format", I)])
 
 # The object space of a primitive, for texture coordinates (one per shape and per mesh):
 # object = to_object (3x4, row major) applied to the world position; generated = (object -
@@ -373,6 +374,9 @@ TEX_RAMP_CONSTANT, TEX_RAMP_LINEAR, TEX_RAMP_EASE = range(3)  # mode & 3
 TEX_RAMP_ALPHA = 4  # output the alpha (the exporter's "float"), not the color
 COORD_UV, COORD_GENERATED, COORD_OBJECT, COORD_WORLD, COORD_NORMAL = range(5)
 TEX_IMAGE_LINEAR, TEX_IMAGE_CLAMP, TEX_IMAGE_BLACK, TEX_IMAGE_ALPHA = 1, 2, 4, 8
+# texel formats (pyrt/texels.py): format & TEXEL_FORMAT_MASK, TEXEL_SRGB the 8-bit decode table
+TEXEL_RGBA32F, TEXEL_GRAY32F, TEXEL_RGBA8, TEXEL_GRAY8 = range(4)
+TEXEL_FORMAT_MASK, TEXEL_SRGB = 3, 4
 TEX_MAPPING_NORMALIZE = 1  # a normal mapping: the result is normalized
 TEXTURED_COLOR, TEXTURED_COLOR2, TEXTURED_ROUGHNESS, TEXTURED_FACTOR = range(4)
 TEXTURED_IOR = TEXTURED_FACTOR  # the dielectrics' ior: the slot of a mix's factor (no leaf has one)
@@ -393,6 +397,7 @@ ENUMS: dict[str, int] = {
         "LEAF",
         "MICROFACET",
         "TEX",
+        "TEXEL",
         "COORD",
         "TEXTURED",
         "SPACE",

@@ -6,10 +6,11 @@ inputs), and one kernel function evaluates any of them with a small stack of val
 rather than per-scene generated code, because a scene's graphs then share one compiled
 function (a new image or another checker scale changes no source, so PoCL's cache keeps the
 build), and because kernel build time is the known pain of OpenCL renderers (design notes):
-generated code grows with the scene. Images live in one float32 RGBA buffer with a table of
-offsets and sizes (``layout.TEXTURE_IMAGE``). A scene without textures compiles no texture code
-(``HAS_TEXTURES`` is not defined); a ``constant`` texture is folded into the plain value, so
-it costs nothing either.
+generated code grows with the scene. Images live in one buffer, each in the most compact of
+pyrt/texels.py's formats (8-bit, gray or float) that keeps its texels exact, with a table of
+offsets, sizes and formats (``layout.TEXTURE_IMAGE``). A scene without textures compiles no
+texture code (``HAS_TEXTURES`` is not defined); a ``constant`` texture is folded into the plain
+value, so it costs nothing either.
 
 Where: ``color`` of every material that has one (``diffuse``, ``metal``, ``phong``,
 ``blinn-phong``, ``conductor``, ``rough conductor``), the dielectrics' ``reflectance`` and
@@ -158,7 +159,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import layout
+from . import layout, texels
 from .jsonpath import Node
 from .transform import parse_transform
 
@@ -1146,25 +1147,9 @@ class TextureTable:
             out[i] = record
         return out
 
-    def image_records(self) -> tuple[np.ndarray, np.ndarray]:
-        """(the image table, all texels as one float32 array of RGBA)."""
-        table = np.zeros(max(len(self.images), 1), dtype=layout.TEXTURE_IMAGE)
-        offset = 0
-        for i, image in enumerate(self.images):
-            table[i]["offset"], table[i]["width"], table[i]["height"] = (
-                offset,
-                image.shape[1],
-                image.shape[0],
-            )
-            offset += image.shape[0] * image.shape[1]
-        if not self.images:
-            return table, np.zeros(4, dtype=np.float32)
-        texels = np.concatenate([image.reshape(-1) for image in self.images])
-        return table, texels.astype(np.float32)
-
-    @property
-    def texel_bytes(self) -> int:
-        return sum(image.nbytes for image in self.images)
+    def image_records(self, compact: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(the image table, the texel buffer as float32 words): pyrt/texels.py pack."""
+        return texels.pack(self.images, compact)
 
     @property
     def kernel_flags(self) -> set[str]:

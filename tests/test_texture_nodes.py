@@ -631,8 +631,8 @@ def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None
 
 
 def test_texture_memory(tmp_path: Path) -> None:
-    """FlatScene.texture_memory: texels (float32 RGBA), node records and tables in bytes; 0
-    without textures."""
+    """FlatScene.texture_memory: texels (as pyrt/texels.py stores them), node records and
+    tables in bytes; 0 without textures."""
     plain = flatten(scene_from_dict(textured_scene([0.5, 0.5, 0.5]), tmp_path))
     assert plain.texture_memory == {"texels": 0, "nodes": 0, "tables": 0, "total": 0}
     write_png(tmp_path / "t.png", np.full((3, 5, 4), 200, np.uint8))
@@ -640,7 +640,7 @@ def test_texture_memory(tmp_path: Path) -> None:
     texture = {"type": "mix", "factor": {"type": "math", "operation": "sine"}, "a": image, "b": 1}
     flat = flatten(scene_from_dict(textured_scene(texture), tmp_path))
     memory = flat.texture_memory
-    assert memory["texels"] == 3 * 5 * 4 * 4
+    assert memory["texels"] == 512 * 4 + 64  # decode tables, 3 x 5 bytes x 4 padded to 16
     assert memory["nodes"] == len(flat.texture_nodes) * layout.TEXTURE_NODE.itemsize
     assert len(flat.texture_nodes) == 6  # a, math, coord, image, b, mix
     assert memory["total"] == memory["texels"] + memory["nodes"] + memory["tables"] > 0

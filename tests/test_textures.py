@@ -33,11 +33,14 @@ def textured_scene(texture: dict, **material) -> dict:
     }
 
 
-def evaluate(scene: dict, directory: Path, p, n=None, uv=None, space=None, wo=None) -> np.ndarray:
+def evaluate(
+    scene: dict, directory: Path, p, n=None, uv=None, space=None, wo=None, compact_texels=True
+) -> np.ndarray:
     """The texture of material 0's color at points p (normals n, uvs uv, object spaces,
-    directions to the viewer wo: by default n)."""
+    directions to the viewer wo: by default n); compact_texels=False stores every image as
+    float32 RGBA (pyrt/texels.py)."""
     parsed = scene_from_dict(scene, directory)
-    flat = flatten(parsed)
+    flat = flatten(parsed, compact_texels)
     assert "HAS_TEXTURES" in flat.flags
     h = harness(flat)
     count = len(p)
@@ -322,6 +325,109 @@ def test_hdr_images_are_linear(tmp_path: Path) -> None:
     got = evaluate(textured_scene(texture), tmp_path, np.zeros((2, 3)), uv=uv)
     # RGBE keeps 8 bits of mantissa per channel against the largest: values to 1/256 of it
     assert np.allclose(got, rgb[0], rtol=0, atol=np.max(rgb[0], axis=-1, keepdims=True) / 128)
+
+
+# --- texel storage (pyrt/texels.py) --------------------------------------------------------
+def stored_format(scene: dict, directory: Path) -> tuple[int, int]:
+    """(the format of image 0, the bytes of the texel buffer) as flatten stores them."""
+    flat = flatten(scene_from_dict(scene, directory))
+    return int(flat.texture_images["format"][0]), flat.texture_memory["texels"]
+
+
+TABLES = 512 * 4  # the two 8-bit decode tables at the buffer's start
+
+
+@pytest.mark.parametrize("size", [(1, 1), (3, 5), (7, 2)])
+@pytest.mark.parametrize("channels", ["rgba", "gray"])
+@pytest.mark.parametrize("raw", [False, True])
+def test_8bit_texels_equal_float_texels(tmp_path: Path, size, channels: str, raw: bool) -> None:
+    """8-bit images are stored as bytes (4 per texel, or 1 for gray ones), decoded through the
+    sRGB or the linear table: every lookup (closest and bilinear, each extension mode, borders
+    and uvs outside [0, 1], color and alpha) equals the float32 RGBA storage bit for bit, and
+    the numpy evaluation of the exact transfer function."""
+    h, w = size
+    rng = np.random.default_rng(h * 7 + w + 100 * raw)
+    if channels == "rgba":
+        rgba = rng.integers(0, 256, (h, w, 4), dtype=np.uint8)
+        write_png(tmp_path / "t.png", rgba)
+    else:
+        gray = rng.integers(0, 256, (h, w), dtype=np.uint8)
+        Image.fromarray(gray, "L").save(tmp_path / "t.png")
+        rgba = np.dstack([gray, gray, gray, np.full_like(gray, 255)])
+    texels = rgba[::-1].astype(np.float64) / 255.0
+    if not raw:
+        texels[..., :3] = srgb_reference(texels[..., :3])
+    expected = {"rgba": layout.TEXEL_RGBA8, "gray": layout.TEXEL_GRAY8}[channels]
+    expected |= 0 if raw else layout.TEXEL_SRGB
+    texel_bytes = h * w * (4 if channels == "rgba" else 1)
+    base = {"type": "image", "filename": "t.png", "raw": raw}
+    assert stored_format(textured_scene(base), tmp_path) == (
+        expected,
+        TABLES + texel_bytes + (-texel_bytes % 16),
+    )
+    count = 600
+    uv = RNG.uniform(-1.5, 2.5, (count, 2))
+    uv[:100] = RNG.choice([0.0, 1.0], (100, 2)) + RNG.uniform(-1e-3, 1e-3, (100, 2))
+    cases = [("repeat", "linear", "color"), ("CLAMP", "closest", "color"),
+             ("black", "linear", "alpha"), ("repeat", "closest", "alpha"),
+             ("CLAMP", "linear", "color"), ("black", "closest", "color")]  # fmt: skip
+    for extension, interpolation, output in cases:
+        texture = {**base, "interpolation": interpolation, "extension": extension,
+                   "output": output, "vector": {"type": "coord", "coordinate": "uv"}}  # fmt: skip
+        scene, p = textured_scene(texture), np.zeros((count, 3))
+        got = evaluate(scene, tmp_path, p, uv=uv)
+        as_float = evaluate(scene, tmp_path, p, uv=uv, compact_texels=False)
+        assert np.array_equal(got, as_float), (extension, interpolation, output)
+        want = image_reference(texels, uv[:, 0], uv[:, 1], interpolation == "linear", extension)
+        want = want[:, :3] if output == "color" else np.repeat(want[:, 3:], 3, axis=1)
+        if interpolation == "closest":
+            f = np.c_[uv[:, 0] * w, uv[:, 1] * h]
+            clear = np.all(np.abs(f - np.round(f)) > 1e-3, axis=1)
+            assert np.allclose(got[clear], want[clear], atol=1e-6), (extension, output)
+        else:
+            assert np.abs(got - want).max() < 2e-3 * max(h, w), (extension, output)
+
+
+def test_float_and_16bit_images_keep_float_texels(tmp_path: Path) -> None:
+    """EXR color stays float32 RGBA; a gray EXR and a 16-bit gray PNG become one float per
+    texel (exact: the same lookups as float32 RGBA storage); an 8-bit image whose alpha is not
+    1 keeps its alpha byte."""
+    from pyrt.image_io import write_exr
+
+    rgb = np.array([[[2.5, 0.25, 0.0], [0.5, 1.0, 4.0]]], dtype=np.float32)  # 1 x 2
+    write_exr(tmp_path / "c.exr", rgb)
+    write_exr(tmp_path / "g.exr", np.repeat(np.array([[[0.3], [7.5]]], np.float32), 3, axis=2))
+    gray16 = np.array([[0, 1000, 65535]], dtype=np.uint16)
+    Image.fromarray(gray16).save(tmp_path / "g16.png")  # mode I;16
+    uv = np.array([[0.25, 0.5], [0.75, 0.5], [0.9, 0.5]])
+    want = {
+        "c.exr": (layout.TEXEL_RGBA32F, 2 * 16, rgb[0, [0, 1, 1]]),
+        "g.exr": (layout.TEXEL_GRAY32F, 16, np.repeat([[0.3], [7.5], [7.5]], 3, axis=1)),
+        "g16.png": (layout.TEXEL_GRAY32F, 16, None),
+    }
+    for name, (fmt, nbytes, value) in want.items():
+        texture = {"type": "image", "filename": name, "interpolation": "closest"}
+        assert stored_format(textured_scene(texture), tmp_path) == (fmt, nbytes), name
+        for interpolation in ("closest", "linear"):
+            scene = textured_scene({**texture, "interpolation": interpolation})
+            got = evaluate(scene, tmp_path, np.zeros((3, 3)), uv=uv)
+            as_float = evaluate(scene, tmp_path, np.zeros((3, 3)), uv=uv, compact_texels=False)
+            assert np.array_equal(got, as_float), (name, interpolation)
+            if value is not None and interpolation == "closest":
+                assert np.allclose(got, value, rtol=1e-6), name
+    got = evaluate(textured_scene({"type": "image", "filename": "g16.png", "raw": True,
+                                   "interpolation": "closest"}), tmp_path, np.zeros((3, 3)),
+                   uv=np.array([[1 / 6, 0.5], [0.5, 0.5], [5 / 6, 0.5]]))  # fmt: skip
+    assert np.allclose(got[:, 0], np.array([0, 1000, 65535]) / 65535, atol=1e-7)  # raw: k / 65535
+
+
+def test_texture_memory_of_compact_texels(tmp_path: Path) -> None:
+    """The render summary's texture memory counts the stored bytes: a 64x32 sRGB PNG takes
+    64 x 32 x 4 bytes (and the tables), a tenth of float32 RGBA."""
+    write_png(tmp_path / "t.png", np.full((32, 64, 4), [200, 10, 90, 255], np.uint8))
+    scene = scene_from_dict(textured_scene({"type": "image", "filename": "t.png"}), tmp_path)
+    assert flatten(scene).texture_memory["texels"] == TABLES + 64 * 32 * 4
+    assert flatten(scene, compact_texels=False).texture_memory["texels"] == 64 * 32 * 16
 
 
 def test_sphere_uv_and_object_coordinates(tmp_path: Path) -> None:

@@ -1,0 +1,219 @@
+"""Environment-lit scene: pyrt against Mitsuba 3 ``llvm_ad_rgb`` ``envmap`` (issue 17).
+
+    python benchmarks/bench_envmap.py rate [--spp 32] [--repeats 5] [--resolution 320x240]
+        samples per second of both renderers, each measurement in its own worker process on 2
+        threads (POCL_MAX_PTHREAD_COUNT, dr.set_thread_count), interleaved (pyrt, Mitsuba,
+        repeated), render time alone after a warm-up (benchmarks/workers.py); best-of and
+        median, their ratios, the image means
+    python benchmarks/bench_envmap.py equal-time [--reference-spp 2048] [--spps 4,8,16,...]
+        error against time, in this process (2 threads each): relMSE against a pyrt render of
+        --reference-spp (minus the reference's own variance of the mean, bench_adaptive.py
+        Reference) of both renderers at each of --spps (Mitsuba's render time after its JIT,
+        bench_adaptive.py mitsuba_curve); then each renderer's relMSE at the same times (log-log
+        interpolation of its curve, bench_adaptive.py error_at_time) and their ratio
+
+SCENE: a diffuse floor and three spheres (diffuse, rough gold at roughness 0.3, rough copper at
+0.08) lit only by an equirectangular EXR that this script writes (ENV_SIZE, 2048x1024: a sky
+gradient, a dim ground below the horizon and a sun of 0.75 degrees radius that gives about as
+much irradiance as the sky), MIS path tracing with 6 bounces (Mitsuba max_depth 7, the same
+Russian roulette); pyrt.compare exports the map to Mitsuba's ``envmap`` (exact for bilinear
+lookups; tests/test_envmap.py cross-checks the two).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1")
+os.environ.setdefault("POCL_MAX_PTHREAD_COUNT", "2")  # before PoCL starts, for equal-time
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import workers  # noqa: E402
+from workers import LIBLLVM, time_mitsuba, time_pyrt  # noqa: E402
+
+ENV_SIZE = (2048, 1024)
+ENV_FILE = "sky.exr"
+SUN_ELEVATION, SUN_AZIMUTH, SUN_RADIUS = 30.0, -60.0, 0.75  # degrees
+SPPS = [4, 8, 16, 32, 64, 128]
+
+SCENE = {
+    "camera": {
+        "transform": {"from": [0.6, -5.0, 1.7], "at": [0, 0, 0.45], "up": [0, 0, 1]},
+        "vertical fov": 34,
+        "resolution": [320, 240],
+    },
+    "background": {"type": "envmap", "filename": ENV_FILE},
+    "integrator": {"type": "path tracer mis", "max bounces": 6},
+    "materials": [
+        {"name": "floor", "type": "diffuse", "color": 0.45},
+        {"name": "clay", "type": "diffuse", "color": [0.7, 0.25, 0.2]},
+        {"name": "gold", "type": "rough conductor", "material": "Au", "roughness": 0.3},
+        {"name": "copper", "type": "rough conductor", "material": "Cu", "roughness": 0.08},
+    ],
+    "surfaces": [
+        {"type": "quad", "size": 30, "material": "floor"},
+        {"type": "sphere", "radius": 0.5, "material": "clay",
+         "transform": {"translate": [-1.15, 0, 0.5]}},
+        {"type": "sphere", "radius": 0.5, "material": "gold",
+         "transform": {"translate": [0, 0.3, 0.5]}},
+        {"type": "sphere", "radius": 0.5, "material": "copper",
+         "transform": {"translate": [1.15, 0, 0.5]}},
+    ],
+}  # fmt: skip
+
+
+def sky(width: int, height: int) -> np.ndarray:
+    """The map, row 0 the top (as files store it), in Blender's equirectangular convention."""
+    from pyrt.envmap import uv_to_direction
+
+    u = (np.arange(width) + 0.5) / width
+    v = 1.0 - (np.arange(height) + 0.5) / height
+    d = uv_to_direction(np.stack(np.meshgrid(u, v), axis=-1))
+    up = np.clip(d[..., 2], 0.0, 1.0)[..., None]
+    zenith, horizon = np.array([0.12, 0.25, 0.7]), np.array([0.8, 0.85, 0.95])
+    rgb = horizon + (zenith - horizon) * np.sqrt(up)
+    rgb = np.where(d[..., 2:] < 0.0, np.array([0.09, 0.08, 0.07]), rgb)
+    e, a = math.radians(SUN_ELEVATION), math.radians(SUN_AZIMUTH)
+    sun = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    radius = math.radians(SUN_RADIUS)
+    # radiance that gives the sun about pi x the sky's brightness in irradiance at its elevation
+    sun_radiance = math.pi * 0.6 / (math.pi * radius**2 * math.sin(e))
+    inside = d @ sun > math.cos(radius)
+    rgb[inside] = sun_radiance * np.array([1.0, 0.95, 0.85])
+    return rgb
+
+
+def write_map(directory: Path) -> None:
+    from pyrt.image_io import write_exr
+
+    write_exr(directory / ENV_FILE, sky(*ENV_SIZE).astype(np.float32))
+
+
+def load(directory: Path, resolution: tuple[int, int]):
+    from pyrt.jsonpath import Node
+    from pyrt.scene import parse_scene
+
+    scene = parse_scene(Node(json.loads(json.dumps(SCENE)), "<bench_envmap>"), directory)
+    scene.camera.width, scene.camera.height = resolution
+    return scene
+
+
+def summary(name: str, runs: list[dict]) -> tuple[float, float]:
+    rates = [r["samples_per_second"] for r in runs]
+    best, median = max(rates), statistics.median(rates)
+    spread = ", ".join(f"{r / 1e6:.3f}" for r in rates)
+    print(f"  {name:8s} best {best / 1e6:.3f}, median {median / 1e6:.3f} Msamples/s ({spread})")
+    return best, median
+
+
+def bench_rate(spp: int, repeats: int, res: tuple[int, int], seed: int) -> None:
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+    runs: dict[str, list[dict]] = {"pyrt": [], "mitsuba": []}
+    with tempfile.TemporaryDirectory(prefix="bench_envmap_") as tmp:
+        write_map(Path(tmp))
+        args = [tmp, str(spp), str(seed), "--resolution", f"{res[0]}x{res[1]}"]
+        for _ in range(repeats):  # interleaved, so load changes on the machine hit both
+            env = {"POCL_MAX_PTHREAD_COUNT": "2"}
+            runs["pyrt"].append(workers.run_worker(__file__, ["pyrt", *args], env))
+            env = {"DRJIT_LIBLLVM_PATH": LIBLLVM}
+            runs["mitsuba"].append(workers.run_worker(__file__, ["mitsuba", *args], env))
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"scene: envmap-lit spheres at {res[0]}x{res[1]}, {spp} spp, {repeats} repeats")
+    print(f"device: {runs['pyrt'][0]['device']}; Mitsuba {runs['mitsuba'][0]['mitsuba']}")
+    pyrt_best, pyrt_median = summary("pyrt", runs["pyrt"])
+    mi_best, mi_median = summary("mitsuba", runs["mitsuba"])
+    p = np.mean([r["image_mean"] for r in runs["pyrt"]], axis=0)
+    m = np.mean([r["image_mean"] for r in runs["mitsuba"]], axis=0)
+    diff = ", ".join(f"{d:+.2%}" for d in (p - m) / m)
+    print(
+        f"  image means pyrt {np.round(p, 4).tolist()} Mitsuba {np.round(m, 4).tolist()} ({diff})"
+    )
+    print(
+        f"ratio pyrt / Mitsuba: best-of {pyrt_best / mi_best:.2f}, "
+        f"median {pyrt_median / mi_median:.2f}"
+    )
+
+
+def bench_equal_time(reference_spp: int, spps: list[int], res: tuple[int, int]) -> None:
+    from bench_adaptive import Reference, error_at_time, mitsuba_curve
+
+    import pyrt
+
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="bench_envmap_") as tmp:
+        write_map(Path(tmp))
+        scene = load(Path(tmp), res)
+        renderer = pyrt.Renderer(scene)
+        renderer.render(spp=1, seed=5)  # build and first launch
+        print(f"{res[0]}x{res[1]}: reference {reference_spp} spp (pyrt)", flush=True)
+        reference = Reference(renderer, reference_spp)
+        curves: dict[str, list[tuple[float, float]]] = {"pyrt": [], "mitsuba": []}
+        for spp in spps:  # interleaved, so load changes on the machine hit both
+            result = renderer.render(spp=spp, seed=1)
+            error = reference.relmse(result.image)
+            curves["pyrt"].append((result.stats.seconds, error))
+            print(f"  pyrt    {spp:5d} spp {result.stats.seconds:7.3f} s relMSE {error:.5f}",
+                  flush=True)  # fmt: skip
+            [(seconds, _, image)] = mitsuba_curve(scene, [spp])
+            error = reference.relmse(image)
+            curves["mitsuba"].append((seconds, error))
+            print(f"  mitsuba {spp:5d} spp {seconds:7.3f} s relMSE {error:.5f}", flush=True)
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("equal time (each curve interpolated log-log at the other's render times):")
+    ratios = []
+    for seconds in sorted(t for curve in curves.values() for t, _ in curve):
+        p, m = error_at_time(curves["pyrt"], seconds), error_at_time(curves["mitsuba"], seconds)
+        if p and m:
+            ratios.append(p / m)
+            print(f"  {seconds:7.3f} s: relMSE pyrt {p:.5f}, Mitsuba {m:.5f}, ratio {p / m:.3f}")
+    if ratios:
+        print(
+            f"relMSE pyrt / Mitsuba at equal time: median {statistics.median(ratios):.3f} "
+            f"(best {min(ratios):.3f}, worst {max(ratios):.3f}, {len(ratios)} times)"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("which", nargs="?", choices=["rate", "equal-time"], default="rate")
+    parser.add_argument("--spp", type=int, default=32)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--resolution", default="320x240")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reference-spp", type=int, default=2048)
+    parser.add_argument("--spps", default=",".join(str(s) for s in SPPS))
+    parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    opts = parser.parse_args()
+    res = tuple(int(v) for v in opts.resolution.lower().split("x"))
+    if opts.worker:
+        kind, directory = opts.worker[0], Path(opts.worker[1])
+        spp, seed = int(opts.worker[2]), int(opts.worker[3])
+        scene = load(directory, res)
+        if kind == "pyrt":
+            print(json.dumps(time_pyrt(scene, spp, seed)))
+        else:
+            from pyrt.compare import mitsuba_scene_dict
+
+            make = lambda mi: mitsuba_scene_dict(scene, spp, seed)  # noqa: E731
+            print(json.dumps(time_mitsuba(make, spp, seed, res, 2)))
+        return
+    if opts.which == "rate":
+        bench_rate(opts.spp, opts.repeats, res, opts.seed)
+    else:
+        spps = [int(s) for s in opts.spps.split(",")]
+        bench_equal_time(opts.reference_spp, spps, res)
+
+
+if __name__ == "__main__":
+    main()
