@@ -269,16 +269,23 @@ inline bool sample_sun_light(__global const Light* l, float2 u, LightSample* ls)
  * / pi, i.e. v = 1 - theta / pi with theta the polar angle from +Z; v = 0 is the image's bottom
  * row. The record (light ENVMAP_LIGHT, after the suns): `material` is the image, `pad0` the
  * float offset of its data in the texel buffer, `radiance` the strength, `radius` 1 for
- * bilinear lookups (0: closest). The data: R's 3 rows (12 floats with padding), then the
- * distribution, piecewise constant over the pixels: a marginal CDF over the H rows (H + 1 floats), then each row's conditional CDF over its W
- * columns (W + 1 floats each). */
+ * bilinear lookups (0: closest). The data (pyrt/envmap.py device_data): R's 3 rows (12 floats
+ * with padding), the alias table of the rows (2 floats each: probability, alias), then row by
+ * row each pixel's record (3 floats: the probability and alias of its row's alias table, and
+ * its density over (u, v)). */
 
 inline __global const float* envmap_data(const SceneData* scene, __global const Light* l) {
     return (__global const float*)scene->texels + l->pad0;
 }
 
-inline __global const float* envmap_cdf(const SceneData* scene, __global const Light* l) {
+inline __global const float* envmap_rows(const SceneData* scene, __global const Light* l) {
     return envmap_data(scene, l) + 12;
+}
+
+/* Pixel (i, j)'s record: its column's alias entry and its density p(u, v). */
+inline __global const float* envmap_pixel(const SceneData* scene, __global const Light* l, int w,
+                                          int h, int i, int j) {
+    return envmap_rows(scene, l) + 2 * h + 3 * (j * w + i);
 }
 
 /* m = R d (to_map) and d = R^T m (from_map): R is orthonormal. */
@@ -311,30 +318,34 @@ inline float2 envmap_uv(float3 d) {
     return (float2)(u - floor(u), clamp(v, 0.0f, 1.0f));
 }
 
-/* The first index k in [0, n) with cdf[k + 1] > x (cdf[0] = 0, cdf[n] = 1): binary search. */
-inline int cdf_find(__global const float* cdf, int n, float x) {
-    int lo = 0, hi = n - 1;
-    while (lo < hi) {
-        int mid = (lo + hi) >> 1;
-        if (cdf[mid + 1] > x) hi = mid; else lo = mid + 1;
-    }
-    return lo;
-}
-
 /* The solid-angle pdf (without the selection pmf) of map direction d, whose map position is uv
- * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d):
- * the pixel's probability P = (M[j+1] - M[j]) (C_j[i+1] - C_j[i]) spread uniformly over
- * its (u, v) cell of area 1 / (W H), so p(u, v) = P W H; and dOmega = 2 pi^2 sin(theta) du dv,
- * with sin(theta) = |(d.x, d.y)|. */
+ * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d): the
+ * pixel's density over (u, v), and dOmega = 2 pi^2 sin(theta) du dv with sin(theta) =
+ * |(d.x, d.y)|. */
 inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, float3 d, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
     int w = img->width, h = img->height;
     int i = min((int)(uv.x * (float)w), w - 1), j = min((int)(uv.y * (float)h), h - 1);
-    __global const float* marginal = envmap_cdf(scene, l);
-    __global const float* row = marginal + (h + 1) + j * (w + 1);
-    float p = (marginal[j + 1] - marginal[j]) * (row[i + 1] - row[i]) * (float)w * (float)h;
+    float p = envmap_pixel(scene, l, w, h, i, j)[2];
     float sin_theta = sqrt(d.x * d.x + d.y * d.y); /* d is a unit vector: no overflow */
     return sin_theta > 0.0f ? p / (2.0f * M_PI_F * M_PI_F * sin_theta) : 0.0f;
+}
+
+/* Cell k of n of an alias table (record: probability, alias) drawn with the uniform x: the
+ * cell from x n, kept with its probability or else its alias, by what is left of x n; *x
+ * becomes the uniform left over after both choices, in [0, 1). */
+inline int alias_draw(__global const float* table, int stride, int n, float* x) {
+    float f = *x * (float)n;
+    int k = min((int)f, n - 1);
+    float y = fmin(f - (float)k, 0x1.fffffep-1f);
+    __global const float* cell = table + stride * k;
+    float p = cell[0];
+    if (y < p) {
+        *x = fmin(y / p, 0x1.fffffep-1f);
+        return k;
+    }
+    *x = fmin((y - p) / (1.0f - p), 0x1.fffffep-1f);
+    return (int)cell[1];
 }
 
 /* The radiance of the map seen along the unit direction d, and (in *pdf) the solid-angle pdf,
@@ -348,29 +359,34 @@ inline float3 envmap_radiance_pdf(const SceneData* scene, float3 d, float* pdf) 
     return envmap_lookup(scene, l, uv);
 }
 
-/* Sample a direction: a row j by the marginal CDF with u.x, a column i by row j's conditional
- * CDF with u.y, each draw rescaled within its bin to place (u, v) uniformly in the pixel; then
- * phi = pi (1 - 2 u), theta = pi (1 - v): the map direction m, the scene's R^T m. */
+/* (k + f) / n for cell k of n and f in [0, 1), kept in cell k as envmap_pdf_uv reads a position
+ * ((int)(x n)): k + f and the division can round up onto the next cell's edge, where the pdf
+ * returned would not be the pdf escaping rays get. */
+inline float cell_position(int k, float f, int n) {
+    float x = ((float)k + f) / (float)n;
+    for (int step = 0; step < 4 && (int)(x * (float)n) > k; ++step) x = nextafter(x, 0.0f);
+    return x;
+}
+
+/* Sample a direction: a row j by the rows' alias table with u.x, a column i by row j's with u.y,
+ * what is left of each draw placing (u, v) uniformly in the pixel; then phi = pi (1 - 2 u),
+ * theta = pi (1 - v): the map direction m, the scene's R^T m. */
 inline bool sample_envmap(const SceneData* scene, __global const Light* l, float2 u,
                           LightSample* ls) {
     __global const TextureImage* img = &scene->texture_images[l->material];
     int w = img->width, h = img->height;
-    __global const float* marginal = envmap_cdf(scene, l);
-    int j = cdf_find(marginal, h, u.x);
-    float pj = marginal[j + 1] - marginal[j];
-    __global const float* row = marginal + (h + 1) + j * (w + 1);
-    int i = cdf_find(row, w, u.y);
-    float pi_ = row[i + 1] - row[i];
-    if (!(pj > 0.0f) || !(pi_ > 0.0f)) return false;
-    float du = clamp((u.y - row[i]) / pi_, 0.0f, 0x1.fffffep-1f);
-    float dv = clamp((u.x - marginal[j]) / pj, 0.0f, 0x1.fffffep-1f);
-    float2 uv = (float2)(((float)i + du) / (float)w, ((float)j + dv) / (float)h);
+    float dv = u.x, du = u.y;
+    int j = alias_draw(envmap_rows(scene, l), 2, h, &dv);
+    int i = alias_draw(envmap_pixel(scene, l, w, h, 0, j), 3, w, &du);
+    float p = envmap_pixel(scene, l, w, h, i, j)[2];
+    if (!(p > 0.0f)) return false;
+    float2 uv = (float2)(cell_position(i, du, w), cell_position(j, dv, h));
     float phi = M_PI_F * (1.0f - 2.0f * uv.x), theta = M_PI_F * (1.0f - uv.y);
     float sin_theta = sin(theta);
     if (!(sin_theta > 0.0f)) return false;
     ls->wi = envmap_from_map(scene, l, (float3)(sin_theta * cos(phi), sin_theta * sin(phi), cos(theta)));
     ls->dist = INF_F;
-    ls->pdf = pj * pi_ * (float)w * (float)h / (2.0f * M_PI_F * M_PI_F * sin_theta);
+    ls->pdf = p / (2.0f * M_PI_F * M_PI_F * sin_theta);
     ls->li = envmap_lookup(scene, l, uv);
     ls->delta = 0;
     return isfinite(ls->pdf);

@@ -31,9 +31,14 @@ luminance x sin(theta_j) (theta_j at the centre of row j: the solid angle of a p
 (2 pi / W) (pi / H) sin(theta)), where the luminance is the largest of the pixel and its 8
 neighbours under linear interpolation (the filtered radiance reaches half a pixel into each
 neighbour, and f must not be 0 where the radiance is not), the pixel alone under closest.
-Rows are picked by the marginal CDF, columns by the row's conditional CDF; within the pixel
-(u, v) is uniform. pdf over (u, v): p(i, j) W H with p(i, j) = f(i, j) / sum f; over
-directions: p(u, v) / (2 pi^2 sin theta).
+A row is picked in proportion to its sum of f by Walker's alias table over the rows
+(pyrt/lights.py alias_table), a column by the row's alias table over its pixels, each with one
+uniform (its cell from the integer part of u n, the alias coin and the position within the
+pixel from what is left): two table reads where a binary search over the CDFs read about 20,
+most of them cache misses in a map of a few K pixels across (benchmarks/README.md
+"Environment map"); within the pixel (u, v) is uniform. pdf over (u, v): p(i, j) W H with p(i,
+j) = f(i, j) / sum f, stored with the pixel's alias record; over directions: p(u, v) / (2 pi^2
+sin theta).
 
 Power for light selection: pi x mean radiance luminance over the sphere x the area of the
 scene's bounding sphere (4 pi r^2): what a uniform environment of that luminance sends into the
@@ -48,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import layout
+from .lights import alias_table
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
@@ -96,37 +102,28 @@ def sampling_weights(rgb: np.ndarray, linear: bool) -> np.ndarray:
     return lum * np.sin(theta)[:, None]
 
 
-def distribution(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(marginal CDF over rows (H + 1), conditional CDFs of each row (H, W + 1)), float64.
-
-    A row of zero weight gets a uniform conditional CDF (it is never picked)."""
-    f = np.asarray(weights, dtype=np.float64)
-    h, w = f.shape
-    row_sums = f.sum(axis=1)
-    conditional = np.zeros((h, w + 1))
-    conditional[:, 1:] = np.cumsum(f, axis=1)
-    empty = row_sums <= 0
-    conditional[empty, 1:] = np.arange(1, w + 1)
-    conditional /= conditional[:, -1:]
-    conditional[:, -1] = 1.0
-    marginal = np.zeros(h + 1)
-    marginal[1:] = np.cumsum(row_sums)
-    marginal = marginal / marginal[-1] if marginal[-1] > 0 else np.linspace(0.0, 1.0, h + 1)
-    marginal[-1] = 1.0
-    return marginal, conditional
-
-
 ROTATION_FLOATS = 12  # the rotation's 3 rows, padded to whole float4s
 
 
 def device_data(weights: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray:
     """What kernels/lights.cl reads at the envmap's offset, float32: the rotation R (3 rows, in
-    ROTATION_FLOATS), the marginal CDF (H + 1), then the conditional CDFs row by row (W + 1
-    each)."""
-    marginal, conditional = distribution(weights)
+    ROTATION_FLOATS), the alias table of the rows (H records: probability, alias row), then row
+    by row each pixel's record (W H records: the probability and alias column of the row's
+    alias table, and the pixel's density p(u, v) = f / sum f x W H). Indices are stored as
+    floats (exact below 2^24)."""
+    f = np.asarray(weights, dtype=np.float64)
+    h, w = f.shape
+    total = f.sum()
     head = np.zeros(ROTATION_FLOATS)
     head[:9] = (np.eye(3) if rotation is None else np.asarray(rotation)).ravel()
-    return np.concatenate([head, marginal, conditional.ravel()]).astype(np.float32)
+    row_prob, row_alias, _ = alias_table(f.sum(axis=1))
+    pixels = np.zeros((h, w, 3))
+    for j in range(h):
+        prob, alias, _ = alias_table(f[j])
+        pixels[j, :, 0], pixels[j, :, 1] = prob, alias
+    pixels[..., 2] = f / total * (w * h) if total > 0 else 0.0
+    rows = np.stack([row_prob, row_alias], axis=1)
+    return np.concatenate([head, rows.ravel(), pixels.ravel()]).astype(np.float32)
 
 
 def pdf_of_directions(weights: np.ndarray, d: np.ndarray, rotation=None) -> np.ndarray:

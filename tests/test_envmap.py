@@ -132,12 +132,17 @@ def test_sampling_chi2_and_pdf(tmp_path: Path, interpolation: str) -> None:
         return p_cells[j, i]
 
     assert_points_follow_pdf(uv, density, "square", 2, bins=(40, 20), sub=2, what="envmap")
-    # the pdf sampling returns, the pdf escaping rays get, and numpy's agree
-    reference = pdf_of_directions(weights, wi[ok])
-    np.testing.assert_allclose(pdf[ok], reference, rtol=2e-3)
-    radiance, pdf_eval = evaluate(h, wi[ok][:2000])
+    # the pdf sampling returns, the pdf escaping rays get, and numpy's agree, away from pixel
+    # edges: a float32 direction within rounding (1e-5 of a pixel) of one may read either
+    # pixel's pdf (the CDF sampler met one at seeds 17 and 18 of u, the alias sampler at 11)
+    cells = direction_to_uv(wi) * [40, 20]
+    clear = ok & np.all(np.abs(cells - np.round(cells)) > 1e-5, axis=1)
+    assert clear.mean() > 0.999
+    reference = pdf_of_directions(weights, wi[clear])
+    np.testing.assert_allclose(pdf[clear], reference, rtol=2e-3)
+    radiance, pdf_eval = evaluate(h, wi[clear][:2000])
     np.testing.assert_allclose(pdf_eval, reference[:2000], rtol=2e-3)
-    np.testing.assert_allclose(radiance, li[ok][:2000], rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(radiance, li[clear][:2000], rtol=1e-3, atol=1e-5)
     # wherever the (filtered) radiance is not 0 the pdf is not either: no bias
     dirs = np.random.default_rng(2).normal(size=(20_000, 3))
     radiance, pdf_eval = evaluate(h, dirs / np.linalg.norm(dirs, axis=1, keepdims=True))
