@@ -289,6 +289,9 @@ typedef struct Surface {
     int space;   /* the primitive's object space (pyrt/textures.py texture_spaces); -1: none */
     float3 wo;   /* toward the viewer (-ray.dir), for the fresnel and facing textures */
 #endif
+#ifdef HAS_TEX_WIREFRAME
+    int primitive; /* the hit's (Hit.primitive), for the wireframe texture; -1: none */
+#endif
 } Surface;
 
 #if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)

@@ -199,6 +199,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     sf.space = scene->primitive_space[hit.primitive];
     sf.wo = -ray.dir;
 #endif
+#ifdef HAS_TEX_WIREFRAME
+    sf.primitive = hit.primitive;
+#endif
     return sf;
 }
 

@@ -1373,6 +1373,25 @@ inline float3 fractal_noise_texture(int mode, float4 p, float detail, float roug
 }
 #endif /* HAS_TEX_FRACTAL_NOISE */
 
+#ifdef HAS_TEX_WIREFRAME
+/* Blender's Wireframe (Cycles' svm_wireframe, size in scene units): 1 where the point is
+ * closer than size / 2 to the line of one of its triangle's edges (|e x (p - c)|^2 <
+ * (size / 2)^2 |e|^2), else 0; 0 on the analytic shapes, which Cycles does not have. */
+inline float wireframe(const SceneData* scene, const Surface* sf, float size) {
+    int t = sf->primitive - scene->shape_count;
+    if (sf->primitive < 0 || t < 0) return 0.0f;
+    float3 c[3] = {triangle_corner(scene, t, 0), triangle_corner(scene, t, 1),
+                   triangle_corner(scene, t, 2)};
+    float half_width = 0.5f * size;
+    for (int i = 0; i < 3; ++i) {
+        float3 e = c[(i + 2) % 3] - c[i];
+        float3 d = cross(e, sf->p - c[i]);
+        if (dot(d, d) < half_width * half_width * dot(e, e)) return 1.0f;
+    }
+    return 0.0f;
+}
+#endif
+
 #ifdef HAS_TEX_BLACKBODY
 /* Cycles' Blackbody (svm_math_blackbody_color_rec709, the scene linear space being Rec. 709):
  * in 7 ranges of temperature from 800 K to 12000 K, r and g = a / t + b t + c and b = ((a t + b)
@@ -1597,6 +1616,11 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             break;
         }
 #endif
+#ifdef HAS_TEX_WIREFRAME
+        case TEX_WIREFRAME: /* input: size */
+            stack[top - 1] = (float3)(wireframe(scene, sf, texture_value(stack[top - 1])));
+            break;
+#endif
 #ifdef HAS_TEX_BLACKBODY
         case TEX_BLACKBODY: /* input: temperature (K) */
             stack[top - 1] = blackbody_color(texture_value(stack[top - 1]));
@@ -1665,6 +1689,9 @@ inline float3 background_radiance(const SceneData* scene, float3 dir) {
     sf.uv = (float2)(0.0f);
     sf.space = -1;
     sf.wo = dir; /* as Cycles' world shader: the viewer on the normal (facing 0) */
+#ifdef HAS_TEX_WIREFRAME
+    sf.primitive = -1;
+#endif
     return fmax(texture_eval(scene, scene->background_texture, &sf), 0.0f);
 }
 
@@ -1685,6 +1712,9 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
     sf.wo = vload3(i, wo_in);
     sf.material = -1;
     sf.light = -1;
+#ifdef HAS_TEX_WIREFRAME
+    sf.primitive = -1;
+#endif
     vstore3(texture_eval(&scene, root, &sf), i, out);
 }
 #endif

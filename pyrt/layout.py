@@ -256,6 +256,9 @@ TEX_MATH, TEX_WHITE_NOISE, TEX_WAVE, TEX_BRICK, TEX_SEPARATE = range(14, 19)
 # compiled only where a scene has one (kernel flags HAS_TEX_VORONOI, HAS_TEX_FRACTAL_NOISE,
 # HAS_TEX_BLACKBODY, HAS_TEX_WAVELENGTH)
 TEX_VORONOI, TEX_FRACTAL_NOISE, TEX_BLACKBODY, TEX_WAVELENGTH = range(19, 23)
+# phase 5: Blender's Wireframe (kernel flag HAS_TEX_WIREFRAME: the Surface then keeps its
+# primitive)
+TEX_WIREFRAME = 23
 # voronoi: mode = dimensions (1 to 4) | feature << 3 | metric << 6 | output << 8 | normalize
 TEX_VORONOI_F1, TEX_VORONOI_F2, TEX_VORONOI_SMOOTH_F1, TEX_VORONOI_EDGE, TEX_VORONOI_RADIUS = range(
     5

@@ -131,6 +131,11 @@ compiles only where a scene has one: ``kernel_flags``):
   fractal noise node and Math nodes, as Blender 4.1+'s versioning converts it (_musgrave).
 - ``blackbody`` (``temperature``, 1500) and ``wavelength`` (``wavelength``, 500): Cycles'
   converters; the wavelength's CIE 1931 table (cie_1931_table) is an image of 81 texels.
+- ``wireframe`` (Blender's Wireframe node; phase 5): ``size`` (0.01, a number or texture), 1
+  on a triangle where the point is closer than size / 2 to the line of one of its edges (for
+  a point inside a triangle, its distance to the boundary), else 0 (Cycles' svm_wireframe, the
+  edges of the triangulated mesh); 0 on pyrt's analytic shapes (Cycles has no such
+  primitives). ``pixel size`` true (the width in pixels, from ray differentials) is an error.
 - NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
 
 Memory: ``FlatScene.texture_memory`` (pyrt/flatten.py) gives the bytes of texels, node
@@ -183,6 +188,7 @@ TEXTURE_TYPES = (
     "musgrave",
     "blackbody",
     "wavelength",
+    "wireframe",
     "brick",  # last: tests/test_bad_input.py expects the list to begin with checker
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
@@ -191,7 +197,6 @@ NOT_YET_TYPES = (
     "envmap",
     "light path",
     "vertex colors",
-    "wireframe",
 )
 BLEND_TYPES = {
     "mix": layout.TEX_BLEND_MIX,
@@ -366,6 +371,7 @@ KERNEL_FLAGS = {
     layout.TEX_FRACTAL_NOISE: "HAS_TEX_FRACTAL_NOISE",
     layout.TEX_BLACKBODY: "HAS_TEX_BLACKBODY",
     layout.TEX_WAVELENGTH: "HAS_TEX_WAVELENGTH",
+    layout.TEX_WIREFRAME: "HAS_TEX_WIREFRAME",
 }
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
@@ -828,6 +834,16 @@ class TextureTable:
         self._append(layout.TEX_WAVELENGTH, image=self._cie_table(), params=xyz_to_rec709())
         return depth
 
+    def _wireframe(self, node: Node) -> int:
+        node.check_keys({"type", "size", "pixel size"})
+        if node.boolean("pixel size", False):
+            node.child("pixel size").fail(
+                "a wireframe's size in pixels is not supported yet (it needs ray differentials)"
+            )
+        depth = self._any_input(node, "size", 0.01)
+        self._append(layout.TEX_WIREFRAME)
+        return depth
+
     def _cie_table(self) -> int:
         """The CIE 1931 table of the wavelength nodes, as an image of 81 texels (x, y, z, 0)."""
         key = ("<CIE 1931 2 degree observer>", True)
@@ -1184,6 +1200,7 @@ _ARITY = {
     layout.TEX_FRACTAL_NOISE: 9,
     layout.TEX_BLACKBODY: 1,
     layout.TEX_WAVELENGTH: 1,
+    layout.TEX_WIREFRAME: 1,
 }
 
 _PHASE2 = {
@@ -1203,6 +1220,7 @@ _PHASE2 = {
     "musgrave": TextureTable._musgrave,
     "blackbody": TextureTable._blackbody,
     "wavelength": TextureTable._wavelength,
+    "wireframe": TextureTable._wireframe,
 }
 
 

@@ -176,9 +176,15 @@ CASES = [
     ),
     Case(
         "an exporter texture node pyrt does not evaluate yet",
-        edit(set_in(("materials", 0, "color"), {"type": "wireframe", "size": 0.01})),
+        edit(set_in(("materials", 0, "color"), {"type": "light path", "output": "is camera ray"})),
         "materials[0].color.type",
-        "the 'wireframe' texture node is not supported yet",
+        "the 'light path' texture node is not supported yet",
+    ),
+    Case(
+        "a wireframe of a width in pixels",
+        edit(set_in(("materials", 0, "color"), {"type": "wireframe", "pixel size": True})),
+        "materials[0].color.pixel size",
+        "a wireframe's size in pixels is not supported yet",
     ),
     Case(
         "an exporter texture node not evaluated yet, nested in a mix factor",

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import pyrt
 from pyrt import layout
 from pyrt.flatten import flatten
 from pyrt.textures import MATH_OPERATIONS, NOT_YET_TYPES
@@ -618,7 +619,7 @@ def test_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -
     assert "\n" not in message.strip()
 
 
-@pytest.mark.parametrize("kind", ["wireframe", "light path", "vertex colors"])
+@pytest.mark.parametrize("kind", ["light path", "vertex colors"])
 def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None:
     assert kind in NOT_YET_TYPES
     message = parse_error(textured_scene({"type": kind}), tmp_path)
@@ -1099,6 +1100,92 @@ def test_noise_and_musgrave_dimensions_against_cycles(tmp_path: Path) -> None:
         err = np.abs(got[:, 0] - want) / np.maximum(1, np.abs(want))
         assert err.max() <= 1e-6, (musgrave, err.max())
         assert want.std() > 0.02
+
+
+def test_wireframe_against_cycles(tmp_path: Path) -> None:
+    """Blender's Wireframe on two emitting triangles (one very obtuse) seen head on from far
+    away (rays parallel within 1e-3), sizes 0.1 and 0.3, against Cycles' values at the pixel
+    centres (Blender 5.0.1): every pixel whose whole footprint lies on one side of the
+    wireframe's border (the centre's distance to it beyond the pixel's half diagonal) is that
+    value in pyrt exactly, at every sample; the pixels that straddle it are the part of the
+    pixel where the wireframe is 1 (pyrt's box filter). An analytic quad in pyrt has no
+    wireframe (0). (With a half width 10% too wide the straddling pixels fail.)"""
+    import json
+
+    images, cases = cycles_reference()
+    n = cases["n"]
+    triangles = np.array(cases["wireframe triangles"])
+    distance = 1000.0
+    ones = 0
+    for k, size in enumerate(cases["wireframe sizes"]):
+        scene = {
+            "camera": {
+                "transform": {"from": [0, 0, distance], "at": [0, 0, 0], "up": [0, 1, 0]},
+                "vertical fov": float(np.degrees(2 * np.arctan(1 / distance))),
+                "resolution": [n, n],
+            },
+            "background": 0.0,
+            "integrator": {"type": "path tracer mis", "max bounces": 1},
+            "materials": [
+                {"type": "emission", "name": "w", "color": {"type": "wireframe", "size": size}}
+            ],
+            "surfaces": [
+                {"type": "triangle", "positions": t.tolist(), "material": "w"} for t in triangles
+            ],
+        }
+        (tmp_path / "wireframe.json").write_text(json.dumps(scene))
+        result = pyrt.render(pyrt.load_scene(tmp_path / "wireframe.json"), spp=1024, seed=1)
+        got, want = result.image[..., 0], images[f"wireframe {k}"]
+        qx, qy = cycles_grid(n)
+        p = np.column_stack([qx, qy]).astype(np.float64)
+        # each centre's distance to the boundary of the triangle it is in (its least distance
+        # to an edge's line), and outside, a lower bound of its distance to each triangle (its
+        # largest distance to an edge's line on the outer side); the triangles are
+        # counterclockwise, their insides left of each edge
+        margin = np.full(len(p), -1.0)
+        outside = np.full(len(p), np.inf)
+        for t in triangles[:, :, :2]:
+            e = np.roll(t, -1, axis=0) - t  # edge i from corner i to corner i + 1
+            assert e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0] > 0
+            r = p[:, None, :] - t[None]
+            lines = (e[:, 0] * r[..., 1] - e[:, 1] * r[..., 0]) / np.linalg.norm(e, axis=1)
+            inside = np.all(lines >= 0, axis=1)
+            margin[inside] = lines[inside].min(axis=1)
+            outside = np.minimum(outside, np.maximum(-lines.min(axis=1), 0.0))
+        half_diagonal = np.sqrt(2) / n  # a pixel is 2 / n wide
+        uniform = (margin > half_diagonal) & (np.abs(margin - size / 2) > half_diagonal)
+        uniform |= (margin < 0) & (outside > half_diagonal)  # wholly outside: background
+        uniform = uniform.reshape(n, n)
+        assert uniform.sum() > 0.7 * n * n  # most pixels are compared
+        assert np.array_equal(got[uniform], want[uniform]), (
+            size,
+            np.abs(got - want)[uniform].max(),
+        )
+        assert (want[uniform] == 0).sum() > 20
+        ones += int(want[uniform].sum())  # (size 0.1 is narrower than a pixel: none there)
+        # the other pixels: the box filter's mean is the part of the pixel where the wireframe
+        # is 1 (here on a 256 x 256 grid of points of the pixel: within 2/256 of the area
+        # where one straight border crosses it), within 4.5 standard errors
+        sub = (np.arange(256) + 0.5) / 256
+        for row, col in np.argwhere(~uniform):
+            x = -1 + 2 * (col + sub) / n
+            y = 1 - 2 * (row + sub) / n
+            xs, ys = np.meshgrid(x, y)
+            q = np.column_stack([xs.ravel(), ys.ravel()])
+            on = np.zeros(len(q), dtype=bool)
+            for t in triangles[:, :, :2]:
+                e = np.roll(t, -1, axis=0) - t
+                r = q[:, None, :] - t[None]
+                lines = (e[:, 0] * r[..., 1] - e[:, 1] * r[..., 0]) / np.linalg.norm(e, axis=1)
+                on |= np.all(lines >= 0, axis=1) & (lines.min(axis=1) < size / 2)
+            sigma = np.sqrt(result.variance_of_mean[row, col, 0])
+            assert abs(got[row, col] - on.mean()) <= 4.5 * sigma + 2 / 256, (size, row, col)
+    assert ones > 20
+    quad = {"type": "quad", "size": 2, "material": "w"}
+    scene["surfaces"] = [quad]
+    (tmp_path / "wireframe.json").write_text(json.dumps(scene))
+    image = pyrt.render(pyrt.load_scene(tmp_path / "wireframe.json"), spp=4, seed=1).image
+    assert np.all(image == 0.0)
 
 
 def test_blackbody_and_wavelength_against_cycles(tmp_path: Path) -> None:

@@ -15,7 +15,8 @@ Noise's w = qx), Gradient (1.3 qx, qy, 0.3); Separate Color the color ((qx + 1) 
 the Noise Texture's types (and Musgrave, as Blender 5 opens it: musgrave() below) q, in 1D,
 2D and 4D also w = qx + qy / 16;
 Blackbody the temperature 7500 + 7168 qx + 256 qy K, Wavelength 580 + 224 qx + 4 qy nm (exact
-in float32). The parameters go into the file as JSON ("cases"), with Blender's version, so
+in float32); last, the Wireframe on two triangles that replace the plane, at the pixel
+centres. The parameters go into the file as JSON ("cases"), with Blender's version, so
 tests/test_texture_nodes.py builds the same nodes. Regenerating keeps every earlier case's
 values bit for bit (checked when the phase 4 cases were added)."""
 
@@ -169,6 +170,13 @@ NOISE_DIMENSIONS = [
     {"dimensions": 4, "noise type": "ridged multifractal", "scale": 3.0, "detail": 2.0,
      "roughness": 0.5, "offset": 0.8, "gain": 1.0},
 ]  # fmt: skip
+# the Wireframe node on a mesh of two triangles (one of them very obtuse) in z = 0, replacing
+# the plane; the value at the pixel centres (it reads the hit point, which no input quantizes)
+WIREFRAME_TRIANGLES = [
+    [[-0.95, -0.2, 0.0], [0.95, -0.2, 0.0], [0.0, 0.05, 0.0]],
+    [[-0.9, 0.3, 0.0], [0.9, 0.3, 0.0], [0.0, 0.9, 0.0]],
+]
+WIREFRAME_SIZES = [0.1, 0.3]
 MUSGRAVE_DIMENSIONS = [
     {"dimensions": 1, "fractal type": "fbm", "scale": 3.0, "detail": 2.0, "dimension": 2.0,
      "lacunarity": 2.0},
@@ -454,6 +462,18 @@ wavelength = tree.nodes.new("ShaderNodeWavelength")  # 580 + 224 qx + 4 qy nm, e
 nanometres = math("MULTIPLY_ADD", qy, 4.0, math("MULTIPLY_ADD", qx, 224.0, 580.0))
 tree.links.new(nanometres, wavelength.inputs["Wavelength"])
 results["wavelength"] = render(wavelength.outputs["Color"])
+corners = [tuple(c) for tri in WIREFRAME_TRIANGLES for c in tri]
+triangles = bpy.data.meshes.new("triangles")
+triangles.from_pydata(corners, [], [(0, 1, 2), (3, 4, 5)])
+triangles.update()
+triangles.materials.append(bpy.data.materials["material"])
+scene.collection.objects.link(bpy.data.objects.new("triangles", triangles))
+bpy.data.objects["Plane"].hide_render = True
+wireframe = tree.nodes.new("ShaderNodeWireframe")
+wireframe.use_pixel_size = False
+for k, size in enumerate(WIREFRAME_SIZES):
+    wireframe.inputs["Size"].default_value = size
+    results[f"wireframe {k}"] = render(wireframe.outputs["Fac"])[..., 0]
 cases = {
     "blender": bpy.app.version_string,
     "n": N,
@@ -468,6 +488,8 @@ cases = {
     "musgraves": MUSGRAVES,
     "noise dimensions": NOISE_DIMENSIONS,
     "musgrave dimensions": MUSGRAVE_DIMENSIONS,
+    "wireframe triangles": WIREFRAME_TRIANGLES,
+    "wireframe sizes": WIREFRAME_SIZES,
 }
 np.savez_compressed(sys.argv[-1], cases=json.dumps(cases), **results)
 print("wrote", sys.argv[-1], "with Blender", bpy.app.version_string)
