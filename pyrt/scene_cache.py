@@ -319,8 +319,8 @@ def load_flat_scene(
             try:
                 _store(entry, head, parts)
                 evict(folder, limit_bytes(), keep=entry)
-            except OSError:  # a full or read-only cache folder costs the cache, not the render
-                pass
+            except (OSError, MemoryError):  # a full or read-only cache folder, or no memory
+                pass  # for the write: that costs the cache, not the render (nor a traceback)
 
         if background:
             writer = threading.Thread(target=store, name="pyrt scene cache write")
