@@ -387,16 +387,27 @@ for k, voronoi in enumerate(VORONOIS):
         results[f"voronoi {k} position"] = render(node.outputs["Position"])
     if voronoi["dimensions"] in (1, 4):
         results[f"voronoi {k} w"] = render(node.outputs["W"])[..., 0]
-for k, noise in enumerate(NOISE_TYPES):
+
+
+def noise_node(noise):
+    """A Noise Texture of pyrt's keys (3D unless "dimensions" says; 1D and 4D read w)."""
+    dimensions = noise.get("dimensions", 3)
     node = tree.nodes.new("ShaderNodeTexNoise")
-    node.noise_dimensions = "3D"
+    node.noise_dimensions = f"{dimensions}D"
     node.noise_type = noise["noise type"].upper().replace(" ", "_")
     node.normalize = noise.get("normalize", True)
     for key in NOISE_TYPE_SOCKETS:
         if key in noise:
             node.inputs[key.title()].default_value = noise[key]
-    tree.links.new(q, node.inputs["Vector"])
-    results[f"noise type {k}"] = render(node.outputs["Color"])
+    if dimensions != 1:
+        tree.links.new(q, node.inputs["Vector"])
+    if dimensions in (1, 4):
+        tree.links.new(w, node.inputs["W"])
+    return node
+
+
+for k, noise in enumerate(NOISE_TYPES):
+    results[f"noise type {k}"] = render(noise_node(noise).outputs["Color"])
 
 
 def musgrave(params):
@@ -440,18 +451,7 @@ def musgrave(params):
 for k, params in enumerate(MUSGRAVES):
     results[f"musgrave {k}"] = render(musgrave(params))[..., 0]
 for k, noise in enumerate(NOISE_DIMENSIONS):
-    node = tree.nodes.new("ShaderNodeTexNoise")
-    node.noise_dimensions = f"{noise['dimensions']}D"
-    node.noise_type = noise["noise type"].upper().replace(" ", "_")
-    node.normalize = noise.get("normalize", True)
-    for key in NOISE_TYPE_SOCKETS:
-        if key in noise:
-            node.inputs[key.title()].default_value = noise[key]
-    if noise["dimensions"] != 1:
-        tree.links.new(q, node.inputs["Vector"])
-    if noise["dimensions"] in (1, 4):
-        tree.links.new(w, node.inputs["W"])
-    results[f"noise dimensions {k}"] = render(node.outputs["Color"])
+    results[f"noise dimensions {k}"] = render(noise_node(noise).outputs["Color"])
 for k, params in enumerate(MUSGRAVE_DIMENSIONS):
     results[f"musgrave dimensions {k}"] = render(musgrave(params))[..., 0]
 blackbody = tree.nodes.new("ShaderNodeBlackbody")  # T = 7500 + 7168 qx + 256 qy, exact
