@@ -13,10 +13,32 @@ inline float2 sample_regular_polygon(float2 u, int blades, float rotation) {
     return b.x * p1 + b.y * p2; /* the third vertex is the centre */
 }
 
+/* camera_ray's arithmetic for T float (one ray) or floatb (kernels/common.h's lanes), written
+ * once so that the lanes' rays are camera_ray's bit for bit. CAMERA_SCREEN: the camera-space
+ * direction (sx, sy, 1) through pixel position (px, py), z along the viewing direction. */
+#define CAMERA_SCREEN(T, cam, px, py, sx, sy)                                                  \
+    T sx = (2.0f * (px) / (float)(cam)->width - 1.0f) * (cam)->tan_half_fov * (cam)->aspect; \
+    T sy = (1.0f - 2.0f * (py) / (float)(cam)->height) * (cam)->tan_half_fov
+
+/* The camera-space direction (dx, dy, dz) in world space, normalized, as (wx, wy, wz); SQRT is
+ * sqrt or sqrt_lanes. One normalization after the linear map: scaling first would not change
+ * the direction. */
+#define CAMERA_WORLD_DIR(T, SQRT, cam, dx, dy, dz, wx, wy, wz)                                 \
+    T wx, wy, wz;                                                                          \
+    {                                                                                      \
+        float3 right_ = V3((cam)->right), up_ = V3((cam)->up), forward_ = V3((cam)->forward); \
+        T x_ = (dx) * right_.x + (dy) * up_.x + (dz) * forward_.x;                          \
+        T y_ = (dx) * right_.y + (dy) * up_.y + (dz) * forward_.y;                          \
+        T z_ = (dx) * right_.z + (dy) * up_.z + (dz) * forward_.z;                          \
+        T inv_ = 1.0f / SQRT(x_ * x_ + y_ * y_ + z_ * z_);                                  \
+        wx = x_ * inv_;                                                                    \
+        wy = y_ * inv_;                                                                    \
+        wz = z_ * inv_;                                                                    \
+    }
+
 inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 lens_u) {
-    float sx = (2.0f * px / (float)cam->width - 1.0f) * cam->tan_half_fov * cam->aspect;
-    float sy = (1.0f - 2.0f * py / (float)cam->height) * cam->tan_half_fov;
-    float3 d = (float3)(sx, sy, 1.0f); /* z along the viewing direction */
+    CAMERA_SCREEN(float, cam, px, py, sx, sy);
+    float3 d = (float3)(sx, sy, 1.0f);
     float3 origin = (float3)(0.0f);
     if (cam->lens_radius > 0.0f) {
         float3 focus = d * cam->focus_distance;
@@ -28,12 +50,10 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
         origin = (float3)(lens.x, lens.y, 0.0f);
         d = focus - origin;
     }
-    /* one normalization, after the linear map to world space: scaling d first would not
-     * change the direction; written out so that camera_rays computes it bit for bit */
     Ray ray;
     ray.origin = V3(cam->origin) + origin.x * V3(cam->right) + origin.y * V3(cam->up);
-    float3 dir = d.x * V3(cam->right) + d.y * V3(cam->up) + d.z * V3(cam->forward);
-    ray.dir = dir * (1.0f / sqrt(dir.x * dir.x + dir.y * dir.y + dir.z * dir.z));
+    CAMERA_WORLD_DIR(float, sqrt, cam, d.x, d.y, d.z, wx, wy, wz);
+    ray.dir = (float3)(wx, wy, wz);
     return ray;
 }
 
@@ -56,19 +76,14 @@ inline void lane_camera_rays(__global const Camera* cam, floatb px, floatb py, f
         }
         return;
     }
-    floatb sx = (2.0f * px / (float)cam->width - 1.0f) * cam->tan_half_fov * cam->aspect;
-    floatb sy = (1.0f - 2.0f * py / (float)cam->height) * cam->tan_half_fov;
-    floatb sz = (floatb)(1.0f);
-    float3 right = V3(cam->right), up = V3(cam->up), forward = V3(cam->forward);
-    floatb dx = sx * right.x + sy * up.x + sz * forward.x;
-    floatb dy = sx * right.y + sy * up.y + sz * forward.y;
-    floatb dz = sx * right.z + sy * up.z + sz * forward.z;
-    floatb inv = 1.0f / sqrt_lanes(dx * dx + dy * dy + dz * dz);
+    CAMERA_SCREEN(floatb, cam, px, py, sx, sy);
+    CAMERA_WORLD_DIR(floatb, sqrt_lanes, cam, sx, sy, (floatb)(1.0f), dx, dy, dz);
     float lane_d[3][LANES];
-    vstoreb(dx * inv, 0, lane_d[0]);
-    vstoreb(dy * inv, 0, lane_d[1]);
-    vstoreb(dz * inv, 0, lane_d[2]);
-    float3 origin = V3(cam->origin) + 0.0f * right + 0.0f * up; /* camera_ray's, lens at 0 */
+    vstoreb(dx, 0, lane_d[0]);
+    vstoreb(dy, 0, lane_d[1]);
+    vstoreb(dz, 0, lane_d[2]);
+    /* camera_ray's origin with the lens at 0 */
+    float3 origin = V3(cam->origin) + 0.0f * V3(cam->right) + 0.0f * V3(cam->up);
     for (int k = 0; k < count; ++k) {
         rays[k].origin = origin;
         rays[k].dir = (float3)(lane_d[0][k], lane_d[1][k], lane_d[2][k]);
