@@ -292,6 +292,10 @@ typedef struct Surface {
 #ifdef HAS_TEX_WIREFRAME
     int primitive; /* the hit's (Hit.primitive), for the wireframe texture; -1: none */
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+    int path_depth; /* bounces before the ray that found the point (the light path texture) */
+    int shadow_ray; /* the point is evaluated by a shadow ray (next-event estimation) */
+#endif
 } Surface;
 
 #if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)

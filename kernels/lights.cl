@@ -96,7 +96,7 @@ inline float3 light_radiance_at(const SceneData* scene, __global const Light* l,
  * dist along wi, with barycentrics b of corners 1 and 2 on a triangle; its surface is what a
  * ray from ref along wi finds there (surface_at), so both strategies see one texture value. */
 inline float3 sampled_light_radiance(const SceneData* scene, __global const Light* l, float3 ref,
-                                     float3 wi, float dist, float2 b) {
+                                     float3 wi, float dist, float2 b, int depth) {
     if (l->emission_texture < 0) return V3(l->radiance);
     Ray ray;
     ray.origin = ref;
@@ -107,10 +107,14 @@ inline float3 sampled_light_radiance(const SceneData* scene, __global const Ligh
     hit.v = b.y;
     hit.primitive = l->type == LIGHT_TRIANGLE ? scene->shape_count + l->primitive : l->primitive;
     Surface sf = surface_at(scene, ray, hit);
+#ifdef HAS_TEX_LIGHT_PATH
+    sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
+    sf.shadow_ray = 1;
+#endif
     return light_radiance_at(scene, l, &sf);
 }
 #define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) \
-    sampled_light_radiance(scene, l, ref, wi, dist, b)
+    sampled_light_radiance(scene, l, ref, wi, dist, b, depth)
 #else
 #define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) V3((l)->radiance)
 #endif
@@ -155,7 +159,7 @@ inline float primitive_light_pdf(const SceneData* scene, __global const Light* l
 /* Sample a point on an emitting shape or triangle as seen from ref: spheres by the cone of
  * directions they subtend (ref outside), planar shapes and triangles uniformly by area. */
 inline bool sample_primitive_light(const SceneData* scene, __global const Light* l, float3 ref,
-                                   float2 u, LightSample* ls) {
+                                   float2 u, int depth, LightSample* ls) {
     float3 p, n;
     float area;
     float2 b = (float2)(0.0f); /* a triangle's barycentrics of the point */
@@ -394,12 +398,12 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
 #endif
 
 /* Pick a light in proportion to power and sample it from the shading point ref. */
-inline bool sample_light(const SceneData* scene, float3 ref, float4 u, LightSample* ls) {
+inline bool sample_light(const SceneData* scene, float3 ref, float4 u, int depth, LightSample* ls) {
     if (scene->light_count == 0) return false;
     __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
     bool ok = false;
 #ifdef HAS_PRIMITIVE_LIGHTS
-    if (l->primitive >= 0) ok = sample_primitive_light(scene, l, ref, u.zw, ls);
+    if (l->primitive >= 0) ok = sample_primitive_light(scene, l, ref, u.zw, depth, ls);
 #endif
 #ifdef HAS_LIGHT_DELTA_POINT
     if (l->primitive < 0 && (l->type == LIGHT_POINT || l->type == LIGHT_SPOT))
@@ -477,7 +481,7 @@ __kernel void light_sample_batch(SCENE_ARGS, int count, __global const float* re
     SCENE_INIT;
     float3 ref = vload3(i, ref_in);
     LightSample ls;
-    bool ok = sample_light(&scene, ref, u_in[i], &ls);
+    bool ok = sample_light(&scene, ref, u_in[i], 0, &ls);
     vstore3(ok ? ls.wi : (float3)(0.0f), i, wi_out);
     dist_out[i] = ok ? ls.dist : 0.0f;
     vstore3(ok ? ls.li : (float3)(0.0f), i, li_out);

@@ -322,7 +322,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
-        float3 background = background_radiance(scene, ray.dir);
+        float3 background = background_radiance(scene, ray.dir, st->depth);
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
         { /* the albedo AOV sees the map's radiance too */
@@ -346,6 +346,9 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
         return;
     }
     Surface sf = surface ? *surface : surface_at(scene, ray, hit);
+#ifdef HAS_TEX_LIGHT_PATH
+    sf.path_depth = st->depth;
+#endif
     int leaf = sf.material;
     float3 wo_world = -ray.dir;
     /* The vertex's two draws (light sample, then BSDF sample); drawn before anything needs
@@ -422,7 +425,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
         /* Sample from the shadow ray's origin: sampled from sf.p but tested from the offset
          * point, rays near a sphere light's silhouette hit the sphere early (0.1-0.5% dark). */
         float3 p_front = offset_origin(sf.p, ng, ng);
-        if (sample_light(scene, p_front, u_light, &ls)) {
+        if (sample_light(scene, p_front, u_light, st->depth, &ls)) {
 #if defined(INTEGRATOR_MATS)
             bool use = ls.delta;
 #else

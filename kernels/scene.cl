@@ -202,6 +202,10 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #ifdef HAS_TEX_WIREFRAME
     sf.primitive = hit.primitive;
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+    sf.path_depth = 0; /* the integrators set the path's (kernels/path.cl, volpath.cl) */
+    sf.shadow_ray = 0;
+#endif
     return sf;
 }
 

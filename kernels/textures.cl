@@ -1616,6 +1616,16 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             break;
         }
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+        case TEX_LIGHT_PATH: {
+            float v = n->mode == TEX_LIGHT_PATH_SHADOW ? (float)sf->shadow_ray
+                      : n->mode == TEX_LIGHT_PATH_DEPTH
+                          ? (float)sf->path_depth
+                          : (float)(sf->path_depth == 0 && !sf->shadow_ray);
+            stack[top++] = (float3)(v);
+            break;
+        }
+#endif
 #ifdef HAS_TEX_WIREFRAME
         case TEX_WIREFRAME: /* input: size */
             stack[top - 1] = (float3)(wireframe(scene, sf, texture_value(stack[top - 1])));
@@ -1678,7 +1688,7 @@ inline Material textured_material(const SceneData* scene, int index, const Surfa
 
 /* The background radiance seen along direction dir: its texture evaluated with dir as the
  * position and normal (generated and object coordinates are dir too; uv (0, 0)). */
-inline float3 background_radiance(const SceneData* scene, float3 dir) {
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth) {
     if (scene->background_texture < 0) return scene->background;
     Surface sf;
     sf.p = dir;
@@ -1691,6 +1701,10 @@ inline float3 background_radiance(const SceneData* scene, float3 dir) {
     sf.wo = dir; /* as Cycles' world shader: the viewer on the normal (facing 0) */
 #ifdef HAS_TEX_WIREFRAME
     sf.primitive = -1;
+#endif
+#ifdef HAS_TEX_LIGHT_PATH
+    sf.path_depth = depth; /* the escaping ray's */
+    sf.shadow_ray = 0;
 #endif
     return fmax(texture_eval(scene, scene->background_texture, &sf), 0.0f);
 }
@@ -1715,11 +1729,17 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
 #ifdef HAS_TEX_WIREFRAME
     sf.primitive = -1;
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+    sf.path_depth = 0;
+    sf.shadow_ray = 0;
+#endif
     vstore3(texture_eval(&scene, root, &sf), i, out);
 }
 #endif
 
 #else
 /* Without textures the background is its color. */
-inline float3 background_radiance(const SceneData* scene, float3 dir) { return scene->background; }
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth) {
+    return scene->background;
+}
 #endif

@@ -42,11 +42,11 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
                        MaterialRef mat, const Surface* sf, float3 wo, float3 ng,
                        const FlightMis* flight, const MediumStack* media,
                        const Crossings* crossed, int hero, float3 beta, float3 r_u, float4 u,
-                       Rng* rng, float3* radiance) {
+                       int depth, Rng* rng, float3* radiance) {
     LightSample ls;
     bool on_surface = frame != NULL;
     float3 origin = on_surface ? offset_origin(p, ng, ng) : p;
-    if (!sample_light(scene, origin, u, &ls)) return;
+    if (!sample_light(scene, origin, u, depth, &ls)) return;
     float3 f;
     float scatter_pdf;
     if (on_surface) {
@@ -203,7 +203,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (equiangular) flight_mis = &flight;
 #endif
                 next_event(scene, p, NULL, m->g, ray.dir, NULL, NULL, ray.dir, ray.dir,
-                           flight_mis, &media, NULL, hero, beta, r_u, u_light, rng, &radiance);
+                           flight_mis, &media, NULL, hero, beta, r_u, u_light, depth, rng,
+                           &radiance);
                 float pdf;
                 float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
                 if (!(pdf > 0.0f)) break;
@@ -222,7 +223,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         }
 #endif
         if (!found) {
-            float3 background = background_radiance(scene, ray.dir);
+            float3 background = background_radiance(scene, ray.dir, depth);
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
             { /* the albedo AOV sees the map's radiance too */
@@ -254,6 +255,9 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             break;
         }
         Surface sf = surface_at(scene, ray, hit);
+#ifdef HAS_TEX_LIGHT_PATH
+        sf.path_depth = depth;
+#endif
         int leaf = sf.material;
         float3 wo_world = -ray.dir;
         float leaf_weight = 1.0f; /* a composite's leaf (kernels/mix.cl): weight / probability */
@@ -311,7 +315,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         const Crossings* here = at_crossings(&crossed, hit.t) ? &crossed : NULL;
         if (!material_is_delta(mat)) {
             next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, &sf, wo, ng, NULL, &media, here,
-                       hero, beta, r_u, u_light, rng, &radiance);
+                       hero, beta, r_u, u_light, depth, rng, &radiance);
         }
         BsdfSample bs;
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;

@@ -259,6 +259,10 @@ TEX_VORONOI, TEX_FRACTAL_NOISE, TEX_BLACKBODY, TEX_WAVELENGTH = range(19, 23)
 # phase 5: Blender's Wireframe (kernel flag HAS_TEX_WIREFRAME: the Surface then keeps its
 # primitive)
 TEX_WIREFRAME = 23
+# Blender's Light Path (kernel flag HAS_TEX_LIGHT_PATH: the Surface then keeps the path's depth
+# and whether a shadow ray evaluates it); mode: the output
+TEX_LIGHT_PATH = 24
+TEX_LIGHT_PATH_CAMERA, TEX_LIGHT_PATH_SHADOW, TEX_LIGHT_PATH_DEPTH = range(3)
 # voronoi: mode = dimensions (1 to 4) | feature << 3 | metric << 6 | output << 8 | normalize
 TEX_VORONOI_F1, TEX_VORONOI_F2, TEX_VORONOI_SMOOTH_F1, TEX_VORONOI_EDGE, TEX_VORONOI_RADIUS = range(
     5

@@ -136,6 +136,12 @@ compiles only where a scene has one: ``kernel_flags``):
   a point inside a triangle, its distance to the boundary), else 0 (Cycles' svm_wireframe, the
   edges of the triangulated mesh); 0 on pyrt's analytic shapes (Cycles has no such
   primitives). ``pixel size`` true (the width in pixels, from ray differentials) is an error.
+- ``light path`` (Blender's Light Path node; phase 5): ``output`` ``is camera ray`` (1 where
+  a camera ray found the point: path depth 0, not a shadow ray), ``is shadow ray`` (1 where
+  next-event estimation evaluates an emitter's texture at the point it sampled), ``ray
+  depth`` (the bounces before the ray: 0 for camera rays; a shadow ray has its vertex's);
+  the background sees the escaping ray's. The node's other outputs (LIGHT_PATH_NOT_YET) are
+  "not supported yet" errors.
 - NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
 
 Memory: ``FlatScene.texture_memory`` (pyrt/flatten.py) gives the bytes of texels, node
@@ -189,13 +195,13 @@ TEXTURE_TYPES = (
     "blackbody",
     "wavelength",
     "wireframe",
+    "light path",
     "brick",  # last: tests/test_bad_input.py expects the list to begin with checker
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
 NOT_YET_TYPES = (
     "envmap",
-    "light path",
     "vertex colors",
 )
 BLEND_TYPES = {
@@ -372,7 +378,29 @@ KERNEL_FLAGS = {
     layout.TEX_BLACKBODY: "HAS_TEX_BLACKBODY",
     layout.TEX_WAVELENGTH: "HAS_TEX_WAVELENGTH",
     layout.TEX_WIREFRAME: "HAS_TEX_WIREFRAME",
+    layout.TEX_LIGHT_PATH: "HAS_TEX_LIGHT_PATH",
 }
+# Blender's Light Path outputs (the exporter writes the socket's name, lower case) that pyrt
+# evaluates, and the others
+LIGHT_PATH_OUTPUTS = {
+    "is camera ray": layout.TEX_LIGHT_PATH_CAMERA,
+    "is shadow ray": layout.TEX_LIGHT_PATH_SHADOW,
+    "ray depth": layout.TEX_LIGHT_PATH_DEPTH,
+}
+LIGHT_PATH_NOT_YET = (
+    "is diffuse ray",
+    "is glossy ray",
+    "is singular ray",
+    "is reflection ray",
+    "is transmission ray",
+    "is volume scatter ray",
+    "ray length",
+    "diffuse depth",
+    "glossy depth",
+    "transparent depth",
+    "transmission depth",
+    "portal depth",
+)
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
     "uv": layout.COORD_UV,
@@ -844,6 +872,19 @@ class TextureTable:
         self._append(layout.TEX_WIREFRAME)
         return depth
 
+    def _light_path(self, node: Node) -> int:
+        node.check_keys({"type", "output"})
+        output = node.string("output", "is camera ray").lower()
+        if output not in LIGHT_PATH_OUTPUTS:
+            known = output in LIGHT_PATH_NOT_YET
+            node.child("output").fail(
+                f"the light path output '{output}' is "
+                + ("not supported yet" if known else "unknown")
+                + f" (supported: {', '.join(LIGHT_PATH_OUTPUTS)})"
+            )
+        self._append(layout.TEX_LIGHT_PATH, mode=LIGHT_PATH_OUTPUTS[output])
+        return 1
+
     def _cie_table(self) -> int:
         """The CIE 1931 table of the wavelength nodes, as an image of 81 texels (x, y, z, 0)."""
         key = ("<CIE 1931 2 degree observer>", True)
@@ -1201,6 +1242,7 @@ _ARITY = {
     layout.TEX_BLACKBODY: 1,
     layout.TEX_WAVELENGTH: 1,
     layout.TEX_WIREFRAME: 1,
+    layout.TEX_LIGHT_PATH: 0,
 }
 
 _PHASE2 = {
@@ -1221,6 +1263,7 @@ _PHASE2 = {
     "blackbody": TextureTable._blackbody,
     "wavelength": TextureTable._wavelength,
     "wireframe": TextureTable._wireframe,
+    "light path": TextureTable._light_path,
 }
 
 

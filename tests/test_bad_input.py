@@ -176,9 +176,15 @@ CASES = [
     ),
     Case(
         "an exporter texture node pyrt does not evaluate yet",
-        edit(set_in(("materials", 0, "color"), {"type": "light path", "output": "is camera ray"})),
+        edit(set_in(("materials", 0, "color"), {"type": "vertex colors"})),
         "materials[0].color.type",
-        "the 'light path' texture node is not supported yet",
+        "the 'vertex colors' texture node is not supported yet",
+    ),
+    Case(
+        "a light path output pyrt does not evaluate yet",
+        edit(set_in(("materials", 0, "color"), {"type": "light path", "output": "ray length"})),
+        "materials[0].color.output",
+        "the light path output 'ray length' is not supported yet",
     ),
     Case(
         "a wireframe of a width in pixels",
@@ -206,11 +212,11 @@ CASES = [
         edit(
             set_in(
                 ("materials", 0, "color"),
-                {"type": "mix", "factor": {"type": "light path"}, "a": 0, "b": 1},
+                {"type": "mix", "factor": {"type": "vertex colors"}, "a": 0, "b": 1},
             )
         ),
         "materials[0].color.factor.type",
-        "the 'light path' texture node is not supported yet",
+        "the 'vertex colors' texture node is not supported yet",
         cli=False,
     ),
     Case(

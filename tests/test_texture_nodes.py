@@ -619,7 +619,7 @@ def test_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -
     assert "\n" not in message.strip()
 
 
-@pytest.mark.parametrize("kind", ["light path", "vertex colors"])
+@pytest.mark.parametrize("kind", ["vertex colors"])
 def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None:
     assert kind in NOT_YET_TYPES
     message = parse_error(textured_scene({"type": kind}), tmp_path)

@@ -227,3 +227,65 @@ def test_textured_emission_bad_input(tmp_path: Path) -> None:
     glass = {"type": "dielectric", "name": "q", "ior": {"type": "constant", "value": -1}}
     message = parse_error(head_on(glass), tmp_path)
     assert "materials[0].ior" in message and "ior must be > 0" in message
+
+
+# --- light path ----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "output, expected", [("is camera ray", 1.0), ("is shadow ray", 0.0), ("ray depth", 0.0)]
+)
+def test_light_path_seen_directly(tmp_path: Path, output: str, expected: float) -> None:
+    """An emitter whose color is a Light Path output, seen by camera rays: is camera ray 1,
+    is shadow ray 0, ray depth 0."""
+    material = {"type": "emission", "name": "q", "color": {"type": "light path", "output": output}}
+    scene = head_on(material)
+    scene["background"] = 0.0
+    assert "HAS_TEX_LIGHT_PATH" in flatten(scene_from_dict(scene, tmp_path)).flags
+    assert np.all(render(scene, tmp_path, 4).image == expected)
+
+
+@pytest.mark.parametrize(
+    "output, integrator, as_plain",
+    [
+        ("is shadow ray", "path tracer nee", True),  # next-event estimation: 1
+        ("is shadow ray", "path tracer mats", False),  # a BSDF ray from the floor: 0
+        ("ray depth", "path tracer nee", False),  # the shadow ray of depth 0: 0
+        ("ray depth", "path tracer mats", True),  # the floor's BSDF ray, depth 1: 1
+        ("is camera ray", "path tracer nee", False),
+        ("is camera ray", "path tracer mats", False),
+        ("is camera ray", "volpath", False),  # its BSDF rays of depth 1 and shadow rays
+    ],
+)
+def test_light_path_on_a_lamp(tmp_path: Path, output: str, integrator: str, as_plain: bool) -> None:
+    """A floor lit by a lamp whose emission is a Light Path output, seen from above (the lamp
+    shows its back, which emits nothing): where the output is 1 for the rays that light the
+    floor, the image is the plain lamp of radiance 1's bit for bit, else black."""
+
+    def scene(color) -> dict:
+        data = lit_by_a_textured_lamp(tmp_path, "quad", integrator)
+        data["camera"]["transform"] = {"from": [0, 3, 4], "at": [0, 0, 0], "up": [0, 1, 0]}
+        data["materials"][1]["color"] = color
+        return data
+
+    image = render(scene({"type": "light path", "output": output}), tmp_path, 16).image
+    plain = render(scene(1.0), tmp_path, 16).image
+    assert plain.mean() > 0.01
+    if as_plain:
+        assert np.array_equal(image, plain)
+    else:
+        assert np.all(image == 0.0)
+
+
+def test_light_path_bad_input(tmp_path: Path) -> None:
+    lamp = {
+        "type": "emission",
+        "name": "q",
+        "color": {"type": "light path", "output": "ray length"},
+    }
+    message = parse_error(head_on(lamp), tmp_path)
+    assert "materials[0].color.output" in message
+    assert (
+        "'ray length' is not supported yet (supported: is camera ray, is shadow ray, ray depth)"
+        in message
+    )
+    lamp["color"]["output"] = "is sunny"
+    assert "the light path output 'is sunny' is unknown" in parse_error(head_on(lamp), tmp_path)
