@@ -133,7 +133,11 @@ class Reference:
         return float(np.mean(error - self.noise))
 
 
-def mitsuba_curve(scene, spps: list[int]) -> list[tuple[float, int, np.ndarray]]:
+def mitsuba_curve(
+    scene, spps: list[int], seeds: tuple[int, ...] = (1,)
+) -> list[tuple[float, int, np.ndarray]]:
+    """(render seconds after the JIT, spp, image) of Mitsuba 3 llvm_ad_rgb (2 threads) at each
+    spp, for each of ``seeds``."""
     import drjit as dr
     import mitsuba as mi
 
@@ -145,11 +149,14 @@ def mitsuba_curve(scene, spps: list[int]) -> list[tuple[float, int, np.ndarray]]
     for spp in spps:
         loaded = mi.load_dict(compare.mitsuba_scene_dict(scene, spp, 0))
         dr.eval(mi.render(loaded, spp=spp, seed=99))  # JIT for this spp
-        start = time.perf_counter()
-        image = mi.render(loaded, spp=spp, seed=1)
-        dr.eval(image)
-        seconds = time.perf_counter() - start
-        out.append((seconds, spp, np.array(image, dtype=np.float32)[..., :3]))
+        dr.sync_thread()  # dr.eval only launches: wait, or the timed render waits for this one
+        for seed in seeds:
+            start = time.perf_counter()
+            image = mi.render(loaded, spp=spp, seed=seed)
+            dr.eval(image)
+            dr.sync_thread()
+            seconds = time.perf_counter() - start
+            out.append((seconds, spp, np.array(image, dtype=np.float32)[..., :3]))
     return out
 
 

@@ -5,16 +5,19 @@
         threads (POCL_MAX_PTHREAD_COUNT, dr.set_thread_count), interleaved (pyrt, Mitsuba,
         repeated), render time alone after a warm-up (benchmarks/workers.py); best-of and
         median, their ratios, the image means
-    python benchmarks/bench_envmap.py equal-time [--reference-spp 2048] [--spps 4,8,16,...]
+    python benchmarks/bench_envmap.py equal-time [--reference-spp 2048] [--spps 4,8,16,32,64]
+            [--seeds 3]
         error against time, in this process (2 threads each): relMSE against a pyrt render of
         --reference-spp (minus the reference's own variance of the mean, bench_adaptive.py
-        Reference) of both renderers at each of --spps (Mitsuba's render time after its JIT,
-        bench_adaptive.py mitsuba_curve); then each renderer's relMSE at the same times (log-log
-        interpolation of its curve, bench_adaptive.py error_at_time) and their ratio
+        Reference) of both renderers at each of --spps, the mean over --seeds renders of each
+        (fireflies make one render's relMSE jump; Mitsuba's render time after its JIT,
+        bench_adaptive.py mitsuba_curve), interleaved by spp; then each renderer's relMSE at the
+        same times (log-log interpolation of its curve, bench_adaptive.py error_at_time) and
+        their ratio
 
 SCENE: a diffuse floor and three spheres (diffuse, rough gold at roughness 0.3, rough copper at
-0.08) lit only by an equirectangular EXR that this script writes (ENV_SIZE, 2048x1024: a sky
-gradient, a dim ground below the horizon and a sun of 0.75 degrees radius that gives about as
+0.2) lit only by an equirectangular EXR that this script writes (ENV_SIZE, 2048x1024: a sky
+gradient, a dim ground below the horizon and a sun of 1.5 degrees radius that gives about as
 much irradiance as the sky), MIS path tracing with 6 bounces (Mitsuba max_depth 7, the same
 Russian roulette); pyrt.compare exports the map to Mitsuba's ``envmap`` (exact for bilinear
 lookups; tests/test_envmap.py cross-checks the two).
@@ -44,8 +47,8 @@ from workers import LIBLLVM, time_mitsuba, time_pyrt  # noqa: E402
 
 ENV_SIZE = (2048, 1024)
 ENV_FILE = "sky.exr"
-SUN_ELEVATION, SUN_AZIMUTH, SUN_RADIUS = 30.0, -60.0, 0.75  # degrees
-SPPS = [4, 8, 16, 32, 64, 128]
+SUN_ELEVATION, SUN_AZIMUTH, SUN_RADIUS = 30.0, -60.0, 1.5  # degrees
+SPPS = [4, 8, 16, 32, 64]
 
 SCENE = {
     "camera": {
@@ -59,7 +62,7 @@ SCENE = {
         {"name": "floor", "type": "diffuse", "color": 0.45},
         {"name": "clay", "type": "diffuse", "color": [0.7, 0.25, 0.2]},
         {"name": "gold", "type": "rough conductor", "material": "Au", "roughness": 0.3},
-        {"name": "copper", "type": "rough conductor", "material": "Cu", "roughness": 0.08},
+        {"name": "copper", "type": "rough conductor", "material": "Cu", "roughness": 0.2},
     ],
     "surfaces": [
         {"type": "quad", "size": 30, "material": "floor"},
@@ -145,7 +148,9 @@ def bench_rate(spp: int, repeats: int, res: tuple[int, int], seed: int) -> None:
     )
 
 
-def bench_equal_time(reference_spp: int, spps: list[int], res: tuple[int, int]) -> None:
+def bench_equal_time(
+    reference_spp: int, spps: list[int], res: tuple[int, int], seed_count: int
+) -> None:
     from bench_adaptive import Reference, error_at_time, mitsuba_curve
 
     import pyrt
@@ -159,16 +164,19 @@ def bench_equal_time(reference_spp: int, spps: list[int], res: tuple[int, int]) 
         print(f"{res[0]}x{res[1]}: reference {reference_spp} spp (pyrt)", flush=True)
         reference = Reference(renderer, reference_spp)
         curves: dict[str, list[tuple[float, float]]] = {"pyrt": [], "mitsuba": []}
+        seeds = tuple(range(1, seed_count + 1))
         for spp in spps:  # interleaved, so load changes on the machine hit both
-            result = renderer.render(spp=spp, seed=1)
-            error = reference.relmse(result.image)
-            curves["pyrt"].append((result.stats.seconds, error))
-            print(f"  pyrt    {spp:5d} spp {result.stats.seconds:7.3f} s relMSE {error:.5f}",
-                  flush=True)  # fmt: skip
-            [(seconds, _, image)] = mitsuba_curve(scene, [spp])
-            error = reference.relmse(image)
-            curves["mitsuba"].append((seconds, error))
-            print(f"  mitsuba {spp:5d} spp {seconds:7.3f} s relMSE {error:.5f}", flush=True)
+            runs = []
+            for seed in seeds:
+                result = renderer.render(spp=spp, seed=seed)
+                runs.append((result.stats.seconds, reference.relmse(result.image)))
+            runs_m = [(t, reference.relmse(im)) for t, _, im in mitsuba_curve(scene, [spp], seeds)]
+            for name, pairs in (("pyrt", runs), ("mitsuba", runs_m)):
+                seconds, error = (float(np.mean(v)) for v in zip(*pairs, strict=True))
+                curves[name].append((seconds, error))
+                each = ", ".join(f"{e:.4f}" for _, e in pairs)
+                print(f"  {name:8s} {spp:5d} spp {seconds:7.3f} s (mean of {len(seeds)} seeds) "
+                      f"relMSE {error:.5f} ({each})", flush=True)  # fmt: skip
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print("equal time (each curve interpolated log-log at the other's render times):")
     ratios = []
@@ -193,6 +201,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reference-spp", type=int, default=2048)
     parser.add_argument("--spps", default=",".join(str(s) for s in SPPS))
+    parser.add_argument("--seeds", type=int, default=3, help="equal-time: renders per point")
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     opts = parser.parse_args()
     res = tuple(int(v) for v in opts.resolution.lower().split("x"))
@@ -212,7 +221,7 @@ def main() -> None:
         bench_rate(opts.spp, opts.repeats, res, opts.seed)
     else:
         spps = [int(s) for s in opts.spps.split(",")]
-        bench_equal_time(opts.reference_spp, spps, res)
+        bench_equal_time(opts.reference_spp, spps, res, opts.seeds)
 
 
 if __name__ == "__main__":
