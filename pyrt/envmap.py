@@ -26,19 +26,21 @@ Mapping node (``{"type": "mapping", "transform": 4x4, "vector type": t, "vector"
 turns the world: pyrt takes its linear part R (pyrt/scene.py envmap_rotation; rotations only,
 which keep importance sampling exact) and looks the map up along R d.
 
-Sampling: a piecewise-constant 2D distribution over the pixels with weight f(i, j) =
-luminance x sin(theta_j) (theta_j at the centre of row j: the solid angle of a pixel is
-(2 pi / W) (pi / H) sin(theta)), where the luminance is the largest of the pixel and its 8
-neighbours under linear interpolation (the filtered radiance reaches half a pixel into each
-neighbour, and f must not be 0 where the radiance is not), the pixel alone under closest.
-A row is picked in proportion to its sum of f by Walker's alias table over the rows
-(pyrt/lights.py alias_table), a column by the row's alias table over its pixels, each with one
-uniform (its cell from the integer part of u n, the alias coin and the position within the
-pixel from what is left): two table reads where a binary search over the CDFs read about 20,
-most of them cache misses in a map of a few K pixels across (benchmarks/README.md
-"Environment map"); within the pixel (u, v) is uniform. pdf over (u, v): p(i, j) W H with p(i,
-j) = f(i, j) / sum f, stored with the pixel's alias record; over directions: p(u, v) / (2 pi^2
-sin theta).
+Sampling: a piecewise-constant 2D distribution over the pixels with weight f(i, j) = luminance
+x sin(theta_j) (theta_j at the centre of row j: the solid angle of a pixel is (2 pi / W) (pi /
+H) sin(theta)), where the luminance under linear interpolation is the mean of the bilinear
+radiance over the pixel: the pixel and its neighbours weighted 3/4 and 1/8 along each axis (the
+filtered radiance reaches half a pixel into each neighbour, and every weight is positive, so f
+is not 0 where the radiance is not), the pixel alone under closest. (The largest of the 3x3
+neighbours, before, gave the ring of pixels around a small sun the sun's weight, and the
+samples there found sky.) A row is picked in proportion to its sum of f by Walker's alias table
+over the rows (pyrt/lights.py alias_table), a column by the row's alias table over its pixels,
+each with one uniform (its cell from the integer part of u n, the alias coin and the position
+within the pixel from what is left): two table reads where a binary search over the CDFs read
+about 20, most of them cache misses in a map of a few K pixels across (benchmarks/README.md
+"Environment map against Mitsuba 3"); within the pixel (u, v) is uniform. pdf over (u, v): p(i,
+j) W H with p(i, j) = f(i, j) / sum f, stored with the pixel's alias record; over directions:
+p(u, v) / (2 pi^2 sin theta).
 
 Power for light selection: pi x mean radiance luminance over the sphere x the area of the
 scene's bounding sphere (4 pi r^2): what a uniform environment of that luminance sends into the
@@ -92,11 +94,12 @@ def sampling_weights(rgb: np.ndarray, linear: bool) -> np.ndarray:
     """f(i, j) of the distribution for an (H, W, 3+) image stored bottom row first."""
     lum = np.maximum(np.asarray(rgb, dtype=np.float64)[..., :3] @ LUMINANCE, 0.0)
     if linear:
-        # the largest of each pixel's 3x3 neighbourhood: wrapped in u, clamped in v
-        padded = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
-        padded = np.pad(padded, ((0, 0), (1, 1)), mode="wrap")
-        h, w = lum.shape
-        lum = np.max([padded[a : a + h, b : b + w] for a in range(3) for b in range(3)], axis=0)
+        # the bilinear radiance's mean over each pixel, [1/8, 3/4, 1/8] along each axis:
+        # wrapped in u, clamped in v (as the lookups)
+        rows = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
+        lum = 0.125 * (rows[:-2] + rows[2:]) + 0.75 * rows[1:-1]
+        cols = np.pad(lum, ((0, 0), (1, 1)), mode="wrap")
+        lum = 0.125 * (cols[:, :-2] + cols[:, 2:]) + 0.75 * cols[:, 1:-1]
     h = lum.shape[0]
     theta = math.pi * (1.0 - (np.arange(h) + 0.5) / h)  # row j's centre, j = 0 at the bottom
     return lum * np.sin(theta)[:, None]

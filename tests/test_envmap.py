@@ -163,6 +163,28 @@ def test_pdf_integrates_to_one(tmp_path: Path) -> None:
     assert abs(integral - 1.0) < 2e-3, integral
 
 
+def test_linear_weights_are_the_pixel_means_of_the_bilinear_radiance(tmp_path: Path) -> None:
+    """Under linear lookups a pixel's weight is the mean luminance of the radiance the kernel
+    looks up over it (midpoints of 4 x 4 sub-cells: exact for the bilinear pieces) times
+    sin(theta) at its centre: not the largest of its 3x3 neighbours, which gave the ring
+    around a small sun the sun's weight."""
+    from pyrt.envmap import LUMINANCE
+
+    img = random_map(np.random.default_rng(9), 8, 16)
+    img[4, 7] = 500.0  # a one-pixel sun
+    name = write_map(tmp_path / "m.exr", img)
+    h = harness.harness(harness.scene_from_dict(env_scene(name), tmp_path))
+    sub = 4
+    uu, vv = np.meshgrid(
+        (np.arange(16 * sub) + 0.5) / (16 * sub), (np.arange(8 * sub) + 0.5) / (8 * sub)
+    )
+    radiance, _ = evaluate(h, uv_to_direction(np.stack([uu.ravel(), vv.ravel()], axis=1)))
+    lum = (radiance.astype(np.float64) @ LUMINANCE).reshape(8, sub, 16, sub).mean(axis=(1, 3))
+    theta = math.pi * (1.0 - (np.arange(8) + 0.5) / 8)  # rows bottom first, as vv
+    want = lum * np.sin(theta)[:, None]
+    np.testing.assert_allclose(sampling_weights(img[::-1], True), want, rtol=1e-4, atol=1e-6)
+
+
 # --- renders --------------------------------------------------------------------------------
 def block_means(result, blocks: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Means of blocks x blocks regions (per channel) and their standard errors."""
