@@ -364,11 +364,13 @@ def equal_time_renders(renderer, settings: AdaptiveSettings, seed: int = 1):
 
 def test_adaptive_beats_uniform_at_equal_time() -> None:
     """Cornell box with the glass sphere (uneven noise: caustics, glass, walls, a black
-    border), 64x48: adaptive sampling until its threshold against uniform sampling for the same
+    border), 96x72: adaptive sampling until its threshold against uniform sampling for the same
     wall time, both against a 4096-spp reference. The margin comes from the run: the mean of
     the per-pixel differences of relative squared error (uniform - adaptive) must exceed 4 of
-    its standard errors (a paired z-test over the 3072 pixels, whose seeds are independent)."""
-    renderer = pyrt.Renderer(small_cornell(64, 48))
+    its standard errors (a paired z-test over the 6912 pixels, whose seeds are independent).
+    The caustic pixels' squared errors are heavy-tailed, so the test needs the pixels: at 64x48
+    the z was 3.9-5.2 over runs on a loaded machine, at 96x72 5.7-6.9."""
+    renderer = pyrt.Renderer(small_cornell(96, 72))
     reference = renderer.render(spp=4096, seed=1000).image
     adaptive, uniform = equal_time_renders(renderer, AdaptiveSettings(16, 2048, 0.04))
     difference = relmse_per_pixel(uniform.image, reference) - relmse_per_pixel(
