@@ -372,4 +372,23 @@ __kernel void trace_rays(SCENE_ARGS, __global const float* origins,
     prim_out[i] = ok ? h.primitive : -1;
     uv_out[i] = ok ? (float2)(h.u, h.v) : (float2)(0.0f, 0.0f);
 }
+
+#ifdef HAS_TEXTURES
+/* For tests: texture graph `root` at each ray's closest hit, at the Surface that surface_at
+ * makes of it as the integrators do (0 on a miss). */
+__kernel void texture_eval_rays(SCENE_ARGS, int root, __global const float* origins,
+                                __global const float* dirs, int count, __global float* out) {
+    int i = get_global_id(0);
+    if (i >= count) return;
+    SCENE_INIT;
+    Ray ray = {vload3(i, origins), vload3(i, dirs)};
+    Hit h;
+    float3 value = (float3)(0.0f);
+    if (intersect_scene(&scene, ray, INF_F, false, &h)) {
+        Surface sf = surface_at(&scene, ray, h);
+        value = texture_eval(&scene, root, &sf);
+    }
+    vstore3(value, i, out);
+}
+#endif
 #endif

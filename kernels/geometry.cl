@@ -289,7 +289,7 @@ typedef struct Surface {
     int space;   /* the primitive's object space (pyrt/textures.py texture_spaces); -1: none */
     float3 wo;   /* toward the viewer (-ray.dir), for the fresnel and facing textures */
 #endif
-#ifdef HAS_TEX_WIREFRAME
+#if defined(HAS_TEX_WIREFRAME) || defined(HAS_TEX_VERTEX_COLOR)
     int primitive; /* the hit's (Hit.primitive), for the wireframe texture; -1: none */
 #endif
 #ifdef HAS_TEX_LIGHT_PATH

@@ -199,7 +199,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     sf.space = scene->primitive_space[hit.primitive];
     sf.wo = -ray.dir;
 #endif
-#ifdef HAS_TEX_WIREFRAME
+#if defined(HAS_TEX_WIREFRAME) || defined(HAS_TEX_VERTEX_COLOR)
     sf.primitive = hit.primitive;
 #endif
 #ifdef HAS_TEX_LIGHT_PATH

@@ -1392,6 +1392,26 @@ inline float wireframe(const SceneData* scene, const Surface* sf, float size) {
 }
 #endif
 
+#ifdef HAS_TEX_VERTEX_COLOR
+/* Blender's Color Attribute node: the corner colors of the hit's triangle (image `image`: texel
+ * 3 t + k is corner k of triangle t, pyrt/textures.py set_vertex_colors) weighted by the point's
+ * barycentrics, found from the point (so that a bump map's offset points move them too); 0 on
+ * the analytic shapes and where the scene has no triangle, as Cycles gives for a missing
+ * attribute. */
+inline float3 vertex_color(const SceneData* scene, const Surface* sf, int image) {
+    int t = sf->primitive - scene->shape_count;
+    if (sf->primitive < 0 || t < 0) return (float3)(0.0f);
+    float3 p0 = triangle_corner(scene, t, 0);
+    float3 e1 = triangle_corner(scene, t, 1) - p0, e2 = triangle_corner(scene, t, 2) - p0;
+    float3 d = sf->p - p0, n = cross(e1, e2);
+    float inv = 1.0f / dot(n, n);
+    float b1 = dot(cross(d, e2), n) * inv, b2 = dot(cross(e1, d), n) * inv;
+    __global const TextureImage* img = &scene->texture_images[image];
+    return (1.0f - b1 - b2) * texel_fetch(scene, img, 3 * t).xyz +
+           b1 * texel_fetch(scene, img, 3 * t + 1).xyz + b2 * texel_fetch(scene, img, 3 * t + 2).xyz;
+}
+#endif
+
 #ifdef HAS_TEX_BLACKBODY
 /* Cycles' Blackbody (svm_math_blackbody_color_rec709, the scene linear space being Rec. 709):
  * in 7 ranges of temperature from 800 K to 12000 K, r and g = a / t + b t + c and b = ((a t + b)
@@ -1631,6 +1651,11 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             stack[top - 1] = (float3)(wireframe(scene, sf, texture_value(stack[top - 1])));
             break;
 #endif
+#ifdef HAS_TEX_VERTEX_COLOR
+        case TEX_VERTEX_COLOR:
+            stack[top++] = vertex_color(scene, sf, n->image);
+            break;
+#endif
 #ifdef HAS_TEX_BLACKBODY
         case TEX_BLACKBODY: /* input: temperature (K) */
             stack[top - 1] = blackbody_color(texture_value(stack[top - 1]));
@@ -1699,7 +1724,7 @@ inline float3 background_radiance(const SceneData* scene, float3 dir, int depth)
     sf.uv = (float2)(0.0f);
     sf.space = -1;
     sf.wo = dir; /* as Cycles' world shader: the viewer on the normal (facing 0) */
-#ifdef HAS_TEX_WIREFRAME
+#if defined(HAS_TEX_WIREFRAME) || defined(HAS_TEX_VERTEX_COLOR)
     sf.primitive = -1;
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
@@ -1726,7 +1751,7 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
     sf.wo = vload3(i, wo_in);
     sf.material = -1;
     sf.light = -1;
-#ifdef HAS_TEX_WIREFRAME
+#if defined(HAS_TEX_WIREFRAME) || defined(HAS_TEX_VERTEX_COLOR)
     sf.primitive = -1;
 #endif
 #ifdef HAS_TEX_LIGHT_PATH

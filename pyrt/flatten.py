@@ -447,6 +447,15 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     scene_radius = max(scene_radius, 1e-6)
     normal_array = np.concatenate(normals) if normals else np.zeros((1, 3))
     uv_array = np.concatenate(uvs) if uvs else np.zeros((1, 2))
+    # the vertex colors node's corner colors, per triangle as the scene's meshes list them
+    # (only for a scene with that node: pyrt/textures.py set_vertex_colors)
+    corner_colors = None
+    if scene.textures.uses_vertex_colors and n_tri:
+        colors = [
+            m.colors if m.colors is not None else np.zeros((len(m.positions), 3))
+            for m in scene_meshes
+        ]
+        corner_colors = np.concatenate(colors).astype(np.float32)[triangles["v"][:n_tri]]
     triangle_source = np.arange(n_tri)
     if n_tri:
         triangle_source, triangles[:n_tri], pos, normal_array, uv_array = _in_leaf_order(
@@ -459,6 +468,9 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
             any_normals,
             any_uvs,
         )
+
+    if corner_colors is not None:  # in device order, before the images are packed below
+        scene.textures.set_vertex_colors(np.take(corner_colors, triangle_source, axis=0))
 
     # Lights: the suns first (escaped rays look only at that prefix, kernels/lights.cl), then
     # emissive shapes and triangles, then point and spot lights.

@@ -9,8 +9,10 @@ Device half: kernels/geometry.cl. Every darts transform is baked into world spac
 - ``triangle``: ``positions`` (three points), optional ``normals`` and ``uvs`` (three each).
 - ``mesh``: ``filename``, relative to the scene file: OBJ (pyrt/obj.py), binary PLY
   (pyrt/ply.py; ASCII PLY and what that reader leaves out through trimesh), or STL, glTF/GLB
-  through trimesh. ``vertex colorspace`` (darts: how ``v x y z r g b`` colors are stored; the
-  exporter writes it) must be a string and is otherwise unused: pyrt has no vertex colors yet.
+  through trimesh. Vertex colors (OBJ ``v x y z r g b``, PLY ``red green blue``; not through
+  trimesh) are kept per vertex for the ``vertex colors`` texture node; ``vertex colorspace``
+  says how they are stored, as in darts: ``srgb`` (the default, and what the exporter writes:
+  decoded to linear with pyrt/textures.py srgb_decode) or ``linear`` / ``raw`` (as written).
 
 OBJ faces keep their own normal and uv per corner: vertices are split by (v, vt, vn) index, so
 a flat-shaded cube (8 positions, 24 normals) stays flat and uv seams stay. ``usemtl NAME``
@@ -92,6 +94,10 @@ class Mesh:
     material: int
     normals: np.ndarray | None = None
     uvs: np.ndarray | None = None
+    colors: np.ndarray | None = None  # (V, 3) float64 linear vertex colors
+
+
+COLORSPACES = {"srgb": False, "linear": True, "raw": True}  # vertex colorspace: raw?
 
 
 def _uniform_scale(m: np.ndarray, node: Node) -> float:
@@ -182,19 +188,25 @@ def load_mesh(
     resolved against ``named``: pyrt/obj.py, _usemtl_materials); ``material`` for the rest."""
     filename_node = node.child("filename")
     filename = filename_node.as_str()
-    if node.has("vertex colorspace"):
-        node.string("vertex colorspace")  # no vertex colors yet: only checked
+    colorspace = node.string("vertex colorspace", "srgb").lower()
+    if colorspace not in COLORSPACES:
+        node.child("vertex colorspace").fail(
+            f"unknown vertex colorspace '{colorspace}' (known: {', '.join(COLORSPACES)})"
+        )
     path = (scene_dir / filename).resolve()
     if not path.is_file():
         problem = "is not a file" if path.exists() else "not found"
         filename_node.fail(f"mesh file '{filename}' {problem} (looked in {path})")
     if path.suffix.lower() == ".obj":
-        positions, faces, normals, uvs, face_material = _read_obj(node, path, material, named)
+        positions, faces, normals, uvs, colors, face_material = _read_obj(
+            node, path, material, named
+        )
     elif path.suffix.lower() == ".ply":
-        positions, faces, normals, uvs = _read_ply(filename_node, path)
+        positions, faces, normals, uvs, colors = _read_ply(filename_node, path)
         face_material = np.full(len(faces), material)
     else:
         positions, faces, normals, uvs = _read_with_trimesh(filename_node, path)
+        colors = None
         face_material = np.full(len(faces), material)
     world = transform_point(m, positions)
     if not np.all(np.isfinite(world)):
@@ -211,7 +223,13 @@ def load_mesh(
             shading_normals[~np.isfinite(shading_normals).all(axis=1)] = 0.0
     if uvs is not None:
         uvs = np.where(np.isfinite(uvs), uvs, 0.0)
-    return _split_by_material(world, faces, shading_normals, uvs, face_material)
+    if colors is not None:
+        colors = np.where(np.isfinite(colors), colors, 0.0)
+        if not COLORSPACES[colorspace]:
+            from .textures import srgb_decode
+
+            colors = srgb_decode(colors)
+    return _split_by_material(world, faces, shading_normals, uvs, colors, face_material)
 
 
 def _any_area(world: np.ndarray, faces: np.ndarray) -> bool:
@@ -229,7 +247,9 @@ def _any_area(world: np.ndarray, faces: np.ndarray) -> bool:
 
 def _read_obj(
     node: Node, path: Path, material: int, named: Mapping[str, int] | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
+) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray
+]:
     filename_node = node.child("filename")
     filename = filename_node.as_str()
     try:
@@ -243,12 +263,12 @@ def _read_obj(
     if not len(obj.triangles):
         filename_node.fail(f"mesh '{filename}' contains no triangles")
     face_material = _usemtl_materials(node, obj, material, named or {})
-    return obj.positions, obj.triangles, obj.normals, obj.uvs, face_material
+    return obj.positions, obj.triangles, obj.normals, obj.uvs, obj.colors, face_material
 
 
 def _read_ply(
     filename_node: Node, path: Path
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """Binary PLY through pyrt/ply.py; what it does not handle (ASCII PLY, per-corner uv
     lists, ...) through trimesh, as before."""
     filename = filename_node.as_str()
@@ -259,7 +279,7 @@ def _read_ply(
     try:
         ply = read_ply(data)
     except PlyUnsupported:
-        return _read_with_trimesh(filename_node, path)
+        return (*_read_with_trimesh(filename_node, path), None)
     except PlyError as exc:
         filename_node.fail(f"cannot read mesh '{filename}': {exc}")
     if not len(ply.triangles):
@@ -269,7 +289,7 @@ def _read_ply(
         filename_node.fail(f"mesh '{filename}' has a non-finite vertex {bad}")
     # normalized as the trimesh path's placement in the file (the identity) does
     normals = None if ply.normals is None else transform_normal(np.eye(4), ply.normals)
-    return ply.positions, ply.triangles, normals, ply.uvs
+    return ply.positions, ply.triangles, normals, ply.uvs, ply.colors
 
 
 def _usemtl_materials(
@@ -330,13 +350,14 @@ def _split_by_material(
     faces: np.ndarray,
     normals: np.ndarray | None,
     uvs: np.ndarray | None,
+    colors: np.ndarray | None,
     face_material: np.ndarray,
 ) -> list[Mesh]:
     """One Mesh per material, in the order of their first face, each with the vertices its
     faces use (a Mesh has one material, which flatten, the lights and compare.py read)."""
     if np.all(face_material == face_material[0]):
         # one material (every PLY, STL and glTF mesh): no sorting of the faces
-        return [Mesh(world, faces, int(face_material[0]), normals, uvs)]
+        return [Mesh(world, faces, int(face_material[0]), normals, uvs, colors)]
     kinds, first = np.unique(face_material, return_index=True)
     order = np.argsort(face_material, kind="stable")
     bounds = np.searchsorted(face_material[order], kinds)
@@ -351,6 +372,7 @@ def _split_by_material(
                 int(kinds[k]),
                 None if normals is None else normals[used],
                 None if uvs is None else uvs[used],
+                None if colors is None else colors[used],
             )
         )
     return meshes

@@ -263,6 +263,9 @@ TEX_WIREFRAME = 23
 # and whether a shadow ray evaluates it); mode: the output
 TEX_LIGHT_PATH = 24
 TEX_LIGHT_PATH_CAMERA, TEX_LIGHT_PATH_SHADOW, TEX_LIGHT_PATH_DEPTH = range(3)
+# Blender's Color Attribute (Vertex Color) node (kernel flag HAS_TEX_VERTEX_COLOR: the Surface
+# then keeps its primitive); image: the scene's corner colors (TextureTable.vertex_colors)
+TEX_VERTEX_COLOR = 25
 # voronoi: mode = dimensions (1 to 4) | feature << 3 | metric << 6 | output << 8 | normalize
 TEX_VORONOI_F1, TEX_VORONOI_F2, TEX_VORONOI_SMOOTH_F1, TEX_VORONOI_EDGE, TEX_VORONOI_RADIUS = range(
     5

@@ -1,9 +1,12 @@
 """Wavefront OBJ files, parsed with vectorized numpy (pyrt/geometry.py turns them into meshes).
 
-Read: ``v`` (x y z; a w or the r g b of a vertex color after them is ignored: pyrt has no vertex
-colors yet), ``vt`` (u [v [w]]), ``vn``, ``f`` with corners ``v``, ``v/vt``, ``v//vn`` or
-``v/vt/vn`` (negative indices count back from the last element defined so far; a polygon becomes
-a fan of triangles around its first corner, as in darts), and ``usemtl``. Every other statement
+Read: ``v`` (x y z, then optionally a w, which is ignored, or the r g b of a vertex color, as
+Blender's OBJ exporter writes them; any other count of values is an error naming the line. The
+file has vertex colors if some ``v`` line has them; vertices without get 0, as pyrt's texture
+node gives where a mesh has none), ``vt`` (u [v [w]]), ``vn``, ``f`` with corners ``v``,
+``v/vt``, ``v//vn`` or ``v/vt/vn`` (negative indices count back from the last element
+defined so far; a polygon becomes a fan of triangles around its first corner, as in darts),
+and ``usemtl``. Every other statement
 (``o``, ``g``, ``s``, ``mtllib``, ``l``, ``p``, curves) is skipped, as are comments and a
 backslash that continues a line.
 
@@ -57,6 +60,7 @@ class ObjMesh:
     triangles: np.ndarray  # (T, 3) int64 into positions
     normals: np.ndarray | None  # (V, 3) as written (not normalized), or None
     uvs: np.ndarray | None  # (V, 2), or None
+    colors: np.ndarray | None  # (V, 3) the v lines' r g b as written, or None
     material_names: list[str]  # the usemtl names, in order of first use
     material_lines: list[int]  # the line of each name's first usemtl
     triangle_material: np.ndarray  # (T,) int32 index into material_names; -1: no material
@@ -108,6 +112,7 @@ class _Reader:
         if b"\\\n" in text:
             self.physical_ends = np.flatnonzero(np.frombuffer(text, np.uint8) == _NEWLINE)
             text = text.replace(b"\\\n", b"  ")  # keeps every byte offset: lines count as before
+        self.counts: dict[int, np.ndarray] = {}  # values per line of each kind (floats)
         self.text = text
         self.buf = np.frombuffer(text, dtype=np.uint8)
         self.ends = np.flatnonzero(self.buf == _NEWLINE)
@@ -202,9 +207,10 @@ class _Reader:
                         return self.fail(f"'{text}' is not {what}", lines[j])
         return self.fail(f"a value is not {what}", lines[0])
 
-    def floats(self, kind: int, least: int, most: int) -> np.ndarray:
+    def floats(self, kind: int, least: int, most: int, exact: tuple[int, ...] = ()) -> np.ndarray:
         """(lines, most) values of the v, vt or vn lines; lines with fewer than ``most`` values
-        (at least ``least``) get zeros, values after ``most`` are ignored."""
+        (at least ``least``) get zeros, values after ``most`` are ignored; with ``exact``, a
+        line must have one of those counts."""
         section, lines = self.section(kind)
         if not len(lines):
             return np.zeros((0, most))
@@ -214,8 +220,21 @@ class _Reader:
             raise self.bad_number(section, lines, np.float64)
         ends = np.flatnonzero(section == _NEWLINE)
         counts = np.diff(np.searchsorted(starts, ends), prepend=0)
-        if np.all(counts == most):
-            return values.reshape(-1, most)
+        self.counts[kind] = counts
+        if exact:
+            wrong = np.flatnonzero(~np.isin(counts, exact))
+            if len(wrong) and counts[wrong[0]] >= least:  # too few: the message below
+                forms = ", ".join(str(c) for c in exact[:-1]) + f" or {exact[-1]}"
+                raise self.fail(
+                    f"a vertex has {counts[wrong[0]]} values (expected {forms}: x y z [w], "
+                    "or x y z r g b)",
+                    lines[wrong[0]],
+                )
+        if np.all(counts == counts[0]) and counts[0] >= least:  # the usual file: one form
+            same = values.reshape(-1, counts[0])[:, :most]
+            if counts[0] >= most:
+                return same
+            return np.concatenate([same, np.zeros((len(same), most - counts[0]))], axis=1)
         short = np.flatnonzero(counts < least)
         if len(short):
             name = {_V: "a vertex", _VT: "a texture coordinate", _VN: "a normal"}[kind]
@@ -293,7 +312,12 @@ class _Reader:
     def read(self) -> ObjMesh:
         self.classify()
         usemtl_lines, usemtl_names = self.other_lines()
-        positions = self.floats(_V, 3, 3)
+        vertex_values = self.floats(_V, 3, 6, exact=(3, 4, 6))
+        positions = np.ascontiguousarray(vertex_values[:, :3])
+        colors = None
+        if len(vertex_values) and np.any(self.counts[_V] == 6):
+            # a w (4 values) is no color
+            colors = np.where((self.counts[_V] == 6)[:, None], vertex_values[:, 3:], 0.0)
         bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
         if len(bad):
             raise self.fail("non-finite vertex", np.flatnonzero(self.kind == _V)[bad[0]])
@@ -333,6 +357,9 @@ class _Reader:
             triangles=triangles,
             normals=None if vn is None else _take(normals, vn, corner_of_vertex, len(positions)),
             uvs=None if vt is None else _take(texcoords, vt, corner_of_vertex, len(positions)),
+            colors=None
+            if colors is None
+            else (colors if corner_of_vertex is None else colors[v[corner_of_vertex]]),
             material_names=material_names,
             material_lines=material_lines,
             triangle_material=face_material[face_of_triangle],

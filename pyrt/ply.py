@@ -2,10 +2,11 @@
 
 Read: the ``vertex`` element's ``x y z`` and, where the file has them, ``nx ny nz`` and uvs
 (``texture_u texture_v``, ``u v``, ``s t`` in trimesh's order of preference, then
-``texture_s texture_t``, which trimesh does not read), of any scalar type; the ``face``
-element's ``vertex_indices`` (or ``vertex_index``) list, of any count and index type. Other
-vertex and face properties of fixed size are skipped, as are elements of fixed size before,
-between or after these. Little- and big-endian files.
+``texture_s texture_t``, which trimesh does not read) and vertex colors (``red green blue``:
+integer types as a fraction of their largest value, 255 for uchar; floats as written), of any
+scalar type; the ``face`` element's ``vertex_indices`` (or ``vertex_index``) list, of any count
+and index type. Other vertex and face properties of fixed size are skipped, as are elements of
+fixed size before, between or after these. Little- and big-endian files.
 
 The result equals what trimesh's loader gives (``process=False, maintain_order=True``, as
 ``_read_with_trimesh`` called it before): positions, normals and uvs as float64 from the file's
@@ -70,6 +71,7 @@ class PlyMesh:
     triangles: np.ndarray  # (T, 3) int64 into positions
     normals: np.ndarray | None  # (V, 3) float64 as written, or None
     uvs: np.ndarray | None  # (V, 2) float64, or None
+    colors: np.ndarray | None = None  # (V, 3) float64 red green blue in [0, 1], or None
 
 
 @dataclass
@@ -127,7 +129,7 @@ def read_ply(data: bytes) -> PlyMesh:
             raise PlyUnsupported(f"a list property in element '{e.name}'")
 
     offset = start
-    positions = normals = uvs = None
+    positions = normals = uvs = colors = None
     triangles = None
     for index, e in enumerate(elements):
         if e is face:
@@ -137,11 +139,11 @@ def read_ply(data: bytes) -> PlyMesh:
         if offset + size > len(data):
             raise _truncated(data, offset, elements[index:])
         if e is vertex:
-            positions, normals, uvs = _vertices(data, offset, vertex)
+            positions, normals, uvs, colors = _vertices(data, offset, vertex)
         offset += size
     if offset != len(data):
         raise PlyError(f"the file has {len(data)} bytes, its header describes {offset}")
-    return PlyMesh(positions, triangles, normals, uvs)
+    return PlyMesh(positions, triangles, normals, uvs, colors)
 
 
 # --- header -------------------------------------------------------------------------------
@@ -231,6 +233,7 @@ def _vertices(data: bytes, offset: int, vertex: _Element):
     names = {p.name for p in vertex.properties}
     uv = next((pair for pair in UV_NAMES if set(pair) <= names), None)
     normal = ("nx", "ny", "nz") if {"nx", "ny", "nz"} <= names else None
+    color = ("red", "green", "blue") if {"red", "green", "blue"} <= names else None
     record = vertex.record()
     raw = np.frombuffer(data, np.uint8, vertex.length * record.itemsize, offset)
     raw = raw.reshape(vertex.length, record.itemsize)
@@ -257,7 +260,17 @@ def _vertices(data: bytes, offset: int, vertex: _Element):
         columns(("x", "y", "z")),
         None if normal is None else columns(normal),
         None if uv is None else columns(uv),
+        None if color is None else _color_fractions(columns(color), record, color),
     )
+
+
+def _color_fractions(values: np.ndarray, record: np.dtype, keys: tuple[str, ...]) -> np.ndarray:
+    """Color properties as fractions: an integer type's values over its largest value."""
+    for k, key in enumerate(keys):
+        dtype = record.fields[key][0]
+        if dtype.kind in "iu":
+            values[:, k] /= np.iinfo(dtype).max
+    return values
 
 
 # --- faces --------------------------------------------------------------------------------

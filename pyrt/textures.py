@@ -142,6 +142,13 @@ compiles only where a scene has one: ``kernel_flags``):
   depth`` (the bounces before the ray: 0 for camera rays; a shadow ray has its vertex's);
   the background sees the escaping ray's. The node's other outputs (LIGHT_PATH_NOT_YET) are
   "not supported yet" errors.
+- ``vertex colors`` (Blender's Color Attribute / Vertex Color node, as the exporter writes it:
+  no keys but ``type``; its Color output): the mesh's vertex colors (pyrt/geometry.py: OBJ
+  ``v x y z r g b``, PLY ``red green blue``, decoded by the mesh's ``vertex colorspace``)
+  interpolated over the triangle by the point's barycentrics; (0, 0, 0) on a mesh without
+  vertex colors and on pyrt's analytic shapes, as Cycles' svm_node_vertex_color gives where
+  the attribute is missing. The corner colors are one image of 3 texels per triangle
+  (set_vertex_colors), made only for scenes with this node.
 - NOT_YET_TYPES (written by the exporter, not evaluated yet): "not supported yet" errors.
 
 Memory: ``FlatScene.texture_memory`` (pyrt/flatten.py) gives the bytes of texels, node
@@ -196,14 +203,12 @@ TEXTURE_TYPES = (
     "wavelength",
     "wireframe",
     "light path",
+    "vertex colors",
     "brick",  # last: tests/test_bad_input.py expects the list to begin with checker
 )
 # Node types the Blender exporter (blender-darts-export/textures.py) can write that pyrt does
 # not evaluate yet: a distinct error from an unknown type.
-NOT_YET_TYPES = (
-    "envmap",
-    "vertex colors",
-)
+NOT_YET_TYPES = ("envmap",)
 BLEND_TYPES = {
     "mix": layout.TEX_BLEND_MIX,
     "add": layout.TEX_BLEND_ADD,
@@ -379,7 +384,9 @@ KERNEL_FLAGS = {
     layout.TEX_WAVELENGTH: "HAS_TEX_WAVELENGTH",
     layout.TEX_WIREFRAME: "HAS_TEX_WIREFRAME",
     layout.TEX_LIGHT_PATH: "HAS_TEX_LIGHT_PATH",
+    layout.TEX_VERTEX_COLOR: "HAS_TEX_VERTEX_COLOR",
 }
+VERTEX_COLORS_KEY = ("<vertex colors>", True)  # the corner colors' image (vertex_colors)
 # Blender's Light Path outputs (the exporter writes the socket's name, lower case) that pyrt
 # evaluates, and the others
 LIGHT_PATH_OUTPUTS = {
@@ -885,6 +892,26 @@ class TextureTable:
         self._append(layout.TEX_LIGHT_PATH, mode=LIGHT_PATH_OUTPUTS[output])
         return 1
 
+    def _vertex_colors(self, node: Node) -> int:
+        node.check_keys({"type"})  # the exporter writes no layer name: the mesh's one layer
+        if VERTEX_COLORS_KEY not in self.image_index:
+            self.image_index[VERTEX_COLORS_KEY] = len(self.images)
+            self.images.append(np.zeros((1, 1, 4), np.float32))  # flatten: set_vertex_colors
+        self._append(layout.TEX_VERTEX_COLOR, image=self.image_index[VERTEX_COLORS_KEY])
+        return 1
+
+    @property
+    def uses_vertex_colors(self) -> bool:
+        return VERTEX_COLORS_KEY in self.image_index
+
+    def set_vertex_colors(self, corner_colors: np.ndarray) -> None:
+        """The vertex colors node's image: (T, 3, 3) linear colors of every triangle's corners,
+        triangles in device order, as one row of 3 T texels (corner k of triangle t is texel
+        3 t + k; alpha 0)."""
+        image = np.zeros((1, max(3 * len(corner_colors), 1), 4), np.float32)
+        image[0, : 3 * len(corner_colors), :3] = corner_colors.reshape(-1, 3)
+        self.images[self.image_index[VERTEX_COLORS_KEY]] = image
+
     def _cie_table(self) -> int:
         """The CIE 1931 table of the wavelength nodes, as an image of 81 texels (x, y, z, 0)."""
         key = ("<CIE 1931 2 degree observer>", True)
@@ -1243,6 +1270,7 @@ _ARITY = {
     layout.TEX_WAVELENGTH: 1,
     layout.TEX_WIREFRAME: 1,
     layout.TEX_LIGHT_PATH: 0,
+    layout.TEX_VERTEX_COLOR: 0,
 }
 
 _PHASE2 = {
@@ -1264,6 +1292,7 @@ _PHASE2 = {
     "wavelength": TextureTable._wavelength,
     "wireframe": TextureTable._wireframe,
     "light path": TextureTable._light_path,
+    "vertex colors": TextureTable._vertex_colors,
 }
 
 

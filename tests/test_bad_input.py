@@ -176,9 +176,9 @@ CASES = [
     ),
     Case(
         "an exporter texture node pyrt does not evaluate yet",
-        edit(set_in(("materials", 0, "color"), {"type": "vertex colors"})),
+        edit(set_in(("materials", 0, "color"), {"type": "envmap"})),
         "materials[0].color.type",
-        "the 'vertex colors' texture node is not supported yet",
+        "the 'envmap' texture node is not supported yet",
     ),
     Case(
         "a light path output pyrt does not evaluate yet",
@@ -212,11 +212,11 @@ CASES = [
         edit(
             set_in(
                 ("materials", 0, "color"),
-                {"type": "mix", "factor": {"type": "vertex colors"}, "a": 0, "b": 1},
+                {"type": "mix", "factor": {"type": "envmap"}, "a": 0, "b": 1},
             )
         ),
         "materials[0].color.factor.type",
-        "the 'vertex colors' texture node is not supported yet",
+        "the 'envmap' texture node is not supported yet",
         cli=False,
     ),
     Case(
@@ -492,6 +492,30 @@ CASES = [
         "surfaces[1].filename",
         "line 2: v 1 one 0",
         {"word.obj": b"v 0 0 0\nv 1 one 0\nv 0 1 0\nf 1 2 3\n"},
+    ),
+    Case(
+        "an OBJ vertex of five values (neither x y z [w] nor x y z r g b)",
+        mesh("five.obj"),
+        "surfaces[1].filename",
+        "a vertex has 5 values (expected 3, 4 or 6: x y z [w], or x y z r g b) (line 2: v 1 0 0 "
+        "0.5 0.5)",
+        {"five.obj": b"v 0 0 0 1 0 0\nv 1 0 0 0.5 0.5\nv 0 1 0 0 0 1\nf 1 2 3\n"},
+    ),
+    Case(
+        "an unknown vertex colorspace",
+        edit(
+            lambda s: s["surfaces"].append(
+                {
+                    "type": "mesh",
+                    "filename": "ok.obj",
+                    "material": "white",
+                    "vertex colorspace": "aces",
+                }
+            )
+        ),
+        "surfaces[1].vertex colorspace",
+        "unknown vertex colorspace 'aces' (known: srgb, linear, raw)",
+        {"ok.obj": GOOD_OBJ.encode()},
     ),
     Case(
         "garbage mesh",

@@ -416,7 +416,7 @@ def test_utf16_and_legacy_encoded_objs_load(tmp_path):
 
 def test_vertex_colorspace_is_accepted_and_checked(tmp_path):
     obj, _ = flat_cube_obj()
-    obj = obj.replace("v 1 1 1", "v 1 1 1 0.5 0.2 0.1")  # a vertex color: ignored
+    obj = obj.replace("v 1 1 1", "v 1 1 1 0.5 0.2 0.1")  # a vertex color (the others: 0)
     scene = mesh_scene(tmp_path, obj, **{"vertex colorspace": "sRGB"})
     assert len(scene.meshes[0].indices) == 12
     with pytest.raises(SceneError) as err:
@@ -591,3 +591,19 @@ def test_read_obj_keeps_usemtl_names_lines_and_groups():
     obj = read_obj(text.encode())
     assert obj.material_names == ["a", "b"] and obj.material_lines == [5, 9]
     np.testing.assert_array_equal(obj.triangle_material, [-1, 0, -1, 1, 0])
+
+
+def test_vertex_colors_w_and_long_texture_coordinates():
+    """``v x y z r g b`` gives colors (vertices of 3 values among them: 0), ``v x y z w`` none
+    (w is ignored), and a uniform file with more values than read (``vt u v w``) still loads;
+    5 values on a ``v`` line is an error naming the line."""
+    colored = read_obj(b"v 0 0 0 1 0.5 0\nv 1 0 0\nv 0 1 0 0 0 0.25\nf 1 2 3\n")
+    np.testing.assert_array_equal(colored.colors, [[1, 0.5, 0], [0, 0, 0], [0, 0, 0.25]])
+    np.testing.assert_array_equal(colored.positions, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    weighted = read_obj(
+        b"v 0 0 0 1\nv 1 0 0 1\nv 0 1 0 1\nvt 0 0 0\nvt 1 0 0\nvt 0 1 0\nf 1/1 2/2 3/3\n"
+    )
+    assert weighted.colors is None
+    np.testing.assert_array_equal(weighted.uvs, [[0, 0], [1, 0], [0, 1]])
+    with pytest.raises(ValueError, match=r"a vertex has 5 values .*\(line 2: v 1 0 0 1 1\)"):
+        read_obj(b"v 0 0 0\nv 1 0 0 1 1\nv 0 1 0\nf 1 2 3\n")

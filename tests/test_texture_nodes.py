@@ -619,7 +619,7 @@ def test_loading_errors(tmp_path: Path, texture: dict, where: str, words: str) -
     assert "\n" not in message.strip()
 
 
-@pytest.mark.parametrize("kind", ["vertex colors"])
+@pytest.mark.parametrize("kind", ["envmap"])
 def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None:
     assert kind in NOT_YET_TYPES
     message = parse_error(textured_scene({"type": kind}), tmp_path)
@@ -627,7 +627,7 @@ def test_nodes_not_done_are_not_supported_yet(tmp_path: Path, kind: str) -> None
         f"materials[0].color.type: the '{kind}' texture node is not supported yet"
     )
     done = ("math", "white noise", "wave", "brick", "separate", "voronoi", "musgrave")
-    for name in (*done, "blackbody", "wavelength"):
+    for name in (*done, "blackbody", "wavelength", "vertex colors"):
         assert name not in NOT_YET_TYPES
 
 
@@ -1417,3 +1417,180 @@ CAMERA_SMALL = {
     "vertical fov": 30,
     "resolution": [4, 4],
 }
+
+
+# --- vertex colors ---------------------------------------------------------------------------
+# two triangles (A, B, C) and (A, C, D) of a quad in z = 0, counterclockwise, and a color per
+# corner (linear or as stored)
+VC_POSITIONS = np.array([[-0.8, -0.7, 0.0], [0.9, -0.5, 0.0], [0.7, 0.8, 0.0], [-0.6, 0.9, 0.0]])
+VC_COLORS = np.array([[0.9, 0.1, 0.2], [0.05, 0.8, 0.3], [0.2, 0.3, 1.0], [0.6, 0.6, 0.02]])
+VC_TRIANGLES = np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def vc_obj(colors: np.ndarray | None) -> str:
+    rows = [
+        "v " + " ".join(f"{x:.9g}" for x in (*p, *(() if colors is None else colors[i])))
+        for i, p in enumerate(VC_POSITIONS)
+    ]
+    return "\n".join([*rows, "f 1 2 3", "f 1 3 4", ""])
+
+
+def vc_ply(colors: np.ndarray, dtype: str) -> bytes:
+    """A binary little-endian PLY of the quad with red green blue of type ``dtype``."""
+    kind = {"uchar": "u1", "float": "<f4"}[dtype]
+    vertex = np.zeros(4, [("x", "<f4"), ("y", "<f4"), ("z", "<f4")] + [(c, kind) for c in "rgb"])
+    for a, name in enumerate("xyz"):
+        vertex[name] = VC_POSITIONS[:, a]
+    for a, name in enumerate("rgb"):
+        vertex[name] = colors[:, a]
+    face = np.zeros(2, [("n", "u1"), ("v", "<i4", 3)])
+    face["n"], face["v"] = 3, VC_TRIANGLES
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n"
+        "property float y\nproperty float z\n"
+        f"property {dtype} red\nproperty {dtype} green\nproperty {dtype} blue\n"
+        "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    return header.encode() + vertex.tobytes() + face.tobytes()
+
+
+def vc_scene(meshes: list[dict], texture: dict | None = None) -> dict:
+    material = {"type": "emission", "name": "vc", "color": texture or {"type": "vertex colors"}}
+    return {
+        "camera": CAMERA_SMALL,
+        "background": 0,
+        "materials": [material],
+        "surfaces": [{"type": "mesh", "material": "vc", **m} for m in meshes]
+        + [{"type": "quad", "size": 1, "material": "vc", "transform": {"translate": [3, 0, 0]}}],
+    }
+
+
+def eval_at_hits(scene: dict, directory: Path, xy: np.ndarray) -> np.ndarray:
+    """Material 0's color texture where rays straight down (-z) from z = 1 above the points
+    ``xy`` first hit (kernels/bvh.cl texture_eval_rays: surface_at, then the texture)."""
+    from tests.harness import harness
+
+    parsed = scene_from_dict(scene, directory)
+    flat = flatten(parsed)
+    h = harness(flat)
+    count = len(xy)
+    origins = np.column_stack([xy, np.ones(count)]).astype(np.float32)
+    dirs = np.tile(np.array([0, 0, -1], np.float32), (count, 1))
+    out, ob = h.output((count, 3))
+    root = int(parsed.materials[0].textures[layout.TEXTURED_COLOR])
+    h.run(
+        "texture_eval_rays",
+        count,
+        *h.scene_args,
+        np.int32(root),
+        h.buffer(origins),
+        h.buffer(dirs),
+        np.int32(count),
+        ob,
+    )
+    return h.read(out, ob)
+
+
+def vc_points(rng: np.random.Generator, per_triangle: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points inside each triangle (barycentrics at least 0.02 from every edge) and the closed
+    form weights of the quad's 4 corners at each (b0 c_i + b1 c_j + b2 c_k)."""
+    xy, weights = [], []
+    for tri in VC_TRIANGLES:
+        b = rng.dirichlet(np.ones(3), per_triangle * 2)
+        b = b[np.all(b > 0.02, axis=1)][:per_triangle]
+        xy.append(b @ VC_POSITIONS[tri, :2])
+        w = np.zeros((len(b), 4))
+        w[:, tri] = b
+        weights.append(w)
+    return np.concatenate(xy), np.concatenate(weights)
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1's decoding, written out (the test's own, not pyrt's)."""
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def test_vertex_colors_are_the_barycentric_interpolation(tmp_path: Path) -> None:
+    """The vertex colors node at points of a two-triangle mesh equals the closed form sum of
+    barycentric weight times corner color (within 2e-6, float32 barycentrics), from an OBJ
+    (``v x y z r g b``) and a binary PLY (uchar and float ``red green blue``); ``vertex
+    colorspace`` ``linear`` keeps the stored colors, ``srgb`` (the default, the exporter's)
+    decodes each vertex's color before the interpolation. A mesh without colors and an analytic
+    quad give 0, as Cycles does for a missing attribute; the quad and the plain mesh are in the
+    same scene as the colored one."""
+    rng = np.random.default_rng(7)
+    xy, weights = vc_points(rng, 200)
+    bytes_colors = np.round(VC_COLORS * 255)
+    (tmp_path / "colored.obj").write_text(vc_obj(VC_COLORS))
+    (tmp_path / "plain.obj").write_text(vc_obj(None))
+    (tmp_path / "u8.ply").write_bytes(vc_ply(bytes_colors, "uchar"))
+    (tmp_path / "f32.ply").write_bytes(vc_ply(VC_COLORS, "float"))
+    cases = [
+        ({"filename": "colored.obj", "vertex colorspace": "linear"}, VC_COLORS),
+        ({"filename": "colored.obj"}, srgb_to_linear(VC_COLORS)),
+        ({"filename": "colored.obj", "vertex colorspace": "sRGB"}, srgb_to_linear(VC_COLORS)),
+        ({"filename": "u8.ply", "vertex colorspace": "raw"}, bytes_colors / 255),
+        ({"filename": "u8.ply", "vertex colorspace": "srgb"}, srgb_to_linear(bytes_colors / 255)),
+        ({"filename": "f32.ply", "vertex colorspace": "linear"}, VC_COLORS.astype(np.float32)),
+    ]
+    plain = {"filename": "plain.obj", "transform": {"translate": [0, 3, 0]}}
+    for mesh, corner_colors in cases:
+        scene = vc_scene([mesh, plain])
+        got = eval_at_hits(scene, tmp_path, xy)
+        want = weights @ corner_colors
+        assert np.abs(got - want).max() <= 2e-6, (mesh, np.abs(got - want).max())
+        assert want.std(axis=0).min() > 0.05  # the colors vary over the points
+        elsewhere = eval_at_hits(scene, tmp_path, np.vstack([xy + [0, 3], xy + [3, 0]]))
+        assert np.all(elsewhere == 0.0), mesh
+
+
+def test_vertex_colors_only_where_used(tmp_path: Path) -> None:
+    """A scene without the node compiles none of its code and has no corner colors, even with
+    a colored mesh (a plain color, or another texture); one with it has 3 texels per
+    triangle."""
+    (tmp_path / "colored.obj").write_text(vc_obj(VC_COLORS))
+    mesh = {"filename": "colored.obj", "vertex colorspace": "linear"}
+    plain = flatten(scene_from_dict(vc_scene([mesh], texture=[0.5, 0.5, 0.5]), tmp_path))
+    assert "HAS_TEX_VERTEX_COLOR" not in plain.flags and "HAS_TEXTURES" not in plain.flags
+    other = flatten(scene_from_dict(vc_scene([mesh], texture=WORLD_CHECKER), tmp_path))
+    assert "HAS_TEX_VERTEX_COLOR" not in other.flags and len(other.texture_images) == 1
+    used = flatten(scene_from_dict(vc_scene([mesh]), tmp_path))
+    assert "HAS_TEX_VERTEX_COLOR" in used.flags
+    assert int(used.texture_images["width"][0]) == 3 * 2
+
+
+WORLD_CHECKER = {"type": "checker", "vector": WORLD}
+
+
+def test_vertex_colors_follow_the_bvh_order(tmp_path: Path) -> None:
+    """A 12 x 12 grid of quads (288 triangles, listed in shuffled order, random linear colors
+    per vertex), which flatten renumbers into BVH leaf order (checked: not the file's order):
+    at a random interior point of every triangle the node is the closed form of that
+    triangle's corners (within 2e-6)."""
+    rng = np.random.default_rng(3)
+    n = 12
+    grid = np.linspace(-1, 1, n + 1)
+    xs, ys = np.meshgrid(grid, grid)
+    positions = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    colors = rng.uniform(0, 1, (len(positions), 3))
+    i, j = np.meshgrid(np.arange(n), np.arange(n))
+    a = (j * (n + 1) + i).ravel()
+    triangles = np.concatenate(
+        [np.column_stack([a, a + 1, a + n + 2]), np.column_stack([a, a + n + 2, a + n + 1])]
+    )
+    triangles = triangles[rng.permutation(len(triangles))]
+    lines = [
+        f"v {p[0]:.9g} {p[1]:.9g} 0 {c[0]:.9g} {c[1]:.9g} {c[2]:.9g}"
+        for p, c in zip(positions, colors, strict=True)
+    ]
+    lines += [f"f {t[0] + 1} {t[1] + 1} {t[2] + 1}" for t in triangles]
+    (tmp_path / "grid.obj").write_text("\n".join(lines) + "\n")
+    scene = vc_scene([{"filename": "grid.obj", "vertex colorspace": "linear"}])
+    flat = flatten(scene_from_dict(scene, tmp_path))
+    assert not np.array_equal(flat.triangle_source, np.arange(len(triangles)))
+    b = rng.uniform(0.1, 1.0, (len(triangles), 3))
+    b /= b.sum(axis=1, keepdims=True)
+    xy = np.einsum("tk,tka->ta", b, positions[triangles][:, :, :2])
+    want = np.einsum("tk,tka->ta", b, colors[triangles])
+    got = eval_at_hits(scene, tmp_path, xy)
+    assert np.abs(got - want).max() <= 2e-6, np.abs(got - want).max()

@@ -595,7 +595,7 @@ def test_bad_textures(tmp_path: Path) -> None:
     unknown = textured_scene({"type": "plasma"})
     message = parse_error(unknown, tmp_path)
     assert "materials[0].color.type" in message and "unknown texture type 'plasma'" in message
-    for kind in ("vertex colors",):
+    for kind in ("envmap",):
         message = parse_error(textured_scene({"type": kind}), tmp_path)
         expected = f"materials[0].color.type: the '{kind}' texture node is not supported yet"
         assert message.endswith(expected)
