@@ -3,6 +3,7 @@ scene cache (issue 16).
 
     python benchmarks/bench_whole_process.py [--triangles 1310000] [--resolution 320x240]
             [--spp 32] [--bounces 8] [--repeats 3] [--baseline TREE] [--no-bytecode]
+    python benchmarks/bench_whole_process.py --scenes cornell_box,metals_spheres,bench_lights
 
 The scene: a displaced sphere of --triangles triangles (pyrt.meshgen, written as binary PLY by
 trimesh) over a diffuse floor under a quad light, path tracer with MIS. Each run is a fresh
@@ -13,6 +14,15 @@ process, timed from start to exit, both renderers on 2 threads, interleaved --re
   writes an EXR.
 pyrt's parts (scene load + build or cache read, kernel build, render) come from its summary
 line. The kernel cache is warm for every pyrt run (its cold build is measured elsewhere).
+
+--scenes A,B,...: instead, shipped scenes (``cornell_box``, ``metals_spheres``, ...) and
+"bench_lights" (benchmarks/bench_lights.py's sphere + spot light scene, written as JSON), each
+at --spp (their own resolution and bounces): ``pyrt render`` (warm kernel and scene caches, and
+--no-cache) against a Mitsuba process that builds the same scene with pyrt.compare, renders
+and writes an EXR. Mitsuba's time is the process's wall time less what its pyrt part took
+(importing pyrt, loading the JSON, building the dictionary: printed by the process), so
+Mitsuba is not charged for pyrt's loader; it does not parse a file of its own, which favours
+it a little.
 
 --baseline TREE: another pyrt source tree (e.g. ``git archive`` of an older commit) timed the
 same two ways in the same rounds, as the reference of a change; the times of this tree are
@@ -38,6 +48,7 @@ import tempfile
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
 LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 
 MITSUBA_SCRIPT = """
@@ -64,6 +75,22 @@ scene = mi.load_dict({
 image = mi.render(scene)
 mi.util.write_bitmap(folder + "/mitsuba.exr", image)
 """
+
+# Mitsuba renders a pyrt scene through pyrt.compare; the time its pyrt part takes (import,
+# JSON loading, the dictionary) is printed, to be taken off the process's wall time.
+MITSUBA_FROM_PYRT = """
+import sys, time
+import mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+start = time.perf_counter()
+from pyrt.compare import mitsuba_scene_dict
+from pyrt.scene import load_scene
+description = mitsuba_scene_dict(load_scene(sys.argv[1]), int(sys.argv[2]), 0)
+print(f"pyrt part {time.perf_counter() - start:.4f} s", file=sys.stderr)
+image = mi.render(mi.load_dict(description))
+mi.util.write_bitmap(sys.argv[3], image)
+"""
+PYRT_PART = re.compile(r"pyrt part ([\d.]+) s")
 
 
 def write_scene(folder: Path, triangles: int, width: int, height: int, spp: int, bounces: int):
@@ -116,55 +143,47 @@ def timed(command: list[str], env: dict, folder: Path) -> tuple[float, str]:
 PARTS = re.compile(r"in ([\d.]+) s: .* scene ([\d.]+) s( \(cached\))?; kernel build ([\d.]+) s")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--triangles", type=int, default=1_310_000)
-    parser.add_argument("--resolution", default="320x240")
-    parser.add_argument("--spp", type=int, default=32)
-    parser.add_argument("--bounces", type=int, default=8)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--baseline", help="another pyrt source tree, timed the same way")
-    parser.add_argument(
-        "--no-bytecode", action="store_true", help="keep the environment's bytecode settings"
-    )
-    args = parser.parse_args()
-    width, height = (int(v) for v in args.resolution.split("x"))
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
-        write_scene(folder, args.triangles, width, height, args.spp, args.bounces)
-        env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="2", DRJIT_NUM_THREADS="2", CI="1")
-        env.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
-        env["PYRT_CACHE_DIR"] = os.environ.get("PYRT_CACHE_DIR", str(Path.home() / ".cache/pyrt"))
-        if not args.no_bytecode:
-            env.pop("PYTHONDONTWRITEBYTECODE", None)
-            env["PYTHONPYCACHEPREFIX"] = str(folder / "bytecode")
-        scene = str(folder / "scene.json")
-        pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, "-o", str(folder / "p.exr")]
-        pyrt += ["--no-progress"]
-        mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
-        mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
-        trees = {"pyrt": env}
-        if args.baseline:
-            base = str(Path(args.baseline).resolve())
-            trees["baseline"] = dict(env, PYTHONPATH=base)
-        cases = []  # (name, command, environment)
-        for tree, tree_env in trees.items():
-            timed(pyrt, tree_env, folder)  # fills the kernel and scene caches (and the bytecode)
-            cases.append((f"{tree} --no-cache", pyrt + ["--no-cache"], tree_env))
-            cases.append((f"{tree} (warm scene cache)", pyrt, tree_env))
-        timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
-        cases.append(("mitsuba", mitsuba, env))
-        runs: dict[str, list[float]] = {name: [] for name, _, _ in cases}
-        parts: dict[str, list] = {name: [] for name, _, _ in cases if name != "mitsuba"}
-        for _ in range(args.repeats):
-            for name, command, case_env in cases:
-                seconds, err = timed(command, case_env, folder)
-                runs[name].append(seconds)
-                match = PARTS.search(err)
-                if name in parts and match:
-                    render, scene_s, _, build = (match.group(i) for i in range(1, 5))
-                    parts[name].append((float(scene_s), float(build), float(render)))
-    print(f"{args.triangles} triangles, {width}x{height}, {args.spp} spp, {args.bounces} bounces")
+def environment(folder: Path, keep_bytecode_settings: bool) -> dict:
+    """Both renderers on 2 threads; pyrt's caches where the user's are; bytecode in the run's
+    folder (see the module's docstring)."""
+    env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="2", DRJIT_NUM_THREADS="2", CI="1")
+    env.setdefault("DRJIT_LIBLLVM_PATH", LIBLLVM)
+    env["PYRT_CACHE_DIR"] = os.environ.get("PYRT_CACHE_DIR", str(Path.home() / ".cache/pyrt"))
+    if not keep_bytecode_settings:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(folder / "bytecode")
+    return env
+
+
+def pyrt_cases(command: list[str], trees: dict[str, dict], folder: Path) -> list[tuple]:
+    """--no-cache and warm scene cache runs of each tree, after an untimed run that fills the
+    kernel and scene caches (and the bytecode)."""
+    cases = []
+    for tree, tree_env in trees.items():
+        timed(command, tree_env, folder)
+        cases.append((f"{tree} --no-cache", command + ["--no-cache"], tree_env))
+        cases.append((f"{tree} (warm scene cache)", command, tree_env))
+    return cases
+
+
+def run_interleaved(cases: list[tuple], repeats: int, folder: Path):
+    """Every case once per round, --repeats rounds: wall times, pyrt's parts (scene, kernel
+    build, render) from its summary line, and Mitsuba's pyrt part where it prints one."""
+    runs: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    parts: dict[str, list] = {name: [] for name, _, _ in cases if name != "mitsuba"}
+    for _ in range(repeats):
+        for name, command, case_env in cases:
+            seconds, err = timed(command, case_env, folder)
+            pyrt_part = PYRT_PART.search(err) if name == "mitsuba" else None
+            runs[name].append(seconds - (float(pyrt_part.group(1)) if pyrt_part else 0.0))
+            match = PARTS.search(err)
+            if name in parts and match:
+                render, scene_s, _, build = (match.group(i) for i in range(1, 5))
+                parts[name].append((float(scene_s), float(build), float(render)))
+    return runs, parts
+
+
+def report(runs: dict, parts: dict, baseline: bool) -> None:
     mitsuba_time = statistics.median(runs["mitsuba"])
     for name, values in runs.items():
         median = statistics.median(values)
@@ -174,10 +193,72 @@ def main() -> None:
                 statistics.median(p[i] for p in parts[name]) for i in range(3)
             )
             text += f"  (scene {scene_s:.2f} s, kernel build {build:.2f} s, render {render:.2f} s)"
-        if args.baseline and name.startswith("pyrt"):
+        if baseline and name.startswith("pyrt"):
             reference = statistics.median(runs[name.replace("pyrt", "baseline", 1)])
             text += f"  baseline/this {reference / median:.2f}"
         print(text)
+
+
+def scene_file(name: str, folder: Path) -> Path:
+    """A shipped scene's file, or bench_lights's scene written into the run's folder."""
+    if name != "bench_lights":
+        return ROOT / "scenes" / f"{name}.json"
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import bench_lights
+
+    path = folder / "bench_lights.json"
+    data = bench_lights.base_scene(bench_lights.mitsuba_lights(), (320, 240))
+    path.write_text(json.dumps(data))
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--triangles", type=int, default=1_310_000)
+    parser.add_argument("--resolution", default="320x240")
+    parser.add_argument("--spp", type=int, default=32)
+    parser.add_argument("--bounces", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scenes", help="shipped scenes or bench_lights, instead of the mesh")
+    parser.add_argument("--baseline", help="another pyrt source tree, timed the same way")
+    parser.add_argument(
+        "--no-bytecode", action="store_true", help="keep the environment's bytecode settings"
+    )
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.resolution.split("x"))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        env = environment(folder, args.no_bytecode)
+        trees = {"pyrt": env}
+        if args.baseline:
+            trees["baseline"] = dict(env, PYTHONPATH=str(Path(args.baseline).resolve()))
+        output = ["-o", str(folder / "p.exr"), "--no-progress"]
+        if args.scenes:
+            (folder / "mitsuba_run.py").write_text(MITSUBA_FROM_PYRT)
+            for name in args.scenes.split(","):
+                scene = str(scene_file(name, folder))
+                pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, "--spp"]
+                pyrt += [str(args.spp), *output]
+                mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), scene]
+                mitsuba += [str(args.spp), str(folder / "mitsuba.exr")]
+                cases = pyrt_cases(pyrt, trees, folder)
+                timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
+                cases.append(("mitsuba", mitsuba, env))
+                runs, parts = run_interleaved(cases, args.repeats, folder)
+                print(f"{name}, {args.spp} spp (Mitsuba: less its pyrt part)")
+                report(runs, parts, bool(args.baseline))
+            return
+        write_scene(folder, args.triangles, width, height, args.spp, args.bounces)
+        scene = str(folder / "scene.json")
+        pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, *output]
+        mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
+        mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
+        cases = pyrt_cases(pyrt, trees, folder)
+        timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
+        cases.append(("mitsuba", mitsuba, env))
+        runs, parts = run_interleaved(cases, args.repeats, folder)
+    print(f"{args.triangles} triangles, {width}x{height}, {args.spp} spp, {args.bounces} bounces")
+    report(runs, parts, bool(args.baseline))
 
 
 if __name__ == "__main__":
