@@ -166,6 +166,15 @@ def pyrt_cases(command: list[str], trees: dict[str, dict], folder: Path) -> list
     return cases
 
 
+def against_mitsuba(pyrt: list[str], mitsuba: list[str], trees: dict, repeats: int, folder: Path):
+    """pyrt's cases for every tree and Mitsuba's, each warmed once (Dr.Jit's kernel cache too),
+    then timed interleaved."""
+    cases = pyrt_cases(pyrt, trees, folder)
+    timed(mitsuba, trees["pyrt"], folder)
+    cases.append(("mitsuba", mitsuba, trees["pyrt"]))
+    return run_interleaved(cases, repeats, folder)
+
+
 def run_interleaved(cases: list[tuple], repeats: int, folder: Path):
     """Every case once per round, --repeats rounds: wall times, pyrt's parts (scene, kernel
     build, render) from its summary line, and Mitsuba's pyrt part where it prints one."""
@@ -241,10 +250,7 @@ def main() -> None:
                 pyrt += [str(args.spp), *output]
                 mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), scene]
                 mitsuba += [str(args.spp), str(folder / "mitsuba.exr")]
-                cases = pyrt_cases(pyrt, trees, folder)
-                timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
-                cases.append(("mitsuba", mitsuba, env))
-                runs, parts = run_interleaved(cases, args.repeats, folder)
+                runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder)
                 print(f"{name}, {args.spp} spp (Mitsuba: less its pyrt part)")
                 report(runs, parts, bool(args.baseline))
             return
@@ -253,10 +259,7 @@ def main() -> None:
         pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, *output]
         mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
         mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
-        cases = pyrt_cases(pyrt, trees, folder)
-        timed(mitsuba, env, folder)  # Dr.Jit's kernel cache
-        cases.append(("mitsuba", mitsuba, env))
-        runs, parts = run_interleaved(cases, args.repeats, folder)
+        runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder)
     print(f"{args.triangles} triangles, {width}x{height}, {args.spp} spp, {args.bounces} bounces")
     report(runs, parts, bool(args.baseline))
 
