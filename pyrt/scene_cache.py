@@ -103,6 +103,7 @@ def _code_identity() -> bytes:
 # coarse the file system's clock (FAT's is 2 s). Hashing the 32 MB PLY of the 1.31M-triangle
 # scene took 0.05-0.08 s of every warm render.
 SETTLED_NS = 3_000_000_000
+MEMO_COUNT = 4096  # asset digests kept (about 250 bytes each); the oldest go first (evict)
 
 
 def _signature(status: os.stat_result) -> list[int]:
@@ -234,25 +235,36 @@ def _store(path: Path, head: bytes, parts: list) -> None:
         raise
 
 
-def evict(folder: Path, limit: int, keep: Path | None = None) -> list[Path]:
-    """Remove the least recently used entries until the folder holds at most ``limit`` bytes
-    (``keep`` stays, even alone over the limit); returns what was removed."""
-    entries = []
-    for path in folder.glob(f"*{SUFFIX}"):
+def _by_age(paths) -> list[tuple[float, int, Path]]:
+    """(mtime, size, path), oldest first, of the paths that still exist."""
+    found = []
+    for path in paths:
         try:
             status = path.stat()
-        except OSError:
+        except OSError:  # removed meanwhile (another process evicting)
             continue
-        entries.append((status.st_mtime, status.st_size, path))
+        found.append((status.st_mtime, status.st_size, path))
+    return sorted(found)
+
+
+def evict(folder: Path, limit: int, keep: Path | None = None) -> list[Path]:
+    """Remove the least recently used entries until the folder holds at most ``limit`` bytes
+    (``keep`` stays, even alone over the limit), and the oldest asset digests beyond
+    MEMO_COUNT (a lost one costs one more hash); returns what was removed."""
+    entries = _by_age(folder.glob(f"*{SUFFIX}"))
     total = sum(size for _, size, _ in entries)
     removed = []
-    for _, size, path in sorted(entries):
+    for _, size, path in entries:
         if total <= limit:
             break
         if path == keep:
             continue
         path.unlink(missing_ok=True)
         total -= size
+        removed.append(path)
+    memos = _by_age((folder / "assets").glob("*.json"))
+    for _, _, path in memos[: max(0, len(memos) - MEMO_COUNT)]:
+        path.unlink(missing_ok=True)
         removed.append(path)
     return removed
 

@@ -98,6 +98,19 @@ def test_least_recently_used_entries_go_over_the_limit(scene_path, tmp_path, mon
     assert total <= scene_cache.limit_bytes()
 
 
+def test_the_oldest_asset_digests_go_beyond_their_count(tmp_path, monkeypatch):
+    """The asset digest memos are bounded too: evict keeps the MEMO_COUNT newest."""
+    memos = tmp_path / "cache" / "assets"
+    memos.mkdir(parents=True)
+    for i in range(5):
+        (memos / f"{i}.json").write_text("{}")
+        os.utime(memos / f"{i}.json", (1000 + i, 1000 + i))
+    monkeypatch.setattr(scene_cache, "MEMO_COUNT", 3)
+    removed = scene_cache.evict(tmp_path / "cache", 1 << 30)
+    assert sorted(p.name for p in removed) == ["0.json", "1.json"]
+    assert sorted(p.name for p in memos.iterdir()) == ["2.json", "3.json", "4.json"]
+
+
 def test_loader_warnings_are_given_again_from_the_cache(tmp_path):
     (tmp_path / "tri.obj").write_text(TRIANGLES)
     path = tmp_path / "scene.json"
