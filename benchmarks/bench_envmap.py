@@ -14,6 +14,15 @@
         bench_adaptive.py mitsuba_curve), interleaved by spp; then each renderer's relMSE at the
         same times (log-log interpolation of its curve, bench_adaptive.py error_at_time) and
         their ratio
+    python benchmarks/bench_envmap.py breakdown [--max-bounces 1] [--spp 16] [--seeds 4]
+            [--reference-spp 512] [--sun-radius 1.5] [--integrators mis,nee,mats]
+        error per sample, strategy by strategy and region by region, in this process: relMSE
+        (as equal-time's) of both renderers at the same spp, the mean over --seeds, for pyrt's
+        "path tracer mis/nee/mats" against Mitsuba's ``path`` (mis) or, with max bounces 1,
+        ``direct`` with emitter_samples 1 and bsdf_samples 0 (nee) or 0 and 1 (mats); the
+        reference a pyrt mis render; the error split over the sky, the floor and each sphere
+        (Mitsuba's shape_index AOV; the pixels on an edge go in no region) and the part in the
+        top 1% of pixels
 
 SCENE: a diffuse floor and three spheres (diffuse, rough gold at roughness 0.3, rough copper at
 0.2) lit only by an equirectangular EXR that this script writes (ENV_SIZE, 2048x1024: a sky
@@ -192,9 +201,79 @@ def bench_equal_time(
         )
 
 
+def bench_breakdown(opts, res: tuple[int, int]) -> None:
+    import drjit as dr
+    import mitsuba as mi
+    from bench_adaptive import Reference
+
+    import pyrt
+    from pyrt.compare import mitsuba_scene_dict
+    from pyrt.jsonpath import Node
+    from pyrt.scene import parse_scene
+
+    global SUN_RADIUS
+    SUN_RADIUS = opts.sun_radius
+    mi.set_variant("llvm_ad_rgb")
+    dr.set_thread_count(2)
+    bounces, spp, seeds = opts.max_bounces, opts.spp, range(1, opts.seeds + 1)
+
+    def scene_of(kind: str):
+        s = json.loads(json.dumps(SCENE))
+        s["integrator"] = {"type": f"path tracer {kind}", "max bounces": bounces}
+        scene = parse_scene(Node(s, "<bench_envmap>"), directory)
+        scene.camera.width, scene.camera.height = res
+        return scene
+
+    names = ["sky", "floor", "clay", "gold", "copper"]
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="bench_envmap_") as tmp:
+        directory = Path(tmp)
+        write_map(directory)
+        reference = Reference(pyrt.Renderer(scene_of("mis")), opts.reference_spp)
+        aov = mitsuba_scene_dict(scene_of("mis"), 16, 0)
+        aov["integrator"] = {"type": "aov", "aovs": "si:shape_index"}
+        index = np.array(mi.render(mi.load_dict(aov), spp=16, seed=0))[..., -1]
+        region = np.where(np.abs(index - np.round(index)) < 1e-3, np.round(index), -1)
+
+        def errors(image):
+            e = (image.astype(np.float64) - reference.image) ** 2 / reference.denominator
+            e = (e - reference.noise).mean(axis=-1)
+            top = np.sort(e.ravel())[::-1][: e.size // 100].sum() / e.size
+            parts = [e[region == k].sum() / e.size for k in range(len(names))]
+            return np.array([e.mean(), top, *parts])
+
+        print(f"{res[0]}x{res[1]}, max bounces {bounces}, {spp} spp, mean of {len(seeds)} "
+              f"seeds, sun radius {SUN_RADIUS} degrees, reference {opts.reference_spp} spp "
+              f"(pyrt mis)", flush=True)  # fmt: skip
+        for kind in opts.integrators.split(","):
+            scene = scene_of(kind)
+            renderer = pyrt.Renderer(scene)
+            p = np.mean([errors(renderer.render(spp=spp, seed=s).image) for s in seeds], axis=0)
+            d = mitsuba_scene_dict(scene, spp, 0)
+            if kind != "mis":
+                if bounces != 1:
+                    print(f"  {kind}: Mitsuba's direct only matches max bounces 1")
+                    continue
+                light = 1 if kind == "nee" else 0
+                d["integrator"] = {"type": "direct", "emitter_samples": light,
+                                   "bsdf_samples": 1 - light}  # fmt: skip
+            loaded = mi.load_dict(d)
+            images = [np.array(mi.render(loaded, spp=spp, seed=s))[..., :3] for s in seeds]
+            m = np.mean([errors(im) for im in images], axis=0)
+            print(f"  {kind:4s} relMSE pyrt {p[0]:.5f}, Mitsuba {m[0]:.5f}, ratio "
+                  f"{p[0] / m[0]:.3f}; top 1% of pixels {p[1]:.5f} / {m[1]:.5f}")  # fmt: skip
+            for name, a, b in zip(names, p[2:], m[2:], strict=True):
+                print(
+                    f"       {name:7s} {a:.5f} / {b:.5f} ({a / b if b > 0 else float('nan'):.3f})"
+                )
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("which", nargs="?", choices=["rate", "equal-time"], default="rate")
+    parser.add_argument(
+        "which", nargs="?", choices=["rate", "equal-time", "breakdown"], default="rate"
+    )
     parser.add_argument("--spp", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--resolution", default="320x240")
@@ -202,6 +281,9 @@ def main() -> None:
     parser.add_argument("--reference-spp", type=int, default=2048)
     parser.add_argument("--spps", default=",".join(str(s) for s in SPPS))
     parser.add_argument("--seeds", type=int, default=3, help="equal-time: renders per point")
+    parser.add_argument("--max-bounces", type=int, default=1, help="breakdown")
+    parser.add_argument("--sun-radius", type=float, default=SUN_RADIUS, help="breakdown: degrees")
+    parser.add_argument("--integrators", default="mis,nee,mats", help="breakdown")
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     opts = parser.parse_args()
     res = tuple(int(v) for v in opts.resolution.lower().split("x"))
@@ -217,7 +299,9 @@ def main() -> None:
             make = lambda mi: mitsuba_scene_dict(scene, spp, seed)  # noqa: E731
             print(json.dumps(time_mitsuba(make, spp, seed, res, 2)))
         return
-    if opts.which == "rate":
+    if opts.which == "breakdown":
+        bench_breakdown(opts, res)
+    elif opts.which == "rate":
         bench_rate(opts.spp, opts.repeats, res, opts.seed)
     else:
         spps = [int(s) for s in opts.spps.split(",")]
