@@ -274,9 +274,11 @@ inline bool sample_sun_light(__global const Light* l, float2 u, LightSample* ls)
  * row. The record (light ENVMAP_LIGHT, after the suns): `material` is the image, `pad0` the
  * float offset of its data in the texel buffer, `radiance` the strength, `radius` 1 for
  * bilinear lookups (0: closest). The data (pyrt/envmap.py device_data): R's 3 rows (12 floats
- * with padding), the alias table of the rows (2 floats each: probability, alias), then row by
- * row each pixel's record (3 floats: the probability and alias of its row's alias table, and
- * its density over (u, v)). */
+ * with padding), then for closest lookups the alias table of the rows (2 floats each:
+ * probability, alias), then row by row each pixel's record (3 floats: the probability and
+ * alias of its row's alias table, and its density over (u, v)); for linear lookups the alias
+ * table of the H + 1 rows of cells between texel centres, each cell's record (probability,
+ * alias) row by row, then the density at each texel centre (W H floats), bilinear between. */
 
 inline __global const float* envmap_data(const SceneData* scene, __global const Light* l) {
     return (__global const float*)scene->texels + l->pad0;
@@ -326,13 +328,52 @@ inline float2 envmap_uv(float3 d) {
  * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d): the
  * pixel's density over (u, v), and dOmega = 2 pi^2 sin(theta) du dv with sin(theta) =
  * |(d.x, d.y)|. */
+/* Linear lookups: the density over (u, v) is bilinear between the texel centres (the lookup's
+ * own interpolation of luminance x sin(theta) at the texel rows), stored after the alias
+ * tables of the H + 1 rows of cells and their W cells each (pyrt/envmap.py device_data). */
+inline __global const float* envmap_vertices(const SceneData* scene, __global const Light* l,
+                                             int w, int h) {
+    return envmap_rows(scene, l) + 2 * (h + 1) + 2 * w * (h + 1);
+}
+
+/* The bilinear density in cell (c, r) (columns c and c + 1 mod w, rows r - 1 and r clamped) at
+ * (s, t) in [0, 1]^2. */
+inline float envmap_bilinear(__global const float* f, int w, int h, int c, int r, float s,
+                             float t) {
+    int c1 = c + 1 == w ? 0 : c + 1;
+    int rb = max(r - 1, 0), rt = min(r, h - 1);
+    float bottom = mix(f[rb * w + c], f[rb * w + c1], s);
+    float top = mix(f[rt * w + c], f[rt * w + c1], s);
+    return mix(bottom, top, t);
+}
+
 inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, float3 d, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
     int w = img->width, h = img->height;
-    int i = min((int)(uv.x * (float)w), w - 1), j = min((int)(uv.y * (float)h), h - 1);
-    float p = envmap_pixel(scene, l, w, h, i, j)[2];
+    float p;
+    if (l->radius != 0.0f) {
+        float x = uv.x * (float)w - 0.5f, y = uv.y * (float)h - 0.5f;
+        float fx = floor(x), fy = floor(y);
+        int c = (int)fx, r = (int)fy + 1;
+        float s = x - fx, t = y - fy;
+        if (c < 0) c += w;
+        c = min(c, w - 1);
+        r = clamp(r, 0, h);
+        p = envmap_bilinear(envmap_vertices(scene, l, w, h), w, h, c, r, s, t);
+    } else {
+        int i = min((int)(uv.x * (float)w), w - 1), j = min((int)(uv.y * (float)h), h - 1);
+        p = envmap_pixel(scene, l, w, h, i, j)[2];
+    }
     float sin_theta = sqrt(d.x * d.x + d.y * d.y); /* d is a unit vector: no overflow */
     return sin_theta > 0.0f ? p / (2.0f * M_PI_F * M_PI_F * sin_theta) : 0.0f;
+}
+
+/* t in [0, 1] with density (1 - t) a + t b (a, b >= 0) from the uniform x: the inverse of its
+ * CDF, in the form without cancellation. */
+inline float linear_sample(float a, float b, float x) {
+    if (!(a + b > 0.0f)) return x;
+    float t = x * (a + b) / (a + sqrt(fmax(a * a + (b * b - a * a) * x, 0.0f)));
+    return clamp(t, 0.0f, 1.0f);
 }
 
 /* Cell k of n of an alias table (record: probability, alias) drawn with the uniform x: the
@@ -373,18 +414,38 @@ inline float cell_position(int k, float f, int n) {
 }
 
 /* Sample a direction: a row j by the rows' alias table with u.x, a column i by row j's with u.y,
- * what is left of each draw placing (u, v) uniformly in the pixel; then phi = pi (1 - 2 u),
+ * what is left of each draw placing (u, v) uniformly in the pixel (closest) or by the cell's
+ * bilinear density (linear: linear_sample in v, then in u given v); then phi = pi (1 - 2 u),
  * theta = pi (1 - v): the map direction m, the scene's R^T m. */
 inline bool sample_envmap(const SceneData* scene, __global const Light* l, float2 u,
                           LightSample* ls) {
     __global const TextureImage* img = &scene->texture_images[l->material];
     int w = img->width, h = img->height;
     float dv = u.x, du = u.y;
-    int j = alias_draw(envmap_rows(scene, l), 2, h, &dv);
-    int i = alias_draw(envmap_pixel(scene, l, w, h, 0, j), 3, w, &du);
-    float p = envmap_pixel(scene, l, w, h, i, j)[2];
+    float p;
+    float2 uv;
+    if (l->radius != 0.0f) { /* a cell row, a cell, then (s, t) by the cell's bilinear density */
+        __global const float* rows = envmap_rows(scene, l);
+        int r = alias_draw(rows, 2, h + 1, &dv);
+        int c = alias_draw(rows + 2 * (h + 1) + 2 * w * r, 2, w, &du);
+        __global const float* f = envmap_vertices(scene, l, w, h);
+        int c1 = c + 1 == w ? 0 : c + 1;
+        int rb = max(r - 1, 0), rt = min(r, h - 1);
+        float f00 = f[rb * w + c], f10 = f[rb * w + c1], f01 = f[rt * w + c], f11 = f[rt * w + c1];
+        float t = linear_sample(f00 + f10, f01 + f11, dv);
+        float s = linear_sample(mix(f00, f01, t), mix(f10, f11, t), du);
+        p = mix(mix(f00, f10, s), mix(f01, f11, s), t);
+        float v0 = r == 0 ? 0.0f : ((float)r - 0.5f) / (float)h;
+        float v1 = r == h ? 1.0f : ((float)r + 0.5f) / (float)h;
+        float uu = ((float)c + 0.5f + s) / (float)w;
+        uv = (float2)(uu >= 1.0f ? uu - 1.0f : uu, mix(v0, v1, t));
+    } else {
+        int j = alias_draw(envmap_rows(scene, l), 2, h, &dv);
+        int i = alias_draw(envmap_pixel(scene, l, w, h, 0, j), 3, w, &du);
+        p = envmap_pixel(scene, l, w, h, i, j)[2];
+        uv = (float2)(cell_position(i, du, w), cell_position(j, dv, h));
+    }
     if (!(p > 0.0f)) return false;
-    float2 uv = (float2)(cell_position(i, du, w), cell_position(j, dv, h));
     float phi = M_PI_F * (1.0f - 2.0f * uv.x), theta = M_PI_F * (1.0f - uv.y);
     float sin_theta = sin(theta);
     if (!(sin_theta > 0.0f)) return false;

@@ -26,21 +26,22 @@ Mapping node (``{"type": "mapping", "transform": 4x4, "vector type": t, "vector"
 turns the world: pyrt takes its linear part R (pyrt/scene.py envmap_rotation; rotations only,
 which keep importance sampling exact) and looks the map up along R d.
 
-Sampling: a piecewise-constant 2D distribution over the pixels with weight f(i, j) = luminance
-x sin(theta_j) (theta_j at the centre of row j: the solid angle of a pixel is (2 pi / W) (pi /
-H) sin(theta)), where the luminance under linear interpolation is the mean of the bilinear
-radiance over the pixel: the pixel and its neighbours weighted 3/4 and 1/8 along each axis (the
-filtered radiance reaches half a pixel into each neighbour, and every weight is positive, so f
-is not 0 where the radiance is not), the pixel alone under closest. (The largest of the 3x3
-neighbours, before, gave the ring of pixels around a small sun the sun's weight, and the
-samples there found sky.) A row is picked in proportion to its sum of f by Walker's alias table
-over the rows (pyrt/lights.py alias_table), a column by the row's alias table over its pixels,
-each with one uniform (its cell from the integer part of u n, the alias coin and the position
-within the pixel from what is left): two table reads where a binary search over the CDFs read
-about 20, most of them cache misses in a map of a few K pixels across (benchmarks/README.md
-"Environment map against Mitsuba 3"); within the pixel (u, v) is uniform. pdf over (u, v): p(i,
-j) W H with p(i, j) = f(i, j) / sum f, stored with the pixel's alias record; over directions:
-p(u, v) / (2 pi^2 sin theta).
+Sampling: f(i, j) = luminance x sin(theta_j) at texel (i, j) (theta_j at the centre of row j:
+the solid angle of a pixel is (2 pi / W) (pi / H) sin(theta)). Under closest lookups the density
+over (u, v) is f(i, j) / sum f x W H, constant over pixel (i, j): exact for the radiance, which
+is constant there too. Under linear lookups it is the bilinear interpolation of f between the
+texel centres (bilinear_cells, bilinear_pdf): the lookup's own interpolation, so the radiance
+over the density stays nearly constant across a small sun's rim, where a density constant per
+pixel (before) made it swing by the sun's ratio to the sky within one pixel (the excess
+equal-spp error against Mitsuba's bilinear warp, benchmarks/README.md "Where the error per
+sample goes"). The cells: W across (the last wraps), H - 1 rows between texel rows and a half
+row at each pole, constant in v there as the clamped lookups are. A row (of pixels or cells) is
+picked in proportion to its mass by Walker's alias table over the rows (pyrt/lights.py
+alias_table), a pixel or cell by the row's alias table, each with one uniform (its cell from the
+integer part of u n, the alias coin and what is left from the rest): two table reads where a
+binary search over the CDFs read about 20; within a pixel (u, v) is uniform, within a cell it
+inverts the cell's bilinear density in closed form (linear in v, then linear in u given v).
+Over directions: p(u, v) / (2 pi^2 sin theta).
 
 Power for light selection: pi x mean radiance luminance over the sphere x the area of the
 scene's bounding sphere (4 pi r^2): what a uniform environment of that luminance sends into the
@@ -91,34 +92,60 @@ def uv_to_direction(uv: np.ndarray) -> np.ndarray:
 
 
 def sampling_weights(rgb: np.ndarray, linear: bool) -> np.ndarray:
-    """f(i, j) of the distribution for an (H, W, 3+) image stored bottom row first."""
+    """f(i, j) of the distribution for an (H, W, 3+) image stored bottom row first: luminance x
+    sin(theta_j) at texel (i, j) (theta_j at row j's centre). Closest lookups: the constant
+    density of pixel (i, j). Linear lookups: the value at texel centre (i, j) of a
+    piecewise-bilinear density over the cells between texel centres (bilinear_pdf)."""
     lum = np.maximum(np.asarray(rgb, dtype=np.float64)[..., :3] @ LUMINANCE, 0.0)
-    if linear:
-        # the bilinear radiance's mean over each pixel, [1/8, 3/4, 1/8] along each axis:
-        # wrapped in u, clamped in v (as the lookups)
-        rows = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
-        lum = 0.125 * (rows[:-2] + rows[2:]) + 0.75 * rows[1:-1]
-        cols = np.pad(lum, ((0, 0), (1, 1)), mode="wrap")
-        lum = 0.125 * (cols[:, :-2] + cols[:, 2:]) + 0.75 * cols[:, 1:-1]
     h = lum.shape[0]
     theta = math.pi * (1.0 - (np.arange(h) + 0.5) / h)  # row j's centre, j = 0 at the bottom
     return lum * np.sin(theta)[:, None]
 
 
+def bilinear_cells(f: np.ndarray) -> np.ndarray:
+    """The masses over (u, v) of the H + 1 rows x W cells of the bilinear density of vertex
+    values f (H, W): cell (r, c) spans u in [(c + 1/2) / W, (c + 3/2) / W] (the last wraps) and
+    v between the centres of rows r - 1 and r (r = 0 and H: the half rows at the poles, where
+    the clamped lookups are constant in v)."""
+    h, w = f.shape
+    below = np.concatenate([f[:1], f])  # row r - 1 (clamped)
+    above = np.concatenate([f, f[-1:]])  # row r (clamped)
+    corners = below + np.roll(below, -1, axis=1) + above + np.roll(above, -1, axis=1)
+    heights = np.full(h + 1, 1.0 / h)
+    heights[0] = heights[-1] = 0.5 / h
+    return corners / 4.0 * heights[:, None] / w
+
+
 ROTATION_FLOATS = 12  # the rotation's 3 rows, padded to whole float4s
 
 
-def device_data(weights: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray:
+def device_data(
+    weights: np.ndarray, rotation: np.ndarray | None = None, linear: bool = False
+) -> np.ndarray:
     """What kernels/lights.cl reads at the envmap's offset, float32: the rotation R (3 rows, in
-    ROTATION_FLOATS), the alias table of the rows (H records: probability, alias row), then row
-    by row each pixel's record (W H records: the probability and alias column of the row's
-    alias table, and the pixel's density p(u, v) = f / sum f x W H). Indices are stored as
-    floats (exact below 2^24)."""
+    ROTATION_FLOATS), then for closest lookups the alias table of the rows (H records:
+    probability, alias row) and row by row each pixel's record (W H records: the probability
+    and alias column of the row's alias table, and the pixel's density p(u, v) = f / sum f x W
+    H); for linear lookups the alias table of the H + 1 rows of cells (bilinear_cells), row by
+    row each cell's record (probability, alias column), then the vertex values f / Z (H x W,
+    Z the cells' total mass: the density at each texel centre). Indices are stored as floats
+    (exact below 2^24)."""
     f = np.asarray(weights, dtype=np.float64)
     h, w = f.shape
-    total = f.sum()
     head = np.zeros(ROTATION_FLOATS)
     head[:9] = (np.eye(3) if rotation is None else np.asarray(rotation)).ravel()
+    if linear:
+        mass = bilinear_cells(f)
+        total = mass.sum()
+        row_prob, row_alias, _ = alias_table(mass.sum(axis=1))
+        cells = np.zeros((h + 1, w, 2))
+        for r in range(h + 1):
+            cells[r, :, 0], cells[r, :, 1], _ = alias_table(mass[r])
+        vertices = f / total if total > 0 else np.zeros_like(f)
+        rows = np.stack([row_prob, row_alias], axis=1)
+        parts = [head, rows.ravel(), cells.ravel(), vertices.ravel()]
+        return np.concatenate(parts).astype(np.float32)
+    total = f.sum()
     row_prob, row_alias, _ = alias_table(f.sum(axis=1))
     pixels = np.zeros((h, w, 3))
     for j in range(h):
@@ -129,7 +156,27 @@ def device_data(weights: np.ndarray, rotation: np.ndarray | None = None) -> np.n
     return np.concatenate([head, rows.ravel(), pixels.ravel()]).astype(np.float32)
 
 
-def pdf_of_directions(weights: np.ndarray, d: np.ndarray, rotation=None) -> np.ndarray:
+def bilinear_pdf(weights: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """The density over (u, v) of linear lookups' distribution at uv (..., 2)."""
+    f = np.asarray(weights, dtype=np.float64)
+    h, w = f.shape
+    total = bilinear_cells(f).sum()
+    x = uv[..., 0] * w - 0.5
+    c0 = np.floor(x).astype(int)
+    s = x - c0
+    c0, c1 = c0 % w, (c0 + 1) % w
+    y = np.clip(uv[..., 1], 0.0, 1.0) * h - 0.5
+    r0 = np.floor(y).astype(int)
+    t = y - r0
+    r0, r1 = np.clip(r0, 0, h - 1), np.clip(r0 + 1, 0, h - 1)
+    bottom = (1 - s) * f[r0, c0] + s * f[r0, c1]
+    top = (1 - s) * f[r1, c0] + s * f[r1, c1]
+    return ((1 - t) * bottom + t * top) / total
+
+
+def pdf_of_directions(
+    weights: np.ndarray, d: np.ndarray, rotation=None, linear: bool = False
+) -> np.ndarray:
     """The solid-angle pdf with which the distribution of `weights` samples directions d (the
     numpy reference of kernels/lights.cl envmap_pdf, without the light's selection pmf)."""
     f = np.asarray(weights, dtype=np.float64)
@@ -139,11 +186,14 @@ def pdf_of_directions(weights: np.ndarray, d: np.ndarray, rotation=None) -> np.n
     if rotation is not None:
         d = d @ np.asarray(rotation).T  # the map's direction
     uv = direction_to_uv(d)
-    i = np.clip((uv[..., 0] % 1.0 * w).astype(int), 0, w - 1)
-    j = np.clip((uv[..., 1] * h).astype(int), 0, h - 1)
     cos_theta = d[..., 2] / np.linalg.norm(d, axis=-1)
     sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta**2))
-    p_uv = f[j, i] / total * w * h
+    if linear:
+        p_uv = bilinear_pdf(f, uv)
+    else:
+        i = np.clip((uv[..., 0] % 1.0 * w).astype(int), 0, w - 1)
+        j = np.clip((uv[..., 1] * h).astype(int), 0, h - 1)
+        p_uv = f[j, i] / total * w * h
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(sin_theta > 0, p_uv / (2.0 * math.pi**2 * sin_theta), 0.0)
 

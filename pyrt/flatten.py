@@ -496,9 +496,8 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     packed_images = None  # (the image table, the texel buffer): pyrt/texels.py
     if scene.envmap is not None:
         image = scene.textures.images[scene.envmap.image]
-        envmap_data = device_data(
-            sampling_weights(image, scene.envmap.linear), scene.envmap.rotation
-        )
+        linear = scene.envmap.linear
+        envmap_data = device_data(sampling_weights(image, linear), scene.envmap.rotation, linear)
         envmap_data = np.pad(envmap_data, (0, -len(envmap_data) % 4))  # whole float4s
         packed_images = scene.textures.image_records(compact_texels)
         texel_words = len(packed_images[1])

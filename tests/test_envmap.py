@@ -14,7 +14,13 @@ import pytest
 from chi2 import assert_points_follow_pdf
 
 import pyrt
-from pyrt.envmap import direction_to_uv, pdf_of_directions, sampling_weights, uv_to_direction
+from pyrt.envmap import (
+    bilinear_pdf,
+    direction_to_uv,
+    pdf_of_directions,
+    sampling_weights,
+    uv_to_direction,
+)
 from pyrt.errors import SceneError
 from pyrt.flatten import flatten
 from pyrt.image_io import write_exr
@@ -118,7 +124,8 @@ def test_sampling_chi2_and_pdf(tmp_path: Path, interpolation: str) -> None:
         env_scene(name, interpolation=interpolation, strength=2.0), tmp_path
     )
     h = harness.harness(scene)
-    weights = sampling_weights(img[::-1], interpolation == "linear")  # bottom row first
+    linear = interpolation == "linear"
+    weights = sampling_weights(img[::-1], linear)  # bottom row first
     u = np.random.default_rng(11).random((200_000, 4), dtype=np.float32)
     wi, li, pdf = sample(h, u)
     ok = pdf > 0
@@ -127,18 +134,23 @@ def test_sampling_chi2_and_pdf(tmp_path: Path, interpolation: str) -> None:
     p_cells = weights / weights.sum() * weights.size  # the density over (u, v), per pixel
 
     def density(p: np.ndarray) -> np.ndarray:
+        if linear:  # bilinear between texel centres: exact at the sub-bins' midpoints
+            return bilinear_pdf(weights, p)
         i = np.clip((p[..., 0] * 40).astype(int), 0, 39)
         j = np.clip((p[..., 1] * 20).astype(int), 0, 19)
         return p_cells[j, i]
 
-    assert_points_follow_pdf(uv, density, "square", 2, bins=(40, 20), sub=2, what="envmap")
+    # bins with edges at the pixels' edges and (linear) at the texel centres, where the
+    # bilinear density has its kinks
+    bins = (80, 40) if linear else (40, 20)
+    assert_points_follow_pdf(uv, density, "square", 2, bins=bins, sub=2, what="envmap")
     # the pdf sampling returns, the pdf escaping rays get, and numpy's agree, away from pixel
     # edges: a float32 direction within rounding (1e-5 of a pixel) of one may read either
     # pixel's pdf (the CDF sampler met one at seeds 17 and 18 of u, the alias sampler at 11)
     cells = direction_to_uv(wi) * [40, 20]
     clear = ok & np.all(np.abs(cells - np.round(cells)) > 1e-5, axis=1)
     assert clear.mean() > 0.999
-    reference = pdf_of_directions(weights, wi[clear])
+    reference = pdf_of_directions(weights, wi[clear], linear=linear)
     np.testing.assert_allclose(pdf[clear], reference, rtol=2e-3)
     radiance, pdf_eval = evaluate(h, wi[clear][:2000])
     np.testing.assert_allclose(pdf_eval, reference[:2000], rtol=2e-3)
@@ -163,26 +175,34 @@ def test_pdf_integrates_to_one(tmp_path: Path) -> None:
     assert abs(integral - 1.0) < 2e-3, integral
 
 
-def test_linear_weights_are_the_pixel_means_of_the_bilinear_radiance(tmp_path: Path) -> None:
-    """Under linear lookups a pixel's weight is the mean luminance of the radiance the kernel
-    looks up over it (midpoints of 4 x 4 sub-cells: exact for the bilinear pieces) times
-    sin(theta) at its centre: not the largest of its 3x3 neighbours, which gave the ring
-    around a small sun the sun's weight."""
+def test_linear_density_follows_the_bilinear_radiance(tmp_path: Path) -> None:
+    """Under linear lookups the density over (u, v) is the bilinear interpolation, between texel
+    centres, of luminance x sin(theta) at the texels, so along a texel row the radiance over the
+    density is one constant, across a one-pixel sun's rim too (a density constant per pixel,
+    before, made it swing by the sun's ratio to the sky within a pixel)."""
     from pyrt.envmap import LUMINANCE
 
     img = random_map(np.random.default_rng(9), 8, 16)
-    img[4, 7] = 500.0  # a one-pixel sun
+    img[4, 7] = 500.0  # a one-pixel sun (row 3 from the bottom)
     name = write_map(tmp_path / "m.exr", img)
     h = harness.harness(harness.scene_from_dict(env_scene(name), tmp_path))
-    sub = 4
-    uu, vv = np.meshgrid(
-        (np.arange(16 * sub) + 0.5) / (16 * sub), (np.arange(8 * sub) + 0.5) / (8 * sub)
-    )
-    radiance, _ = evaluate(h, uv_to_direction(np.stack([uu.ravel(), vv.ravel()], axis=1)))
-    lum = (radiance.astype(np.float64) @ LUMINANCE).reshape(8, sub, 16, sub).mean(axis=(1, 3))
-    theta = math.pi * (1.0 - (np.arange(8) + 0.5) / 8)  # rows bottom first, as vv
-    want = lum * np.sin(theta)[:, None]
-    np.testing.assert_allclose(sampling_weights(img[::-1], True), want, rtol=1e-4, atol=1e-6)
+    sub = 8
+    u = (np.arange(16 * sub) + 0.5) / (16 * sub)
+    for j in (0, 3, 4, 7):  # texel rows, bottom first, the sun's among them
+        v = (j + 0.5) / 8
+        uv = np.stack([u, np.full_like(u, v)], axis=1)
+        radiance, pdf = evaluate(h, uv_to_direction(uv))
+        sin_theta = math.sin(math.pi * (1.0 - v))
+        p_uv = pdf.astype(np.float64) * 2 * math.pi**2 * sin_theta
+        ratio = (radiance.astype(np.float64) @ LUMINANCE) / p_uv
+        np.testing.assert_allclose(ratio, ratio.mean(), rtol=2e-3)
+        weights = sampling_weights(img[::-1], True)
+        np.testing.assert_allclose(p_uv, bilinear_pdf(weights, uv), rtol=2e-3)
+    # between rows the density is bilinear too: numpy's of the texel values
+    uv = np.random.default_rng(3).random((4000, 2))
+    _, pdf = evaluate(h, uv_to_direction(uv))
+    want = pdf_of_directions(sampling_weights(img[::-1], True), uv_to_direction(uv), linear=True)
+    np.testing.assert_allclose(pdf, want, rtol=2e-3)
 
 
 # --- renders --------------------------------------------------------------------------------
