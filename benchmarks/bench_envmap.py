@@ -121,14 +121,6 @@ def load(directory: Path, resolution: tuple[int, int]):
     return scene
 
 
-def summary(name: str, runs: list[dict]) -> tuple[float, float]:
-    rates = [r["samples_per_second"] for r in runs]
-    best, median = max(rates), statistics.median(rates)
-    spread = ", ".join(f"{r / 1e6:.3f}" for r in rates)
-    print(f"  {name:8s} best {best / 1e6:.3f}, median {median / 1e6:.3f} Msamples/s ({spread})")
-    return best, median
-
-
 def bench_rate(spp: int, repeats: int, res: tuple[int, int], seed: int) -> None:
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
     runs: dict[str, list[dict]] = {"pyrt": [], "mitsuba": []}
@@ -143,8 +135,8 @@ def bench_rate(spp: int, repeats: int, res: tuple[int, int], seed: int) -> None:
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"scene: envmap-lit spheres at {res[0]}x{res[1]}, {spp} spp, {repeats} repeats")
     print(f"device: {runs['pyrt'][0]['device']}; Mitsuba {runs['mitsuba'][0]['mitsuba']}")
-    pyrt_best, pyrt_median = summary("pyrt", runs["pyrt"])
-    mi_best, mi_median = summary("mitsuba", runs["mitsuba"])
+    pyrt_best, pyrt_median = workers.summary("pyrt", runs["pyrt"])
+    mi_best, mi_median = workers.summary("mitsuba", runs["mitsuba"])
     p = np.mean([r["image_mean"] for r in runs["pyrt"]], axis=0)
     m = np.mean([r["image_mean"] for r in runs["mitsuba"]], axis=0)
     diff = ", ".join(f"{d:+.2%}" for d in (p - m) / m)

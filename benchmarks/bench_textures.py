@@ -257,14 +257,6 @@ def run_worker(args: list[str], env: dict[str, str]) -> dict:
     return workers.run_worker(__file__, args, env)
 
 
-def summary(name: str, runs: list[dict]) -> tuple[float, float]:
-    rates = [r["samples_per_second"] for r in runs]
-    best, median = max(rates), statistics.median(rates)
-    spread = ", ".join(f"{r / 1e6:.3f}" for r in rates)
-    print(f"  {name:8s} best {best / 1e6:.3f}, median {median / 1e6:.3f} Msamples/s ({spread})")
-    return best, median
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--spp", type=int, default=32)
@@ -313,7 +305,7 @@ def main() -> None:
     for variant in ("textured", "plain"):
         print(f"{variant}:")
         for renderer in ("pyrt", "mitsuba"):
-            rates[(renderer, variant)] = summary(renderer, runs[(renderer, variant)])
+            rates[(renderer, variant)] = workers.summary(renderer, runs[(renderer, variant)])
         p = np.mean([r["image_mean"] for r in runs[("pyrt", variant)]], axis=0)
         m = np.mean([r["image_mean"] for r in runs[("mitsuba", variant)]], axis=0)
         diff = (p - m) / m

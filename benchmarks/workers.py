@@ -6,12 +6,14 @@ left out) and prints one JSON line that the parent reads back.
     run_worker(script, args, env): run ``script --worker args...`` and return its JSON
     time_pyrt(scene): pyrt's render of a loaded scene (POCL_MAX_PTHREAD_COUNT sets threads)
     time_mitsuba(make_dict, spp, seed, resolution, threads): Mitsuba 3 llvm_ad_rgb
+    summary(name, runs): print a renderer's best and median rates; returns (best, median)
 """
 
 from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -126,3 +128,11 @@ def compare_main(
             f"{name:8s} 2 threads: {rate / 1e6:.2f} Msamples/s (runs: {spread}); image mean {mean}"
         )
     print(f"ratio pyrt / Mitsuba: {pyrt_rate / mitsuba_rate:.2f}")
+
+
+def summary(name: str, runs: list[dict]) -> tuple[float, float]:
+    rates = [r["samples_per_second"] for r in runs]
+    best, median = max(rates), statistics.median(rates)
+    spread = ", ".join(f"{r / 1e6:.3f}" for r in rates)
+    print(f"  {name:8s} best {best / 1e6:.3f}, median {median / 1e6:.3f} Msamples/s ({spread})")
+    return best, median
