@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -68,10 +67,11 @@ def read_exr(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # colour warns about optional plotting dependencies
-        import colour
-    return np.asarray(colour.cctf_encoding(np.clip(linear, 0.0, 1.0), function="sRGB"))
+    """The sRGB encoding (IEC 61966-2-1) of linear values clipped to [0, 1], in float64: the
+    same numbers as colour-science's cctf_encoding(function="sRGB") (tests/test_image_io.py),
+    without importing colour, which took 1.1-1.7 s of every PNG write."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, x * 12.92, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> None:
