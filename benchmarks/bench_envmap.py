@@ -11,9 +11,10 @@
         --reference-spp (minus the reference's own variance of the mean, bench_adaptive.py
         Reference) of both renderers at each of --spps, the mean over --seeds renders of each
         (fireflies make one render's relMSE jump; Mitsuba's render time after its JIT,
-        bench_adaptive.py mitsuba_curve), interleaved by spp; then each renderer's relMSE at the
-        same times (log-log interpolation of its curve, bench_adaptive.py error_at_time) and
-        their ratio
+        bench_adaptive.py mitsuba_curve), seeds of its own at each spp, interleaved by spp, and
+        the equal-spp ratio with its standard error from the per-seed values; then each
+        renderer's relMSE at the same times (log-log interpolation of its curve,
+        bench_adaptive.py error_at_time) and their ratio
     python benchmarks/bench_envmap.py breakdown [--max-bounces 1] [--spp 16] [--seeds 4]
             [--reference-spp 512] [--sun-radius 1.5] [--integrators mis,nee,mats]
         error per sample, strategy by strategy and region by region, in this process: relMSE
@@ -22,7 +23,9 @@
         ``direct`` with emitter_samples 1 and bsdf_samples 0 (nee) or 0 and 1 (mats); the
         reference a pyrt mis render; the error split over the sky, the floor and each sphere
         (Mitsuba's shape_index AOV; the pixels on an edge go in no region) and the part in the
-        top 1% of pixels
+        top 1% of pixels; ratios with standard errors from the per-seed values, and the relMSE
+        split into the variance about each renderer's own mean over the seeds and the squared
+        bias of that mean against the reference
 
 SCENE: a diffuse floor and three spheres (diffuse, rough gold at roughness 0.3, rough copper at
 0.2) lit only by an equirectangular EXR that this script writes (ENV_SIZE, 2048x1024: a sky
@@ -165,8 +168,10 @@ def bench_equal_time(
         print(f"{res[0]}x{res[1]}: reference {reference_spp} spp (pyrt)", flush=True)
         reference = Reference(renderer, reference_spp)
         curves: dict[str, list[tuple[float, float]]] = {"pyrt": [], "mitsuba": []}
-        seeds = tuple(range(1, seed_count + 1))
         for spp in spps:  # interleaved, so load changes on the machine hit both
+            # seeds of their own at each spp: pyrt's samples of a seed at 8 spp are its first 4
+            # at 4 spp and so on, so shared seeds carried one firefly through the whole curve
+            seeds = tuple(1000 * spp + k for k in range(1, seed_count + 1))
             runs = []
             for seed in seeds:
                 result = renderer.render(spp=spp, seed=seed)
@@ -178,6 +183,9 @@ def bench_equal_time(
                 each = ", ".join(f"{e:.4f}" for _, e in pairs)
                 print(f"  {name:8s} {spp:5d} spp {seconds:7.3f} s (mean of {len(seeds)} seeds) "
                       f"relMSE {error:.5f} ({each})", flush=True)  # fmt: skip
+            p_err, m_err = (np.array([e for _, e in pairs]) for pairs in (runs, runs_m))
+            print(f"  at {spp} spp: relMSE pyrt / Mitsuba {p_err.mean() / m_err.mean():.3f} "
+                  f"+- {ratio_error(p_err, m_err):.3f}", flush=True)  # fmt: skip
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print("equal time (each curve interpolated log-log at the other's render times):")
     ratios = []
@@ -191,6 +199,16 @@ def bench_equal_time(
             f"relMSE pyrt / Mitsuba at equal time: median {statistics.median(ratios):.3f} "
             f"(best {min(ratios):.3f}, worst {max(ratios):.3f}, {len(ratios)} times)"
         )
+
+
+def ratio_error(a: np.ndarray, b: np.ndarray) -> float:
+    """Standard error of mean(a) / mean(b) for independent per-seed values a and b (the delta
+    method: relative variances of the two means add); nan with fewer than 2 seeds."""
+    if len(a) < 2 or len(b) < 2:
+        return float("nan")
+    ra, rb = a.mean(), b.mean()
+    rel = a.var(ddof=1) / (len(a) * ra**2) + b.var(ddof=1) / (len(b) * rb**2)
+    return float(ra / rb * math.sqrt(rel))
 
 
 def bench_breakdown(opts, res: tuple[int, int]) -> None:
@@ -227,12 +245,26 @@ def bench_breakdown(opts, res: tuple[int, int]) -> None:
         index = np.array(mi.render(mi.load_dict(aov), spp=16, seed=0))[..., -1]
         region = np.where(np.abs(index - np.round(index)) < 1e-3, np.round(index), -1)
 
-        def errors(image):
-            e = (image.astype(np.float64) - reference.image) ** 2 / reference.denominator
-            e = (e - reference.noise).mean(axis=-1)
+        def split(e):  # per-pixel error (H, W): total, top 1% share, each region's share
             top = np.sort(e.ravel())[::-1][: e.size // 100].sum() / e.size
             parts = [e[region == k].sum() / e.size for k in range(len(names))]
             return np.array([e.mean(), top, *parts])
+
+        def errors(image):
+            e = (image.astype(np.float64) - reference.image) ** 2 / reference.denominator
+            return split((e - reference.noise).mean(axis=-1))
+
+        def spread(images):  # the variance part alone: about the renderer's own seed mean
+            stack = np.array(images, dtype=np.float64)
+            var = stack.var(axis=0, ddof=1) / reference.denominator
+            return split(var.mean(axis=-1))
+
+        def bias(images):  # squared bias of the seed mean against the reference, its noise off
+            stack = np.array(images, dtype=np.float64)
+            mean = stack.mean(axis=0)
+            e = (mean - reference.image) ** 2 / reference.denominator
+            e -= stack.var(axis=0, ddof=1) / len(images) / reference.denominator
+            return split((e - reference.noise).mean(axis=-1))
 
         print(f"{res[0]}x{res[1]}, max bounces {bounces}, {spp} spp, mean of {len(seeds)} "
               f"seeds, sun radius {SUN_RADIUS} degrees, reference {opts.reference_spp} spp "
@@ -240,7 +272,9 @@ def bench_breakdown(opts, res: tuple[int, int]) -> None:
         for kind in opts.integrators.split(","):
             scene = scene_of(kind)
             renderer = pyrt.Renderer(scene)
-            p = np.mean([errors(renderer.render(spp=spp, seed=s).image) for s in seeds], axis=0)
+            p_images = [renderer.render(spp=spp, seed=s).image for s in seeds]
+            p_seeds = np.array([errors(im) for im in p_images])
+            p = p_seeds.mean(axis=0)
             d = mitsuba_scene_dict(scene, spp, 0)
             if kind != "mis":
                 if bounces != 1:
@@ -251,13 +285,23 @@ def bench_breakdown(opts, res: tuple[int, int]) -> None:
                                    "bsdf_samples": 1 - light}  # fmt: skip
             loaded = mi.load_dict(d)
             images = [np.array(mi.render(loaded, spp=spp, seed=s))[..., :3] for s in seeds]
-            m = np.mean([errors(im) for im in images], axis=0)
+            m_seeds = np.array([errors(im) for im in images])
+            m = m_seeds.mean(axis=0)
             print(f"  {kind:4s} relMSE pyrt {p[0]:.5f}, Mitsuba {m[0]:.5f}, ratio "
-                  f"{p[0] / m[0]:.3f}; top 1% of pixels {p[1]:.5f} / {m[1]:.5f}")  # fmt: skip
-            for name, a, b in zip(names, p[2:], m[2:], strict=True):
-                print(
-                    f"       {name:7s} {a:.5f} / {b:.5f} ({a / b if b > 0 else float('nan'):.3f})"
-                )
+                  f"{p[0] / m[0]:.3f} +- {ratio_error(p_seeds[:, 0], m_seeds[:, 0]):.3f}; "
+                  f"top 1% of pixels {p[1]:.5f} / {m[1]:.5f}")  # fmt: skip
+            for name, values in (("pyrt", p_seeds[:, 0]), ("Mitsuba", m_seeds[:, 0])):
+                print(f"       {name} per seed: {', '.join(f'{v:.4f}' for v in values)}")
+            for k, (name, a, b) in enumerate(zip(names, p[2:], m[2:], strict=True)):
+                se = ratio_error(p_seeds[:, 2 + k], m_seeds[:, 2 + k]) if b > 0 else float("nan")
+                ratio = a / b if b > 0 else float("nan")
+                print(f"       {name:7s} {a:.5f} / {b:.5f} ({ratio:.3f} +- {se:.3f})")
+            if len(seeds) > 1:  # relMSE = variance + bias^2, each split the same way
+                for what, of in (("variance", spread), ("bias^2 of the mean", bias)):
+                    a, b = of(p_images), of(images)
+                    each = ", ".join(f"{n} {x:.5f} / {y:.5f}" for n, x, y in
+                                     zip(names, a[2:], b[2:], strict=True))  # fmt: skip
+                    print(f"       {what}: {a[0]:.5f} / {b[0]:.5f}; {each}")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
