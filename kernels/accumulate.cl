@@ -325,6 +325,23 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             }
             float4 drawn[PACKET_LANES][2];
             vertex_draws(pixel_lanes, (uintb)(s), dimension, seed, PACKET_LANES, drawn);
+#ifdef HAS_ENVMAP
+            /* the map's lines that the lanes' escapes and light samples read, prefetched
+             * for all lanes before any waits on them (kernels/lights.cl) */
+            int envmap_row[PACKET_LANES];
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                envmap_row[k] = -1;
+                if (!path[k].alive) continue;
+                if (shape_lane[k] < 0) {
+                    envmap_prefetch_escape(&scene, path[k].ray.dir);
+                } else if (path[k].depth < MAX_BOUNCES && path[k].rng.dimension == dimension) {
+                    envmap_row[k] = envmap_prefetch_draw(&scene, drawn[k][0]);
+                }
+            }
+            for (int k = 0; k < PACKET_LANES; ++k) {
+                if (envmap_row[k] >= 0) envmap_prefetch_cell(&scene, drawn[k][0], envmap_row[k]);
+            }
+#endif
             for (int k = 0; k < PACKET_LANES; ++k) {
                 shadow[k].pending = false;
                 if (!path[k].alive) continue;

@@ -12,6 +12,17 @@
 
 #define V3(a) ((float3)((a)[0], (a)[1], (a)[2]))
 
+/* A hint that the cache line at p is read soon, so that several misses overlap: a prefetch
+ * instruction where the compiler has one (PoCL; OpenCL's own prefetch() is a no-op there). */
+#if defined(__has_builtin)
+#if __has_builtin(__builtin_prefetch)
+#define PREFETCH(p) __builtin_prefetch(p)
+#endif
+#endif
+#ifndef PREFETCH
+#define PREFETCH(p) ((void)0)
+#endif
+
 typedef struct Ray {
     float3 origin;
     float3 dir; /* unit length */

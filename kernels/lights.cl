@@ -274,24 +274,26 @@ inline bool sample_sun_light(__global const Light* l, float2 u, LightSample* ls)
  * row. The record (light ENVMAP_LIGHT, after the suns): `material` is the image, `pad0` the
  * float offset of its data in the texel buffer, `radiance` the strength, `radius` 1 for
  * bilinear lookups (0: closest). The data (pyrt/envmap.py device_data): R's 3 rows (12 floats
- * with padding), then for closest lookups the alias table of the rows (2 floats each:
- * probability, alias), then row by row each pixel's record (3 floats: the probability and
- * alias of its row's alias table, and its density over (u, v)); for linear lookups the alias
- * table of the H + 1 rows of cells between texel centres, each cell's record (probability,
- * alias) row by row, then the density at each texel centre (W H floats), bilinear between. */
+ * with padding); a float4 record per texel, row by row: its R, G, B and its density value (the
+ * pixel's density over (u, v) for closest lookups, the density at the texel centre for linear
+ * ones, bilinear between), so a lookup and its pdf read the same cache lines; then the alias
+ * table of the rows (2 floats each: probability, alias; H rows of pixels, or the H + 1 rows of
+ * cells between texel centres for linear lookups) and each row's entries (probability, alias
+ * column) row by row. The image in the texture table (`material`) gives W and H. */
 
 inline __global const float* envmap_data(const SceneData* scene, __global const Light* l) {
     return (__global const float*)scene->texels + l->pad0;
 }
 
-inline __global const float* envmap_rows(const SceneData* scene, __global const Light* l) {
-    return envmap_data(scene, l) + 12;
+/* The texel records, row by row: float4 (R, G, B, the density value). */
+inline __global const float4* envmap_records(const SceneData* scene, __global const Light* l) {
+    return (__global const float4*)(envmap_data(scene, l) + 12);
 }
 
-/* Pixel (i, j)'s record: its column's alias entry and its density p(u, v). */
-inline __global const float* envmap_pixel(const SceneData* scene, __global const Light* l, int w,
-                                          int h, int i, int j) {
-    return envmap_rows(scene, l) + 2 * h + 3 * (j * w + i);
+/* The alias table of the rows (of pixels or of cells), then each row's entries. */
+inline __global const float* envmap_rows(const SceneData* scene, __global const Light* l, int w,
+                                         int h) {
+    return (__global const float*)(envmap_records(scene, l) + w * h);
 }
 
 /* m = R d (to_map) and d = R^T m (from_map): R is orthonormal. */
@@ -307,13 +309,31 @@ inline float3 envmap_from_map(const SceneData* scene, __global const Light* l, f
                     r[2] * m.x + r[5] * m.y + r[8] * m.z);
 }
 
-/* The radiance of the map at (u, v): kernels/textures.cl image_sample, wrapped around in u (the
- * map is periodic in phi) and clamped in v (the poles), closest or bilinear. */
+/* The radiance of the map at (u, v): the arithmetic of kernels/textures.cl image_sample on the
+ * records, wrapped around in u (the map is periodic in phi) and clamped in v (the poles),
+ * closest or bilinear. */
 inline float3 envmap_lookup(const SceneData* scene, __global const Light* l, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
-    float3 c = image_sample(scene, img, uv.x, uv.y, 0 /* repeat */, TEX_IMAGE_CLAMP,
-                            l->radius != 0.0f).xyz;
-    return fmax(c, 0.0f) * V3(l->radiance);
+    __global const float4* rec = envmap_records(scene, l);
+    int w = img->width, h = img->height;
+    float fx = uv.x * (float)w, fy = uv.y * (float)h;
+    float4 c;
+    if (l->radius == 0.0f) {
+        c = rec[texel_index((int)floor(fy), h, TEX_IMAGE_CLAMP) * w +
+                texel_index((int)floor(fx), w, 0)];
+    } else {
+        fx -= 0.5f;
+        fy -= 0.5f;
+        float ix = floor(fx), iy = floor(fy);
+        float tx = fx - ix, ty = fy - iy;
+        int i = (int)ix, j = (int)iy;
+        int i0 = texel_index(i, w, 0), i1 = texel_next(i0, i, w, 0);
+        int j0 = texel_index(j, h, TEX_IMAGE_CLAMP), j1 = texel_next(j0, j, h, TEX_IMAGE_CLAMP);
+        float4 bottom = mix(rec[j0 * w + i0], rec[j0 * w + i1], tx);
+        float4 top = mix(rec[j1 * w + i0], rec[j1 * w + i1], tx);
+        c = mix(bottom, top, ty);
+    }
+    return fmax(c.xyz, 0.0f) * V3(l->radiance);
 }
 
 /* (u, v) of a unit direction; v = 1 - theta / pi through acos: PoCL's hypot made the
@@ -324,31 +344,26 @@ inline float2 envmap_uv(float3 d) {
     return (float2)(u - floor(u), clamp(v, 0.0f, 1.0f));
 }
 
-/* The solid-angle pdf (without the selection pmf) of map direction d, whose map position is uv
- * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d): the
- * pixel's density over (u, v), and dOmega = 2 pi^2 sin(theta) du dv with sin(theta) =
- * |(d.x, d.y)|. */
-/* Linear lookups: the density over (u, v) is bilinear between the texel centres (the lookup's
- * own interpolation of luminance x sin(theta) at the texel rows), stored after the alias
- * tables of the H + 1 rows of cells and their W cells each (pyrt/envmap.py device_data). */
-inline __global const float* envmap_vertices(const SceneData* scene, __global const Light* l,
-                                             int w, int h) {
-    return envmap_rows(scene, l) + 2 * (h + 1) + 2 * w * (h + 1);
-}
-
 /* The bilinear density in cell (c, r) (columns c and c + 1 mod w, rows r - 1 and r clamped) at
- * (s, t) in [0, 1]^2. */
-inline float envmap_bilinear(__global const float* f, int w, int h, int c, int r, float s,
+ * (s, t) in [0, 1]^2: the records' density values at its corners. */
+inline float envmap_bilinear(__global const float4* rec, int w, int h, int c, int r, float s,
                              float t) {
     int c1 = c + 1 == w ? 0 : c + 1;
     int rb = max(r - 1, 0), rt = min(r, h - 1);
-    float bottom = mix(f[rb * w + c], f[rb * w + c1], s);
-    float top = mix(f[rt * w + c], f[rt * w + c1], s);
+    float bottom = mix(rec[rb * w + c].w, rec[rb * w + c1].w, s);
+    float top = mix(rec[rt * w + c].w, rec[rt * w + c1].w, s);
     return mix(bottom, top, t);
 }
 
+/* The solid-angle pdf (without the selection pmf) of map direction d, whose map position is uv
+ * (a rotation keeps solid angles, so it is also the pdf of the scene direction R^T d): the
+ * density over (u, v), and dOmega = 2 pi^2 sin(theta) du dv with sin(theta) = |(d.x, d.y)|.
+ * Linear lookups: the density is bilinear between the texel centres (the lookup's own
+ * interpolation of luminance x sin(theta) at the texel rows) over cells whose row r lies
+ * between texel rows r - 1 and r; closest: constant over each pixel. */
 inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, float3 d, float2 uv) {
     __global const TextureImage* img = &scene->texture_images[l->material];
+    __global const float4* rec = envmap_records(scene, l);
     int w = img->width, h = img->height;
     float p;
     if (l->radius != 0.0f) {
@@ -359,10 +374,10 @@ inline float envmap_pdf_uv(const SceneData* scene, __global const Light* l, floa
         if (c < 0) c += w;
         c = min(c, w - 1);
         r = clamp(r, 0, h);
-        p = envmap_bilinear(envmap_vertices(scene, l, w, h), w, h, c, r, s, t);
+        p = envmap_bilinear(rec, w, h, c, r, s, t);
     } else {
         int i = min((int)(uv.x * (float)w), w - 1), j = min((int)(uv.y * (float)h), h - 1);
-        p = envmap_pixel(scene, l, w, h, i, j)[2];
+        p = rec[j * w + i].w;
     }
     float sin_theta = sqrt(d.x * d.x + d.y * d.y); /* d is a unit vector: no overflow */
     return sin_theta > 0.0f ? p / (2.0f * M_PI_F * M_PI_F * sin_theta) : 0.0f;
@@ -424,14 +439,15 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
     float dv = u.x, du = u.y;
     float p;
     float2 uv;
+    __global const float4* rec = envmap_records(scene, l);
+    __global const float* rows = envmap_rows(scene, l, w, h);
     if (l->radius != 0.0f) { /* a cell row, a cell, then (s, t) by the cell's bilinear density */
-        __global const float* rows = envmap_rows(scene, l);
         int r = alias_draw(rows, 2, h + 1, &dv);
         int c = alias_draw(rows + 2 * (h + 1) + 2 * w * r, 2, w, &du);
-        __global const float* f = envmap_vertices(scene, l, w, h);
         int c1 = c + 1 == w ? 0 : c + 1;
         int rb = max(r - 1, 0), rt = min(r, h - 1);
-        float f00 = f[rb * w + c], f10 = f[rb * w + c1], f01 = f[rt * w + c], f11 = f[rt * w + c1];
+        float f00 = rec[rb * w + c].w, f10 = rec[rb * w + c1].w;
+        float f01 = rec[rt * w + c].w, f11 = rec[rt * w + c1].w;
         float t = linear_sample(f00 + f10, f01 + f11, dv);
         float s = linear_sample(mix(f00, f01, t), mix(f10, f11, t), du);
         p = mix(mix(f00, f10, s), mix(f01, f11, s), t);
@@ -440,9 +456,9 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
         float uu = ((float)c + 0.5f + s) / (float)w;
         uv = (float2)(uu >= 1.0f ? uu - 1.0f : uu, mix(v0, v1, t));
     } else {
-        int j = alias_draw(envmap_rows(scene, l), 2, h, &dv);
-        int i = alias_draw(envmap_pixel(scene, l, w, h, 0, j), 3, w, &du);
-        p = envmap_pixel(scene, l, w, h, i, j)[2];
+        int j = alias_draw(rows, 2, h, &dv);
+        int i = alias_draw(rows + 2 * h + 2 * w * j, 2, w, &du);
+        p = rec[j * w + i].w;
         uv = (float2)(cell_position(i, du, w), cell_position(j, dv, h));
     }
     if (!(p > 0.0f)) return false;
@@ -455,6 +471,79 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
     ls->li = envmap_lookup(scene, l, uv);
     ls->delta = 0;
     return isfinite(ls->pdf);
+}
+
+/* Prefetching for packets of paths (kernels/accumulate.cl): the map's reads miss the caches
+ * (its records and tables are tens of MiB), and one path's misses wait on each other; touching
+ * every lane's lines first lets the misses of the lanes overlap. Each reads what the real
+ * lookup or draw will, changing no value. */
+
+/* envmap_uv to within 2e-4 radians of phi and 7e-5 of theta (measured; a fifteenth of a pixel
+ * of a 2048-wide map), for prefetching: polynomials for atan and acos (Abramowitz and Stegun
+ * 4.4.45) where the exact atan2 was a tenth of a render. */
+inline float2 envmap_uv_near(float3 d) {
+    float ax = fabs(d.x), ay = fabs(d.y), az = fmin(fabs(d.z), 1.0f);
+    float a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-30f), s = a * a;
+    float phi = ((-0.0464964749f * s + 0.15931422f) * s - 0.327622764f) * s * a + a;
+    if (ay > ax) phi = 0.5f * PI - phi;
+    if (d.x < 0.0f) phi = PI - phi;
+    if (d.y < 0.0f) phi = -phi;
+    float theta = sqrt(1.0f - az) * (1.5707288f + az * (-0.2121144f + az * (0.0742610f - 0.0187293f * az)));
+    if (d.z < 0.0f) theta = PI - theta;
+    return (float2)(0.5f - phi * INV_TWO_PI, 1.0f - theta * INV_PI);
+}
+
+/* The records that the lookup and pdf of the escaping direction d will read. */
+inline void envmap_prefetch_escape(const SceneData* scene, float3 d) {
+    __global const Light* l = &scene->lights[ENVMAP_LIGHT];
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    __global const float4* rec = envmap_records(scene, l);
+    int w = img->width, h = img->height;
+    float2 uv = envmap_uv_near(envmap_to_map(scene, l, d));
+    float shift = l->radius != 0.0f ? 0.5f : 0.0f; /* linear: texel centres */
+    int i = clamp((int)floor(uv.x * (float)w - shift), -1, w - 1);
+    int j = clamp((int)floor(uv.y * (float)h - shift), 0, h - 1);
+    if (i < 0) i += w;
+    int i1 = i + 1 == w ? 0 : i + 1, j1 = min(j + 1, h - 1);
+    PREFETCH(&rec[j * w + i]);
+    PREFETCH(&rec[j * w + i1]);
+    PREFETCH(&rec[j1 * w + i]);
+    PREFETCH(&rec[j1 * w + i1]);
+}
+
+/* The first half of sample_light's envmap draw with the uniforms u: the row (its table is
+ * small and cached), the prefetch of the row's alias entry that the column's draw reads;
+ * returns the row, -1 where the light picked is not the map. */
+inline int envmap_prefetch_draw(const SceneData* scene, float4 u) {
+    if (pick_light(scene, u.xy) != ENVMAP_LIGHT) return -1;
+    __global const Light* l = &scene->lights[ENVMAP_LIGHT];
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    int w = img->width, h = img->height, rows = l->radius != 0.0f ? h + 1 : h;
+    __global const float* table = envmap_rows(scene, l, w, h);
+    float dv = u.z;
+    int r = alias_draw(table, 2, rows, &dv);
+    int k = min((int)(u.w * (float)w), w - 1);
+    PREFETCH(table + 2 * rows + 2 * (w * r + k));
+    return r;
+}
+
+/* The second half: the column from the entry prefetched, and the prefetch of the records
+ * that the sample's density and radiance read. */
+inline void envmap_prefetch_cell(const SceneData* scene, float4 u, int r) {
+    __global const Light* l = &scene->lights[ENVMAP_LIGHT];
+    __global const TextureImage* img = &scene->texture_images[l->material];
+    __global const float4* rec = envmap_records(scene, l);
+    int w = img->width, h = img->height;
+    bool linear = l->radius != 0.0f;
+    int rows = linear ? h + 1 : h;
+    float du = u.w;
+    int c = alias_draw(envmap_rows(scene, l, w, h) + 2 * rows + 2 * w * r, 2, w, &du);
+    int rb = linear ? max(r - 1, 0) : r, rt = min(r, h - 1);
+    int c1 = c + 1 == w ? 0 : c + 1;
+    PREFETCH(&rec[rb * w + c]);
+    PREFETCH(&rec[rb * w + c1]);
+    PREFETCH(&rec[rt * w + c]);
+    PREFETCH(&rec[rt * w + c1]);
 }
 #endif
 

@@ -120,40 +120,38 @@ ROTATION_FLOATS = 12  # the rotation's 3 rows, padded to whole float4s
 
 
 def device_data(
-    weights: np.ndarray, rotation: np.ndarray | None = None, linear: bool = False
+    image: np.ndarray,
+    weights: np.ndarray,
+    rotation: np.ndarray | None = None,
+    linear: bool = False,
 ) -> np.ndarray:
     """What kernels/lights.cl reads at the envmap's offset, float32: the rotation R (3 rows, in
-    ROTATION_FLOATS), then for closest lookups the alias table of the rows (H records:
-    probability, alias row) and row by row each pixel's record (W H records: the probability
-    and alias column of the row's alias table, and the pixel's density p(u, v) = f / sum f x W
-    H); for linear lookups the alias table of the H + 1 rows of cells (bilinear_cells), row by
-    row each cell's record (probability, alias column), then the vertex values f / Z (H x W,
-    Z the cells' total mass: the density at each texel centre). Indices are stored as floats
-    (exact below 2^24)."""
+    ROTATION_FLOATS); then one float4 record per texel, row by row (H x W, bottom row first as
+    the image is stored): the texel's R, G, B (the image's float32 values) and its density
+    value, which is p(u, v) = f / sum f x W H of the pixel for closest lookups and the vertex
+    value f / Z at the texel centre for linear ones (Z the cells' total mass, bilinear_cells),
+    so that a lookup and the density beside it come from the same cache lines; then the alias
+    table of the rows (probability, alias row: H rows of pixels for closest lookups, the H + 1
+    rows of cells for linear ones), then row by row each pixel's or cell's entry of its row's
+    alias table (probability, alias column). Indices are stored as floats (exact below
+    2^24)."""
     f = np.asarray(weights, dtype=np.float64)
     h, w = f.shape
     head = np.zeros(ROTATION_FLOATS)
     head[:9] = (np.eye(3) if rotation is None else np.asarray(rotation)).ravel()
-    if linear:
-        mass = bilinear_cells(f)
-        total = mass.sum()
-        row_prob, row_alias, _ = alias_table(mass.sum(axis=1))
-        cells = np.zeros((h + 1, w, 2))
-        for r in range(h + 1):
-            cells[r, :, 0], cells[r, :, 1], _ = alias_table(mass[r])
-        vertices = f / total if total > 0 else np.zeros_like(f)
-        rows = np.stack([row_prob, row_alias], axis=1)
-        parts = [head, rows.ravel(), cells.ravel(), vertices.ravel()]
-        return np.concatenate(parts).astype(np.float32)
-    total = f.sum()
-    row_prob, row_alias, _ = alias_table(f.sum(axis=1))
-    pixels = np.zeros((h, w, 3))
-    for j in range(h):
-        prob, alias, _ = alias_table(f[j])
-        pixels[j, :, 0], pixels[j, :, 1] = prob, alias
-    pixels[..., 2] = f / total * (w * h) if total > 0 else 0.0
+    records = np.zeros((h, w, 4), dtype=np.float32)
+    records[..., :3] = np.asarray(image, dtype=np.float32)[..., :3]
+    mass = bilinear_cells(f) if linear else f
+    total = mass.sum()
+    if total > 0:
+        records[..., 3] = f / total if linear else f / total * (w * h)
+    row_prob, row_alias, _ = alias_table(mass.sum(axis=1))
+    entries = np.zeros((*mass.shape, 2))
+    for r in range(mass.shape[0]):
+        entries[r, :, 0], entries[r, :, 1], _ = alias_table(mass[r])
     rows = np.stack([row_prob, row_alias], axis=1)
-    return np.concatenate([head, rows.ravel(), pixels.ravel()]).astype(np.float32)
+    tables = np.concatenate([rows.ravel(), entries.ravel()]).astype(np.float32)
+    return np.concatenate([head.astype(np.float32), records.ravel(), tables])
 
 
 def bilinear_pdf(weights: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -497,7 +497,9 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     if scene.envmap is not None:
         image = scene.textures.images[scene.envmap.image]
         linear = scene.envmap.linear
-        envmap_data = device_data(sampling_weights(image, linear), scene.envmap.rotation, linear)
+        envmap_data = device_data(
+            image, sampling_weights(image, linear), scene.envmap.rotation, linear
+        )
         envmap_data = np.pad(envmap_data, (0, -len(envmap_data) % 4))  # whole float4s
         packed_images = scene.textures.image_records(compact_texels)
         texel_words = len(packed_images[1])
