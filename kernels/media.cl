@@ -411,13 +411,14 @@ inline void pass_through(const SceneData* scene, MediumStack* s, Crossings* c, R
  * The transmittance from ray.origin along ray.dir over dist (plus `gap`, spawn_gap of the
  * origin, in the first medium), starting in the media of
  * `stack`: through any number of transparent boundaries (each tinting it by its colour and
- * changing the medium as a path would), 0 at any other surface. *r_u and *r_l take the
- * segments' pdf factors (segment_transmittance). */
+ * changing the medium as a path would; its tint evaluated as the light path texture sees a
+ * shadow ray from a vertex of `depth` bounces), 0 at any other surface. *r_u and *r_l take
+ * the segments' pdf factors (segment_transmittance). */
 #ifndef MAX_NULL_CROSSINGS
 #define MAX_NULL_CROSSINGS 64
 #endif
 inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, float gap,
-                                   MediumStack stack, int hero, Rng* rng, float3* r_u,
+                                   MediumStack stack, int hero, int depth, Rng* rng, float3* r_u,
                                    float3* r_l) {
     float3 tr = (float3)(1.0f);
     Crossings crossed = no_crossings();
@@ -444,8 +445,12 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
 #ifdef HAS_MAT_TRANSPARENT
         if (!found) return tr;
         Surface sf = surface_at(scene, ray, hit);
-        float3 passed = material_transparency(scene->materials, sf.material,
-                                              dot(sf.ns, -ray.dir), dot(sf.ng, ray.dir) < 0.0f);
+#ifdef HAS_TEX_LIGHT_PATH
+        sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
+        sf.shadow_ray = 1;
+#endif
+        float3 passed =
+            material_transparency(scene, &sf, dot(sf.ns, -ray.dir), dot(sf.ng, ray.dir) < 0.0f);
         if (is_black(passed)) return passed;
         tr *= passed;
         float3 before = ray.origin;

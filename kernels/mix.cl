@@ -14,13 +14,12 @@ inline bool material_is_composite(__global const Material* m) {
 /* The weight of child b of a mix, seen along wo: its factor, or the Fresnel reflectance of a
  * dielectric of index factor_ior (Blender's Fresnel node: from the back side the ratio of the
  * indices inverts), or its factor texture's value at the surface point sf, clamped to [0, 1]
- * (sf is NULL only where no factor is textured: pyrt/materials.py rejects textured factors
- * over transparent leaves, whose shadow rays resolve mixes without a surface). cos_o =
- * dot(shading normal, wo), front: wo is on the geometric normal's side. */
+ * (path vertices and shadow rays through transparent leaves alike). cos_o = dot(shading
+ * normal, wo), front: wo is on the geometric normal's side. */
 inline float mix_weight_b(__global const Material* m, float cos_o, bool front,
                           const SceneData* scene, const Surface* sf) {
 #ifdef HAS_TEXTURES
-    if (m->texture[TEXTURED_FACTOR] >= 0 && sf) {
+    if (m->texture[TEXTURED_FACTOR] >= 0) {
         return clamp(texture_gray(texture_eval(scene, m->texture[TEXTURED_FACTOR], sf)), 0.0f,
                      1.0f);
     }
@@ -69,36 +68,49 @@ inline int resolve_material(const SceneData* scene, const Surface* sf, float cos
 #endif
 
 #ifdef HAS_MAT_TRANSPARENT
-/* The fraction of light that passes straight through material `index` (a transparent leaf
- * passes its colour, every other leaf nothing; a composite the weighted sum over its leaves),
- * walked depth first with an explicit stack. */
-inline float3 material_transparency(__global const Material* materials, int index, float cos_o,
+/* The tint of transparent leaf m at sf: its color, textured or not, through the function the
+ * path's null boundary gets it from (kernels/textures.cl material_color_at via
+ * textured_material), so a shadow ray and a path passing the same point see one value. */
+inline float3 transparent_tint(const SceneData* scene, __global const Material* m,
+                               const Surface* sf) {
+#ifdef HAS_TEXTURES
+    return material_color_at(scene, m, sf);
+#else
+    return V3(m->color);
+#endif
+}
+
+/* The fraction of light that passes straight through the material at surface point sf (a
+ * transparent leaf passes its tint, every other leaf nothing; a composite the weighted sum
+ * over its leaves, textured factors evaluated at sf), walked depth first with an explicit
+ * stack. cos_o and front as for mix_weight_b. */
+inline float3 material_transparency(const SceneData* scene, const Surface* sf, float cos_o,
                                     bool front) {
 #ifdef HAS_MAT_COMPOSITE
     int stack[MAX_MATERIAL_NESTING + 2];
     float stack_weight[MAX_MATERIAL_NESTING + 2];
     int top = 0;
-    stack[0] = index;
+    stack[0] = sf->material;
     stack_weight[0] = 1.0f;
     float3 passed = (float3)(0.0f);
     while (top >= 0) {
-        __global const Material* m = &materials[stack[top]];
+        __global const Material* m = &scene->materials[stack[top]];
         float weight = stack_weight[top--];
         if (material_is_composite(m)) {
             float w;
-            float p_b = composite_pick_b(m, cos_o, front, NULL, NULL, &w);
+            float p_b = composite_pick_b(m, cos_o, front, scene, sf, &w);
             stack[++top] = m->child[0];
             stack_weight[top] = weight * w * (1.0f - p_b);
             stack[++top] = m->child[1];
             stack_weight[top] = weight * w * p_b;
         } else if (m->type == MAT_TRANSPARENT) {
-            passed += weight * V3(m->color);
+            passed += weight * transparent_tint(scene, m, sf);
         }
     }
     return passed;
 #else
-    __global const Material* m = &materials[index];
-    return m->type == MAT_TRANSPARENT ? V3(m->color) : (float3)(0.0f);
+    __global const Material* m = &scene->materials[sf->material];
+    return m->type == MAT_TRANSPARENT ? transparent_tint(scene, m, sf) : (float3)(0.0f);
 #endif
 }
 #endif

@@ -1672,6 +1672,15 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
     return stack[0];
 }
 
+/* The color of material m at sf: its texture's value clamped to >= 0, else the constant. The
+ * one evaluation of a color that a path vertex (textured_material) and a shadow ray passing a
+ * transparent surface (kernels/mix.cl material_transparency) share. */
+inline float3 material_color_at(const SceneData* scene, __global const Material* m,
+                                const Surface* sf) {
+    if (m->texture[TEXTURED_COLOR] < 0) return V3(m->color);
+    return fmax(texture_eval(scene, m->texture[TEXTURED_COLOR], sf), 0.0f);
+}
+
 /* Material `index` with its textured fields replaced by their values at sf: colors clamped
  * to >= 0, a roughness r (the gray of its texture) clamped to [0, 1], which the microfacet
  * materials take as alpha = r^2 (Blender's), the others as it is, and an ior at least 1e-5
@@ -1679,7 +1688,7 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
 inline Material textured_material(const SceneData* scene, int index, const Surface* sf) {
     Material m = scene->materials[index];
     if (m.texture[TEXTURED_COLOR] >= 0) {
-        float3 c = fmax(texture_eval(scene, m.texture[TEXTURED_COLOR], sf), 0.0f);
+        float3 c = material_color_at(scene, &scene->materials[index], sf);
         m.color[0] = c.x;
         m.color[1] = c.y;
         m.color[2] = c.z;

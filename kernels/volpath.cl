@@ -71,7 +71,8 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
         cross_boundary(scene, &shadow_media, sf->material, sf->ng, ls.wi);
     }
     float3 tr =
-        shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, rng, &seg_u, &seg_l);
+        shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, depth, rng, &seg_u,
+                             &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
 #ifdef EQUIANGULAR
@@ -92,7 +93,7 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
  * channels (beta, r_u: the path before the segment). */
 inline void equiangular_event(const SceneData* scene, __global const Medium* m,
                               const MediumSegment* seg, const MediumStack* media, int hero,
-                              float3 beta, float3 r_u, Rng* rng, float3* radiance) {
+                              int depth, float3 beta, float3 r_u, Rng* rng, float3* radiance) {
     float4 u = rng_next4(rng);
     if (scene->light_count == 0) return;
     __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
@@ -108,7 +109,7 @@ inline void equiangular_event(const SceneData* scene, __global const Medium* m,
     Ray shadow = {p, ls.wi};
     float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
     float3 tr = shadow_transmittance(scene, shadow, ls.dist * (1.0f - 1e-4f), 0.0f, *media, hero,
-                                     rng, &seg_u, &seg_l);
+                                     depth, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (density + pdf) * l->pmf * seg_l;
     float3 contribution = beta * f * tr * ls.li / mean3(denom);
@@ -182,7 +183,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             flight.r_u_before = r_u;
             bool equiangular = m->scatters && !m->has_null && depth < MAX_BOUNCES;
             if (equiangular) {
-                equiangular_event(scene, m, &flight.segment, &media, hero, beta, r_u, rng,
+                equiangular_event(scene, m, &flight.segment, &media, hero, depth, beta, r_u, rng,
                                   &radiance);
             }
 #endif

@@ -261,6 +261,14 @@ def _bsdf(
         out["bsdf"]["specular_reflectance"] = color(layout.TEXTURED_COLOR, material.color)
         return out
     if kind == layout.MAT_TRANSPARENT:
+        if material.textures[layout.TEXTURED_COLOR] >= 0:  # a textured tint, as below
+            return {
+                "type": "thindielectric",
+                "int_ior": 1.0,
+                "ext_ior": 1.0,
+                "specular_reflectance": _rgb(0.0),
+                "specular_transmittance": color(layout.TEXTURED_COLOR, material.color),
+            }
         return _transparent_bsdf(material, index)
     if kind == layout.MAT_MIX and child is not None:
         if material.factor_ior > 0.0:

@@ -27,7 +27,8 @@ Parameters, by ``"type"``:
 - ``emission``: ``color``, the emitted radiance of the front side (default 1; a texture is
   evaluated at each point of the emitter, by rays that hit it and by light sampling).
 - ``transparent``: a null boundary (index matched: no bending, no reflection) that only
-  separates media; ``color`` tints what passes through (Blender's Transparent BSDF, default 1).
+  separates media; ``color`` tints what passes through (Blender's Transparent BSDF, default 1;
+  a texture is evaluated where a path or a shadow ray passes).
   It is no scattering event: the volumetric integrator (kernels/volpath.cl) passes through it.
 - ``mix``: ``a`` and ``b`` (materials: a name in the ``materials`` list or an object inline,
   nested to any depth up to MAX_NESTING), ``factor`` the weight of ``b`` (default 0.5): a number
@@ -332,10 +333,6 @@ class MaterialTable:
             a, b = (self.reference(node.child(key), depth + 1) for key in ("a", "b"))
             material.children = (a, b)
             material.color = self._emitted(material, node)
-            if material.textures[layout.TEXTURED_FACTOR] >= 0 and self._has_transparent(b):
-                node.child("factor").fail(
-                    "a textured mix factor over a transparent material is not supported yet"
-                )
         return self._append(material)
 
     def _perturbed(self, node: Node, kind: int, depth: int) -> int:
@@ -408,13 +405,6 @@ class MaterialTable:
                     )
                 emitted = emitted + weight * child.color
         return emitted
-
-    def _has_transparent(self, index: int) -> bool:
-        """Material ``index`` or a leaf of it is transparent (its children come first)."""
-        m = self.materials[index]
-        if m.type in COMPOSITES:
-            return any(self._has_transparent(c) for c in m.children)
-        return m.type == layout.MAT_TRANSPARENT
 
     def _append(self, material: Material) -> int:
         self._resolve_interior(material)
@@ -545,7 +535,8 @@ def _parse_material(node: Node, kind: int, textures: TextureTable, slots: list[i
         return _parse_conductor(node, kind, name, textures, slots)
     if kind == layout.MAT_TRANSPARENT:
         node.check_keys(common | {"color"})
-        return Material(kind, name, color=_nonnegative_color(node, "color", 1.0))
+        color = _textured_color(node, "color", 1.0, textures, slots, layout.TEXTURED_COLOR)
+        return Material(kind, name, color=color)
     node.check_keys(common | {"color", "emit"})
     key = "emit" if node.has("emit") else "color"
     color = _textured_color(node, key, 1.0, textures, slots, layout.TEXTURED_COLOR)

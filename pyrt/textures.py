@@ -20,8 +20,9 @@ the rough conductor and rough dielectric: alpha = roughness^2 along both axes), 
 normal, generated and object coordinates; uv (0, 0)). A dielectric's ``ior`` (its gray, at
 least 1e-5; materials.py _dielectric_ior) and an ``emission`` material's ``color``, evaluated
 at a hit and, for light sampling, at the sampled point of the emitter (kernels/lights.cl
-light_radiance_at; the light's selection probability comes from the placeholder 0.5).
-``transparent`` colors take only constants for now (they feed shadow rays).
+light_radiance_at; the light's selection probability comes from the placeholder 0.5). A
+``transparent`` color, evaluated where a path passes the surface and where a shadow ray does
+(kernels/textures.cl material_color_at, shared by both).
 
 Texture types (``"type"``):
 

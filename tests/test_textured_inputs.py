@@ -289,3 +289,100 @@ def test_light_path_bad_input(tmp_path: Path) -> None:
     )
     lamp["color"]["output"] = "is sunny"
     assert "the light path output 'is sunny' is unknown" in parse_error(head_on(lamp), tmp_path)
+
+
+# --- transparent tints ---------------------------------------------------------------------
+def under_a_tinted_pane(tint, factor=None) -> dict:
+    """A diffuse floor (y = 0) seen straight down from y = 1, lit by a sun straight down (a
+    delta light) through a transparent pane at y = 2 tinted `tint`; where `factor` is given,
+    the pane is a mix of a black diffuse (which blocks light) and the transparent, b's weight
+    `factor`. One bounce and a black background: every pixel is next-event estimation alone,
+    (0.8 / pi) x 2 x what the pane passes, the same number in every sample."""
+    pane = {"type": "transparent", "name": "pane", "color": tint}
+    if factor is not None:
+        pane = {
+            "type": "mix",
+            "name": "pane",
+            "factor": factor,
+            "a": {"type": "diffuse", "color": 0.0},
+            "b": {"type": "transparent", "color": tint},
+        }
+    return {
+        "camera": {
+            "transform": {"from": [0, 1, 0], "at": [0, 0, 0], "up": [0, 0, -1]},
+            "vertical fov": 60,
+            "resolution": [16, 16],
+        },
+        "background": 0.0,
+        "integrator": {"type": "volpath", "max bounces": 1},
+        "materials": [{"type": "diffuse", "name": "floor", "color": 0.8}, pane],
+        "surfaces": [
+            {
+                "type": "quad",
+                "size": 8,
+                "material": "floor",
+                "transform": {"rotate": [-90, 1, 0, 0]},
+            },
+            {
+                "type": "quad",
+                "size": 8,
+                "material": "pane",
+                "transform": [{"rotate": [90, 1, 0, 0]}, {"translate": [0, 2, 0]}],
+            },
+            {
+                "type": "sun light",
+                "irradiance": 2.0,
+                "transform": {"from": [0, 1, 0], "at": [0, 0, 0], "up": [0, 0, -1]},
+            },
+        ],
+    }
+
+
+def test_textured_transparent_tint_of_one_value_is_the_constant_tint(tmp_path: Path) -> None:
+    """A pane whose tint is a texture of one value everywhere renders as the pane of that
+    constant tint, bit for bit, both where camera rays pass it (head on, background 1: the
+    tint itself) and where shadow rays do (the floor under the sun)."""
+    tint = [0.7, 0.4, 0.2]
+    textured = {"type": "checker", "color1": tint, "color2": tint}
+    head = {"type": "transparent", "name": "q"}
+    images = [render(head_on(dict(head, color=c)), tmp_path, 4).image for c in (tint, textured)]
+    assert np.array_equal(images[0], images[1])
+    assert np.allclose(images[0], tint, rtol=1e-6)
+    flat = flatten(scene_from_dict(under_a_tinted_pane(textured), tmp_path))
+    assert flat.materials["texture"][1][layout.TEXTURED_COLOR] >= 0
+    floors = [render(under_a_tinted_pane(c), tmp_path, 4).image for c in (tint, textured)]
+    assert np.array_equal(floors[0], floors[1])
+    assert np.allclose(floors[0], np.multiply(tint, 1.6 / np.pi), rtol=1e-4)
+
+
+def test_textured_transparent_tint_region_by_region(tmp_path: Path) -> None:
+    """A pane whose tint is one color on its x < 0 half and another on x > 0: seen head on
+    (camera rays pass it) each half of the image is its tint exactly; under it, the floor's
+    x < 0 half (lit by shadow rays through the first) is the image of the pane of the first
+    constant tint, bit for bit, and the x > 0 half that of the second."""
+    left, right = [0.9, 0.5, 0.1], [0.2, 0.6, 1.0]
+    texture = halves(tmp_path, left, right)
+    image = render(head_on({"type": "transparent", "name": "q", "color": texture}), tmp_path, 4)
+    assert np.allclose(image.image[:, :8], left, rtol=1e-6)
+    assert np.allclose(image.image[:, 8:], right, rtol=1e-6)
+    floor = render(under_a_tinted_pane(texture), tmp_path, 4).image
+    constants = [render(under_a_tinted_pane(c), tmp_path, 4).image for c in (left, right)]
+    # the camera looks down with up -z: image columns run along +x, so x < 0 is the left half
+    assert np.array_equal(floor[:, :8], constants[0][:, :8])
+    assert np.array_equal(floor[:, 8:], constants[1][:, 8:])
+    assert np.allclose(constants[0], np.multiply(left, 1.6 / np.pi), rtol=1e-4)
+
+
+def test_textured_mix_factor_over_a_transparent_leaf_in_shadow_rays(tmp_path: Path) -> None:
+    """A mix of an opaque black and a transparent leaf whose factor (the transparent's weight)
+    is a texture, 0.25 on the x < 0 half and 0.75 on x > 0: the shadow rays through it pass
+    that fraction, so each half of the floor is the image of the pane of that constant factor,
+    bit for bit (pyrt rejected a textured factor over a transparent leaf before)."""
+    texture = halves(tmp_path, [0.25] * 3, [0.75] * 3)
+    floor = render(under_a_tinted_pane(1.0, factor=texture), tmp_path, 4).image
+    constants = [
+        render(under_a_tinted_pane(1.0, factor=f), tmp_path, 4).image for f in (0.25, 0.75)
+    ]
+    assert np.array_equal(floor[:, :8], constants[0][:, :8])
+    assert np.array_equal(floor[:, 8:], constants[1][:, 8:])
+    assert np.allclose(constants[1], 0.75 * 1.6 / np.pi, rtol=1e-4)
