@@ -463,9 +463,11 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
     }
     if (!(p > 0.0f)) return false;
     float phi = M_PI_F * (1.0f - 2.0f * uv.x), theta = M_PI_F * (1.0f - uv.y);
-    float sin_theta = sin(theta);
+    /* sincos: PoCL's gives sin's and cos's values bit for bit, with one argument reduction */
+    float cos_theta, cos_phi;
+    float sin_theta = sincos(theta, &cos_theta), sin_phi = sincos(phi, &cos_phi);
     if (!(sin_theta > 0.0f)) return false;
-    ls->wi = envmap_from_map(scene, l, (float3)(sin_theta * cos(phi), sin_theta * sin(phi), cos(theta)));
+    ls->wi = envmap_from_map(scene, l, (float3)(sin_theta * cos_phi, sin_theta * sin_phi, cos_theta));
     ls->dist = INF_F;
     ls->pdf = p / (2.0f * M_PI_F * M_PI_F * sin_theta);
     ls->li = envmap_lookup(scene, l, uv);

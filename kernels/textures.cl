@@ -98,6 +98,7 @@ inline float4 texel_fetch(const SceneData* scene, __global const TextureImage* i
 inline int texel_index(int i, int n, int mode) {
     if (mode & TEX_IMAGE_BLACK) return (i < 0 || i >= n) ? -1 : i;
     if (mode & TEX_IMAGE_CLAMP) return clamp(i, 0, n - 1);
+    if ((uint)i < (uint)n) return i; /* inside: no division (an envmap lookup's 10%) */
     i %= n;
     return i < 0 ? i + n : i;
 }
