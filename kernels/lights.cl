@@ -462,12 +462,12 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
         uv = (float2)(cell_position(i, du, w), cell_position(j, dv, h));
     }
     if (!(p > 0.0f)) return false;
-    float phi = M_PI_F * (1.0f - 2.0f * uv.x), theta = M_PI_F * (1.0f - uv.y);
-    /* sincos: PoCL's gives sin's and cos's values bit for bit, with one argument reduction */
-    float cos_theta, cos_phi;
-    float sin_theta = sincos(theta, &cos_theta), sin_phi = sincos(phi, &cos_phi);
+    /* phi = pi (1 - 2 u), theta = pi (1 - v): cos phi = -cos(2 pi u), sin phi = sin(2 pi u),
+     * cos theta = -cos(2 pi v / 2), sin theta = sin(2 pi v / 2) (kernels/common.h) */
+    float2 turn_u = cos_sin_turn(uv.x), turn_v = cos_sin_turn(0.5f * uv.y);
+    float sin_theta = turn_v.y, cos_theta = -turn_v.x;
     if (!(sin_theta > 0.0f)) return false;
-    ls->wi = envmap_from_map(scene, l, (float3)(sin_theta * cos_phi, sin_theta * sin_phi, cos_theta));
+    ls->wi = envmap_from_map(scene, l, (float3)(-sin_theta * turn_u.x, sin_theta * turn_u.y, cos_theta));
     ls->dist = INF_F;
     ls->pdf = p / (2.0f * M_PI_F * M_PI_F * sin_theta);
     ls->li = envmap_lookup(scene, l, uv);
