@@ -214,6 +214,28 @@ inline float2 cos_sin_quarter(float t) {
     return (float2)(c, s * t);
 }
 
+/* atan2(y, x) in [-pi, pi] from a polynomial for atan on [0, 1] (a least-squares fit in a^2
+ * of degree 8, reweighted towards the smallest largest error) and the octant's symmetries:
+ * within 2.3 ulp of atan2 (measured on 5M directions; PoCL's is within 1), where PoCL's took
+ * 40 ns, a tenth of an envmap render. (0, 0) gives 0. */
+inline float atan2_poly(float y, float x) {
+    float ax = fabs(x), ay = fabs(y);
+    float a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-37f), s = a * a;
+    float p = 0.002903557848185301f;
+    p = p * s - 0.016283027827739716f;
+    p = p * s + 0.04303939640522003f;
+    p = p * s - 0.07533678412437439f;
+    p = p * s + 0.1065467819571495f;
+    p = p * s - 0.14207133650779724f;
+    p = p * s + 0.19993054866790771f;
+    p = p * s - 0.3333309292793274f;
+    p = p * s + 1.0f;
+    float r = p * a;
+    if (ay > ax) r = 0.5f * PI - r;
+    if (x < 0.0f) r = PI - r;
+    return y < 0.0f ? -r : r;
+}
+
 /* (cos, sin) of the angle 2 pi u for u in [0, 1]: the nearest quarter turn k and the rest
  * t = 2 pi u - k pi / 2, |t| <= pi / 4 (4 u - k is exact), then (cos t, sin t) turned by k
  * quarter turns, which only swaps and negates. The azimuth of every sampled direction:

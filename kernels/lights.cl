@@ -339,7 +339,7 @@ inline float3 envmap_lookup(const SceneData* scene, __global const Light* l, flo
 /* (u, v) of a unit direction; v = 1 - theta / pi through acos: PoCL's hypot made the
  * equivalent 0.5 + atan2(d.z, hypot(d.x, d.y)) / pi cost a quarter of an envmap render. */
 inline float2 envmap_uv(float3 d) {
-    float u = 0.5f - atan2(d.y, d.x) * (0.5f * INV_PI);
+    float u = 0.5f - atan2_poly(d.y, d.x) * (0.5f * INV_PI);
     float v = 1.0f - acos(clamp(d.z, -1.0f, 1.0f)) * INV_PI;
     return (float2)(u - floor(u), clamp(v, 0.0f, 1.0f));
 }
@@ -480,28 +480,13 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
  * every lane's lines first lets the misses of the lanes overlap. Each reads what the real
  * lookup or draw will, changing no value. */
 
-/* envmap_uv to within 2e-4 radians of phi and 7e-5 of theta (measured; a fifteenth of a pixel
- * of a 2048-wide map), for prefetching: polynomials for atan and acos (Abramowitz and Stegun
- * 4.4.45) where the exact atan2 was a tenth of a render. */
-inline float2 envmap_uv_near(float3 d) {
-    float ax = fabs(d.x), ay = fabs(d.y), az = fmin(fabs(d.z), 1.0f);
-    float a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-30f), s = a * a;
-    float phi = ((-0.0464964749f * s + 0.15931422f) * s - 0.327622764f) * s * a + a;
-    if (ay > ax) phi = 0.5f * PI - phi;
-    if (d.x < 0.0f) phi = PI - phi;
-    if (d.y < 0.0f) phi = -phi;
-    float theta = sqrt(1.0f - az) * (1.5707288f + az * (-0.2121144f + az * (0.0742610f - 0.0187293f * az)));
-    if (d.z < 0.0f) theta = PI - theta;
-    return (float2)(0.5f - phi * INV_TWO_PI, 1.0f - theta * INV_PI);
-}
-
 /* The records that the lookup and pdf of the escaping direction d will read. */
 inline void envmap_prefetch_escape(const SceneData* scene, float3 d) {
     __global const Light* l = &scene->lights[ENVMAP_LIGHT];
     __global const TextureImage* img = &scene->texture_images[l->material];
     __global const float4* rec = envmap_records(scene, l);
     int w = img->width, h = img->height;
-    float2 uv = envmap_uv_near(envmap_to_map(scene, l, d));
+    float2 uv = envmap_uv(envmap_to_map(scene, l, d));
     float shift = l->radius != 0.0f ? 0.5f : 0.0f; /* linear: texel centres */
     int i = clamp((int)floor(uv.x * (float)w - shift), -1, w - 1);
     int j = clamp((int)floor(uv.y * (float)h - shift), 0, h - 1);

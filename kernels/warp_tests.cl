@@ -45,6 +45,7 @@ __kernel void warp_pdfs(int warp, float param, int count, __global const float* 
 #define WARP_CONCENTRIC_DISK 0
 #define WARP_UNIFORM_TRIANGLE 1 /* barycentrics (b1, b2) */
 #define WARP_COS_SIN_TURN 2     /* (cos, sin) of 2 pi u.x */
+#define WARP_ATAN2_POLY 3       /* (atan2_poly(u.y, u.x), 0) */
 
 /* Points: out = warp(u), 2 floats per sample. */
 __kernel void warp_points(int warp, int count, __global const float2* u, __global float2* out) {
@@ -55,6 +56,7 @@ __kernel void warp_points(int warp, int count, __global const float2* u, __globa
     case WARP_CONCENTRIC_DISK: p = sample_concentric_disk(u[i]); break;
     case WARP_UNIFORM_TRIANGLE: p = sample_uniform_triangle(u[i]); break;
     case WARP_COS_SIN_TURN: p = cos_sin_turn(u[i].x); break;
+    case WARP_ATAN2_POLY: p = (float2)(atan2_poly(u[i].y, u[i].x), 0.0f); break;
     default: break;
     }
     out[i] = p;

@@ -22,7 +22,7 @@ from pyrt import layout
 
 N = 200_000
 WARP_COSINE_HEMISPHERE, WARP_UNIFORM_CONE, WARP_UNIFORM_SPHERE, WARP_COSINE_POWER = range(4)
-WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE, WARP_COS_SIN_TURN = range(3)
+WARP_CONCENTRIC_DISK, WARP_UNIFORM_TRIANGLE, WARP_COS_SIN_TURN, WARP_ATAN2_POLY = range(4)
 
 
 @pytest.fixture(scope="module")
@@ -250,6 +250,26 @@ def test_cos_sin_turn_is_cos_and_sin_of_the_turn(h):
         h, WARP_COS_SIN_TURN, np.array([[q / 4, 0] for q in range(5)], np.float32)
     )
     assert np.array_equal(quarters, [[1, 0], [0, 1], [-1, 0], [0, -1], [1, 0]])
+
+
+def test_atan2_poly_is_atan2(h):
+    """atan2_poly(y, x) (the envmap's u of escaping rays) against float64 atan2 within 2.5
+    float ulps of the result, on random points of every octant, the unit circle densely, the
+    axes and diagonals (their signs included), and (0, 0) -> 0."""
+    rng = np.random.default_rng(7)
+    t = np.linspace(-np.pi, np.pi, 200_001)
+    marks = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1), (0, 0)]
+    xy = np.concatenate(
+        [rng.normal(size=(200_000, 2)) * rng.uniform(1e-3, 1e3, size=(200_000, 1)),
+         np.stack([np.cos(t), np.sin(t)], axis=1), marks]
+    ).astype(np.float32)  # fmt: skip
+    got = warp_points(h, WARP_ATAN2_POLY, xy)[:, 0].astype(np.float64)
+    want = np.arctan2(xy[:, 1].astype(np.float64), xy[:, 0].astype(np.float64))
+    ulp = np.spacing(np.abs(want).astype(np.float32)).astype(np.float64)
+    away = np.abs(want) > 1e-3  # near 0 the error is measured against the float ulp of 1e-3
+    assert np.max(np.abs(got - want)[away] / ulp[away]) <= 2.5
+    assert np.max(np.abs(got - want)[~away]) <= 2.5 * np.spacing(np.float32(1e-3))
+    assert got[-1] == 0.0
 
 
 # ---- BSDF sampling: bsdf_sample_batch against bsdf_pdf and the analytic pdfs ----
