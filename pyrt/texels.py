@@ -23,6 +23,8 @@ each format only where a scene has an image of it (``kernel_flags``).
 
 from __future__ import annotations
 
+from collections.abc import Set
+
 import numpy as np
 
 from . import layout
@@ -82,16 +84,22 @@ def encode(image: np.ndarray, compact: bool = True) -> tuple[int, np.ndarray]:
     return fmt, raw.view(np.float32)
 
 
-def pack(images: list[np.ndarray], compact: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(the image table, layout.TEXTURE_IMAGE; the texel buffer, float32 words) of images."""
+def pack(
+    images: list[np.ndarray], compact: bool = True, sizes_only: Set[int] = frozenset()
+) -> tuple[np.ndarray, np.ndarray]:
+    """(the image table, layout.TEXTURE_IMAGE; the texel buffer, float32 words) of images;
+    the images in ``sizes_only`` get a record with their size and no texels (offset 0)."""
     table = np.zeros(max(len(images), 1), dtype=layout.TEXTURE_IMAGE)
-    encoded = [encode(image, compact) for image in images]
+    empty = (layout.TEXEL_RGBA32F, np.zeros(0, dtype=np.float32))
+    encoded = [
+        empty if i in sizes_only else encode(image, compact) for i, image in enumerate(images)
+    ]
     chunks = []
     if any(fmt & layout.TEXEL_FORMAT_MASK in EIGHT_BIT for fmt, _ in encoded):
         chunks.extend(decode_tables())
     offset = sum(len(c) for c in chunks)
     for record, image, (fmt, words) in zip(table, images, encoded, strict=False):
-        record["offset"], record["format"] = offset, fmt
+        record["offset"], record["format"] = (offset if len(words) else 0), fmt
         record["height"], record["width"] = image.shape[:2]
         chunks.append(words)
         offset += len(words)

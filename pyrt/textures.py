@@ -450,6 +450,8 @@ class TextureTable:
     nodes: list[np.void] = field(default_factory=list)
     images: list[np.ndarray] = field(default_factory=list)  # (H, W, 4) float32, bottom row first
     image_index: dict[tuple[str, bool], int] = field(default_factory=dict)
+    # images that only an envmap reads: it keeps its own copy (pyrt/envmap.py device_data)
+    envmap_only: set[int] = field(default_factory=set)
     stack_depth: int = 0  # the most values any graph keeps on the stack at once
 
     # --- parsing -------------------------------------------------------------------------
@@ -1210,12 +1212,20 @@ class TextureTable:
         if output == "alpha":
             mode |= layout.TEX_IMAGE_ALPHA
         raw = node.boolean("raw", False)
-        self._append(layout.TEX_IMAGE, mode=mode, image=self._load(node.child("filename"), raw))
+        image = self._load(node.child("filename"), raw)
+        self.envmap_only.discard(image)
+        self._append(layout.TEX_IMAGE, mode=mode, image=image)
         return depth
 
     def envmap_image(self, filename: Node, raw: bool) -> int:
-        """Load an environment map's image (pyrt/envmap.py reads it through the table)."""
-        return self._load(filename, raw)
+        """Load an environment map's image. The envmap reads its own copy of the texels
+        (pyrt/envmap.py device_data) and only the image's size from the table, so the table
+        stores no texels for it unless an image node reads the same file."""
+        known = len(self.images)
+        image = self._load(filename, raw)
+        if image >= known:  # first loaded here: no image node has it yet
+            self.envmap_only.add(image)
+        return image
 
     def _load(self, filename: Node, raw: bool) -> int:
         path = (self.scene_dir / filename.as_str()).resolve()
@@ -1234,7 +1244,7 @@ class TextureTable:
 
     def image_records(self, compact: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(the image table, the texel buffer as float32 words): pyrt/texels.py pack."""
-        return texels.pack(self.images, compact)
+        return texels.pack(self.images, compact, sizes_only=self.envmap_only)
 
     @property
     def kernel_flags(self) -> set[str]:

@@ -441,3 +441,21 @@ def test_bad_envmap_mappings(tmp_path: Path) -> None:
         assert "background.vector.transform" in message and words in message
     vector = {"type": "coord", "coordinate": "uv"}
     assert "background.vector.coordinate" in parse_error(env_scene(name, vector=vector), tmp_path)
+
+
+def test_envmap_texels_are_stored_once(tmp_path: Path) -> None:
+    """The envmap reads its own float4 records (pyrt/envmap.py device_data), so the texture
+    table keeps only the image's size: the texel buffer is the envmap's data alone. An image
+    node on the same file needs the table's texels, and then they are there too."""
+    rng = np.random.default_rng(3)
+    img = random_map(rng, 16, 32)
+    name = write_map(tmp_path / "m.exr", img)
+    own = len(flatten(harness.scene_from_dict(env_scene(name), tmp_path)).texels)
+    tinted = env_scene(name)
+    tinted["materials"] = [dict(GREY, color={"type": "image", "filename": name})]
+    both = flatten(harness.scene_from_dict(tinted, tmp_path))
+    # device_data: the rotation (12 floats), a float4 per texel, the alias tables of 17 rows
+    # of cells (2 floats each) and their 17 x 32 entries (2 floats each), padded to float4s
+    expected = 12 + 4 * 16 * 32 + 2 * 17 + 2 * 17 * 32
+    assert own == expected + (-expected % 4)
+    assert len(both.texels) == own + 4 * 16 * 32  # the image once more, as float32 RGBA
