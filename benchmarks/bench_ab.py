@@ -28,13 +28,19 @@ of --repeats), so a ratio compares like with like.
         fresh process per side, interleaved, timing the render alone (kernels cached), per wall
         and per CPU second, with the largest pixel difference of the two images (scenes:
         shipped ones, or "bench_lights")
+
+The scene "large_mesh" (define and revision) is benchmarks/bench_whole_process.py's scene: a
+displaced sphere of 1.31M triangles over a floor under a quad light, 320x240, 8 bounces,
+written once per run into a temporary folder (generating it takes a few seconds).
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -123,9 +129,30 @@ def ab_packets(spp: int, repeats: int, scenes: dict | None = None) -> None:
         )
 
 
+_LARGE_MESH: list[Path] = []
+
+
+def large_mesh_file() -> Path:
+    """benchmarks/bench_whole_process.py's 1.31M-triangle scene, written once into a temporary
+    folder (removed at exit)."""
+    if not _LARGE_MESH:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import bench_whole_process
+
+        folder = Path(tempfile.mkdtemp(prefix="pyrt-large-mesh-"))
+        atexit.register(shutil.rmtree, folder, True)
+        bench_whole_process.write_scene(folder, 1_310_000, 320, 240, 32, 8)
+        _LARGE_MESH.append(folder / "scene.json")
+    return _LARGE_MESH[0]
+
+
 def packet_scene(name: str) -> Scene:
-    """A shipped scene, or "bench_lights": benchmarks/bench_lights.py's sphere + spot light
-    scene at 320x240."""
+    """A shipped scene, "large_mesh" (large_mesh_file), a scene file (a path ending in .json),
+    or "bench_lights": benchmarks/bench_lights.py's sphere + spot light scene at 320x240."""
+    if name == "large_mesh":
+        name = str(large_mesh_file())
+    if name.endswith(".json"):
+        return pyrt.load_scene(name)
     if name != "bench_lights":
         return pyrt.load_scene(SCENES / f"{name}.json")
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -287,6 +314,8 @@ if name == "bench_lights":
     sys.path.insert(0, "benchmarks")
     import bench_lights
     scene = bench_lights.load(bench_lights.base_scene(bench_lights.mitsuba_lights(), (320, 240)))
+elif name.endswith(".json"):
+    scene = pyrt.load_scene(name)
 else:
     scene = pyrt.load_scene(f"scenes/{name}.json")
 renderer = pyrt.Renderer(scene)
@@ -311,6 +340,7 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
         )
         try:
             for name in scene_names:
+                scene_arg = str(large_mesh_file()) if name == "large_mesh" else name
                 rates: dict[str, list[float]] = {"this tree": [], revision: []}
                 cpu_rates: dict[str, list[float]] = {"this tree": [], revision: []}
                 images = {}
@@ -318,7 +348,7 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
                     for side, root in (("this tree", here), (revision, base)):
                         out = Path(tmp) / f"{len(images)}.npy"
                         run = subprocess.run(
-                            [sys.executable, "-c", _REVISION_RUN, name, str(spp), str(out)],
+                            [sys.executable, "-c", _REVISION_RUN, scene_arg, str(spp), str(out)],
                             cwd=root,
                             env={**os.environ, "PYTHONPATH": str(root)},
                             check=True,

@@ -151,6 +151,75 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
 #if CORNER_BLOCK != 8
 #error "CORNER_BLOCK must be 8"
 #endif
+/* Lanes j of the rows a and b (the same row of two consecutive blocks) for the 8 triangles that
+ * start at lane `offset` of a: a[offset + j] while offset + j < 8, then b[offset + j - 8]. */
+inline float8 straddling_row(float8 a, float8 b, int8 turn, int8 from_b) {
+#if defined(__AVX2__)
+    float8 ta = as_float8(__builtin_ia32_permvarsf256(a, turn));
+    float8 tb = as_float8(__builtin_ia32_permvarsf256(b, turn));
+#else
+    float8 ta = shuffle(a, as_uint8(turn)), tb = shuffle(b, as_uint8(turn));
+#endif
+    return select(ta, tb, from_b);
+}
+
+/* The closest (with any_hit: any) hit of 8 triangles tested at once: t, b1, b2 and unsure as
+ * triangle_ray_space8 gives them, lane j triangle index[j] of the triangle array where in_leaf.
+ * Returns whether it took a hit. */
+inline bool settle_triangles8(const SceneData* scene, float8 t, float8 b1, float8 b2, int8 unsure,
+                              int8 index, int8 in_leaf, RayTri rt, float limit, float* tmax,
+                              Hit* hit) {
+    t = select((float8)(INF_F), t, in_leaf);
+#ifdef RAY_SKIPS
+    for (int s = 0; s < rt.skip_count; ++s) { /* triangles the ray passes (ray_skips) */
+        t = select(t, (float8)(INF_F), (index + scene->shape_count == rt.skip[s]) &
+                                           (t <= rt.skip_t));
+    }
+#endif
+    int unsure_bits = lane_mask8(unsure & in_leaf);
+    if (unsure_bits) { /* hits that may lie behind the origin: settled exactly */
+        float lanes_t[8];
+        int lanes_index[8];
+        vstore8(t, 0, lanes_t);
+        vstore8(index, 0, lanes_index);
+        for (; unsure_bits != 0; unsure_bits &= unsure_bits - 1) {
+            int k = 31 - clz(unsure_bits & -unsure_bits);
+            if (!triangle_ahead(corner_row(scene, lanes_index[k], 0), CORNER_BLOCK, rt)) {
+                lanes_t[k] = INF_F;
+            }
+        }
+        t = vload8(0, lanes_t);
+    }
+    float4 half_min = fmin(t.lo, t.hi);
+    float2 quarter_min = fmin(half_min.lo, half_min.hi);
+    float best = fmin(quarter_min.x, quarter_min.y);
+    if (!(best < limit)) return false;
+    /* the first lane at the minimum: the lowest of equally near triangles */
+    float lanes_t[8], lanes_b1[8], lanes_b2[8];
+    int lanes_index[8];
+    vstore8(t, 0, lanes_t);
+    int k = 0;
+    while (lanes_t[k] != best) ++k;
+    vstore8(index, 0, lanes_index);
+    int prim = scene->shape_count + lanes_index[k];
+    if (!keep_hit(best, prim, *tmax, hit)) return false;
+    vstore8(b1, 0, lanes_b1);
+    vstore8(b2, 0, lanes_b2);
+    *tmax = best;
+    hit->t = best;
+    hit->primitive = prim;
+    hit->u = lanes_b1[k];
+    hit->v = lanes_b2[k];
+    return true;
+}
+
+/* triangle_ray_space8 of the rows ROW(r) (r the corner coordinate's row, 3 k + axis). */
+#define TRIANGLES_AT_ROWS(ROW, rt, limit, b1, b2, unsure)                                         \
+    triangle_ray_space8(ROW(rt.kx) - rt.ox, ROW(rt.ky) - rt.oy, ROW(rt.kz) - rt.oz,                \
+                        ROW(3 + rt.kx) - rt.ox, ROW(3 + rt.ky) - rt.oy, ROW(3 + rt.kz) - rt.oz,    \
+                        ROW(6 + rt.kx) - rt.ox, ROW(6 + rt.ky) - rt.oy, ROW(6 + rt.kz) - rt.oz, rt, \
+                        0.0f, limit, b1, b2, unsure)
+
 /* Test the triangles first..first+count-1 of the triangle array (a leaf of triangles only):
  * the corner blocks it overlaps, 8 triangles at a time in vector code from 9 row loads, lanes
  * outside the leaf masked. In one process against one triangle's 9 coordinates after another
@@ -158,56 +227,39 @@ inline bool intersect_leaf(const SceneData* scene, int first, int count, Ray ray
  * 1.09x on the 1M-triangle render of benchmarks/bench_meshes.py. */
 inline bool intersect_triangle_run(const SceneData* scene, int first, int count, RayTri rt,
                                    bool any_hit, float* tmax, Hit* hit) {
-    bool found = false;
-    int end = first + count;
     const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
-    for (int base = first - first % CORNER_BLOCK; base < end; base += CORNER_BLOCK) {
-        __global const float* rows = corner_row(scene, base, 0);
+    int offset = first % CORNER_BLOCK;
+    if (offset + count > CORNER_BLOCK && count <= CORNER_BLOCK) {
+        /* a leaf across two blocks (53% of the leaves of the 1.31M-triangle scene of
+         * benchmarks/bench_whole_process.py): one test of its triangles, each row from the two
+         * blocks' rows turned into place, instead of a test of each block. That render, one
+         * process, against a test of each block: 1.013-1.028x per CPU s (same image) */
+        __global const float* rows = corner_row(scene, first - offset, 0);
+        __global const float* next_rows = rows + BLOCK_ROWS * CORNER_BLOCK;
+        int8 turn = (lane + offset) & 7, from_b = lane + offset >= CORNER_BLOCK;
+#define STRADDLING_ROW(r)                                                                         \
+    straddling_row(vload8(0, rows + 8 * (r)), vload8(0, next_rows + 8 * (r)), turn, from_b)
         float limit = hit_limit(*tmax, hit);
         float8 b1, b2;
         int8 unsure;
-        float8 t = triangle_ray_space8(
-            vload8(0, rows + 8 * rt.kx) - rt.ox, vload8(0, rows + 8 * rt.ky) - rt.oy,
-            vload8(0, rows + 8 * rt.kz) - rt.oz, vload8(0, rows + 8 * (3 + rt.kx)) - rt.ox,
-            vload8(0, rows + 8 * (3 + rt.ky)) - rt.oy, vload8(0, rows + 8 * (3 + rt.kz)) - rt.oz,
-            vload8(0, rows + 8 * (6 + rt.kx)) - rt.ox, vload8(0, rows + 8 * (6 + rt.ky)) - rt.oy,
-            vload8(0, rows + 8 * (6 + rt.kz)) - rt.oz, rt, 0.0f, limit, &b1, &b2, &unsure);
+        float8 t = TRIANGLES_AT_ROWS(STRADDLING_ROW, rt, limit, &b1, &b2, &unsure);
+#undef STRADDLING_ROW
+        return settle_triangles8(scene, t, b1, b2, unsure, first + lane, lane < count, rt, limit,
+                                 tmax, hit);
+    }
+    bool found = false;
+    int end = first + count;
+    for (int base = first - offset; base < end; base += CORNER_BLOCK) {
+        __global const float* rows = corner_row(scene, base, 0);
+#define BLOCK_ROW(r) vload8(0, rows + 8 * (r))
+        float limit = hit_limit(*tmax, hit);
+        float8 b1, b2;
+        int8 unsure;
+        float8 t = TRIANGLES_AT_ROWS(BLOCK_ROW, rt, limit, &b1, &b2, &unsure);
+#undef BLOCK_ROW
         int8 index = base + lane;
-        int8 in_leaf = (index >= first) & (index < end);
-        t = select((float8)(INF_F), t, in_leaf);
-#ifdef RAY_SKIPS
-        for (int s = 0; s < rt.skip_count; ++s) { /* triangles the ray passes (ray_skips) */
-            t = select(t, (float8)(INF_F), (index + scene->shape_count == rt.skip[s]) &
-                                               (t <= rt.skip_t));
-        }
-#endif
-        int unsure_bits = lane_mask8(unsure & in_leaf);
-        if (unsure_bits) { /* hits that may lie behind the origin: settled exactly */
-            float lanes_t[8];
-            vstore8(t, 0, lanes_t);
-            for (; unsure_bits != 0; unsure_bits &= unsure_bits - 1) {
-                int k = 31 - clz(unsure_bits & -unsure_bits);
-                if (!triangle_ahead(rows + k, CORNER_BLOCK, rt)) lanes_t[k] = INF_F;
-            }
-            t = vload8(0, lanes_t);
-        }
-        float4 half_min = fmin(t.lo, t.hi);
-        float2 quarter_min = fmin(half_min.lo, half_min.hi);
-        float best = fmin(quarter_min.x, quarter_min.y);
-        if (best < limit) {
-            /* the first lane at the minimum: the lowest of equally near triangles */
-            float lanes_t[8], lanes_b1[8], lanes_b2[8];
-            vstore8(t, 0, lanes_t);
-            int k = 0;
-            while (lanes_t[k] != best) ++k;
-            if (!keep_hit(best, scene->shape_count + base + k, *tmax, hit)) continue;
-            vstore8(b1, 0, lanes_b1);
-            vstore8(b2, 0, lanes_b2);
-            *tmax = best;
-            hit->t = best;
-            hit->primitive = scene->shape_count + base + k;
-            hit->u = lanes_b1[k];
-            hit->v = lanes_b2[k];
+        if (settle_triangles8(scene, t, b1, b2, unsure, index, (index >= first) & (index < end),
+                              rt, limit, tmax, hit)) {
             found = true;
             if (any_hit) return true;
         }

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from test_intersections import f32, normalized, ref_planar, ref_sphere, ref_triangle
 
-from pyrt import bvh, layout
+from pyrt import bvh, layout, meshgen
 from pyrt.flatten import FlatScene, flatten
 from pyrt.geometry import Mesh
 from pyrt.scene import Scene
@@ -423,3 +423,24 @@ def test_rays_from_a_concave_corner_hit_the_nearby_wall():
         return
     assert np.all(np.isin(prim, wall)), f"rays missed the wall: primitives {prim}"
     np.testing.assert_allclose(t, expected, rtol=0.05)
+
+
+# ---- leaves across two corner blocks ----
+
+
+def test_leaves_across_two_corner_blocks():
+    """Leaves whose triangles straddle two blocks of 8 (kernels/bvh.cl's one test of both
+    blocks' rows turned into place) give brute force's hits."""
+    rng = np.random.default_rng(21)
+    g = meshgen.displaced_sphere(2000, seed=5)
+    corners = 4.0 * g.positions[g.indices]
+    surfaces = [{"type": "triangle", "positions": c.tolist(), "material": "grey"} for c in corners]
+    h = scene_harness(surfaces)
+    count = h.flat.bvh.nodes["count"]
+    leaf = count > 0
+    size = count[leaf] & ~layout.LEAF_TRIANGLE_RUN
+    first = h.flat.bvh.nodes["child"][leaf]
+    runs = (count[leaf] & layout.LEAF_TRIANGLE_RUN) != 0
+    assert (runs & (first % 8 + size > 8)).sum() >= 10, "too few leaves across two blocks"
+    origins, dirs = random_rays(rng, 3000, 4.0, targets=primitive_centres(h))
+    check_traversal(h, origins, dirs)
