@@ -295,8 +295,23 @@ typedef struct Surface {
 #ifdef HAS_TEX_LIGHT_PATH
     int path_depth; /* bounces before the ray that found the point (the light path texture) */
     int shadow_ray; /* the point is evaluated by a shadow ray (next-event estimation) */
+    int ray_kind;     /* the bounce that made the ray: RAY_* bits, below */
+    float ray_length; /* from the ray's start (its vertex, or the transparent surface passed) */
 #endif
 } Surface;
+
+#ifdef HAS_TEX_LIGHT_PATH
+/* The kinds of a ray as Cycles' path flags name them (the Light Path node's "is ... ray"
+ * outputs): the bounce that made it (kernels/path.cl bounce_ray_kind); a camera ray, a shadow
+ * ray and next-event estimation's evaluation of an emitter have none. */
+#define RAY_KIND(mode) (1 << ((mode) - TEX_LIGHT_PATH_DIFFUSE))
+#define RAY_DIFFUSE RAY_KIND(TEX_LIGHT_PATH_DIFFUSE)
+#define RAY_GLOSSY RAY_KIND(TEX_LIGHT_PATH_GLOSSY)
+#define RAY_SINGULAR RAY_KIND(TEX_LIGHT_PATH_SINGULAR)
+#define RAY_REFLECT RAY_KIND(TEX_LIGHT_PATH_REFLECT)
+#define RAY_TRANSMIT RAY_KIND(TEX_LIGHT_PATH_TRANSMIT)
+#define RAY_VOLUME_SCATTER RAY_KIND(TEX_LIGHT_PATH_VOLUME)
+#endif
 
 #if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
 /* dP/du of a triangle from its edges e1, e2 and their uv differences d1, d2; where the uvs

@@ -119,7 +119,24 @@ typedef struct PathState {
     float strategy_weight; /* emission the last bounce found: 2 if its vertex picked BSDF
                               sampling, 0 if light sampling, 1 after a delta bounce */
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+    int ray_kind; /* the bounce that made the ray (bounce_ray_kind); 0 for the camera ray */
+#endif
 } PathState;
+
+#ifdef HAS_TEX_LIGHT_PATH
+#define PATH_RAY_KIND(st) ((st)->ray_kind)
+/* The kind of the ray that a bounce off leaf material m makes (Cycles' path flags for its
+ * closure's label): a delta lobe glossy and singular, the diffuse material diffuse, every
+ * other lobe glossy; reflected or transmitted by the side of the surface it leaves on. */
+inline int bounce_ray_kind(MaterialRef m, bool delta, bool transmitted) {
+    int kind = delta ? RAY_GLOSSY | RAY_SINGULAR
+                     : m->type == MAT_DIFFUSE ? RAY_DIFFUSE : RAY_GLOSSY;
+    return kind | (transmitted ? RAY_TRANSMIT : RAY_REFLECT);
+}
+#else
+#define PATH_RAY_KIND(st) 0
+#endif
 
 /* The weight of emission that the path's last bounce found, for its vertex's strategy. */
 inline float strategy_weight(const PathState* st) {
@@ -152,6 +169,9 @@ inline PathState path_start(Ray ray, Rng rng) {
     st.aovs = aovs_start();
 #ifdef INTEGRATOR_MIXTURE
     st.strategy_weight = 1.0f;
+#endif
+#ifdef HAS_TEX_LIGHT_PATH
+    st.ray_kind = 0;
 #endif
     return st;
 }
@@ -322,7 +342,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
-        float3 background = background_radiance(scene, ray.dir, st->depth);
+        float3 background = background_radiance(scene, ray.dir, st->depth, PATH_RAY_KIND(st));
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
         { /* the albedo AOV sees the map's radiance too */
@@ -348,6 +368,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     Surface sf = surface ? *surface : surface_at(scene, ray, hit);
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = st->depth;
+    sf.ray_kind = st->ray_kind;
 #endif
     int leaf = sf.material;
     float3 wo_world = -ray.dir;
@@ -471,6 +492,10 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     st->prev_p = sf.p;
 #ifdef INTEGRATOR_MIXTURE
     st->strategy_weight = st->specular_bounce ? 1.0f : (light_picked ? 0.0f : 2.0f);
+#endif
+#ifdef HAS_TEX_LIGHT_PATH
+    st->ray_kind = bounce_ray_kind(mat, st->specular_bounce,
+                                   dot(wi_world, sf.ng) * dot(wo_world, sf.ng) < 0.0f);
 #endif
 
 #ifdef RUSSIAN_ROULETTE

@@ -1639,9 +1639,11 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
         case TEX_LIGHT_PATH: {
-            float v = n->mode == TEX_LIGHT_PATH_SHADOW ? (float)sf->shadow_ray
-                      : n->mode == TEX_LIGHT_PATH_DEPTH
-                          ? (float)sf->path_depth
+            float v = n->mode == TEX_LIGHT_PATH_SHADOW   ? (float)sf->shadow_ray
+                      : n->mode == TEX_LIGHT_PATH_DEPTH  ? (float)sf->path_depth
+                      : n->mode == TEX_LIGHT_PATH_LENGTH ? sf->ray_length
+                      : n->mode >= TEX_LIGHT_PATH_DIFFUSE
+                          ? (float)((sf->ray_kind & RAY_KIND(n->mode)) != 0)
                           : (float)(sf->path_depth == 0 && !sf->shadow_ray);
             stack[top++] = (float3)(v);
             break;
@@ -1721,9 +1723,10 @@ inline Material textured_material(const SceneData* scene, int index, const Surfa
     return m;
 }
 
-/* The background radiance seen along direction dir: its texture evaluated with dir as the
- * position and normal (generated and object coordinates are dir too; uv (0, 0)). */
-inline float3 background_radiance(const SceneData* scene, float3 dir, int depth) {
+/* The background radiance seen along direction dir by a ray of `depth` bounces and kind
+ * `ray_kind` (the light path texture's): its texture evaluated with dir as the position and
+ * normal (generated and object coordinates are dir too; uv (0, 0)). */
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind) {
     if (scene->background_texture < 0) return scene->background;
     Surface sf;
     sf.p = dir;
@@ -1740,6 +1743,8 @@ inline float3 background_radiance(const SceneData* scene, float3 dir, int depth)
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = depth; /* the escaping ray's */
     sf.shadow_ray = 0;
+    sf.ray_kind = ray_kind;
+    sf.ray_length = 0.0f; /* as Cycles' background */
 #endif
     return fmax(texture_eval(scene, scene->background_texture, &sf), 0.0f);
 }
@@ -1767,6 +1772,8 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = 0;
     sf.shadow_ray = 0;
+    sf.ray_kind = 0;
+    sf.ray_length = 0.0f;
 #endif
     vstore3(texture_eval(&scene, root, &sf), i, out);
 }
@@ -1774,7 +1781,7 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
 
 #else
 /* Without textures the background is its color. */
-inline float3 background_radiance(const SceneData* scene, float3 dir, int depth) {
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind) {
     return scene->background;
 }
 #endif

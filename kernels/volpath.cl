@@ -155,6 +155,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
     float3 prev_p = ray.origin;
     bool specular = true;
     int depth = 0, crossings = 0;
+    int ray_kind = 0; /* the light path texture's (kernels/path.cl bounce_ray_kind) */
     MediumStack media = medium_stack(world_medium);
     float gap = 0.0f; /* what the ray's first segment has of medium beyond hit.t (media.cl) */
     Crossings crossed = no_crossings(); /* the surfaces just crossed, which the ray passes */
@@ -217,6 +218,9 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 gap = 0.0f;
                 crossed = no_crossings();
                 depth += 1;
+#ifdef HAS_TEX_LIGHT_PATH
+                ray_kind = RAY_VOLUME_SCATTER;
+#endif
                 if (!russian_roulette(depth, r_u, u_phase.z, &beta)) break;
                 continue;
             }
@@ -224,7 +228,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         }
 #endif
         if (!found) {
-            float3 background = background_radiance(scene, ray.dir, depth);
+            float3 background = background_radiance(scene, ray.dir, depth, ray_kind);
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
             { /* the albedo AOV sees the map's radiance too */
@@ -258,6 +262,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         Surface sf = surface_at(scene, ray, hit);
 #ifdef HAS_TEX_LIGHT_PATH
         sf.path_depth = depth;
+        sf.ray_kind = ray_kind;
+        sf.ray_length = hit.t + gap; /* from the point the ray left, not its offset origin */
 #endif
         int leaf = sf.material;
         float3 wo_world = -ray.dir;
@@ -332,6 +338,9 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         prev_p = sf.p;
         if (here) turn_back(scene, here, &media, wi_world);
         depth += 1;
+#ifdef HAS_TEX_LIGHT_PATH
+        ray_kind = bounce_ray_kind(mat, specular, transmitted);
+#endif
         if (!russian_roulette(depth, r_u, u_bsdf.w, &beta)) break;
         if (is_black(beta)) break;
         if (transmitted) {

@@ -259,10 +259,14 @@ TEX_VORONOI, TEX_FRACTAL_NOISE, TEX_BLACKBODY, TEX_WAVELENGTH = range(19, 23)
 # phase 5: Blender's Wireframe (kernel flag HAS_TEX_WIREFRAME: the Surface then keeps its
 # primitive)
 TEX_WIREFRAME = 23
-# Blender's Light Path (kernel flag HAS_TEX_LIGHT_PATH: the Surface then keeps the path's depth
-# and whether a shadow ray evaluates it); mode: the output
+# Blender's Light Path (kernel flag HAS_TEX_LIGHT_PATH: the Surface then keeps the path's depth,
+# whether a shadow ray evaluates it, the kind of the ray and its length); mode: the output. The
+# ray kinds DIFFUSE..VOLUME are bit (mode - TEX_LIGHT_PATH_DIFFUSE) of Surface.ray_kind
 TEX_LIGHT_PATH = 24
 TEX_LIGHT_PATH_CAMERA, TEX_LIGHT_PATH_SHADOW, TEX_LIGHT_PATH_DEPTH = range(3)
+TEX_LIGHT_PATH_DIFFUSE, TEX_LIGHT_PATH_GLOSSY, TEX_LIGHT_PATH_SINGULAR = range(3, 6)
+TEX_LIGHT_PATH_REFLECT, TEX_LIGHT_PATH_TRANSMIT, TEX_LIGHT_PATH_VOLUME = range(6, 9)
+TEX_LIGHT_PATH_LENGTH = 9
 # Blender's Color Attribute (Vertex Color) node (kernel flag HAS_TEX_VERTEX_COLOR: the Surface
 # then keeps its primitive); image: the scene's corner colors (TextureTable.vertex_colors)
 TEX_VERTEX_COLOR = 25

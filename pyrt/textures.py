@@ -141,8 +141,17 @@ compiles only where a scene has one: ``kernel_flags``):
   a camera ray found the point: path depth 0, not a shadow ray), ``is shadow ray`` (1 where
   next-event estimation evaluates an emitter's texture at the point it sampled), ``ray
   depth`` (the bounces before the ray: 0 for camera rays; a shadow ray has its vertex's);
-  the background sees the escaping ray's. The node's other outputs (LIGHT_PATH_NOT_YET) are
-  "not supported yet" errors.
+  the background sees the escaping ray's. ``is diffuse ray``, ``is glossy ray``, ``is
+  singular ray``, ``is reflection ray``, ``is transmission ray``, ``is volume scatter ray``:
+  the kind of the bounce that made the ray, as Cycles' path flags (kernels/path.cl
+  bounce_ray_kind: a delta lobe is glossy and singular, the diffuse material diffuse, every
+  other lobe glossy; transmitted where it leaves on the other side; a medium's scattering
+  only volume scatter; a transparent surface passed keeps the kind), 0 for camera rays,
+  shadow rays and next-event estimation's evaluation of an emitter (Cycles evaluates it with
+  its emission flag alone). ``ray length``: the distance from where the ray started (its
+  vertex, or the transparent surface it passed) to the point; at the sampled point of an
+  emitter the distance from the shading point; 0 on the background, as Cycles. The other
+  outputs (LIGHT_PATH_NOT_YET) are "not supported yet" errors.
 - ``vertex colors`` (Blender's Color Attribute / Vertex Color node, as the exporter writes it:
   no keys but ``type``; its Color output): the mesh's vertex colors (pyrt/geometry.py: OBJ
   ``v x y z r g b``, PLY ``red green blue``, decoded by the mesh's ``vertex colorspace``)
@@ -394,15 +403,15 @@ LIGHT_PATH_OUTPUTS = {
     "is camera ray": layout.TEX_LIGHT_PATH_CAMERA,
     "is shadow ray": layout.TEX_LIGHT_PATH_SHADOW,
     "ray depth": layout.TEX_LIGHT_PATH_DEPTH,
+    "is diffuse ray": layout.TEX_LIGHT_PATH_DIFFUSE,
+    "is glossy ray": layout.TEX_LIGHT_PATH_GLOSSY,
+    "is singular ray": layout.TEX_LIGHT_PATH_SINGULAR,
+    "is reflection ray": layout.TEX_LIGHT_PATH_REFLECT,
+    "is transmission ray": layout.TEX_LIGHT_PATH_TRANSMIT,
+    "is volume scatter ray": layout.TEX_LIGHT_PATH_VOLUME,
+    "ray length": layout.TEX_LIGHT_PATH_LENGTH,
 }
 LIGHT_PATH_NOT_YET = (
-    "is diffuse ray",
-    "is glossy ray",
-    "is singular ray",
-    "is reflection ray",
-    "is transmission ray",
-    "is volume scatter ray",
-    "ray length",
     "diffuse depth",
     "glossy depth",
     "transparent depth",

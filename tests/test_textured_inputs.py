@@ -279,16 +279,209 @@ def test_light_path_bad_input(tmp_path: Path) -> None:
     lamp = {
         "type": "emission",
         "name": "q",
-        "color": {"type": "light path", "output": "ray length"},
+        "color": {"type": "light path", "output": "diffuse depth"},
     }
     message = parse_error(head_on(lamp), tmp_path)
     assert "materials[0].color.output" in message
     assert (
-        "'ray length' is not supported yet (supported: is camera ray, is shadow ray, ray depth)"
-        in message
+        "'diffuse depth' is not supported yet (supported: is camera ray, is shadow ray" in message
     )
     lamp["color"]["output"] = "is sunny"
     assert "the light path output 'is sunny' is unknown" in parse_error(head_on(lamp), tmp_path)
+
+
+KINDS = (
+    "is diffuse ray",
+    "is glossy ray",
+    "is singular ray",
+    "is reflection ray",
+    "is transmission ray",
+    "is volume scatter ray",
+)
+
+
+@pytest.mark.parametrize(
+    "floor, integrator, ones",
+    [
+        # BSDF rays off a diffuse floor are diffuse reflection rays
+        (
+            {"type": "diffuse", "color": 0.8},
+            "path tracer mats",
+            {"is diffuse ray", "is reflection ray"},
+        ),
+        # a phong lobe is glossy; a mirror's delta lobe glossy and singular
+        (
+            {"type": "phong", "exponent": 30},
+            "path tracer mats",
+            {"is glossy ray", "is reflection ray"},
+        ),
+        (
+            {"type": "metal", "color": 0.9, "roughness": 0.0},
+            "path tracer mats",
+            {"is glossy ray", "is singular ray", "is reflection ray"},
+        ),
+        # next-event estimation evaluates the emitter with no ray kind (Cycles' emission flag)
+        ({"type": "diffuse", "color": 0.8}, "path tracer nee", set()),
+    ],
+)
+def test_light_path_ray_kinds_on_a_lamp(
+    tmp_path: Path, floor: dict, integrator: str, ones: set
+) -> None:
+    """A floor lit by a lamp whose emission is one of the Light Path node's ray kinds: where
+    the kind is 1 for the rays that light the floor, the image is the plain lamp of radiance
+    1's bit for bit, else black (as test_light_path_on_a_lamp)."""
+
+    def scene(color) -> dict:
+        data = lit_by_a_textured_lamp(tmp_path, "quad", integrator)
+        data["camera"]["transform"] = {"from": [0, 3, 4], "at": [0, 0, 0], "up": [0, 1, 0]}
+        data["materials"][0] = dict(floor, name="floor")
+        data["materials"][1]["color"] = color
+        return data
+
+    plain = render(scene(1.0), tmp_path, 16).image
+    assert plain.mean() > 0.002
+    for kind in KINDS:
+        image = render(scene({"type": "light path", "output": kind}), tmp_path, 16).image
+        if kind in ones:
+            assert np.array_equal(image, plain), kind
+        else:
+            assert np.all(image == 0.0), kind
+
+
+@pytest.mark.parametrize("integrator", ["path tracer mats", "volpath"])
+def test_light_path_ray_kinds_through_glass(tmp_path: Path, integrator: str) -> None:
+    """A lamp facing the camera seen through a thin glass pane (whose delta lobes reflect
+    toward the black background or pass straight on): the rays that reach the lamp are
+    singular, glossy transmission rays, so those three kinds render the plain lamp's image bit
+    for bit and the others black. Seen without the pane (camera rays) every kind is 0."""
+
+    def scene(color, pane: bool = True) -> dict:
+        surfaces = [{"type": "quad", "size": 2, "material": "lamp"}]
+        if pane:
+            pane_quad = {"type": "quad", "size": 3, "material": "pane"}
+            surfaces.append(dict(pane_quad, transform={"translate": [0, 0, 1]}))
+        return {
+            "camera": {
+                "transform": {"from": [0, 0, 3], "at": [0, 0, 0], "up": [0, 1, 0]},
+                "vertical fov": 30,
+                "resolution": [16, 16],
+            },
+            "background": 0.0,
+            "integrator": {"type": integrator, "max bounces": 4},
+            "materials": [
+                {"type": "thin dielectric", "name": "pane", "ior": 1.5},
+                {"type": "emission", "name": "lamp", "color": color},
+            ],
+            "surfaces": surfaces,
+        }
+
+    plain = render(scene(1.0), tmp_path, 8).image
+    assert plain.mean() > 0.1
+    ones = {"is glossy ray", "is singular ray", "is transmission ray"}
+    for kind in KINDS:
+        color = {"type": "light path", "output": kind}
+        image = render(scene(color), tmp_path, 8).image
+        if kind in ones:
+            assert np.array_equal(image, plain), kind
+        else:
+            assert np.all(image == 0.0), kind
+        assert np.all(render(scene(color, pane=False), tmp_path, 2).image == 0.0), kind
+
+
+@pytest.mark.parametrize("albedo", [0.0, 0.9])
+def test_light_path_volume_scatter_ray(tmp_path: Path, albedo: float) -> None:
+    """A lamp seen through a sphere of medium (a transparent boundary) whose emission is a ray
+    kind, in the volumetric path tracer: the rays that reach it after scattering in the medium
+    are volume scatter rays and nothing else, the camera rays through the boundary none (it
+    keeps their kind), next-event estimation none. So every other kind renders black, and
+    volume scatter too where the medium only absorbs (albedo 0), but not where it scatters."""
+
+    def scene(color) -> dict:
+        return {
+            "camera": {
+                "transform": {"from": [0, 0, 4], "at": [0, 0, 0], "up": [0, 1, 0]},
+                "vertical fov": 40,
+                "resolution": [16, 16],
+            },
+            "background": 0.0,
+            "integrator": {"type": "volpath", "max bounces": 4},
+            "media": [{"name": "m", "type": "homogeneous", "albedo": albedo, "total": 1.0}],
+            "materials": [
+                {"name": "shell", "type": "transparent", "interior medium": "m"},
+                {"type": "emission", "name": "lamp", "color": color},
+            ],
+            "surfaces": [
+                {"type": "sphere", "radius": 1, "material": "shell"},
+                {
+                    "type": "quad",
+                    "size": 4,
+                    "material": "lamp",
+                    "transform": {"translate": [0, 0, -2]},
+                },
+            ],
+        }
+
+    assert render(scene(1.0), tmp_path, 8).image.mean() > 0.05
+    for kind in KINDS:
+        image = render(scene({"type": "light path", "output": kind}), tmp_path, 8).image
+        if kind == "is volume scatter ray" and albedo > 0:
+            assert np.count_nonzero(image[..., 0]) > 16, kind  # of 256 pixels
+        else:
+            assert np.all(image == 0.0), kind
+
+
+def test_light_path_ray_length_seen_directly(tmp_path: Path) -> None:
+    """An emitter whose color is the ray length, seen head on from distance 100 through a
+    field of view of 1 degree: every camera ray's length is 100 / cos(its angle to the axis),
+    so every pixel lies between 100 and 100 / cos of the corner's angle, and the corner pixels
+    above the centre ones (the closed form's ordering); were it the depth or a constant, not."""
+    material = {
+        "type": "emission",
+        "name": "q",
+        "color": {"type": "light path", "output": "ray length"},
+    }
+    scene = head_on(material, distance=100.0, fov=1.0)
+    scene["background"] = 0.0
+    image = render(scene, tmp_path, 4).image
+    corner = np.arctan(np.sqrt(2) * np.tan(np.radians(0.5)))
+    assert np.all(image >= 100.0 * (1 - 1e-6))
+    assert np.all(image <= 100.0 / np.cos(corner) * (1 + 1e-6))
+    # a pixel next to a corner against one next to the centre: 100 / cos of about 0.66 and
+    # 0.04 degrees, 6.6e-3 apart
+    assert image[0, 0].mean() - image[8, 8].mean() > 5e-3
+
+
+@pytest.mark.parametrize("integrator", ["path tracer nee", "volpath"])
+def test_light_path_ray_length_light_sampling_agrees_with_bsdf_sampling(
+    tmp_path: Path, integrator: str
+) -> None:
+    """A lamp whose radiance is the ray length, seen from above (its back, which emits
+    nothing): the floor it lights by next-event estimation (the distance from the floor to the
+    sampled point) equals the floor lit by BSDF rays (the ray's length to where it hits the
+    lamp), on the whole image and on each half within 4.5 standard errors (from the renders'
+    variances; a 5% error in the sampled length, tried by hand, fails by 6.7 and 8.7)."""
+    length = {"type": "light path", "output": "ray length"}
+
+    def scene(integrator: str) -> dict:
+        data = lit_by_a_textured_lamp(tmp_path, "quad", integrator)
+        data["camera"]["transform"] = {"from": [0, 3, 4], "at": [0, 0, 0], "up": [0, 1, 0]}
+        data["materials"][1]["color"] = length
+        return data
+
+    nee = render(scene(integrator), tmp_path, 256)
+    mats = render(scene("path tracer mats"), tmp_path, 1024)
+    for region in (
+        (slice(None), slice(None)),
+        (slice(0, 8), slice(None)),
+        (slice(8, 16), slice(None)),
+    ):
+        a, b = nee.image[region][..., 0], mats.image[region][..., 0]
+        var = (
+            nee.variance_of_mean[region][..., 0].sum() + mats.variance_of_mean[region][..., 0].sum()
+        ) / a.size**2
+        diff = a.mean() - b.mean()
+        assert abs(diff) <= 4.5 * np.sqrt(var), (region, diff, np.sqrt(var))
+    assert nee.image.mean() > 0.01
 
 
 # --- transparent tints ---------------------------------------------------------------------
