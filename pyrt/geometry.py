@@ -9,10 +9,11 @@ Device half: kernels/geometry.cl. Every darts transform is baked into world spac
 - ``triangle``: ``positions`` (three points), optional ``normals`` and ``uvs`` (three each).
 - ``mesh``: ``filename``, relative to the scene file: OBJ (pyrt/obj.py), binary PLY
   (pyrt/ply.py; ASCII PLY and what that reader leaves out through trimesh), or STL, glTF/GLB
-  through trimesh. Vertex colors (OBJ ``v x y z r g b``, PLY ``red green blue``; not through
-  trimesh) are kept per vertex for the ``vertex colors`` texture node; ``vertex colorspace``
-  says how they are stored, as in darts: ``srgb`` (the default, and what the exporter writes:
-  decoded to linear with pyrt/textures.py srgb_decode) or ``linear`` / ``raw`` (as written).
+  through trimesh. Vertex colors (OBJ ``v x y z r g b``, PLY ``red green blue``, trimesh's
+  8-bit vertex colors for the files it reads) are kept per vertex for the ``vertex colors``
+  texture node; ``vertex colorspace`` says how they are stored, as in darts: ``srgb`` (the
+  default, and what the exporter writes: decoded to linear with pyrt/textures.py
+  srgb_decode) or ``linear`` / ``raw`` (as written).
 
 OBJ faces keep their own normal and uv per corner: vertices are split by (v, vt, vn) index, so
 a flat-shaded cube (8 positions, 24 normals) stays flat and uv seams stay. ``usemtl NAME``
@@ -205,8 +206,7 @@ def load_mesh(
         positions, faces, normals, uvs, colors = _read_ply(filename_node, path)
         face_material = np.full(len(faces), material)
     else:
-        positions, faces, normals, uvs = _read_with_trimesh(filename_node, path)
-        colors = None
+        positions, faces, normals, uvs, colors = _read_with_trimesh(filename_node, path)
         face_material = np.full(len(faces), material)
     world = transform_point(m, positions)
     if not np.all(np.isfinite(world)):
@@ -279,7 +279,7 @@ def _read_ply(
     try:
         ply = read_ply(data)
     except PlyUnsupported:
-        return (*_read_with_trimesh(filename_node, path), None)
+        return _read_with_trimesh(filename_node, path)
     except PlyError as exc:
         filename_node.fail(f"cannot read mesh '{filename}': {exc}")
     if not len(ply.triangles):
@@ -380,9 +380,11 @@ def _split_by_material(
 
 def _read_with_trimesh(
     filename_node: Node, path: Path
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """PLY, STL, glTF: positions, faces, normals and uvs of every object in the file, each
-    placed by its node's transform."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """PLY, STL, glTF: positions, faces, normals, uvs and vertex colors of every object in the
+    file, each placed by its node's transform. Colors: trimesh's 8-bit vertex colors (its
+    ``visual.vertex_colors`` where the visual's kind is ``vertex``) over 255, (0, 0, 0) on the
+    objects of the file without them; None where no object has any."""
     import trimesh  # imported here: loading trimesh costs ~0.3 s and most scenes have no mesh
 
     filename = filename_node.as_str()
@@ -394,9 +396,10 @@ def _read_with_trimesh(
     meshes = _collect_meshes(loaded)
     if not meshes:
         filename_node.fail(f"mesh '{filename}' contains no triangles")
-    positions, indices, normals, uvs = [], [], [], []
+    positions, indices, normals, uvs, colors = [], [], [], [], []
     has_normals = all(_has_file_normals(mm) for mm, _ in meshes)
     has_uvs = all(_uvs_of(mm) is not None for mm, _ in meshes)
+    has_colors = any(_colors_of(mm) is not None for mm, _ in meshes)
     offset = 0
     for mm, node_transform in meshes:
         v = np.asarray(mm.vertices, dtype=np.float64)
@@ -414,12 +417,16 @@ def _read_with_trimesh(
             )
         if has_uvs:
             uvs.append(_uvs_of(mm))
+        if has_colors:
+            c = _colors_of(mm)
+            colors.append(np.zeros((len(v), 3)) if c is None else c)
         offset += len(v)
     return (
         np.concatenate(positions),
         np.concatenate(indices),
         np.concatenate(normals) if has_normals else None,
         np.concatenate(uvs) if has_uvs else None,
+        np.concatenate(colors) if has_colors else None,
     )
 
 
@@ -445,6 +452,17 @@ def _collect_meshes(loaded) -> list:
 def _has_file_normals(mesh) -> bool:
     # trimesh keeps normals read from the file in its cache; otherwise it would compute them
     return "vertex_normals" in mesh._cache.cache
+
+
+def _colors_of(mesh) -> np.ndarray | None:
+    """The mesh's vertex colors in [0, 1] (trimesh keeps them as 8-bit RGBA), or None."""
+    visual = getattr(mesh, "visual", None)
+    if getattr(visual, "kind", None) != "vertex":
+        return None
+    rgba = np.asarray(visual.vertex_colors)
+    if rgba.ndim != 2 or len(rgba) != len(mesh.vertices) or rgba.shape[1] < 3:
+        return None
+    return rgba[:, :3].astype(np.float64) / 255.0
 
 
 def _uvs_of(mesh) -> np.ndarray | None:

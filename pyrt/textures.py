@@ -154,7 +154,8 @@ compiles only where a scene has one: ``kernel_flags``):
   outputs (LIGHT_PATH_NOT_YET) are "not supported yet" errors.
 - ``vertex colors`` (Blender's Color Attribute / Vertex Color node, as the exporter writes it:
   no keys but ``type``; its Color output): the mesh's vertex colors (pyrt/geometry.py: OBJ
-  ``v x y z r g b``, PLY ``red green blue``, decoded by the mesh's ``vertex colorspace``)
+  ``v x y z r g b``, PLY ``red green blue``, trimesh's 8-bit vertex colors for the files it
+  reads, decoded by the mesh's ``vertex colorspace``)
   interpolated over the triangle by the point's barycentrics; (0, 0, 0) on a mesh without
   vertex colors and on pyrt's analytic shapes, as Cycles' svm_node_vertex_color gives where
   the attribute is missing. The corner colors are one image of 3 texels per triangle

@@ -120,8 +120,9 @@ def write_ply(
 
 
 def by_trimesh(path: Path):
-    """What pyrt's trimesh path gives for the file (pyrt.geometry._read_with_trimesh)."""
-    return _read_with_trimesh(Node(str(path), "<test>", "filename"), path)
+    """What pyrt's trimesh path gives for the file (pyrt.geometry._read_with_trimesh), less
+    its vertex colors."""
+    return _read_with_trimesh(Node(str(path), "<test>", "filename"), path)[:4]
 
 
 def by_pyrt(path: Path):

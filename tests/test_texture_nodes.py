@@ -1544,6 +1544,39 @@ def test_vertex_colors_are_the_barycentric_interpolation(tmp_path: Path) -> None
         assert np.all(elsewhere == 0.0), mesh
 
 
+def test_vertex_colors_of_meshes_read_through_trimesh(tmp_path: Path) -> None:
+    """Meshes read through trimesh keep its 8-bit vertex colors: an ASCII PLY (which pyrt's
+    binary reader leaves to trimesh) and a GLB of two objects, the quad with colors and a copy
+    of it without (moved up by 3): the node is the closed form of the bytes / 255 (decoded by
+    ``vertex colorspace``) within 2e-6 on the colored quad, and 0 on the other (Cycles' missing
+    attribute)."""
+    import trimesh
+
+    rng = np.random.default_rng(11)
+    xy, weights = vc_points(rng, 200)
+    bytes_colors = np.round(VC_COLORS * 255).astype(np.uint8)
+    rgba = np.column_stack([bytes_colors, np.full(4, 255, np.uint8)])
+    colored = trimesh.Trimesh(VC_POSITIONS, VC_TRIANGLES, vertex_colors=rgba, process=False)
+    (tmp_path / "colored.ply").write_bytes(colored.export(file_type="ply", encoding="ascii"))
+    plain = trimesh.Trimesh(VC_POSITIONS + [0, 3, 0], VC_TRIANGLES, process=False)
+    both = trimesh.Scene({"colored": colored, "plain": plain})
+    (tmp_path / "both.glb").write_bytes(both.export(file_type="glb"))
+    cases = [
+        ({"filename": "colored.ply", "vertex colorspace": "raw"}, bytes_colors / 255),
+        ({"filename": "colored.ply"}, srgb_to_linear(bytes_colors / 255)),
+        ({"filename": "both.glb", "vertex colorspace": "linear"}, bytes_colors / 255),
+    ]
+    for mesh, corner_colors in cases:
+        scene = vc_scene([mesh])
+        got = eval_at_hits(scene, tmp_path, xy)
+        want = weights @ corner_colors
+        assert np.abs(got - want).max() <= 2e-6, (mesh, np.abs(got - want).max())
+        assert want.std(axis=0).min() > 0.05
+    glb = vc_scene([cases[2][0]])
+    assert len(flatten(scene_from_dict(glb, tmp_path)).triangle_source) == 4  # both objects
+    assert np.all(eval_at_hits(glb, tmp_path, xy + [0, 3]) == 0.0)
+
+
 def test_vertex_colors_only_where_used(tmp_path: Path) -> None:
     """A scene without the node compiles none of its code and has no corner colors, even with
     a colored mesh (a plain color, or another texture); one with it has 3 texels per
