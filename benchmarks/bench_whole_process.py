@@ -4,6 +4,7 @@ scene cache (issue 16).
     python benchmarks/bench_whole_process.py [--triangles 1310000] [--resolution 320x240]
             [--spp 32] [--bounces 8] [--repeats 3] [--baseline TREE] [--no-bytecode]
     python benchmarks/bench_whole_process.py --scenes cornell_box,metals_spheres,bench_lights
+    python benchmarks/bench_whole_process.py --cold [--scenes ...] [--baseline TREE] [--png]
 
 The scene: a displaced sphere of --triangles triangles (pyrt.meshgen, written as binary PLY by
 trimesh) over a diffuse floor under a quad light, path tracer with MIS. Each run is a fresh
@@ -24,6 +25,15 @@ and writes an EXR. Mitsuba's time is the process's wall time less what its pyrt 
 Mitsuba is not charged for pyrt's loader; it does not parse a file of its own, which favours
 it a little.
 
+--cold: cold kernel builds instead, every pyrt run --no-cache with a PYRT_CACHE_DIR and
+POCL_CACHE_DIR of its own: "fresh caches" empty ones (a fresh machine: the render program and
+the BVH builder's program build cold), "new flags" copies of the caches a run with --aov albedo
+left (the BVH builder's program cached, the render program of the scene's own flags cold: a
+new kind of scene on a used machine). Mitsuba as above (its Dr.Jit kernel cache warm, which
+favours it).
+
+--png: pyrt writes a PNG (as the README's quick start does), not an EXR.
+
 --baseline TREE: another pyrt source tree (e.g. ``git archive`` of an older commit) timed the
 same two ways in the same rounds, as the reference of a change; the times of this tree are
 then also given as ratios against it.
@@ -41,6 +51,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -129,12 +140,21 @@ def write_scene(folder: Path, triangles: int, width: int, height: int, spp: int,
     (folder / "mitsuba_run.py").write_text(MITSUBA_SCRIPT)
 
 
+FRESH_CACHES = "PYRT_BENCH_FRESH_CACHES"  # in a case's environment: --cold's empty caches
+SEED_CACHES = "PYRT_BENCH_SEED_CACHES"  # ... or copies of the caches in this folder
+
+
 def timed(command: list[str], env: dict, folder: Path) -> tuple[float, str]:
     """Run in the scene's folder: ``python -m`` puts the working folder first on sys.path, and
     there it holds no pyrt, so PYTHONPATH (or the installed package) decides which one runs."""
-    start = time.perf_counter()
-    done = subprocess.run(command, env=env, capture_output=True, text=True, cwd=folder)
-    seconds = time.perf_counter() - start
+    with tempfile.TemporaryDirectory(dir=folder) as caches:
+        if env.get(FRESH_CACHES):
+            if env.get(SEED_CACHES):
+                shutil.copytree(env[SEED_CACHES], caches, dirs_exist_ok=True)
+            env = dict(env, PYRT_CACHE_DIR=f"{caches}/pyrt", POCL_CACHE_DIR=f"{caches}/pocl")
+        start = time.perf_counter()
+        done = subprocess.run(command, env=env, capture_output=True, text=True, cwd=folder)
+        seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{command[0]} failed: {done.stderr.strip()[-400:]}")
     return seconds, done.stderr
@@ -155,21 +175,36 @@ def environment(folder: Path, keep_bytecode_settings: bool) -> dict:
     return env
 
 
-def pyrt_cases(command: list[str], trees: dict[str, dict], folder: Path) -> list[tuple]:
+def pyrt_cases(
+    command: list[str], trees: dict[str, dict], folder: Path, cold: bool = False
+) -> list[tuple]:
     """--no-cache and warm scene cache runs of each tree, after an untimed run that fills the
-    kernel and scene caches (and the bytecode)."""
+    kernel and scene caches (and the bytecode); with ``cold``, --no-cache runs on empty caches
+    and on caches without the scene's render program (the module's docstring)."""
     cases = []
     for tree, tree_env in trees.items():
         timed(command, tree_env, folder)
+        if cold:
+            fresh = dict(tree_env, **{FRESH_CACHES: "1"})
+            seed = folder / f"seed caches {tree}"
+            seeded = dict(fresh, **{SEED_CACHES: str(seed)})
+            seed_env = dict(tree_env, PYRT_CACHE_DIR=f"{seed}/pyrt", POCL_CACHE_DIR=f"{seed}/pocl")
+            seed_run = ["--no-cache", "--aov", "albedo", "-o", str(folder / "seed.exr")]
+            timed(command + seed_run, seed_env, folder)
+            for name, env in (("fresh caches", fresh), ("new flags", seeded)):
+                cases.append((f"{tree} {name}", command + ["--no-cache"], env))
+            continue
         cases.append((f"{tree} --no-cache", command + ["--no-cache"], tree_env))
         cases.append((f"{tree} (warm scene cache)", command, tree_env))
     return cases
 
 
-def against_mitsuba(pyrt: list[str], mitsuba: list[str], trees: dict, repeats: int, folder: Path):
+def against_mitsuba(
+    pyrt: list[str], mitsuba: list[str], trees: dict, repeats: int, folder: Path, cold=False
+):
     """pyrt's cases for every tree and Mitsuba's, each warmed once (Dr.Jit's kernel cache too),
     then timed interleaved."""
-    cases = pyrt_cases(pyrt, trees, folder)
+    cases = pyrt_cases(pyrt, trees, folder, cold)
     timed(mitsuba, trees["pyrt"], folder)
     cases.append(("mitsuba", mitsuba, trees["pyrt"]))
     return run_interleaved(cases, repeats, folder)
@@ -230,6 +265,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenes", help="shipped scenes or bench_lights, instead of the mesh")
     parser.add_argument("--baseline", help="another pyrt source tree, timed the same way")
+    parser.add_argument("--cold", action="store_true", help="empty kernel caches every run")
+    parser.add_argument("--png", action="store_true", help="pyrt writes PNG, not EXR")
     parser.add_argument(
         "--no-bytecode", action="store_true", help="keep the environment's bytecode settings"
     )
@@ -241,7 +278,7 @@ def main() -> None:
         trees = {"pyrt": env}
         if args.baseline:
             trees["baseline"] = dict(env, PYTHONPATH=str(Path(args.baseline).resolve()))
-        output = ["-o", str(folder / "p.exr"), "--no-progress"]
+        output = ["-o", str(folder / ("p.png" if args.png else "p.exr")), "--no-progress"]
         if args.scenes:
             (folder / "mitsuba_run.py").write_text(MITSUBA_FROM_PYRT)
             for name in args.scenes.split(","):
@@ -250,7 +287,7 @@ def main() -> None:
                 pyrt += [str(args.spp), *output]
                 mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), scene]
                 mitsuba += [str(args.spp), str(folder / "mitsuba.exr")]
-                runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder)
+                runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder, args.cold)
                 print(f"{name}, {args.spp} spp (Mitsuba: less its pyrt part)")
                 report(runs, parts, bool(args.baseline))
             return
@@ -259,7 +296,7 @@ def main() -> None:
         pyrt = [sys.executable, "-m", "pyrt.cli", "render", scene, *output]
         mitsuba = [sys.executable, str(folder / "mitsuba_run.py"), str(folder)]
         mitsuba += [str(v) for v in (width, height, args.spp, args.bounces)]
-        runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder)
+        runs, parts = against_mitsuba(pyrt, mitsuba, trees, args.repeats, folder, args.cold)
     print(f"{args.triangles} triangles, {width}x{height}, {args.spp} spp, {args.bounces} bounces")
     report(runs, parts, bool(args.baseline))
 
