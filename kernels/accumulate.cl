@@ -329,12 +329,13 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
             /* the map's lines that the lanes' escapes and light samples read, prefetched
              * for all lanes before any waits on them (kernels/lights.cl) */
             int envmap_row[PACKET_LANES];
+            bool escaping[PACKET_LANES];
+            for (int k = 0; k < PACKET_LANES; ++k) escaping[k] = path[k].alive && shape_lane[k] < 0;
+            envmap_prefetch_escapes(&scene, rays.dx, rays.dy, rays.dz, escaping);
             for (int k = 0; k < PACKET_LANES; ++k) {
                 envmap_row[k] = -1;
-                if (!path[k].alive) continue;
-                if (shape_lane[k] < 0) {
-                    envmap_prefetch_escape(&scene, path[k].ray.dir);
-                } else if (path[k].depth < MAX_BOUNCES && path[k].rng.dimension == dimension) {
+                if (path[k].alive && shape_lane[k] >= 0 && path[k].depth < MAX_BOUNCES &&
+                    path[k].rng.dimension == dimension) {
                     envmap_row[k] = envmap_prefetch_draw(&scene, drawn[k][0]);
                 }
             }

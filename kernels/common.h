@@ -218,19 +218,15 @@ inline float2 cos_sin_quarter(float t) {
  * of degree 8, reweighted towards the smallest largest error) and the octant's symmetries:
  * within 2.3 ulp of atan2 (measured on 5M directions; PoCL's is within 1), where PoCL's took
  * 40 ns, a tenth of an envmap render. (0, 0) gives 0. */
+#define ATAN_UNIT_POLY(a, s)                                                                  \
+    ((a) * (1.0f + (s) * (-0.3333309292793274f + (s) * (0.19993054866790771f + (s) *          \
+    (-0.14207133650779724f + (s) * (0.1065467819571495f + (s) * (-0.07533678412437439f +      \
+    (s) * (0.04303939640522003f + (s) * (-0.016283027827739716f +                             \
+    (s) * 0.002903557848185301f)))))))))
 inline float atan2_poly(float y, float x) {
     float ax = fabs(x), ay = fabs(y);
     float a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-37f), s = a * a;
-    float p = 0.002903557848185301f;
-    p = p * s - 0.016283027827739716f;
-    p = p * s + 0.04303939640522003f;
-    p = p * s - 0.07533678412437439f;
-    p = p * s + 0.1065467819571495f;
-    p = p * s - 0.14207133650779724f;
-    p = p * s + 0.19993054866790771f;
-    p = p * s - 0.3333309292793274f;
-    p = p * s + 1.0f;
-    float r = p * a;
+    float r = ATAN_UNIT_POLY(a, s);
     if (ay > ax) r = 0.5f * PI - r;
     if (x < 0.0f) r = PI - r;
     return y < 0.0f ? -r : r;

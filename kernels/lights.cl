@@ -480,23 +480,46 @@ inline bool sample_envmap(const SceneData* scene, __global const Light* l, float
  * every lane's lines first lets the misses of the lanes overlap. Each reads what the real
  * lookup or draw will, changing no value. */
 
-/* The records that the lookup and pdf of the escaping direction d will read. */
-inline void envmap_prefetch_escape(const SceneData* scene, float3 d) {
+#ifdef PACKET_PATHS
+/* The records that the lookups and pdfs of the escaping lanes (escaping[k]) will read, their
+ * map positions computed together in vector code from the packet's directions (dx, dy, dz):
+ * atan2 as atan2_poly, acos by Abramowitz and Stegun 4.4.45 (within 7e-5 radians; a prefetch
+ * needs only the texel), where one lane at a time with the exact uv was a tenth of a render. */
+inline void envmap_prefetch_escapes(const SceneData* scene, floatb dx, floatb dy, floatb dz,
+                                    const bool* escaping) {
     __global const Light* l = &scene->lights[ENVMAP_LIGHT];
     __global const TextureImage* img = &scene->texture_images[l->material];
     __global const float4* rec = envmap_records(scene, l);
+    __global const float* m = envmap_data(scene, l);
     int w = img->width, h = img->height;
-    float2 uv = envmap_uv(envmap_to_map(scene, l, d));
+    floatb x = m[0] * dx + m[1] * dy + m[2] * dz, y = m[3] * dx + m[4] * dy + m[5] * dz;
+    floatb z = m[6] * dx + m[7] * dy + m[8] * dz;
+    floatb ax = fabs(x), ay = fabs(y), az = fmin(fabs(z), 1.0f);
+    floatb a = fmin(ax, ay) / fmax(fmax(ax, ay), 1e-37f), s = a * a;
+    floatb phi = ATAN_UNIT_POLY(a, s);
+    phi = select(phi, 0.5f * PI - phi, ay > ax);
+    phi = select(phi, PI - phi, x < 0.0f);
+    phi = select(phi, -phi, y < 0.0f);
+    floatb theta = sqrt(1.0f - az) *
+                   (1.5707288f + az * (-0.2121144f + az * (0.0742610f - 0.0187293f * az)));
+    theta = select(theta, PI - theta, z < 0.0f);
     float shift = l->radius != 0.0f ? 0.5f : 0.0f; /* linear: texel centres */
-    int i = clamp((int)floor(uv.x * (float)w - shift), -1, w - 1);
-    int j = clamp((int)floor(uv.y * (float)h - shift), 0, h - 1);
-    if (i < 0) i += w;
-    int i1 = i + 1 == w ? 0 : i + 1, j1 = min(j + 1, h - 1);
-    PREFETCH(&rec[j * w + i]);
-    PREFETCH(&rec[j * w + i1]);
-    PREFETCH(&rec[j1 * w + i]);
-    PREFETCH(&rec[j1 * w + i1]);
+    floatb fx = (0.5f - phi * INV_TWO_PI) * (float)w - shift;
+    floatb fy = (1.0f - theta * INV_PI) * (float)h - shift;
+    int column[PACKET_LANES], row[PACKET_LANES];
+    vstore8(clamp(convert_int8(floor(fx)), -1, w - 1), 0, column); /* PACKET_LANES is 8 */
+    vstore8(clamp(convert_int8(floor(fy)), 0, h - 1), 0, row);
+    for (int k = 0; k < PACKET_LANES; ++k) {
+        if (!escaping[k]) continue;
+        int i = column[k] < 0 ? column[k] + w : column[k], j = row[k];
+        int i1 = i + 1 == w ? 0 : i + 1, j1 = min(j + 1, h - 1);
+        PREFETCH(&rec[j * w + i]);
+        PREFETCH(&rec[j * w + i1]);
+        PREFETCH(&rec[j1 * w + i]);
+        PREFETCH(&rec[j1 * w + i1]);
+    }
 }
+#endif
 
 /* The first half of sample_light's envmap draw with the uniforms u: the row (its table is
  * small and cached), the prefetch of the row's alias entry that the column's draw reads;
