@@ -297,6 +297,7 @@ typedef struct Surface {
     int shadow_ray; /* the point is evaluated by a shadow ray (next-event estimation) */
     int ray_kind;     /* the bounce that made the ray: RAY_* bits, below */
     float ray_length; /* from the ray's start (its vertex, or the transparent surface passed) */
+    uint path_counts; /* the path's bounces by kind (COUNT_*, below) */
 #endif
 } Surface;
 
@@ -312,6 +313,18 @@ typedef struct Surface {
 #define RAY_TRANSMIT RAY_KIND(TEX_LIGHT_PATH_TRANSMIT)
 #define RAY_VOLUME_SCATTER RAY_KIND(TEX_LIGHT_PATH_VOLUME)
 #endif
+
+/* The path's bounces by kind, as Cycles counts them (its diffuse, glossy, transmission and
+ * transparent bounces: a reflection is diffuse or glossy by its lobe, every transmission a
+ * transmission, a transparent surface passed transparent), one byte each in a uint
+ * (saturating at 255), at bit COUNT_* (the light path texture's DEPTH modes in order). */
+#define COUNT_DIFFUSE 0
+#define COUNT_GLOSSY 8
+#define COUNT_TRANSMISSION 16
+#define COUNT_TRANSPARENT 24
+inline uint count_add(uint counts, int shift) {
+    return ((counts >> shift) & 255u) < 255u ? counts + (1u << shift) : counts;
+}
 
 #if defined(HAS_ANISOTROPY) || defined(HAS_NORMAL_MAPS)
 /* dP/du of a triangle from its edges e1, e2 and their uv differences d1, d2; where the uvs

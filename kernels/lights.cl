@@ -96,7 +96,8 @@ inline float3 light_radiance_at(const SceneData* scene, __global const Light* l,
  * dist along wi, with barycentrics b of corners 1 and 2 on a triangle; its surface is what a
  * ray from ref along wi finds there (surface_at), so both strategies see one texture value. */
 inline float3 sampled_light_radiance(const SceneData* scene, __global const Light* l, float3 ref,
-                                     float3 wi, float dist, float2 b, int depth) {
+                                     float3 wi, float dist, float2 b, int depth,
+                                     uint counts) {
     if (l->emission_texture < 0) return V3(l->radiance);
     Ray ray;
     ray.origin = ref;
@@ -110,11 +111,12 @@ inline float3 sampled_light_radiance(const SceneData* scene, __global const Ligh
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
     sf.shadow_ray = 1;
+    sf.path_counts = counts; /* the vertex's, as Cycles' emission evaluation */
 #endif
     return light_radiance_at(scene, l, &sf);
 }
 #define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) \
-    sampled_light_radiance(scene, l, ref, wi, dist, b, depth)
+    sampled_light_radiance(scene, l, ref, wi, dist, b, depth, counts)
 #else
 #define SAMPLED_LIGHT_RADIANCE(scene, l, ref, wi, dist, b) V3((l)->radiance)
 #endif
@@ -159,7 +161,7 @@ inline float primitive_light_pdf(const SceneData* scene, __global const Light* l
 /* Sample a point on an emitting shape or triangle as seen from ref: spheres by the cone of
  * directions they subtend (ref outside), planar shapes and triangles uniformly by area. */
 inline bool sample_primitive_light(const SceneData* scene, __global const Light* l, float3 ref,
-                                   float2 u, int depth, LightSample* ls) {
+                                   float2 u, int depth, uint counts, LightSample* ls) {
     float3 p, n;
     float area;
     float2 b = (float2)(0.0f); /* a triangle's barycentrics of the point */
@@ -557,13 +559,15 @@ inline void envmap_prefetch_cell(const SceneData* scene, float4 u, int r) {
 }
 #endif
 
-/* Pick a light in proportion to power and sample it from the shading point ref. */
-inline bool sample_light(const SceneData* scene, float3 ref, float4 u, int depth, LightSample* ls) {
+/* Pick a light in proportion to power and sample it from the shading point ref (depth and
+ * counts: the vertex's bounces and bounce counts, for the light path texture). */
+inline bool sample_light(const SceneData* scene, float3 ref, float4 u, int depth, uint counts,
+                         LightSample* ls) {
     if (scene->light_count == 0) return false;
     __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
     bool ok = false;
 #ifdef HAS_PRIMITIVE_LIGHTS
-    if (l->primitive >= 0) ok = sample_primitive_light(scene, l, ref, u.zw, depth, ls);
+    if (l->primitive >= 0) ok = sample_primitive_light(scene, l, ref, u.zw, depth, counts, ls);
 #endif
 #ifdef HAS_LIGHT_DELTA_POINT
     if (l->primitive < 0 && (l->type == LIGHT_POINT || l->type == LIGHT_SPOT))
@@ -641,7 +645,7 @@ __kernel void light_sample_batch(SCENE_ARGS, int count, __global const float* re
     SCENE_INIT;
     float3 ref = vload3(i, ref_in);
     LightSample ls;
-    bool ok = sample_light(&scene, ref, u_in[i], 0, &ls);
+    bool ok = sample_light(&scene, ref, u_in[i], 0, 0u, &ls);
     vstore3(ok ? ls.wi : (float3)(0.0f), i, wi_out);
     dist_out[i] = ok ? ls.dist : 0.0f;
     vstore3(ok ? ls.li : (float3)(0.0f), i, li_out);

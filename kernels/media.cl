@@ -412,14 +412,15 @@ inline void pass_through(const SceneData* scene, MediumStack* s, Crossings* c, R
  * origin, in the first medium), starting in the media of
  * `stack`: through any number of transparent boundaries (each tinting it by its colour and
  * changing the medium as a path would; its tint evaluated as the light path texture sees a
- * shadow ray from a vertex of `depth` bounces), 0 at any other surface. *r_u and *r_l take
+ * shadow ray from a vertex of `depth` bounces and bounce counts `counts`), 0 at any other
+ * surface. *r_u and *r_l take
  * the segments' pdf factors (segment_transmittance). */
 #ifndef MAX_NULL_CROSSINGS
 #define MAX_NULL_CROSSINGS 64
 #endif
 inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, float gap,
-                                   MediumStack stack, int hero, int depth, Rng* rng, float3* r_u,
-                                   float3* r_l) {
+                                   MediumStack stack, int hero, int depth, uint counts, Rng* rng,
+                                   float3* r_u, float3* r_l) {
     float3 tr = (float3)(1.0f);
     Crossings crossed = no_crossings();
     for (int crossing = 0; crossing <= MAX_NULL_CROSSINGS; ++crossing) {
@@ -448,6 +449,8 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
 #ifdef HAS_TEX_LIGHT_PATH
         sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
         sf.shadow_ray = 1;
+        sf.path_counts = counts; /* the vertex's, and the transparent surfaces passed before */
+        counts = count_add(counts, COUNT_TRANSPARENT);
 #endif
         float3 passed =
             material_transparency(scene, &sf, dot(sf.ns, -ray.dir), dot(sf.ng, ray.dir) < 0.0f);

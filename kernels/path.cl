@@ -121,11 +121,13 @@ typedef struct PathState {
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     int ray_kind; /* the bounce that made the ray (bounce_ray_kind); 0 for the camera ray */
+    uint counts;  /* the bounces by kind (kernels/geometry.cl COUNT_*) */
 #endif
 } PathState;
 
 #ifdef HAS_TEX_LIGHT_PATH
 #define PATH_RAY_KIND(st) ((st)->ray_kind)
+#define PATH_COUNTS(st) ((st)->counts)
 /* The kind of the ray that a bounce off leaf material m makes (Cycles' path flags for its
  * closure's label): a delta lobe glossy and singular, the diffuse material diffuse, every
  * other lobe glossy; reflected or transmitted by the side of the surface it leaves on. */
@@ -134,8 +136,16 @@ inline int bounce_ray_kind(MaterialRef m, bool delta, bool transmitted) {
                      : m->type == MAT_DIFFUSE ? RAY_DIFFUSE : RAY_GLOSSY;
     return kind | (transmitted ? RAY_TRANSMIT : RAY_REFLECT);
 }
+
+/* The bounce counts after a bounce of kind `kind` (bounce_ray_kind), as Cycles counts. */
+inline uint counts_after(uint counts, int kind) {
+    return count_add(counts, (kind & RAY_TRANSMIT)  ? COUNT_TRANSMISSION
+                             : (kind & RAY_DIFFUSE) ? COUNT_DIFFUSE
+                                                    : COUNT_GLOSSY);
+}
 #else
 #define PATH_RAY_KIND(st) 0
+#define PATH_COUNTS(st) 0u
 #endif
 
 /* The weight of emission that the path's last bounce found, for its vertex's strategy. */
@@ -172,6 +182,7 @@ inline PathState path_start(Ray ray, Rng rng) {
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     st.ray_kind = 0;
+    st.counts = 0u;
 #endif
     return st;
 }
@@ -342,7 +353,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
     shadow->pending = false;
     Ray ray = st->ray;
     if (!found) {
-        float3 background = background_radiance(scene, ray.dir, st->depth, PATH_RAY_KIND(st));
+        float3 background = background_radiance(scene, ray.dir, st->depth, PATH_RAY_KIND(st), PATH_COUNTS(st));
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
         { /* the albedo AOV sees the map's radiance too */
@@ -369,6 +380,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = st->depth;
     sf.ray_kind = st->ray_kind;
+    sf.path_counts = st->counts;
 #endif
     int leaf = sf.material;
     float3 wo_world = -ray.dir;
@@ -446,7 +458,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
         /* Sample from the shadow ray's origin: sampled from sf.p but tested from the offset
          * point, rays near a sphere light's silhouette hit the sphere early (0.1-0.5% dark). */
         float3 p_front = offset_origin(sf.p, ng, ng);
-        if (sample_light(scene, p_front, u_light, st->depth, &ls)) {
+        if (sample_light(scene, p_front, u_light, st->depth, PATH_COUNTS(st), &ls)) {
 #if defined(INTEGRATOR_MATS)
             bool use = ls.delta;
 #else
@@ -496,6 +508,7 @@ inline void path_step_given(const SceneData* scene, PathState* st, bool found, H
 #ifdef HAS_TEX_LIGHT_PATH
     st->ray_kind = bounce_ray_kind(mat, st->specular_bounce,
                                    dot(wi_world, sf.ng) * dot(wo_world, sf.ng) < 0.0f);
+    st->counts = counts_after(st->counts, st->ray_kind);
 #endif
 
 #ifdef RUSSIAN_ROULETTE

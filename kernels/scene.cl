@@ -207,6 +207,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
     sf.shadow_ray = 0;
     sf.ray_kind = 0;
     sf.ray_length = hit.t;
+    sf.path_counts = 0u;
 #endif
     return sf;
 }

@@ -1642,6 +1642,10 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
             float v = n->mode == TEX_LIGHT_PATH_SHADOW   ? (float)sf->shadow_ray
                       : n->mode == TEX_LIGHT_PATH_DEPTH  ? (float)sf->path_depth
                       : n->mode == TEX_LIGHT_PATH_LENGTH ? sf->ray_length
+                      : n->mode >= TEX_LIGHT_PATH_DIFFUSE_DEPTH
+                          ? (float)((sf->path_counts >>
+                                     (8 * (n->mode - TEX_LIGHT_PATH_DIFFUSE_DEPTH))) &
+                                    255u)
                       : n->mode >= TEX_LIGHT_PATH_DIFFUSE
                           ? (float)((sf->ray_kind & RAY_KIND(n->mode)) != 0)
                           : (float)(sf->path_depth == 0 && !sf->shadow_ray);
@@ -1723,10 +1727,12 @@ inline Material textured_material(const SceneData* scene, int index, const Surfa
     return m;
 }
 
-/* The background radiance seen along direction dir by a ray of `depth` bounces and kind
- * `ray_kind` (the light path texture's): its texture evaluated with dir as the position and
- * normal (generated and object coordinates are dir too; uv (0, 0)). */
-inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind) {
+/* The background radiance seen along direction dir by a ray of `depth` bounces, kind
+ * `ray_kind` and bounce counts `counts` (the light path texture's): its texture evaluated
+ * with dir as the position and normal (generated and object coordinates are dir too; uv (0,
+ * 0)). */
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind,
+                                  uint counts) {
     if (scene->background_texture < 0) return scene->background;
     Surface sf;
     sf.p = dir;
@@ -1745,6 +1751,7 @@ inline float3 background_radiance(const SceneData* scene, float3 dir, int depth,
     sf.shadow_ray = 0;
     sf.ray_kind = ray_kind;
     sf.ray_length = 0.0f; /* as Cycles' background */
+    sf.path_counts = counts;
 #endif
     return fmax(texture_eval(scene, scene->background_texture, &sf), 0.0f);
 }
@@ -1774,6 +1781,7 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
     sf.shadow_ray = 0;
     sf.ray_kind = 0;
     sf.ray_length = 0.0f;
+    sf.path_counts = 0u;
 #endif
     vstore3(texture_eval(&scene, root, &sf), i, out);
 }
@@ -1781,7 +1789,8 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
 
 #else
 /* Without textures the background is its color. */
-inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind) {
+inline float3 background_radiance(const SceneData* scene, float3 dir, int depth, int ray_kind,
+                                  uint counts) {
     return scene->background;
 }
 #endif

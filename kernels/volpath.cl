@@ -42,11 +42,11 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
                        MaterialRef mat, const Surface* sf, float3 wo, float3 ng,
                        const FlightMis* flight, const MediumStack* media,
                        const Crossings* crossed, int hero, float3 beta, float3 r_u, float4 u,
-                       int depth, Rng* rng, float3* radiance) {
+                       int depth, uint counts, Rng* rng, float3* radiance) {
     LightSample ls;
     bool on_surface = frame != NULL;
     float3 origin = on_surface ? offset_origin(p, ng, ng) : p;
-    if (!sample_light(scene, origin, u, depth, &ls)) return;
+    if (!sample_light(scene, origin, u, depth, counts, &ls)) return;
     float3 f;
     float scatter_pdf;
     if (on_surface) {
@@ -71,8 +71,8 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
         cross_boundary(scene, &shadow_media, sf->material, sf->ng, ls.wi);
     }
     float3 tr =
-        shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, depth, rng, &seg_u,
-                             &seg_l);
+        shadow_transmittance(scene, shadow, max_t, gap, shadow_media, hero, depth, counts, rng,
+                             &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (ls.pdf * seg_l + (ls.delta ? 0.0f : scatter_pdf) * seg_u);
 #ifdef EQUIANGULAR
@@ -93,7 +93,8 @@ inline void next_event(const SceneData* scene, float3 p, const Frame* frame, flo
  * channels (beta, r_u: the path before the segment). */
 inline void equiangular_event(const SceneData* scene, __global const Medium* m,
                               const MediumSegment* seg, const MediumStack* media, int hero,
-                              int depth, float3 beta, float3 r_u, Rng* rng, float3* radiance) {
+                              int depth, uint counts, float3 beta, float3 r_u, Rng* rng,
+                              float3* radiance) {
     float4 u = rng_next4(rng);
     if (scene->light_count == 0) return;
     __global const Light* l = &scene->lights[pick_light(scene, u.xy)];
@@ -109,7 +110,7 @@ inline void equiangular_event(const SceneData* scene, __global const Medium* m,
     Ray shadow = {p, ls.wi};
     float3 seg_u = (float3)(1.0f), seg_l = (float3)(1.0f);
     float3 tr = shadow_transmittance(scene, shadow, ls.dist * (1.0f - 1e-4f), 0.0f, *media, hero,
-                                     depth, rng, &seg_u, &seg_l);
+                                     depth, counts, rng, &seg_u, &seg_l);
     if (is_black(tr)) return;
     float3 denom = r_u * (density + pdf) * l->pmf * seg_l;
     float3 contribution = beta * f * tr * ls.li / mean3(denom);
@@ -156,6 +157,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
     bool specular = true;
     int depth = 0, crossings = 0;
     int ray_kind = 0; /* the light path texture's (kernels/path.cl bounce_ray_kind) */
+    uint counts = 0u; /* and its bounce counts (kernels/geometry.cl COUNT_*) */
     MediumStack media = medium_stack(world_medium);
     float gap = 0.0f; /* what the ray's first segment has of medium beyond hit.t (media.cl) */
     Crossings crossed = no_crossings(); /* the surfaces just crossed, which the ray passes */
@@ -184,8 +186,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
             flight.r_u_before = r_u;
             bool equiangular = m->scatters && !m->has_null && depth < MAX_BOUNCES;
             if (equiangular) {
-                equiangular_event(scene, m, &flight.segment, &media, hero, depth, beta, r_u, rng,
-                                  &radiance);
+                equiangular_event(scene, m, &flight.segment, &media, hero, depth, counts, beta,
+                                  r_u, rng, &radiance);
             }
 #endif
             int event = sample_medium(m, found ? fmax(hit.t + gap, 0.0f) : INF_F, hero, rng,
@@ -205,8 +207,8 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 if (equiangular) flight_mis = &flight;
 #endif
                 next_event(scene, p, NULL, m->g, ray.dir, NULL, NULL, ray.dir, ray.dir,
-                           flight_mis, &media, NULL, hero, beta, r_u, u_light, depth, rng,
-                           &radiance);
+                           flight_mis, &media, NULL, hero, beta, r_u, u_light, depth, counts,
+                           rng, &radiance);
                 float pdf;
                 float3 wi = hg_sample(m->g, ray.dir, u_phase.xy, &pdf);
                 if (!(pdf > 0.0f)) break;
@@ -228,7 +230,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         }
 #endif
         if (!found) {
-            float3 background = background_radiance(scene, ray.dir, depth, ray_kind);
+            float3 background = background_radiance(scene, ray.dir, depth, ray_kind, counts);
 #ifdef PATH_AOVS
 #ifdef HAS_ENVMAP
             { /* the albedo AOV sees the map's radiance too */
@@ -263,6 +265,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
 #ifdef HAS_TEX_LIGHT_PATH
         sf.path_depth = depth;
         sf.ray_kind = ray_kind;
+        sf.path_counts = counts;
         sf.ray_length = hit.t + gap; /* from the point the ray left, not its offset origin */
 #endif
         int leaf = sf.material;
@@ -295,6 +298,9 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
                 aovs->normal = dot(sf.ns, wo_world) >= 0.0f ? sf.ns : -sf.ns;
             }
 #endif
+#ifdef HAS_TEX_LIGHT_PATH
+            counts = count_add(counts, COUNT_TRANSPARENT);
+#endif
             pass_through(scene, &media, &crossed, &ray, &gap, hit.t, hit.primitive, &sf, ray.dir);
             continue;
         }
@@ -322,7 +328,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         const Crossings* here = at_crossings(&crossed, hit.t) ? &crossed : NULL;
         if (!material_is_delta(mat)) {
             next_event(scene, sf.p, &frame, 0.0f, ray.dir, mat, &sf, wo, ng, NULL, &media, here,
-                       hero, beta, r_u, u_light, depth, rng, &radiance);
+                       hero, beta, r_u, u_light, depth, counts, rng, &radiance);
         }
         BsdfSample bs;
         if (!bsdf_sample(mat, wo, u_bsdf, &bs)) break;
@@ -340,6 +346,7 @@ inline float3 trace_volpath(const SceneData* scene, Ray ray, Rng* rng, int world
         depth += 1;
 #ifdef HAS_TEX_LIGHT_PATH
         ray_kind = bounce_ray_kind(mat, specular, transmitted);
+        counts = counts_after(counts, ray_kind);
 #endif
         if (!russian_roulette(depth, r_u, u_bsdf.w, &beta)) break;
         if (is_black(beta)) break;

@@ -154,7 +154,8 @@ __kernel void shadow_rays(SCENE_ARGS, int world, int hero, uint seed, int count,
     }
     Ray ray = {vload3(i, origins), vload3(i, dirs)};
     float3 r_u = (float3)(1.0f), r_l = (float3)(1.0f);
-    float3 tr = shadow_transmittance(&scene, ray, dist[i], 0.0f, stack, hero, 0, &rng, &r_u, &r_l);
+    float3 tr = shadow_transmittance(&scene, ray, dist[i], 0.0f, stack, hero, 0, 0u, &rng, &r_u,
+                                     &r_l);
     vstore3(tr, i, tr_out);
     vstore3(r_u, i, r_u_out);
     vstore3(r_l, i, r_l_out);

@@ -267,6 +267,10 @@ TEX_LIGHT_PATH_CAMERA, TEX_LIGHT_PATH_SHADOW, TEX_LIGHT_PATH_DEPTH = range(3)
 TEX_LIGHT_PATH_DIFFUSE, TEX_LIGHT_PATH_GLOSSY, TEX_LIGHT_PATH_SINGULAR = range(3, 6)
 TEX_LIGHT_PATH_REFLECT, TEX_LIGHT_PATH_TRANSMIT, TEX_LIGHT_PATH_VOLUME = range(6, 9)
 TEX_LIGHT_PATH_LENGTH = 9
+# the bounces by kind (Cycles' counters): byte (mode - TEX_LIGHT_PATH_DIFFUSE_DEPTH) of
+# Surface.path_counts
+TEX_LIGHT_PATH_DIFFUSE_DEPTH, TEX_LIGHT_PATH_GLOSSY_DEPTH = 10, 11
+TEX_LIGHT_PATH_TRANSMISSION_DEPTH, TEX_LIGHT_PATH_TRANSPARENT_DEPTH = 12, 13
 # Blender's Color Attribute (Vertex Color) node (kernel flag HAS_TEX_VERTEX_COLOR: the Surface
 # then keeps its primitive); image: the scene's corner colors (TextureTable.vertex_colors)
 TEX_VERTEX_COLOR = 25

@@ -150,8 +150,15 @@ compiles only where a scene has one: ``kernel_flags``):
   shadow rays and next-event estimation's evaluation of an emitter (Cycles evaluates it with
   its emission flag alone). ``ray length``: the distance from where the ray started (its
   vertex, or the transparent surface it passed) to the point; at the sampled point of an
-  emitter the distance from the shading point; 0 on the background, as Cycles. The other
-  outputs (LIGHT_PATH_NOT_YET) are "not supported yet" errors.
+  emitter the distance from the shading point; 0 on the background, as Cycles. ``diffuse
+  depth``, ``glossy depth``, ``transmission depth``, ``transparent depth``: Cycles' bounce
+  counters (a reflection counts as diffuse or glossy by its lobe, any transmission as a
+  transmission, a transparent surface passed as transparent; a medium's scattering in none),
+  the vertex's for next-event estimation's evaluation of an emitter, and for a shadow ray
+  passing a transparent surface the vertex's plus the transparent surfaces it passed before
+  (Cycles adds those by batches of hits); kept in one uint of bytes, saturating at 255
+  (kernels/geometry.cl COUNT_*). ``portal depth`` (LIGHT_PATH_NOT_YET) is a "not supported
+  yet" error.
 - ``vertex colors`` (Blender's Color Attribute / Vertex Color node, as the exporter writes it:
   no keys but ``type``; its Color output): the mesh's vertex colors (pyrt/geometry.py: OBJ
   ``v x y z r g b``, PLY ``red green blue``, trimesh's 8-bit vertex colors for the files it
@@ -411,14 +418,12 @@ LIGHT_PATH_OUTPUTS = {
     "is transmission ray": layout.TEX_LIGHT_PATH_TRANSMIT,
     "is volume scatter ray": layout.TEX_LIGHT_PATH_VOLUME,
     "ray length": layout.TEX_LIGHT_PATH_LENGTH,
+    "diffuse depth": layout.TEX_LIGHT_PATH_DIFFUSE_DEPTH,
+    "glossy depth": layout.TEX_LIGHT_PATH_GLOSSY_DEPTH,
+    "transmission depth": layout.TEX_LIGHT_PATH_TRANSMISSION_DEPTH,
+    "transparent depth": layout.TEX_LIGHT_PATH_TRANSPARENT_DEPTH,
 }
-LIGHT_PATH_NOT_YET = (
-    "diffuse depth",
-    "glossy depth",
-    "transparent depth",
-    "transmission depth",
-    "portal depth",
-)
+LIGHT_PATH_NOT_YET = ("portal depth",)
 VECTOR_TYPES = ("coord", "mapping")
 COORDINATES = {
     "uv": layout.COORD_UV,

@@ -279,13 +279,11 @@ def test_light_path_bad_input(tmp_path: Path) -> None:
     lamp = {
         "type": "emission",
         "name": "q",
-        "color": {"type": "light path", "output": "diffuse depth"},
+        "color": {"type": "light path", "output": "portal depth"},
     }
     message = parse_error(head_on(lamp), tmp_path)
     assert "materials[0].color.output" in message
-    assert (
-        "'diffuse depth' is not supported yet (supported: is camera ray, is shadow ray" in message
-    )
+    assert "'portal depth' is not supported yet (supported: is camera ray, is shadow ray" in message
     lamp["color"]["output"] = "is sunny"
     assert "the light path output 'is sunny' is unknown" in parse_error(head_on(lamp), tmp_path)
 
@@ -298,38 +296,40 @@ KINDS = (
     "is transmission ray",
     "is volume scatter ray",
 )
+DEPTHS = ("diffuse depth", "glossy depth", "transmission depth", "transparent depth")
 
 
 @pytest.mark.parametrize(
     "floor, integrator, ones",
     [
-        # BSDF rays off a diffuse floor are diffuse reflection rays
+        # BSDF rays off a diffuse floor are diffuse reflection rays, after one diffuse bounce
         (
             {"type": "diffuse", "color": 0.8},
             "path tracer mats",
-            {"is diffuse ray", "is reflection ray"},
+            {"is diffuse ray", "is reflection ray", "diffuse depth"},
         ),
         # a phong lobe is glossy; a mirror's delta lobe glossy and singular
         (
             {"type": "phong", "exponent": 30},
             "path tracer mats",
-            {"is glossy ray", "is reflection ray"},
+            {"is glossy ray", "is reflection ray", "glossy depth"},
         ),
         (
             {"type": "metal", "color": 0.9, "roughness": 0.0},
             "path tracer mats",
-            {"is glossy ray", "is singular ray", "is reflection ray"},
+            {"is glossy ray", "is singular ray", "is reflection ray", "glossy depth"},
         ),
         # next-event estimation evaluates the emitter with no ray kind (Cycles' emission flag)
+        # and the vertex's bounce counts (none before the floor)
         ({"type": "diffuse", "color": 0.8}, "path tracer nee", set()),
     ],
 )
 def test_light_path_ray_kinds_on_a_lamp(
     tmp_path: Path, floor: dict, integrator: str, ones: set
 ) -> None:
-    """A floor lit by a lamp whose emission is one of the Light Path node's ray kinds: where
-    the kind is 1 for the rays that light the floor, the image is the plain lamp of radiance
-    1's bit for bit, else black (as test_light_path_on_a_lamp)."""
+    """A floor lit by a lamp whose emission is one of the Light Path node's ray kinds or depths
+    by kind: where the output is 1 for the rays that light the floor, the image is the plain
+    lamp of radiance 1's bit for bit, else (0) black (as test_light_path_on_a_lamp)."""
 
     def scene(color) -> dict:
         data = lit_by_a_textured_lamp(tmp_path, "quad", integrator)
@@ -340,7 +340,7 @@ def test_light_path_ray_kinds_on_a_lamp(
 
     plain = render(scene(1.0), tmp_path, 16).image
     assert plain.mean() > 0.002
-    for kind in KINDS:
+    for kind in KINDS + DEPTHS:
         image = render(scene({"type": "light path", "output": kind}), tmp_path, 16).image
         if kind in ones:
             assert np.array_equal(image, plain), kind
@@ -352,8 +352,10 @@ def test_light_path_ray_kinds_on_a_lamp(
 def test_light_path_ray_kinds_through_glass(tmp_path: Path, integrator: str) -> None:
     """A lamp facing the camera seen through a thin glass pane (whose delta lobes reflect
     toward the black background or pass straight on): the rays that reach the lamp are
-    singular, glossy transmission rays, so those three kinds render the plain lamp's image bit
-    for bit and the others black. Seen without the pane (camera rays) every kind is 0."""
+    singular, glossy transmission rays after one transmission, so those three kinds and the
+    transmission depth render the plain lamp's image bit for bit and the others black (a
+    transmission is no glossy bounce in Cycles' counts). Seen without the pane (camera rays)
+    every kind and depth is 0."""
 
     def scene(color, pane: bool = True) -> dict:
         surfaces = [{"type": "quad", "size": 2, "material": "lamp"}]
@@ -377,8 +379,8 @@ def test_light_path_ray_kinds_through_glass(tmp_path: Path, integrator: str) -> 
 
     plain = render(scene(1.0), tmp_path, 8).image
     assert plain.mean() > 0.1
-    ones = {"is glossy ray", "is singular ray", "is transmission ray"}
-    for kind in KINDS:
+    ones = {"is glossy ray", "is singular ray", "is transmission ray", "transmission depth"}
+    for kind in KINDS + DEPTHS:
         color = {"type": "light path", "output": kind}
         image = render(scene(color), tmp_path, 8).image
         if kind in ones:
@@ -482,6 +484,48 @@ def test_light_path_ray_length_light_sampling_agrees_with_bsdf_sampling(
         diff = a.mean() - b.mean()
         assert abs(diff) <= 4.5 * np.sqrt(var), (region, diff, np.sqrt(var))
     assert nee.image.mean() > 0.01
+
+
+def test_light_path_transparent_depth(tmp_path: Path) -> None:
+    """The transparent depth counts the transparent surfaces a ray passed: a lamp seen head on
+    through one pane has radiance 1 (the plain lamp's image bit for bit), through two 2 (twice
+    it, exactly). A shadow ray counts those it passed before, on top of its vertex's: the floor
+    under a sun through two panes tinted 0.5 + the transparent depth is the image of the
+    constant tints 0.5 (the lower pane, passed first) and 1.5, bit for bit."""
+
+    def through(panes: int, color) -> dict:
+        scene = head_on({"type": "emission", "name": "q", "color": color})
+        scene["background"] = 0.0
+        scene["materials"].append({"type": "transparent", "name": "pane"})
+        for k in range(panes):
+            pane = {"type": "quad", "size": 4, "material": "pane"}
+            scene["surfaces"].append(dict(pane, transform={"translate": [0, 0, 0.2 + 0.2 * k]}))
+        scene["integrator"] = {"type": "volpath", "max bounces": 4}
+        return scene
+
+    depth = {"type": "light path", "output": "transparent depth"}
+    plain = render(through(1, 1.0), tmp_path, 2).image
+    assert np.all(plain == 1.0)
+    assert np.array_equal(render(through(1, depth), tmp_path, 2).image, plain)
+    assert np.array_equal(render(through(2, depth), tmp_path, 2).image, 2 * plain)
+
+    def two_panes(lower, upper) -> dict:
+        scene = under_a_tinted_pane(lower)
+        scene["materials"].append({"type": "transparent", "name": "upper", "color": upper})
+        scene["surfaces"].append(
+            dict(
+                scene["surfaces"][1],
+                material="upper",
+                transform=[{"rotate": [90, 1, 0, 0]}, {"translate": [0, 3, 0]}],
+            )
+        )
+        return scene
+
+    tint = {"type": "math", "operation": "add", "a": depth, "b": 0.5}
+    textured = render(two_panes(tint, tint), tmp_path, 4).image
+    constants = render(two_panes(0.5, 1.5), tmp_path, 4).image
+    assert np.array_equal(textured, constants)
+    assert np.allclose(constants, 0.75 * 1.6 / np.pi, rtol=1e-4)
 
 
 # --- transparent tints ---------------------------------------------------------------------
