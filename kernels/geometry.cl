@@ -294,7 +294,7 @@ typedef struct Surface {
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     int path_depth; /* bounces before the ray that found the point (the light path texture) */
-    int shadow_ray; /* the point is evaluated by a shadow ray (next-event estimation) */
+    int evaluation; /* who evaluates the point's textures: LP_EVAL_*, below */
     int ray_kind;     /* the bounce that made the ray: RAY_* bits, below */
     float ray_length; /* from the ray's start (its vertex, or the transparent surface passed) */
     uint path_counts; /* the path's bounces by kind (COUNT_*, below) */
@@ -302,6 +302,16 @@ typedef struct Surface {
 } Surface;
 
 #ifdef HAS_TEX_LIGHT_PATH
+/* Who evaluates the textures at a point, as the light path texture sees it (Cycles' path
+ * flags): a ray that found it (the path's flags), a shadow ray passing it (PATH_RAY_SHADOW
+ * alone), light sampling at the point it picked on an emitter (PATH_RAY_EMISSION alone), the
+ * background seen by an escaping ray (the path's flags and PATH_RAY_EMISSION). Cycles' ray
+ * depth is one more than the path's bounces for the last three. */
+#define LP_EVAL_HIT 0
+#define LP_EVAL_SHADOW 1
+#define LP_EVAL_LIGHT_SAMPLE 2
+#define LP_EVAL_BACKGROUND 3
+
 /* The kinds of a ray as Cycles' path flags name them (the Light Path node's "is ... ray"
  * outputs): the bounce that made it (kernels/path.cl bounce_ray_kind); a camera ray, a shadow
  * ray and next-event estimation's evaluation of an emitter have none. */

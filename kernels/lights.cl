@@ -109,8 +109,8 @@ inline float3 sampled_light_radiance(const SceneData* scene, __global const Ligh
     hit.primitive = l->type == LIGHT_TRIANGLE ? scene->shape_count + l->primitive : l->primitive;
     Surface sf = surface_at(scene, ray, hit);
 #ifdef HAS_TEX_LIGHT_PATH
-    sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
-    sf.shadow_ray = 1;
+    sf.path_depth = depth; /* the shading vertex's */
+    sf.evaluation = LP_EVAL_LIGHT_SAMPLE;
     sf.path_counts = counts; /* the vertex's, as Cycles' emission evaluation */
 #endif
     return light_radiance_at(scene, l, &sf);

@@ -447,8 +447,8 @@ inline float3 shadow_transmittance(const SceneData* scene, Ray ray, float dist, 
         if (!found) return tr;
         Surface sf = surface_at(scene, ray, hit);
 #ifdef HAS_TEX_LIGHT_PATH
-        sf.path_depth = depth; /* the shading vertex's, as Cycles' shadow rays */
-        sf.shadow_ray = 1;
+        sf.path_depth = depth; /* the shading vertex's */
+        sf.evaluation = LP_EVAL_SHADOW;
         sf.path_counts = counts; /* the vertex's, and the transparent surfaces passed before */
         counts = count_add(counts, COUNT_TRANSPARENT);
 #endif

@@ -204,7 +204,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = 0; /* the integrators set the path's (kernels/path.cl, volpath.cl) */
-    sf.shadow_ray = 0;
+    sf.evaluation = LP_EVAL_HIT;
     sf.ray_kind = 0;
     sf.ray_length = hit.t;
     sf.path_counts = 0u;

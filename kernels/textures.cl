@@ -1639,8 +1639,11 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
         case TEX_LIGHT_PATH: {
-            float v = n->mode == TEX_LIGHT_PATH_SHADOW   ? (float)sf->shadow_ray
-                      : n->mode == TEX_LIGHT_PATH_DEPTH  ? (float)sf->path_depth
+            /* Cycles' svm_node_light_path: its ray depth counts a shadow ray's, a light
+             * sample's and the background's evaluation one bounce further */
+            bool hit = sf->evaluation == LP_EVAL_HIT;
+            float v = n->mode == TEX_LIGHT_PATH_SHADOW ? (float)(sf->evaluation == LP_EVAL_SHADOW)
+                      : n->mode == TEX_LIGHT_PATH_DEPTH ? (float)(sf->path_depth + (hit ? 0 : 1))
                       : n->mode == TEX_LIGHT_PATH_LENGTH ? sf->ray_length
                       : n->mode >= TEX_LIGHT_PATH_DIFFUSE_DEPTH
                           ? (float)((sf->path_counts >>
@@ -1648,7 +1651,8 @@ inline float3 texture_eval(const SceneData* scene, int root, const Surface* sf) 
                                     255u)
                       : n->mode >= TEX_LIGHT_PATH_DIFFUSE
                           ? (float)((sf->ray_kind & RAY_KIND(n->mode)) != 0)
-                          : (float)(sf->path_depth == 0 && !sf->shadow_ray);
+                          : (float)(sf->path_depth == 0 &&
+                                    (hit || sf->evaluation == LP_EVAL_BACKGROUND));
             stack[top++] = (float3)(v);
             break;
         }
@@ -1748,7 +1752,7 @@ inline float3 background_radiance(const SceneData* scene, float3 dir, int depth,
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = depth; /* the escaping ray's */
-    sf.shadow_ray = 0;
+    sf.evaluation = LP_EVAL_BACKGROUND;
     sf.ray_kind = ray_kind;
     sf.ray_length = 0.0f; /* as Cycles' background */
     sf.path_counts = counts;
@@ -1778,7 +1782,7 @@ __kernel void texture_eval_batch(SCENE_ARGS, int root, int count, __global const
 #endif
 #ifdef HAS_TEX_LIGHT_PATH
     sf.path_depth = 0;
-    sf.shadow_ray = 0;
+    sf.evaluation = LP_EVAL_HIT;
     sf.ray_kind = 0;
     sf.ray_length = 0.0f;
     sf.path_counts = 0u;

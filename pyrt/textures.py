@@ -137,11 +137,13 @@ compiles only where a scene has one: ``kernel_flags``):
   a point inside a triangle, its distance to the boundary), else 0 (Cycles' svm_wireframe, the
   edges of the triangulated mesh); 0 on pyrt's analytic shapes (Cycles has no such
   primitives). ``pixel size`` true (the width in pixels, from ray differentials) is an error.
-- ``light path`` (Blender's Light Path node; phase 5): ``output`` ``is camera ray`` (1 where
-  a camera ray found the point: path depth 0, not a shadow ray), ``is shadow ray`` (1 where
-  next-event estimation evaluates an emitter's texture at the point it sampled), ``ray
-  depth`` (the bounces before the ray: 0 for camera rays; a shadow ray has its vertex's);
-  the background sees the escaping ray's. ``is diffuse ray``, ``is glossy ray``, ``is
+- ``light path`` (Blender's Light Path node; phase 5), as Cycles reads its path flags
+  (kernels/geometry.cl LP_EVAL_*): ``output`` ``is camera ray`` (1 where a camera ray found
+  the point, or the background it escaped to), ``is shadow ray`` (1 where a shadow ray
+  passes a transparent surface; next-event estimation's evaluation of an emitter is none,
+  as Cycles evaluates it with its emission flag alone), ``ray depth`` (the bounces before
+  the ray: 0 for camera rays; one more for a shadow ray's, a light sample's and the
+  background's evaluation, as Cycles). ``is diffuse ray``, ``is glossy ray``, ``is
   singular ray``, ``is reflection ray``, ``is transmission ray``, ``is volume scatter ray``:
   the kind of the bounce that made the ray, as Cycles' path flags (kernels/path.cl
   bounce_ray_kind: a delta lobe is glossy and singular, the diffuse material diffuse, every

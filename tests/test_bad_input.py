@@ -182,9 +182,9 @@ CASES = [
     ),
     Case(
         "a light path output pyrt does not evaluate yet",
-        edit(set_in(("materials", 0, "color"), {"type": "light path", "output": "ray length"})),
+        edit(set_in(("materials", 0, "color"), {"type": "light path", "output": "portal depth"})),
         "materials[0].color.output",
-        "the light path output 'ray length' is not supported yet",
+        "the light path output 'portal depth' is not supported yet",
     ),
     Case(
         "a wireframe of a width in pixels",

@@ -246,10 +246,14 @@ def test_light_path_seen_directly(tmp_path: Path, output: str, expected: float) 
 @pytest.mark.parametrize(
     "output, integrator, as_plain",
     [
-        ("is shadow ray", "path tracer nee", True),  # next-event estimation: 1
+        # Cycles evaluates an emitter for next-event estimation with its emission flag alone
+        # (no shadow ray), one bounce further than its vertex (checked against Cycles 5.0.1:
+        # its floor lit by such a lamp is black for is shadow ray)
+        ("is shadow ray", "path tracer nee", False),
         ("is shadow ray", "path tracer mats", False),  # a BSDF ray from the floor: 0
-        ("ray depth", "path tracer nee", False),  # the shadow ray of depth 0: 0
+        ("ray depth", "path tracer nee", True),  # the floor's vertex (0) + 1
         ("ray depth", "path tracer mats", True),  # the floor's BSDF ray, depth 1: 1
+        ("ray depth", "volpath", True),  # both strategies see 1
         ("is camera ray", "path tracer nee", False),
         ("is camera ray", "path tracer mats", False),
         ("is camera ray", "volpath", False),  # its BSDF rays of depth 1 and shadow rays
@@ -526,6 +530,28 @@ def test_light_path_transparent_depth(tmp_path: Path) -> None:
     constants = render(two_panes(0.5, 1.5), tmp_path, 4).image
     assert np.array_equal(textured, constants)
     assert np.allclose(constants, 0.75 * 1.6 / np.pi, rtol=1e-4)
+
+
+def test_light_path_on_the_background_and_in_shadow_rays(tmp_path: Path) -> None:
+    """Cycles evaluates the background one bounce further than the escaping ray (measured with
+    Cycles 5.0.1: a world of strength ray depth + 0.25 seen by camera rays renders 1.25), a
+    camera ray's still a camera ray: ray depth and is camera ray give 1 there. A shadow ray
+    passing a transparent pane is a shadow ray, one bounce further than its vertex: the floor
+    under a sun through a pane tinted by is shadow ray or ray depth (1 for the shadow rays; the
+    floor's BSDF rays that pass the pane see 0 but escape into black) is the constant tint 1's
+    image bit for bit, and through a pane tinted by is camera ray black."""
+    for output in ("ray depth", "is camera ray"):
+        scene = head_on({"type": "emission", "name": "q", "color": 0.0})
+        scene["surfaces"] = []
+        scene["background"] = {"type": "light path", "output": output}
+        assert np.all(render(scene, tmp_path, 2).image == 1.0), output
+    lit = render(under_a_tinted_pane(1.0), tmp_path, 4).image
+    assert lit.mean() > 0.1
+    for output in ("is shadow ray", "ray depth"):
+        tint = {"type": "light path", "output": output}
+        assert np.array_equal(render(under_a_tinted_pane(tint), tmp_path, 4).image, lit), output
+    tint = {"type": "light path", "output": "is camera ray"}
+    assert np.all(render(under_a_tinted_pane(tint), tmp_path, 4).image == 0.0)
 
 
 # --- transparent tints ---------------------------------------------------------------------
