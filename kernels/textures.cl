@@ -295,6 +295,7 @@ inline float texture_blend1(int blend, float t, float a, float b) {
  * b), 0); darken lerp(min(a, b)); lighten lerp(max(a, b)); soft light s a + t ((1 - a) b a + a
  * (1 - (1 - b) (1 - a))); linear light a + t (2 b - 1); divide, overlay, dodge and burn by
  * channel (texture_blend1). */
+inline float3 texture_mix_hsv(int blend, float t, float3 a, float3 b); /* below */
 inline float3 texture_mix(int blend, float t, float3 a, float3 b) {
     float s = 1.0f - t;
     switch (blend) {
@@ -315,6 +316,10 @@ inline float3 texture_mix(int blend, float t, float3 a, float3 b) {
     case TEX_BLEND_BURN:
         return (float3)(texture_blend1(blend, t, a.x, b.x), texture_blend1(blend, t, a.y, b.y),
                         texture_blend1(blend, t, a.z, b.z));
+    case TEX_BLEND_HUE:
+    case TEX_BLEND_SATURATION:
+    case TEX_BLEND_VALUE:
+    case TEX_BLEND_COLOR: return texture_mix_hsv(blend, t, a, b);
     default: return s * a + t * b;
     }
 }
@@ -797,6 +802,45 @@ inline float3 texture_rgb_to_hsv(float3 c) {
     }
     return (float3)(h, s, cmax);
 }
+/* Cycles' hsv_to_rgb: the hue's sixth of the circle i = floor(6 h) (h = 1 as 0) picks the
+ * order of v, p = v (1 - s), q = v (1 - s f), t = v (1 - s (1 - f)), f = 6 h - i. */
+inline float3 texture_hsv_to_rgb(float3 hsv) {
+    float h = hsv.x, s = hsv.y, v = hsv.z;
+    if (s == 0.0f) return (float3)(v);
+    if (h == 1.0f) h = 0.0f;
+    h *= 6.0f;
+    float i = floor(h), f = h - i;
+    float p = v * (1.0f - s), q = v * (1.0f - s * f), u = v * (1.0f - s * (1.0f - f));
+    if (i == 0.0f) return (float3)(v, u, p);
+    if (i == 1.0f) return (float3)(q, v, p);
+    if (i == 2.0f) return (float3)(p, v, u);
+    if (i == 3.0f) return (float3)(p, q, v);
+    if (i == 4.0f) return (float3)(u, p, v);
+    return (float3)(v, p, q);
+}
+
+/* Blender's HSV blends (Cycles' svm_mix_hue, _sat, _val, _color), interp(x, y) = x + t (y -
+ * x): hue a with b's hue where b has a saturation, interp(a, that); saturation a's saturation
+ * lerped toward b's where a has one; value a's value lerped toward b's; color a with b's hue
+ * and saturation where b has a saturation, interp(a, that). */
+inline float3 texture_mix_hsv(int blend, float t, float3 a, float3 b) {
+    float3 hsv_a = texture_rgb_to_hsv(a), hsv_b = texture_rgb_to_hsv(b);
+    switch (blend) {
+    case TEX_BLEND_SATURATION:
+        if (hsv_a.y == 0.0f) return a;
+        hsv_a.y = (1.0f - t) * hsv_a.y + t * hsv_b.y;
+        return texture_hsv_to_rgb(hsv_a);
+    case TEX_BLEND_VALUE:
+        hsv_a.z = (1.0f - t) * hsv_a.z + t * hsv_b.z;
+        return texture_hsv_to_rgb(hsv_a);
+    default: /* hue, color */
+        if (hsv_b.y == 0.0f) return a;
+        hsv_a.x = hsv_b.x;
+        if (blend == TEX_BLEND_COLOR) hsv_a.y = hsv_b.y;
+        return a + t * (texture_hsv_to_rgb(hsv_a) - a);
+    }
+}
+
 inline float3 texture_rgb_to_hsl(float3 c) {
     float cmax = fmax(c.x, fmax(c.y, c.z)), cmin = fmin(c.x, fmin(c.y, c.z));
     float l = fmin(1.0f, 0.5f * (cmax + cmin)), h = 0.0f, s = 0.0f;

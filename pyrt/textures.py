@@ -245,8 +245,11 @@ BLEND_TYPES = {
     "burn": layout.TEX_BLEND_BURN,
     "soft light": layout.TEX_BLEND_SOFT_LIGHT,
     "linear light": layout.TEX_BLEND_LINEAR_LIGHT,
+    "hue": layout.TEX_BLEND_HUE,
+    "saturation": layout.TEX_BLEND_SATURATION,
+    "value": layout.TEX_BLEND_VALUE,
+    "color": layout.TEX_BLEND_COLOR,
 }
-NOT_YET_BLEND_TYPES = ("hue", "saturation", "value", "color")  # Blender's HSV blends
 GRADIENT_TYPES = {
     "linear": layout.TEX_GRADIENT_LINEAR,
     "quadratic": layout.TEX_GRADIENT_QUADRATIC,
@@ -612,8 +615,6 @@ class TextureTable:
     def _mix(self, node: Node) -> int:
         node.check_keys({"type", "blend type", "clamp result", "clamp factor", "factor", "a", "b"})
         blend = node.string("blend type", "mix").lower()
-        if blend in NOT_YET_BLEND_TYPES:
-            node.child("blend type").fail(f"the '{blend}' mix blend type is not supported yet")
         if blend not in BLEND_TYPES:
             node.child("blend type").fail(
                 f"unknown blend type '{blend}' (supported: {', '.join(BLEND_TYPES)})"

@@ -8,6 +8,7 @@ with a numpy transcription of Cycles' definition where useful and with Cycles' o
 from __future__ import annotations
 
 import colorsys
+import json
 from pathlib import Path
 
 import numpy as np
@@ -792,6 +793,44 @@ def test_white_noise_wave_brick_separate_against_cycles(tmp_path: Path) -> None:
             ]
         )
         assert np.allclose(got, images[f"separate {mode}"].reshape(-1, 3), atol=2e-7), mode
+
+
+def test_mix_hsv_blends_against_cycles(tmp_path: Path) -> None:
+    """The Mix node's Hue, Saturation, Value and Color blends against Cycles' renders (Blender
+    5.0.1, tests/data/cycles_mix_hsv.py): factor ux, a = (ux, uy, 0.3) and b = (0.9, 0.25, 0.6),
+    the two swapped, and two grays (no saturation: hue and color keep a). Within 3e-7 (2.1e-7
+    seen: float32 roundings of the hsv conversions)."""
+    with np.load(Path(__file__).parent / "data" / "cycles_mix_hsv.npz") as data:
+        images = {key: data[key] for key in data.files if key != "meta"}
+        n = json.loads(str(data["meta"]))["N"]
+    qx, qy = cycles_grid(n)
+    ux, uy = (qx + f32(1)) * f32(0.5), (qy + f32(1)) * f32(0.5)
+
+    def mix(blend: str, a, b) -> dict:
+        return {"type": "mix", "blend type": blend, "factor": 1.0, "a": a, "b": b}
+
+    # the point's x, y and 0.3 as a color, exactly: x (1, 0, 0) + y (0, 1, 0) + (0, 0, 0.3)
+    point = mix(
+        "add",
+        mix("multiply", [1, 0, 0], component("x")),
+        mix("add", mix("multiply", [0, 1, 0], component("y")), [0, 0, 0.3]),
+    )
+    const = [0.9, 0.25, 0.6]
+    p = np.column_stack([ux, uy, np.full_like(ux, f32(0.3))])
+    grids = {
+        "color": (p, point, const),
+        "swapped": (p, const, point),
+        "gray": (np.column_stack([ux, ux, ux]), component("x"), [0.4, 0.4, 0.4]),
+    }
+    for grid, (p, a, b) in grids.items():
+        for blend in ("hue", "saturation", "value", "color"):
+            texture = {"type": "mix", "blend type": blend, "factor": component("x"), "a": a, "b": b}
+            got = evaluate(textured_scene(texture), tmp_path, p)
+            want = images[f"{grid} {blend}"].reshape(-1, 3)
+            d = np.abs(got - want).max()
+            assert d <= 3e-7, (grid, blend, d)
+            if grid == "gray" and blend in ("hue", "color"):
+                assert np.array_equal(got, p)  # b has no hue to give
 
 
 def test_noise_against_cycles(tmp_path: Path) -> None:
