@@ -1,6 +1,8 @@
 """Textures benchmark: pyrt against Mitsuba 3 ``llvm_ad_rgb`` on a textured box (issue 17).
 
     python benchmarks/bench_textures.py [--spp 32] [--repeats 3] [--resolution 400x400]
+    python benchmarks/bench_textures.py --write-scene DIR   # DIR/textured.json and its images,
+        # for benchmarks/bench_ab.py (define, revision: --scenes DIR/textured.json)
 
 SCENE below: an open-front box whose back wall, side walls and ceiling carry 512x512 image
 textures (PNGs written by this script into a temporary directory: smooth value noise in three
@@ -268,9 +270,21 @@ def main() -> None:
         action="store_true",
         help="pyrt alone: the cost of each group of textures (set POCL_MAX_PTHREAD_COUNT=2)",
     )
+    parser.add_argument(
+        "--write-scene",
+        type=Path,
+        metavar="DIR",
+        help="write the textured scene (DIR/textured.json, 400x400) and its images, and stop",
+    )
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     opts = parser.parse_args()
     w, h = (int(v) for v in opts.resolution.lower().split("x"))
+    if opts.write_scene:
+        opts.write_scene.mkdir(parents=True, exist_ok=True)
+        write_images(opts.write_scene)
+        (opts.write_scene / "textured.json").write_text(json.dumps(SCENE, indent=1))
+        print(opts.write_scene / "textured.json")
+        return
     if opts.breakdown:
         breakdown(opts.spp, opts.repeats, (w, h))
         return

@@ -23,6 +23,18 @@
 #define PREFETCH(p) ((void)0)
 #endif
 
+/* floor(x) of a float by the compiler's builtin where it has one: a rounding instruction
+ * (x86: roundss), where PoCL's library floor() is a branchy software sequence; the same
+ * value (floor is exact). */
+#if defined(__has_builtin)
+#if __has_builtin(__builtin_floorf)
+#define FLOORF(x) __builtin_floorf(x)
+#endif
+#endif
+#ifndef FLOORF
+#define FLOORF(x) floor(x)
+#endif
+
 typedef struct Ray {
     float3 origin;
     float3 dir; /* unit length */

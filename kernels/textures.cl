@@ -123,12 +123,12 @@ inline float4 image_sample(const SceneData* scene, __global const TextureImage* 
     int w = img->width, h = img->height;
     float fx = x * (float)w, fy = y * (float)h;
     if (!linear) {
-        return texel_at(scene, img, texel_index((int)floor(fx), w, mode_x),
-                        texel_index((int)floor(fy), h, mode_y));
+        return texel_at(scene, img, texel_index((int)FLOORF(fx), w, mode_x),
+                        texel_index((int)FLOORF(fy), h, mode_y));
     }
     fx -= 0.5f;
     fy -= 0.5f;
-    float ix = floor(fx), iy = floor(fy);
+    float ix = FLOORF(fx), iy = FLOORF(fy);
     float tx = fx - ix, ty = fy - iy;
     int i = (int)ix, j = (int)iy;
     int i0 = texel_index(i, w, mode_x), i1 = texel_next(i0, i, w, mode_x);
