@@ -25,6 +25,7 @@ import sys
 
 import bpy
 import numpy as np
+from cycles_plane import EmissionPlane
 
 N = 32
 MATH = [
@@ -187,93 +188,22 @@ MUSGRAVE_DIMENSIONS = [
 ]  # fmt: skip
 
 
-def setup():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.samples = 1
-    scene.cycles.use_adaptive_sampling = False
-    scene.cycles.use_denoising = False
-    scene.cycles.filter_width = 0.01
-    scene.cycles.max_bounces = 0
-    scene.render.resolution_x = scene.render.resolution_y = N
-    scene.render.resolution_percentage = 100
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_depth = "32"
-    world = bpy.data.worlds.new("world")
-    world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
-    scene.world = world
-    bpy.ops.mesh.primitive_plane_add(size=2.0, location=(0, 0, 0))
-    plane = bpy.context.active_object
-    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    camera.data.type = "ORTHO"
-    camera.data.ortho_scale = 2.0
-    camera.location = (0, 0, 5)
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    material = bpy.data.materials.new("material")
-    material.use_nodes = True
-    plane.data.materials.append(material)
-    tree = material.node_tree
-    for node in list(tree.nodes):
-        tree.nodes.remove(node)
-    return scene, tree
-
-
-scene, tree = setup()
-output = tree.nodes.new("ShaderNodeOutputMaterial")
-emission = tree.nodes.new("ShaderNodeEmission")
-emission.inputs["Strength"].default_value = 1.0
-tree.links.new(emission.outputs[0], output.inputs["Surface"])
-position = tree.nodes.new("ShaderNodeSeparateXYZ")
-tree.links.new(tree.nodes.new("ShaderNodeNewGeometry").outputs["Position"], position.inputs[0])
-
-
-def math(op, *inputs):
-    node = tree.nodes.new("ShaderNodeMath")
-    node.operation = op
-    for k, value in enumerate(inputs):
-        if isinstance(value, (int, float)):
-            node.inputs[k].default_value = value
-        else:
-            tree.links.new(value, node.inputs[k])
-    return node.outputs[0]
+plane = EmissionPlane(N)
+scene, tree, qx, qy = plane.scene, plane.tree, plane.qx, plane.qy
+math = plane.math
 
 
 def combine(x, y, z):
     node = tree.nodes.new("ShaderNodeCombineXYZ")
-    for k, value in enumerate((x, y, z)):
-        if isinstance(value, (int, float)):
-            node.inputs[k].default_value = value
-        else:
-            tree.links.new(value, node.inputs[k])
+    plane.link_inputs(node, (x, y, z))
     return node.outputs[0]
 
 
-half = N / 2
-qx, qy = (
-    math(
-        "DIVIDE", math("ADD", math("FLOOR", math("MULTIPLY", position.outputs[a], half)), 0.5), half
-    )
-    for a in ("X", "Y")
-)
 q = combine(qx, qy, 0.3)
 
 
 def render(socket):
-    for link in list(emission.inputs["Color"].links):
-        tree.links.remove(link)
-    tree.links.new(socket, emission.inputs["Color"])
-    scene.render.filepath = "/tmp/cycles_texture_nodes.exr"
-    bpy.ops.render.render(write_still=True)
-    image = bpy.data.images.load(scene.render.filepath, check_existing=False)
-    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(N, N, 4)[::-1, :, :3]
-    bpy.data.images.remove(image)
-    return pixels.copy()  # row 0 the top
+    return plane.render(socket, "/tmp/cycles_texture_nodes.exr")
 
 
 results = {}
@@ -287,11 +217,7 @@ grids = {
 }
 for grid, operands in grids.items():
     node = tree.nodes.new("ShaderNodeMath")
-    for k, value in enumerate(operands):
-        if isinstance(value, float):
-            node.inputs[k].default_value = value
-        else:
-            tree.links.new(value, node.inputs[k])
+    plane.link_inputs(node, operands)
     for op in MATH:
         node.operation = op
         results[f"{grid} {op.lower().replace('_', ' ')}"] = render(node.outputs[0])[..., 0]
