@@ -1,6 +1,7 @@
 """BVH build on the device (pyrt/bvh_device.py, kernels/bvh_build.cl) against the numpy build.
 
     python benchmarks/bench_bvh_build.py [--sizes 1000000,1310000] [--repeats 5] [--no-reference]
+    python benchmarks/bench_bvh_build.py --against REV [--repeats 5]
 
 For each size, a displaced sphere (pyrt.meshgen.displaced_sphere) and its triangles' bounds;
 then --repeats interleaved rounds of ``build_bvh(..., method="device")`` and
@@ -9,13 +10,26 @@ nodes that FlatScene stores), medians. The SAH cost of both trees against the re
 (``build_bvh(..., reference=True)``, the full 3-axis binned SAH; one run, slow) as ratios. The
 device program's build (from pyrt's kernel cache after the first run) is done before the timed
 rounds and reported on its own, and so are the device build's steps (medians).
+
+With --against REV: this tree against git revision REV (a temporary worktree), fresh processes
+alternately, on benchmarks/bench_whole_process.py's 1.31M-triangle scene: per process the
+device's binary tree (pyrt.bvh._binary_tree, method "device"), the whole build_bvh and the
+whole pyrt.flatten.flatten (the scene loaded once before), each the best of 3 calls after one
+warm-up call, with the CPU seconds (the process's, all threads) of the build_bvh and flatten
+calls; medians over the --repeats processes. "tree" is the binary tree read back to the host
+(pyrt.bvh._binary_tree), as the numpy collapse takes it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -27,12 +41,94 @@ def bounds(g: meshgen.GeneratedMesh) -> tuple[np.ndarray, np.ndarray]:
     return corners.min(axis=1), corners.max(axis=1)
 
 
+_AGAINST_RUN = """
+import json, sys, time
+from pyrt import bvh
+from pyrt.flatten import flatten
+from pyrt.scene import load_scene
+import numpy as np
+scene = load_scene(sys.argv[1])
+flatten(scene)
+lo, hi = np.load(sys.argv[2]), np.load(sys.argv[3])
+n = len(lo)
+out = {"tree": [], "build_bvh": [], "build_bvh_cpu": [], "flatten": [], "flatten_cpu": []}
+bvh.build_bvh(lo, hi, triangles=n, method="device")
+for _ in range(3):
+    t = time.perf_counter()
+    bvh._binary_tree(lo, hi, False, None, n, "device")
+    out["tree"].append(time.perf_counter() - t)
+    t, c = time.perf_counter(), time.process_time()
+    bvh.build_bvh(lo, hi, triangles=n, method="device")
+    out["build_bvh"].append(time.perf_counter() - t)
+    out["build_bvh_cpu"].append(time.process_time() - c)
+    t, c = time.perf_counter(), time.process_time()
+    flatten(scene)
+    out["flatten"].append(time.perf_counter() - t)
+    out["flatten_cpu"].append(time.process_time() - c)
+print(json.dumps({k: min(v) for k, v in out.items()}))
+"""
+
+
+def against(revision: str, repeats: int) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_whole_process import write_scene
+
+    here = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "scene"
+        folder.mkdir()
+        write_scene(folder, 1310000, 320, 240, 32, 8)
+        scene_file = folder / "scene.json"
+        g = meshgen.displaced_sphere(1310000)
+        lo, hi = bounds(g)
+        np.save(Path(tmp) / "lo.npy", lo)
+        np.save(Path(tmp) / "hi.npy", hi)
+        base = Path(tmp) / "base"
+        subprocess.run(
+            ["git", "-C", str(here), "worktree", "add", "--detach", str(base), revision],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            runs: dict[str, list[dict]] = {"this tree": [], revision: []}
+            for _ in range(repeats):
+                for side, root in (("this tree", here), (revision, base)):
+                    run = subprocess.run(
+                        [sys.executable, "-c", _AGAINST_RUN, str(scene_file)]
+                        + [str(Path(tmp) / "lo.npy"), str(Path(tmp) / "hi.npy")],
+                        cwd=root,
+                        env={**os.environ, "PYTHONPATH": str(root)},
+                        check=True,
+                        capture_output=True,
+                        text=True,
+                    )
+                    runs[side].append(json.loads(run.stdout.splitlines()[-1]))
+                    print(side, runs[side][-1], f"load {os.getloadavg()[0]:.1f}", flush=True)
+            for key in runs["this tree"][0]:
+                this = float(np.median([r[key] for r in runs["this tree"]]))
+                other = float(np.median([r[key] for r in runs[revision]]))
+                print(
+                    f"{key:>14}: this tree {this:.3f} s, {revision} {other:.3f} s, "
+                    f"{other / this:.2f}x"
+                )
+        finally:
+            subprocess.run(
+                ["git", "-C", str(here), "worktree", "remove", "--force", str(base)],
+                check=False,
+                capture_output=True,
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="1000000,1310000")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-reference", action="store_true")
+    parser.add_argument("--against", metavar="REV", help="this tree against revision REV")
     args = parser.parse_args()
+    if args.against:
+        against(args.against, args.repeats)
+        return
 
     start = time.perf_counter()
     builder = bvh_device.builder()

@@ -31,16 +31,16 @@ from pyrt.scene import load_scene  # noqa: E402
 class _CollapsedFirst:
     """start_bvh's result with the collapse done before it returns."""
 
-    def __init__(self, parts: tuple) -> None:
-        self.primitive_index = parts[5]
-        self._bvh = bvh._finish(*parts)
+    def __init__(self, order: np.ndarray, collapse) -> None:
+        self.primitive_index = order
+        self._bvh = collapse()
 
     def result(self) -> bvh.BVH:
         return self._bvh
 
 
 def collapsed_first(lo: np.ndarray, hi: np.ndarray, triangles: int = 0) -> _CollapsedFirst:
-    return _CollapsedFirst(bvh._binary_tree(lo, hi, False, None, triangles, None))
+    return _CollapsedFirst(*bvh._start(lo, hi, False, None, triangles, None))
 
 
 def arrays(flat: flatten_module.FlatScene) -> dict[str, object]:

@@ -96,9 +96,20 @@ static bool tie_before(int i, int j, int b) {
     return mj < mb;
 }
 
+/* The passes' state stays on the device, so the host enqueues pass after pass without waiting
+ * for each one's merge count: state[slot] = (clusters entering the pass, its first new node id).
+ * A pass entered with at most `tail` clusters does nothing (the host's passes take over), so
+ * the host may enqueue one pass more than needed while it reads the counts a pass late. */
+static int pass_count(__global const int4 *state, int slot, int tail) {
+    int count = state[slot].x;
+    return count > tail ? count : 0;
+}
+
 __kernel void ploc_nearest(__global const float4 *c_lo, __global const float4 *c_hi,
-                           const int count, const int radius, __global int *nearest) {
+                           __global const int4 *state, const int slot, const int tail,
+                           const int radius, __global int *nearest) {
     int i = get_global_id(0);
+    int count = pass_count(state, slot, tail);
     if (i >= count) return;
     float4 lo = c_lo[i], hi = c_hi[i];
     int first = max(0, i - radius), last = min(count - 1, i + radius);
@@ -117,12 +128,15 @@ __kernel void ploc_nearest(__global const float4 *c_lo, __global const float4 *c
 
 /* The list's compaction after a pass, in blocks of `block` clusters, one work-item each: the
  * first kernel counts what a block keeps and merges (all clusters but the right one of a mutual
- * pair stay; the left one of each pair merges), the host turns the counts into each block's
- * first destination and first new node id (exclusive prefix sums), and the second kernel walks
- * each block again, merging pairs into new nodes and writing the compacted list. */
-__kernel void ploc_block_counts(__global const int *nearest, const int count, const int block,
+ * pair stay; the left one of each pair merges), ploc_scan_blocks turns the counts into each
+ * block's first destination and first new node id (exclusive prefix sums, one work-item: a few
+ * thousand blocks) and the next pass's state, and the last kernel walks each block again,
+ * merging pairs into new nodes and writing the compacted list. */
+__kernel void ploc_block_counts(__global const int *nearest, __global const int4 *state,
+                                const int slot, const int tail, const int block,
                                 __global int2 *sums) {
     int b = get_global_id(0);
+    int count = pass_count(state, slot, tail);
     int first = b * block;
     if (first >= count) return;
     int last = min(count, first + block);
@@ -136,14 +150,31 @@ __kernel void ploc_block_counts(__global const int *nearest, const int count, co
     sums[b] = (int2)(keep, merge);
 }
 
+__kernel void ploc_scan_blocks(__global const int2 *sums, __global int4 *state, const int slot,
+                               const int next_slot, const int tail, const int block,
+                               __global int2 *offsets) {
+    if (get_global_id(0) != 0) return;
+    int4 in = state[slot];
+    int count = pass_count(state, slot, tail);
+    int blocks = (count + block - 1) / block;
+    int2 sum = (int2)(0, 0);
+    for (int b = 0; b < blocks; b++) {
+        offsets[b] = sum;
+        sum += sums[b];
+    }
+    state[next_slot] = (int4)(in.x - sum.y, in.y + sum.y, 0, 0);
+}
+
 __kernel void ploc_merge_blocks(__global const float4 *c_lo, __global const float4 *c_hi,
                                 __global const int *c_id, __global const int *nearest,
-                                __global const int2 *offsets, const int count, const int block,
-                                const int next_id, __global float4 *out_lo,
-                                __global float4 *out_hi, __global int *out_id,
-                                __global float4 *node_lo, __global float4 *node_hi,
-                                __global int2 *children) {
+                                __global const int2 *offsets, __global const int4 *state,
+                                const int slot, const int tail, const int block,
+                                __global float4 *out_lo, __global float4 *out_hi,
+                                __global int *out_id, __global float4 *node_lo,
+                                __global float4 *node_hi, __global int2 *children) {
     int b = get_global_id(0);
+    int count = pass_count(state, slot, tail);
+    int next_id = state[slot].y;
     int first = b * block;
     if (first >= count) return;
     int last = min(count, first + block);
@@ -192,6 +223,30 @@ __kernel void sah_up(__global const float4 *node_lo, __global const float4 *node
     node_leaf[m] = as_leaf ? 1 : 0;
 }
 
+/* The last clusters' primitive counts and SAH costs, for the host's passes over them. */
+__kernel void gather_clusters(__global const int *c_id, const int count,
+                              __global const int *node_count, __global const float *node_cost,
+                              __global int *out_count, __global float *out_cost) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    out_count[k] = node_count[c_id[k]];
+    out_cost[k] = node_cost[c_id[k]];
+}
+
+/* ... and their start, depth and kept flag as the host's passes set them (the nodes those made
+ * are copied in one range). */
+__kernel void scatter_clusters(__global const int *c_id, const int count,
+                               __global const int *start, __global const int *depth,
+                               __global const uchar *kept, __global int *node_start,
+                               __global int *node_depth, __global uchar *node_kept) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = c_id[k];
+    node_start[m] = start[k];
+    node_depth[m] = depth[k];
+    node_kept[m] = kept[k];
+}
+
 /* The same ranges from the root down: node_start, node_depth and node_kept of the children
  * from their parent's (the root's are set by the host: start 0, depth 0, kept). */
 __kernel void order_down(__global const int2 *children, const int first, const int count,
@@ -233,4 +288,184 @@ __kernel void gather_kept(__global const int *old, const int count,
     out_lo[k] = node_lo[m];
     out_hi[k] = node_hi[m];
     out_info[k] = (int4)(node_start[m], node_count[m], node_depth[m], 0);
+}
+
+/* 5. The collapse into wide nodes, as pyrt/bvh.py _collapse does it (its numpy is the reference
+ * the tests compare these with, record for record), on the tree of steps 1-4 as it lies on the
+ * device. A wide node starts from a binary node's two children and opens, `width` - 2 times,
+ * its interior slot of largest area (the first of equal ones), while one is left; its interior
+ * slots become the next wave of wide nodes, in slot order. The areas are the reference's: in
+ * double, relative to the root's, no contractions (ties must break as there). */
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#pragma OPENCL FP_CONTRACT OFF
+
+#define MAX_WIDTH 8
+
+static double area_score(__global const uchar *node_leaf, __global const float4 *node_lo,
+                         __global const float4 *node_hi, int m, double root_area) {
+    if (node_leaf[m]) return -1.0;
+    float4 l = node_lo[m], h = node_hi[m];
+    double dx = fmax((double)h.x - (double)l.x, 0.0);
+    double dy = fmax((double)h.y - (double)l.y, 0.0);
+    double dz = fmax((double)h.z - (double)l.z, 0.0);
+    return 2.0 * (dx * dy + dy * dz + dz * dx) / root_area;
+}
+
+/* Wide nodes first .. first + count - 1 (one wave; wide_node: their binary nodes): their slots'
+ * binary nodes (-1: empty) and how many are interior. */
+__kernel void collapse_open(__global const int *wide_node, const int first, const int count,
+                            const int width, __global const int2 *children,
+                            __global const uchar *node_leaf, __global const float4 *node_lo,
+                            __global const float4 *node_hi, const double root_area,
+                            __global int *slot_node, __global int *inner_count) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int w = first + k;
+    int slots[MAX_WIDTH];
+    double score[MAX_WIDTH];
+    int2 c = children[wide_node[w]];
+    slots[0] = c.x;
+    slots[1] = c.y;
+    score[0] = area_score(node_leaf, node_lo, node_hi, c.x, root_area);
+    score[1] = area_score(node_leaf, node_lo, node_hi, c.y, root_area);
+    for (int s = 2; s < width; s++) {
+        int best = 0;
+        for (int j = 1; j < s; j++)
+            if (score[j] > score[best]) best = j;
+        if (score[best] >= 0.0) {
+            int2 o = children[slots[best]];
+            slots[best] = o.x;
+            slots[s] = o.y;
+            score[best] = area_score(node_leaf, node_lo, node_hi, o.x, root_area);
+            score[s] = area_score(node_leaf, node_lo, node_hi, o.y, root_area);
+        } else {
+            slots[s] = -1;
+            score[s] = -1.0;
+        }
+    }
+    int inner = 0;
+    for (int s = 0; s < width; s++) {
+        slot_node[w * width + s] = slots[s];
+        inner += slots[s] >= 0 && !node_leaf[slots[s]];
+    }
+    inner_count[w] = inner;
+}
+
+/* One work-item: the wave's exclusive prefix sums of interior slots (the next wave's ids), and
+ * the next wave's size in wave_size[0]. */
+__kernel void collapse_scan(__global const int *inner_count, const int first, const int count,
+                            __global int *offsets, __global int *wave_size) {
+    if (get_global_id(0) != 0) return;
+    int sum = 0;
+    for (int k = 0; k < count; k++) {
+        offsets[k] = sum;
+        sum += inner_count[first + k];
+    }
+    wave_size[0] = sum;
+}
+
+/* The next wave (ids from first + count on, in slot order) and each slot's wide node (-1: none). */
+__kernel void collapse_next(const int first, const int count, const int width,
+                            __global const int *offsets, __global const int *slot_node,
+                            __global const uchar *node_leaf, __global int *wide_node,
+                            __global int *slot_wide) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int w = first + k;
+    int dest = first + count + offsets[k];
+    for (int s = 0; s < width; s++) {
+        int m = slot_node[w * width + s];
+        int child = -1;
+        if (m >= 0 && !node_leaf[m]) {
+            wide_node[dest] = m;
+            child = dest++;
+        }
+        slot_wide[w * width + s] = child;
+    }
+}
+
+/* Waves from the last up: wide nodes in each subtree, and the stack entries a visit may push
+ * (all interior slots but the one descended into). */
+__kernel void collapse_sizes(const int first, const int count, const int width,
+                             __global const int *slot_wide, __global int *size,
+                             __global int *pushes) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int w = first + k;
+    int total = 1, inner = 0;
+    for (int s = 0; s < width; s++) {
+        int c = slot_wide[w * width + s];
+        if (c >= 0) {
+            total += size[c];
+            inner++;
+        }
+    }
+    size[w] = total;
+    pushes[w] = max(inner - 1, 0);
+}
+
+/* Waves from the root down: depth-first positions (a node's first interior child right after
+ * it, each next one after the previous one's subtree) and the stack depth on entering. */
+__kernel void collapse_positions(const int first, const int count, const int width,
+                                 __global const int *slot_wide, __global const int *size,
+                                 __global const int *pushes, __global int *position,
+                                 __global int *stack) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int w = first + k;
+    int next = position[w] + 1, entry = stack[w] + pushes[w];
+    for (int s = 0; s < width; s++) {
+        int c = slot_wide[w * width + s];
+        if (c >= 0) {
+            position[c] = next;
+            stack[c] = entry;
+            next += size[c];
+        }
+    }
+}
+
+/* The records (layout.bvh_node(width): lo[3][width], hi[3][width], child[width],
+ * count[width], as 32-bit words), at each wide node's position; stats[0] the deepest leaf's
+ * depth, stats[1] the traversal stack bound, stats[2] the leaves. */
+__kernel void collapse_write(const int count, const int width, __global const int *slot_node,
+                             __global const int *slot_wide, __global const int *position,
+                             __global const int *stack, __global const int *pushes,
+                             __global const float4 *node_lo, __global const float4 *node_hi,
+                             __global const int *node_start, __global const int *node_count,
+                             __global const int *node_depth, __global uint *records,
+                             __global int *stats) {
+    int w = get_global_id(0);
+    if (w >= count) return;
+    __global uint *r = records + (size_t)position[w] * (size_t)(8 * width);
+    int leaves = 0, deepest = 0;
+    for (int s = 0; s < width; s++) {
+        int m = slot_node[w * width + s];
+        float4 l = (float4)(INFINITY), h = (float4)(-INFINITY);
+        int child = 0, prims = -1;
+        if (m >= 0) {
+            l = node_lo[m];
+            h = node_hi[m];
+            int c = slot_wide[w * width + s];
+            if (c >= 0) {
+                child = position[c];
+                prims = 0;
+            } else {
+                child = node_start[m];
+                prims = node_count[m];
+                leaves++;
+                deepest = max(deepest, node_depth[m]);
+            }
+        }
+        r[s] = as_uint(l.x);
+        r[width + s] = as_uint(l.y);
+        r[2 * width + s] = as_uint(l.z);
+        r[3 * width + s] = as_uint(h.x);
+        r[4 * width + s] = as_uint(h.y);
+        r[5 * width + s] = as_uint(h.z);
+        r[6 * width + s] = (uint)child;
+        r[7 * width + s] = (uint)prims;
+    }
+    atomic_max(&stats[0], deepest);
+    atomic_max(&stats[1], stack[w] + pushes[w]);
+    atomic_add(&stats[2], leaves);
 }

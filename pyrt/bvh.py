@@ -12,8 +12,9 @@ takes the device build from DEVICE_FROM primitives on and the numpy one below):
 
 - ``method="device"``: PLOC clustering over Morton-sorted centroids in OpenCL kernels
   (pyrt/bvh_device.py, kernels/bvh_build.cl), its binary tree cut into leaves for the least SAH
-  cost and collapsed here like the others' (1M triangles in 0.49 s here, 1.1-1.6 s under a
-  load of 6-9; SAH cost ~1.08x the reference's).
+  cost and collapsed into wide nodes there too (the records _collapse makes of it; with
+  DEVICE_COLLAPSE False it is read back and collapsed here). SAH cost ~1.08x the reference's;
+  benchmarks/README.md has the times.
 - ``method="numpy"`` (~1M triangles in 2.8 s here, 5-11 s under load): the active primitives' boxes
   are kept component-major (lo xyz, -hi xyz) and physically in node order, so every pass reads
   memory in sequence; each level partitions them stably (row-wise scatters, no index indirection).
@@ -28,6 +29,7 @@ takes the device build from DEVICE_FROM primitives on and the numpy one below):
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -163,7 +165,7 @@ def build_bvh(
     which bound triangles, of the shape ``tree_shape(N, triangles)`` unless one is given, built
     by ``method`` (one of METHODS; ``reference=True`` is method "reference"; default
     DEFAULT_METHOD)."""
-    return _finish(*_binary_tree(lo, hi, reference, shape, triangles, method))
+    return _start(lo, hi, reference, shape, triangles, method)[1]()
 
 
 class PendingBVH:
@@ -171,15 +173,15 @@ class PendingBVH:
     order ``primitive_index`` is final at once, ``result()`` waits for the BVH (whose
     primitive_index is that same array)."""
 
-    def __init__(self, parts: tuple) -> None:
-        self.primitive_index: np.ndarray = parts[5]
+    def __init__(self, order: np.ndarray, collapse: Callable[[], BVH]) -> None:
+        self.primitive_index: np.ndarray = order
         self._done: dict[str, object] = {}
-        self._thread = threading.Thread(target=self._collapse, args=(parts,), daemon=True)
+        self._thread = threading.Thread(target=self._collapse, args=(collapse,), daemon=True)
         self._thread.start()
 
-    def _collapse(self, parts: tuple) -> None:
+    def _collapse(self, collapse: Callable[[], BVH]) -> None:
         try:
-            self._done["bvh"] = _finish(*parts)
+            self._done["bvh"] = collapse()
         except BaseException as exc:  # given to the caller of result()
             self._done["error"] = exc
 
@@ -191,10 +193,32 @@ class PendingBVH:
 
 
 def start_bvh(lo: np.ndarray, hi: np.ndarray, triangles: int = 0) -> PendingBVH:
-    """build_bvh(lo, hi, triangles=triangles) with its collapse into wide nodes (numpy, one
-    core) left to a thread, so that the caller's work on the leaf order (pyrt/flatten.py's
-    renumbering and packing of the triangles, numpy that releases the GIL) runs beside it."""
-    return PendingBVH(_binary_tree(lo, hi, False, None, triangles, None))
+    """build_bvh(lo, hi, triangles=triangles) with its collapse into wide nodes (numpy, or the
+    device's kernels driven from the thread) left to a thread, so that the caller's work on the
+    leaf order (pyrt/flatten.py's renumbering and packing of the triangles, numpy that releases
+    the GIL) runs beside it."""
+    return PendingBVH(*_start(lo, hi, False, None, triangles, None))
+
+
+# The device build's collapse into wide nodes: on the device (kernels/bvh_build.cl collapse_*),
+# or, False, its binary tree read back and collapsed by _collapse (the same records).
+DEVICE_COLLAPSE = True
+
+
+def _start(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    reference: bool,
+    shape: TreeShape | None,
+    triangles: int,
+    method: str | None,
+) -> tuple[np.ndarray, Callable[[], BVH]]:
+    """The leaf order of the tree build_bvh builds, and the call that collapses it into the
+    BVH."""
+    parts = _binary_tree(lo, hi, reference, shape, triangles, method, wide=DEVICE_COLLAPSE)
+    if not isinstance(parts, tuple):  # a bvh_device.DeviceTree
+        return parts.order, parts.wide
+    return parts[5], lambda: _finish(*parts)
 
 
 def _binary_tree(
@@ -204,8 +228,10 @@ def _binary_tree(
     shape: TreeShape | None,
     triangles: int,
     method: str | None,
-) -> tuple:
-    """The binary build tree as _finish's arguments."""
+    wide: bool = False,
+):
+    """The binary build tree as _finish's arguments, or with `wide` where the device builds it,
+    its bvh_device.DeviceTree (whose wide() collapses it on the device)."""
     method = "reference" if reference else (method or DEFAULT_METHOD)
     if method not in METHODS:
         raise ValueError(f"unknown BVH build method {method!r} (one of {', '.join(METHODS)})")
@@ -225,11 +251,11 @@ def _binary_tree(
             from .device import DeviceError
 
             try:
-                return _build_device(lo, hi, shape)
+                return _build_device(lo, hi, shape, wide)
             except (DeviceError, cl.Error):  # no usable OpenCL device: the numpy build
                 method = "numpy"
     if method == "device":
-        return _build_device(lo, hi, shape)
+        return _build_device(lo, hi, shape, wide)
     if method == "reference":
         levels, order, depth = _build_reference(lo, hi, shape)
     else:
@@ -237,9 +263,11 @@ def _binary_tree(
     return _flatten(levels, order, depth, shape)
 
 
-def _build_device(lo: np.ndarray, hi: np.ndarray, shape: TreeShape) -> tuple:
+def _build_device(lo: np.ndarray, hi: np.ndarray, shape: TreeShape, wide: bool = False):
     from . import bvh_device
 
+    if wide and len(lo) > 1:
+        return bvh_device.device_tree(lo, hi, shape)
     node_lo, node_hi, start, count, fc, order, depth = bvh_device.binary_tree(lo, hi, shape)
     return node_lo, node_hi, start, count, fc, order, depth, shape
 

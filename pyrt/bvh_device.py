@@ -7,17 +7,21 @@ Steps (the kernel file explains each one's math):
    1M keys here, the index half making every key distinct).
 2. PLOC clustering on the device, pass after pass: nearest neighbours within ``RADIUS``
    positions (ploc_nearest); mutual pairs counted per block of ``BLOCK`` clusters
-   (ploc_block_counts), the blocks' prefix sums on the host, merges and compaction on the
-   device (ploc_merge_blocks). From ``HOST_TAIL`` clusters on, the passes (which then merge a
-   few pairs each) run on the host in numpy, with the same pair order. The result is a binary
-   tree over single-primitive leaves.
+   (ploc_block_counts), the blocks' prefix sums and the next pass's cluster count on the device
+   (ploc_scan_blocks), merges and compaction (ploc_merge_blocks). The host enqueues the passes
+   without waiting for each one: it reads each pass's count back without blocking and waits
+   only for the one before the pass the device is running. From ``HOST_TAIL`` clusters on, the
+   passes (which then merge a few pairs each) run on the host in numpy, with the same pair
+   order. The result is a binary tree over single-primitive leaves.
 3. The cheapest SAH cut of that tree into leaves of up to ``shape.max_leaf`` primitives, bottom
    up (sah_up), and the leaf order top down (order_down, scatter_order), both a launch per PLOC
-   pass (a pass's nodes depend only on older ones; the host passes' nodes on the host).
-4. The kept nodes (every ancestor interior) renumbered on the host with siblings side by side,
-   gathered on the device (gather_kept), and handed to pyrt/bvh.py's collapse into the wide
-   nodes the traversal reads: the kernels and FlatScene see the same layout as from the numpy
-   builders.
+   pass (a pass's nodes depend only on older ones; the host passes' nodes on the host; only the
+   rows of the clusters the host takes over travel).
+4. The collapse into the wide nodes the traversal reads (DeviceTree.wide: kernels collapse_*,
+   one wave of wide nodes a launch, the records written on the device and read once), the same
+   records as pyrt/bvh.py's numpy collapse makes of the tree read back (DeviceTree.binary: the
+   kept nodes renumbered with siblings side by side, gather_kept), which the tests compare them
+   with: the kernels and FlatScene see the same layout as from the numpy builders.
 
 The tree differs from the numpy builders' (PLOC groups bottom-up); its SAH cost against the
 reference builder is measured by tests/test_bvh_device.py and benchmarks/bench_bvh_build.py.
@@ -31,6 +35,7 @@ import numpy as np
 import pyopencl as cl
 
 from . import bvh as _bvh
+from . import layout
 from .program import BuildResult, build_cached, for_device, kernel_dir
 
 # PLOC's search radius. The SAH cost against the reference build, measured on displaced spheres
@@ -66,7 +71,10 @@ class DeviceBuilder:
         source = for_device(build_source(), self.device)
         self.build: BuildResult = build_cached(self.context, self.device, source, [], start)
         names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_block_counts")
-        names += ("ploc_merge_blocks", "sah_up", "order_down", "scatter_order", "gather_kept")
+        names += ("ploc_scan_blocks", "ploc_merge_blocks", "gather_clusters", "scatter_clusters")
+        names += ("sah_up", "order_down", "scatter_order", "gather_kept", "collapse_open")
+        names += ("collapse_scan", "collapse_next", "collapse_sizes", "collapse_positions")
+        names += ("collapse_write",)
         self.k = {name: cl.Kernel(self.build.program, name) for name in names}
         self.radius = RADIUS
         self.host_tail = HOST_TAIL
@@ -94,6 +102,90 @@ class DeviceBuilder:
         if count:
             cl.enqueue_copy(self.queue, host, buf)
         return host
+
+    def _ploc_passes(self, n, c_lo, c_hi, c_id, node_lo, node_hi, children):
+        """The device's PLOC passes from n clusters (in c_lo[0], c_hi[0], c_id[0]) down to at
+        most host_tail: the passes as (first node id, nodes), the clusters left, the next node
+        id and which of the buffer pairs holds the clusters. The passes' counts stay on the
+        device (ploc_scan_blocks); the host reads each one back without waiting, and waits
+        only for the count entering the pass before the last one it enqueued, as the bound of
+        the next launch sizes: the device always has a pass queued."""
+        ring = 4  # state slots: an in-order queue reads each before a later pass writes it
+        tail = np.int32(max(1, self.host_tail))
+        state_b = self._upload(np.array([[n, n, 0, 0]] * ring, dtype=np.int32))
+        nearest_b = self._buffer(4 * n)
+        sums_b, offsets_b = self._buffer(8 * (n // BLOCK + 1)), self._buffer(8 * (n // BLOCK + 1))
+        states = [np.array([n, n, 0, 0], dtype=np.int32)]  # state entering each pass
+        reads: list[cl.Event] = []
+        bound, p = n, 0  # bound: at least the clusters entering pass p
+        while bound > tail:
+            slot, next_slot = np.int32(p % ring), np.int32((p + 1) % ring)
+            cur, nxt = p % 2, 1 - p % 2
+            self._run(
+                "ploc_nearest",
+                bound,
+                c_lo[cur],
+                c_hi[cur],
+                state_b,
+                slot,
+                tail,
+                np.int32(self.radius),
+                nearest_b,
+            )
+            blocks = -(-bound // BLOCK)
+            self._run(
+                "ploc_block_counts", blocks, nearest_b, state_b, slot, tail, np.int32(BLOCK), sums_b
+            )
+            self._run(
+                "ploc_scan_blocks",
+                1,
+                sums_b,
+                state_b,
+                slot,
+                next_slot,
+                tail,
+                np.int32(BLOCK),
+                offsets_b,
+            )
+            self._run(
+                "ploc_merge_blocks",
+                blocks,
+                c_lo[cur],
+                c_hi[cur],
+                c_id[cur],
+                nearest_b,
+                offsets_b,
+                state_b,
+                slot,
+                tail,
+                np.int32(BLOCK),
+                c_lo[nxt],
+                c_hi[nxt],
+                c_id[nxt],
+                node_lo,
+                node_hi,
+                children,
+            )
+            states.append(np.empty(4, dtype=np.int32))
+            reads.append(
+                cl.enqueue_copy(
+                    self.queue,
+                    states[-1],
+                    state_b,
+                    src_offset=16 * int(next_slot),
+                    is_blocking=False,
+                )
+            )
+            if p >= 1:  # the count entering pass p, read after pass p - 1
+                reads[p - 1].wait()
+                bound = int(states[p][0])
+            p += 1
+        cl.wait_for_events(reads) if reads else None
+        passes = []
+        for before, after in zip(states, states[1:], strict=False):
+            if before[0] > tail:  # a pass that ran
+                passes.append((int(before[1]), int(after[1] - before[1])))
+        return passes, int(states[-1][0]), int(states[-1][1]), len(passes) % 2
 
     def tree(self, lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape) -> dict:
         """The binary tree of steps 1-3 for boxes lo..hi (float32 (n, 3), n >= 2): per node
@@ -129,7 +221,7 @@ class DeviceBuilder:
         )
         keys = np.sort(self._read(keys_b, np.uint64, n))
         t["morton+sort"] = time.perf_counter()
-        cl.enqueue_copy(self.queue, keys_b, keys)
+        cl.enqueue_copy(self.queue, keys_b, keys, is_blocking=False)
 
         f4 = 16
         node_lo, node_hi = self._buffer(f4 * total), self._buffer(f4 * total)
@@ -139,8 +231,6 @@ class DeviceBuilder:
         c_lo = [self._buffer(f4 * n), self._buffer(f4 * n)]
         c_hi = [self._buffer(f4 * n), self._buffer(f4 * n)]
         c_id = [self._buffer(4 * n), self._buffer(4 * n)]
-        nearest_b = self._buffer(4 * n)
-        sums_b, offsets_b = self._buffer(8 * (n // BLOCK + 1)), self._buffer(8 * (n // BLOCK + 1))
         start_b, depth_b, kept_b = self._buffer(4 * total), self._buffer(4 * total), None
         kept_b = self._buffer(total)
         ci = np.float32(_bvh.INTERSECT_COST)
@@ -163,53 +253,9 @@ class DeviceBuilder:
             leaf_b,
         )
 
-        # PLOC passes; passes[i] = (first node id, nodes) of the nodes pass i made
-        passes: list[tuple[int, int]] = []
-        self.sizes = []
-        count, next_id, cur = n, n, 0
-        while count > max(1, self.host_tail):
-            self._run(
-                "ploc_nearest",
-                count,
-                c_lo[cur],
-                c_hi[cur],
-                np.int32(count),
-                np.int32(self.radius),
-                nearest_b,
-            )
-            blocks = -(-count // BLOCK)
-            self._run(
-                "ploc_block_counts", blocks, nearest_b, np.int32(count), np.int32(BLOCK), sums_b
-            )
-            sums = self._read(sums_b, np.int32, 2 * blocks).reshape(blocks, 2)
-            offsets = np.zeros((blocks, 2), dtype=np.int32)
-            np.cumsum(sums[:-1], axis=0, out=offsets[1:])
-            merges = int(sums[:, 1].sum())
-            cl.enqueue_copy(self.queue, offsets_b, offsets)
-            nxt = 1 - cur
-            self._run(
-                "ploc_merge_blocks",
-                blocks,
-                c_lo[cur],
-                c_hi[cur],
-                c_id[cur],
-                nearest_b,
-                offsets_b,
-                np.int32(count),
-                np.int32(BLOCK),
-                np.int32(next_id),
-                c_lo[nxt],
-                c_hi[nxt],
-                c_id[nxt],
-                node_lo,
-                node_hi,
-                children,
-            )
-            passes.append((next_id, merges))
-            next_id += merges
-            count -= merges
-            cur = nxt
-        self.queue.finish()
+        passes, count, next_id, cur = self._ploc_passes(
+            n, c_lo, c_hi, c_id, node_lo, node_hi, children
+        )
         t["ploc"] = time.perf_counter()
 
         tc = np.float32(shape.traversal_cost)
@@ -230,51 +276,85 @@ class DeviceBuilder:
                 leaf_b,
             )
         # The last clusters (at most host_tail) are clustered on the host: the passes there
-        # merge a few pairs each, not worth a launch. Their nodes take the last ids.
+        # merge a few pairs each, not worth a launch. Their nodes take the last ids. Only the
+        # clusters' rows travel (the whole arrays were ~20 MB each way at 1.31M triangles).
+        cluster_count_b, cluster_cost_b = self._buffer(4 * count), self._buffer(4 * count)
+        self._run(
+            "gather_clusters",
+            count,
+            c_id[cur],
+            np.int32(count),
+            count_b,
+            cost_b,
+            cluster_count_b,
+            cluster_cost_b,
+        )
         ids = self._read(c_id[cur], np.int32, count)
-        node_count = self._read(count_b, np.int32, total)
-        node_cost = self._read(cost_b, np.float32, total)
+        cluster_count = self._read(cluster_count_b, np.int32, count)
+        cluster_cost = self._read(cluster_cost_b, np.float32, count)
         tail = _host_tail(
             self._read(c_lo[cur], np.float32, 4 * count).reshape(count, 4)[:, :3],
             self._read(c_hi[cur], np.float32, 4 * count).reshape(count, 4)[:, :3],
             ids,
-            node_count,
-            node_cost,
+            cluster_count,
+            cluster_cost,
             next_id,
             shape,
             self.tail_radius,
         )
         assert next_id + len(tail["children"]) == total
         t["sah+tail"] = time.perf_counter()
-        start = np.zeros(total, dtype=np.int32)
-        depth = np.zeros(total, dtype=np.int32)
-        kept = np.zeros(total, dtype=np.uint8)
-        kept[total - 1] = 1
-        leaf = np.zeros(total, dtype=np.uint8)
-        leaf[next_id:] = tail["leaf"]
-        node_count[next_id:] = tail["count"]
-        node_children = np.zeros((total, 2), dtype=np.int32)
-        node_children[next_id:] = tail["children"]
+        # start, depth, kept of the host's nodes and of the clusters under them, in rows
+        # [0, count) for the clusters and [count, count + k) for nodes next_id.. (local ids)
+        k = total - next_id
+        local = count + k
+        start = np.zeros(local, dtype=np.int32)
+        depth = np.zeros(local, dtype=np.int32)
+        kept = np.zeros(local, dtype=np.uint8)
+        kept[local - 1] = 1
+        leaf = np.zeros(local, dtype=np.uint8)
+        leaf[count:] = tail["leaf"]
+        local_count = np.concatenate([cluster_count, tail["count"]])
+        local_children = tail["children"].astype(np.int64)
+        # a child's local row: its cluster position, or count + (id - next_id) for host nodes
+        by_id = np.argsort(ids)
+        position = np.minimum(np.searchsorted(ids[by_id], local_children), count - 1)
+        local_children = np.where(
+            local_children >= next_id, count + local_children - next_id, by_id[position]
+        )
         for first, size in reversed(tail["passes"]):
-            m = np.arange(first, first + size)
-            c = node_children[m]
+            m = count + np.arange(first - next_id, first - next_id + size)
+            c = local_children[m - count]
             kids_kept = kept[m] & (leaf[m] == 0)
             for side in (0, 1):
-                start[c[:, side]] = start[m] + (node_count[c[:, 0]] if side else 0)
+                start[c[:, side]] = start[m] + (local_count[c[:, 0]] if side else 0)
                 depth[c[:, side]] = depth[m] + 1
                 kept[c[:, side]] = kids_kept
         f4 = 16
-        for buf, host in ((start_b, start), (depth_b, depth), (kept_b, kept)):
-            cl.enqueue_copy(self.queue, buf, host)
-        if total > next_id:
+        self._run(
+            "scatter_clusters",
+            count,
+            c_id[cur],
+            np.int32(count),
+            self._upload(start[:count]),
+            self._upload(depth[:count]),
+            self._upload(kept[:count]),
+            start_b,
+            depth_b,
+            kept_b,
+        )
+        if k:
             for buf, host, size in (
                 (node_lo, tail["lo"], f4),
                 (node_hi, tail["hi"], f4),
                 (children, tail["children"], 8),
                 (count_b, tail["count"], 4),
                 (leaf_b, tail["leaf"], 1),
+                (start_b, start[count:], 4),
+                (depth_b, depth[count:], 4),
+                (kept_b, kept[count:], 1),
             ):
-                cl.enqueue_copy(self.queue, buf, host, dst_offset=size * next_id)
+                cl.enqueue_copy(self.queue, buf, host, dst_offset=size * next_id, is_blocking=False)
         for first, size in reversed(passes):
             self._run(
                 "order_down",
@@ -288,15 +368,58 @@ class DeviceBuilder:
                 depth_b,
                 kept_b,
             )
-        self.queue.finish()
         t["order"] = time.perf_counter()
         order_b = self._buffer(4 * n)
         self._run("scatter_order", n, keys_b, index_mask, start_b, np.int32(n), order_b)
-        # The kept nodes (every ancestor interior), renumbered: interior node of rank q (the
-        # root, the last node, first) gets its children at 2q + 1 and 2q + 2, the root is 0.
-        kept_h = self._read(kept_b, np.uint8, total).view(bool)
-        leaf_h = self._read(leaf_b, np.uint8, total).view(bool)
-        kids = self._read(children, np.int32, 2 * total).reshape(total, 2)
+        order = self._read(order_b, np.int32, n)
+        self.passes = len(passes) + len(tail["passes"])
+        t["order"] = time.perf_counter()
+        names = list(t)
+        self.timings = {b: t[b] - t[a] for a, b in zip(names, names[1:], strict=False)}
+        root_lo = tail["lo"][-1, :3] if k else None
+        root_hi = tail["hi"][-1, :3] if k else None
+        return DeviceTree(
+            self,
+            shape,
+            n,
+            order,
+            {
+                "lo": node_lo,
+                "hi": node_hi,
+                "children": children,
+                "count": count_b,
+                "leaf": leaf_b,
+                "start": start_b,
+                "depth": depth_b,
+                "kept": kept_b,
+            },
+            root_lo,
+            root_hi,
+            bool(tail["leaf"][-1]) if k else False,
+            tail["root_cost"],
+        )
+
+
+class DeviceTree:
+    """tree()'s result: the leaf order ``order`` on the host, the binary tree on the device (its
+    root the last node), read back for pyrt/bvh.py's collapse (``binary()``) or collapsed into
+    wide nodes on the device (``wide()``)."""
+
+    def __init__(self, builder, shape, n, order, bufs, root_lo, root_hi, root_leaf, root_cost):
+        self.builder, self.shape, self.n, self.order = builder, shape, n, order
+        self.bufs = bufs
+        self.root_lo, self.root_hi, self.root_leaf = root_lo, root_hi, root_leaf
+        self.root_cost = root_cost
+
+    def binary(self) -> dict:
+        """The kept nodes (every ancestor interior) read back and renumbered: interior node of
+        rank q (the root, the last node, first) gets its children at 2q + 1 and 2q + 2, the root
+        is 0: arrays lo, hi, start, count, fc (first child, -1 for a leaf), depth, order."""
+        b, q, n = self.builder, self.bufs, self.n
+        total = 2 * n - 1
+        kept_h = b._read(q["kept"], np.uint8, total).view(bool)
+        leaf_h = b._read(q["leaf"], np.uint8, total).view(bool)
+        kids = b._read(q["children"], np.int32, 2 * total).reshape(total, 2)
         interior = np.flatnonzero(kept_h & ~leaf_h)[::-1]
         final = 2 * len(interior) + 1
         old = np.empty(final, dtype=np.int32)
@@ -307,39 +430,92 @@ class DeviceBuilder:
         new_id[old] = np.arange(final, dtype=np.int32)
         fc = np.full(final, -1, dtype=np.int64)
         fc[new_id[interior]] = 2 * np.arange(len(interior), dtype=np.int64) + 1
-        old_b = self._upload(old)
-        out_lo, out_hi, info_b = self._buffer(16 * final), self._buffer(16 * final), None
-        info_b = self._buffer(16 * final)
-        self._run(
+        old_b = b._upload(old)
+        out_lo, out_hi, info_b = b._buffer(16 * final), b._buffer(16 * final), b._buffer(16 * final)
+        b._run(
             "gather_kept",
             final,
             old_b,
             np.int32(final),
-            node_lo,
-            node_hi,
-            start_b,
-            count_b,
-            depth_b,
+            q["lo"],
+            q["hi"],
+            q["start"],
+            q["count"],
+            q["depth"],
             out_lo,
             out_hi,
             info_b,
         )
-        info = self._read(info_b, np.int32, 4 * final).reshape(final, 4)
-        out = {
-            "lo": self._read(out_lo, np.float32, 4 * final).reshape(final, 4)[:, :3],
-            "hi": self._read(out_hi, np.float32, 4 * final).reshape(final, 4)[:, :3],
+        info = b._read(info_b, np.int32, 4 * final).reshape(final, 4)
+        return {
+            "lo": b._read(out_lo, np.float32, 4 * final).reshape(final, 4)[:, :3],
+            "hi": b._read(out_hi, np.float32, 4 * final).reshape(final, 4)[:, :3],
             "start": info[:, 0].astype(np.int64),
             "count": info[:, 1].astype(np.int64),
             "fc": fc,
             "depth": int(info[:, 2].max()) + 1,
-            "order": self._read(order_b, np.int32, n),
+            "order": self.order,
         }
-        self.queue.finish()
-        self.passes = len(passes) + len(tail["passes"])
-        t["read"] = time.perf_counter()
-        names = list(t)
-        self.timings = {b: t[b] - t[a] for a, b in zip(names, names[1:], strict=False)}
-        return out
+
+    def wide(self) -> _bvh.BVH:
+        """The tree collapsed into shape.width-wide nodes by kernels/bvh_build.cl's collapse_*
+        kernels: the records pyrt/bvh.py _collapse makes of binary() (tests/test_bvh_device.py
+        compares them), and the SAH cost of the cut tree (sah_up's, relative to the root's
+        area). A tree that is one leaf takes pyrt/bvh.py's collapse."""
+        if self.root_lo is None or self.root_leaf:
+            t = self.binary()
+            return _bvh._finish(
+                t["lo"], t["hi"], t["start"], t["count"], t["fc"], t["order"], t["depth"],
+                self.shape,
+            )  # fmt: skip
+        b, q, width = self.builder, self.bufs, self.shape.width
+        capacity = self.n  # wide nodes: at most the binary tree's interior nodes
+        root = np.int32(2 * self.n - 2)
+        wide_node = b._buffer(4 * capacity)
+        cl.enqueue_copy(b.queue, wide_node, np.array([root], dtype=np.int32), is_blocking=False)
+        slot_node = b._buffer(4 * width * capacity)
+        slot_wide = b._buffer(4 * width * capacity)
+        inner_count, offsets = b._buffer(4 * capacity), b._buffer(4 * capacity)
+        wave_size = b._buffer(4)
+        lo32, hi32 = self.root_lo.astype(np.float32), self.root_hi.astype(np.float32)
+        root_area = np.float64(max(float(_bvh._area(lo32, hi32)), 1e-30))
+        w4 = np.int32(width)
+        waves: list[tuple[int, int]] = []
+        first, count = 0, 1
+        size_h = np.empty(1, dtype=np.int32)
+        while count:
+            waves.append((first, count))
+            f, c = np.int32(first), np.int32(count)
+            b._run("collapse_open", count, wide_node, f, c, w4, q["children"], q["leaf"],
+                   q["lo"], q["hi"], root_area, slot_node, inner_count)  # fmt: skip
+            b._run("collapse_scan", 1, inner_count, f, c, offsets, wave_size)
+            b._run("collapse_next", count, f, c, w4, offsets, slot_node, q["leaf"], wide_node,
+                   slot_wide)  # fmt: skip
+            cl.enqueue_copy(b.queue, size_h, wave_size)
+            first, count = first + count, int(size_h[0])
+        total = first
+        size_b, pushes_b = b._buffer(4 * total), b._buffer(4 * total)
+        position_b, stack_b = b._buffer(4 * total), b._buffer(4 * total)
+        for f, c in reversed(waves):
+            b._run("collapse_sizes", c, np.int32(f), np.int32(c), w4, slot_wide, size_b,
+                   pushes_b)  # fmt: skip
+        zero = np.zeros(1, dtype=np.int32)
+        cl.enqueue_copy(b.queue, position_b, zero, is_blocking=False)
+        cl.enqueue_copy(b.queue, stack_b, zero, is_blocking=False)
+        for f, c in waves:
+            b._run("collapse_positions", c, np.int32(f), np.int32(c), w4, slot_wide, size_b,
+                   pushes_b, position_b, stack_b)  # fmt: skip
+        records = b._buffer(32 * width * total)
+        stats_b = b._upload(np.zeros(4, dtype=np.int32))
+        b._run("collapse_write", total, np.int32(total), w4, slot_node, slot_wide, position_b,
+               stack_b, pushes_b, q["lo"], q["hi"], q["start"], q["count"], q["depth"], records,
+               stats_b)  # fmt: skip
+        nodes = np.empty(total, dtype=layout.bvh_node(width))
+        cl.enqueue_copy(b.queue, nodes, records)
+        stats = b._read(stats_b, np.int32, 4)
+        half_area = max(float(_bvh._area(lo32, hi32)) / 2.0, 0.5e-30)
+        sah = self.root_cost / half_area
+        return _bvh.BVH(nodes, self.order, sah, int(stats[0]) + 1, int(stats[2]), int(stats[1]))
 
 
 def _mutual(nn: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -382,17 +558,18 @@ def _host_nearest(lo: np.ndarray, hi: np.ndarray, radius: int) -> np.ndarray:
     return best_j
 
 
-def _host_tail(lo, hi, ids, node_count, node_cost, next_id, shape, radius) -> dict:
-    """PLOC passes on the host over the last clusters (boxes lo, hi, node ids ``ids``), down to
-    one, with sah_up's leaf choice: the new nodes' (ids next_id on) lo, hi (float4 rows),
-    children, count, leaf and cost, and the passes as (first id, nodes)."""
+def _host_tail(lo, hi, ids, cluster_count, cluster_cost, next_id, shape, radius) -> dict:
+    """PLOC passes on the host over the last clusters (boxes lo, hi, node ids ``ids``, their
+    primitive counts and SAH costs), down to one, with sah_up's leaf choice: the new nodes'
+    (ids next_id on) lo, hi (float4 rows), children, count, leaf and cost, and the passes as
+    (first id, nodes)."""
     lo, hi = lo.astype(np.float64), hi.astype(np.float64)
     ids = ids.astype(np.int64)
     out_lo, out_hi, out_children, out_count, out_leaf = [], [], [], [], []
     passes = []
     nid = next_id
-    cnt = node_count[ids].astype(np.int64)
-    cost = node_cost[ids].astype(np.float64)
+    cnt = cluster_count.astype(np.int64)
+    cost = cluster_cost.astype(np.float64)
     while len(ids) > 1:
         nn = _host_nearest(lo, hi, radius)
         merge, keep = _mutual(nn, np.arange(len(ids)))
@@ -416,6 +593,7 @@ def _host_tail(lo, hi, ids, node_count, node_cost, next_id, shape, radius) -> di
         cnt[a] = prims
         cost[a] = np.where(as_leaf, as_leaf_cost, interior)
         lo, hi, ids, cnt, cost = lo[keep], hi[keep], ids[keep], cnt[keep], cost[keep]
+    root_cost = float(cost[0])
     k = nid - next_id
     four = np.zeros((k, 4), dtype=np.float32)
     box_lo, box_hi = four.copy(), four.copy()
@@ -433,6 +611,7 @@ def _host_tail(lo, hi, ids, node_count, node_cost, next_id, shape, radius) -> di
         "count": cat(out_count, np.int32, 0),
         "leaf": cat(out_leaf, np.uint8, 0),
         "passes": passes,
+        "root_cost": root_cost,
     }
 
 
@@ -463,5 +642,11 @@ def binary_tree(lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape, device=No
             np.zeros(1, np.int32),
             1,
         )
-    t = builder(device).tree(lo, hi, shape)
+    t = builder(device).tree(lo, hi, shape).binary()
     return t["lo"], t["hi"], t["start"], t["count"], t["fc"], t["order"], t["depth"]
+
+
+def device_tree(lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape, device=None) -> DeviceTree:
+    """The device build's tree of boxes lo..hi (n >= 2) with its leaf order, left on the device
+    for DeviceTree.wide()."""
+    return builder(device).tree(lo, hi, shape)

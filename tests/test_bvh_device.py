@@ -13,7 +13,7 @@ import pytest
 from test_bvh import check_traversal, primitive_centres, random_rays, random_surfaces
 from test_bvh_scale import check_tree, triangle_bounds
 
-from pyrt import bvh, meshgen
+from pyrt import bvh, bvh_device, meshgen
 from pyrt.flatten import flatten
 
 MATERIALS = [{"type": "diffuse", "name": "grey", "color": 0.5}]
@@ -61,6 +61,44 @@ def test_tree_is_valid(kind, n, shape):
     count = tree.nodes["count"]
     assert count.max() <= max(shape.max_leaf, 1)
     assert tree.leaf_count == int((count > 0).sum())
+
+
+@pytest.mark.parametrize("kind", ["uniform", "coincident", "points", "flat", "clusters"])
+@pytest.mark.parametrize("n", [2, 3, 9, 200, 1500, 5000, 40000])
+def test_device_collapse_is_the_numpy_collapse(kind, n, shape):
+    """The wide nodes collapsed on the device (DeviceTree.wide) are the records pyrt/bvh.py's
+    numpy collapse makes of the same binary tree, byte for byte, with the same leaf order,
+    depth, leaf count and stack bound; the SAH cost (sah_up's sum against the collapse's) to
+    float32 rounding."""
+    lo, hi = random_boxes(np.random.default_rng(100 + n), n, kind)
+    tree = bvh_device.device_tree(lo, hi, shape)
+    t = tree.binary()
+    ref = bvh._finish(
+        t["lo"], t["hi"], t["start"], t["count"], t["fc"], t["order"], t["depth"], shape
+    )
+    dev = tree.wide()
+    assert dev.nodes.dtype == ref.nodes.dtype
+    assert dev.nodes.tobytes() == ref.nodes.tobytes()
+    np.testing.assert_array_equal(dev.primitive_index, ref.primitive_index)
+    assert (dev.depth, dev.leaf_count, dev.stack_bound) == (
+        ref.depth,
+        ref.leaf_count,
+        ref.stack_bound,
+    )
+    assert dev.sah_cost == pytest.approx(ref.sah_cost, rel=1e-5)
+
+
+def test_device_collapse_of_a_mesh_is_the_numpy_collapse():
+    g = meshgen.displaced_sphere(200000, seed=7)
+    lo, hi = triangle_bounds(g)
+    tree = bvh_device.device_tree(lo, hi, bvh.MESH)
+    t = tree.binary()
+    ref = bvh._finish(
+        t["lo"], t["hi"], t["start"], t["count"], t["fc"], t["order"], t["depth"], bvh.MESH
+    )
+    dev = tree.wide()
+    assert dev.nodes.tobytes() == ref.nodes.tobytes()
+    assert dev.stack_bound == ref.stack_bound and dev.leaf_count == ref.leaf_count
 
 
 def test_coincident_boxes_make_a_balanced_tree(shape):
