@@ -133,23 +133,36 @@ inline void accum_end(const PixelAccum* a, ACCUM_PARAMS, uint pixel) {
  * image (offset 0), or a band of rows of it (a tile of a distributed render, pyrt/distributed.py;
  * random numbers and camera rays take the image's pixel index, so a tile's pixels are those
  * of the whole render bit for bit) */
-#define RENDER_PASS_ARGS                                                                        \
-    SCENE_ARGS, __global const Camera *camera, uint sample_begin, uint sample_end, uint seed,    \
+#define PASS_ARGS                                                                               \
+    __global const Camera *camera, uint sample_begin, uint sample_end, uint seed,                \
         __global const uint *active, uint item_count, uint use_active, uint pixel_offset,       \
         ACCUM_PARAMS
+#define PASS_NAMES                                                                              \
+    camera, sample_begin, sample_end, seed, active, item_count, use_active, pixel_offset,       \
+        ACCUM_NAMES
+#define RENDER_PASS_ARGS SCENE_ARGS, PASS_ARGS
+
+/* The work of one work item, in a function that is not inlined into render_pass: PoCL copies
+ * the kernel's body into each of its work-group launchers, so a kernel of one call is
+ * optimized and compiled once, not three times (the cold build, benchmarks/README.md). It
+ * takes the item's index: work-item functions (get_global_id) would make PoCL inline it. */
+#define RENDER_PASS_KERNEL(item_of_id)                                                          \
+    __kernel void render_pass(RENDER_PASS_ARGS) {                                               \
+        SCENE_INIT;                                                                             \
+        render_items(&scene, PASS_NAMES, (uint)(item_of_id));                                  \
+    }
 
 inline uint pixel_of(__global const uint* active, uint use_active, uint item) {
     return use_active ? active[item] : item;
 }
 
 #ifndef PACKET_PATHS
-__kernel void render_pass(RENDER_PASS_ARGS) {
-    uint item = get_global_id(0);
+__attribute__((noinline)) void render_items(const SceneData* scene_data, PASS_ARGS, uint item) {
     if (item >= item_count) return;
     uint index = pixel_of(active, use_active, item);
     uint pixel = pixel_offset + index;
     uint width = (uint)camera->width;
-    SCENE_INIT;
+    SceneData scene = *scene_data;
     uint x = pixel % width, y = pixel / width;
     PixelAccum acc = accum_begin(ACCUM_NAMES, index);
 #ifdef RAY_BUNDLES
@@ -236,13 +249,13 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
 #endif
     accum_end(&acc, ACCUM_NAMES, index);
 }
+RENDER_PASS_KERNEL(get_global_id(0))
 #else /* PACKET_PATHS: work item i owns the items i * PACKET_LANES + lane */
 
-__kernel void render_pass(RENDER_PASS_ARGS) {
+__attribute__((noinline)) void render_items(const SceneData* scene_data, PASS_ARGS, uint first) {
     uint width = (uint)camera->width;
-    uint first = get_global_id(0) * PACKET_LANES;
     if (first >= item_count) return;
-    SCENE_INIT;
+    SceneData scene = *scene_data;
     int lanes = (int)min((uint)PACKET_LANES, item_count - first);
     uint pixels[PACKET_LANES], indices[PACKET_LANES];
     PixelAccum acc[PACKET_LANES];
@@ -356,6 +369,7 @@ __kernel void render_pass(RENDER_PASS_ARGS) {
     }
     for (int k = 0; k < lanes; ++k) accum_end(&acc[k], ACCUM_NAMES, indices[k]);
 }
+RENDER_PASS_KERNEL(get_global_id(0) * PACKET_LANES)
 #endif /* PACKET_PATHS */
 
 #ifdef TEST_KERNELS /* tests/test_adaptive.py: given samples through accum_add, one pixel */
