@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,7 +70,7 @@ class FlatScene:
     flags: set[str] = field(default_factory=set)
     defines: dict[str, int] = field(default_factory=dict)
     # triangle i of `triangles` is triangle triangle_source[i] of the scene's meshes, counted
-    # over all meshes in order (they are stored in BVH leaf order: _in_leaf_order)
+    # over all meshes in order (they are stored in BVH leaf order: _leaf_order)
     triangle_source: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     # float32, BLOCK_ROWS per triangle in blocks (triangle_blocks): its corners' positions,
     # which is what traversal reads, and its record (`triangles`); what the device gets of them
@@ -176,13 +177,6 @@ def triangle_blocks(
     return out.ravel()
 
 
-# Triangles while the scene is flattened: material, light and flags apart, packed into
-# layout.TRIANGLE's info word at the end (_packed_triangles).
-_TRIANGLE_BUILD = np.dtype(
-    [("v", np.int32, 3), ("material", np.int32), ("light", np.int32), ("flags", np.int32)]
-)
-
-
 def octahedral_encode(n: np.ndarray) -> np.ndarray:
     """Unit vectors (N, 3) as uint32: the octahedral map's two coordinates (Meyer et al. 2010,
     "On floating-point normal vectors") as snorm16, x in the low half. Decoded and normalized
@@ -198,27 +192,60 @@ def octahedral_encode(n: np.ndarray) -> np.ndarray:
     return (q[:, 0] | (q[:, 1] << 16)).astype(np.uint32)
 
 
-def _packed_triangles(build: np.ndarray, normals: np.ndarray | None, file: str) -> np.ndarray:
-    """The device records (layout.TRIANGLE) of the triangles being flattened."""
-    emissive = build["light"] >= 0
-    index = np.where(emissive, build["light"], build["material"])
+def triangle_info(material: np.ndarray, flags: np.ndarray, file: str) -> np.ndarray:
+    """layout.TRIANGLE's info word (int32) of triangles with these materials and TRI_* flags
+    (emissive_info then names the lights of the emissive ones)."""
+    _check_info_index(material, file)
+    return (material | flags).astype(np.int32, copy=False)
+
+
+def emissive_info(info: np.ndarray, light: np.ndarray, file: str) -> np.ndarray:
+    """The info words ``info`` of emissive triangles with their lights ``light`` in place of
+    their materials, flagged TRI_EMISSIVE."""
+    _check_info_index(light, file)
+    return (info & ~layout.TRI_INDEX_MASK) | light | layout.TRI_EMISSIVE
+
+
+def _check_info_index(index: np.ndarray, file: str) -> None:
     if len(index) and int(index.max()) > layout.TRI_INDEX_MASK:
         raise SceneError(
             file, "", f"more than {layout.TRI_INDEX_MASK} materials or emissive triangles"
         )
-    packed = np.zeros(len(build), dtype=layout.TRIANGLE)
-    packed["info"] = index | build["flags"] | np.where(emissive, layout.TRI_EMISSIVE, 0)
-    if normals is not None:
-        with_normals = (build["flags"] & layout.TRI_HAS_NORMALS) != 0
-        # each vertex once, then gathered per corner: a mesh has about half as many vertices
-        # as triangles, so 1/6 of the encodings (1.31M triangles: 1.32 s -> 0.2 s)
-        encoded = octahedral_encode(normals)
-        if with_normals.all():  # corner by corner: 1-D gathers (1.31M: 0.095 s -> 0.02 s)
-            for k in range(3):
-                packed["normal"][:, k] = encoded[build["v"][:, k]]
-        else:
-            packed["normal"][with_normals] = encoded[build["v"][with_normals]]
-    return packed
+
+
+def packed_triangles(
+    positions: np.ndarray, vertices: np.ndarray, info: np.ndarray, normals: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The records (layout.TRIANGLE) and the corner blocks (triangle_blocks) of the T triangles
+    ``vertices`` ((T, 3) indices into the float32 (V, 3) ``positions``) with info words
+    ``info`` and, where the info has TRI_HAS_NORMALS, the corner normals ``normals`` (uint32
+    per vertex: octahedral_encode); at least one record (zeros) when T is 0."""
+    records = np.zeros(max(len(vertices), 1), dtype=layout.TRIANGLE)
+    records["info"][: len(info)] = info
+    if normals is not None and len(vertices):
+        # each vertex encoded once, then gathered per corner: a mesh has about half as many
+        # vertices as triangles, so 1/6 of the encodings (1.31M triangles: 1.32 s -> 0.2 s)
+        with_normals = (info & layout.TRI_HAS_NORMALS) != 0
+        every = bool(with_normals.all())
+        for k in range(3):  # corner by corner: 1-D gathers (1.31M: 0.095 s -> 0.02 s)
+            corner = np.take(normals, vertices[:, k])
+            records["normal"][:, k] = corner if every else np.where(with_normals, corner, 0)
+    return records, triangle_blocks(positions, vertices, records[: len(vertices)])
+
+
+def triangle_bounds(positions: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The float32 (T, 3) boxes of the triangles ``vertices`` (indices into the float32 (V, 3)
+    ``positions``), coordinate by coordinate from 1-D gathers (1.31M triangles: 0.2 s ->
+    0.06 s against (T, 3) gathers of float64 rows)."""
+    lo = np.empty((len(vertices), 3), dtype=np.float32)
+    hi = np.empty((len(vertices), 3), dtype=np.float32)
+    corner_index = np.ascontiguousarray(vertices.T)
+    for a in range(3):
+        column = np.ascontiguousarray(positions[:, a])
+        c0, c1, c2 = (np.take(column, corner_index[k]) for k in range(3))
+        lo[:, a] = np.minimum(np.minimum(c0, c1), c2)
+        hi[:, a] = np.maximum(np.maximum(c0, c1), c2)
+    return lo, hi
 
 
 def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
@@ -226,31 +253,24 @@ def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
     layout.LEAF_TRIANGLE_RUN (the leaf-order numbering makes its triangles consecutive): the
     kernel then loads the triangles without the primitive index in between."""
     nodes, index = bvh.nodes, bvh.primitive_index
-    count, child = nodes["count"], nodes["child"]
-    leaf = count > 0
+    # the slots as flat copies, written back whole: the node records' fields are strided
+    count, child = nodes["count"].ravel(), nodes["child"].ravel()
+    leaf = np.flatnonzero(count > 0)
     first, n = child[leaf], count[leaf]
-    # a leaf holds only triangles when its first entry does and it has no shape: the number
-    # of shapes in every leaf from a prefix count over the leaf order
-    shapes_before = np.concatenate([[0], np.cumsum(index < shape_count)])
-    only_triangles = (shapes_before[first + n] - shapes_before[first]) == 0
+    # a leaf holds only triangles when no shape's entry of the leaf order lies in its range
+    # (a scene has few shapes: their entries' positions, searched)
+    shape_at = np.flatnonzero(index < shape_count)
+    only_triangles = np.searchsorted(shape_at, first) == np.searchsorted(shape_at, first + n)
     child[leaf] = np.where(only_triangles, index[first] - shape_count, first)
     count[leaf] = np.where(only_triangles, n | layout.LEAF_TRIANGLE_RUN, n)
+    nodes["child"] = child.reshape(len(nodes), -1)
+    nodes["count"] = count.reshape(len(nodes), -1)
 
 
-def _in_leaf_order(
-    index: np.ndarray,
-    shape_count: int,
-    triangles: np.ndarray,
-    positions: np.ndarray,
-    normals: np.ndarray,
-    uvs: np.ndarray,
-    has_normals: bool,
-    has_uvs: bool,
-):
-    """Triangles renumbered in the order the BVH's leaves list them, and vertices in the order
-    of their first use by those triangles (the BVH's primitive ``index`` is updated to match;
-    _mark_triangle_runs then points the leaves of triangles only straight at them). Returns
-    the old number of each new triangle, then the renumbered arrays.
+def _leaf_order(index: np.ndarray, shape_count: int) -> np.ndarray:
+    """The triangles' order in the BVH's leaves (new triangle i is old triangle order[i]); the
+    BVH's primitive ``index`` is renumbered to match (_mark_triangle_runs then points the
+    leaves of triangles only straight at them).
 
     A leaf's triangles are then consecutive records and their vertices mostly a few nearby
     cache lines, whatever the order of the mesh file. Measured on 1M triangles (500k
@@ -258,25 +278,112 @@ def _in_leaf_order(
     order, and 1.59 for the same mesh in random order, which this turns into the 1.83 case.
     Nothing else refers to triangle or vertex numbers yet (mesh lights come after this)."""
     is_triangle = index >= shape_count
-    order = index[is_triangle] - shape_count  # new triangle i is old triangle order[i]
+    order = index[is_triangle] - shape_count
     index[is_triangle] = shape_count + np.arange(len(order), dtype=index.dtype)
-    # np.take, not fancy indexing: several times faster for rows of records or coordinates
-    # (1.31M triangles: 0.08 s -> 0.02 s for the records)
-    triangles = np.take(triangles, order)
-    used = triangles["v"].ravel()
-    first_use = np.full(len(positions), len(used), dtype=np.int64)  # unused: after all others
-    np.minimum.at(first_use, used, np.arange(len(used)))
-    vertex_order = np.argsort(first_use, kind="stable")
-    new_number = np.empty(len(positions), dtype=np.int64)
-    new_number[vertex_order] = np.arange(len(positions))
-    triangles["v"] = np.take(new_number, triangles["v"])
-    return (
-        order,
-        triangles,
-        np.take(positions, vertex_order, axis=0),
-        np.take(normals, vertex_order, axis=0) if has_normals else normals,
-        np.take(uvs, vertex_order, axis=0) if has_uvs else uvs,
-    )
+    return order
+
+
+def leaf_vertex_order(
+    vertices: np.ndarray, order: np.ndarray, vertex_count: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The triangles ``vertices`` ((T, 3) indices into vertex_count vertices) in leaf order
+    (new triangle i is triangle order[i]), and their vertices numbered in the order of their
+    first use by them, the unused ones after those in their old order: (the leaf-order
+    triangles' old vertex numbers, the old number of each new vertex, their new vertex numbers
+    (int32), how many vertices are used). What a stable argsort of the first uses gives,
+    without the sort."""
+    leaf = np.take(vertices, order, axis=0)
+    used = leaf.ravel()
+    position_type = np.int32 if len(used) < 2**31 else np.int64
+    first_use = np.full(vertex_count, len(used), dtype=position_type)
+    position = np.arange(len(used), dtype=position_type)
+    np.minimum.at(first_use, used, position)
+    first_seen = used[np.take(first_use, used) == position]
+    vertex_order = first_seen
+    if len(first_seen) < vertex_count:
+        vertex_order = np.concatenate([first_seen, np.flatnonzero(first_use == len(used))])
+    new_number = np.empty(vertex_count, dtype=np.int32)
+    new_number[vertex_order] = np.arange(vertex_count, dtype=np.int32)
+    return leaf, vertex_order, np.take(new_number, leaf), len(first_seen)
+
+
+# From this many triangles on, flatten packs them (triangle_bounds, packed_triangles) with
+# OpenCL kernels on the BVH builder's device (pyrt/triangle_packing.py), as pyrt/bvh.py builds
+# their BVH there.
+PACK_ON_DEVICE_FROM = 50_000
+PACK_ON_DEVICE_UP_TO = (2**31 - 1) // 3  # the kernels number corners 3 t + k in int32
+
+
+def _device_packer(triangles: int):
+    """pyrt.triangle_packing's packer for a mesh of this many triangles, or None (numpy): too
+    few, or no usable OpenCL device."""
+    if not PACK_ON_DEVICE_FROM <= triangles <= PACK_ON_DEVICE_UP_TO:
+        return None
+    import pyopencl as cl
+
+    from .device import DeviceError
+    from .triangle_packing import packer
+
+    try:
+        return packer()
+    except (DeviceError, cl.Error):
+        return None
+
+
+def _packed(on_device, in_numpy, *args):
+    """``in_numpy(*args)``, by ``on_device`` (a method of a triangle_packing packer: the same
+    arrays bit for bit) where that is not None and its kernels run."""
+    if on_device is not None:
+        import pyopencl as cl
+
+        try:
+            return on_device(*args)
+        except cl.Error:
+            pass
+    return in_numpy(*args)
+
+
+def _joined(parts: list[np.ndarray], empty: tuple[int, int]) -> np.ndarray:
+    """The meshes' per-vertex arrays as one (no copy of a single one); zeros without any."""
+    if not parts:
+        return np.zeros(empty)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def _in_vertex_order(values: np.ndarray, vertex_order: np.ndarray, present: bool) -> np.ndarray:
+    """A float32 per-vertex attribute as FlatScene stores it: renumbered, flat."""
+    return (np.take(values, vertex_order, axis=0) if present else values).ravel()
+
+
+def _vertex_attributes(
+    normals: np.ndarray, uvs: np.ndarray, any_normals: bool
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+    """The normals packed (octahedral_encode; None without any) and the normals and uvs as
+    float32, per vertex in the meshes' order."""
+    encoded = octahedral_encode(normals) if any_normals else None
+    return encoded, normals.astype(np.float32), uvs.astype(np.float32)
+
+
+class _Beside:
+    """``function(*args)`` run in a thread beside the caller (numpy releases the GIL in its
+    loops); ``result()`` waits for it and returns it, or raises what it raised."""
+
+    def __init__(self, function, *args) -> None:
+        self._done: dict[str, object] = {}
+        self._thread = threading.Thread(target=self._run, args=(function, args), daemon=True)
+        self._thread.start()
+
+    def _run(self, function, args) -> None:
+        try:
+            self._done["value"] = function(*args)
+        except BaseException as exc:  # given to the caller of result()
+            self._done["error"] = exc
+
+    def result(self):
+        self._thread.join()
+        if "error" in self._done:
+            raise self._done["error"]  # type: ignore[misc]
+        return self._done["value"]
 
 
 # Scenes of analytic shapes only, at most this many, are rendered by the packet path tracer
@@ -372,14 +479,20 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
             )
             sphere_lights.append((i, len(shapes) - 1))
 
-    # Triangles from all meshes, one vertex array.
-    tri_v, tri_mat, positions, normals, uvs, tri_flags = [], [], [], [], [], []
-    vertex_offset = 0
+    # Triangles from all meshes, column by column (vertex indices into one vertex array,
+    # material, attribute flags), in the meshes' order until the BVH gives its leaf order.
     any_normals = any(m.normals is not None for m in scene_meshes)
     any_uvs = any(m.uvs is not None for m in scene_meshes)
+    n_tri = sum(len(m.indices) for m in scene_meshes)
+    tri_vertices = np.empty((n_tri, 3), dtype=np.int32)
+    tri_material = np.empty(n_tri, dtype=np.int32)
+    tri_flags = np.empty(n_tri, dtype=np.int32)
+    positions, normals, uvs = [], [], []
+    vertex_offset = first = 0
     for mesh in scene_meshes:
-        tri_v.append(mesh.indices + vertex_offset)
-        tri_mat.append(np.full(len(mesh.indices), mesh.material))
+        last = first + len(mesh.indices)
+        np.add(mesh.indices, vertex_offset, out=tri_vertices[first:last], casting="unsafe")
+        tri_material[first:last] = mesh.material
         positions.append(mesh.positions)
         flag = 0
         if any_normals:
@@ -390,63 +503,45 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
         if any_uvs:
             uvs.append(mesh.uvs if mesh.uvs is not None else np.zeros((len(mesh.positions), 2)))
             flag |= layout.TRI_HAS_UVS if mesh.uvs is not None else 0
-        tri_flags.append(np.full(len(mesh.indices), flag))
+        tri_flags[first:last] = flag
         vertex_offset += len(mesh.positions)
-    n_tri = sum(len(t) for t in tri_v)
-    triangles = np.zeros(max(n_tri, 1), dtype=_TRIANGLE_BUILD)
-    pos = np.concatenate(positions) if positions else np.zeros((1, 3))
-    if n_tri:
-        triangles["v"][:n_tri] = np.concatenate(tri_v)
-        triangles["material"][:n_tri] = np.concatenate(tri_mat)
-        triangles["flags"][:n_tri] = np.concatenate(tri_flags)
-    triangles["light"] = -1
+        first = last
+    normal_array = _joined(normals, (1, 3))
+    uv_array = _joined(uvs, (1, 2))
+    # what does not depend on the leaf order, in a thread beside the bounds and the BVH
+    # build below (whose host steps leave a core idle)
+    vertex_attributes = _Beside(_vertex_attributes, normal_array, uv_array, any_normals)
+    tri_info = triangle_info(tri_material, tri_flags, scene.file)  # their lights: emissive_info
+    pos = _joined(positions, (1, 3))
+    pos32 = pos.astype(np.float32)
 
     # Bounds of everything, for the BVH and the scene radius (the sun's power).
     shape_bounds = [s.bounds() for s in shapes]
     lo_parts, hi_parts = [], []
+    scene_lo, scene_hi = np.full(3, np.inf), np.full(3, -np.inf)
+    packer = None
     if shapes:
         lo_parts.append(np.array([b[0] for b in shape_bounds]))
         hi_parts.append(np.array([b[1] for b in shape_bounds]))
-    scene_lo, scene_hi = np.full(3, np.inf), np.full(3, -np.inf)
-    if shapes:
         scene_lo, scene_hi = lo_parts[0].min(axis=0), hi_parts[0].max(axis=0)
     if n_tri:
-        # The triangles' boxes in float32, coordinate by coordinate from 1-D gathers of the
-        # float32 positions: rounding to float32 keeps order, so they are the float64 boxes'
-        # rounding bit for bit, which is what build_bvh takes (1.31M triangles: 0.2 s -> 0.06
-        # s against (T, 3) gathers of float64 rows). The scene's bounds stay float64: those of
-        # the vertices the triangles use.
-        corner_index = np.ascontiguousarray(triangles["v"][:n_tri].T)
-        tri_lo = np.empty((n_tri, 3), dtype=np.float32)
-        tri_hi = np.empty((n_tri, 3), dtype=np.float32)
-        for a in range(3):
-            column = pos[:, a].astype(np.float32)
-            c0, c1, c2 = (column[corner_index[k]] for k in range(3))
-            tri_lo[:, a] = np.minimum(np.minimum(c0, c1), c2)
-            tri_hi[:, a] = np.maximum(np.maximum(c0, c1), c2)
-        del c0, c1, c2
+        # The triangles' boxes in float32, from the float32 positions: rounding to float32
+        # keeps order, so they are the float64 boxes' rounding bit for bit, which is what
+        # build_bvh takes. The scene's bounds stay float64 (those of the vertices that the
+        # triangles use, below). Big meshes on the device, as their BVH.
+        packer = _device_packer(n_tri)
+        tri_lo, tri_hi = _packed(
+            packer and packer.triangle_bounds, triangle_bounds, pos32, tri_vertices
+        )
         lo_parts.append(tri_lo)
         hi_parts.append(tri_hi)
-        used = np.zeros(len(pos), dtype=bool)
-        used[corner_index.ravel()] = True
-        every = bool(used.all())
-        for a in range(3):
-            column = pos[:, a] if every else pos[used, a]
-            scene_lo[a] = min(scene_lo[a], column.min())
-            scene_hi[a] = max(scene_hi[a], column.max())
+    pending = None
     if lo_parts:
         prim_lo = np.concatenate(lo_parts) if len(lo_parts) > 1 else lo_parts[0]
         prim_hi = np.concatenate(hi_parts) if len(hi_parts) > 1 else hi_parts[0]
         # the collapse into wide nodes runs beside the triangles' renumbering and packing below,
         # which need only the leaf order (1.31M triangles: ~0.15 s of each, on two cores)
         pending = start_bvh(prim_lo, prim_hi, triangles=n_tri)
-        scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo))
-    else:
-        pending = None
-        scene_radius = 1.0
-    scene_radius = max(scene_radius, 1e-6)
-    normal_array = np.concatenate(normals) if normals else np.zeros((1, 3))
-    uv_array = np.concatenate(uvs) if uvs else np.zeros((1, 2))
     # the vertex colors node's corner colors, per triangle as the scene's meshes list them
     # (only for a scene with that node: pyrt/textures.py set_vertex_colors)
     corner_colors = None
@@ -455,19 +550,26 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
             m.colors if m.colors is not None else np.zeros((len(m.positions), 3))
             for m in scene_meshes
         ]
-        corner_colors = np.concatenate(colors).astype(np.float32)[triangles["v"][:n_tri]]
+        corner_colors = np.concatenate(colors).astype(np.float32)[tri_vertices]
     triangle_source = np.arange(n_tri)
+    vertex_order = np.arange(len(pos))
+    leaf_vertices = new_vertices = tri_vertices  # old and new vertex numbers, in leaf order
     if n_tri:
-        triangle_source, triangles[:n_tri], pos, normal_array, uv_array = _in_leaf_order(
-            pending.primitive_index,
-            len(shapes),
-            triangles[:n_tri],
-            pos,
-            normal_array,
-            uv_array,
-            any_normals,
-            any_uvs,
+        triangle_source = _leaf_order(pending.primitive_index, len(shapes))
+        leaf_vertices, vertex_order, new_vertices, used_count = _packed(
+            packer and packer.leaf_vertex_order,
+            leaf_vertex_order,
+            tri_vertices,
+            triangle_source,
+            len(pos),
         )
+        tri_info = np.take(tri_info, triangle_source)
+        for a in range(3):
+            column = pos[:, a] if used_count == len(pos) else pos[vertex_order[:used_count], a]
+            scene_lo[a] = min(scene_lo[a], column.min())
+            scene_hi[a] = max(scene_hi[a], column.max())
+    scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo)) if lo_parts else 1.0
+    scene_radius = max(scene_radius, 1e-6)
 
     if corner_colors is not None:  # in device order, before the images are packed below
         scene.textures.set_vertex_colors(np.take(corner_colors, triangle_source, axis=0))
@@ -516,21 +618,26 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
                 textured_emitters.append((s.light, emission_roots[s.material]))
     if n_tri:
         emissive = np.array([m.is_emissive for m in materials] or [False])
-        tri_ids = np.flatnonzero(emissive[triangles["material"][:n_tri]])
+        tri_ids = np.zeros(0, dtype=np.int64)
+        if emissive.any():
+            tri_material = tri_info & layout.TRI_INDEX_MASK
+            tri_ids = np.flatnonzero(emissive[tri_material])
         if len(tri_ids):
-            corners = pos[triangles["v"][tri_ids]]
+            corners = pos[leaf_vertices[tri_ids]]
             areas = 0.5 * np.linalg.norm(
                 np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
             )
             tri_records = np.zeros(len(tri_ids), dtype=layout.LIGHT)
             tri_records["type"] = layout.LIGHT_TRIANGLE
             tri_records["primitive"] = tri_ids
-            tri_records["material"] = triangles["material"][tri_ids]
-            radiance = np.array([m.color for m in materials])[triangles["material"][tri_ids]]
+            tri_records["material"] = tri_material[tri_ids]
+            radiance = np.array([m.color for m in materials])[tri_material[tri_ids]]
             tri_records["radiance"] = radiance
             lum = 0.2126 * radiance[:, 0] + 0.7152 * radiance[:, 1] + 0.0722 * radiance[:, 2]
             first = add(tri_records, lum * math.pi * areas)
-            triangles["light"][tri_ids] = first + np.arange(len(tri_ids))
+            tri_info[tri_ids] = emissive_info(
+                tri_info[tri_ids], first + np.arange(len(tri_ids)), scene.file
+            )
             roots = emission_roots[tri_records["material"]]
             if np.any(roots >= 0):
                 textured_emitters.append((first + np.arange(len(tri_ids)), roots))
@@ -548,11 +655,15 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     prob, alias, pmf = alias_table(np.concatenate(powers) if powers else np.zeros(0))
     lights["pmf"][: len(pmf)] = pmf
 
-    records = _packed_triangles(
-        triangles, normal_array if any_normals and n_tri else None, scene.file
+    encoded, normal32, uv32 = vertex_attributes.result()
+    records, corners = _packed(
+        packer and packer.packed_triangles,
+        packed_triangles,
+        pos32,
+        leaf_vertices,
+        tri_info,
+        encoded,
     )
-    pos32 = pos.astype(np.float32)
-    corners = triangle_blocks(pos32, triangles["v"][:n_tri], records[:n_tri])
     bvh = pending.result() if pending is not None else empty_bvh()
     if n_tri:
         _mark_triangle_runs(bvh, len(shapes))
@@ -662,9 +773,9 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     return FlatScene(
         shapes=shape_records(shapes),
         triangles=records,
-        positions=pos32.ravel(),
-        normals=normal_array.astype(np.float32).ravel(),
-        uvs=uv_array.astype(np.float32).ravel(),
+        positions=np.take(pos32, vertex_order, axis=0).ravel(),
+        normals=_in_vertex_order(normal32, vertex_order, any_normals),
+        uvs=_in_vertex_order(uv32, vertex_order, any_uvs),
         bvh=bvh,
         materials=material_records(materials),
         lights=lights,
@@ -679,9 +790,9 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
         defines=defines,
         triangle_source=triangle_source,
         corners=corners,
-        triangle_vertices=triangles["v"][:n_tri].astype(np.int32),
+        triangle_vertices=new_vertices,
         triangle_uvs=(
-            np.take(uv_array.astype(np.float32), triangles["v"][:n_tri], axis=0).ravel()
+            np.take(uv32, leaf_vertices, axis=0).ravel()
             if any_uvs and n_tri
             else np.zeros(6, dtype=np.float32)
         ),

@@ -230,7 +230,7 @@ TRI_INDEX_BITS = 27
 TRI_INDEX_MASK = (1 << TRI_INDEX_BITS) - 1
 TRI_HAS_NORMALS, TRI_HAS_UVS, TRI_EMISSIVE = (1 << (TRI_INDEX_BITS + k) for k in range(3))
 # A BVH leaf slot whose count carries this bit holds only triangles, and its child is the first
-# of them in the triangle array (they are consecutive there: pyrt/flatten.py _in_leaf_order),
+# of them in the triangle array (they are consecutive there: pyrt/flatten.py _leaf_order),
 # so the kernel skips the primitive index for it.
 LEAF_TRIANGLE_RUN = 1 << 24
 # Texture nodes (pyrt/textures.py) and what their `mode` selects.

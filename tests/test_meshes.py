@@ -647,9 +647,11 @@ def test_every_corpus_file_loads_and_renders_or_gives_a_one_line_error():
     assert loaded >= 40 and rendered >= 5 and errors >= 10, (loaded, rendered, errors)
 
 
-def test_too_many_materials_for_the_packed_triangle_info_is_a_scene_error():
-    build = np.zeros(2, dtype=pyrt.flatten._TRIANGLE_BUILD)
-    build["light"] = -1
-    build["material"] = [0, layout.TRI_INDEX_MASK + 1]
+def test_too_many_materials_or_emissive_triangles_for_the_packed_info_is_a_scene_error():
+    material = np.array([0, layout.TRI_INDEX_MASK + 1], dtype=np.int32)
+    flags = np.zeros(2, dtype=np.int32)
     with pytest.raises(SceneError, match=r"^big\.json: more than \d+ materials"):
-        pyrt.flatten._packed_triangles(build, None, "big.json")
+        pyrt.flatten.triangle_info(material, flags, "big.json")
+    info = pyrt.flatten.triangle_info(material[:1], flags[:1], "big.json")
+    with pytest.raises(SceneError, match=r"^big\.json: more than \d+ materials or emissive"):
+        pyrt.flatten.emissive_info(info, np.array([layout.TRI_INDEX_MASK + 1]), "big.json")
