@@ -26,7 +26,10 @@ class TrianglePacker:
     can)."""
 
     def __init__(self, builder: bvh_device.DeviceBuilder) -> None:
-        self.context, self.queue, device = builder.context, builder.queue, builder.device
+        self.context, device = builder.context, builder.device
+        # a queue of its own: the BVH's collapse runs on the builder's queue in a thread beside
+        # the packing (pyrt.bvh.start_bvh), and neither waits for the other's commands
+        self.queue = cl.CommandQueue(self.context)
         self.host_memory = bool(device.type & cl.device_type.CPU)
         source = for_device((kernel_dir() / "triangle_packing.cl").read_text(), device)
         options = [
