@@ -1,6 +1,7 @@
 """BVH build on the device (pyrt/bvh_device.py, kernels/bvh_build.cl) against the numpy build.
 
     python benchmarks/bench_bvh_build.py [--sizes 1000000,1310000] [--repeats 5] [--no-reference]
+            [--least-sah]
     python benchmarks/bench_bvh_build.py --against REV [--repeats 5]
 
 For each size, a displaced sphere (pyrt.meshgen.displaced_sphere) and its triangles' bounds;
@@ -125,7 +126,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-reference", action="store_true")
     parser.add_argument("--against", metavar="REV", help="this tree against revision REV")
+    parser.add_argument(
+        "--least-sah", action="store_true", help="the device's least-SAH collapse (SAH_COLLAPSE)"
+    )
     args = parser.parse_args()
+    bvh_device.SAH_COLLAPSE = args.least_sah
     if args.against:
         against(args.against, args.repeats)
         return

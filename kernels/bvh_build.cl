@@ -469,3 +469,110 @@ __kernel void collapse_write(const int count, const int width, __global const in
     atomic_max(&stats[1], stack[w] + pushes[w]);
     atomic_add(&stats[2], leaves);
 }
+
+/* The least-SAH collapse (DeviceTree.wide(sah=True)): cost[(m - base) * width + i - 1], base = n, is the least SAH
+ * cost (half areas, as sah_up's) of interior node m's subtree as at most i slots of a wide
+ * node: one slot (m itself: a wide node of its own, traversal_cost * A plus its children's
+ * best split of all `width` slots) or, for i >= 2, m's i slots split between its children.
+ * A leaf is one slot at any i. Filled pass by pass like sah_up (children first). */
+static float slot_cost(__global const uchar *node_leaf, __global const int *node_count,
+                       __global const float4 *node_lo, __global const float4 *node_hi,
+                       __global const float *cost, float intersect_cost, int width, int base,
+                       int x, int i) {
+    if (node_leaf[x]) return intersect_cost * (float)node_count[x] * half_area(node_lo[x], node_hi[x]);
+    return cost[(x - base) * width + i - 1];
+}
+
+/* The best split of j slots between x's children: the left child's share (first of equal). */
+static int best_split(__global const uchar *node_leaf, __global const int *node_count,
+                      __global const float4 *node_lo, __global const float4 *node_hi,
+                      __global const float *cost, float intersect_cost, int width, int base,
+                      int2 c, int j, float *best_cost) {
+    int best = 1;
+    float least = INFINITY;
+    for (int k = 1; k < j; k++) {
+        float v = slot_cost(node_leaf, node_count, node_lo, node_hi, cost, intersect_cost, width,
+                            base, c.x, k) +
+                  slot_cost(node_leaf, node_count, node_lo, node_hi, cost, intersect_cost, width,
+                            base, c.y, j - k);
+        if (v < least) {
+            least = v;
+            best = k;
+        }
+    }
+    *best_cost = least;
+    return best;
+}
+
+__kernel void collapse_cost(__global const int2 *children, const int first, const int count,
+                            const int width, __global const uchar *node_leaf,
+                            __global const uchar *node_kept, __global const int *node_count,
+                            __global const float4 *node_lo, __global const float4 *node_hi,
+                            const float traversal_cost, const float intersect_cost,
+                            const int base, __global float *cost) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = first + k;
+    if (!node_kept[m] || node_leaf[m]) return;
+    int2 c = children[m];
+    float left[MAX_WIDTH], right[MAX_WIDTH];  /* the children's costs as 1..width slots */
+    for (int i = 1; i < width; i++) {
+        left[i] = slot_cost(node_leaf, node_count, node_lo, node_hi, cost, intersect_cost, width,
+                            base, c.x, i);
+        right[i] = slot_cost(node_leaf, node_count, node_lo, node_hi, cost, intersect_cost,
+                             width, base, c.y, i);
+    }
+    float split[MAX_WIDTH + 1];  /* best_split's least cost of j slots */
+    for (int j = 2; j <= width; j++) {
+        float least = INFINITY;
+        for (int i = 1; i < j; i++) least = fmin(least, left[i] + right[j - i]);
+        split[j] = least;
+    }
+    float one = traversal_cost * half_area(node_lo[m], node_hi[m]) + split[width];
+    cost[(m - base) * width] = one;
+    for (int j = 2; j <= width; j++) cost[(m - base) * width + j - 1] = fmin(one, split[j]);
+}
+
+/* collapse_open's slots by the costs: the wide node's `width` slots split between its children
+ * as the least cost has them, each share of j >= 2 slots split again unless one slot costs no
+ * more. Slots in the tree's left-to-right order. */
+__kernel void collapse_open_sah(__global const int *wide_node, const int first, const int count,
+                                const int width, __global const int2 *children,
+                                __global const uchar *node_leaf, __global const int *node_count,
+                                __global const float4 *node_lo, __global const float4 *node_hi,
+                                __global const float *cost, const float intersect_cost,
+                                const int base, __global int *slot_node,
+                                __global int *inner_count) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int w = first + k;
+    int stack_node[MAX_WIDTH], stack_slots[MAX_WIDTH];
+    int top = 0, used = 0, inner = 0;
+    stack_node[top] = wide_node[w];
+    stack_slots[top++] = -width;  /* the wide node itself: always split */
+    while (top > 0) {
+        int x = stack_node[--top], j = stack_slots[top];
+        bool root = j < 0;
+        j = abs(j);
+        if (!root && (j == 1 || node_leaf[x])) {
+            slot_node[w * width + used++] = x;
+            inner += !node_leaf[x];
+            continue;
+        }
+        int2 c = children[x];
+        float split;
+        int left = best_split(node_leaf, node_count, node_lo, node_hi, cost, intersect_cost,
+                              width, base, c, j, &split);
+        if (!root && cost[(x - base) * width] <= split) {
+            slot_node[w * width + used++] = x;
+            inner++;
+            continue;
+        }
+        stack_node[top] = c.y;
+        stack_slots[top++] = j - left;
+        stack_node[top] = c.x;
+        stack_slots[top++] = left;
+    }
+    for (int s = used; s < width; s++) slot_node[w * width + s] = -1;
+    inner_count[w] = inner;
+}

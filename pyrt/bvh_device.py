@@ -46,6 +46,10 @@ RADIUS = 2
 HOST_TAIL = 1024  # clusters: from this many on, the passes run on the host (numpy)
 TAIL_RADIUS = 2  # the host passes' search radius
 
+# DeviceTree.wide's collapse: False the greedy one (pyrt/bvh.py _collapse's records), True
+# the least-SAH one (benchmarks/README.md, "BVH collapse on the device").
+SAH_COLLAPSE = False
+
 BLOCK = 256  # clusters per work-item in the compaction after each pass
 
 # One work-group size for every launch (global sizes rounded up to it; the kernels skip the
@@ -74,7 +78,7 @@ class DeviceBuilder:
         names += ("ploc_scan_blocks", "ploc_merge_blocks", "gather_clusters", "scatter_clusters")
         names += ("sah_up", "order_down", "scatter_order", "gather_kept", "collapse_open")
         names += ("collapse_scan", "collapse_next", "collapse_sizes", "collapse_positions")
-        names += ("collapse_write",)
+        names += ("collapse_write", "collapse_cost", "collapse_open_sah")
         self.k = {name: cl.Kernel(self.build.program, name) for name in names}
         self.radius = RADIUS
         self.host_tail = HOST_TAIL
@@ -397,6 +401,7 @@ class DeviceBuilder:
             root_hi,
             bool(tail["leaf"][-1]) if k else False,
             tail["root_cost"],
+            passes + tail["passes"],
         )
 
 
@@ -405,11 +410,14 @@ class DeviceTree:
     root the last node), read back for pyrt/bvh.py's collapse (``binary()``) or collapsed into
     wide nodes on the device (``wide()``)."""
 
-    def __init__(self, builder, shape, n, order, bufs, root_lo, root_hi, root_leaf, root_cost):
+    def __init__(
+        self, builder, shape, n, order, bufs, root_lo, root_hi, root_leaf, root_cost, passes
+    ):
         self.builder, self.shape, self.n, self.order = builder, shape, n, order
         self.bufs = bufs
         self.root_lo, self.root_hi, self.root_leaf = root_lo, root_hi, root_leaf
         self.root_cost = root_cost
+        self.passes = passes  # (first node id, nodes) of every pass, the host's last
 
     def binary(self) -> dict:
         """The kept nodes (every ancestor interior) read back and renumbered: interior node of
@@ -457,11 +465,13 @@ class DeviceTree:
             "order": self.order,
         }
 
-    def wide(self) -> _bvh.BVH:
+    def wide(self, sah: bool | None = None) -> _bvh.BVH:
         """The tree collapsed into shape.width-wide nodes by kernels/bvh_build.cl's collapse_*
         kernels: the records pyrt/bvh.py _collapse makes of binary() (tests/test_bvh_device.py
         compares them), and the SAH cost of the cut tree (sah_up's, relative to the root's
-        area). A tree that is one leaf takes pyrt/bvh.py's collapse."""
+        area). A tree that is one leaf takes pyrt/bvh.py's collapse. With `sah` (default
+        SAH_COLLAPSE), the least-SAH collapse instead (collapse_cost, collapse_open_sah)."""
+        sah = SAH_COLLAPSE if sah is None else sah
         if self.root_lo is None or self.root_leaf:
             t = self.binary()
             return _bvh._finish(
@@ -480,14 +490,28 @@ class DeviceTree:
         lo32, hi32 = self.root_lo.astype(np.float32), self.root_hi.astype(np.float32)
         root_area = np.float64(max(float(_bvh._area(lo32, hi32)), 1e-30))
         w4 = np.int32(width)
+        ci = np.float32(_bvh.INTERSECT_COST)
+        base = np.int32(self.n)
+        if sah:
+            cost_b = b._buffer(4 * width * (self.n - 1))
+            tc = np.float32(self.shape.traversal_cost)
+            for f, c in self.passes:
+                b._run("collapse_cost", c, q["children"], np.int32(f), np.int32(c), w4,
+                       q["leaf"], q["kept"], q["count"], q["lo"], q["hi"], tc, ci, base,
+                       cost_b)  # fmt: skip
         waves: list[tuple[int, int]] = []
         first, count = 0, 1
         size_h = np.empty(1, dtype=np.int32)
         while count:
             waves.append((first, count))
             f, c = np.int32(first), np.int32(count)
-            b._run("collapse_open", count, wide_node, f, c, w4, q["children"], q["leaf"],
-                   q["lo"], q["hi"], root_area, slot_node, inner_count)  # fmt: skip
+            if sah:
+                b._run("collapse_open_sah", count, wide_node, f, c, w4, q["children"],
+                       q["leaf"], q["count"], q["lo"], q["hi"], cost_b, ci, base, slot_node,
+                       inner_count)  # fmt: skip
+            else:
+                b._run("collapse_open", count, wide_node, f, c, w4, q["children"], q["leaf"],
+                       q["lo"], q["hi"], root_area, slot_node, inner_count)  # fmt: skip
             b._run("collapse_scan", 1, inner_count, f, c, offsets, wave_size)
             b._run("collapse_next", count, f, c, w4, offsets, slot_node, q["leaf"], wide_node,
                    slot_wide)  # fmt: skip

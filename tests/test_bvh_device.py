@@ -101,6 +101,43 @@ def test_device_collapse_of_a_mesh_is_the_numpy_collapse():
     assert dev.stack_bound == ref.stack_bound and dev.leaf_count == ref.leaf_count
 
 
+def wide_cost(tree: bvh.BVH, shape: bvh.TreeShape) -> float:
+    """The SAH cost of a wide tree (half areas): traversal_cost per wide node below the root,
+    by its box in its parent's slot, and each leaf's primitives by its box."""
+    nodes = tree.nodes
+    d = np.maximum(nodes["hi"] - nodes["lo"], 0).astype(np.float64)
+    area = d[:, 0] * d[:, 1] + d[:, 1] * d[:, 2] + d[:, 2] * d[:, 0]
+    count = nodes["count"]
+    return float(
+        shape.traversal_cost * area[count == 0].sum() + (area * np.maximum(count, 0)).sum()
+    )
+
+
+@pytest.mark.parametrize("kind", ["uniform", "coincident", "points", "flat", "clusters"])
+@pytest.mark.parametrize("n", [2, 3, 9, 200, 5000, 40000])
+def test_least_sah_collapse_is_valid_and_no_costlier(kind, n, shape):
+    """The least-SAH collapse (bvh_device.SAH_COLLAPSE): a valid tree over the same leaves as
+    the greedy collapse's, whose wide SAH cost is at most the greedy one's (the greedy tree is
+    one of those it minimizes over)."""
+    lo, hi = random_boxes(np.random.default_rng(200 + n), n, kind)
+    tree = bvh_device.device_tree(lo, hi, shape)
+    greedy, least = tree.wide(sah=False), tree.wide(sah=True)
+    check_tree(least, lo, hi)
+    assert least.leaf_count == greedy.leaf_count
+    np.testing.assert_array_equal(least.primitive_index, greedy.primitive_index)
+    assert wide_cost(least, shape) <= wide_cost(greedy, shape) * (1 + 1e-6)
+
+
+def test_least_sah_collapse_of_a_mesh():
+    g = meshgen.displaced_sphere(200000, seed=8)
+    lo, hi = triangle_bounds(g)
+    tree = bvh_device.device_tree(lo, hi, bvh.MESH)
+    greedy, least = tree.wide(sah=False), tree.wide(sah=True)
+    check_tree(least, lo, hi)
+    assert least.stack_bound <= 64
+    assert wide_cost(least, bvh.MESH) < wide_cost(greedy, bvh.MESH)
+
+
 def test_coincident_boxes_make_a_balanced_tree(shape):
     """No ordering separates equal boxes: each PLOC pass must still pair them all (the
     tie-break of kernels/bvh_build.cl ploc_nearest), not one pair a pass into a chain."""
@@ -208,6 +245,13 @@ def test_random_mixed_scenes(seed, count, tree_shape, monkeypatch):
     compare_with_reference(scene_of(random_surfaces(rng, count)), rng, monkeypatch)
 
 
+@pytest.mark.parametrize(("seed", "count"), [(6, 2), (7, 60), (8, 400)])
+def test_least_sah_collapse_hits(seed, count, tree_shape, monkeypatch):
+    monkeypatch.setattr(bvh_device, "SAH_COLLAPSE", True)
+    rng = np.random.default_rng(seed)
+    compare_with_reference(scene_of(random_surfaces(rng, count)), rng, monkeypatch)
+
+
 def triangle_surfaces(corners: np.ndarray) -> list[dict]:
     return [{"type": "triangle", "positions": c.tolist()} for c in corners]
 
@@ -250,8 +294,11 @@ def test_degenerate_and_coincident_triangles(tree_shape, monkeypatch):
     compare_with_reference(scene, rng, monkeypatch, extent=6.0, unique=False, brute=False)
 
 
-def test_a_mesh(tree_shape, monkeypatch):
+@pytest.mark.parametrize("least_sah", [False, True], ids=["greedy", "least_sah"])
+def test_a_mesh(least_sah, tree_shape, monkeypatch):
     from pyrt.geometry import Mesh
+
+    monkeypatch.setattr(bvh_device, "SAH_COLLAPSE", least_sah)
 
     g = meshgen.displaced_sphere(20000, seed=3)
     scene = scene_of([{"type": "sphere", "radius": 0.3, "transform": {"translate": [2, 0, 0]}}])
