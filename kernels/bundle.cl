@@ -17,7 +17,11 @@
  * kernel's arithmetic, lane by lane; and ties go to the lowest primitive (hit_limit,
  * keep_hit), so the order of the visits does not matter. A sample's image is then the same
  * whatever samples share its bundle, as in any split into passes. Rays that disagree on
- * their directions' signs or on the triangle test's axis permutation go ray by ray. */
+ * their directions' signs take each their own near planes in the box tests (the shadow rays
+ * of a pixel's first hits towards points of an area light above them mostly do: on the
+ * 1.31M-triangle render of benchmarks/bench_whole_process.py, against such bundles traced ray
+ * by ray, 1.08-1.11x, same image); rays that disagree on the triangle test's axis permutation
+ * go ray by ray. */
 
 #ifdef RAY_BUNDLES
 
@@ -42,7 +46,10 @@ typedef struct BundleTri {
 typedef struct Bundle {
     floatb tri_ox, tri_oy, tri_oz; /* origins in the permuted axes of the triangle test */
     BundleTri rt;
-    int near_x, near_y, near_z; /* shared: 0 where lo is the near plane */
+    int near_x, near_y, near_z; /* shared: 0 where lo is the near plane (all 0 if mixed) */
+    /* lanes whose 1 / direction is negative on an axis (hi their near plane), where the lanes
+     * disagree: then each lane's box test takes its own near planes */
+    int mixed_signs, negative_x, negative_y, negative_z;
     int kx, ky, kz;             /* shared axis permutation */
     /* each lane's origin and 1 / direction, for box tests lane by lane */
     float lane_bx[BUNDLE_RAYS], lane_by[BUNDLE_RAYS], lane_bz[BUNDLE_RAYS];
@@ -83,10 +90,17 @@ inline bool bundle_setup(const Ray* rays, int count, Bundle* b) {
     }
     floatb d_x = vloadb(0, dx), d_y = vloadb(0, dy), d_z = vloadb(0, dz);
     floatb ix = 1.0f / d_x, iy = 1.0f / d_y, iz = 1.0f / d_z;
-    b->near_x = all_or_none(lane_maskb(as_intb(ix) < 0));
-    b->near_y = all_or_none(lane_maskb(as_intb(iy) < 0));
-    b->near_z = all_or_none(lane_maskb(as_intb(iz) < 0));
-    if (b->near_x < 0 || b->near_y < 0 || b->near_z < 0) return false;
+    /* the lanes' signs of 1 / d, as box_ray_setup's signbit (lanes past count repeat a ray) */
+    int all = (1 << BUNDLE_RAYS) - 1;
+    b->negative_x = lane_maskb(as_intb(ix) < 0);
+    b->negative_y = lane_maskb(as_intb(iy) < 0);
+    b->negative_z = lane_maskb(as_intb(iz) < 0);
+    b->near_x = b->negative_x == all;
+    b->near_y = b->negative_y == all;
+    b->near_z = b->negative_z == all;
+    b->mixed_signs = all_or_none(b->negative_x) < 0 || all_or_none(b->negative_y) < 0 ||
+                     all_or_none(b->negative_z) < 0;
+    if (b->mixed_signs) b->near_x = b->near_y = b->near_z = 0;
     /* the dominant axis, as ray_tri_setup picks it */
     floatb ax = abs_lanes(d_x), ay = abs_lanes(d_y), az = abs_lanes(d_z);
     intb x_over_y = ax > ay;
@@ -307,6 +321,27 @@ __attribute__((always_inline)) inline bool next_node(BundleStack* s, NodeChildre
     return true;
 }
 
+/* Lane k's box_inside on a node's planes (its near ones first), gathered per child: the
+ * lane's bit in child_lanes and its entry into child_entry's nearest. */
+__attribute__((always_inline)) inline void bundle_lane_box(const Bundle* b, int k, floatw near_x,
+                                                           floatw near_y, floatw near_z,
+                                                           floatw far_x, floatw far_y,
+                                                           floatw far_z, float tmax,
+                                                           intw* child_lanes,
+                                                           floatw* child_entry) {
+    floatw ox = (floatw)(b->lane_bx[k]), oy = (floatw)(b->lane_by[k]);
+    floatw oz = (floatw)(b->lane_bz[k]);
+    floatw ix = (floatw)(b->lane_ix[k]), iy = (floatw)(b->lane_iy[k]);
+    floatw iz = (floatw)(b->lane_iz[k]);
+    floatw nx = (near_x - ox) * ix, ny = (near_y - oy) * iy, nz = (near_z - oz) * iz;
+    floatw fx = (far_x - ox) * ix, fy = (far_y - oy) * iy, fz = (far_z - oz) * iz;
+    floatw entry = max_keep(nz, max_keep(ny, max_keep(nx, (floatw)(0.0f))));
+    floatw leave = min_keep(fz, min_keep(fy, min_keep(fx, (floatw)(tmax))));
+    intw inside = entry <= leave * 1.0000004f;
+    *child_lanes |= inside & (intw)(1 << k);
+    *child_entry = select(*child_entry, min_keep(entry, *child_entry), inside);
+}
+
 /* Closest hits (or, with any_hit, whether there is any) of the lanes `live` (bits) within
  * (0, tmax); returns the bits of the lanes that hit. */
 inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundle* b, int live,
@@ -335,19 +370,21 @@ inline int intersect_bundle(const SceneData* scene, const Ray* rays, const Bundl
         vstoreb(h->t, 0, lane_t);
         intw child_lanes = (intw)(0);
         floatw child_entry = (floatw)(INF_F);
-        for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
-            int k = 31 - clz(rest & -rest);
-            floatw ox = (floatw)(b->lane_bx[k]), oy = (floatw)(b->lane_by[k]);
-            floatw oz = (floatw)(b->lane_bz[k]);
-            floatw ix = (floatw)(b->lane_ix[k]), iy = (floatw)(b->lane_iy[k]);
-            floatw iz = (floatw)(b->lane_iz[k]);
-            floatw nx = (near_x - ox) * ix, ny = (near_y - oy) * iy, nz = (near_z - oz) * iz;
-            floatw fx = (far_x - ox) * ix, fy = (far_y - oy) * iy, fz = (far_z - oz) * iz;
-            floatw entry = max_keep(nz, max_keep(ny, max_keep(nx, (floatw)(0.0f))));
-            floatw leave = min_keep(fz, min_keep(fy, min_keep(fx, (floatw)(lane_t[k]))));
-            intw inside = entry <= leave * 1.0000004f;
-            child_lanes |= inside & (intw)(1 << k);
-            child_entry = select(child_entry, min_keep(entry, child_entry), inside);
+        if (b->mixed_signs) { /* near and far planes (lo and hi here) by each lane's signs */
+            for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
+                int k = 31 - clz(rest & -rest);
+                bool nx = (b->negative_x >> k) & 1, ny = (b->negative_y >> k) & 1;
+                bool nz = (b->negative_z >> k) & 1;
+                bundle_lane_box(b, k, nx ? far_x : near_x, ny ? far_y : near_y,
+                                nz ? far_z : near_z, nx ? near_x : far_x, ny ? near_y : far_y,
+                                nz ? near_z : far_z, lane_t[k], &child_lanes, &child_entry);
+            }
+        } else {
+            for (int rest = node_lanes; rest != 0; rest &= rest - 1) {
+                int k = 31 - clz(rest & -rest);
+                bundle_lane_box(b, k, near_x, near_y, near_z, far_x, far_y, far_z, lane_t[k],
+                                &child_lanes, &child_entry);
+            }
         }
         NodeChildren c;
         sort_bundle_children(scene, n, child_lanes, child_entry, &c);

@@ -109,11 +109,23 @@ def test_camera_like_bundles_equal_one_ray_traversal(lanes):
     points = origins[hit] + t[hit, None] * dirs[hit]
     to_light = normalized(np.array([2.0, -2.0, 3.0]) - points)
     assert_same_hits(h, points + 1e-3 * to_light, to_light, min_hits=0.05)  # mostly unblocked
+    # towards random points of an area light above them: the lanes' x and y signs disagree
+    # (each lane then takes its own near planes), their dominant axis z does not
+    corners = rng.uniform([-1.0, -1.0, 6.0], [1.0, 1.0, 6.0], size=points.shape)
+    to_quad = normalized(corners - points)
+    bundles = to_quad[: len(to_quad) // lanes * lanes].reshape(-1, lanes, 3)
+    negative = bundles < 0
+    mixed = (negative.any(axis=1) & ~negative.all(axis=1)).any(axis=1)
+    z_up = (np.abs(bundles[..., 2]) > np.abs(bundles[..., :2]).max(axis=-1)).all(axis=1)
+    z_up &= (bundles[..., 2] > 0).all(axis=1)
+    assert (mixed & z_up).mean() > 0.5, "the bundles should mix signs and share their axes"
+    assert_same_hits(h, points + 1e-3 * to_quad, to_quad, min_hits=0.05)
 
 
 def test_incoherent_bundles_equal_one_ray_traversal():
-    """Random rays inside the statue's bounds: most bundles disagree on direction signs and go
-    ray by ray, the rest are traced together with few lanes left in each leaf."""
+    """Random rays inside the statue's bounds: most bundles disagree on direction signs (each
+    lane takes its own near planes) or on the dominant axis (ray by ray), the rest are traced
+    together with few lanes left in each leaf."""
     h = harness(statue_scene())
     rng = np.random.default_rng(6)
     origins = rng.uniform(-1.3, 1.3, size=(4001, 3))
