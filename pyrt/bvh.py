@@ -217,7 +217,15 @@ def _start(
     BVH."""
     parts = _binary_tree(lo, hi, reference, shape, triangles, method, wide=DEVICE_COLLAPSE)
     if not isinstance(parts, tuple):  # a bvh_device.DeviceTree
-        return parts.order, parts.wide
+        tree = parts
+
+        def collapse() -> BVH:
+            try:
+                return tree.wide()
+            finally:
+                tree.release()  # ~250 MB at 1.31M triangles, not kept beside flatten's arrays
+
+        return tree.order, collapse
     return parts[5], lambda: _finish(*parts)
 
 

@@ -192,9 +192,9 @@ class DeviceBuilder:
         return passes, int(states[-1][0]), int(states[-1][1]), len(passes) % 2
 
     def tree(self, lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape) -> dict:
-        """The binary tree of steps 1-3 for boxes lo..hi (float32 (n, 3), n >= 2): per node
-        (leaves 0..n-1 in sorted order, then the PLOC nodes), arrays lo, hi, children, count,
-        leaf, start, depth, kept, and the leaf order ``order``."""
+        """Steps 1-3 for boxes lo..hi (float32 (n, 3), n >= 2): the DeviceTree holding the leaf
+        order on the host and the binary tree on the device (leaves 0..n-1 in sorted order,
+        then the PLOC nodes, the root last)."""
         t = {"start": time.perf_counter()}
         n = len(lo)
         total = 2 * n - 1
@@ -418,6 +418,12 @@ class DeviceTree:
         self.root_lo, self.root_hi, self.root_leaf = root_lo, root_hi, root_leaf
         self.root_cost = root_cost
         self.passes = passes  # (first node id, nodes) of every pass, the host's last
+
+    def release(self) -> None:
+        """Frees the tree's device buffers (binary() and wide() need them)."""
+        for buf in self.bufs.values():
+            buf.release()
+        self.bufs = {}
 
     def binary(self) -> dict:
         """The kept nodes (every ancestor interior) read back and renumbered: interior node of
