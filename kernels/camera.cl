@@ -1,6 +1,8 @@
 /* darts' perspective camera with an optional thin lens. The camera looks along its local -z;
- * pixel (0, 0) is the top-left corner; the filter is a box over the pixel. */
+ * pixel (0, 0) is the top-left corner; the filter is a box over the pixel. PINHOLE_CAMERA
+ * (pyrt.render.kernel_flags, for a camera of lens radius 0) leaves the lens out. */
 
+#ifndef PINHOLE_CAMERA
 /* Uniform point in a regular polygon inscribed in the unit circle (Blender's aperture blades):
  * pick one of its triangles (all of equal area), then a uniform point in it. */
 inline float2 sample_regular_polygon(float2 u, int blades, float rotation) {
@@ -12,6 +14,7 @@ inline float2 sample_regular_polygon(float2 u, int blades, float rotation) {
     float2 p1 = (float2)(cos(a0), sin(a0)), p2 = (float2)(cos(a1), sin(a1));
     return b.x * p1 + b.y * p2; /* the third vertex is the centre */
 }
+#endif
 
 /* camera_ray's arithmetic for T float (one ray) or floatb (kernels/common.h's lanes), written
  * once so that the lanes' rays are camera_ray's bit for bit. CAMERA_SCREEN: the camera-space
@@ -40,6 +43,7 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
     CAMERA_SCREEN(float, cam, px, py, sx, sy);
     float3 d = (float3)(sx, sy, 1.0f);
     float3 origin = (float3)(0.0f);
+#ifndef PINHOLE_CAMERA
     if (cam->lens_radius > 0.0f) {
         float3 focus = d * cam->focus_distance;
         float2 lens = cam->aperture_blades >= 3
@@ -50,6 +54,7 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
         origin = (float3)(lens.x, lens.y, 0.0f);
         d = focus - origin;
     }
+#endif
     Ray ray;
     ray.origin = V3(cam->origin) + origin.x * V3(cam->right) + origin.y * V3(cam->up);
     CAMERA_WORLD_DIR(float, sqrt, cam, d.x, d.y, d.z, wx, wy, wz);
@@ -64,6 +69,7 @@ inline Ray camera_ray(__global const Camera* cam, float px, float py, float2 len
  * on the 1M-triangle render of benchmarks/bench_meshes.py (16 lanes, one process, same image). */
 inline void lane_camera_rays(__global const Camera* cam, floatb px, floatb py, floatb lens_x,
                              floatb lens_y, int count, Ray* rays) {
+#ifndef PINHOLE_CAMERA
     if (cam->lens_radius > 0.0f) {
         float lane_px[LANES], lane_py[LANES], lane_lx[LANES], lane_ly[LANES];
         vstoreb(px, 0, lane_px);
@@ -76,6 +82,7 @@ inline void lane_camera_rays(__global const Camera* cam, floatb px, floatb py, f
         }
         return;
     }
+#endif
     CAMERA_SCREEN(floatb, cam, px, py, sx, sy);
     CAMERA_WORLD_DIR(floatb, sqrt_lanes, cam, sx, sy, (floatb)(1.0f), dx, dy, dz);
     float lane_d[3][LANES];

@@ -44,6 +44,7 @@ inline float3 conductor_reflectance(MaterialRef m, float cos_i) {
     return V3(m->color) * fresnel_conductor(cos_i, V3(m->eta), V3(m->k));
 }
 
+#ifdef HAS_MAT_CONDUCTOR
 inline bool conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     s->wi = (float3)(-wo.x, -wo.y, wo.z);
@@ -52,9 +53,11 @@ inline bool conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) 
     s->delta = 1;
     return true;
 }
+#endif
 
 /* ---- rough ---- */
 
+#ifdef HAS_MAT_ROUGH_CONDUCTOR
 inline bool rough_conductor_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float2 alpha = microfacet_alphas(m);
@@ -95,3 +98,4 @@ inline float rough_conductor_pdf(MaterialRef m, float3 wo, float3 wi) {
     float so = microfacet_projected_roughness(wo, alpha, dist);
     return microfacet_d(h, alpha, dist) / (2.0f * (wo.z + so));
 }
+#endif

@@ -2,6 +2,7 @@
  * Radiance is scaled by (n_i / n_t)^2 on refraction (non-symmetric transport, as in pbrt and
  * Mitsuba). Tints: color = reflectance, color2 = transmittance. */
 
+#ifdef HAS_MAT_DIELECTRIC
 inline bool dielectric_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     bool entering = wo.z > 0.0f;
     float eta = entering ? 1.0f / m->ior : m->ior; /* n_incident / n_transmitted */
@@ -20,3 +21,4 @@ inline bool dielectric_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s)
     }
     return true;
 }
+#endif

@@ -6,6 +6,7 @@
  *   s = dot(wi, wo) - cos_i cos_o,  t = max(cos_i, cos_o) where s > 0, else 1. */
 
 /* f / albedo of Oren-Nayar, for directions above the surface. */
+#ifdef HAS_MAT_DIFFUSE
 inline float oren_nayar(float sigma, float3 wo, float3 wi) {
     float a = 1.0f / (M_PI_F + (0.5f * M_PI_F - 2.0f / 3.0f) * sigma);
     float s = dot(wi, wo) - wi.z * wo.z;
@@ -34,3 +35,4 @@ inline float3 diffuse_eval(MaterialRef m, float3 wo, float3 wi) {
 inline float diffuse_pdf(MaterialRef m, float3 wo, float3 wi) {
     return wo.z > 0.0f ? cosine_hemisphere_pdf(wi.z) : 0.0f;
 }
+#endif

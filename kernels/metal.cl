@@ -2,6 +2,7 @@
  * directions that end up below the surface are absorbed. It has no closed-form pdf, so it is
  * treated as a specular lobe (sampled, never evaluated). */
 
+#ifdef HAS_MAT_METAL
 inline bool metal_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 mirror = (float3)(-wo.x, -wo.y, wo.z);
@@ -16,3 +17,4 @@ inline bool metal_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     s->delta = 1;
     return true;
 }
+#endif

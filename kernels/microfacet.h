@@ -27,6 +27,8 @@
 #define INV_SQRT_PI 0.56418958354775628695f
 #define SQRT_PI 1.77245385090551602730f
 
+/* the rough materials' (and the tests'): other scenes compile none of it */
+#if defined(HAS_MAT_ROUGH_DIELECTRIC) || defined(HAS_MAT_ROUGH_CONDUCTOR) || defined(TEST_KERNELS)
 inline float2 microfacet_alphas(MaterialRef m) {
     return (float2)(fmax(m->alpha_u, MICROFACET_MIN_ALPHA), fmax(m->alpha_v, MICROFACET_MIN_ALPHA));
 }
@@ -310,3 +312,4 @@ inline float3 microfacet_sample_visible_normal(float3 wo, float2 alpha, float2 u
     *l_wo = ggx_projected_roughness(wo, alpha);
     return ggx_sample_visible_normal(wo, alpha, u);
 }
+#endif

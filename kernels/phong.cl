@@ -4,6 +4,7 @@
  * f cos = color * pdf(wi), pdf(wi) = pdf(h) / (4 dot(wo, h)). Samples below the surface are
  * rejected. */
 
+#ifdef HAS_MAT_PHONG
 inline bool phong_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 r = (float3)(-wo.x, -wo.y, wo.z);
@@ -25,7 +26,9 @@ inline float phong_pdf(MaterialRef m, float3 wo, float3 wi) {
 inline float3 phong_eval(MaterialRef m, float3 wo, float3 wi) {
     return V3(m->color) * phong_pdf(m, wo, wi);
 }
+#endif
 
+#ifdef HAS_MAT_BLINN_PHONG
 inline bool blinn_phong_sample(MaterialRef m, float3 wo, float4 u, BsdfSample* s) {
     if (wo.z <= 0.0f) return false;
     float3 h = sample_cosine_power(u.xy, m->exponent);
@@ -50,3 +53,4 @@ inline float blinn_phong_pdf(MaterialRef m, float3 wo, float3 wi) {
 inline float3 blinn_phong_eval(MaterialRef m, float3 wo, float3 wi) {
     return V3(m->color) * blinn_phong_pdf(m, wo, wi);
 }
+#endif

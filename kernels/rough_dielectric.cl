@@ -32,6 +32,7 @@
  * refracted one above it is absorbed (the single-scattering microfacet model's energy loss). */
 
 /* The mirrored frame's relative index eta = n_t / n_o and the flip of z (+1 or -1). */
+#ifdef HAS_MAT_ROUGH_DIELECTRIC
 inline float rough_dielectric_eta(MaterialRef m, float wo_z, float* flip) {
     *flip = wo_z >= 0.0f ? 1.0f : -1.0f;
     return wo_z >= 0.0f ? m->ior : 1.0f / m->ior;
@@ -131,3 +132,4 @@ inline float rough_dielectric_pdf(MaterialRef m, float3 wo, float3 wi) {
                               (float3)(wi.x, wi.y, flip * wi.z), &pdf);
     return pdf;
 }
+#endif

@@ -153,7 +153,9 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
 #ifdef HAS_TEXTURES
         sf.uv = (float2)(0.0f); /* made from the object space: kernels/textures.cl */
 #endif
-    } else {
+    }
+#ifdef HAS_TRIANGLES /* a scene of analytic shapes compiles no triangle code */
+    else {
         int t = hit.primitive - scene->shape_count;
         int info = triangle_info(scene, t);
         triangle_material(scene, info, &sf);
@@ -195,6 +197,7 @@ inline Surface surface_at(const SceneData* scene, Ray ray, Hit hit) {
         triangle_tangents(scene, t, info, p1 - p0, p2 - p0, &sf);
 #endif
     }
+#endif
 #ifdef HAS_TEXTURES
     sf.space = scene->primitive_space[hit.primitive];
     sf.wo = -ray.dir;

@@ -9,6 +9,7 @@
  * faces, so there is no total internal reflection and both sides behave the same; ior 1 gives
  * R = 0: everything passes. */
 
+#ifdef HAS_MAT_THIN_DIELECTRIC
 inline float thin_dielectric_reflectance(float cos_o, float ior) {
     if (ior == 1.0f) return 0.0f; /* index matched: exactly nothing (float32 Fresnel: ~1e-15) */
     float cos_t;
@@ -30,3 +31,4 @@ inline bool thin_dielectric_sample(MaterialRef m, float3 wo, float4 u,
     }
     return true;
 }
+#endif

@@ -366,17 +366,14 @@ def _render_loaded(
             return _error(str(exc))
 
     from .device import DeviceError
-    from .render import Renderer
+    from .render import Renderer, kernel_flags
 
     try:
         if args.print_kernel_flags:
             from .program import build_options
 
-            flat = loaded.flat
-            flags = set(flat.flags) | {
-                f"AOV_{a.upper()}" for a in layers_asked if a in ("albedo", "normal")
-            }
-            print(" ".join(build_options(flags, flat.defines)))
+            flags = kernel_flags(loaded.flat, layers_asked)
+            print(" ".join(build_options(flags, loaded.flat.defines)))
             return 0
         renderer = Renderer(
             scene, device=args.device, threads=args.threads, aovs=layers_asked, flat=loaded.flat

@@ -41,7 +41,8 @@ def light_flags(lights: np.ndarray) -> set[str]:
     """The light kinds present (kernels/lights.cl compiles only those): one flag per kind, plus
     HAS_LIGHT_SPHERE for point/spot lights with a radius (emissive spheres) and
     HAS_LIGHT_DELTA_POINT for those of radius 0."""
-    flags = {LIGHT_FLAGS[int(t)] for t in np.unique(lights["type"])}
+    # a set, not np.unique: that one's first call in a process takes 0.02-0.04 s
+    flags = {LIGHT_FLAGS[t] for t in set(lights["type"].tolist())}
     point_like = np.isin(lights["type"], [layout.LIGHT_POINT, layout.LIGHT_SPOT])
     if np.any(point_like & (lights["primitive"] >= 0)):
         flags.add("HAS_LIGHT_SPHERE")
@@ -233,12 +234,17 @@ def packed_triangles(
     return records, triangle_blocks(positions, vertices, records[: len(vertices)])
 
 
-def triangle_bounds(positions: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def triangle_bounds(
+    positions: np.ndarray,
+    vertices: np.ndarray,
+    lo: np.ndarray | None = None,
+    hi: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The float32 (T, 3) boxes of the triangles ``vertices`` (indices into the float32 (V, 3)
     ``positions``), coordinate by coordinate from 1-D gathers (1.31M triangles: 0.2 s ->
-    0.06 s against (T, 3) gathers of float64 rows)."""
-    lo = np.empty((len(vertices), 3), dtype=np.float32)
-    hi = np.empty((len(vertices), 3), dtype=np.float32)
+    0.06 s against (T, 3) gathers of float64 rows); written into ``lo`` and ``hi`` where they
+    are given (bounds_arrays)."""
+    lo, hi = bounds_arrays(len(vertices), lo, hi)
     corner_index = np.ascontiguousarray(vertices.T)
     for a in range(3):
         column = np.ascontiguousarray(positions[:, a])
@@ -246,6 +252,22 @@ def triangle_bounds(positions: np.ndarray, vertices: np.ndarray) -> tuple[np.nda
         lo[:, a] = np.minimum(np.minimum(c0, c1), c2)
         hi[:, a] = np.maximum(np.maximum(c0, c1), c2)
     return lo, hi
+
+
+def bounds_arrays(
+    count: int, lo: np.ndarray | None, hi: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``lo`` and ``hi``, C-contiguous float32 (count, 3) arrays, or new ones where None."""
+    out = []
+    for given in (lo, hi):
+        if given is None:
+            given = np.empty((count, 3), dtype=np.float32)
+        if given.shape != (count, 3) or given.dtype != np.float32:
+            raise ValueError(f"bounds need float32 ({count}, 3) arrays")
+        if not given.flags.c_contiguous:
+            raise ValueError("bounds need C-contiguous arrays")
+        out.append(given)
+    return out[0], out[1]
 
 
 def _mark_triangle_runs(bvh: BVH, shape_count: int) -> None:
@@ -515,30 +537,34 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     pos = _joined(positions, (1, 3))
     pos32 = pos.astype(np.float32)
 
-    # Bounds of everything, for the BVH and the scene radius (the sun's power).
+    # Bounds of everything, for the BVH and the scene radius (the sun's power): the primitives'
+    # boxes in float32, as build_bvh takes them, the shapes' first, written in place.
     shape_bounds = [s.bounds() for s in shapes]
-    lo_parts, hi_parts = [], []
+    prim_lo = np.empty((len(shapes) + n_tri, 3), dtype=np.float32)
+    prim_hi = np.empty_like(prim_lo)
     scene_lo, scene_hi = np.full(3, np.inf), np.full(3, -np.inf)
     packer = None
     if shapes:
-        lo_parts.append(np.array([b[0] for b in shape_bounds]))
-        hi_parts.append(np.array([b[1] for b in shape_bounds]))
-        scene_lo, scene_hi = lo_parts[0].min(axis=0), hi_parts[0].max(axis=0)
+        shape_lo = np.array([b[0] for b in shape_bounds])
+        shape_hi = np.array([b[1] for b in shape_bounds])
+        prim_lo[: len(shapes)], prim_hi[: len(shapes)] = shape_lo, shape_hi
+        scene_lo, scene_hi = shape_lo.min(axis=0), shape_hi.max(axis=0)
     if n_tri:
-        # The triangles' boxes in float32, from the float32 positions: rounding to float32
-        # keeps order, so they are the float64 boxes' rounding bit for bit, which is what
-        # build_bvh takes. The scene's bounds stay float64 (those of the vertices that the
-        # triangles use, below). Big meshes on the device, as their BVH.
+        # The triangles' boxes from the float32 positions: rounding to float32 keeps order,
+        # so they are the float64 boxes' rounding bit for bit. The scene's bounds stay float64
+        # (those of the vertices that the triangles use, below). Big meshes on the device, as
+        # their BVH.
         packer = _device_packer(n_tri)
-        tri_lo, tri_hi = _packed(
-            packer and packer.triangle_bounds, triangle_bounds, pos32, tri_vertices
+        _packed(
+            packer and packer.triangle_bounds,
+            triangle_bounds,
+            pos32,
+            tri_vertices,
+            prim_lo[len(shapes) :],
+            prim_hi[len(shapes) :],
         )
-        lo_parts.append(tri_lo)
-        hi_parts.append(tri_hi)
     pending = None
-    if lo_parts:
-        prim_lo = np.concatenate(lo_parts) if len(lo_parts) > 1 else lo_parts[0]
-        prim_hi = np.concatenate(hi_parts) if len(hi_parts) > 1 else hi_parts[0]
+    if len(prim_lo):
         # the collapse into wide nodes runs beside the triangles' renumbering and packing below,
         # which need only the leaf order (1.31M triangles: ~0.15 s of each, on two cores)
         pending = start_bvh(prim_lo, prim_hi, triangles=n_tri)
@@ -568,7 +594,7 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
             column = pos[:, a] if used_count == len(pos) else pos[vertex_order[:used_count], a]
             scene_lo[a] = min(scene_lo[a], column.min())
             scene_hi[a] = max(scene_hi[a], column.max())
-    scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo)) if lo_parts else 1.0
+    scene_radius = float(0.5 * np.linalg.norm(scene_hi - scene_lo)) if len(prim_lo) else 1.0
     scene_radius = max(scene_radius, 1e-6)
 
     if corner_colors is not None:  # in device order, before the images are packed below

@@ -34,15 +34,17 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import layout
 from .errors import SceneWarning
 from .jsonpath import Node
-from .obj import ObjError, ObjMesh, read_obj
-from .ply import PlyError, PlyUnsupported, read_ply
 from .transform import transform_normal, transform_point, transform_vector
+
+if TYPE_CHECKING:  # the mesh readers are imported where a mesh is read
+    from .obj import ObjMesh
 
 
 @dataclass
@@ -250,6 +252,8 @@ def _read_obj(
 ) -> tuple[
     np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray
 ]:
+    from .obj import ObjError, read_obj
+
     filename_node = node.child("filename")
     filename = filename_node.as_str()
     try:
@@ -271,6 +275,8 @@ def _read_ply(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """Binary PLY through pyrt/ply.py; what it does not handle (ASCII PLY, per-corner uv
     lists, ...) through trimesh, as before."""
+    from .ply import PlyError, PlyUnsupported, read_ply
+
     filename = filename_node.as_str()
     try:
         data = path.read_bytes()

@@ -289,7 +289,9 @@ def _captured_stderr() -> Iterator[list[str]]:
             captured.append(sink.read().decode(errors="replace"))
 
 
-_PART_MARKER = re.compile(r"/\* ---- (\S+) ---- \*/")
+# the marker program_source() puts before each file (a section heading inside a file, such as
+# "/* ---- GGX ---- */", has no suffix)
+_PART_MARKER = re.compile(r"/\* ---- (\S+\.(?:cl|h)) ---- \*/")
 # "FILE.cl:LINE:COL" as clang writes a location (PoCL compiles a temporary copy of the source)
 _LOCATION = re.compile(r"\S+?\.cl:(\d+)(?::(\d+))?")
 

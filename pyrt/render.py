@@ -13,7 +13,7 @@ import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ParamSpec, TypeVar
+from typing import TYPE_CHECKING, ParamSpec, TypeVar
 
 import numpy as np
 import pyopencl as cl
@@ -21,10 +21,12 @@ import pyopencl as cl
 from . import layout
 from .adaptive import ActivePixels, AdaptiveSettings, next_checkpoint
 from .device import DeviceError, DeviceScene, choose_device, limit_threads
-from .error_tracking import ErrorLog, ErrorTracker
 from .flatten import FlatScene, flatten
 from .program import build_program, build_statistics
 from .scene import Scene
+
+if TYPE_CHECKING:  # imported where a render records its error
+    from .error_tracking import ErrorLog
 
 PASS_SECONDS = 0.25
 # Without a time budget the first pass takes this many paths' worth of samples per pixel (at
@@ -48,6 +50,24 @@ AOVS = (
 # The kernels index pixels and samples with 32-bit unsigned ints (kernels/accumulate.cl).
 MAX_PIXELS = 2**32 - 1
 MAX_SAMPLE_END = 2**32 - 1
+
+
+def kernel_flags(flat: FlatScene, aovs: tuple[str, ...] = ()) -> set[str]:
+    """The feature flags of a render's program: the scene's (FlatScene.flags), those of the
+    feature buffers of ``aovs``, and PINHOLE_CAMERA for a camera without a lens (which leaves
+    the lens code out of kernels/camera.cl; a program built without it takes any camera)."""
+    flags = set(flat.flags)
+    if any(a in aovs for a in ("albedo", "albedo_variance")):
+        flags.add("AOV_ALBEDO")
+    if any(a in aovs for a in ("normal", "normal_variance")):
+        flags.add("AOV_NORMAL")
+    if any(a.endswith("_variance") and a != "variance" for a in aovs):
+        flags.add("AOV_VARIANCE")
+    if any(a.startswith("half_") for a in aovs):
+        flags.add("HALF_BUFFERS")
+    if not float(flat.camera["lens_radius"][0]) > 0.0:  # camera_ray's test, NaN included
+        flags.add("PINHOLE_CAMERA")
+    return flags
 
 
 class DeviceMemoryError(DeviceError):
@@ -350,15 +370,7 @@ class Renderer:
 
     def _build(self, aovs: tuple[str, ...]) -> None:
         """Build the program for the scene's flags and the feature buffers of ``aovs``."""
-        flags = set(self.flat.flags)
-        if any(a in aovs for a in ("albedo", "albedo_variance")):
-            flags.add("AOV_ALBEDO")
-        if any(a in aovs for a in ("normal", "normal_variance")):
-            flags.add("AOV_NORMAL")
-        if any(a.endswith("_variance") and a != "variance" for a in aovs):
-            flags.add("AOV_VARIANCE")
-        if any(a.startswith("half_") for a in aovs):
-            flags.add("HALF_BUFFERS")
+        flags = kernel_flags(self.flat, aovs)
         self.flags = flags
         self.features = tuple(aovs)
         build = build_program(self.context, self.device, flags, self.flat.defines)
@@ -525,6 +537,8 @@ class Renderer:
             run.build_seconds += self.build_seconds - before
         tracker = None
         if reference is not None or record_error:
+            from .error_tracking import ErrorTracker
+
             tracker = ErrorTracker(
                 self.queue, statistics, self.width, self.view_height, reference,
                 reference_name, flip,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pyopencl as cl
 
-from . import bvh_device, layout
+from . import bvh_device, flatten, layout
 from .flatten import BLOCK_ROWS, CORNER_BLOCK
 from .program import build_cached, for_device, kernel_dir
 
@@ -72,13 +72,16 @@ class TrianglePacker:
         cl.enqueue_nd_range_kernel(self.queue, kernel, (size,), (LOCAL,))
 
     def triangle_bounds(
-        self, positions: np.ndarray, vertices: np.ndarray
+        self,
+        positions: np.ndarray,
+        vertices: np.ndarray,
+        lo: np.ndarray | None = None,
+        hi: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """flatten.triangle_bounds."""
         positions = np.ascontiguousarray(positions, dtype=np.float32)
         vertices = np.ascontiguousarray(vertices, dtype=np.int32)
-        lo = np.empty((len(vertices), 3), dtype=np.float32)
-        hi = np.empty_like(lo)
+        lo, hi = flatten.bounds_arrays(len(vertices), lo, hi)
         outputs = [(self._output(lo), lo), (self._output(hi), hi)]
         inputs = [self._input(positions), self._input(vertices)]
         count = np.int32(len(vertices))

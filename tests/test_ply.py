@@ -316,12 +316,12 @@ def test_scene_loading_uses_the_fast_reader_and_equals_the_trimesh_path(tmp_path
     g = sphere(3000)
     path = g.write(tmp_path / "s.ply")
     (fast,) = load_file_scene(path).meshes
-    import pyrt.geometry
+    import pyrt.ply  # pyrt.geometry imports its read_ply where it reads a mesh
 
     def unsupported(data):
         raise PlyUnsupported("forced")
 
-    monkeypatch.setattr(pyrt.geometry, "read_ply", unsupported)
+    monkeypatch.setattr(pyrt.ply, "read_ply", unsupported)
     (slow,) = load_file_scene(path).meshes
     for key in ("positions", "indices", "normals", "uvs"):
         np.testing.assert_array_equal(getattr(fast, key), getattr(slow, key))

@@ -51,6 +51,15 @@ def test_triangle_bounds_equal_numpy_and_the_corners_boxes(triangles):
     assert same_bits(device[0], lo) and same_bits(device[1], hi)
     # the signed zeros are where numpy puts them: the kernels' ties as numpy's
     assert np.array_equal(np.signbit(device[0]), np.signbit(lo))
+    # written in place into the rows after other primitives' (as flatten does), both ways
+    for bounds in (flatten_module.triangle_bounds, packer().triangle_bounds):
+        rows_lo, rows_hi = (
+            np.full((triangles + 2, 3), 7.0, np.float32),
+            np.zeros((triangles + 2, 3), np.float32),
+        )
+        bounds(positions, corners, rows_lo[2:], rows_hi[2:])
+        assert same_bits(rows_lo[2:], lo) and same_bits(rows_hi[2:], hi)
+        assert (rows_lo[:2] == 7.0).all() and (rows_hi[:2] == 0.0).all()
 
 
 @pytest.mark.parametrize("triangles", SIZES)
