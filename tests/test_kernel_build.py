@@ -5,6 +5,7 @@ and the image is the same bit for bit as with PoCL's specialized functions."""
 
 from __future__ import annotations
 
+import importlib
 import os
 import subprocess
 import sys
@@ -90,3 +91,35 @@ def test_specialized_work_groups_render_the_same_image_and_the_users_setting_is_
     generic, specialized = np.load(tmp_path / "generic.npy"), np.load(tmp_path / "specialized.npy")
     assert generic.std() > 0  # the scene is lit: an image, not a constant
     assert np.array_equal(generic, specialized)
+
+
+def test_a_pinhole_camera_leaves_the_lens_out_and_changes_no_pixel(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from harness import scene_from_dict
+    from test_cli import SCENE
+
+    from pyrt.flatten import flatten
+
+    # the module (pyrt.render, the attribute, is pyrt's render function)
+    render_module = importlib.import_module("pyrt.render")
+
+    def image(scene: dict) -> np.ndarray:
+        return render_module.Renderer(scene_from_dict(scene)).render(spp=2, seed=3).image
+
+    lens = dict(SCENE, camera=dict(SCENE["camera"], **{"aperture diameter": 0.4,
+                "focus distance": 4.0, "aperture blades": 6}))  # fmt: skip
+    assert "PINHOLE_CAMERA" in render_module.kernel_flags(flatten(scene_from_dict(SCENE)))
+    assert "PINHOLE_CAMERA" not in render_module.kernel_flags(flatten(scene_from_dict(lens)))
+    pinhole = image(SCENE)
+    assert pinhole.std() > 0  # lit: an image, not a constant
+    assert not np.array_equal(image(lens), pinhole)  # the lens code ran
+
+    # the same pinhole render by a program that keeps the lens code
+    all_cameras = render_module.kernel_flags
+    monkeypatch.setattr(
+        render_module,
+        "kernel_flags",
+        lambda flat, aovs=(): all_cameras(flat, aovs) - {"PINHOLE_CAMERA"},
+    )
+    assert np.array_equal(image(SCENE), pinhole)
