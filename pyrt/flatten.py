@@ -645,7 +645,7 @@ def flatten(scene: Scene, compact_texels: bool = True) -> FlatScene:
     if n_tri:
         emissive = np.array([m.is_emissive for m in materials] or [False])
         tri_ids = np.zeros(0, dtype=np.int64)
-        if emissive.any():
+        if any(emissive[m.material] for m in scene_meshes):  # (not just an emissive shape's)
             tri_material = tri_info & layout.TRI_INDEX_MASK
             tri_ids = np.flatnonzero(emissive[tri_material])
         if len(tri_ids):
