@@ -20,8 +20,8 @@
  * their directions' signs take each their own near planes in the box tests (the shadow rays
  * of a pixel's first hits towards points of an area light above them mostly do: on the
  * 1.31M-triangle render of benchmarks/bench_whole_process.py, against such bundles traced ray
- * by ray, 1.08-1.11x, same image); rays that disagree on the triangle test's axis permutation
- * go ray by ray. */
+ * by ray, 1.09-1.11x on a quiet machine, not resolved under load: benchmarks/README.md); rays
+ * that disagree on the triangle test's axis permutation go ray by ray. */
 
 #ifdef RAY_BUNDLES
 
