@@ -275,6 +275,10 @@ __kernel void scatter_order(__global const ulong *sorted_keys, const ulong index
     order[node_start[k]] = (int)(sorted_keys[k] & index_mask);
 }
 
+/* The kernels only some builds use, in the program only where BVH_EXTRAS is defined
+ * (pyrt/bvh_device.py builds that one on demand): every kernel of a program costs its cold
+ * build and binary, and a default build uses neither gather_kept nor the least-SAH collapse. */
+#ifdef BVH_EXTRAS
 /* The final tree's nodes, renumbered by the host (old[k]: the node that becomes node k): boxes,
  * and (first leaf position, primitives, depth) per node. */
 __kernel void gather_kept(__global const int *old, const int count,
@@ -289,6 +293,7 @@ __kernel void gather_kept(__global const int *old, const int count,
     out_hi[k] = node_hi[m];
     out_info[k] = (int4)(node_start[m], node_count[m], node_depth[m], 0);
 }
+#endif
 
 /* 5. The collapse into wide nodes, as pyrt/bvh.py _collapse does it (its numpy is the reference
  * the tests compare these with, record for record), on the tree of steps 1-4 as it lies on the
@@ -470,6 +475,7 @@ __kernel void collapse_write(const int count, const int width, __global const in
     atomic_add(&stats[2], leaves);
 }
 
+#ifdef BVH_EXTRAS
 /* The least-SAH collapse (DeviceTree.wide(sah=True)): cost[(m - base) * width + i - 1], base = n, is the least SAH
  * cost (half areas, as sah_up's) of interior node m's subtree as at most i slots of a wide
  * node: one slot (m itself: a wide node of its own, traversal_cost * A plus its children's
@@ -576,3 +582,4 @@ __kernel void collapse_open_sah(__global const int *wide_node, const int first, 
     for (int s = used; s < width; s++) slot_node[w * width + s] = -1;
     inner_count[w] = inner;
 }
+#endif /* BVH_EXTRAS */

@@ -1,8 +1,9 @@
 /* The per-triangle packing of pyrt/flatten.py on the device (pyrt/triangle_packing.py drives
  * these kernels): the same values, bit for bit, as flatten's numpy functions of the same names,
- * which the tests compare them with. Its own program, built once per device like
- * kernels/bvh_build.cl; it shares no code with the render program. Built with CORNER_BLOCK,
- * BLOCK_ROWS and TRI_HAS_NORMALS from pyrt/flatten.py and pyrt/layout.py.
+ * which the tests compare them with. Part of the BVH builder's program (before
+ * kernels/bvh_build.cl, pyrt/bvh_device.py program_source: one program builds cold faster than
+ * two); it shares no code with the render program. Built with CORNER_BLOCK, BLOCK_ROWS and
+ * TRI_HAS_NORMALS from pyrt/flatten.py and pyrt/layout.py.
  *
  * positions: float32 x y z per vertex; vertices: the triangles' 3 vertex indices each. */
 

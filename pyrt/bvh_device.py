@@ -62,6 +62,33 @@ def build_source() -> str:
     return (kernel_dir() / "bvh_build.cl").read_text()
 
 
+def program_source() -> str:
+    """The builder's program: the triangle packer's kernels (pyrt/triangle_packing.py, which a
+    mesh big enough for this builder uses too) first, then the builder's. One program costs its
+    cold build less than two (the /tmp probe in benchmarks/README.md, "cold build of the BVH
+    builder's program")."""
+    packing = (kernel_dir() / "triangle_packing.cl").read_text()
+    return packing + "\n" + build_source()
+
+
+def program_options() -> list[str]:
+    """The constants kernels/triangle_packing.cl is built with."""
+    from .flatten import BLOCK_ROWS, CORNER_BLOCK
+
+    return [
+        f"-DCORNER_BLOCK={CORNER_BLOCK}",
+        f"-DBLOCK_ROWS={BLOCK_ROWS}",
+        f"-DTRI_HAS_NORMALS={layout.TRI_HAS_NORMALS}u",
+    ]
+
+
+# The kernels only some builds use (kernels/bvh_build.cl, BVH_EXTRAS): the binary tree read back
+# (DeviceTree.binary, for the tests) and the least-SAH collapse (SAH_COLLAPSE). They are in a
+# second program built at their first use: in the builder's, PoCL compiled them on every cold
+# build.
+EXTRA_KERNELS = ("gather_kept", "collapse_cost", "collapse_open_sah")
+
+
 class DeviceBuilder:
     """The BVH build program of one device, built once (from the kernel cache when it can)."""
 
@@ -72,14 +99,17 @@ class DeviceBuilder:
         self.device = device if isinstance(device, cl.Device) else choose_device(device)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context)
-        source = for_device(build_source(), self.device)
-        self.build: BuildResult = build_cached(self.context, self.device, source, [], start)
+        source = for_device(program_source(), self.device)
+        self.build: BuildResult = build_cached(
+            self.context, self.device, source, program_options(), start
+        )
         names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_block_counts")
         names += ("ploc_scan_blocks", "ploc_merge_blocks", "gather_clusters", "scatter_clusters")
-        names += ("sah_up", "order_down", "scatter_order", "gather_kept", "collapse_open")
+        names += ("sah_up", "order_down", "scatter_order", "collapse_open")
         names += ("collapse_scan", "collapse_next", "collapse_sizes", "collapse_positions")
-        names += ("collapse_write", "collapse_cost", "collapse_open_sah")
+        names += ("collapse_write",)
         self.k = {name: cl.Kernel(self.build.program, name) for name in names}
+        self.extras: BuildResult | None = None
         self.radius = RADIUS
         self.host_tail = HOST_TAIL
         self.tail_radius = TAIL_RADIUS
@@ -95,8 +125,17 @@ class DeviceBuilder:
             self.context, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array)
         )
 
+    def _kernel(self, name: str) -> cl.Kernel:
+        if name not in self.k and name in EXTRA_KERNELS:
+            if self.extras is None:
+                source = for_device(build_source(), self.device)
+                self.extras = build_cached(self.context, self.device, source, ["-DBVH_EXTRAS"])
+            for extra in EXTRA_KERNELS:
+                self.k[extra] = cl.Kernel(self.extras.program, extra)
+        return self.k[name]
+
     def _run(self, name: str, size: int, *args) -> None:
-        kernel = self.k[name]
+        kernel = self._kernel(name)
         kernel.set_args(*args)
         size = -(-max(int(size), 1) // LOCAL) * LOCAL
         cl.enqueue_nd_range_kernel(self.queue, kernel, (size,), (LOCAL,))

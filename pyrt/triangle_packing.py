@@ -3,9 +3,10 @@ by OpenCL kernels (kernels/triangle_packing.cl) on PoCL's threads, for big meshe
 arrays bit for bit as flatten's numpy functions, which stay the reference (and the path of
 small scenes and of a machine without an OpenCL device).
 
-The program runs in the context of the device BVH builder (pyrt/bvh_device.py), which a mesh
-this big has made already. On a CPU device the kernels read and write the numpy arrays in place
-(buffers on the host pointers, mapped once at the end so that the host sees the writes)."""
+The kernels are in the device BVH builder's program (pyrt/bvh_device.py program_source), which
+a mesh this big has built already. On a CPU device the kernels read and write the numpy arrays
+in place (buffers on the host pointers, mapped once at the end so that the host sees the
+writes)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ import pyopencl as cl
 
 from . import bvh_device, flatten, layout
 from .flatten import BLOCK_ROWS, CORNER_BLOCK
-from .program import build_cached, for_device, kernel_dir
 
 # One work-group size for every launch (global sizes rounded up to it), as pyrt/bvh_device.py:
 # PoCL compiles a kernel again for each new local size.
@@ -31,13 +31,7 @@ class TrianglePacker:
         # the packing (pyrt.bvh.start_bvh), and neither waits for the other's commands
         self.queue = cl.CommandQueue(self.context)
         self.host_memory = bool(device.type & cl.device_type.CPU)
-        source = for_device((kernel_dir() / "triangle_packing.cl").read_text(), device)
-        options = [
-            f"-DCORNER_BLOCK={CORNER_BLOCK}",
-            f"-DBLOCK_ROWS={BLOCK_ROWS}",
-            f"-DTRI_HAS_NORMALS={layout.TRI_HAS_NORMALS}u",
-        ]
-        program = build_cached(self.context, device, source, options).program
+        program = builder.build.program  # its kernels are in the builder's program
         names = ("triangle_bounds", "corner_blocks", "leaf_vertices", "first_uses", "renumbered")
         self.kernels = {name: cl.Kernel(program, name) for name in names}
 
