@@ -53,8 +53,9 @@ __kernel void morton_keys(__global const float *lo, __global const float *hi, co
 }
 
 /* Leaves: node k is the k-th primitive of the sorted order, its box the primitive's box; the
- * clusters start as the leaves. The leaves' SAH data are filled here too: one primitive, and
- * the cost of testing it (weighted by its box's half area, like every cost below). */
+ * clusters start as the leaves (the first pass reads their boxes here, not from a copy). The
+ * leaves' SAH data are filled here too: one primitive, and the cost of testing it (weighted by
+ * its box's half area, like every cost below). */
 static float half_area(float4 lo, float4 hi) {
     float4 d = fmax(hi - lo, 0.0f);
     return d.x * d.y + d.y * d.z + d.z * d.x;
@@ -63,9 +64,8 @@ static float half_area(float4 lo, float4 hi) {
 __kernel void init_leaves(__global const float *lo, __global const float *hi,
                           __global const ulong *sorted_keys, const ulong index_mask,
                           const int n, const float intersect_cost, __global float4 *node_lo,
-                          __global float4 *node_hi, __global float4 *c_lo, __global float4 *c_hi,
-                          __global int *c_id, __global int *node_count, __global float *node_cost,
-                          __global uchar *node_leaf) {
+                          __global float4 *node_hi, __global int *c_id, __global int *node_count,
+                          __global float *node_cost, __global uchar *node_leaf) {
     int k = get_global_id(0);
     if (k >= n) return;
     int p = (int)(sorted_keys[k] & index_mask);
@@ -73,8 +73,6 @@ __kernel void init_leaves(__global const float *lo, __global const float *hi,
     float4 h = (float4)(vload3(p, hi), 0.0f);
     node_lo[k] = l;
     node_hi[k] = h;
-    c_lo[k] = l;
-    c_hi[k] = h;
     c_id[k] = k;
     node_count[k] = 1;
     node_cost[k] = intersect_cost * half_area(l, h);

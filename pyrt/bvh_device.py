@@ -149,10 +149,10 @@ class DeviceBuilder:
     def _ploc_passes(self, n, c_lo, c_hi, c_id, node_lo, node_hi, children):
         """The device's PLOC passes from n clusters (in c_lo[0], c_hi[0], c_id[0]) down to at
         most host_tail: the passes as (first node id, nodes), the clusters left, the next node
-        id and which of the buffer pairs holds the clusters. The passes' counts stay on the
-        device (ploc_scan_blocks); the host reads each one back without waiting, and waits
-        only for the count entering the pass before the last one it enqueued, as the bound of
-        the next launch sizes: the device always has a pass queued."""
+        id and which of the buffers (_cluster_slot) holds the clusters. The passes' counts stay
+        on the device (ploc_scan_blocks); the host reads each one back without waiting, and
+        waits only for the count entering the pass before the last one it enqueued, as the
+        bound of the next launch sizes: the device always has a pass queued."""
         ring = 4  # state slots: an in-order queue reads each before a later pass writes it
         tail = np.int32(max(1, self.host_tail))
         state_b = self._upload(np.array([[n, n, 0, 0]] * ring, dtype=np.int32))
@@ -163,7 +163,7 @@ class DeviceBuilder:
         bound, p = n, 0  # bound: at least the clusters entering pass p
         while bound > tail:
             slot, next_slot = np.int32(p % ring), np.int32((p + 1) % ring)
-            cur, nxt = p % 2, 1 - p % 2
+            cur, nxt = _cluster_slot(p), _cluster_slot(p + 1)
             self._run(
                 "ploc_nearest",
                 bound,
@@ -228,7 +228,7 @@ class DeviceBuilder:
         for before, after in zip(states, states[1:], strict=False):
             if before[0] > tail:  # a pass that ran
                 passes.append((int(before[1]), int(after[1] - before[1])))
-        return passes, int(states[-1][0]), int(states[-1][1]), len(passes) % 2
+        return passes, int(states[-1][0]), int(states[-1][1]), _cluster_slot(len(passes))
 
     def tree(self, lo: np.ndarray, hi: np.ndarray, shape: _bvh.TreeShape) -> dict:
         """Steps 1-3 for boxes lo..hi (float32 (n, 3), n >= 2): the DeviceTree holding the leaf
@@ -271,9 +271,13 @@ class DeviceBuilder:
         children = self._buffer(8 * total)
         count_b, cost_b = self._buffer(4 * total), self._buffer(4 * total)
         leaf_b = self._buffer(total)
-        c_lo = [self._buffer(f4 * n), self._buffer(f4 * n)]
-        c_hi = [self._buffer(f4 * n), self._buffer(f4 * n)]
+        # the clusters entering pass 0 are the leaves, read where init_leaves wrote them (rows
+        # 0..n-1 of the nodes), not from a copy (two float4 arrays fewer to write, 42 MB at
+        # 1.31M triangles, most of it the first writes to new pages)
+        c_lo = [node_lo, self._buffer(f4 * n), self._buffer(f4 * n)]
+        c_hi = [node_hi, self._buffer(f4 * n), self._buffer(f4 * n)]
         c_id = [self._buffer(4 * n), self._buffer(4 * n)]
+        c_id.append(c_id[0])
         start_b, depth_b, kept_b = self._buffer(4 * total), self._buffer(4 * total), None
         kept_b = self._buffer(total)
         ci = np.float32(_bvh.INTERSECT_COST)
@@ -288,8 +292,6 @@ class DeviceBuilder:
             ci,
             node_lo,
             node_hi,
-            c_lo[0],
-            c_hi[0],
             c_id[0],
             count_b,
             cost_b,
@@ -585,6 +587,12 @@ class DeviceTree:
         half_area = max(float(_bvh._area(lo32, hi32)) / 2.0, 0.5e-30)
         sah = self.root_cost / half_area
         return _bvh.BVH(nodes, self.order, sah, int(stats[0]) + 1, int(stats[2]), int(stats[1]))
+
+
+def _cluster_slot(p: int) -> int:
+    """Which of the cluster buffers (tree()'s c_lo, c_hi, c_id) holds the clusters entering
+    pass p: 0 (the leaves) for the first pass, then 1 and 2 by turns."""
+    return 0 if p == 0 else 1 + (p - 1) % 2
 
 
 def _mutual(nn: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
