@@ -11,8 +11,8 @@
  *    `radius` clusters before and after it in the curve's order, the distance being the surface
  *    area of the box around both (ploc_nearest); clusters that are each other's nearest
  *    neighbour merge into a new node, which takes the place of the left one, and the list is
- *    compacted (ploc_block_counts, ploc_merge_blocks). Because the pair distance below is a strict total order on pairs, the
- *    smallest pair of any pass is mutual, so every pass merges at least one pair.
+ *    compacted (ploc_blocks). Because the pair distance below is a strict total order on
+ *    pairs, the smallest pair of any pass is mutual, so every pass merges at least one pair.
  * 3. sah_up: with the passes' node ranges visited in creation order (children before parents),
  *    each node's primitive count and its cheapest SAH cost as a subtree: either one leaf of all
  *    its primitives (allowed up to max_leaf of them) or an interior node over its children's
@@ -130,9 +130,9 @@ __kernel void ploc_nearest(__global const float4 *c_lo, __global const float4 *c
  * block's first destination and first new node id (exclusive prefix sums, one work-item: a few
  * thousand blocks) and the next pass's state, and the last kernel walks each block again,
  * merging pairs into new nodes and writing the compacted list. */
-__kernel void ploc_block_counts(__global const int *nearest, __global const int4 *state,
-                                const int slot, const int tail, const int block,
-                                __global int2 *sums) {
+static void ploc_block_counts(__global const int *nearest, __global const int4 *state,
+                              const int slot, const int tail, const int block,
+                              __global int2 *sums) {
     int b = get_global_id(0);
     int count = pass_count(state, slot, tail);
     int first = b * block;
@@ -148,9 +148,9 @@ __kernel void ploc_block_counts(__global const int *nearest, __global const int4
     sums[b] = (int2)(keep, merge);
 }
 
-__kernel void ploc_scan_blocks(__global const int2 *sums, __global int4 *state, const int slot,
-                               const int next_slot, const int tail, const int block,
-                               __global int2 *offsets) {
+static void ploc_scan_blocks(__global const int2 *sums, __global int4 *state, const int slot,
+                             const int next_slot, const int tail, const int block,
+                             __global int2 *offsets) {
     if (get_global_id(0) != 0) return;
     int4 in = state[slot];
     int count = pass_count(state, slot, tail);
@@ -163,13 +163,13 @@ __kernel void ploc_scan_blocks(__global const int2 *sums, __global int4 *state, 
     state[next_slot] = (int4)(in.x - sum.y, in.y + sum.y, 0, 0);
 }
 
-__kernel void ploc_merge_blocks(__global const float4 *c_lo, __global const float4 *c_hi,
-                                __global const int *c_id, __global const int *nearest,
-                                __global const int2 *offsets, __global const int4 *state,
-                                const int slot, const int tail, const int block,
-                                __global float4 *out_lo, __global float4 *out_hi,
-                                __global int *out_id, __global float4 *node_lo,
-                                __global float4 *node_hi, __global int2 *children) {
+static void ploc_merge_blocks(__global const float4 *c_lo, __global const float4 *c_hi,
+                              __global const int *c_id, __global const int *nearest,
+                              __global const int2 *offsets, __global const int4 *state,
+                              const int slot, const int tail, const int block,
+                              __global float4 *out_lo, __global float4 *out_hi,
+                              __global int *out_id, __global float4 *node_lo,
+                              __global float4 *node_hi, __global int2 *children) {
     int b = get_global_id(0);
     int count = pass_count(state, slot, tail);
     int next_id = state[slot].y;
@@ -198,15 +198,35 @@ __kernel void ploc_merge_blocks(__global const float4 *c_lo, __global const floa
     }
 }
 
+/* The three steps of a pass's compaction as one kernel (mode 0 ploc_block_counts, 1
+ * ploc_scan_blocks, 2 ploc_merge_blocks), all launched with the same arguments: PoCL compiles
+ * each kernel of a program on its own (about 0.1 CPU s each on a cold build). */
+__kernel void ploc_blocks(const int mode, __global const float4 *c_lo,
+                          __global const float4 *c_hi, __global const int *c_id,
+                          __global const int *nearest, __global int2 *sums,
+                          __global int2 *offsets, __global int4 *state, const int slot,
+                          const int next_slot, const int tail, const int block,
+                          __global float4 *out_lo, __global float4 *out_hi, __global int *out_id,
+                          __global float4 *node_lo, __global float4 *node_hi,
+                          __global int2 *children) {
+    if (mode == 0)
+        ploc_block_counts(nearest, state, slot, tail, block, sums);
+    else if (mode == 1)
+        ploc_scan_blocks(sums, state, slot, next_slot, tail, block, offsets);
+    else
+        ploc_merge_blocks(c_lo, c_hi, c_id, nearest, offsets, state, slot, tail, block, out_lo,
+                          out_hi, out_id, node_lo, node_hi, children);
+}
+
 /* Nodes first .. first + count - 1 (one pass's, whose children are all older). A node's best
  * subtree costs traversal_cost * A + the children's best costs as an interior node, and
  * intersect_cost * primitives * A as one leaf, which it may be if it holds at most max_leaf
  * primitives; A is the node's half area (the ratios to the root's are the SAH's probabilities). */
-__kernel void sah_up(__global const float4 *node_lo, __global const float4 *node_hi,
-                     __global const int2 *children, const int first, const int count,
-                     const float traversal_cost, const float intersect_cost, const int max_leaf,
-                     __global int *node_count, __global float *node_cost,
-                     __global uchar *node_leaf) {
+static void sah_up(__global const float4 *node_lo, __global const float4 *node_hi,
+                   __global const int2 *children, const int first, const int count,
+                   const float traversal_cost, const float intersect_cost, const int max_leaf,
+                   __global int *node_count, __global float *node_cost,
+                   __global uchar *node_leaf) {
     int k = get_global_id(0);
     if (k >= count) return;
     int m = first + k;
@@ -222,9 +242,9 @@ __kernel void sah_up(__global const float4 *node_lo, __global const float4 *node
 }
 
 /* The last clusters' primitive counts and SAH costs, for the host's passes over them. */
-__kernel void gather_clusters(__global const int *c_id, const int count,
-                              __global const int *node_count, __global const float *node_cost,
-                              __global int *out_count, __global float *out_cost) {
+static void gather_clusters(__global const int *c_id, const int count,
+                            __global const int *node_count, __global const float *node_cost,
+                            __global int *out_count, __global float *out_cost) {
     int k = get_global_id(0);
     if (k >= count) return;
     out_count[k] = node_count[c_id[k]];
@@ -233,10 +253,10 @@ __kernel void gather_clusters(__global const int *c_id, const int count,
 
 /* ... and their start, depth and kept flag as the host's passes set them (the nodes those made
  * are copied in one range). */
-__kernel void scatter_clusters(__global const int *c_id, const int count,
-                               __global const int *start, __global const int *depth,
-                               __global const uchar *kept, __global int *node_start,
-                               __global int *node_depth, __global uchar *node_kept) {
+static void scatter_clusters(__global const int *c_id, const int count,
+                             __global const int *start, __global const int *depth,
+                             __global const uchar *kept, __global int *node_start,
+                             __global int *node_depth, __global uchar *node_kept) {
     int k = get_global_id(0);
     if (k >= count) return;
     int m = c_id[k];
@@ -247,10 +267,10 @@ __kernel void scatter_clusters(__global const int *c_id, const int count,
 
 /* The same ranges from the root down: node_start, node_depth and node_kept of the children
  * from their parent's (the root's are set by the host: start 0, depth 0, kept). */
-__kernel void order_down(__global const int2 *children, const int first, const int count,
-                         __global const int *node_count, __global const uchar *node_leaf,
-                         __global int *node_start, __global int *node_depth,
-                         __global uchar *node_kept) {
+static void order_down(__global const int2 *children, const int first, const int count,
+                       __global const int *node_count, __global const uchar *node_leaf,
+                       __global int *node_start, __global int *node_depth,
+                       __global uchar *node_kept) {
     int k = get_global_id(0);
     if (k >= count) return;
     int m = first + k;
@@ -263,6 +283,36 @@ __kernel void order_down(__global const int2 *children, const int first, const i
     node_depth[c.y] = node_depth[m] + 1;
     node_kept[c.x] = kept;
     node_kept[c.y] = kept;
+}
+
+/* sah_up (mode 0) and order_down (mode 1), one kernel over a pass's nodes (as ploc_blocks). */
+__kernel void node_pass(const int mode, __global const float4 *node_lo,
+                        __global const float4 *node_hi, __global const int2 *children,
+                        const int first, const int count, const float traversal_cost,
+                        const float intersect_cost, const int max_leaf, __global int *node_count,
+                        __global float *node_cost, __global uchar *node_leaf,
+                        __global int *node_start, __global int *node_depth,
+                        __global uchar *node_kept) {
+    if (mode == 0)
+        sah_up(node_lo, node_hi, children, first, count, traversal_cost, intersect_cost, max_leaf,
+               node_count, node_cost, node_leaf);
+    else
+        order_down(children, first, count, node_count, node_leaf, node_start, node_depth,
+                   node_kept);
+}
+
+/* gather_clusters (mode 0: rows_a, rows_b from the nodes' count and cost) and scatter_clusters
+ * (mode 1: the nodes' start, depth, kept from rows_a, rows_b, rows_kept), one kernel. */
+__kernel void cluster_rows(const int mode, __global const int *c_id, const int count,
+                           __global int *node_count, __global float *node_cost,
+                           __global int *node_start, __global int *node_depth,
+                           __global uchar *node_kept, __global int *rows_a, __global int *rows_b,
+                           __global uchar *rows_kept) {
+    if (mode == 0)
+        gather_clusters(c_id, count, node_count, node_cost, rows_a, (__global float *)rows_b);
+    else
+        scatter_clusters(c_id, count, rows_a, rows_b, rows_kept, node_start, node_depth,
+                         node_kept);
 }
 
 /* The leaf order: the primitive of leaf k (sorted position k) goes to its node's start. */

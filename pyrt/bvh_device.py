@@ -6,9 +6,10 @@ Steps (the kernel file explains each one's math):
    sorted on the host with ``np.sort`` (numpy's vectorized sort of 64-bit integers, ~30 ms for
    1M keys here, the index half making every key distinct).
 2. PLOC clustering on the device, pass after pass: nearest neighbours within ``RADIUS``
-   positions (ploc_nearest); mutual pairs counted per block of ``BLOCK`` clusters
-   (ploc_block_counts), the blocks' prefix sums and the next pass's cluster count on the device
-   (ploc_scan_blocks), merges and compaction (ploc_merge_blocks). The host enqueues the passes
+   positions (ploc_nearest); mutual pairs counted per block of ``BLOCK`` clusters, the blocks'
+   prefix sums and the next pass's cluster count on the device, merges and compaction
+   (ploc_blocks, modes 0, 1, 2: one kernel, as node_pass and cluster_rows are two kernels'
+   each, because every kernel of the program costs its cold build). The host enqueues the passes
    without waiting for each one: it reads each pass's count back without blocking and waits
    only for the one before the pass the device is running. From ``HOST_TAIL`` clusters on, the
    passes (which then merge a few pairs each) run on the host in numpy, with the same pair
@@ -103,9 +104,8 @@ class DeviceBuilder:
         self.build: BuildResult = build_cached(
             self.context, self.device, source, program_options(), start
         )
-        names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_block_counts")
-        names += ("ploc_scan_blocks", "ploc_merge_blocks", "gather_clusters", "scatter_clusters")
-        names += ("sah_up", "order_down", "scatter_order", "collapse_open")
+        names = ("morton_keys", "init_leaves", "ploc_nearest", "ploc_blocks", "node_pass")
+        names += ("cluster_rows", "scatter_order", "collapse_open")
         names += ("collapse_scan", "collapse_next", "collapse_sizes", "collapse_positions")
         names += ("collapse_write",)
         self.k = {name: cl.Kernel(self.build.program, name) for name in names}
@@ -176,30 +176,16 @@ class DeviceBuilder:
                 nearest_b,
             )
             blocks = -(-bound // BLOCK)
-            self._run(
-                "ploc_block_counts", blocks, nearest_b, state_b, slot, tail, np.int32(BLOCK), sums_b
-            )
-            self._run(
-                "ploc_scan_blocks",
-                1,
-                sums_b,
-                state_b,
-                slot,
-                next_slot,
-                tail,
-                np.int32(BLOCK),
-                offsets_b,
-            )
-            self._run(
-                "ploc_merge_blocks",
-                blocks,
+            block_args = (
                 c_lo[cur],
                 c_hi[cur],
                 c_id[cur],
                 nearest_b,
+                sums_b,
                 offsets_b,
                 state_b,
                 slot,
+                next_slot,
                 tail,
                 np.int32(BLOCK),
                 c_lo[nxt],
@@ -209,6 +195,9 @@ class DeviceBuilder:
                 node_hi,
                 children,
             )
+            # counts per block, their prefix sums (one work-item), merges and compaction
+            for mode, size in ((0, blocks), (1, 1), (2, blocks)):
+                self._run("ploc_blocks", size, np.int32(mode), *block_args)
             states.append(np.empty(4, dtype=np.int32))
             reads.append(
                 cl.enqueue_copy(
@@ -303,37 +292,23 @@ class DeviceBuilder:
         )
         t["ploc"] = time.perf_counter()
 
-        tc = np.float32(shape.traversal_cost)
+        tc, max_leaf = np.float32(shape.traversal_cost), np.int32(shape.max_leaf)
+        node_bufs = (count_b, cost_b, leaf_b, start_b, depth_b, kept_b)
+
+        def node_pass(mode: int, first: int, size: int) -> None:  # 0: sah_up, 1: order_down
+            self._run("node_pass", size, np.int32(mode), node_lo, node_hi, children,
+                      np.int32(first), np.int32(size), tc, ci, max_leaf, *node_bufs)  # fmt: skip
+
         for first, size in passes:
-            self._run(
-                "sah_up",
-                size,
-                node_lo,
-                node_hi,
-                children,
-                np.int32(first),
-                np.int32(size),
-                tc,
-                ci,
-                np.int32(shape.max_leaf),
-                count_b,
-                cost_b,
-                leaf_b,
-            )
+            node_pass(0, first, size)
         # The last clusters (at most host_tail) are clustered on the host: the passes there
         # merge a few pairs each, not worth a launch. Their nodes take the last ids. Only the
         # clusters' rows travel (the whole arrays were ~20 MB each way at 1.31M triangles).
         cluster_count_b, cluster_cost_b = self._buffer(4 * count), self._buffer(4 * count)
-        self._run(
-            "gather_clusters",
-            count,
-            c_id[cur],
-            np.int32(count),
-            count_b,
-            cost_b,
-            cluster_count_b,
-            cluster_cost_b,
-        )
+        cluster_bufs = (count_b, cost_b, start_b, depth_b, kept_b)
+        # mode 0 (gather_clusters) reads no rows_kept: any buffer
+        self._run("cluster_rows", count, np.int32(0), c_id[cur], np.int32(count), *cluster_bufs,
+                  cluster_count_b, cluster_cost_b, cluster_count_b)  # fmt: skip
         ids = self._read(c_id[cur], np.int32, count)
         cluster_count = self._read(cluster_count_b, np.int32, count)
         cluster_cost = self._read(cluster_cost_b, np.float32, count)
@@ -376,18 +351,9 @@ class DeviceBuilder:
                 depth[c[:, side]] = depth[m] + 1
                 kept[c[:, side]] = kids_kept
         f4 = 16
-        self._run(
-            "scatter_clusters",
-            count,
-            c_id[cur],
-            np.int32(count),
-            self._upload(start[:count]),
-            self._upload(depth[:count]),
-            self._upload(kept[:count]),
-            start_b,
-            depth_b,
-            kept_b,
-        )
+        rows = [self._upload(a[:count]) for a in (start, depth, kept)]
+        self._run("cluster_rows", count, np.int32(1), c_id[cur], np.int32(count), *cluster_bufs,
+                  *rows)  # fmt: skip
         if k:
             for buf, host, size in (
                 (node_lo, tail["lo"], f4),
@@ -401,18 +367,7 @@ class DeviceBuilder:
             ):
                 cl.enqueue_copy(self.queue, buf, host, dst_offset=size * next_id, is_blocking=False)
         for first, size in reversed(passes):
-            self._run(
-                "order_down",
-                size,
-                children,
-                np.int32(first),
-                np.int32(size),
-                count_b,
-                leaf_b,
-                start_b,
-                depth_b,
-                kept_b,
-            )
+            node_pass(1, first, size)
         t["order"] = time.perf_counter()
         order_b = self._buffer(4 * n)
         self._run("scatter_order", n, keys_b, index_mask, start_b, np.int32(n), order_b)
