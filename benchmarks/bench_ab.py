@@ -26,8 +26,9 @@ of --repeats), so a ratio compares like with like.
     python benchmarks/bench_ab.py revision REV [--scenes cornell_box] [--spp 16] [--repeats 5]
         this tree against git revision REV (checked out in a temporary worktree): each run a
         fresh process per side, interleaved, timing the render alone (kernels cached), per wall
-        and per CPU second, with the largest pixel difference of the two images (scenes:
-        shipped ones, or "bench_lights")
+        and per CPU second, with the largest pixel difference of the two images, their means
+        and the mean of their difference with its standard error (scenes: shipped ones, or
+        "bench_lights")
 
 The scene "large_mesh" (define and revision) is benchmarks/bench_whole_process.py's scene: a
 displaced sphere of 1.31M triangles over a floor under a quad light, 320x240, 8 bounces,
@@ -359,7 +360,12 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
                         rates[side].append(float(wall_rate))
                         cpu_rates[side].append(float(cpu_rate))
                         images[side] = np.load(out)
-                diff = float(np.abs(images["this tree"] - images[revision]).max())
+                difference = (images["this tree"] - images[revision]).astype(np.float64)
+                diff = float(np.abs(difference).max())
+                # a different tree moves hits by rounding, so paths and pixels differ: the
+                # images' means must still agree within the standard error of their difference
+                mean_difference = float(difference.mean())
+                mean_difference_se = float(difference.std() / np.sqrt(difference.size))
                 best = {side: max(r) for side, r in rates.items()}
                 best_cpu = {side: max(r) for side, r in cpu_rates.items()}
                 print(
@@ -373,6 +379,12 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
                             "msamples_per_cpu_s": cpu_rates,
                             "ratio_best_per_cpu_s": best_cpu["this tree"] / best_cpu[revision],
                             "max_pixel_difference": diff,
+                            "image_means": {
+                                side: float(image.astype(np.float64).mean())
+                                for side, image in images.items()
+                            },
+                            "mean_difference": mean_difference,
+                            "mean_difference_se": mean_difference_se,
                         }
                     )
                 )
