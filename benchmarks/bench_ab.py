@@ -29,6 +29,13 @@ of --repeats), so a ratio compares like with like.
         and per CPU second, with the largest pixel difference of the two images, their means
         and the mean of their difference with its standard error (scenes: shipped ones, or
         "bench_lights")
+    python benchmarks/bench_ab.py trees [--scenes large_mesh] [--spp 32] [--repeats 8]
+        the render through each tree the builders make of a scene, in one process, runs
+        interleaved (each round in another order): the device build's greedy collapse (the
+        default), its least-SAH collapse (pyrt.bvh_device.SAH_COLLAPSE) and the numpy
+        binned-SAH build (pyrt.bvh.DEFAULT_METHOD "numpy"); best and median Msamples per
+        wall and per CPU second, medians of each round's ratio to the greedy tree, image means
+        and largest pixel difference, and each tree's node count and flatten time (one run)
 
 The scene "large_mesh" (define and revision) is benchmarks/bench_whole_process.py's scene: a
 displaced sphere of 1.31M triangles over a floor under a quad light, 320x240, 8 bounces,
@@ -248,6 +255,66 @@ def ab_define(name: str, scene_names: list[str], spp: int, repeats: int) -> None
         )
 
 
+# bench_ab.py trees: how flatten builds each tree (bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE)
+TREE_VARIANTS = {"greedy": ("auto", False), "least_sah": ("auto", True), "numpy": ("numpy", False)}
+
+
+def ab_trees(scene_names: list[str], spp: int, repeats: int) -> None:
+    from pyrt import bvh_device
+
+    print(f"== the render through each tree, {spp} spp, {repeats} rounds ==")
+    method, least_sah = bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE
+    for scene_name in scene_names:
+        scene = packet_scene(scene_name)
+        renderers = {}
+        for variant, (build, sah) in TREE_VARIANTS.items():
+            bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE = build, sah
+            try:
+                start = time.perf_counter()
+                flat = flatten_module.flatten(scene)
+                seconds = time.perf_counter() - start
+            finally:
+                bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE = method, least_sah
+            print(
+                f"{scene_name} {variant:10s}: {len(flat.bvh.nodes)} wide nodes, "
+                f"{flat.bvh.leaf_count} leaves, stack bound {flat.bvh.stack_bound}, flatten "
+                f"{seconds:.3f} s",
+                flush=True,
+            )
+            renderer = pyrt.Renderer(scene, flat=flat)
+            renderer.render(spp=1, seed=9)  # first launch
+            renderers[variant] = renderer
+        rates: dict[str, list[float]] = {v: [] for v in renderers}
+        cpu_rates: dict[str, list[float]] = {v: [] for v in renderers}
+        images = {}
+        names = list(renderers)
+        for repeat in range(repeats):
+            # each round in another order: the first run of a round is not always the same tree
+            order = names[repeat % len(names) :] + names[: repeat % len(names)]
+            for variant in order if repeat % 2 == 0 else order[::-1]:
+                cpu0 = time.process_time()
+                result = renderers[variant].render(spp=spp, seed=0)
+                cpu = time.process_time() - cpu0
+                rates[variant].append(result.stats.samples / result.stats.seconds / 1e6)
+                cpu_rates[variant].append(result.stats.samples / cpu / 1e6)
+                images[variant] = result.image.astype(np.float64)
+        for variant in names:
+            pairs = np.array(rates[variant]) / np.array(rates["greedy"])
+            cpu_pairs = np.array(cpu_rates[variant]) / np.array(cpu_rates["greedy"])
+            difference = images[variant] - images["greedy"]
+            print(
+                f"{scene_name} {variant:10s}: Msamples/s best {max(rates[variant]):.3f} median "
+                f"{np.median(rates[variant]):.3f}, per CPU s best {max(cpu_rates[variant]):.3f}"
+                f" median {np.median(cpu_rates[variant]):.3f}; against greedy median of rounds"
+                f" {np.median(pairs):.3f}, per CPU s {np.median(cpu_pairs):.3f}; image mean "
+                f"{images[variant].mean():.6f} (difference {difference.mean():.2e} +- "
+                f"{difference.std() / np.sqrt(difference.size):.1e}, largest pixel "
+                f"{np.abs(difference).max():.2e})",
+                flush=True,
+            )
+        print(json.dumps({"scene": scene_name, "msamples_per_s": rates, "per_cpu_s": cpu_rates}))
+
+
 def ab_bvh_width(sizes: list[int], repeats: int, rays: int = 500_000) -> None:
     import sys
 
@@ -399,7 +466,8 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "which", choices=["packets", "families", "packet-limit", "bvh-width", "define", "revision"]
+        "which",
+        choices=["packets", "families", "packet-limit", "bvh-width", "define", "revision", "trees"],
     )
     parser.add_argument(
         "name", nargs="?", help="define: the preprocessor name; revision: the git revision"
@@ -421,6 +489,9 @@ def main() -> None:
         if not args.name:
             parser.error("revision needs the git REV to compare with")
         ab_revision(args.name, args.scenes.split(","), args.spp, args.repeats or 5)
+    elif args.which == "trees":
+        scenes = "large_mesh" if args.scenes == "cornell_diffuse" else args.scenes
+        ab_trees(scenes.split(","), args.spp, args.repeats or 8)
     elif args.which == "define":
         if not args.name:
             parser.error("define needs the preprocessor NAME")

@@ -558,16 +558,10 @@ static int best_split(__global const uchar *node_leaf, __global const int *node_
     return best;
 }
 
-__kernel void collapse_cost(__global const int2 *children, const int first, const int count,
-                            const int width, __global const uchar *node_leaf,
-                            __global const uchar *node_kept, __global const int *node_count,
-                            __global const float4 *node_lo, __global const float4 *node_hi,
-                            const float traversal_cost, const float intersect_cost,
-                            const int base, __global float *cost) {
-    int k = get_global_id(0);
-    if (k >= count) return;
-    int m = first + k;
-    if (!node_kept[m] || node_leaf[m]) return;
+static void node_cost(__global const int2 *children, int m, int width,
+                      __global const uchar *node_leaf, __global const int *node_count,
+                      __global const float4 *node_lo, __global const float4 *node_hi,
+                      float traversal_cost, float intersect_cost, int base, __global float *cost) {
     int2 c = children[m];
     float left[MAX_WIDTH], right[MAX_WIDTH];  /* the children's costs as 1..width slots */
     for (int i = 1; i < width; i++) {
@@ -585,6 +579,40 @@ __kernel void collapse_cost(__global const int2 *children, const int first, cons
     float one = traversal_cost * half_area(node_lo[m], node_hi[m]) + split[width];
     cost[(m - base) * width] = one;
     for (int j = 2; j <= width; j++) cost[(m - base) * width + j - 1] = fmin(one, split[j]);
+}
+
+/* The costs of one PLOC pass's nodes first..first+count-1, an item each. */
+__kernel void collapse_cost(__global const int2 *children, const int first, const int count,
+                            const int width, __global const uchar *node_leaf,
+                            __global const uchar *node_kept, __global const int *node_count,
+                            __global const float4 *node_lo, __global const float4 *node_hi,
+                            const float traversal_cost, const float intersect_cost,
+                            const int base, __global float *cost) {
+    int k = get_global_id(0);
+    if (k >= count) return;
+    int m = first + k;
+    if (!node_kept[m] || node_leaf[m]) return;
+    node_cost(children, m, width, node_leaf, node_count, node_lo, node_hi, traversal_cost,
+              intersect_cost, base, cost);
+}
+
+/* The costs of nodes first..first+count-1 of many small passes in one item, in id order (a
+ * node's children have lower ids): one launch for the host's passes, not one each. */
+__kernel void collapse_cost_serial(__global const int2 *children, const int first,
+                                   const int count, const int width,
+                                   __global const uchar *node_leaf,
+                                   __global const uchar *node_kept,
+                                   __global const int *node_count,
+                                   __global const float4 *node_lo,
+                                   __global const float4 *node_hi, const float traversal_cost,
+                                   const float intersect_cost, const int base,
+                                   __global float *cost) {
+    if (get_global_id(0) != 0) return;
+    for (int m = first; m < first + count; m++) {
+        if (!node_kept[m] || node_leaf[m]) continue;
+        node_cost(children, m, width, node_leaf, node_count, node_lo, node_hi, traversal_cost,
+                  intersect_cost, base, cost);
+    }
 }
 
 /* collapse_open's slots by the costs: the wide node's `width` slots split between its children

@@ -50,6 +50,8 @@ TAIL_RADIUS = 2  # the host passes' search radius
 # DeviceTree.wide's collapse: False the greedy one (pyrt/bvh.py _collapse's records), True
 # the least-SAH one (benchmarks/README.md, "BVH collapse on the device").
 SAH_COLLAPSE = False
+# Its costs of passes smaller than this: one work-item a run of them (a launch costs more)
+SERIAL_BELOW = 256
 
 BLOCK = 256  # clusters per work-item in the compaction after each pass
 
@@ -87,7 +89,7 @@ def program_options() -> list[str]:
 # (DeviceTree.binary, for the tests) and the least-SAH collapse (SAH_COLLAPSE). They are in a
 # second program built at their first use: in the builder's, PoCL compiled them on every cold
 # build.
-EXTRA_KERNELS = ("gather_kept", "collapse_cost", "collapse_open_sah")
+EXTRA_KERNELS = ("gather_kept", "collapse_cost", "collapse_cost_serial", "collapse_open_sah")
 
 
 class DeviceBuilder:
@@ -497,10 +499,10 @@ class DeviceTree:
         if sah:
             cost_b = b._buffer(4 * width * (self.n - 1))
             tc = np.float32(self.shape.traversal_cost)
-            for f, c in self.passes:
-                b._run("collapse_cost", c, q["children"], np.int32(f), np.int32(c), w4,
-                       q["leaf"], q["kept"], q["count"], q["lo"], q["hi"], tc, ci, base,
-                       cost_b)  # fmt: skip
+            for kernel, f, c in _cost_launches(self.passes):
+                b._run(kernel, c if kernel == "collapse_cost" else 1, q["children"],
+                       np.int32(f), np.int32(c), w4, q["leaf"], q["kept"], q["count"], q["lo"],
+                       q["hi"], tc, ci, base, cost_b)  # fmt: skip
         waves: list[tuple[int, int]] = []
         first, count = 0, 1
         size_h = np.empty(1, dtype=np.int32)
@@ -548,6 +550,22 @@ def _cluster_slot(p: int) -> int:
     """Which of the cluster buffers (tree()'s c_lo, c_hi, c_id) holds the clusters entering
     pass p: 0 (the leaves) for the first pass, then 1 and 2 by turns."""
     return 0 if p == 0 else 1 + (p - 1) % 2
+
+
+def _cost_launches(passes: list[tuple[int, int]]) -> list[tuple[str, int, int]]:
+    """collapse_cost's launches over the passes (first node id, nodes), children first: one a
+    pass of SERIAL_BELOW nodes or more, and one collapse_cost_serial item for each run of
+    smaller passes whose ids follow on (on the 1.31M-triangle sphere 154 passes, the last 130 of
+    1-239 nodes: 25 launches)."""
+    launches: list[tuple[str, int, int]] = []
+    for f, c in passes:
+        if c >= SERIAL_BELOW:
+            launches.append(("collapse_cost", f, c))
+        elif launches and launches[-1][0] == "collapse_cost_serial" and sum(launches[-1][1:]) == f:
+            launches[-1] = ("collapse_cost_serial", launches[-1][1], launches[-1][2] + c)
+        else:
+            launches.append(("collapse_cost_serial", f, c))
+    return launches
 
 
 def _mutual(nn: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

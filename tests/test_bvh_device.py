@@ -128,7 +128,7 @@ def test_least_sah_collapse_is_valid_and_no_costlier(kind, n, shape):
     assert wide_cost(least, shape) <= wide_cost(greedy, shape) * (1 + 1e-6)
 
 
-def test_least_sah_collapse_of_a_mesh():
+def test_least_sah_collapse_of_a_mesh(monkeypatch):
     g = meshgen.displaced_sphere(200000, seed=8)
     lo, hi = triangle_bounds(g)
     tree = bvh_device.device_tree(lo, hi, bvh.MESH)
@@ -136,6 +136,12 @@ def test_least_sah_collapse_of_a_mesh():
     check_tree(least, lo, hi)
     assert least.stack_bound <= 64
     assert wide_cost(least, bvh.MESH) < wide_cost(greedy, bvh.MESH)
+    # the small passes' costs in one work-item (collapse_cost_serial) give the same tree as a
+    # launch a pass
+    assert any(k == "collapse_cost_serial" for k, *_ in bvh_device._cost_launches(tree.passes))
+    monkeypatch.setattr(bvh_device, "SERIAL_BELOW", 0)
+    launch_a_pass = tree.wide(sah=True)
+    np.testing.assert_array_equal(launch_a_pass.nodes, least.nodes)
 
 
 def test_coincident_boxes_make_a_balanced_tree(shape):
