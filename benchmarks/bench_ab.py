@@ -35,7 +35,9 @@ of --repeats), so a ratio compares like with like.
         default), its least-SAH collapse (pyrt.bvh_device.SAH_COLLAPSE) and the numpy
         binned-SAH build (pyrt.bvh.DEFAULT_METHOD "numpy"); best and median Msamples per
         wall and per CPU second, medians of each round's ratio to the greedy tree, image means
-        and largest pixel difference, and each tree's node count and flatten time (one run)
+        and largest pixel difference, and each tree's node count and flatten time (one run);
+        with --node-costs 4,3,6 instead the default build at each SAH node cost of bvh.MESH
+        (leaf fill), against the first
 
 The scene "large_mesh" (define and revision) is benchmarks/bench_whole_process.py's scene: a
 displaced sphere of 1.31M triangles over a floor under a quad light, 320x240, 8 bounces,
@@ -46,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import dataclasses
 import json
 import os
 import shutil
@@ -259,24 +262,43 @@ def ab_define(name: str, scene_names: list[str], spp: int, repeats: int) -> None
 TREE_VARIANTS = {"greedy": ("auto", False), "least_sah": ("auto", True), "numpy": ("numpy", False)}
 
 
-def ab_trees(scene_names: list[str], spp: int, repeats: int) -> None:
+def node_cost_variants(costs: list[float]) -> dict[str, tuple[str, bool, float]]:
+    """bench_ab.py trees --node-costs: the default build with bvh.MESH's SAH node cost (its
+    traversal_cost, which sets how full the leaves get) at each of `costs`, the first the
+    reference."""
+    return {f"node cost {c:g}": ("auto", False, c) for c in costs}
+
+
+def ab_trees(
+    scene_names: list[str], spp: int, repeats: int, node_costs: list[float] | None = None
+) -> None:
     from pyrt import bvh_device
+
+    variants = (
+        node_cost_variants(node_costs)
+        if node_costs
+        else {name: (*how, bvh.MESH.traversal_cost) for name, how in TREE_VARIANTS.items()}
+    )
+    reference = next(iter(variants))
+    mesh_shape = bvh.MESH
 
     print(f"== the render through each tree, {spp} spp, {repeats} rounds ==")
     method, least_sah = bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE
     for scene_name in scene_names:
         scene = packet_scene(scene_name)
         renderers = {}
-        for variant, (build, sah) in TREE_VARIANTS.items():
+        for variant, (build, sah, node_cost) in variants.items():
             bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE = build, sah
+            bvh.MESH = dataclasses.replace(mesh_shape, traversal_cost=node_cost)
             try:
                 start = time.perf_counter()
                 flat = flatten_module.flatten(scene)
                 seconds = time.perf_counter() - start
             finally:
                 bvh.DEFAULT_METHOD, bvh_device.SAH_COLLAPSE = method, least_sah
+                bvh.MESH = mesh_shape
             print(
-                f"{scene_name} {variant:10s}: {len(flat.bvh.nodes)} wide nodes, "
+                f"{scene_name} {variant:12s}: {len(flat.bvh.nodes)} wide nodes, "
                 f"{flat.bvh.leaf_count} leaves, stack bound {flat.bvh.stack_bound}, flatten "
                 f"{seconds:.3f} s",
                 flush=True,
@@ -299,13 +321,13 @@ def ab_trees(scene_names: list[str], spp: int, repeats: int) -> None:
                 cpu_rates[variant].append(result.stats.samples / cpu / 1e6)
                 images[variant] = result.image.astype(np.float64)
         for variant in names:
-            pairs = np.array(rates[variant]) / np.array(rates["greedy"])
-            cpu_pairs = np.array(cpu_rates[variant]) / np.array(cpu_rates["greedy"])
-            difference = images[variant] - images["greedy"]
+            pairs = np.array(rates[variant]) / np.array(rates[reference])
+            cpu_pairs = np.array(cpu_rates[variant]) / np.array(cpu_rates[reference])
+            difference = images[variant] - images[reference]
             print(
-                f"{scene_name} {variant:10s}: Msamples/s best {max(rates[variant]):.3f} median "
+                f"{scene_name} {variant:12s}: Msamples/s best {max(rates[variant]):.3f} median "
                 f"{np.median(rates[variant]):.3f}, per CPU s best {max(cpu_rates[variant]):.3f}"
-                f" median {np.median(cpu_rates[variant]):.3f}; against greedy median of rounds"
+                f" median {np.median(cpu_rates[variant]):.3f}; against {reference} median of rounds"
                 f" {np.median(pairs):.3f}, per CPU s {np.median(cpu_pairs):.3f}; image mean "
                 f"{images[variant].mean():.6f} (difference {difference.mean():.2e} +- "
                 f"{difference.std() / np.sqrt(difference.size):.1e}, largest pixel "
@@ -477,6 +499,7 @@ def main() -> None:
     parser.add_argument("--spp", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=None)
     parser.add_argument("--sizes", default="2000,20000,200000,1000000")
+    parser.add_argument("--node-costs", help="trees: bvh.MESH SAH node costs, e.g. 4,3,6")
     args = parser.parse_args()
     if args.which == "packets":
         ab_packets(args.spp, args.repeats or 4)
@@ -491,7 +514,8 @@ def main() -> None:
         ab_revision(args.name, args.scenes.split(","), args.spp, args.repeats or 5)
     elif args.which == "trees":
         scenes = "large_mesh" if args.scenes == "cornell_diffuse" else args.scenes
-        ab_trees(scenes.split(","), args.spp, args.repeats or 8)
+        costs = [float(c) for c in args.node_costs.split(",")] if args.node_costs else None
+        ab_trees(scenes.split(","), args.spp, args.repeats or 8, costs)
     elif args.which == "define":
         if not args.name:
             parser.error("define needs the preprocessor NAME")
