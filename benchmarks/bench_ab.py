@@ -60,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
+import workers  # benchmarks/workers.py (this script's folder is on sys.path)
 
 import pyrt
 from pyrt import bvh, meshgen
@@ -422,13 +423,7 @@ print(samples / seconds / 1e6, samples / cpu / 1e6)
 def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -> None:
     here = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "-C", str(here), "worktree", "add", "--detach", str(base), revision],
-            check=True,
-            capture_output=True,
-        )
-        try:
+        with workers.revision_worktree(revision, Path(tmp) / "base") as base:
             for name in scene_names:
                 scene_arg = str(large_mesh_file()) if name == "large_mesh" else name
                 rates: dict[str, list[float]] = {"this tree": [], revision: []}
@@ -477,12 +472,6 @@ def ab_revision(revision: str, scene_names: list[str], spp: int, repeats: int) -
                         }
                     )
                 )
-        finally:
-            subprocess.run(
-                ["git", "-C", str(here), "worktree", "remove", "--force", str(base)],
-                check=False,
-                capture_output=True,
-            )
 
 
 def main() -> None:

@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import workers  # benchmarks/workers.py (this script's folder is on sys.path)
 
 from pyrt import bvh, bvh_device, meshgen
 
@@ -84,13 +85,7 @@ def against(revision: str, repeats: int) -> None:
         lo, hi = bounds(g)
         np.save(Path(tmp) / "lo.npy", lo)
         np.save(Path(tmp) / "hi.npy", hi)
-        base = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "-C", str(here), "worktree", "add", "--detach", str(base), revision],
-            check=True,
-            capture_output=True,
-        )
-        try:
+        with workers.revision_worktree(revision, Path(tmp) / "base") as base:
             runs: dict[str, list[dict]] = {"this tree": [], revision: []}
             for _ in range(repeats):
                 for side, root in (("this tree", here), (revision, base)):
@@ -112,12 +107,6 @@ def against(revision: str, repeats: int) -> None:
                     f"{key:>14}: this tree {this:.3f} s, {revision} {other:.3f} s, "
                     f"{other / this:.2f}x"
                 )
-        finally:
-            subprocess.run(
-                ["git", "-C", str(here), "worktree", "remove", "--force", str(base)],
-                check=False,
-                capture_output=True,
-            )
 
 
 def main() -> None:

@@ -21,12 +21,15 @@ seconds, and CPU seconds in brackets). Runs print as WALL/CPU seconds.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import workers  # benchmarks/workers.py (this script's folder is on sys.path)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -85,15 +88,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="pyrt-build-") as tmp_name:
         tmp = Path(tmp_name)
         sides = {"this tree": ROOT}
-        if args.against:
-            base = tmp / "base"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.against],
-                check=True,
-                capture_output=True,
-            )
-            sides[args.against] = base
-        try:
+        with contextlib.ExitStack() as stack:
+            if args.against:
+                base = workers.revision_worktree(args.against, tmp / "base")
+                sides[args.against] = stack.enter_context(base)
             for name in args.scenes.split(","):
                 scene = ROOT / "scenes" / f"{name}.json"
                 runs: dict[str, dict[str, list[tuple[float, float]]]] = {
@@ -127,13 +125,6 @@ def main() -> None:
                         )
                         ratios.append(f"{state} {wall / here:.2f}x (CPU {cpu / here_cpu:.2f}x)")
                     print(f"{name:16s} {args.against} / this tree: " + ", ".join(ratios))
-        finally:
-            if args.against:
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "base")],
-                    check=False,
-                    capture_output=True,
-                )
 
 
 if __name__ == "__main__":

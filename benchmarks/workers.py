@@ -17,11 +17,26 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+
+
+@contextmanager
+def revision_worktree(revision: str, folder: Path) -> Iterator[Path]:
+    """A detached git worktree of this repository at ``revision``, made at ``folder`` (which
+    must not exist) for the with-block and removed after it: the other side of an A/B run."""
+    git = ["git", "-C", str(ROOT), "worktree"]
+    subprocess.run(
+        [*git, "add", "--detach", str(folder), revision], check=True, capture_output=True
+    )
+    try:
+        yield folder
+    finally:
+        subprocess.run([*git, "remove", "--force", str(folder)], check=False, capture_output=True)
 
 
 def run_worker(script: str | Path, args: list[str], env: dict[str, str]) -> dict:
