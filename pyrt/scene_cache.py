@@ -86,13 +86,22 @@ def limit_bytes() -> int:
     return int(max(megabytes, 0.0) * 1024 * 1024)
 
 
+# The kernels whose results an entry stores: a big scene's BVH and triangle packing are built on
+# the device (pyrt/bvh_device.py program_source), so their source is part of the key as pyrt's
+# Python modules are.
+FLATTEN_KERNELS = ("bvh_build.cl", "triangle_packing.cl")
+
+
 def _code_identity() -> bytes:
-    """pyrt's version and the bytes of its Python modules."""
+    """pyrt's version and the bytes of its Python modules and of FLATTEN_KERNELS."""
     from . import __version__
+    from .program import kernel_dir
 
     digest = hashlib.sha256(__version__.encode())
     for module in sorted(Path(__file__).resolve().parent.glob("*.py")):
         digest.update(module.name.encode() + module.read_bytes())
+    for name in FLATTEN_KERNELS:
+        digest.update(name.encode() + (kernel_dir() / name).read_bytes())
     return digest.digest()
 
 

@@ -1,6 +1,7 @@
 """The scene cache (pyrt/scene_cache.py): a cached render equals an uncached one bit for bit;
-a changed asset, scene file or resolution, a truncated or corrupt entry and another pyrt
-version each force a rebuild; the least recently used entries go over the size limit."""
+a changed asset, scene file or resolution, a truncated or corrupt entry, another pyrt
+version and changed flatten kernels each force a rebuild; the least recently used entries go
+over the size limit."""
 
 from __future__ import annotations
 
@@ -61,6 +62,27 @@ def test_changes_force_a_rebuild(scene_path, tmp_path, monkeypatch):
     assert load(scene_path, folder).cached
     monkeypatch.setattr("pyrt.__version__", "9.9.9")
     assert not load(scene_path, folder).cached  # another pyrt version
+
+
+def test_a_changed_flatten_kernel_forces_a_rebuild(scene_path, tmp_path, monkeypatch):
+    """A big scene's BVH and triangle packing come from kernels (scene_cache.FLATTEN_KERNELS):
+    an entry flattened by other kernel source is not used."""
+    from pyrt import program
+
+    folder = tmp_path / "cache"
+    first = load(scene_path, folder)
+    assert load(scene_path, folder).cached
+    for name in scene_cache.FLATTEN_KERNELS:
+        kernels = tmp_path / f"kernels-{name}"
+        kernels.mkdir()
+        for other in scene_cache.FLATTEN_KERNELS:
+            source = (program.kernel_dir() / other).read_text()
+            (kernels / other).write_text(source + ("\n/* changed */\n" if other == name else ""))
+        with monkeypatch.context() as patch:
+            patch.setattr(program, "kernel_dir", lambda kernels=kernels: kernels)
+            changed = load(scene_path, folder)
+        assert not changed.cached and changed.key != first.key, name
+    assert load(scene_path, folder).cached  # the real kernels' entry is still there
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip a byte", "not an entry", "empty"])
